@@ -1,0 +1,63 @@
+"""Standoff-distance metrics of a tracking run, from time series (ROS-free).
+
+Used on Monte Carlo output and on series read back from a bag, so the demo's summary and a
+user's own recording are scored the same way.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class TrackingSeries:
+    """Synchronised samples of one run (all arrays (n,), SI units, time in s)."""
+
+    time: np.ndarray
+    vehicle_x: np.ndarray
+    vehicle_y: np.ndarray
+    target_x: np.ndarray
+    target_y: np.ndarray
+    last_seen_x: np.ndarray
+    last_seen_y: np.ndarray
+    turn_rate: np.ndarray
+
+    @property
+    def distance(self) -> np.ndarray:
+        """True vehicle-target distance, m."""
+        return np.hypot(self.target_x - self.vehicle_x, self.target_y - self.vehicle_y)
+
+    @property
+    def distance_to_last_seen(self) -> np.ndarray:
+        """Distance to the last observed target position, m."""
+        return np.hypot(self.last_seen_x - self.vehicle_x, self.last_seen_y - self.vehicle_y)
+
+
+def distance_statistics(distance: np.ndarray, time: np.ndarray, start_time: float = 0.0) -> dict:
+    """Mean, std, min, max of ``distance`` over ``time >= start_time``."""
+    d = np.asarray(distance)[np.asarray(time) >= start_time]
+    if d.size == 0:
+        return {'samples': 0}
+    return {'samples': int(d.size), 'mean_distance': float(d.mean()),
+            'std_distance': float(d.std()), 'min_distance': float(d.min()),
+            'max_distance': float(d.max())}
+
+
+def tracking_summary(series: TrackingSeries, nominal_distance: float,
+                     steady_start: float = 30.0) -> dict:
+    """Metrics of a run: whole-run and steady-phase (``t >= steady_start``) distance statistics.
+
+    The top-level ``mean_distance``/``std_distance`` are the whole run, as the seed reports
+    them (Fig. 4.8); ``steady`` excludes the approach.
+    """
+    whole = distance_statistics(series.distance, series.time)
+    steady = distance_statistics(series.distance, series.time, steady_start)
+    duration = float(series.time[-1] - series.time[0]) if series.time.size else 0.0
+    summary = {'duration_s': duration, 'nominal_distance': float(nominal_distance),
+               **whole, 'steady_start_s': float(steady_start), 'steady': steady,
+               'distance_to_last_seen': distance_statistics(series.distance_to_last_seen,
+                                                            series.time)}
+    if series.turn_rate.size:
+        summary['mean_abs_turn_rate'] = float(np.mean(np.abs(series.turn_rate)))
+    return summary

@@ -1,0 +1,329 @@
+"""Read rosbag2 MCAP bags, including ones whose recorder was killed mid-run.
+
+A cleanly closed MCAP file ends with a summary and footer that index every chunk; a
+file left by a killed recorder has neither and may end inside a chunk.  The reader
+uses the index when it is there and otherwise scans the file from the start, stopping
+with a :class:`TruncatedBagWarning` at the first record it cannot read, so everything
+up to the last complete chunk is still available.
+
+This module never imports rclpy: messages are decoded by ``mcap_ros2`` from the
+``ros2msg`` schemas stored in the file.
+"""
+from __future__ import annotations
+
+import heapq
+import io
+import os
+import re
+import warnings
+from collections.abc import Callable, Iterable, Iterator
+from operator import attrgetter
+from pathlib import Path
+from typing import Any, BinaryIO, NamedTuple, Optional
+
+import yaml
+from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+__all__ = ['BagMessage', 'TruncatedBagWarning', 'bag_files', 'read_messages', 'topic_types']
+
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+_RawMessage = tuple[Optional[Schema], Channel, Message]
+
+
+class TruncatedBagWarning(UserWarning):
+    """A bag file was not closed cleanly; only its readable prefix was returned."""
+
+
+class BagMessage(NamedTuple):
+    """One decoded message; unpacks as ``(topic, log_time_ns, msg)``."""
+
+    topic: str
+    log_time_ns: int
+    msg: Any
+
+
+def _index_suffix(path: Path) -> tuple[int, str]:
+    """Sort key putting ``bag_2.mcap`` before ``bag_10.mcap`` as rosbag2 numbers splits."""
+    match = re.search(r'_(\d+)$', path.stem)
+    return (int(match.group(1)) if match else -1, path.name)
+
+
+def bag_files(bag_path: str | os.PathLike[str]) -> list[Path]:
+    """List the MCAP files of a bag.
+
+    Parameters
+    ----------
+    bag_path : str or os.PathLike
+        A ``.mcap`` file, or a bag directory.  A directory's ``metadata.yaml`` decides
+        the files when present; without it (killed recorder) every ``*.mcap`` counts.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Files in recording order.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the path does not exist or holds no MCAP file.
+    """
+    path = Path(bag_path)
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise FileNotFoundError(f'no bag at {str(path)!r}')
+    files = _files_from_metadata(path)
+    if not files:
+        files = sorted(path.glob('*.mcap'), key=_index_suffix)
+    if not files:
+        raise FileNotFoundError(f'bag directory {str(path)!r} holds no .mcap file')
+    return files
+
+
+def _files_from_metadata(directory: Path) -> list[Path]:
+    """Files named by ``metadata.yaml`` that exist, or ``[]`` if it cannot tell."""
+    metadata_path = directory / 'metadata.yaml'
+    if not metadata_path.is_file():
+        return []
+    try:
+        info = yaml.safe_load(metadata_path.read_text(encoding='utf-8'))
+        names = info['rosbag2_bagfile_information']['relative_file_paths']
+    except (yaml.YAMLError, KeyError, TypeError) as err:
+        warnings.warn(
+            f'ignoring unreadable {str(metadata_path)!r} ({err}); using the .mcap files found',
+            stacklevel=3,
+        )
+        return []
+    files = [directory / Path(name).name for name in names]
+    return [f for f in files if f.is_file()]
+
+
+def _has_footer(stream: BinaryIO) -> bool:
+    """Whether the file ends in MCAP magic, i.e. its writer reached ``finish()``.
+
+    Checking first keeps the seeking reader from parsing arbitrary chunk bytes of a
+    truncated file as if they were a footer.
+    """
+    stream.seek(0, io.SEEK_END)
+    size = stream.tell()
+    if size < 2 * len(_MCAP_MAGIC):
+        return False
+    stream.seek(-len(_MCAP_MAGIC), io.SEEK_END)
+    ends_with_magic = stream.read(len(_MCAP_MAGIC)) == _MCAP_MAGIC
+    stream.seek(0)
+    return ends_with_magic
+
+
+def _warn_truncated(path: Path, reason: str) -> None:
+    warnings.warn(f'{str(path)!r}: {reason}', TruncatedBagWarning, stacklevel=4)
+
+
+_KILLED = 'its writer did not close it (killed run?)'
+
+
+def _guarded(records: Iterator[Any], path: Path, cause: str = _KILLED) -> Iterator[Any]:
+    """Yield from ``records`` until the first one that cannot be read, then stop.
+
+    Parameters
+    ----------
+    records : iterator
+        Records or messages from an mcap reader.
+    path : pathlib.Path
+        File being read, for the warning.
+    cause : str
+        Likely reason a record is unreadable, for the warning.
+    """
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except EndOfFile:
+            _warn_truncated(path, f'file ends early: {cause}; read up to its last complete record')
+            return
+        except Exception as err:  # noqa: BLE001 - any parse failure marks the end of usable data
+            _warn_truncated(path, f'stopped at an unreadable record: {cause}; read everything '
+                            f'before it [{type(err).__name__}: {err}]')
+            return
+        yield record
+
+
+def _indexed_reader(stream: BinaryIO) -> SeekingReader | None:
+    """A seeking reader if the file has a usable chunk index, else ``None``."""
+    if not _has_footer(stream):
+        return None
+    try:
+        reader = SeekingReader(stream)
+        summary = reader.get_summary()
+    except (McapError, ValueError, OSError, EOFError):
+        return None
+    if summary is None or not summary.chunk_indexes:
+        return None
+    return reader
+
+
+def _scan_records(stream: BinaryIO, path: Path) -> Iterator[Any]:
+    """All readable records of a file, in file order, tolerant of a missing end."""
+    stream.seek(0)
+    head = stream.read(len(_MCAP_MAGIC))
+    # A short head is a file killed while starting; anything else must begin with the magic.
+    if not _MCAP_MAGIC.startswith(head):
+        raise ValueError(f'{str(path)!r} is not an MCAP file')
+    stream.seek(0)
+    yield from _guarded(iter(StreamReader(stream, validate_crcs=True).records), path)
+
+
+def _scan_messages(
+    stream: BinaryIO, path: Path, topics: frozenset[str] | None
+) -> list[_RawMessage]:
+    """Messages of a file without an index, sorted stably by log time."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    found: list[_RawMessage] = []
+    for record in _scan_records(stream, path):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                _warn_truncated(path, f'message on unknown channel {record.channel_id}; stopping')
+                break
+            if topics is None or channel.topic in topics:
+                found.append((schemas.get(channel.schema_id), channel, record))
+    # Stable: equal log times keep the order in which the recorder received them.
+    found.sort(key=lambda item: item[2].log_time)
+    return found
+
+
+class _Decoders:
+    """Per-file cache of ``mcap_ros2`` decoders, one per schema."""
+
+    def __init__(self) -> None:
+        self._factory = DecoderFactory()
+        self._by_schema: dict[int, Callable[[bytes], Any]] = {}
+
+    def decode(self, schema: Schema | None, channel: Channel, data: bytes) -> Any:
+        key = schema.id if schema is not None else -1
+        decoder = self._by_schema.get(key)
+        if decoder is None:
+            decoder = self._factory.decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                raise ValueError(
+                    f'cannot decode topic {channel.topic!r}: message encoding '
+                    f'{channel.message_encoding!r} with schema encoding '
+                    f'{getattr(schema, "encoding", None)!r} is not ROS 2 CDR/ros2msg'
+                )
+            self._by_schema[key] = decoder
+        return decoder(data)
+
+
+def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
+    """Decoded messages of one MCAP file in log-time order."""
+    decoders = _Decoders()
+    with open(path, 'rb') as stream:
+        reader = _indexed_reader(stream)
+        if reader is not None:
+            raw: Iterable[_RawMessage] = _guarded(
+                iter(reader.iter_messages(topics=topics, log_time_order=True)),
+                path,
+                cause='a chunk of the indexed file is damaged',
+            )
+        else:
+            raw = _scan_messages(stream, path, topics)
+        for schema, channel, message in raw:
+            yield BagMessage(
+                channel.topic, message.log_time, decoders.decode(schema, channel, message.data)
+            )
+
+
+def read_messages(
+    bag_path: str | os.PathLike[str],
+    topics: Iterable[str] | str | None = None,
+) -> Iterator[BagMessage]:
+    """Iterate over the decoded messages of a bag in log-time order.
+
+    Parameters
+    ----------
+    bag_path : str or os.PathLike
+        Bag directory or single ``.mcap`` file.
+    topics : iterable of str or str, optional
+        Only these topics; all when ``None``.
+
+    Yields
+    ------
+    BagMessage
+        ``(topic, log_time_ns, msg)``, ``msg`` supporting attribute access such as
+        ``msg.pose.pose.position.x``.  Equal log times keep recording order.
+
+    Warns
+    -----
+    TruncatedBagWarning
+        When a file was not closed cleanly; its readable prefix is still yielded.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no bag at ``bag_path``.
+    """
+    wanted = None
+    if topics is not None:
+        wanted = frozenset([topics] if isinstance(topics, str) else topics)
+    # Resolve the files now so a wrong path fails at the call, not at the first next().
+    return _bag_messages(bag_files(bag_path), wanted)
+
+
+def _bag_messages(files: list[Path], topics: frozenset[str] | None) -> Iterator[BagMessage]:
+    """Messages of all files of a bag, merged in log-time order."""
+    streams = [_file_messages(path, topics) for path in files]
+    if len(streams) == 1:
+        yield from streams[0]
+    else:
+        # rosbag2 splits keep each file time ordered; merging keeps the whole bag so.
+        yield from heapq.merge(*streams, key=attrgetter('log_time_ns'))
+
+
+def _file_topic_types(path: Path) -> dict[str, str]:
+    """Topic to type name for one file, from its summary or by scanning it."""
+    with open(path, 'rb') as stream:
+        reader = _indexed_reader(stream)
+        if reader is not None:
+            summary = reader.get_summary()
+            assert summary is not None  # guaranteed by _indexed_reader
+            schemas, channels = summary.schemas, list(summary.channels.values())
+        else:
+            schemas, channels = {}, []
+            for record in _scan_records(stream, path):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels.append(record)
+    return {
+        channel.topic: schemas[channel.schema_id].name if channel.schema_id in schemas else ''
+        for channel in channels
+    }
+
+
+def topic_types(bag_path: str | os.PathLike[str]) -> dict[str, str]:
+    """Map every recorded topic to its message type name.
+
+    Parameters
+    ----------
+    bag_path : str or os.PathLike
+        Bag directory or single ``.mcap`` file; truncated files are scanned.
+
+    Returns
+    -------
+    dict of str to str
+        ``{'/odom': 'nav_msgs/msg/Odometry', ...}``; ``''`` for a channel without schema.
+    """
+    types: dict[str, str] = {}
+    for path in bag_files(bag_path):
+        types.update(_file_topic_types(path))
+    return types

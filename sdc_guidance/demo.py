@@ -1,0 +1,114 @@
+"""The main job: simulator + tracker + recorder over DDS, then a summary and a picture.
+
+Each node is its own process (as on a robot); the simulator runs in lockstep on sim time, so
+the result depends on the seed only, not on machine load.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import re
+from typing import Optional
+
+import yaml
+
+from sdc_guidance.analysis.bag_series import tracking_series_from_bag
+from sdc_guidance.analysis.tracking import tracking_summary
+from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
+from sdc_guidance.plots import plot_tracking_run
+from sdc_guidance.policy.defaults import load_default_tracking_table
+from sdc_guidance.policy.table import PolicyTable
+from sdc_guidance.resources import config_file
+
+RECORDED_TOPICS = ['/clock', 'odom', 'cmd_vel', 'target/observation', 'target/ground_truth',
+                   '/diagnostics']
+
+
+def _node_parameters(path: str) -> dict:
+    with open(path) as f:
+        data = yaml.safe_load(f) or {}
+    params = {}
+    for section in data.values():
+        params.update((section or {}).get('ros__parameters', {}))
+    return params
+
+
+def isolated_environment(domain_id: Optional[int] = None) -> dict:
+    """Environment for the demo's processes: its own ROS domain unless the user set one, and
+    discovery kept on this machine unless the user chose otherwise."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+def run_demo(output_root: str = 'runs', duration: float = 200.0,
+             simulator_overrides: Optional[dict] = None, policy_table: str = '',
+             domain_id: Optional[int] = None, timeout: float = 600.0,
+             steady_start: float = 30.0) -> dict:
+    """Run the scenario and write ``<output_root>/<stamp>/{bag,summary.json,summary.png,logs}``,
+    pointing ``<output_root>/latest`` at it.  Returns the summary."""
+    stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
+    run_dir = os.path.abspath(os.path.join(output_root, stamp))
+    os.makedirs(run_dir, exist_ok=True)
+    bag = os.path.join(run_dir, 'bag')
+    sim_file, trk_file = config_file('simulator.yaml'), config_file('tracker.yaml')
+    # the recorder and the tracker must both hear the first step: no message is lost
+    sim_params = dict(duration=float(duration),
+                      required_subscribers=['/clock=2', 'odom=2', 'target/observation=2',
+                                            'target/ground_truth=1', 'cmd_vel=2'],
+                      start_trigger='/recorder/ready',
+                      **(simulator_overrides or {}))
+
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
+    with group:
+        group.start('recorder', ros_args({'output': bag, 'topics': RECORDED_TOPICS,
+                                          'use_sim_time': True}))
+        wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
+        group.start('tracker', ros_args({'use_sim_time': True, 'policy_table': policy_table},
+                                        params_file=trk_file))
+        simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
+        simulator.wait(timeout=timeout)
+        codes = group.stop()
+    if any(code != 0 for code in codes.values()):
+        raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+
+    table, table_path = (PolicyTable.load(policy_table), policy_table) if policy_table else \
+        load_default_tracking_table()
+    sim_all = {**_node_parameters(sim_file), **sim_params}
+    series = tracking_series_from_bag(bag)
+    summary = tracking_summary(series, table.parameters['nominal_distance'], steady_start)
+    summary.update({
+        'bag': bag,
+        'policy_table': {'path': table_path, 'problem': table.problem,
+                         'parameters': table.parameters, 'solver': table.solver},
+        'simulator_parameters': sim_all,
+        'tracker_parameters': {**_node_parameters(trk_file), 'policy_table': table_path},
+        'commands_recorded': sum(1 for _ in read_messages(bag, ['/cmd_vel'])),
+        'commands_published': _count_from_log(os.path.join(run_dir, 'logs', 'tracker.log'),
+                                              r'published (\d+) commands'),
+        'lockstep_timeouts': _count_from_log(os.path.join(run_dir, 'logs', 'simulator.log'),
+                                             r'lockstep_timeouts=(\d+)'),
+    })
+    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
+        json.dump(summary, f, indent=2, default=float)
+    plot_tracking_run(series, os.path.join(run_dir, 'summary.png'),
+                      table.parameters['nominal_distance'],
+                      title=f"{sim_all.get('target_model')} target, {duration:g} s")
+    latest = os.path.join(output_root, 'latest')
+    if os.path.islink(latest) or not os.path.exists(latest):
+        if os.path.islink(latest):
+            os.unlink(latest)
+        os.symlink(stamp, latest)
+    return summary
+
+
+def _count_from_log(path: str, pattern: str) -> Optional[int]:
+    with open(path) as f:
+        found = re.findall(pattern, f.read())
+    return int(found[-1]) if found else None

@@ -1,0 +1,91 @@
+"""Conversions between ROS messages and plain numbers (SI units, REP 103)."""
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from sdc_guidance.models.geometry import quaternion_from_yaw, yaw_from_quaternion
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def seconds_to_stamp(seconds: float) -> Time:
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def odometry_pose(msg: Odometry) -> tuple[float, float, float, float]:
+    """(x, y, yaw, forward speed) from an Odometry message (m, m, rad, m/s)."""
+    q = msg.pose.pose.orientation
+    yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w) if all(
+        math.isfinite(c) for c in (q.x, q.y, q.z, q.w)) else math.nan
+    p = msg.pose.pose.position
+    return p.x, p.y, yaw, msg.twist.twist.linear.x
+
+
+def make_odometry(stamp: Time, frame_id: str, child_frame_id: str, x: float, y: float,
+                  yaw: float, speed: float, turn_rate: float) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    qx, qy, qz, qw = quaternion_from_yaw(yaw)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    # twist is in the child frame (REP 105): forward speed and yaw rate
+    msg.twist.twist.linear.x = speed
+    msg.twist.twist.angular.z = turn_rate
+    return msg
+
+
+def make_velocity_command(stamped: bool, stamp: Time, frame_id: str, speed: float,
+                          turn_rate: float):
+    """cmd_vel as TwistStamped (default) or plain Twist: linear.x m/s, angular.z rad/s."""
+    twist = Twist()
+    twist.linear.x = float(speed)
+    twist.angular.z = float(turn_rate)
+    if not stamped:
+        return twist
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.twist = twist
+    return msg
+
+
+def make_diagnostics(stamp: Time, name: str, hardware_id: str, level: int, message: str,
+                     values: dict) -> DiagnosticArray:
+    status = DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=str(k), value=_format(v))
+                                      for k, v in values.items()])
+    array = DiagnosticArray()
+    array.header.stamp = stamp
+    array.status = [status]
+    return array
+
+
+def _format(value) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def contract_qos() -> QoSProfile:
+    """QoS of the topic-contract streams (odom, cmd_vel, target/*, /clock).
+
+    Reliable, volatile, keep-last.  The depth is the writer's repair window: a reliable
+    keep-last writer never blocks, so a subscriber that falls behind (a recorder on a loaded
+    machine) loses whatever the writer has already overwritten.  200 samples is 10 s of the
+    simulator's 20 Hz stream and costs a few hundred kB.
+    """
+    return QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)

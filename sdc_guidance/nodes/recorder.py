@@ -1,0 +1,610 @@
+"""``recorder`` node: record ROS 2 topics into a rosbag2 MCAP bag without ``ros2 bag``.
+
+Subscriptions are raw, so the serialized CDR bytes go into the bag untouched and
+topics of any type installed here can be recorded without deserialising them.
+
+Parameters
+----------
+output : str
+    Bag directory to create (required).
+topics : string array
+    Topics to record; relative names resolve in the node namespace.  An entry may
+    name its type, ``odom:nav_msgs/msg/Odometry`` (quote such entries on the command
+    line, where YAML reads ``:`` in ``[...]`` as a mapping:
+    ``-p 'topics:=["odom:nav_msgs/msg/Odometry", cmd_vel]'``).  Empty records every
+    topic on the graph, re-scanned each second.
+qos_depth : int
+    Keep-last depth of every subscription (>= 1, default 1000).
+
+A listed topic takes its type from the graph.  If it is not on the graph yet but its
+type is given in the entry or conventional (:data:`CONVENTIONAL_TYPES`), it is
+subscribed at once, so an orchestrator can start the publishers after the recorder;
+should the graph later show another type, the topic is re-subscribed with it.
+
+Readiness: once every listed topic is subscribed (or after the first graph scan
+when recording everything) the node logs ``recorder ready`` and creates
+``<output>/.ready``.  Once, in addition, every publisher of every listed topic is
+matched with its subscription, it publishes ``True`` on the latched ``~/ready``
+(std_msgs/Bool): the simulator's ``start_trigger`` waits for it so that no message is lost
+to endpoint matching.  SIGINT and SIGTERM close the bag cleanly and exit 0.
+"""
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+import yaml
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+from std_msgs.msg import Bool
+
+from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
+from sdc_guidance.bag.message_definitions import normalize_type_name
+
+__all__ = [
+    'CONVENTIONAL_TYPES',
+    'READY_FILE',
+    'READY_LINE',
+    'Recorder',
+    'RecorderConfig',
+    'RecorderConfigError',
+    'conventional_type',
+    'main',
+    'message_class',
+    'qos_profiles_to_yaml',
+    'subscription_qos',
+]
+
+#: Log line and file name an orchestrator waits for.
+READY_LINE = 'recorder ready'
+MATCHED_LINE = 'recorder matched every publisher'
+READY_FILE = '.ready'
+
+#: Types assumed for listed topics that are not on the graph yet.  Keys starting with
+#: '/' match a resolved name exactly, others match its last components (any namespace).
+CONVENTIONAL_TYPES: dict[str, str] = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/rosout': 'rcl_interfaces/msg/Log',
+    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+    # sdc_guidance topic contract (simulator and tracker nodes)
+    'odom': 'nav_msgs/msg/Odometry',
+    'cmd_vel': 'geometry_msgs/msg/TwistStamped',
+    'target/observation': 'geometry_msgs/msg/PointStamped',
+    'target/ground_truth': 'geometry_msgs/msg/PointStamped',
+}
+
+_SCAN_PERIOD_S = 1.0
+# Listed topics still missing are looked for more often so readiness follows discovery.
+_PENDING_SCAN_PERIOD_S = 0.1
+_SPIN_PERIOD_S = 0.1
+# A receive clock that steps back by less than this is jitter (or a sim clock that
+# updated between two callbacks): keep receive order. Larger steps are clock resets.
+_MAX_REORDER_NS = 1_000_000_000
+_DRAIN_QUIET_S = 0.1
+_DRAIN_LIMIT_S = 1.0
+_INT32_MAX = 2**31 - 1
+
+
+class RecorderConfigError(ValueError):
+    """A parameter is missing or invalid; the message names it."""
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Validated recorder parameters."""
+
+    output: Path
+    #: Resolved names of the listed topics; empty means every topic.
+    topics: tuple[str, ...]
+    qos_depth: int
+    #: Types given in ``name:type`` entries, by resolved name.
+    type_hints: dict[str, str]
+
+
+def conventional_type(resolved_name: str) -> str | None:
+    """Type conventionally carried by a topic name, if :data:`CONVENTIONAL_TYPES` has it."""
+    for key, type_name in CONVENTIONAL_TYPES.items():
+        if resolved_name == key or (not key.startswith('/') and resolved_name.endswith('/' + key)):
+            return type_name
+    return None
+
+
+def _duration_dict(duration: Duration) -> dict[str, int]:
+    sec, nsec = divmod(duration.nanoseconds, 1_000_000_000)
+    return {'sec': sec, 'nsec': nsec}
+
+
+def qos_profiles_to_yaml(profiles: Sequence[QoSProfile]) -> str:
+    """Serialise publisher QoS profiles as rosbag2 metadata version 8 does.
+
+    Parameters
+    ----------
+    profiles : sequence of rclpy.qos.QoSProfile
+        Offered profiles, one per publisher.
+
+    Returns
+    -------
+    str
+        YAML list with integer policy values, ``''`` when there are none.
+    """
+    if not profiles:
+        return ''
+    entries = [
+        {
+            'history': int(profile.history),
+            'depth': int(profile.depth),
+            'reliability': int(profile.reliability),
+            'durability': int(profile.durability),
+            'deadline': _duration_dict(profile.deadline),
+            'lifespan': _duration_dict(profile.lifespan),
+            'liveliness': int(profile.liveliness),
+            'liveliness_lease_duration': _duration_dict(profile.liveliness_lease_duration),
+            'avoid_ros_namespace_conventions': bool(profile.avoid_ros_namespace_conventions),
+        }
+        for profile in profiles
+    ]
+    return yaml.safe_dump(entries, sort_keys=False, default_flow_style=False).strip()
+
+
+def subscription_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """QoS to record a topic with: reliable keep-last, adapted to what is offered.
+
+    A reliable subscription cannot match a best-effort publisher, so one best-effort
+    publisher makes the subscription best effort; when every publisher is transient
+    local the subscription is too, so latched data published before start-up is kept.
+    rosbag2 adapts the same way.
+
+    Parameters
+    ----------
+    offered : sequence of rclpy.qos.QoSProfile
+        Profiles of the topic's current publishers (may be empty).
+    depth : int
+        Keep-last depth.
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile
+    """
+    best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in offered)
+    latched = bool(offered) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def message_class(type_name: str) -> Any:
+    """Import the Python class of ``pkg/msg/Type``.
+
+    Raises
+    ------
+    ImportError
+        If the package's Python bindings are not installed.
+    """
+    package, namespace, name = normalize_type_name(type_name)
+    module = importlib.import_module(f'{package}.{namespace}')
+    try:
+        return getattr(module, name)
+    except AttributeError as err:
+        raise ImportError(f'{package}.{namespace} has no message {name!r}') from err
+
+
+class Recorder(Node):
+    """Node recording raw CDR messages into an :class:`McapBagWriter` bag.
+
+    Parameters
+    ----------
+    **kwargs
+        Forwarded to :class:`rclpy.node.Node` (e.g. ``context``).
+
+    Raises
+    ------
+    RecorderConfigError
+        If a parameter is missing or invalid, or the bag cannot be created there.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('recorder', **kwargs)
+        try:
+            self.config = self._read_config()
+            self._writer = self._open_bag(self.config.output)
+        except BaseException:
+            self.destroy_node()
+            raise
+        self._subscriptions_by_topic: dict[str, Subscription] = {}
+        self._skipped: set[str] = set()
+        self._type_conflicts: set[str] = set()
+        self._last_log_ns = 0
+        self._ready = False
+        self._matched = False
+        # graph scans run on wall time: with use_sim_time, sim time stands still until the
+        # simulator starts, and the simulator may be waiting for this node to be ready
+        self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        # latched, so a simulator started later still hears it: "every publisher is matched"
+        self._matched_pub = self.create_publisher(
+            Bool, '~/ready', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._log_start()
+        self._scan_period = _PENDING_SCAN_PERIOD_S if self.config.topics else _SCAN_PERIOD_S
+        self._scan_timer = self.create_timer(self._scan_period, self._scan_graph,
+                                              clock=self._steady_clock)
+        self._scan_graph()
+
+    # -- configuration -------------------------------------------------------------
+
+    def _declare(self, name: str, default: Any, description: str, **constraints: Any) -> Any:
+        """Declare one read-only parameter; type and range errors name the parameter."""
+        descriptor = ParameterDescriptor(description=description, read_only=True, **constraints)
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except ParameterException as err:
+            raise RecorderConfigError(f'invalid parameter {name!r}: {err}') from err
+
+    def _read_config(self) -> RecorderConfig:
+        output = self._declare(
+            'output', '', 'Bag directory to create (required), e.g. /tmp/run1.'
+        )
+        topics = self._declare(
+            'topics',
+            Parameter.Type.STRING_ARRAY,
+            'Topics to record; relative names resolve in the node namespace; an entry may '
+            'give its type as name:pkg/msg/Type. Empty: every topic on the graph, '
+            're-scanned each second.',
+        )
+        depth = self._declare(
+            'qos_depth',
+            1000,
+            'Keep-last depth of each subscription.',
+            integer_range=[IntegerRange(from_value=1, to_value=_INT32_MAX, step=1)],
+        )
+        if not isinstance(output, str) or not output.strip():
+            raise RecorderConfigError(
+                "parameter 'output' is required: pass --ros-args -p output:=<bag directory>"
+            )
+        if not isinstance(depth, int) or depth < 1:
+            raise RecorderConfigError(f"parameter 'qos_depth' must be >= 1, got {depth!r}")
+        names, hints = self._parse_topics(topics or [])
+        return RecorderConfig(Path(output), names, depth, hints)
+
+    def _parse_topics(self, entries: Sequence[str]) -> tuple[tuple[str, ...], dict[str, str]]:
+        """Resolve ``name`` / ``name:pkg/msg/Type`` entries; errors name the parameter."""
+        names: list[str] = []
+        hints: dict[str, str] = {}
+        for entry in entries:
+            # ':' cannot occur in a ROS name, so it can only separate a type.
+            name, _, type_name = (part.strip() for part in entry.partition(':'))
+            if not name:
+                raise RecorderConfigError(f"parameter 'topics': entry {entry!r} has no topic name")
+            try:
+                resolved = self.resolve_topic_name(name)
+            except Exception as err:  # noqa: BLE001 - rcl raises several types for bad names
+                raise RecorderConfigError(
+                    f"parameter 'topics': invalid topic name {name!r}: {err}"
+                ) from err
+            if type_name:
+                try:
+                    package, namespace, short = normalize_type_name(type_name)
+                except ValueError as err:
+                    raise RecorderConfigError(f"parameter 'topics': {err}") from err
+                hints[resolved] = f'{package}/{namespace}/{short}'
+            names.append(resolved)
+        return tuple(dict.fromkeys(names)), hints
+
+    @staticmethod
+    def _open_bag(output: Path) -> McapBagWriter:
+        try:
+            return McapBagWriter(output)
+        except OSError as err:
+            raise RecorderConfigError(
+                f"parameter 'output': cannot create bag at {str(output)!r}: {err}"
+            ) from err
+
+    def _log_start(self) -> None:
+        if self.config.topics:
+            what = 'topics ' + ', '.join(self.config.topics)
+        else:
+            what = f'all topics (graph re-scanned every {_SCAN_PERIOD_S:g} s)'
+        self.get_logger().info(
+            f'recording {what} into {str(self._writer.path)!r} (qos_depth {self.config.qos_depth})'
+        )
+
+    # -- discovery and subscription -------------------------------------------------
+
+    def _wanted(self, name: str) -> bool:
+        if self.config.topics:
+            return name in self.config.topics
+        return not topic_or_service_is_hidden(name)
+
+    def _scan_graph(self) -> None:
+        """Subscribe to wanted topics as they appear and keep subscribed ones current."""
+        graph = dict(self.get_topic_names_and_types())
+        for name, types in graph.items():
+            if name in self._skipped:
+                continue
+            if name in self._subscriptions_by_topic:
+                self._check_subscribed(name)
+            elif self._wanted(name):
+                if len(types) == 1:
+                    self._subscribe(name, types[0])
+                else:
+                    self._skip(name, f'it has several types on the graph: {", ".join(types)}')
+        for name in self.config.topics:
+            if name in graph or name in self._subscriptions_by_topic or name in self._skipped:
+                continue
+            assumed = self.config.type_hints.get(name) or conventional_type(name)
+            if assumed is not None:
+                self._subscribe(name, assumed)
+        if not self._ready and (not self.config.topics or self._all_listed_subscribed()):
+            self._signal_ready()
+        if self._ready and not self._matched and self._all_listed_matched():
+            self._matched = True
+            self._matched_pub.publish(Bool(data=True))
+            self.get_logger().info(f'{MATCHED_LINE} ({self.resolve_topic_name("~/ready")})')
+        if self._matched or not self.config.topics:
+            self._set_scan_period(_SCAN_PERIOD_S)
+
+    def _set_scan_period(self, period: float) -> None:
+        if period != self._scan_period:
+            self.destroy_timer(self._scan_timer)
+            self._scan_period = period
+            self._scan_timer = self.create_timer(period, self._scan_graph,
+                                              clock=self._steady_clock)
+
+    def _all_listed_subscribed(self) -> bool:
+        return all(t in self._subscriptions_by_topic for t in self.config.topics)
+
+    def _all_listed_matched(self) -> bool:
+        """Every listed topic has publishers, and our subscription is matched with all.
+
+        Graph discovery and DDS endpoint matching are separate: a node may see our
+        subscription on the graph before its publisher is matched with it, and messages sent
+        in between are lost.  An orchestrator starts the data flow only after this holds.
+        """
+        if not self.config.topics:
+            return False
+        for name in self.config.topics:
+            subscription = self._subscriptions_by_topic.get(name)
+            on_graph = self.count_publishers(name)
+            if subscription is None or on_graph == 0 or subscription.get_publisher_count() < on_graph:
+                return False
+        return True
+
+    def _skip(self, name: str, reason: str) -> None:
+        """Report once and stop considering a topic."""
+        self._skipped.add(name)
+        self.get_logger().error(f'not recording {name}: {reason}')
+
+    def _subscribe(self, name: str, type_name: str) -> None:
+        try:
+            msg_type = message_class(type_name)
+        except (ImportError, ValueError) as err:
+            self._skip(name, f'message type {type_name} is not installed here ({err})')
+            return
+        publishers = self.get_publishers_info_by_topic(name)
+        offered = [info.qos_profile for info in publishers]
+        try:
+            self._writer.add_topic(
+                name,
+                type_name,
+                qos_profiles_to_yaml(offered),
+                type_description_hash=self._type_hash(name, type_name, publishers),
+            )
+        except (MessageDefinitionNotFoundError, ValueError) as err:
+            self._skip(name, str(err))
+            return
+        self._create_subscription(name, msg_type, offered)
+
+    def _create_subscription(
+        self, name: str, msg_type: Any, offered: Sequence[QoSProfile]
+    ) -> None:
+        qos = subscription_qos(offered, self.config.qos_depth)
+        self._subscriptions_by_topic[name] = self.create_subscription(
+            msg_type, name, self._callback_for(name), qos, raw=True
+        )
+        self.get_logger().info(
+            f'subscribed to {name} [{self._writer.topics[name]}] '
+            f'({qos.reliability.name.lower()}, {qos.durability.name.lower()})'
+        )
+
+    def _check_subscribed(self, name: str) -> None:
+        """Re-subscribe with the published type if an assumed one turned out wrong."""
+        publishers = self.get_publishers_info_by_topic(name)
+        if not publishers:
+            return
+        recorded = self._writer.topics[name]
+        # Publishers only: our own subscription puts the recorded type on the graph too.
+        published = sorted({info.topic_type for info in publishers})
+        if recorded in published:
+            return
+        if len(published) == 1 and self._writer.message_counts[name] == 0:
+            self._retype(name, recorded, published[0], publishers)
+        elif name not in self._type_conflicts:
+            self._type_conflicts.add(name)
+            self.get_logger().warning(
+                f'{name} is recorded as {recorded} but published as {", ".join(published)}; '
+                'publishers of other types are not recorded'
+            )
+
+    def _retype(self, name: str, assumed: str, actual: str, publishers: Sequence[Any]) -> None:
+        """Re-subscribe a topic whose assumed type no publisher uses."""
+        self._type_conflicts.add(name)  # one attempt: errors below are reported once
+        try:
+            msg_type = message_class(actual)
+        except (ImportError, ValueError) as err:
+            self.get_logger().error(f'{name} has type {actual}, which is not installed ({err})')
+            return
+        offered = [info.qos_profile for info in publishers]
+        try:
+            self._writer.replace_topic_type(
+                name,
+                actual,
+                qos_profiles_to_yaml(offered),
+                type_description_hash=self._type_hash(name, actual, publishers),
+            )
+        except (MessageDefinitionNotFoundError, ValueError) as err:
+            self.get_logger().error(f'cannot record {name} as {actual}: {err}')
+            return
+        self._type_conflicts.discard(name)
+        self.destroy_subscription(self._subscriptions_by_topic.pop(name))
+        self.get_logger().warning(
+            f'{name} was subscribed as {assumed}; it is published as {actual}'
+        )
+        self._create_subscription(name, msg_type, offered)
+
+    def _type_hash(self, name: str, type_name: str, publishers: Sequence[Any]) -> str:
+        """RIHS01 hash the graph reports for ``type_name`` on the topic, or ''.
+
+        Only endpoints of the recorded type count: a wrong hash would make readers that
+        verify it (rosbags) reject the whole bag.
+        """
+        endpoints = list(publishers) or list(self.get_subscriptions_info_by_topic(name))
+        for info in endpoints:
+            if info.topic_type != type_name:
+                continue
+            value = str(getattr(info, 'topic_type_hash', '') or '')
+            prefix, _, digest = value.partition('_')
+            # An all-zero digest is what endpoints without a type description report.
+            if prefix == 'RIHS01' and digest.strip('0'):
+                return value
+        return ''
+
+    def _signal_ready(self) -> None:
+        self._ready = True
+        (self._writer.path / READY_FILE).touch()
+        self.get_logger().info(READY_LINE)
+
+    # -- recording -------------------------------------------------------------------
+
+    def _callback_for(self, topic: str) -> Callable[[bytes], None]:
+        def on_message(data: bytes) -> None:
+            self._writer.write(topic, data, self._log_time_ns())
+
+        return on_message
+
+    def _log_time_ns(self) -> int:
+        """Receive time on the node clock, never reordering messages by jitter."""
+        now = self.get_clock().now().nanoseconds
+        if now < self._last_log_ns:
+            step = self._last_log_ns - now
+            if step < _MAX_REORDER_NS:
+                now = self._last_log_ns
+            else:
+                self.get_logger().warning(
+                    f'clock jumped back by {step / 1e9:.3f} s; log times follow it'
+                )
+        self._last_log_ns = now
+        return now
+
+    @property
+    def message_count(self) -> int:
+        """Messages recorded so far over all topics."""
+        return sum(self._writer.message_counts.values())
+
+    def drain(self, executor: SingleThreadedExecutor) -> None:
+        """Process messages already delivered before stopping, within a short bound.
+
+        DDS may hold messages that arrived just before the stop signal; spinning until
+        no new one shows up for a moment keeps them in the bag.
+        """
+        deadline = time.monotonic() + _DRAIN_LIMIT_S
+        count = self.message_count
+        quiet_since = time.monotonic()
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=_DRAIN_QUIET_S / 5)
+            now = time.monotonic()
+            if self.message_count != count:
+                count, quiet_since = self.message_count, now
+            elif now - quiet_since >= _DRAIN_QUIET_S:
+                return
+
+    def close(self) -> None:
+        """Close the bag (writes ``metadata.yaml``) and log what was recorded."""
+        if self._writer.closed:
+            return
+        self._scan_timer.cancel()
+        for subscription in self._subscriptions_by_topic.values():
+            self.destroy_subscription(subscription)
+        self._subscriptions_by_topic.clear()
+        self._writer.close()
+        counts = self._writer.message_counts
+        detail = ', '.join(f'{topic}: {n}' for topic, n in counts.items()) or 'no topics'
+        self.get_logger().info(
+            f'recorded {sum(counts.values())} messages into {str(self._writer.path)!r} ({detail})'
+        )
+
+
+def _install_stop_handlers(stop: threading.Event) -> dict[int, Any]:
+    """Route SIGINT and SIGTERM to ``stop`` and return the previous handlers."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT or SIGTERM.
+
+    Parameters
+    ----------
+    args : list of str, optional
+        Command line (``--ros-args ...``); ``sys.argv`` when ``None``.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 for invalid parameters.
+    """
+    # rclpy's own handlers would shut the context down at once; ours let the node finish
+    # the messages already received and close the bag first.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = _install_stop_handlers(stop)
+    node: Recorder | None = None
+    try:
+        try:
+            node = Recorder()
+        except RecorderConfigError as err:
+            rclpy.logging.get_logger('recorder').fatal(str(err))
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
+        node.drain(executor)
+        node.close()
+        return 0
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    sys.exit(main())

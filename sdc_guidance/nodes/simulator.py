@@ -1,0 +1,261 @@
+"""`simulator` node: a Dubins vehicle and a moving target, for closing the loop over ROS.
+
+Publishes   /clock, odom (nav_msgs/Odometry), target/ground_truth (PointStamped, always),
+            target/observation (PointStamped, only while the target is seen), /diagnostics
+Subscribes  cmd_vel (geometry_msgs/TwistStamped, or Twist)
+
+Lockstep mode (default): after publishing the state at t_k it waits (wall-time bounded) for the
+command stamped t_k, then advances one step, so results do not depend on machine load and
+the run goes as fast as the controller answers.  Otherwise it steps on a wall timer at
+``real_time_factor``.  The physics is :class:`sdc_guidance.sim.world.TrackingWorld`.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool
+
+from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
+                                         seconds_to_stamp, stamp_to_seconds)
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
+                                          ExponentialObservation)
+from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
+from sdc_guidance.sim.world import TrackingWorld
+
+PARAMETERS = (
+    Spec('speed', 10.0, 'vehicle speed, m/s', low=0.0, low_open=True),
+    Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; commands are clipped to it',
+         low=0.0, low_open=True),
+    Spec('step', 0.05, 'simulated time per step, s (command zero-order hold)',
+         low=0.0, high=10.0, low_open=True),
+    Spec('duration', 200.0, 'simulated time to run, s; 0 = until stopped', low=0.0),
+    Spec('lockstep', True, 'wait for the command to each state before stepping'),
+    Spec('lockstep_timeout', 2.0, 'wall time to wait for that command, s; then hold the '
+         'previous command', low=0.0, low_open=True),
+    Spec('real_time_factor', 1.0, 'sim/wall speed when lockstep is false', low=0.0,
+         low_open=True),
+    Spec('required_subscribers', ['odom=1'], "start once each 'topic=count' has that many "
+         'subscribers (e.g. the tracker and a recorder); cmd_vel counts include the simulator'),
+    Spec('start_trigger', '', "also wait for True on this std_msgs/Bool topic (latched), e.g. "
+         "a recorder's '/recorder/ready'; '' = do not wait"),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+    Spec('frame_id', 'map', 'world frame of odom and target topics'),
+    Spec('child_frame_id', 'base_link', 'vehicle body frame'),
+    Spec('stamped_cmd_vel', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)'),
+    Spec('vehicle_x', -80.0, 'initial vehicle x, m'),
+    Spec('vehicle_y', 0.0, 'initial vehicle y, m'),
+    Spec('vehicle_heading', math.pi / 2, 'initial heading, rad (REP 103: CCW from x)'),
+    Spec('target_model', 'brownian', 'target motion',
+         choices=('brownian', 'sinusoidal', 'stationary')),
+    Spec('target_noise', 5.0, 'Brownian target noise sigma, m/sqrt(s)', low=0.0),
+    Spec('target_speed', 4.0, 'sinusoidal target speed, m/s', low=0.0),
+    Spec('observation', 'always', 'observation process',
+         choices=('always', 'exponential', 'alternating')),
+    Spec('loss_rate', 0.01, 'lambda_12: rate of losing the target, 1/s', low=0.0),
+    Spec('recovery_rate', 0.1, 'lambda_21: rate of finding it again, 1/s', low=0.0,
+         low_open=True),
+    Spec('seen_duration', 10.0, 'alternating: seen period, s', low=0.0, low_open=True),
+    Spec('unseen_duration', 5.0, 'alternating: unseen period, s', low=0.0),
+    Spec('seed', 1, 'random seed (target motion, observation process)', low=0),
+)
+
+
+def parse_required_subscribers(entries: list[str]) -> dict[str, int]:
+    """``['odom=2', 'cmd_vel=2']`` -> ``{'odom': 2, 'cmd_vel': 2}``."""
+    required = {}
+    for entry in entries:
+        topic, _, count = entry.partition('=')
+        if not topic.strip() or not count.strip().isdigit():
+            raise ParameterError(f"parameter 'required_subscribers': entry {entry!r} is not "
+                                 "'topic=count'")
+        required[topic.strip()] = int(count)
+    return required
+
+
+def build_world(p: dict) -> TrackingWorld:
+    """The simulated scenario described by validated parameters."""
+    targets = {'brownian': lambda: BrownianTarget(p['target_noise']),
+               'sinusoidal': lambda: SinusoidalTarget(speed=p['target_speed']),
+               'stationary': StationaryTarget}
+    observations = {'always': AlwaysObserved,
+                    'exponential': lambda: ExponentialObservation(p['loss_rate'],
+                                                                  p['recovery_rate']),
+                    'alternating': lambda: AlternatingObservation(p['seen_duration'],
+                                                                  p['unseen_duration'])}
+    return TrackingWorld(speed=p['speed'], max_turn_rate=p['max_turn_rate'],
+                         target_model=targets[p['target_model']](),
+                         observation=observations[p['observation']](), seed=p['seed'],
+                         vehicle_x=p['vehicle_x'], vehicle_y=p['vehicle_y'],
+                         heading=p['vehicle_heading'])
+
+
+class SimulatorNode(Node):
+    """ROS adapter around :class:`TrackingWorld`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('simulator', **kwargs)
+        self.params = p = declare(self, PARAMETERS)
+        if self.get_parameter('use_sim_time').value:
+            raise ParameterError("parameter 'use_sim_time' must be false: the simulator is "
+                                 'the source of /clock')
+        self.required_subscribers = parse_required_subscribers(p['required_subscribers'])
+        self.world = build_world(p)
+        qos = contract_qos()
+        self.clock_pub = self.create_publisher(Clock, '/clock', qos)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
+        self.truth_pub = self.create_publisher(PointStamped, 'target/ground_truth', qos)
+        self.obs_pub = self.create_publisher(PointStamped, 'target/observation', qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
+        self.create_subscription(cmd_type, 'cmd_vel', self.on_command, qos)
+        self.triggered = not p['start_trigger']
+        if p['start_trigger']:
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.create_subscription(Bool, p['start_trigger'], self.on_trigger, latched)
+
+        self.turn_rate = 0.0              # held command, rad/s
+        self.command_stamp = -math.inf    # stamp of the last accepted command, s
+        self.fresh_command = False
+        self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
+                       'commands_dropped_not_finite': 0, 'commands_dropped_out_of_order': 0,
+                       'commands_clipped': 0}
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def on_trigger(self, msg: Bool) -> None:
+        self.triggered = self.triggered or bool(msg.data)
+
+    def on_command(self, msg) -> None:
+        stamped = isinstance(msg, TwistStamped)
+        twist = msg.twist if stamped else msg
+        u = twist.angular.z
+        if not math.isfinite(u) or not math.isfinite(twist.linear.x):
+            self.counts['commands_dropped_not_finite'] += 1
+            return
+        stamp = stamp_to_seconds(msg.header.stamp) if stamped else self.world.time
+        if stamped and stamp < self.command_stamp:
+            self.counts['commands_dropped_out_of_order'] += 1
+            return
+        if abs(u) > self.params['max_turn_rate']:
+            self.counts['commands_clipped'] += 1
+        self.turn_rate, self.command_stamp = u, stamp
+        self.counts['commands'] += 1
+        if stamp >= self.world.time - 1e-9:
+            self.fresh_command = True
+
+    # ---- outputs ------------------------------------------------------------------------------
+    def publish_state(self) -> None:
+        w, p = self.world, self.params
+        stamp = seconds_to_stamp(w.time)
+        self.clock_pub.publish(Clock(clock=stamp))
+        truth = PointStamped()
+        truth.header.stamp, truth.header.frame_id = stamp, p['frame_id']
+        truth.point.x, truth.point.y = w.target_x, w.target_y
+        self.truth_pub.publish(truth)
+        if w.seen:
+            self.obs_pub.publish(truth)
+        # odometry last: the tracker answers each odometry message
+        self.odom_pub.publish(make_odometry(stamp, p['frame_id'], p['child_frame_id'],
+                                            w.vehicle_x, w.vehicle_y, w.heading, p['speed'],
+                                            float(self.turn_rate)))
+
+    def publish_diagnostics(self) -> None:
+        late = self.counts['lockstep_timeouts']
+        level = DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN
+        values = dict(self.counts, sim_time=self.world.time, target_seen=self.world.seen)
+        self.diag_pub.publish(make_diagnostics(
+            seconds_to_stamp(self.world.time), f'{self.get_fully_qualified_name()}: simulation',
+            self.get_fully_qualified_name(), level[0],
+            'running' if late == 0 else f'{late} lockstep timeouts', values))
+
+    # ---- main loop ----------------------------------------------------------------------------
+    def _subscriber_count(self, topic: str) -> int:
+        """Matched subscriptions for our own publishers, graph count for other topics."""
+        own = {'/clock': self.clock_pub, 'odom': self.odom_pub, 'target/ground_truth':
+               self.truth_pub, 'target/observation': self.obs_pub}
+        if topic in own:
+            return own[topic].get_subscription_count()
+        return self.count_subscribers(self.resolve_topic_name(topic))
+
+    def wait_for_peers(self) -> None:
+        """Block until every ``required_subscribers`` entry is met (and, in lockstep, cmd_vel
+        has a publisher), bounded by ``start_timeout``: discovery is waited for, not slept."""
+        p = self.params
+        deadline = time.monotonic() + p['start_timeout']
+        while rclpy.ok():
+            missing = {t: (self._subscriber_count(t), n) for t, n in
+                       self.required_subscribers.items() if self._subscriber_count(t) < n}
+            cmd_publishers = self.count_publishers(self.resolve_topic_name('cmd_vel'))
+            if p['lockstep'] and cmd_publishers == 0:
+                missing['cmd_vel publishers'] = (0, 1)
+            if not self.triggered:
+                missing[f"True on {p['start_trigger']}"] = (0, 1)
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'after {p["start_timeout"]} s still waiting for ' + ', '.join(
+                    f'{t}: {have} of {need}' for t, (have, need) in missing.items()))
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+    def run(self) -> None:
+        p = self.params
+        self.wait_for_peers()
+        self.get_logger().info(f'simulating {p["duration"]:g} s, target {p["target_model"]}, '
+                               f'observation {p["observation"]}, '
+                               f'{"lockstep" if p["lockstep"] else "real time"}')
+        total_steps = int(round(p['duration'] / p['step'])) if p['duration'] > 0 else None
+        diag_every = max(1, int(round(1.0 / p['step'])))
+        wall_start = time.monotonic()
+        while rclpy.ok() and (total_steps is None or self.counts['steps'] < total_steps):
+            self.fresh_command = False
+            self.publish_state()
+            if self.counts['steps'] % diag_every == 0:
+                self.publish_diagnostics()
+            if p['lockstep']:
+                self.wait_for_command()
+            else:
+                target_wall = wall_start + (self.counts['steps'] + 1) * p['step'] / p['real_time_factor']
+                while rclpy.ok() and time.monotonic() < target_wall:
+                    rclpy.spin_once(self, timeout_sec=max(0.0, target_wall - time.monotonic()))
+            self.world.step(self.turn_rate, p['step'])
+            self.counts['steps'] += 1
+        self.publish_state()
+        self.publish_diagnostics()
+
+    def wait_for_command(self) -> None:
+        deadline = time.monotonic() + self.params['lockstep_timeout']
+        while rclpy.ok() and not self.fresh_command:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.counts['lockstep_timeouts'] += 1
+                return
+            rclpy.spin_once(self, timeout_sec=remaining)
+
+    def shutdown_report(self) -> str:
+        return ', '.join(f'{k}={v}' for k, v in self.counts.items()) + \
+            f', sim_time={self.world.time:.3f}'
+
+
+def main(args=None) -> int:
+    def spin(node: SimulatorNode) -> None:
+        try:
+            node.run()
+        except TimeoutError as exc:
+            node.get_logger().error(str(exc))
+            raise SystemExit(1) from exc
+    return run_node(SimulatorNode, args, spin)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

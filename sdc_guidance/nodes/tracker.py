@@ -1,0 +1,162 @@
+"""`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (seed ch. 4).
+
+Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped)
+Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics
+
+One command per accepted odometry message, stamped with the odometry's stamp (the simulator's
+lockstep waits for exactly that stamp).  The law itself is
+:class:`sdc_guidance.policy.tracking_law.TrackingLaw`; this file only wires it to ROS.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+
+from sdc_guidance.input_gate import InputGate
+from sdc_guidance.models.geometry import relative_state
+from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
+                                         make_velocity_command, odometry_pose,
+                                         stamp_to_seconds)
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.policy.defaults import load_default_tracking_table
+from sdc_guidance.policy.table import PolicyTable, PolicyTableError
+from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
+
+PARAMETERS = (
+    Spec('policy_table', '', "policy-table file (.npz); '' = the table shipped with the package"),
+    Spec('interpolation', 'linear', 'how controls are read from the table',
+         choices=('linear', 'nearest')),
+    Spec('speed', 10.0, 'vehicle speed commanded as linear.x, m/s; must match the table',
+         low=0.0, low_open=True),
+    Spec('nominal_distance', 50.0, 'standoff distance d, m; must match the table',
+         low=0.0, low_open=True),
+    Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; must match the table',
+         low=0.0, low_open=True),
+    Spec('frame_id', 'map', 'frame of odom and target/observation; other frames are dropped'),
+    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
+    Spec('max_observation_age', 1.0, 'observations older than this (s) on arrival are dropped',
+         low=0.0, low_open=True),
+    Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped',
+         low=0.0, low_open=True),
+    Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+)
+
+REGIME_NAMES = {Regime.TABLE: 'table', Regime.APPROACH: 'approach (r > r_max)',
+                Regime.EVADE: 'evade (r < r_min)'}
+
+
+class TrackerNode(Node):
+    """Thin ROS adapter around :class:`TrackingLaw`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('tracker', **kwargs)
+        self.params = declare(self, PARAMETERS)
+        self.law, self.table_path = self._load_law()
+
+        qos = contract_qos()
+        cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
+        self.cmd_pub = self.create_publisher(cmd_type, 'cmd_vel', qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # observation first: when both are ready, the executor serves the older subscription first
+        self.create_subscription(PointStamped, 'target/observation', self.on_observation, qos)
+        self.create_subscription(Odometry, 'odom', self.on_odom, qos)
+        self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
+
+        frame = self.params['frame_id']
+        self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
+        self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
+        self.target = None            # last accepted target position (x, y), m
+        self.regime = 'waiting for target'
+        self.last_state = (math.nan, math.nan)
+        self.commands_sent = 0
+        self.latency = deque(maxlen=2000)
+        self.get_logger().info(
+            f'tracking with table {self.table_path} ({self.params["interpolation"]} '
+            f'interpolation, r in [{self.law.r_min:g}, {self.law.r_max:g}] m)')
+
+    def _load_law(self) -> tuple[TrackingLaw, str]:
+        path = self.params['policy_table']
+        try:
+            table, path = (PolicyTable.load(path), path) if path else \
+                load_default_tracking_table()
+            if table.problem != 'tracking':
+                raise PolicyTableError(f"policy table is for problem '{table.problem}', "
+                                       "not 'tracking'")
+            table.check_parameters({'speed': self.params['speed'],
+                                    'nominal_distance': self.params['nominal_distance'],
+                                    'max_turn_rate': self.params['max_turn_rate']})
+        except PolicyTableError as exc:
+            raise ParameterError(f"parameter 'policy_table': {exc}") from exc
+        law = TrackingLaw(table, self.params['interpolation'], self.params['max_turn_rate'])
+        return law, path
+
+    def now_seconds(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_observation(self, msg: PointStamped) -> None:
+        p = msg.point
+        if self.observation_gate.check(stamp_to_seconds(msg.header.stamp), (p.x, p.y, p.z),
+                                       self.now_seconds(), msg.header.frame_id) is None:
+            self.target = (p.x, p.y)
+
+    def on_odom(self, msg: Odometry) -> None:
+        start = time.perf_counter()
+        x, y, yaw, _ = odometry_pose(msg)
+        if self.odom_gate.check(stamp_to_seconds(msg.header.stamp), (x, y, yaw),
+                                self.now_seconds(), msg.header.frame_id) is not None:
+            return
+        if self.target is None:
+            # no sighting yet: hold a circle of radius d rather than flying off straight
+            u = self.params['speed'] / self.params['nominal_distance']
+            self.regime = 'waiting for target'
+        else:
+            r, phi = relative_state(x, y, yaw, *self.target)
+            command, regime = self.law.command(r, phi)
+            u, self.regime = float(command), REGIME_NAMES[Regime(int(regime))]
+            self.last_state = (float(r), float(phi))
+        if not math.isfinite(u):  # cannot happen for finite inputs; never actuate on it anyway
+            self.get_logger().error('non-finite command suppressed')
+            return
+        self.cmd_pub.publish(make_velocity_command(
+            self.params['stamped_cmd_vel'], msg.header.stamp, msg.child_frame_id,
+            self.params['speed'], u))
+        self.commands_sent += 1
+        self.latency.append(time.perf_counter() - start)
+
+    def publish_diagnostics(self) -> None:
+        inside = self.regime == REGIME_NAMES[Regime.TABLE]
+        level = DiagnosticStatus.OK if inside else DiagnosticStatus.WARN
+        values = {'regime': self.regime, 'r': self.last_state[0], 'phi': self.last_state[1],
+                  'commands_sent': self.commands_sent, 'policy_table': self.table_path,
+                  'interpolation': self.params['interpolation']}
+        values.update(self.odom_gate.report())
+        values.update(self.observation_gate.report())
+        if self.latency:
+            lat = np.asarray(self.latency)
+            values.update({'latency_p50_ms': 1e3 * float(np.percentile(lat, 50)),
+                           'latency_p99_ms': 1e3 * float(np.percentile(lat, 99))})
+        self.diag_pub.publish(make_diagnostics(
+            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: tracking',
+            self.get_fully_qualified_name(), level[0], self.regime, values))
+
+    def shutdown_report(self) -> str:
+        dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
+        return f'published {self.commands_sent} commands, dropped {dropped} inputs'
+
+
+def main(args=None) -> int:
+    return run_node(TrackerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

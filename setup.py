@@ -1,0 +1,34 @@
+"""ament_python build of sdc_guidance: `colcon build` on a ROS 2 install, or `pip install` in a venv."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'sdc_guidance'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
+    package_data={PACKAGE: ['data/*.npz']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='sdc_guidance maintainers',
+    maintainer_email='sdc-guidance@example.com',
+    description='Uncertainty-anticipating stochastic optimal feedback guidance (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'simulator = sdc_guidance.nodes.simulator:main',
+            'tracker = sdc_guidance.nodes.tracker:main',
+            'recorder = sdc_guidance.nodes.recorder:main',
+            'sdc-guidance = sdc_guidance.cli:main',
+        ],
+    },
+)

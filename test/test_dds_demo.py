@@ -1,0 +1,76 @@
+"""End to end over DDS: simulator, tracker and recorder in separate processes, on sim time.
+
+The simulator runs in lockstep with the tracker, so one seeded run is reproducible bit for bit;
+the 2 m tolerance on the mean is ~5 times the spread of a single 100-s run's mean (about
+0.4 m, measured over 200 runs in test_closed_loop.py), so it can fail only if the loop is broken.
+"""
+import json
+import os
+
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.demo import run_demo
+
+
+@pytest.fixture(scope='module')
+def demo_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp('runs')
+    summary = run_demo(str(root), duration=100.0, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    return root, summary
+
+
+def test_tracker_holds_standoff_distance_over_dds(demo_run):
+    _, summary = demo_run
+    assert summary['duration_s'] == pytest.approx(100.0)
+    assert abs(summary['mean_distance'] - 50.0) < 2.0
+    assert abs(summary['steady']['mean_distance'] - 50.0) < 2.0
+    assert summary['lockstep_timeouts'] == 0
+
+
+def test_bag_holds_every_command_the_tracker_sent(demo_run):
+    _, summary = demo_run
+    steps = int(round(100.0 / summary['simulator_parameters']['step']))
+    # one command per odometry message, including the final state's
+    assert summary['commands_published'] == steps + 1
+    assert summary['commands_recorded'] == summary['commands_published']
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+              for _, _, m in read_messages(summary['bag'], ['/cmd_vel'])]
+    assert stamps == sorted(set(stamps))
+
+
+def test_run_directory_has_summary_picture_and_readable_bag(demo_run):
+    root, summary = demo_run
+    latest = root / 'latest'
+    on_disk = json.loads((latest / 'summary.json').read_text())
+    for key in ('mean_distance', 'std_distance', 'duration_s', 'policy_table',
+                'simulator_parameters', 'tracker_parameters'):
+        assert key in on_disk
+    assert on_disk['policy_table']['parameters']['speed'] == 10.0
+    assert on_disk['policy_table']['solver']['residual'] <= 1e-6
+    assert (latest / 'summary.png').stat().st_size > 10_000
+    with AnyReader([Path(summary['bag'])]) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert {'/clock', '/odom', '/cmd_vel', '/target/observation',
+                '/target/ground_truth', '/diagnostics'} <= topics
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts['/odom'] == counts['/cmd_vel'] == summary['commands_recorded']
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+
+
+def _commands(bag):
+    return [(m.header.stamp.sec, m.header.stamp.nanosec, m.twist.angular.z)
+            for _, _, m in read_messages(bag, ['/cmd_vel'])]
+
+
+def test_lockstep_runs_are_reproducible(tmp_path):
+    domain = int(os.environ['ROS_DOMAIN_ID'])
+    first = run_demo(str(tmp_path / 'a'), duration=20.0, domain_id=domain)
+    second = run_demo(str(tmp_path / 'b'), duration=20.0, domain_id=domain)
+    assert len(_commands(first['bag'])) == 401
+    assert _commands(first['bag']) == _commands(second['bag'])
+    assert first['mean_distance'] == second['mean_distance']

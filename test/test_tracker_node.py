@@ -1,0 +1,197 @@
+"""The tracker node over real DDS: parameters, bad inputs, commands, diagnostics."""
+import math
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from sdc_guidance.models.geometry import relative_state
+from sdc_guidance.nodes.messages import make_odometry, seconds_to_stamp
+from sdc_guidance.nodes.parameters import ParameterError
+from sdc_guidance.nodes.tracker import TrackerNode
+from sdc_guidance.policy.defaults import load_default_tracking_table
+from sdc_guidance.policy.tracking_law import TrackingLaw
+
+
+@pytest.fixture
+def ros_context():
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout=10.0):
+    """Spin until ``predicate()`` holds; bounded, never a fixed sleep."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    return True
+
+
+class Harness:
+    """A test node that plays the simulator's role towards one tracker."""
+
+    def __init__(self, context, tracker_overrides=(), stamped=True):
+        overrides = [Parameter('use_sim_time', value=False), *tracker_overrides]
+        self.tracker = TrackerNode(context=context, parameter_overrides=overrides)
+        self.peer = rclpy.create_node('peer', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.tracker)
+        self.executor.add_node(self.peer)
+        self.odom = self.peer.create_publisher(Odometry, 'odom', 10)
+        self.obs = self.peer.create_publisher(PointStamped, 'target/observation', 10)
+        self.commands = []
+        self.diagnostics = []
+        self.peer.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
+                                      self.commands.append, 10)
+        self.peer.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
+        assert spin_until(self.executor, lambda: self.odom.get_subscription_count() >= 1
+                          and self.obs.get_subscription_count() >= 1
+                          and self.peer.count_publishers('/cmd_vel') >= 1), 'discovery timed out'
+
+    def now(self):
+        return self.peer.get_clock().now().nanoseconds * 1e-9
+
+    def send_observation(self, x, y, stamp=None, frame='map'):
+        msg = PointStamped()
+        msg.header.stamp = seconds_to_stamp(self.now() if stamp is None else stamp)
+        msg.header.frame_id = frame
+        msg.point.x, msg.point.y = x, y
+        self.obs.publish(msg)
+
+    def send_odom(self, x, y, yaw, stamp=None, frame='map'):
+        self.odom.publish(make_odometry(seconds_to_stamp(self.now() if stamp is None else stamp),
+                                        frame, 'base_link', x, y, yaw, 10.0, 0.0))
+
+    def settle(self, commands, timeout=5.0):
+        return spin_until(self.executor, lambda: len(self.commands) >= commands, timeout)
+
+    def destroy(self):
+        self.executor.shutdown()
+        self.tracker.destroy_node()
+        self.peer.destroy_node()
+
+
+def test_command_matches_table_law_and_echoes_stamp(ros_context):
+    h = Harness(ros_context)
+    try:
+        h.send_observation(0.0, 0.0)
+        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        stamp = h.now()
+        h.send_odom(-60.0, 5.0, 1.2, stamp=stamp)
+        assert h.settle(1)
+        cmd = h.commands[-1]
+        table, _ = load_default_tracking_table()
+        r, phi = relative_state(-60.0, 5.0, 1.2, 0.0, 0.0)
+        expected = float(TrackingLaw(table, 'linear').command(r, phi)[0])
+        assert cmd.twist.angular.z == pytest.approx(expected, abs=1e-12)
+        assert cmd.twist.linear.x == 10.0
+        assert cmd.header.stamp == seconds_to_stamp(stamp)
+        assert cmd.header.frame_id == 'base_link'
+    finally:
+        h.destroy()
+
+
+def test_bad_inputs_are_dropped_counted_and_never_commanded(ros_context):
+    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1)])
+    try:
+        now = h.now()
+        h.send_observation(0.0, 0.0, stamp=now)
+        assert spin_until(h.executor, lambda: h.tracker.target == (0.0, 0.0))
+        # observations: NaN, wrong frame, stale, out of order -> the target must not move
+        h.send_observation(math.nan, 1.0)
+        h.send_observation(5.0, 5.0, frame='odom')
+        h.send_observation(5.0, 5.0, stamp=now - 30.0)
+        h.send_observation(5.0, 5.0, stamp=now - 1e-3)
+        gate = h.tracker.observation_gate
+        assert spin_until(h.executor, lambda: sum(gate.rejected.values()) == 4)
+        assert h.tracker.target == (0.0, 0.0)
+        # odometry: NaN position, inf yaw via NaN quaternion, stale, wrong frame -> no command
+        h.send_odom(math.nan, 0.0, 0.0)
+        bad = make_odometry(seconds_to_stamp(h.now()), 'map', 'base_link', 0.0, 0.0, 0.0, 10.0, 0.0)
+        bad.pose.pose.orientation.w = math.inf
+        h.odom.publish(bad)
+        h.send_odom(-50.0, 0.0, 0.0, stamp=h.now() - 30.0)
+        h.send_odom(-50.0, 0.0, 0.0, frame='odom')
+        assert spin_until(h.executor, lambda: sum(h.tracker.odom_gate.rejected.values()) == 4)
+        assert h.commands == []
+        # then a good message is served normally
+        h.send_odom(-50.0, 0.0, 0.0)
+        assert h.settle(1)
+        assert all(math.isfinite(c.twist.angular.z) for c in h.commands)
+        n = len(h.diagnostics)
+        assert spin_until(h.executor, lambda: len(h.diagnostics) > n)
+        values = {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}
+        assert values['observation_dropped_not_finite'] == '1'
+        assert values['observation_dropped_wrong_frame'] == '1'
+        assert values['observation_dropped_stale'] == '1'
+        assert values['observation_dropped_out_of_order'] == '1'
+        assert int(values['odom_dropped_not_finite']) == 2
+        assert values['odom_dropped_stale'] == '1'
+        assert values['odom_dropped_wrong_frame'] == '1'
+        assert values['commands_sent'] == '1'
+    finally:
+        h.destroy()
+
+
+def test_outside_table_domain_commands_fallback_and_warns(ros_context):
+    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1)])
+    try:
+        h.send_observation(0.0, 0.0)
+        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        # 500 m away, target 0.1 rad to the left of the heading: turn left (u > 0)
+        yaw = -0.1
+        h.send_odom(-500.0, 0.0, yaw)
+        assert h.settle(1)
+        assert 0.0 < h.commands[-1].twist.angular.z <= 1.0
+        n = len(h.diagnostics)
+        assert spin_until(h.executor, lambda: len(h.diagnostics) > n)
+        status = h.diagnostics[-1].status[0]
+        assert status.level == b'\x01'  # WARN
+        assert 'approach' in status.message
+    finally:
+        h.destroy()
+
+
+def test_plain_twist_option(ros_context):
+    h = Harness(ros_context, [Parameter('stamped_cmd_vel', value=False)], stamped=False)
+    try:
+        h.send_observation(0.0, 0.0)
+        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        h.send_odom(-50.0, 0.0, 0.0)
+        assert h.settle(1)
+        assert isinstance(h.commands[-1], Twist)
+    finally:
+        h.destroy()
+
+
+@pytest.mark.parametrize('override, name', [
+    ('speed:=12.0', 'policy_table'),          # table computed for v = 10
+    ('nominal_distance:=40.0', 'policy_table'),
+    ('interpolation:=cubic', 'interpolation'),
+    ('max_observation_age:=-1.0', 'max_observation_age'),
+    ('policy_table:=/nonexistent/table.npz', 'policy_table'),
+])
+def test_invalid_parameter_stops_startup_naming_it(override, name, ros_domain_env):
+    proc = subprocess.run([sys.executable, '-m', 'sdc_guidance.nodes.tracker', '--ros-args',
+                           '-p', override], env=ros_domain_env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2
+    assert f"parameter '{name}'" in proc.stderr
+
+
+def test_parameter_error_in_process(ros_context):
+    with pytest.raises(ParameterError, match="'interpolation'"):
+        TrackerNode(context=ros_context,
+                    parameter_overrides=[Parameter('interpolation', value='spline')])
