@@ -11,6 +11,7 @@
     required_subscribers: ["odom=1"]  # start once each topic=count is met (tracker, recorder, ...)
     start_trigger: ''            # e.g. /recorder/ready: also wait for a recorder to match every publisher
     start_timeout: 30.0          # s of wall time to wait for them
+    transient_local: false       # true: outputs and cmd_vel transient-local (the demo, for loss-free recording)
     frame_id: map
     child_frame_id: base_link
     vehicle_x: -80.0             # m

@@ -8,6 +8,7 @@
     max_turn_rate: 1.0           # rad/s, must match the table
     frame_id: map                # frame of odom and target/observation
     stamped_cmd_vel: true        # false: publish geometry_msgs/Twist for older stacks
+    transient_local: false       # true: cmd_vel transient-local (loss-free recording; see README)
     max_observation_age: 1.0     # s; older observations are stale and dropped
     max_odom_age: 0.5            # s; no command is computed from older odometry
     diagnostics_period: 1.0      # s

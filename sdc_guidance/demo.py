@@ -62,7 +62,7 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
     sim_params = dict(duration=float(duration),
                       required_subscribers=['/clock=2', 'odom=2', 'target/observation=2',
                                             'target/ground_truth=1', 'cmd_vel=2'],
-                      start_trigger='/recorder/ready',
+                      start_trigger='/recorder/ready', transient_local=True,
                       **(simulator_overrides or {}))
 
     group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
@@ -70,8 +70,8 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         group.start('recorder', ros_args({'output': bag, 'topics': RECORDED_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
-        group.start('tracker', ros_args({'use_sim_time': True, 'policy_table': policy_table},
-                                        params_file=trk_file))
+        group.start('tracker', ros_args({'use_sim_time': True, 'policy_table': policy_table,
+                                         'transient_local': True}, params_file=trk_file))
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
         simulator.wait(timeout=timeout)
         codes = group.stop()

@@ -7,7 +7,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from sdc_guidance.models.geometry import quaternion_from_yaw, yaw_from_quaternion
 
@@ -80,12 +80,14 @@ def _format(value) -> str:
     return str(value)
 
 
-def contract_qos() -> QoSProfile:
+def contract_qos(transient_local: bool = False) -> QoSProfile:
     """QoS of the topic-contract streams (odom, cmd_vel, target/*, /clock).
 
     Reliable, volatile, keep-last.  The depth is the writer's repair window: a reliable
     keep-last writer never blocks, so a subscriber that falls behind (a recorder on a loaded
     machine) loses whatever the writer has already overwritten.  200 samples is 10 s of the
-    simulator's 20 Hz stream and costs a few hundred kB.
+    simulator's 20 Hz stream and costs a few hundred kB.  ``transient_local`` publishers also
+    hand that window to transient-local subscribers matched late (loss-free recording).
     """
-    return QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+    return QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=durability)

@@ -438,6 +438,7 @@ class Recorder(Node):
         # Publishers only: our own subscription puts the recorded type on the graph too.
         published = sorted({info.topic_type for info in publishers})
         if recorded in published:
+            self._check_durability(name, publishers)
             return
         if len(published) == 1 and self._writer.message_counts[name] == 0:
             self._retype(name, recorded, published[0], publishers)
@@ -447,6 +448,24 @@ class Recorder(Node):
                 f'{name} is recorded as {recorded} but published as {", ".join(published)}; '
                 'publishers of other types are not recorded'
             )
+
+    def _check_durability(self, name: str, publishers: Sequence[Any]) -> None:
+        """Re-subscribe transient-local once every publisher turns out to offer it.
+
+        A topic subscribed before its publishers appeared is volatile; with transient-local
+        publishers, a transient-local subscription also receives what they sent before
+        matching completed, so nothing is lost to discovery.  Only before the first message,
+        so the bag never holds a sample twice.
+        """
+        subscription = self._subscriptions_by_topic[name]
+        offered = [info.qos_profile for info in publishers]
+        wanted = subscription_qos(offered, self.config.qos_depth)
+        if (wanted.durability == subscription.qos_profile.durability
+                or self._writer.message_counts[name] != 0):
+            return
+        msg_type = subscription.msg_type
+        self.destroy_subscription(self._subscriptions_by_topic.pop(name))
+        self._create_subscription(name, msg_type, offered)
 
     def _retype(self, name: str, assumed: str, actual: str, publishers: Sequence[Any]) -> None:
         """Re-subscribe a topic whose assumed type no publisher uses."""

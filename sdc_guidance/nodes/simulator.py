@@ -50,6 +50,8 @@ PARAMETERS = (
     Spec('start_trigger', '', "also wait for True on this std_msgs/Bool topic (latched), e.g. "
          "a recorder's '/recorder/ready'; '' = do not wait"),
     Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+    Spec('transient_local', False, 'publish outputs and subscribe cmd_vel transient-local, so '
+         'endpoints matched late lose nothing (the controller must publish transient-local)'),
     Spec('frame_id', 'map', 'world frame of odom and target topics'),
     Spec('child_frame_id', 'base_link', 'vehicle body frame'),
     Spec('stamped_cmd_vel', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)'),
@@ -111,14 +113,14 @@ class SimulatorNode(Node):
                                  'the source of /clock')
         self.required_subscribers = parse_required_subscribers(p['required_subscribers'])
         self.world = build_world(p)
-        qos = contract_qos()
+        qos = contract_qos(p['transient_local'])
         self.clock_pub = self.create_publisher(Clock, '/clock', qos)
         self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
         self.truth_pub = self.create_publisher(PointStamped, 'target/ground_truth', qos)
         self.obs_pub = self.create_publisher(PointStamped, 'target/observation', qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
-        self.create_subscription(cmd_type, 'cmd_vel', self.on_command, qos)
+        self.cmd_sub = self.create_subscription(cmd_type, 'cmd_vel', self.on_command, qos)
         self.triggered = not p['start_trigger']
         if p['start_trigger']:
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -196,8 +198,8 @@ class SimulatorNode(Node):
         while rclpy.ok():
             missing = {t: (self._subscriber_count(t), n) for t, n in
                        self.required_subscribers.items() if self._subscriber_count(t) < n}
-            cmd_publishers = self.count_publishers(self.resolve_topic_name('cmd_vel'))
-            if p['lockstep'] and cmd_publishers == 0:
+            # matched, not merely on the graph: the first command must reach us
+            if p['lockstep'] and self.cmd_sub.get_publisher_count() == 0:
                 missing['cmd_vel publishers'] = (0, 1)
             if not self.triggered:
                 missing[f"True on {p['start_trigger']}"] = (0, 1)

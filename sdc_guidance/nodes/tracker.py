@@ -44,6 +44,8 @@ PARAMETERS = (
          low=0.0, low_open=True),
     Spec('frame_id', 'map', 'frame of odom and target/observation; other frames are dropped'),
     Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
+    Spec('transient_local', False, 'publish cmd_vel transient-local, so a recorder matched late '
+         'still gets every command; keep false if an actuator subscribes transient-local'),
     Spec('max_observation_age', 1.0, 'observations older than this (s) on arrival are dropped',
          low=0.0, low_open=True),
     Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped',
@@ -65,7 +67,8 @@ class TrackerNode(Node):
 
         qos = contract_qos()
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
-        self.cmd_pub = self.create_publisher(cmd_type, 'cmd_vel', qos)
+        self.cmd_pub = self.create_publisher(cmd_type, 'cmd_vel',
+                                             contract_qos(self.params['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # observation first: when both are ready, the executor serves the older subscription first
         self.create_subscription(PointStamped, 'target/observation', self.on_observation, qos)
