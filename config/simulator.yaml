@@ -9,9 +9,9 @@
     lockstep_timeout: 2.0        # s of wall time to wait for that command
     real_time_factor: 1.0        # when lockstep is false: simulated seconds per wall second
     required_subscribers: ["odom=1"]  # start once each topic=count is met (tracker, recorder, ...)
-    start_trigger: ''            # e.g. /recorder/ready: also wait for a recorder to match every publisher
+    start_trigger: ''            # e.g. recorder/ready: also wait for a recorder to match every publisher
     start_timeout: 30.0          # s of wall time to wait for them
-    transient_local: false       # true: outputs and cmd_vel transient-local (the demo, for loss-free recording)
+    transient_local: false       # true: cmd_vel subscribed transient-local (with a transient-local controller)
     frame_id: map
     child_frame_id: base_link
     vehicle_x: -80.0             # m

@@ -14,10 +14,12 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, Shutdown
-from launch.conditions import IfCondition
+from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+
+from sdc_guidance.contract import RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER, TRACKING_TOPICS
 
 PACKAGE = 'sdc_guidance'
 
@@ -46,6 +48,18 @@ def generate_launch_description():
             'bag', default_value='runs/latest/bag',
             description='output path of the recorder (relative to the working directory)'),
 
+        # recording: the simulator waits until the recorder is matched with every publisher,
+        # so the bag starts at t = 0 (see sdc_guidance.contract)
+        Node(
+            package=PACKAGE,
+            executable='simulator',
+            namespace=namespace,
+            parameters=[simulator_params, {'use_sim_time': False, **RECORDED_RUN_SIMULATOR}],
+            output='screen',
+            emulate_tty=True,
+            on_exit=[Shutdown(reason='simulator exited')],
+            condition=IfCondition(record),
+        ),
         Node(
             package=PACKAGE,
             executable='simulator',
@@ -54,6 +68,7 @@ def generate_launch_description():
             output='screen',
             emulate_tty=True,
             on_exit=[Shutdown(reason='simulator exited')],
+            condition=UnlessCondition(record),
         ),
         Node(
             package=PACKAGE,
@@ -63,6 +78,8 @@ def generate_launch_description():
                 tracker_params,
                 {
                     'use_sim_time': True,
+                    # transient-local cmd_vel: a recorder matched late still gets every command
+                    **RECORDED_RUN_TRACKER,
                     # value_type=str: keep '' (and paths YAML would retype) a string
                     'policy_table': ParameterValue(policy_table, value_type=str),
                 },
@@ -77,6 +94,7 @@ def generate_launch_description():
             parameters=[{
                 'use_sim_time': True,
                 'output': ParameterValue(bag, value_type=str),
+                'topics': TRACKING_TOPICS,
             }],
             output='screen',
             emulate_tty=True,

@@ -16,14 +16,14 @@ import yaml
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.contract import (CMD_VEL, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
+                                   TRACKING_TOPICS)
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.plots import plot_tracking_run
 from sdc_guidance.policy.defaults import load_default_tracking_table
 from sdc_guidance.policy.table import PolicyTable
 from sdc_guidance.resources import config_file
 
-RECORDED_TOPICS = ['/clock', 'odom', 'cmd_vel', 'target/observation', 'target/ground_truth',
-                   '/diagnostics']
 
 
 def _node_parameters(path: str) -> dict:
@@ -58,20 +58,16 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
     os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
     sim_file, trk_file = config_file('simulator.yaml'), config_file('tracker.yaml')
-    # the recorder and the tracker must both hear the first step: no message is lost
-    sim_params = dict(duration=float(duration),
-                      required_subscribers=['/clock=2', 'odom=2', 'target/observation=2',
-                                            'target/ground_truth=1', 'cmd_vel=2'],
-                      start_trigger='/recorder/ready', transient_local=True,
-                      **(simulator_overrides or {}))
+    sim_params = {'duration': float(duration), **RECORDED_RUN_SIMULATOR,
+                  **(simulator_overrides or {})}
 
     group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
     with group:
-        group.start('recorder', ros_args({'output': bag, 'topics': RECORDED_TOPICS,
+        group.start('recorder', ros_args({'output': bag, 'topics': TRACKING_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
         group.start('tracker', ros_args({'use_sim_time': True, 'policy_table': policy_table,
-                                         'transient_local': True}, params_file=trk_file))
+                                         **RECORDED_RUN_TRACKER}, params_file=trk_file))
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
         simulator.wait(timeout=timeout)
         codes = group.stop()
@@ -89,7 +85,7 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
                          'parameters': table.parameters, 'solver': table.solver},
         'simulator_parameters': sim_all,
         'tracker_parameters': {**_node_parameters(trk_file), 'policy_table': table_path},
-        'commands_recorded': sum(1 for _ in read_messages(bag, ['/cmd_vel'])),
+        'commands_recorded': sum(1 for _ in read_messages(bag, ['/' + CMD_VEL])),
         'commands_published': _count_from_log(os.path.join(run_dir, 'logs', 'tracker.log'),
                                               r'published (\d+) commands'),
         'lockstep_timeouts': _count_from_log(os.path.join(run_dir, 'logs', 'simulator.log'),

@@ -582,7 +582,10 @@ def _load_launch_description(name, colcon_install, monkeypatch):
     entities = list(flatten(description.entities))
     arguments = {e.name: e.default_value for e in entities
                  if isinstance(e, DeclareLaunchArgument)}
-    nodes = {e.executable: e for e in entities if isinstance(e, Node)}
+    nodes = {}
+    for e in entities:
+        if isinstance(e, Node):
+            nodes.setdefault(e.executable, []).append(e)
     used = {s.variable_name for s in _Stub.created if isinstance(s, LaunchConfiguration)}
     assert used <= set(arguments), f'LaunchConfiguration never declared: {used - set(arguments)}'
     return arguments, nodes
@@ -607,34 +610,51 @@ def _param_files(node):
 
 
 def test_tracker_demo_launch_description(colcon_install, monkeypatch):
+    from sdc_guidance.contract import RECORDED_RUN_SIMULATOR, TRACKING_TOPICS
+
     arguments, nodes = _load_launch_description('tracker_demo.launch.py', colcon_install,
                                                 monkeypatch)
     assert arguments == {'namespace': '', 'policy_table': '', 'record': 'true',
                          'bag': 'runs/latest/bag'}
     assert set(nodes) == {'simulator', 'tracker', 'recorder'}
     config = colcon_install.prefix / 'share' / PACKAGE / 'config'
-    for exe, node in nodes.items():
-        assert node.package == PACKAGE
-        assert node.namespace == LaunchConfiguration('namespace'), exe
-    assert _param_files(nodes['simulator']) == [str(config / 'simulator.yaml')]
-    assert _param_files(nodes['tracker']) == [str(config / 'tracker.yaml')]
-    for path in _param_files(nodes['simulator']) + _param_files(nodes['tracker']):
+    for exe, variants in nodes.items():
+        for node in variants:
+            assert node.package == PACKAGE
+            assert node.namespace == LaunchConfiguration('namespace'), exe
+    # one simulator per value of `record`: the recorded one waits for the recorder
+    simulators = {type(n.condition): n for n in nodes['simulator']}
+    assert set(simulators) == {IfCondition, UnlessCondition}
+    recorded, plain = simulators[IfCondition], simulators[UnlessCondition]
+    for simulator in (recorded, plain):
+        assert _param_files(simulator) == [str(config / 'simulator.yaml')]
+        assert _param_dicts(simulator)['use_sim_time'] is False
+        assert LaunchConfiguration('record') in _predicate(simulator.condition)
+    assert RECORDED_RUN_SIMULATOR.items() <= _param_dicts(recorded).items()
+    assert 'start_trigger' not in _param_dicts(plain)
+    (tracker_node,), (recorder_node,) = nodes['tracker'], nodes['recorder']
+    assert _param_files(tracker_node) == [str(config / 'tracker.yaml')]
+    for path in _param_files(recorded) + _param_files(tracker_node):
         assert Path(path).is_file()
 
-    assert _param_dicts(nodes['simulator'])['use_sim_time'] is False
-    tracker = _param_dicts(nodes['tracker'])
+    tracker = _param_dicts(tracker_node)
     assert tracker['use_sim_time'] is True
+    assert tracker['transient_local'] is True
     assert tracker['policy_table'] == LaunchConfiguration('policy_table')
-    recorder = _param_dicts(nodes['recorder'])
+    recorder = _param_dicts(recorder_node)
     assert recorder['use_sim_time'] is True
     assert recorder['output'] == LaunchConfiguration('bag')
+    assert recorder['topics'] == TRACKING_TOPICS
 
-    assert nodes['simulator'].condition is None and nodes['tracker'].condition is None
-    condition = nodes['recorder'].condition
+    assert tracker_node.condition is None
+    condition = recorder_node.condition
     assert isinstance(condition, IfCondition) and not isinstance(condition, UnlessCondition)
+    assert LaunchConfiguration('record') in _predicate(condition)
+
+
+def _predicate(condition):
     predicate = condition.predicate
-    assert LaunchConfiguration('record') in (predicate if isinstance(predicate, list)
-                                             else [predicate])
+    return predicate if isinstance(predicate, list) else [predicate]
 
 
 def test_tracker_launch_description(colcon_install, monkeypatch):
@@ -648,7 +668,7 @@ def test_tracker_launch_description(colcon_install, monkeypatch):
     }
     assert installed_params.is_file()
     assert set(nodes) == {'tracker'}
-    node = nodes['tracker']
+    (node,) = nodes['tracker']
     assert node.package == PACKAGE
     assert node.namespace == LaunchConfiguration('namespace')
     assert _param_files(node) == [LaunchConfiguration('params_file')]

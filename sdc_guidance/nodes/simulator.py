@@ -12,6 +12,7 @@ the run goes as fast as the controller answers.  Otherwise it steps on a wall ti
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 
@@ -24,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool
 
+from sdc_guidance import contract
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
                                          seconds_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
@@ -48,10 +50,10 @@ PARAMETERS = (
     Spec('required_subscribers', ['odom=1'], "start once each 'topic=count' has that many "
          'subscribers (e.g. the tracker and a recorder); cmd_vel counts include the simulator'),
     Spec('start_trigger', '', "also wait for True on this std_msgs/Bool topic (latched), e.g. "
-         "a recorder's '/recorder/ready'; '' = do not wait"),
+         "a recorder's 'recorder/ready'; '' = do not wait"),
     Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
-    Spec('transient_local', False, 'publish outputs and subscribe cmd_vel transient-local, so '
-         'endpoints matched late lose nothing (the controller must publish transient-local)'),
+    Spec('transient_local', False, 'subscribe cmd_vel transient-local, so a command sent before '
+         "the controller's writer matched us is not lost (it must publish transient-local)"),
     Spec('frame_id', 'map', 'world frame of odom and target topics'),
     Spec('child_frame_id', 'base_link', 'vehicle body frame'),
     Spec('stamped_cmd_vel', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)'),
@@ -113,14 +115,16 @@ class SimulatorNode(Node):
                                  'the source of /clock')
         self.required_subscribers = parse_required_subscribers(p['required_subscribers'])
         self.world = build_world(p)
-        qos = contract_qos(p['transient_local'])
-        self.clock_pub = self.create_publisher(Clock, '/clock', qos)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
-        self.truth_pub = self.create_publisher(PointStamped, 'target/ground_truth', qos)
-        self.obs_pub = self.create_publisher(PointStamped, 'target/observation', qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # outputs volatile: wait_for_peers checks their matching from this (the writer) side
+        qos = contract_qos()
+        self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
+        self.odom_pub = self.create_publisher(Odometry, contract.ODOM, qos)
+        self.truth_pub = self.create_publisher(PointStamped, contract.GROUND_TRUTH, qos)
+        self.obs_pub = self.create_publisher(PointStamped, contract.OBSERVATION, qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
-        self.cmd_sub = self.create_subscription(cmd_type, 'cmd_vel', self.on_command, qos)
+        self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
+                                                contract_qos(p['transient_local']))
         self.triggered = not p['start_trigger']
         if p['start_trigger']:
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -132,6 +136,7 @@ class SimulatorNode(Node):
         self.fresh_command = False
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'commands_dropped_not_finite': 0, 'commands_dropped_out_of_order': 0,
+                       'commands_dropped_wrong_frame': 0,
                        'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
@@ -145,13 +150,17 @@ class SimulatorNode(Node):
         if not math.isfinite(u) or not math.isfinite(twist.linear.x):
             self.counts['commands_dropped_not_finite'] += 1
             return
+        if stamped and msg.header.frame_id not in ('', self.params['child_frame_id']):
+            self.counts['commands_dropped_wrong_frame'] += 1
+            return
         stamp = stamp_to_seconds(msg.header.stamp) if stamped else self.world.time
         if stamped and stamp < self.command_stamp:
             self.counts['commands_dropped_out_of_order'] += 1
             return
-        if abs(u) > self.params['max_turn_rate']:
+        bound = self.params['max_turn_rate']
+        if abs(u) > bound:
             self.counts['commands_clipped'] += 1
-        self.turn_rate, self.command_stamp = u, stamp
+        self.turn_rate, self.command_stamp = min(max(u, -bound), bound), stamp
         self.counts['commands'] += 1
         if stamp >= self.world.time - 1e-9:
             self.fresh_command = True
@@ -232,8 +241,13 @@ class SimulatorNode(Node):
                     rclpy.spin_once(self, timeout_sec=max(0.0, target_wall - time.monotonic()))
             self.world.step(self.turn_rate, p['step'])
             self.counts['steps'] += 1
+        self.fresh_command = False
         self.publish_state()
         self.publish_diagnostics()
+        if p['lockstep']:
+            # the controller answers the final state too; exiting before that would tear the
+            # writers down while its inputs may still be in flight
+            self.wait_for_command()
 
     def wait_for_command(self) -> None:
         deadline = time.monotonic() + self.params['lockstep_timeout']
@@ -250,6 +264,11 @@ class SimulatorNode(Node):
 
 
 def main(args=None) -> int:
+    # Fast DDS publishes asynchronously by default: a writer thread sends, so the observation
+    # and the odometry of one step can reach the controller in either order, and a lockstep
+    # run would depend on timing.  Synchronous publication sends in call order.
+    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+
     def spin(node: SimulatorNode) -> None:
         try:
             node.run()

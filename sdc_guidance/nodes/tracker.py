@@ -23,6 +23,7 @@ from rclpy.node import Node
 
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.geometry import relative_state
+from sdc_guidance import contract
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
@@ -67,12 +68,12 @@ class TrackerNode(Node):
 
         qos = contract_qos()
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
-        self.cmd_pub = self.create_publisher(cmd_type, 'cmd_vel',
+        self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
                                              contract_qos(self.params['transient_local']))
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         # observation first: when both are ready, the executor serves the older subscription first
-        self.create_subscription(PointStamped, 'target/observation', self.on_observation, qos)
-        self.create_subscription(Odometry, 'odom', self.on_odom, qos)
+        self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos)
+        self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
 
         frame = self.params['frame_id']
