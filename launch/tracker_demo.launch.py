@@ -24,9 +24,23 @@ from sdc_guidance.contract import RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER, 
 PACKAGE = 'sdc_guidance'
 
 
+def simulator(condition, overrides):
+    """The simulator node; it owns sim time, and the launch ends when it does."""
+    params = os.path.join(get_package_share_directory(PACKAGE), 'config', 'simulator.yaml')
+    return Node(
+        package=PACKAGE,
+        executable='simulator',
+        namespace=LaunchConfiguration('namespace'),
+        parameters=[params, {'use_sim_time': False, **overrides}],
+        output='screen',
+        emulate_tty=True,
+        on_exit=[Shutdown(reason='simulator exited')],
+        condition=condition,
+    )
+
+
 def generate_launch_description():
     config_dir = os.path.join(get_package_share_directory(PACKAGE), 'config')
-    simulator_params = os.path.join(config_dir, 'simulator.yaml')
     tracker_params = os.path.join(config_dir, 'tracker.yaml')
 
     namespace = LaunchConfiguration('namespace')
@@ -50,26 +64,8 @@ def generate_launch_description():
 
         # recording: the simulator waits until the recorder is matched with every publisher,
         # so the bag starts at t = 0 (see sdc_guidance.contract)
-        Node(
-            package=PACKAGE,
-            executable='simulator',
-            namespace=namespace,
-            parameters=[simulator_params, {'use_sim_time': False, **RECORDED_RUN_SIMULATOR}],
-            output='screen',
-            emulate_tty=True,
-            on_exit=[Shutdown(reason='simulator exited')],
-            condition=IfCondition(record),
-        ),
-        Node(
-            package=PACKAGE,
-            executable='simulator',
-            namespace=namespace,
-            parameters=[simulator_params, {'use_sim_time': False}],
-            output='screen',
-            emulate_tty=True,
-            on_exit=[Shutdown(reason='simulator exited')],
-            condition=UnlessCondition(record),
-        ),
+        simulator(IfCondition(record), RECORDED_RUN_SIMULATOR),
+        simulator(UnlessCondition(record), {}),
         Node(
             package=PACKAGE,
             executable='tracker',

@@ -76,7 +76,7 @@ def test_brownian_target_from_far(laws):
     s = _run(0.0, BrownianTarget(noise=5.0), initial_distance=80.0, start_time=30.0, seed=401,
              laws=laws)
     assert s.standard_error < MAX_STANDARD_ERROR
-    assert abs(s.mean - 50.23) <= 1.0, s
+    assert abs(s.mean - 50.0) <= 1.0, s  # the issue asks for d = 50 within 1 m (seed 50.23)
     assert 4.0 <= s.std <= 6.5, s
 
 

@@ -1,6 +1,5 @@
 """The tracker node over real DDS: parameters, bad inputs, commands, diagnostics."""
 import math
-import os
 import subprocess
 import sys
 import time

@@ -35,8 +35,10 @@ class TrackingSeries:
 
 
 def distance_statistics(distance: np.ndarray, time: np.ndarray, start_time: float = 0.0) -> dict:
-    """Mean, std, min, max of ``distance`` over ``time >= start_time``."""
+    """Mean, std, min, max of ``distance`` over ``time >= start_time``; samples without a
+    value (NaN: e.g. no sighting yet) are left out."""
     d = np.asarray(distance)[np.asarray(time) >= start_time]
+    d = d[np.isfinite(d)]
     if d.size == 0:
         return {'samples': 0}
     return {'samples': int(d.size), 'mean_distance': float(d.mean()),

@@ -1,0 +1,20 @@
+"""The numerical core must run without ROS: import it with rclpy made unimportable."""
+import subprocess
+import sys
+
+CORE = ['sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance.policy.table',
+        'sdc_guidance.policy.tracking_law', 'sdc_guidance.policy.defaults',
+        'sdc_guidance.laws.fallback',
+        'sdc_guidance.sim.tracking_run', 'sdc_guidance.sim.world', 'sdc_guidance.analysis.tracking',
+        'sdc_guidance.analysis.bag_series', 'sdc_guidance.bag.writer', 'sdc_guidance.bag.reader',
+        'sdc_guidance.input_gate', 'sdc_guidance.contract', 'sdc_guidance.plots']
+
+
+def test_core_imports_without_rclpy():
+    code = ('import sys\n'
+            "for name in ('rclpy', 'rclpy.node'):\n"
+            '    sys.modules[name] = None  # any import of it now raises ImportError\n'
+            + ''.join(f'import {m}\n' for m in CORE))
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
