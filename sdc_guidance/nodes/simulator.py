@@ -236,11 +236,14 @@ class SimulatorNode(Node):
             if p['lockstep']:
                 self.wait_for_command()
             else:
-                target_wall = wall_start + (self.counts['steps'] + 1) * p['step'] / p['real_time_factor']
+                next_step = (self.counts['steps'] + 1) * p['step'] / p['real_time_factor']
+                target_wall = wall_start + next_step
                 while rclpy.ok() and time.monotonic() < target_wall:
                     rclpy.spin_once(self, timeout_sec=max(0.0, target_wall - time.monotonic()))
             self.world.step(self.turn_rate, p['step'])
             self.counts['steps'] += 1
+        if not rclpy.ok():  # stopped (SIGINT/SIGTERM): no final state to publish
+            return
         self.fresh_command = False
         self.publish_state()
         self.publish_diagnostics()

@@ -120,7 +120,8 @@ class TrackerNode(Node):
             return
         if self.target is None:
             # no sighting yet: hold a circle of radius d rather than flying off straight
-            u = self.params['speed'] / self.params['nominal_distance']
+            u = min(self.params['speed'] / self.params['nominal_distance'],
+                    self.params['max_turn_rate'])
             self.regime = 'waiting for target'
         else:
             r, phi = relative_state(x, y, yaw, *self.target)
