@@ -22,7 +22,7 @@ setup(
     maintainer_email='sdc-guidance@example.com',
     description='Uncertainty-anticipating stochastic optimal feedback guidance (ROS 2 Jazzy).',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'simulator = sdc_guidance.nodes.simulator:main',

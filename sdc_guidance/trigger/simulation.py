@@ -1,0 +1,279 @@
+"""Vectorised Monte Carlo of self-triggered sample-and-hold loops (ch. 7.5).
+
+Runs are array rows.  All runs advance synchronously *by interval index*:
+at each trigger every active run samples ``x_i``, evaluates its own
+``tau_i = rule(|x_i|, t_i)`` (one vectorised call for all runs), holds
+``u = k(x_i)`` and takes ``n_sub`` Euler-Maruyama steps of length
+``tau_i / n_sub`` (the last interval is truncated at the horizon).  A run stops
+when its time reaches the horizon.  Every ``tau_i`` of every run is recorded.
+
+Systems
+-------
+* :class:`LinearSystem` -- ``dx = (A x + B u) dt + 1/2 (sigma + sigma_x |x|) dw``
+  with ``u = Kgain x_i`` (section 7.5.1, from Tabuada).
+* :class:`CartSystem` -- wheeled cart of eq. (7.52), ``u = [k1 x1_i, k2 x2_i]``,
+  noise ``sigma dw``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .analytic import TriggerParams, tau_ab, tau_cd, tau_periodic
+
+__all__ = [
+    "LinearSystem",
+    "CartSystem",
+    "SimResult",
+    "rule_ab",
+    "rule_cd",
+    "rule_periodic",
+    "switched_rule",
+    "initial_states",
+    "simulate_self_triggered",
+]
+
+
+# --------------------------------------------------------------------------
+# Systems
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LinearSystem:
+    """Linear SDE with state-dependent isotropic noise (section 7.5.1).
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+        Drift matrix, 1/s.
+    B : (n, m) array_like
+        Input matrix.
+    Kgain : (m, n) array_like
+        State feedback, ``u = Kgain @ x_i``.
+    sigma : float
+        Constant noise scale; diffusion is ``(sigma + sigma_x |x|)/2 * I``.
+    sigma_x : float
+        State-proportional noise scale.
+    """
+
+    A: np.ndarray = field(default_factory=lambda: np.array([[0.0, 1.0], [-2.0, 3.0]]))
+    B: np.ndarray = field(default_factory=lambda: np.array([[0.0], [1.0]]))
+    Kgain: np.ndarray = field(default_factory=lambda: np.array([[1.0, -4.0]]))
+    sigma: float = 0.1
+    sigma_x: float = 0.1
+
+    @property
+    def dim(self) -> int:
+        return int(np.asarray(self.A).shape[0])
+
+    def control(self, xi):
+        """``u = Kgain x_i``; ``xi`` shape (R, n) -> (R, m)."""
+        return xi @ np.asarray(self.Kgain, dtype=float).T
+
+    def drift(self, x, u):
+        """``A x + B u``; shapes (R, n), (R, m) -> (R, n)."""
+        return x @ np.asarray(self.A, dtype=float).T + u @ np.asarray(self.B, dtype=float).T
+
+    def diffusion(self, x, dw):
+        """``1/2 (sigma + sigma_x |x|) dw``; shapes (R, n) -> (R, n)."""
+        s = 0.5 * (self.sigma + self.sigma_x * np.linalg.norm(x, axis=1))
+        return s[:, None] * dw
+
+
+@dataclass(frozen=True)
+class CartSystem:
+    """Stochastic wheeled cart of eq. (7.52), state ``[x1, x2]`` in the body frame.
+
+    ``dx = [[-1, x2], [0, -(0.1 + x1)]] u dt + sigma dw`` with the held
+    control ``u = [k1 x1_i, k2 x2_i]`` (speed, turn rate).
+    """
+
+    k1: float = 0.5
+    k2: float = 0.5
+    sigma: float = 0.4
+
+    dim: int = 2
+
+    def control(self, xi):
+        """``u = [k1 x1_i, k2 x2_i]``; shape (R, 2) -> (R, 2)."""
+        return xi * np.array([self.k1, self.k2])
+
+    def drift(self, x, u):
+        """Drift of (7.52); shapes (R, 2), (R, 2) -> (R, 2)."""
+        return np.stack([-u[:, 0] + x[:, 1] * u[:, 1], -(0.1 + x[:, 0]) * u[:, 1]], axis=1)
+
+    def diffusion(self, x, dw):
+        """``sigma dw``."""
+        return self.sigma * dw
+
+
+# --------------------------------------------------------------------------
+# Rules as callables (|x_i| array, t_i array) -> tau array
+# --------------------------------------------------------------------------
+def rule_ab(params: TriggerParams) -> Callable:
+    """Theorem 7.4.1 rule as ``rule(xnorm, t) -> tau`` (see :func:`tau_ab`)."""
+    return lambda xn, t: tau_ab(xn, params)
+
+
+def rule_cd(params: TriggerParams) -> Callable:
+    """Theorem 7.4.2 rule as ``rule(xnorm, t) -> tau`` (see :func:`tau_cd`)."""
+    return lambda xn, t: tau_cd(xn, params)
+
+
+def rule_periodic(params: TriggerParams) -> Callable:
+    """Periodic rule of section 7.5.1 as ``rule(xnorm, t) -> tau``."""
+    tp = tau_periodic(params)
+    return lambda xn, t: np.full(np.shape(xn), tp)
+
+
+def switched_rule(first: Callable, second: Callable, t_switch: float) -> Callable:
+    """Use ``first`` for samples at ``t_i < t_switch`` and ``second`` afterwards
+    (Fig. 7.2, third row: C/D rule then periodic from t = 8 s)."""
+
+    def rule(xn, t):
+        xn = np.asarray(xn, dtype=float)
+        t = np.broadcast_to(np.asarray(t, dtype=float), xn.shape)
+        out = np.empty(xn.shape)
+        early = t < t_switch
+        if early.any():
+            out[early] = first(xn[early], t[early])
+        if (~early).any():
+            out[~early] = second(xn[~early], t[~early])
+        return out
+
+    return rule
+
+
+def initial_states(rng: np.random.Generator, n_runs: int, dim: int, norm: float,
+                   mode: str = "sphere"):
+    """Initial conditions, shape (n_runs, dim).
+
+    ``mode="sphere"``: random direction, magnitude exactly ``norm`` (as stated
+    in section 7.5).  ``mode="box"``: uniform in ``[-norm, norm]^dim`` (used
+    only to diagnose the reported minimum tau, see the tests).
+    """
+    if mode == "sphere":
+        v = rng.standard_normal((n_runs, dim))
+        return norm * v / np.linalg.norm(v, axis=1, keepdims=True)
+    if mode == "box":
+        return rng.uniform(-norm, norm, size=(n_runs, dim))
+    raise ValueError(f"unknown mode {mode!r}")
+
+
+# --------------------------------------------------------------------------
+# Monte Carlo
+# --------------------------------------------------------------------------
+@dataclass
+class SimResult:
+    """All trigger events of a Monte Carlo batch.
+
+    Attributes
+    ----------
+    run : (N,) int ndarray
+        Run index of each trigger.
+    t : (N,) ndarray
+        Trigger time t_i, s.
+    xnorm : (N,) ndarray
+        Sampled |x_i|.
+    tau : (N,) ndarray
+        Inter-execution time tau_i returned by the rule, s.
+    n_runs : int
+        Number of runs.
+    ms_t : (M,) ndarray
+        Left edges of the mean-square time bins, s.
+    ms : (M,) ndarray
+        E|x|^2 per bin, averaged over all EM sub-steps of all runs in the bin.
+    """
+
+    run: np.ndarray
+    t: np.ndarray
+    xnorm: np.ndarray
+    tau: np.ndarray
+    n_runs: int
+    ms_t: np.ndarray
+    ms: np.ndarray
+
+    def tau_stats(self) -> dict:
+        """Pooled mean, std and min of all tau_i, and the standard error of the
+        pooled mean (ratio estimator clustered by run, since tau_i within a run
+        are correlated)."""
+        tau = self.tau[np.isfinite(self.tau)]
+        run = self.run[np.isfinite(self.tau)]
+        n = tau.size
+        mean = float(tau.mean())
+        s_r = np.bincount(run, weights=tau, minlength=self.n_runs)
+        n_r = np.bincount(run, minlength=self.n_runs).astype(float)
+        R = self.n_runs
+        se = float(np.sqrt(np.sum((s_r - mean * n_r) ** 2) * R / max(R - 1, 1)) / n)
+        return {"mean": mean, "std": float(tau.std()), "min": float(tau.min()),
+                "n": int(n), "se_mean": se}
+
+
+def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
+                            rng: np.random.Generator, n_sub: int = 10,
+                            ms_bin: float = 0.05) -> SimResult:
+    """Monte Carlo of the self-triggered loop (7.6)-(7.8), runs vectorised.
+
+    Parameters
+    ----------
+    system : LinearSystem or CartSystem
+        Provides ``control(xi)``, ``drift(x, u)``, ``diffusion(x, dw)``.
+    rule : callable
+        ``rule(xnorm, t) -> tau`` on arrays (e.g. :func:`rule_ab`).
+    x0 : (R, n) array_like
+        Initial states, one row per run (see :func:`initial_states`).
+    horizon : float
+        Simulated time per run, s.
+    rng : numpy.random.Generator
+        Source of the Wiener increments.
+    n_sub : int
+        Euler-Maruyama steps per hold interval (step ``tau_i / n_sub``).
+    ms_bin : float
+        Width of the time bins for the mean-square record, s.
+
+    Returns
+    -------
+    SimResult
+    """
+    X = np.array(x0, dtype=float, copy=True)
+    R, n = X.shape
+    t = np.zeros(R)
+    nb = int(np.ceil(horizon / ms_bin))
+    ms_sum = np.zeros(nb)
+    ms_cnt = np.zeros(nb)
+    rec_run, rec_t, rec_x, rec_tau = [], [], [], []
+    idx = np.arange(R)
+    while idx.size:
+        xi = X[idx]
+        ti = t[idx]
+        xn = np.linalg.norm(xi, axis=1)
+        tau = np.asarray(rule(xn, ti), dtype=float)
+        if np.any(~(tau > 0)):
+            raise RuntimeError("rule returned a non-positive tau")
+        rec_run.append(idx)
+        rec_t.append(ti)
+        rec_x.append(xn)
+        rec_tau.append(tau)
+        u = system.control(xi)
+        hold = np.minimum(tau, horizon - ti)
+        dt = hold / n_sub
+        sq = np.sqrt(dt)[:, None]
+        x = xi
+        tt = ti.copy()
+        for _ in range(n_sub):
+            dw = sq * rng.standard_normal((idx.size, n))
+            x = x + system.drift(x, u) * dt[:, None] + system.diffusion(x, dw)
+            tt = tt + dt
+            b = np.minimum((tt / ms_bin).astype(int), nb - 1)
+            np.add.at(ms_sum, b, np.einsum("ij,ij->i", x, x))
+            np.add.at(ms_cnt, b, 1.0)
+        X[idx] = x
+        # exact end of the hold interval (avoid round-off drift of tt)
+        t[idx] = np.where(tau >= horizon - ti, horizon, ti + tau)
+        idx = idx[t[idx] < horizon]
+    with np.errstate(invalid="ignore"):
+        ms = ms_sum / ms_cnt
+    return SimResult(run=np.concatenate(rec_run), t=np.concatenate(rec_t),
+                     xnorm=np.concatenate(rec_x), tau=np.concatenate(rec_tau),
+                     n_runs=R, ms_t=np.arange(nb) * ms_bin, ms=ms)
