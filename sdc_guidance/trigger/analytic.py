@@ -218,36 +218,42 @@ def _gap(x, tau, p: TriggerParams, upper, lower):
 def _solve_first_crossing(x, p, upper, lower, tau_guess, rtol=1e-12, max_expand=2000):
     """Vectorised root of the strictly increasing g(tau) on tau > 0.
 
-    Works in log(tau): brackets by halving/doubling (loop over iterations,
-    never over samples) and then bisects the whole array.  Entries for which
-    g(0) >= 0 must be removed by the caller.
+    Works in u = log(tau): brackets by halving/doubling from ``tau_guess``
+    (a loop over iterations, never over samples), then bisects the whole
+    array until every bracket is narrower than ``rtol`` in log(tau) (relative
+    error <= rtol).  Returns the lower bracket end, where the rule holds.
+    Entries with g(0) >= 0 must be removed by the caller.
     """
     lo = np.array(tau_guess, dtype=float, copy=True)
     hi = lo.copy()
-    # lower end: g(lo) <= 0
-    for _ in range(max_expand):
-        bad = _gap(x, lo, p, upper, lower) > 0
+    glo = _gap(x, lo, p, upper, lower)
+    for _ in range(max_expand):  # lower end: g(lo) <= 0
+        bad = glo > 0
         if not bad.any():
             break
         lo = np.where(bad, lo * 0.5, lo)
+        glo = np.where(bad, _gap(x, lo, p, upper, lower), glo)
     else:  # pragma: no cover - would need tau < 2**-2000
         raise RuntimeError("could not bracket tau from below")
-    # upper end: g(hi) > 0
-    for _ in range(max_expand):
-        bad = _gap(x, hi, p, upper, lower) <= 0
+    hi = np.where(glo < 0, lo, lo * 2.0)
+    ghi = _gap(x, hi, p, upper, lower)
+    for _ in range(max_expand):  # upper end: g(hi) > 0
+        bad = ghi <= 0
         if not bad.any():
             break
+        lo = np.where(bad, hi, lo)
+        glo = np.where(bad, ghi, glo)
         hi = np.where(bad, hi * 2.0, hi)
+        ghi = np.where(bad, _gap(x, hi, p, upper, lower), ghi)
     else:
         raise RuntimeError("could not bracket tau from above (rule never violated)")
     llo, lhi = np.log(lo), np.log(hi)
-    n_iter = int(np.ceil(np.log2(max(np.max(lhi - llo), 1e-300) / rtol))) + 1
-    for _ in range(max(n_iter, 1)):
-        mid = 0.5 * (llo + lhi)
-        g = _gap(x, np.exp(mid), p, upper, lower)
-        below = g <= 0
-        llo = np.where(below, mid, llo)
-        lhi = np.where(below, lhi, mid)
+    n_iter = int(np.ceil(np.log2(max(float(np.max(lhi - llo)), rtol) / rtol)))
+    for _ in range(n_iter):
+        m = 0.5 * (llo + lhi)
+        below = _gap(x, np.exp(m), p, upper, lower) <= 0
+        llo = np.where(below, m, llo)
+        lhi = np.where(below, lhi, m)
     return np.exp(llo)  # largest tau (to rtol) at which the rule still holds
 
 
@@ -294,7 +300,10 @@ def tau_ab(x, params: TriggerParams, rtol: float = 1e-12):
     if not params.d_alpha > 0:
         raise ValueError("Theorem 7.4.1 requires d_alpha > 0 (otherwise tau -> 0 as |x| -> 0)")
     x = _prepare(x)
-    guess = np.full(x.shape, 1.0 / (12.0 * params.K))
+    if params.is_identity:  # valid lower bound: bracketing starts from below
+        guess = lower_bound_ab(x, params)
+    else:
+        guess = np.full(x.shape, 1.0 / (12.0 * params.K))
     up = lambda xx, t: A_bound(xx, t, params.K)  # noqa: E731
     low = lambda xx, t: B_bound(xx, t, params.K)  # noqa: E731
     if np.any(_gap(x, np.zeros_like(x), params, up, low) >= 0):
@@ -375,7 +384,10 @@ def tau_cd(x, params: TriggerParams, rtol: float = 1e-12):
         low = lambda xx, t: D_bound(xx, t, params.L_m)  # noqa: E731
         if np.any(_gap(xs, np.zeros_like(xs), params, up, low) >= 0):
             raise ValueError("rule violated at tau = 0; check alpha_v/lambda_c")
-        guess = np.full(xs.shape, 1.0 / cd_rate(params.L_m))
+        if params.is_identity:
+            guess = lower_bound_cd(xs, params)
+        else:
+            guess = np.full(xs.shape, 1.0 / cd_rate(params.L_m))
         out[~zero] = _solve_first_crossing(xs, params, up, low, guess, rtol=rtol)
     return out
 

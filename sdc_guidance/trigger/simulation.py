@@ -13,6 +13,13 @@ Systems
   with ``u = Kgain x_i`` (section 7.5.1, from Tabuada).
 * :class:`CartSystem` -- wheeled cart of eq. (7.52), ``u = [k1 x1_i, k2 x2_i]``,
   noise ``sigma dw``.
+
+Statistics
+----------
+The "mean(tau_i)" reported in Figs. 7.1, 7.2, 7.4 is reproduced (to 1-5 %)
+by :meth:`SimResult.time_averaged_stats` (time average of the ensemble curve
+E(tau_i)(t)), not by the pooled per-trigger mean of
+:meth:`SimResult.tau_stats`, which is 2-2.5x smaller for |x(0)| = 5.
 """
 from __future__ import annotations
 
@@ -111,14 +118,14 @@ class CartSystem:
 # --------------------------------------------------------------------------
 # Rules as callables (|x_i| array, t_i array) -> tau array
 # --------------------------------------------------------------------------
-def rule_ab(params: TriggerParams) -> Callable:
+def rule_ab(params: TriggerParams, rtol: float = 1e-9) -> Callable:
     """Theorem 7.4.1 rule as ``rule(xnorm, t) -> tau`` (see :func:`tau_ab`)."""
-    return lambda xn, t: tau_ab(xn, params)
+    return lambda xn, t: tau_ab(xn, params, rtol=rtol)
 
 
-def rule_cd(params: TriggerParams) -> Callable:
+def rule_cd(params: TriggerParams, rtol: float = 1e-9) -> Callable:
     """Theorem 7.4.2 rule as ``rule(xnorm, t) -> tau`` (see :func:`tau_cd`)."""
-    return lambda xn, t: tau_cd(xn, params)
+    return lambda xn, t: tau_cd(xn, params, rtol=rtol)
 
 
 def rule_periodic(params: TriggerParams) -> Callable:
@@ -180,6 +187,8 @@ class SimResult:
         Inter-execution time tau_i returned by the rule, s.
     n_runs : int
         Number of runs.
+    horizon : float
+        Simulated time per run, s.
     ms_t : (M,) ndarray
         Left edges of the mean-square time bins, s.
     ms : (M,) ndarray
@@ -191,6 +200,7 @@ class SimResult:
     xnorm: np.ndarray
     tau: np.ndarray
     n_runs: int
+    horizon: float
     ms_t: np.ndarray
     ms: np.ndarray
 
@@ -208,6 +218,25 @@ class SimResult:
         se = float(np.sqrt(np.sum((s_r - mean * n_r) ** 2) * R / max(R - 1, 1)) / n)
         return {"mean": mean, "std": float(tau.std()), "min": float(tau.min()),
                 "n": int(n), "se_mean": se}
+
+    def time_averaged_tau(self) -> np.ndarray:
+        """Per-run time average of the tau in force, ``(1/T) int_0^T tau(t) dt``.
+
+        ``tau(t) = tau_i`` on ``[t_i, t_{i+1})``, so the average is
+        ``sum_i tau_i min(tau_i, T - t_i) / T``; shape (n_runs,), s.  Its mean
+        over runs equals the time average of the ensemble curve E(tau_i)(t)
+        plotted in Figs. 7.1(b), 7.2, 7.4(b).
+        """
+        hold = np.minimum(self.tau, self.horizon - self.t)
+        w = np.where(np.isfinite(self.tau), self.tau, self.horizon) * hold
+        return np.bincount(self.run, weights=w, minlength=self.n_runs) / self.horizon
+
+    def time_averaged_stats(self) -> dict:
+        """Mean, std and min over runs of :meth:`time_averaged_tau`, and the
+        standard error of the mean (runs are independent)."""
+        a = self.time_averaged_tau()
+        return {"mean": float(a.mean()), "std": float(a.std(ddof=1)), "min": float(a.min()),
+                "se_mean": float(a.std(ddof=1) / np.sqrt(a.size))}
 
 
 def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
@@ -276,4 +305,4 @@ def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
         ms = ms_sum / ms_cnt
     return SimResult(run=np.concatenate(rec_run), t=np.concatenate(rec_t),
                      xnorm=np.concatenate(rec_x), tau=np.concatenate(rec_tau),
-                     n_runs=R, ms_t=np.arange(nb) * ms_bin, ms=ms)
+                     n_runs=R, horizon=float(horizon), ms_t=np.arange(nb) * ms_bin, ms=ms)
