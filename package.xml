@@ -29,6 +29,7 @@
   <!-- not in rosdep's Debian keys on every platform: installed with pip (requirements.txt) -->
   <exec_depend>python3-filterpy-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ros2launch</exec_depend>
