@@ -15,8 +15,8 @@ RECORDER_READY = 'recorder/ready'           # std_msgs/Bool, latched: recorder m
 TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS]
 
 #: Simulator parameters for a loss-free recorded run: start only once the tracker and the
-#: recorder hear every stream and the recorder is matched with every publisher, and keep a
-#: transient-local window so endpoints matched late still receive the first messages.
+#: recorder hear every stream and the recorder is matched with every publisher, and take
+#: cmd_vel transient-local so a command sent before matching completed still arrives.
 RECORDED_RUN_SIMULATOR = {
     'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
                              f'{GROUND_TRUTH}=1', f'{CMD_VEL}=2'],

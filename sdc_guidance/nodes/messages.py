@@ -91,3 +91,10 @@ def contract_qos(transient_local: bool = False) -> QoSProfile:
     """
     durability = DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
     return QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def ready_signal_qos() -> QoSProfile:
+    """QoS of one-shot readiness signals (``recorder/ready``): reliable and latched, so a node
+    that starts listening later still hears the signal."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -58,6 +58,7 @@ from std_msgs.msg import Bool
 
 from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
 from sdc_guidance.bag.message_definitions import normalize_type_name
+from sdc_guidance.nodes.messages import ready_signal_qos
 
 __all__ = [
     'CONVENTIONAL_TYPES',
@@ -244,9 +245,7 @@ class Recorder(Node):
         # simulator starts, and the simulator may be waiting for this node to be ready
         self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         # latched, so a simulator started later still hears it: "every publisher is matched"
-        self._matched_pub = self.create_publisher(
-            Bool, '~/ready', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._matched_pub = self.create_publisher(Bool, '~/ready', ready_signal_qos())
         self._log_start()
         self._scan_period = _PENDING_SCAN_PERIOD_S if self.config.topics else _SCAN_PERIOD_S
         self._scan_timer = self.create_timer(self._scan_period, self._scan_graph,

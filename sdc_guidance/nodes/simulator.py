@@ -21,13 +21,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool
 
 from sdc_guidance import contract
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
-                                         seconds_to_stamp, stamp_to_seconds)
+                                         ready_signal_qos, seconds_to_stamp,
+                                         stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
@@ -127,9 +127,8 @@ class SimulatorNode(Node):
                                                 contract_qos(p['transient_local']))
         self.triggered = not p['start_trigger']
         if p['start_trigger']:
-            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(Bool, p['start_trigger'], self.on_trigger, latched)
+            self.create_subscription(Bool, p['start_trigger'], self.on_trigger,
+                                     ready_signal_qos())
 
         self.turn_rate = 0.0              # held command, rad/s
         self.command_stamp = -math.inf    # stamp of the last accepted command, s
@@ -193,8 +192,8 @@ class SimulatorNode(Node):
     # ---- main loop ----------------------------------------------------------------------------
     def _subscriber_count(self, topic: str) -> int:
         """Matched subscriptions for our own publishers, graph count for other topics."""
-        own = {'/clock': self.clock_pub, 'odom': self.odom_pub, 'target/ground_truth':
-               self.truth_pub, 'target/observation': self.obs_pub}
+        own = {contract.CLOCK: self.clock_pub, contract.ODOM: self.odom_pub,
+               contract.GROUND_TRUTH: self.truth_pub, contract.OBSERVATION: self.obs_pub}
         if topic in own:
             return own[topic].get_subscription_count()
         return self.count_subscribers(self.resolve_topic_name(topic))
@@ -205,8 +204,9 @@ class SimulatorNode(Node):
         p = self.params
         deadline = time.monotonic() + p['start_timeout']
         while rclpy.ok():
-            missing = {t: (self._subscriber_count(t), n) for t, n in
-                       self.required_subscribers.items() if self._subscriber_count(t) < n}
+            counts = {t: self._subscriber_count(t) for t in self.required_subscribers}
+            missing = {t: (counts[t], n) for t, n in self.required_subscribers.items()
+                       if counts[t] < n}
             # matched, not merely on the graph: the first command must reach us
             if p['lockstep'] and self.cmd_sub.get_publisher_count() == 0:
                 missing['cmd_vel publishers'] = (0, 1)

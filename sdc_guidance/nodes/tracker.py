@@ -20,9 +20,9 @@ from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
+from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.geometry import relative_state
-from sdc_guidance import contract
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)

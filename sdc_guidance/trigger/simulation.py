@@ -24,7 +24,7 @@ E(tau_i)(t)), not by the pooled per-trigger mean of
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable
 
 import numpy as np
 
