@@ -132,7 +132,7 @@ def evaluate_policy(chain: MarkovChain, control_index: np.ndarray) -> np.ndarray
                               targets[internal])), shape=(n, n))
     matrix = matrix + sp.identity(n, format='csr')
     rhs = cost.copy()
-    if chain.absorbing.size:
+    if chain.absorbing_value.size:
         outside = ~internal
         fixed = np.zeros_like(weights)
         fixed[outside] = chain.absorbing_value[targets[outside] - n]

@@ -50,3 +50,11 @@ class AlternatingObservation:
     def step(self, seen, t: float, dt: float, rng: np.random.Generator):
         phase = np.mod(t + dt, self.seen_duration + self.unseen_duration)
         return np.full(np.shape(seen), phase < self.seen_duration - 1e-9)
+
+
+@dataclass(frozen=True)
+class ObservedOnlyAtStart:
+    """Seen at t = 0 and never again (seed Fig. 4.7)."""
+
+    def step(self, seen, t: float, dt: float, rng: np.random.Generator):
+        return np.zeros(np.shape(seen), dtype=bool)

@@ -112,6 +112,7 @@ def simulate_tracking(controller: Controller, target_model, n_runs: int, duratio
 
 
 def table_controller(law) -> Controller:
-    """Adapt a :class:`~sdc_guidance.policy.tracking_law.TrackingLaw` (continuous-observation
-    table: tau is ignored, the last observation is used) to :func:`simulate_tracking`."""
-    return lambda r, phi, tau: law.command(r, phi)[0]
+    """Adapt a :class:`~sdc_guidance.policy.tracking_law.TrackingLaw` to
+    :func:`simulate_tracking`.  A continuous-observation table ignores tau and acts on the last
+    observation; an observation-loss table reads u(r, phi, tau)."""
+    return lambda r, phi, tau: law.command(r, phi, tau)[0]
