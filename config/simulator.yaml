@@ -20,7 +20,7 @@
     target_model: brownian       # brownian | sinusoidal | stationary
     target_noise: 5.0            # m/sqrt(s), brownian
     target_speed: 4.0            # m/s, sinusoidal
-    observation: always          # always | exponential | alternating
+    observation: always          # always | exponential | alternating | once (t = 0 only)
     loss_rate: 0.01              # lambda_12, 1/s (exponential)
     recovery_rate: 0.1           # lambda_21, 1/s (exponential)
     seen_duration: 10.0          # s (alternating)

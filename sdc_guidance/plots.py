@@ -1,4 +1,4 @@
-"""Figures: policy tables (seed Fig. 4.3) and tracking runs (Fig. 4.8), as PNG files."""
+"""Figures: policy tables (seed Figs. 4.3, 4.5-4.6) and tracking runs (Figs. 4.7-4.8), as PNG."""
 from __future__ import annotations
 
 import os
@@ -29,6 +29,64 @@ def plot_policy(tables: list[PolicyTable], path: str, titles: list[str] | None =
         if 'nominal_distance' in p:
             ax.axvline(p['nominal_distance'], color='k', lw=0.8, ls='--')
         fig.colorbar(image, ax=ax, label='turn rate u [rad/s]')
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+#: tau slices of seed Figs. 4.5-4.6, s.
+SEED_TAU_SLICES = (0.0, 2.1, 8.6, 15.0, 21.4, 27.9, 34.3, 40.7, 47.1, 53.6, 57.9)
+
+
+def plot_tau_slices(table: PolicyTable, path: str, taus=SEED_TAU_SLICES,
+                    continuous: PolicyTable | None = None) -> str:
+    """u(r, phi, tau) of an observation-loss table at several tau, as in seed Figs. 4.5-4.6.
+
+    The nearest stored tau slice is drawn (its tau is in the panel title).  With
+    ``continuous`` the continuous-observation table comes first, as panel (a) of Fig. 4.5.
+    """
+    r_axis, phi_axis, tau_axis = table.grid.axes
+    panels = ([('continuous observation', continuous.control)] if continuous is not None
+              else [])
+    for tau in taus:
+        k = int(np.clip(np.rint((tau - tau_axis.lower) / tau_axis.spacing), 0, tau_axis.n - 1))
+        panels.append((f'tau = {tau_axis.points[k]:.1f} s', table.control[:, :, k]))
+    columns = 4
+    rows = int(np.ceil(len(panels) / columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False,
+                             constrained_layout=True)
+    u_max = float(np.nanmax(np.abs(table.control_set)))
+    p = table.parameters
+    for ax, (title, control) in zip(axes.ravel(), panels):
+        source = continuous if title == 'continuous observation' else table
+        ra, pa = source.grid.axes[:2]
+        image = ax.pcolormesh(ra.points, pa.points, control.T, shading='nearest',
+                              cmap='coolwarm', vmin=-u_max, vmax=u_max)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel('r [m]', fontsize=8)
+        ax.set_ylabel('phi [rad]', fontsize=8)
+    for ax in axes.ravel()[len(panels):]:
+        ax.axis('off')
+    fig.suptitle(f"anticipating observation loss: lambda_12 = {p.get('loss_rate', '?')}, "
+                 f"lambda_21 = {p.get('recovery_rate', '?')} 1/s")
+    fig.colorbar(image, ax=axes.ravel().tolist(), label='turn rate u [rad/s]', shrink=0.6)
+    return _save(fig, path)
+
+
+def plot_distance_to_last_seen(time: np.ndarray, curves: dict, path: str,
+                               turning_radius: float | None = None,
+                               nominal_distance: float | None = None) -> str:
+    """Distance to the last-seen target position against time, one curve per policy (seed
+    Fig. 4.7: target seen at t = 0 only).  ``curves`` maps a label to an array (n_time,)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, distance in curves.items():
+        ax.plot(time, distance, lw=1.2, label=label)
+    if nominal_distance is not None:
+        ax.axhline(nominal_distance, color='g', ls='--', lw=0.8, label='d')
+    if turning_radius is not None:
+        ax.axhline(turning_radius, color='k', ls=':', lw=0.8, label='minimum turning radius')
+    ax.set_xlabel('time since the only sighting [s]')
+    ax.set_ylabel('distance to last-seen position [m]')
+    ax.legend(loc='best')
     fig.tight_layout()
     return _save(fig, path)
 

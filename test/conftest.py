@@ -1,14 +1,28 @@
-"""Shared fixtures: every test session gets its own ROS domain, discovery kept on localhost."""
+"""Shared fixtures: every test session gets its own ROS domain, discovery kept on localhost,
+and its own table cache (so built-in tables are solved by the code under test)."""
+import atexit
 import os
+import shutil
+import tempfile
 
 import pytest
 
 # Set before any test imports rclpy: rmw reads these when a context is created.
 os.environ['ROS_DOMAIN_ID'] = str(120 + os.getpid() % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# Node subprocesses inherit it: a tracker asked for a built-in table finds the session's copy.
+os.environ['XDG_CACHE_HOME'] = tempfile.mkdtemp(prefix='sdc-test-cache-')
+atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)
 
 
 @pytest.fixture(scope='session')
 def ros_domain_env():
     """Environment for node subprocesses: same isolated domain as this test session."""
     return dict(os.environ)
+
+
+@pytest.fixture(scope='session')
+def loss_tables():
+    """The two built-in observation-loss tables, solved once per session: name -> table."""
+    from sdc_guidance.policy.defaults import BUILTIN_LOSS_TABLES, load_builtin_table
+    return {name: load_builtin_table(name)[0] for name in BUILTIN_LOSS_TABLES}

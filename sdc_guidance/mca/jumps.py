@@ -327,3 +327,40 @@ class RecoveryJump:
         ok = self.smoothed_mask > _TINY
         result[ok] = numerator[ok] / self.smoothed_mask[ok]
         return result
+
+
+class DenseRecoveryJump:
+    """The same expectation by a dense kernel over the polar grid points: the direct method.
+
+    ``K_tau[i, j] = p(r_j, phi_j | r_i, phi_i, tau) w_j``, rows renormalised over the grid
+    (the truncation to the annulus), with w_j the trapezoidal cell weight in r.  Memory and
+    time are O(n_tau n^2) for n grid points -- 4e8 entries per tau on the shipped 161 x 128
+    grid -- which is why :class:`RecoveryJump` exists.  Kept as the baseline that
+    ``bench/observation_loss_solve.py`` times on a coarse grid, and as an independent check.
+
+    Parameters
+    ----------
+    grid, noise, taus
+        As for :class:`RecoveryJump` (noise > 0, every tau > 0).
+    """
+
+    def __init__(self, grid: Grid, noise: float, taus: Sequence[float]):
+        taus = np.atleast_1d(np.asarray(taus, dtype=float))
+        if noise <= 0 or np.any(taus <= 0):
+            raise ValueError('DenseRecoveryJump needs noise > 0 and every tau > 0')
+        self.grid = grid
+        self.taus = taus
+        r, phi = grid.states()
+        weight = np.full(grid.axes[0].n, grid.axes[0].spacing)
+        weight[[0, -1]] *= 0.5                      # trapezoid in r; phi is periodic
+        w = np.repeat(weight, grid.axes[1].n)
+        self.kernels = np.empty((taus.size, grid.size, grid.size))
+        for k, tau in enumerate(taus):             # one (n, n) block per tau
+            block = density_a1(r[None, :], phi[None, :], r[:, None], phi[:, None], tau,
+                               noise) * w[None, :]
+            self.kernels[k] = block / block.sum(axis=1, keepdims=True)
+
+    def expectation(self, value: np.ndarray) -> np.ndarray:
+        """Same contract as :meth:`RecoveryJump.expectation`; shape (n_tau, n_r, n_phi)."""
+        flat = np.asarray(value, dtype=float).reshape(-1)
+        return (self.kernels @ flat).reshape((self.taus.size,) + self.grid.shape)

@@ -31,7 +31,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
-                                          ExponentialObservation)
+                                          ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.world import TrackingWorld
 
@@ -64,8 +64,8 @@ PARAMETERS = (
          choices=('brownian', 'sinusoidal', 'stationary')),
     Spec('target_noise', 5.0, 'Brownian target noise sigma, m/sqrt(s)', low=0.0),
     Spec('target_speed', 4.0, 'sinusoidal target speed, m/s', low=0.0),
-    Spec('observation', 'always', 'observation process',
-         choices=('always', 'exponential', 'alternating')),
+    Spec('observation', 'always', "observation process; 'once' = seen at t = 0 only",
+         choices=('always', 'exponential', 'alternating', 'once')),
     Spec('loss_rate', 0.01, 'lambda_12: rate of losing the target, 1/s', low=0.0),
     Spec('recovery_rate', 0.1, 'lambda_21: rate of finding it again, 1/s', low=0.0,
          low_open=True),
@@ -96,7 +96,8 @@ def build_world(p: dict) -> TrackingWorld:
                     'exponential': lambda: ExponentialObservation(p['loss_rate'],
                                                                   p['recovery_rate']),
                     'alternating': lambda: AlternatingObservation(p['seen_duration'],
-                                                                  p['unseen_duration'])}
+                                                                  p['unseen_duration']),
+                    'once': ObservedOnlyAtStart}
     return TrackingWorld(speed=p['speed'], max_turn_rate=p['max_turn_rate'],
                          target_model=targets[p['target_model']](),
                          observation=observations[p['observation']](), seed=p['seed'],

@@ -6,6 +6,11 @@ Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics
 One command per accepted odometry message, stamped with the odometry's stamp (the simulator's
 lockstep waits for exactly that stamp).  The law itself is
 :class:`sdc_guidance.policy.tracking_law.TrackingLaw`; this file only wires it to ROS.
+
+Observation loss (seed §4.2): tau is the time since the last accepted observation and (r, phi)
+are measured to that last-seen position.  An observation-loss table (axes r, phi, tau) reads
+its command at tau; a continuous-observation table acts on the last observation as if it were
+current, as the seed's baseline does.
 """
 from __future__ import annotations
 
@@ -28,12 +33,16 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_node
-from sdc_guidance.policy.defaults import load_default_tracking_table
-from sdc_guidance.policy.table import PolicyTable, PolicyTableError
+from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
+from sdc_guidance.policy.defaults import load_table
+from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
 
 PARAMETERS = (
-    Spec('policy_table', '', "policy-table file (.npz); '' = the table shipped with the package"),
+    Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
+         "observation-loss (r, phi, tau) table; '' = the continuous table shipped with the "
+         "package; 'builtin:observation_loss_0.01_0.1' or 'builtin:observation_loss_0.05_0.5' "
+         "= the seed's loss tables (solved and cached on first use)"),
     Spec('interpolation', 'linear', 'how controls are read from the table',
          choices=('linear', 'nearest')),
     Spec('speed', 10.0, 'vehicle speed commanded as linear.x, m/s; must match the table',
@@ -51,7 +60,13 @@ PARAMETERS = (
     Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped',
          low=0.0, low_open=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+    Spec('tau_clock', 'stamps', "how tau (time since the last sighting) is measured: 'stamps' = "
+         "odometry stamp minus observation stamp (follows sim time and bag replay), 'node' = "
+         "the node clock (wall time, or /clock with use_sim_time) at the odometry's arrival",
+         choices=('stamps', 'node')),
 )
+
+TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
 
 REGIME_NAMES = {Regime.TABLE: 'table', Regime.APPROACH: 'approach (r > r_max)',
                 Regime.EVADE: 'evade (r < r_min)'}
@@ -79,22 +94,24 @@ class TrackerNode(Node):
         self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
         self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
         self.target = None            # last accepted target position (x, y), m
+        self.target_seen_at = None    # when it was seen, s, on the tau_clock
         self.regime = 'waiting for target'
-        self.last_state = (math.nan, math.nan)
+        self.last_state = (math.nan, math.nan, math.nan)
         self.commands_sent = 0
         self.latency = deque(maxlen=2000)
+        loss = (f'anticipating observation loss up to tau = {self.law.tau_max:g} s'
+                if self.law.anticipates_loss else 'holding the last observation when lost')
         self.get_logger().info(
             f'tracking with table {self.table_path} ({self.params["interpolation"]} '
-            f'interpolation, r in [{self.law.r_min:g}, {self.law.r_max:g}] m)')
+            f'interpolation, r in [{self.law.r_min:g}, {self.law.r_max:g}] m, {loss})')
 
     def _load_law(self) -> tuple[TrackingLaw, str]:
         path = self.params['policy_table']
         try:
-            table, path = (PolicyTable.load(path), path) if path else \
-                load_default_tracking_table()
-            if table.problem != 'tracking':
+            table, path = load_table(path, self.get_logger().info)
+            if table.problem not in TABLE_PROBLEMS:
                 raise PolicyTableError(f"policy table is for problem '{table.problem}', "
-                                       "not 'tracking'")
+                                       f"not one of {', '.join(TABLE_PROBLEMS)}")
             table.check_parameters({'speed': self.params['speed'],
                                     'nominal_distance': self.params['nominal_distance'],
                                     'max_turn_rate': self.params['max_turn_rate']})
@@ -106,11 +123,17 @@ class TrackerNode(Node):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def clock_time(self, stamp) -> float:
+        """Now on the tau clock: the message stamp, or the node clock at its arrival."""
+        return stamp_to_seconds(stamp) if self.params['tau_clock'] == 'stamps' else \
+            self.now_seconds()
+
     def on_observation(self, msg: PointStamped) -> None:
         p = msg.point
         if self.observation_gate.check(stamp_to_seconds(msg.header.stamp), (p.x, p.y, p.z),
                                        self.now_seconds(), msg.header.frame_id) is None:
             self.target = (p.x, p.y)
+            self.target_seen_at = self.clock_time(msg.header.stamp)
 
     def on_odom(self, msg: Odometry) -> None:
         start = time.perf_counter()
@@ -125,9 +148,10 @@ class TrackerNode(Node):
             self.regime = 'waiting for target'
         else:
             r, phi = relative_state(x, y, yaw, *self.target)
-            command, regime = self.law.command(r, phi)
+            tau = max(0.0, self.clock_time(msg.header.stamp) - self.target_seen_at)
+            command, regime = self.law.command(r, phi, tau)
             u, self.regime = float(command), REGIME_NAMES[Regime(int(regime))]
-            self.last_state = (float(r), float(phi))
+            self.last_state = (float(r), float(phi), tau)
         if not math.isfinite(u):  # cannot happen for finite inputs; never actuate on it anyway
             self.get_logger().error('non-finite command suppressed')
             return
@@ -140,7 +164,10 @@ class TrackerNode(Node):
     def publish_diagnostics(self) -> None:
         inside = self.regime == REGIME_NAMES[Regime.TABLE]
         level = DiagnosticStatus.OK if inside else DiagnosticStatus.WARN
+        tau = self.last_state[2]
         values = {'regime': self.regime, 'r': self.last_state[0], 'phi': self.last_state[1],
+                  'tau': tau, 'target': observation_state(tau, self.params['max_observation_age'],
+                                               self.law.anticipates_loss),
                   'commands_sent': self.commands_sent, 'policy_table': self.table_path,
                   'interpolation': self.params['interpolation']}
         values.update(self.odom_gate.report())
@@ -156,6 +183,17 @@ class TrackerNode(Node):
     def shutdown_report(self) -> str:
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
         return f'published {self.commands_sent} commands, dropped {dropped} inputs'
+
+
+def observation_state(tau: float, current_within: float, anticipates_loss: bool) -> str:
+    """Diagnostic text for the observation regime at time-since-sighting ``tau`` (s); a
+    sighting younger than ``current_within`` s counts as current."""
+    if not math.isfinite(tau):
+        return 'not seen yet'
+    if tau <= current_within:
+        return 'seen'
+    return ('lost: anticipating policy' if anticipates_loss
+            else 'lost: holding last observation')
 
 
 def main(args=None) -> int:
