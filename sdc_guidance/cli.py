@@ -1,14 +1,18 @@
-"""`sdc-guidance` command line: solve policy tables, plot them, run the demo, summarise bags."""
+"""`sdc-guidance` command line: solve policy tables, plot them, run the demo, summarise bags,
+replay and analyse bags, re-run a recorded run."""
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 import yaml
 
 
 def _solve(args: argparse.Namespace) -> int:
+    if args.problem == 'tracking-loss':
+        return _solve_tracking_loss(args)
     from tqdm import tqdm
 
     from sdc_guidance.mca.solver import ConvergenceError
@@ -53,8 +57,57 @@ def _solve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _solve_tracking_loss(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from sdc_guidance.mca.solver import ConvergenceError
+    from sdc_guidance.models.observation_loss import ObservationLossParameters
+    from sdc_guidance.policy.solve import compute_observation_loss_table
+
+    with open(args.config) as f:
+        config = yaml.safe_load(f) or {}
+    if config.get('problem', args.problem) != args.problem:
+        print(f"error: {args.config} describes problem {config.get('problem')!r}, "
+              f'not {args.problem!r}', file=sys.stderr)
+        return 2
+    try:
+        params = ObservationLossParameters.from_flat(config.get('parameters', {}))
+    except (TypeError, ValueError) as exc:
+        print(f'error: {args.config}: parameters: {exc}', file=sys.stderr)
+        return 2
+    solver = config.get('solver', {})
+    tolerance = float(solver.get('tolerance', 1e-6))
+    output = args.output or config.get('output', f'{args.problem}.npz')
+    t = params.tracking
+    bar = tqdm(desc=f'solving {args.problem} ({t.n_r}x{t.n_phi}x{params.n_tau}, '
+                    f'lambda_12={params.loss_rate:g}, lambda_21={params.recovery_rate:g})',
+               unit='plane')
+    sweeps = []
+
+    def on_sweep(sweep: int, change: float) -> None:
+        sweeps.append(change)
+        bar.set_postfix(sweep=sweep, change_V0=f'{change:.2e}', target=f'{tolerance:.0e}')
+
+    try:
+        table = compute_observation_loss_table(
+            params, tolerance=tolerance, max_sweeps=int(solver.get('max_sweeps', 50)),
+            max_plane_iterations=int(solver.get('max_plane_iterations', 100)),
+            progress=on_sweep, plane_progress=lambda k: bar.update(1))
+    except ConvergenceError as exc:
+        bar.close()
+        print(f'error: not converged, no table written: {exc}', file=sys.stderr)
+        return 1
+    bar.close()
+    path = table.save(output)
+    report = table.solver
+    print(f"wrote {path}: {report['iterations']} sweeps, {report['plane_iterations']} plane "
+          f"policy improvements, residual {report['residual']:.3g} (tolerance "
+          f"{tolerance:.0e}), {report['elapsed_s']:.1f} s")
+    return 0
+
+
 def _plot(args: argparse.Namespace) -> int:
-    from sdc_guidance.plots import plot_policy
+    from sdc_guidance.plots import plot_policy, plot_tau_slices
     from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 
     try:
@@ -62,6 +115,15 @@ def _plot(args: argparse.Namespace) -> int:
     except PolicyTableError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    loss = [t for t in tables if t.grid.names == ('r', 'phi', 'tau')]
+    if loss:
+        # Figs. 4.5-4.6: one figure per loss table, a continuous table (if given) as panel (a)
+        continuous = next((t for t in tables if t.grid.names == ('r', 'phi')), None)
+        stem, ext = os.path.splitext(args.output)
+        for k, table in enumerate(loss):
+            out = args.output if len(loss) == 1 else f'{stem}_{k}{ext or ".png"}'
+            print(f'wrote {plot_tau_slices(table, out, continuous=continuous)}')
+        return 0
     print(f'wrote {plot_policy(tables, args.output)}')
     return 0
 
@@ -69,16 +131,32 @@ def _plot(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from sdc_guidance.demo import run_demo
 
-    overrides = {}
+    scenario = {}
+    if args.scenario:
+        with open(args.scenario) as f:
+            scenario = yaml.safe_load(f) or {}
+        unknown = set(scenario) - {'duration', 'simulator', 'tracker'}
+        if unknown:
+            print(f"error: {args.scenario}: unknown key(s) {', '.join(sorted(unknown))}; "
+                  "expected duration, simulator, tracker", file=sys.stderr)
+            return 2
+    overrides = dict(scenario.get('simulator') or {})
     for item in args.set or []:
         name, _, value = item.partition('=')
         overrides[name] = yaml.safe_load(value)
-    summary = run_demo(args.output, args.duration, overrides, args.policy_table,
-                       args.domain_id)
+    tracker = dict(scenario.get('tracker') or {})
+    if args.policy_table:
+        tracker['policy_table'] = args.policy_table
+    duration = args.duration if args.duration is not None else \
+        float(scenario.get('duration', 200.0))
+    summary = run_demo(args.output, duration, overrides, '', args.domain_id,
+                       tracker_overrides=tracker)
     shown = {k: summary[k] for k in ('duration_s', 'mean_distance', 'std_distance',
                                      'min_distance', 'max_distance', 'commands_published',
                                      'commands_recorded', 'lockstep_timeouts', 'bag')}
     shown['steady'] = summary['steady']
+    if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
+        shown['observation_loss'] = summary['observation_loss']
     print(json.dumps(shown, indent=2))
     print(f"summary: {args.output}/latest/summary.json, picture: {args.output}/latest/summary.png")
     return 0
@@ -94,12 +172,57 @@ def _summarize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from sdc_guidance.launcher import ros_args
+    from sdc_guidance.nodes.replay import main as replay_main
+
+    params = {'bag': args.bag, 'rate': args.rate, 'start_offset': args.start_offset,
+              'duration': args.duration, 'loop': args.loop, 'start_paused': args.paused,
+              'publish_clock': not args.no_clock}
+    for name, values in (('topics', args.topics), ('remap', args.remap), ('adapt', args.adapt)):
+        if values:
+            params[name] = values
+    return replay_main(ros_args(params) + list(args.ros_args or []))
+
+
+def _rerun(args: argparse.Namespace) -> int:
+    from sdc_guidance.rerun import RerunError, run_rerun
+
+    overrides = {}
+    for item in args.set or []:
+        name, _, value = item.partition('=')
+        overrides[name] = yaml.safe_load(value)
+    try:
+        report = run_rerun(args.run, args.output, args.tracker_params, overrides, args.tolerance,
+                           args.domain_id)
+    except RerunError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    shown = {k: v for k, v in report.items() if k != 'tracker_parameters'}
+    print(json.dumps(shown, indent=2))
+    return 0 if report['within_tolerance'] else 1
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from sdc_guidance.analysis.bag_metrics import analyze_bag
+
+    try:
+        result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
+                             args.steady_start, args.observation_gap, plots=not args.no_plots)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    print(json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures')},
+                     indent=2, default=float))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='sdc-guidance', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
 
     solve = sub.add_parser('solve', help='compute a policy table from a YAML problem file')
-    solve.add_argument('problem', choices=['tracking'])
+    solve.add_argument('problem', choices=['tracking', 'tracking-loss'])
     solve.add_argument('--config', required=True, help='YAML file, e.g. config/tracking_solve.yaml')
     solve.add_argument('--output', help='table file (.npz); default: the config\'s output')
     solve.set_defaults(func=_solve)
@@ -110,9 +233,14 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=_plot)
 
     demo = sub.add_parser('demo', help='simulator + tracker + recorder over DDS, with summary')
-    demo.add_argument('--duration', type=float, default=200.0, help='simulated seconds')
+    demo.add_argument('--scenario', help='YAML scenario: duration, simulator and tracker '
+                                         'parameters (e.g. config/demo_observation_loss.yaml)')
+    demo.add_argument('--duration', type=float, default=None,
+                      help="simulated seconds (default: the scenario's, else 200)")
     demo.add_argument('--output', default='runs', help='runs directory (latest -> newest run)')
-    demo.add_argument('--policy-table', default='', help="table file; '' = shipped default")
+    demo.add_argument('--policy-table', default='',
+                      help="table file or builtin:<name>; default: the scenario's, else the "
+                           'shipped continuous-observation table')
     demo.add_argument('--domain-id', type=int, default=None)
     demo.add_argument('--set', action='append', metavar='NAME=VALUE',
                       help='override a simulator parameter, e.g. --set target_model=sinusoidal')
@@ -124,6 +252,51 @@ def build_parser() -> argparse.ArgumentParser:
     summ.add_argument('--nominal-distance', type=float, default=50.0)
     summ.add_argument('--steady-start', type=float, default=30.0)
     summ.set_defaults(func=_summarize)
+
+    replay = sub.add_parser('replay', help='play a bag onto its topics (like ros2 bag play)')
+    replay.add_argument('bag', help='bag directory or .mcap file')
+    replay.add_argument('--rate', type=float, default=1.0, help='bag seconds per wall second')
+    replay.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                        help="start S seconds after the bag's first message")
+    replay.add_argument('--duration', type=float, default=0.0, metavar='S',
+                        help='play S seconds of bag time (0: to the end)')
+    replay.add_argument('--topics', nargs='+', metavar='TOPIC', help='recorded topics to play')
+    replay.add_argument('--remap', action='append', metavar='FROM:=TO',
+                        help='publish a recorded topic under another name')
+    replay.add_argument('--adapt', action='append', metavar='TOPIC=ADAPTER',
+                        help='convert a topic\'s type, e.g. /target_pose=pose_to_point')
+    replay.add_argument('--loop', action='store_true')
+    replay.add_argument('--paused', action='store_true', help='start paused (~/resume service)')
+    replay.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    replay.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args',
+                        help='further ROS arguments, e.g. --ros-args -p lockstep:=true')
+    replay.set_defaults(func=_replay)
+
+    rerun = sub.add_parser('rerun', help="replay a recorded run's inputs into a fresh tracker "
+                                         'and compare its commands')
+    rerun.add_argument('run', help='run directory (runs/latest) or its bag')
+    rerun.add_argument('--output', help='directory to create; default <run>/rerun-<time>')
+    rerun.add_argument('--tracker-params', help='parameter file of the recorded tracker, if '
+                                                'the run directory has none')
+    rerun.add_argument('--set', action='append', metavar='NAME=VALUE',
+                       help='change a tracker parameter (expect a divergence)')
+    rerun.add_argument('--tolerance', type=float, default=1e-9,
+                       help='largest difference counted as equal (exit 1 above it)')
+    rerun.add_argument('--domain-id', type=int, default=None)
+    rerun.set_defaults(func=_rerun)
+
+    analyze = sub.add_parser('analyze', help='metrics (JSON) and figures (PNG) of a bag that '
+                                             'follows the topic contract')
+    analyze.add_argument('bag')
+    analyze.add_argument('--output', help='directory; default: analysis/ beside the bag')
+    analyze.add_argument('--namespace', default='')
+    analyze.add_argument('--nominal-distance', type=float, default=50.0)
+    analyze.add_argument('--steady-start', type=float, default=30.0)
+    analyze.add_argument('--observation-gap', type=float, default=None, metavar='S',
+                         help='observations further apart mark a loss of the target; '
+                              'default 1.5 x their median interval')
+    analyze.add_argument('--no-plots', action='store_true')
+    analyze.set_defaults(func=_analyze)
     return parser
 
 

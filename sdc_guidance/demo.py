@@ -20,8 +20,7 @@ from sdc_guidance.contract import (CMD_VEL, RECORDED_RUN_SIMULATOR, RECORDED_RUN
                                    TRACKING_TOPICS)
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.plots import plot_tracking_run
-from sdc_guidance.policy.defaults import load_default_tracking_table
-from sdc_guidance.policy.table import PolicyTable
+from sdc_guidance.policy.defaults import BUILTIN_PREFIX, load_table
 from sdc_guidance.resources import config_file
 
 
@@ -33,6 +32,17 @@ def _node_parameters(path: str) -> dict:
     for section in data.values():
         params.update((section or {}).get('ros__parameters', {}))
     return params
+
+
+#: Parameters of a run's tracker, in the run directory (ROS 2 parameter file).
+TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
+
+
+def write_node_parameters(path: str, params: dict) -> str:
+    """Write ``params`` as a ROS 2 parameter file for any node name; returns ``path``."""
+    with open(path, 'w') as f:
+        yaml.safe_dump({'/**': {'ros__parameters': params}}, f, sort_keys=False)
+    return path
 
 
 def isolated_environment(domain_id: Optional[int] = None) -> dict:
@@ -50,9 +60,19 @@ def isolated_environment(domain_id: Optional[int] = None) -> dict:
 def run_demo(output_root: str = 'runs', duration: float = 200.0,
              simulator_overrides: Optional[dict] = None, policy_table: str = '',
              domain_id: Optional[int] = None, timeout: float = 600.0,
-             steady_start: float = 30.0) -> dict:
+             steady_start: float = 30.0, tracker_overrides: Optional[dict] = None) -> dict:
     """Run the scenario and write ``<output_root>/<stamp>/{bag,summary.json,summary.png,logs}``,
-    pointing ``<output_root>/latest`` at it.  Returns the summary."""
+    pointing ``<output_root>/latest`` at it.  Returns the summary.
+
+    ``policy_table`` is a file, ``builtin:<name>`` or '' (the shipped table); a
+    ``policy_table`` in ``tracker_overrides`` wins.  A built-in table is solved (and cached)
+    here, before any node starts, so the tracker does not spend its start-up solving.
+    """
+    tracker_overrides = dict(tracker_overrides or {})
+    policy_table = tracker_overrides.pop('policy_table', policy_table)
+    if policy_table and not policy_table.startswith(BUILTIN_PREFIX):
+        policy_table = os.path.abspath(policy_table)
+    table, table_path = load_table(policy_table, print)
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
     run_dir = os.path.abspath(os.path.join(output_root, stamp))
     os.makedirs(run_dir, exist_ok=True)
@@ -66,16 +86,19 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         group.start('recorder', ros_args({'output': bag, 'topics': TRACKING_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
-        group.start('tracker', ros_args({'use_sim_time': True, 'policy_table': policy_table,
-                                         **RECORDED_RUN_TRACKER}, params_file=trk_file))
+        # the tracker reads its parameters from a file kept in the run directory, so that
+        # `sdc-guidance rerun` can start an identical tracker later
+        tracker_file = write_node_parameters(
+            os.path.join(run_dir, TRACKER_PARAMETERS_FILE),
+            {**_node_parameters(trk_file), 'use_sim_time': True,
+             'policy_table': policy_table, **tracker_overrides, **RECORDED_RUN_TRACKER})
+        group.start('tracker', ros_args(params_file=tracker_file))
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
         simulator.wait(timeout=timeout)
         codes = group.stop()
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
 
-    table, table_path = (PolicyTable.load(policy_table), policy_table) if policy_table else \
-        load_default_tracking_table()
     sim_all = {**_node_parameters(sim_file), **sim_params}
     series = tracking_series_from_bag(bag)
     summary = tracking_summary(series, table.parameters['nominal_distance'], steady_start)
@@ -84,7 +107,8 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         'policy_table': {'path': table_path, 'problem': table.problem,
                          'parameters': table.parameters, 'solver': table.solver},
         'simulator_parameters': sim_all,
-        'tracker_parameters': {**_node_parameters(trk_file), 'policy_table': table_path},
+        'tracker_parameters': {**_node_parameters(trk_file), **tracker_overrides,
+                               'policy_table': table_path},
         'commands_recorded': sum(1 for _ in read_messages(bag, ['/' + CMD_VEL])),
         'commands_published': _count_from_log(os.path.join(run_dir, 'logs', 'tracker.log'),
                                               r'published (\d+) commands'),

@@ -4,10 +4,13 @@ import sys
 
 CORE = ['sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance.policy.table',
         'sdc_guidance.policy.tracking_law', 'sdc_guidance.policy.defaults',
-        'sdc_guidance.laws.fallback',
+        'sdc_guidance.laws.fallback', 'sdc_guidance.mca.exits', 'sdc_guidance.mca.hybrid',
+        'sdc_guidance.mca.jumps', 'sdc_guidance.models.observation_loss',
+        'sdc_guidance.analysis.observation_loss', 'sdc_guidance.policy.solve',
         'sdc_guidance.sim.tracking_run', 'sdc_guidance.sim.world', 'sdc_guidance.analysis.tracking',
         'sdc_guidance.analysis.bag_series', 'sdc_guidance.bag.writer', 'sdc_guidance.bag.reader',
-        'sdc_guidance.input_gate', 'sdc_guidance.contract', 'sdc_guidance.plots']
+        'sdc_guidance.input_gate', 'sdc_guidance.contract', 'sdc_guidance.plots',
+        'sdc_guidance.bag.player', 'sdc_guidance.analysis.bag_metrics', 'sdc_guidance.rerun']
 
 
 def test_core_imports_without_rclpy():

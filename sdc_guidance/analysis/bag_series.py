@@ -51,4 +51,5 @@ def tracking_series_from_bag(bag_path: str, namespace: str = '') -> TrackingSeri
         vehicle_x=vehicle[:, 0], vehicle_y=vehicle[:, 1],
         target_x=target[:, 0], target_y=target[:, 1],
         last_seen_x=seen[:, 0], last_seen_y=seen[:, 1],
-        turn_rate=np.array([command.get(s, np.nan) for s in stamps]))
+        turn_rate=np.array([command.get(s, np.nan) for s in stamps]),
+        seen=np.array([s in observation for s in stamps], dtype=bool))

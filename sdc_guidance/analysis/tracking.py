@@ -6,6 +6,7 @@ user's own recording are scored the same way.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -22,6 +23,8 @@ class TrackingSeries:
     last_seen_x: np.ndarray
     last_seen_y: np.ndarray
     turn_rate: np.ndarray
+    #: whether the target was observed at each sample (None: not known)
+    seen: Optional[np.ndarray] = None
 
     @property
     def distance(self) -> np.ndarray:
@@ -62,4 +65,15 @@ def tracking_summary(series: TrackingSeries, nominal_distance: float,
                                                             series.time)}
     if series.turn_rate.size:
         summary['mean_abs_turn_rate'] = float(np.mean(np.abs(series.turn_rate)))
+    if series.seen is not None and series.time.size:
+        lost = ~np.asarray(series.seen, dtype=bool)
+        steady_mask = series.time >= steady_start
+        # seed §4.4: true distance while the target is not observed, after the approach
+        summary['observation_loss'] = {
+            'lost_fraction': float(lost[steady_mask].mean()) if steady_mask.any() else 0.0,
+            'true_distance_while_lost': distance_statistics(
+                np.where(lost, series.distance, np.nan), series.time, steady_start),
+            'distance_to_last_seen_while_lost': distance_statistics(
+                np.where(lost, series.distance_to_last_seen, np.nan), series.time,
+                steady_start)}
     return summary
