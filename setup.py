@@ -28,6 +28,7 @@ setup(
             'simulator = sdc_guidance.nodes.simulator:main',
             'tracker = sdc_guidance.nodes.tracker:main',
             'recorder = sdc_guidance.nodes.recorder:main',
+            'replay = sdc_guidance.nodes.replay:main',
             'sdc-guidance = sdc_guidance.cli:main',
         ],
     },

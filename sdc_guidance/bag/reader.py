@@ -28,7 +28,8 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
-__all__ = ['BagMessage', 'TruncatedBagWarning', 'bag_files', 'read_messages', 'topic_types']
+__all__ = ['BagMessage', 'RawBagMessage', 'TopicInfo', 'TruncatedBagWarning', 'bag_files',
+           'read_messages', 'read_raw_messages', 'topic_info', 'topic_types']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -45,6 +46,33 @@ class BagMessage(NamedTuple):
     topic: str
     log_time_ns: int
     msg: Any
+
+
+class RawBagMessage(NamedTuple):
+    """One message as stored: serialized bytes, not decoded."""
+
+    topic: str
+    log_time_ns: int
+    #: The serialized message (CDR with its 4-byte encapsulation header for ROS 2 bags).
+    data: bytes
+    #: ``pkg/msg/Type`` from the channel's schema, ``''`` without schema.
+    type_name: str
+    #: Channel message encoding, ``'cdr'`` for ROS 2.
+    message_encoding: str
+
+
+class TopicInfo(NamedTuple):
+    """What a bag says about one topic."""
+
+    name: str
+    #: ``pkg/msg/Type``, ``''`` for a channel without schema.
+    type_name: str
+    message_encoding: str
+    #: rosbag2 ``offered_qos_profiles``: a YAML string (metadata version <= 8), a list of
+    #: dicts (version 9), or ``''`` when the writer stored none.
+    offered_qos_profiles: Any
+    #: Messages on the topic (from the index, or counted while scanning a truncated file).
+    message_count: int
 
 
 def _index_suffix(path: Path) -> tuple[int, str]:
@@ -224,9 +252,8 @@ class _Decoders:
         return decoder(data)
 
 
-def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
-    """Decoded messages of one MCAP file in log-time order."""
-    decoders = _Decoders()
+def _file_raw_messages(path: Path, topics: frozenset[str] | None) -> Iterator[_RawMessage]:
+    """Undecoded messages of one MCAP file in log-time order."""
     with open(path, 'rb') as stream:
         reader = _indexed_reader(stream)
         if reader is not None:
@@ -237,10 +264,57 @@ def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMes
             )
         else:
             raw = _scan_messages(stream, path, topics)
-        for schema, channel, message in raw:
-            yield BagMessage(
-                channel.topic, message.log_time, decoders.decode(schema, channel, message.data)
-            )
+        yield from raw
+
+
+def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
+    """Decoded messages of one MCAP file in log-time order."""
+    decoders = _Decoders()
+    for schema, channel, message in _file_raw_messages(path, topics):
+        yield BagMessage(
+            channel.topic, message.log_time, decoders.decode(schema, channel, message.data)
+        )
+
+
+def _file_stored_messages(path: Path, topics: frozenset[str] | None) -> Iterator[RawBagMessage]:
+    for schema, channel, message in _file_raw_messages(path, topics):
+        yield RawBagMessage(channel.topic, message.log_time, bytes(message.data),
+                            schema.name if schema is not None else '', channel.message_encoding)
+
+
+def read_raw_messages(
+    bag_path: str | os.PathLike[str],
+    topics: Iterable[str] | str | None = None,
+) -> Iterator[RawBagMessage]:
+    """Iterate over the stored (serialized) messages of a bag in log-time order.
+
+    Same files, order and truncation handling as :func:`read_messages`, without decoding,
+    so messages can be republished byte for byte and types without a schema still pass.
+
+    Parameters
+    ----------
+    bag_path : str or os.PathLike
+        Bag directory or single ``.mcap`` file.
+    topics : iterable of str or str, optional
+        Only these topics; all when ``None``.
+
+    Yields
+    ------
+    RawBagMessage
+
+    Warns
+    -----
+    TruncatedBagWarning
+        When a file was not closed cleanly; its readable prefix is still yielded.
+    """
+    wanted = None
+    if topics is not None:
+        wanted = frozenset([topics] if isinstance(topics, str) else topics)
+    files = bag_files(bag_path)
+    streams = [_file_stored_messages(path, wanted) for path in files]
+    if len(streams) == 1:
+        return streams[0]
+    return heapq.merge(*streams, key=attrgetter('log_time_ns'))
 
 
 def read_messages(
@@ -327,3 +401,79 @@ def topic_types(bag_path: str | os.PathLike[str]) -> dict[str, str]:
     for path in bag_files(bag_path):
         types.update(_file_topic_types(path))
     return types
+
+
+def _metadata_topics(directory: Path) -> dict[str, dict[str, Any]]:
+    """``topic_metadata`` and ``message_count`` of each topic in ``metadata.yaml``, if any."""
+    try:
+        info = yaml.safe_load((directory / 'metadata.yaml').read_text(encoding='utf-8'))
+        entries = info['rosbag2_bagfile_information']['topics_with_message_count']
+        return {e['topic_metadata']['name']: {**e['topic_metadata'],
+                                              'message_count': e.get('message_count')}
+                for e in entries}
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return {}
+
+
+def _file_topic_info(path: Path) -> dict[str, TopicInfo]:
+    """Topic information of one file, from its summary or by scanning it."""
+    with open(path, 'rb') as stream:
+        reader = _indexed_reader(stream)
+        if reader is not None:
+            summary = reader.get_summary()
+            assert summary is not None  # guaranteed by _indexed_reader
+            schemas, channels = summary.schemas, summary.channels
+            counts = dict(summary.statistics.channel_message_counts) if summary.statistics \
+                else {}
+        else:
+            schemas, channels, counts = {}, {}, {}
+            for record in _scan_records(stream, path):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+    info: dict[str, TopicInfo] = {}
+    for channel_id, channel in channels.items():
+        schema = schemas.get(channel.schema_id)
+        previous = info.get(channel.topic)
+        count = counts.get(channel_id, 0) + (previous.message_count if previous else 0)
+        # a re-typed topic (recorder) has an old channel without messages: the used one wins
+        if previous is not None and counts.get(channel_id, 0) == 0:
+            info[channel.topic] = previous._replace(message_count=count)
+            continue
+        info[channel.topic] = TopicInfo(
+            channel.topic, schema.name if schema is not None else '', channel.message_encoding,
+            channel.metadata.get('offered_qos_profiles', ''), count)
+    return info
+
+
+def topic_info(bag_path: str | os.PathLike[str]) -> dict[str, TopicInfo]:
+    """Type, encoding, offered QoS profiles and message count of every recorded topic.
+
+    Parameters
+    ----------
+    bag_path : str or os.PathLike
+        Bag directory or single ``.mcap`` file; truncated files are scanned.
+
+    Returns
+    -------
+    dict of str to TopicInfo
+        By topic name.  QoS profiles come from ``metadata.yaml`` when the bag directory has
+        one and it names them, else from the MCAP channel metadata (rosbag2 stores them in
+        both places).
+    """
+    merged: dict[str, TopicInfo] = {}
+    for path in bag_files(bag_path):
+        for name, entry in _file_topic_info(path).items():
+            before = merged.get(name)
+            merged[name] = entry if before is None else entry._replace(
+                message_count=entry.message_count + before.message_count)
+    path = Path(bag_path)
+    if path.is_dir():
+        for name, meta in _metadata_topics(path).items():
+            if name in merged and meta.get('offered_qos_profiles'):
+                merged[name] = merged[name]._replace(
+                    offered_qos_profiles=meta['offered_qos_profiles'])
+    return merged

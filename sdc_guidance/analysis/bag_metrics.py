@@ -1,0 +1,374 @@
+"""Metrics and figures of any bag that follows the topic contract (``sdc-guidance analyze``).
+
+Which metrics apply depends on which topics the bag holds: every :class:`Metric` in the
+registry names the topics it needs, and :func:`analyze_bag` runs those whose topics are all
+present, writing one JSON file and the metrics' PNG figures.  Registered here:
+
+``tracking``
+    Standoff-distance statistics of the run, the same numbers (same code) as the demo's
+    ``summary.json``; figures: trajectories and r(t) (seed Fig. 4.8, as the demo draws them)
+    and histograms of r.  Needs ``odom`` and ``target/ground_truth``.
+``observation_loss``
+    Periods in which ``target/observation`` stops while the ground truth goes on, and the
+    distance to the last-seen position during them.  Needs ``odom``,
+    ``target/ground_truth`` and ``target/observation``.
+
+Goal, formation and self-triggering metrics are left to the issues that add those
+controllers; they add themselves with :func:`register_metric`.
+
+This module never imports rclpy.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from sdc_guidance import contract
+from sdc_guidance.analysis.bag_series import tracking_series_from_bag
+from sdc_guidance.analysis.tracking import TrackingSeries, distance_statistics, tracking_summary
+from sdc_guidance.bag.reader import read_messages, topic_types
+
+__all__ = ['AnalysisContext', 'METRICS', 'Metric', 'analyze_bag', 'loss_intervals',
+           'loss_mask', 'register_metric']
+
+
+@dataclass
+class AnalysisContext:
+    """What metrics get: the bag, its topics and the options, with shared cached readings.
+
+    Attributes
+    ----------
+    bag : str
+        Bag directory or ``.mcap`` file.
+    topics : dict of str to str
+        Every recorded topic (fully qualified) and its type.
+    namespace : str
+        Namespace of the contract topics, ``''`` for the root.
+    nominal_distance : float
+        Standoff distance d, m.
+    steady_start : float
+        Start of the steady phase, s after the first sample.
+    observation_gap : float or None
+        Observations further apart than this, s, mark a period in which the target was not
+        seen (:func:`loss_mask`); ``None`` takes 1.5 times their median interval.
+    output_dir : pathlib.Path
+        Where figures go.
+    """
+
+    bag: str
+    topics: dict[str, str]
+    namespace: str = ''
+    nominal_distance: float = 50.0
+    steady_start: float = 30.0
+    observation_gap: Optional[float] = None
+    output_dir: Path = field(default_factory=lambda: Path('.'))
+
+    def topic(self, name: str) -> str:
+        """Fully qualified name of a contract topic in this bag's namespace."""
+        if name.startswith('/'):
+            return name
+        ns = self.namespace.strip('/')
+        return f'/{ns}/{name}' if ns else f'/{name}'
+
+    @functools.cached_property
+    def tracking_series(self) -> TrackingSeries:
+        """Samples at each odometry stamp (see :func:`tracking_series_from_bag`)."""
+        return tracking_series_from_bag(self.bag, self.namespace)
+
+    @functools.cached_property
+    def sample_stamps_s(self) -> np.ndarray:
+        """Absolute stamps of the tracking series' samples, s, shape (n,)."""
+        # the same samples as tracking_series_from_bag: odometry stamps with a ground truth
+        odom = {_stamp_ns(m) for _, _, m in read_messages(self.bag, [self.topic(
+            contract.ODOM)])}
+        truth = {_stamp_ns(m) for _, _, m in read_messages(self.bag, [self.topic(
+            contract.GROUND_TRUTH)])}
+        return np.array(sorted(odom & truth), dtype=float) * 1e-9
+
+    @functools.cached_property
+    def observation_stamps_s(self) -> np.ndarray:
+        """Stamps of every observation, s, sorted, shape (m,)."""
+        return np.array(sorted(_stamp_ns(m) for _, _, m in read_messages(
+            self.bag, [self.topic(contract.OBSERVATION)])), dtype=float) * 1e-9
+
+    def count(self, name: str) -> int:
+        """Messages recorded on a contract topic."""
+        return sum(1 for _ in read_messages(self.bag, [self.topic(name)]))
+
+
+def _stamp_ns(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One metric family: the topics it needs, how to compute it and what to draw.
+
+    Attributes
+    ----------
+    name : str
+        Key in the output JSON.
+    required_topics : tuple of str
+        Contract topic names (relative: resolved in the analysed namespace) that must all be
+        in the bag.
+    compute : callable
+        ``compute(context) -> dict`` of JSON-serialisable values.
+    plot : callable, optional
+        ``plot(context, values) -> list of str`` paths of the figures written into
+        ``context.output_dir``.
+    """
+
+    name: str
+    required_topics: tuple[str, ...]
+    compute: Callable[[AnalysisContext], dict]
+    plot: Optional[Callable[[AnalysisContext, dict], list[str]]] = None
+
+    def missing_topics(self, context: AnalysisContext) -> list[str]:
+        return [context.topic(t) for t in self.required_topics
+                if context.topic(t) not in context.topics]
+
+
+#: Registered metrics by name, in the order they run.
+METRICS: dict[str, Metric] = {}
+
+
+def register_metric(metric: Metric) -> Metric:
+    """Add (or replace) a metric in :data:`METRICS`; returns it."""
+    METRICS[metric.name] = metric
+    return metric
+
+
+# ---------------------------------------------------------------------------- tracking
+
+def _tracking(context: AnalysisContext) -> dict:
+    summary = tracking_summary(context.tracking_series, context.nominal_distance,
+                               context.steady_start)
+    if context.topic(contract.CMD_VEL) in context.topics:
+        summary['commands_recorded'] = context.count(contract.CMD_VEL)
+    return summary
+
+
+def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: float,
+                path: str) -> str:
+    """Histograms of r (whole run) and, if the target was lost, of both distances then."""
+    from sdc_guidance import plots  # sets the file-only backend
+    import matplotlib.pyplot as plt
+
+    d = series.distance
+    lost = loss & np.isfinite(series.distance_to_last_seen)
+    panels = 2 if lost.any() else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 4.5), squeeze=False)
+    ax = axes[0][0]
+    ax.hist(d[np.isfinite(d)], bins=40, color='0.4')
+    ax.axvline(nominal_distance, color='g', ls='--', label=f'd = {nominal_distance:g} m')
+    ax.set_xlabel('distance to target r [m]')
+    ax.set_ylabel('samples')
+    ax.set_title(f'r: mean {np.nanmean(d):.2f} m, std {np.nanstd(d):.2f} m')
+    ax.legend(loc='best')
+    if panels == 2:
+        ax = axes[0][1]
+        ax.hist(series.distance_to_last_seen[lost], bins=40, alpha=0.6, label='to last seen')
+        ax.hist(d[lost], bins=40, alpha=0.6, label='to true target')
+        ax.axvline(nominal_distance, color='g', ls='--')
+        ax.set_xlabel('distance while the target is not seen [m]')
+        ax.set_ylabel('samples')
+        ax.set_title(f'{int(lost.sum())} samples without observation')
+        ax.legend(loc='best')
+    fig.tight_layout()
+    return plots._save(fig, path)
+
+
+def _plot_tracking(context: AnalysisContext, values: dict) -> list[str]:
+    from sdc_guidance.plots import plot_tracking_run
+
+    series = context.tracking_series
+    out = context.output_dir
+    figures = [plot_tracking_run(series, str(out / 'tracking.png'), context.nominal_distance,
+                                 title=f"{os.path.basename(os.path.normpath(context.bag))}, "
+                                       f"{values['duration_s']:g} s")]
+    loss = _loss_mask(context) if context.topic(contract.OBSERVATION) in context.topics \
+        else np.zeros(series.time.shape, dtype=bool)
+    figures.append(_histograms(series, loss, context.nominal_distance,
+                               str(out / 'histograms.png')))
+    return figures
+
+
+register_metric(Metric('tracking', (contract.ODOM, contract.GROUND_TRUTH), _tracking,
+                       _plot_tracking))
+
+
+# -------------------------------------------------------------------- observation loss
+
+def _observation_gap(context: AnalysisContext) -> float:
+    if context.observation_gap is not None:
+        return float(context.observation_gap)
+    seen = context.observation_stamps_s
+    if seen.size < 2:
+        return math.inf
+    return 1.5 * float(np.median(np.diff(seen)))
+
+
+def loss_mask(samples: np.ndarray, seen: np.ndarray, gap: float) -> np.ndarray:
+    """Which samples fall in a period without observations.
+
+    A period without observations is a gap longer than ``gap`` between two consecutive
+    observations, or after the last one when the recording goes on for longer than ``gap``;
+    the samples strictly after the last observation before it and before the next one are
+    lost.  Samples before the first observation are not (the target was never seen).
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n,)
+        Sample times, s, increasing.
+    seen : ndarray, shape (m,)
+        Observation times, s, increasing.
+    gap : float
+        Longest normal interval between observations, s.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    samples = np.asarray(samples, dtype=float)
+    seen = np.asarray(seen, dtype=float)
+    if seen.size == 0 or samples.size == 0:
+        return np.zeros(samples.shape, dtype=bool)
+    last = np.searchsorted(seen, samples, side='right') - 1
+    valid = last >= 0
+    previous = seen[np.clip(last, 0, None)]
+    following = np.append(seen, samples[-1])[np.clip(last + 1, 0, None)]
+    return valid & (samples > previous) & (following - previous > gap)
+
+
+def _loss_mask(context: AnalysisContext) -> np.ndarray:
+    return loss_mask(context.sample_stamps_s, context.observation_stamps_s,
+                     _observation_gap(context))
+
+
+def loss_intervals(time: np.ndarray, lost: np.ndarray) -> list[tuple[float, float]]:
+    """Runs of lost samples as ``(start, end)`` times.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Sample times, s, increasing.
+    lost : ndarray of bool, shape (n,)
+        Whether the target was not seen at each sample.
+
+    Returns
+    -------
+    list of (float, float)
+        First lost sample of a run and the first sample after it (the run's last sample
+        when the run ends the recording), s.
+    """
+    intervals = []
+    start = None
+    for k, flag in enumerate(lost):
+        if flag and start is None:
+            start = k
+        elif not flag and start is not None:
+            intervals.append((float(time[start]), float(time[k])))
+            start = None
+    if start is not None:
+        intervals.append((float(time[start]), float(time[-1])))
+    return intervals
+
+
+def _observation_loss(context: AnalysisContext) -> dict:
+    series = context.tracking_series
+    lost = _loss_mask(context)
+    intervals = loss_intervals(series.time, lost)
+    durations = [b - a for a, b in intervals]
+    return {
+        'observation_gap_s': _observation_gap(context),
+        'observations': int(context.observation_stamps_s.size),
+        'samples': int(lost.size),
+        'samples_without_observation': int(lost.sum()),
+        'loss_fraction': float(lost.mean()) if lost.size else 0.0,
+        'loss_periods': len(intervals),
+        'longest_loss_s': max(durations, default=0.0),
+        'loss_intervals_s': [list(i) for i in intervals],
+        'distance_to_last_seen_during_loss': distance_statistics(
+            series.distance_to_last_seen[lost], series.time[lost]),
+        'distance_during_loss': distance_statistics(series.distance[lost], series.time[lost]),
+    }
+
+
+register_metric(Metric('observation_loss',
+                       (contract.ODOM, contract.GROUND_TRUTH, contract.OBSERVATION),
+                       _observation_loss))
+
+
+# ------------------------------------------------------------------------------ runner
+
+def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathLike[str]] = None,
+                namespace: str = '', nominal_distance: float = 50.0, steady_start: float = 30.0,
+                observation_gap: Optional[float] = None, plots: bool = True,
+                metrics: Optional[Sequence[str]] = None) -> dict:
+    """Compute every applicable registered metric of a bag and write JSON and figures.
+
+    Parameters
+    ----------
+    bag : str or os.PathLike
+        Bag directory or ``.mcap`` file following the topic contract.
+    output_dir : str or os.PathLike, optional
+        Directory for ``metrics.json`` and the PNG figures; default ``analysis`` beside the bag.
+    namespace : str
+        Namespace of the contract topics.
+    nominal_distance : float
+        Standoff distance d, m.
+    steady_start : float
+        Start of the steady phase, s.
+    observation_gap : float, optional
+        See :class:`AnalysisContext`.
+    plots : bool
+        Draw the figures.
+    metrics : sequence of str, optional
+        Only these registered metrics; all by default.
+
+    Returns
+    -------
+    dict
+        ``bag``, ``topics``, ``metrics`` (by name), ``not_applicable`` (metric -> missing
+        topics) and ``figures``; the same is written to ``<output_dir>/metrics.json``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no bag.
+    ValueError
+        If a metric name is unknown.
+    """
+    bag = os.fspath(bag)
+    out = Path(output_dir) if output_dir is not None else \
+        Path(os.path.normpath(bag)).parent / 'analysis'
+    names = list(metrics) if metrics is not None else list(METRICS)
+    unknown = [n for n in names if n not in METRICS]
+    if unknown:
+        raise ValueError(f'unknown metric(s) {unknown}; registered: {list(METRICS)}')
+    context = AnalysisContext(bag, topic_types(bag), namespace, float(nominal_distance),
+                              float(steady_start), observation_gap, out)
+    result: dict[str, Any] = {'bag': bag, 'topics': context.topics, 'metrics': {},
+                              'not_applicable': {}, 'figures': []}
+    out.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        metric = METRICS[name]
+        missing = metric.missing_topics(context)
+        if missing:
+            result['not_applicable'][name] = f'bag lacks {", ".join(missing)}'
+            continue
+        values = metric.compute(context)
+        result['metrics'][name] = values
+        if plots and metric.plot is not None:
+            result['figures'] += metric.plot(context, values)
+    with open(out / 'metrics.json', 'w') as f:
+        json.dump(result, f, indent=2, default=float)
+    return result

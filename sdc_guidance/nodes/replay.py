@@ -1,0 +1,475 @@
+"""`replay` node: play a recorded MCAP bag onto its topics, like ``ros2 bag play``.
+
+Publishes   every played topic as recorded (serialized CDR, byte for byte), ``/clock`` from
+            bag time (``publish_clock``)
+Services    ``~/pause``, ``~/resume``, ``~/toggle_paused`` (std_srvs/Trigger)
+
+What is played when is decided by :class:`sdc_guidance.bag.player.BagPlayer` and
+:class:`~sdc_guidance.bag.player.PlaybackClock` (ROS-free); this node creates the publishers,
+keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``duration``,
+``topics``, ``remap`` (or ROS ``-r`` rules), ``loop``, ``adapt`` (convert a type, e.g. a
+``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``.
+
+``/clock`` carries the recorded log time of each message just before the message, and
+``clock_frequency`` times a second in between, so nodes with ``use_sim_time`` see the
+bag's time (our recorder logs on sim time, so that is the simulation clock).  A recorded
+``/clock`` topic is then not replayed.
+
+Lockstep (``lockstep:=true``): after each message on ``lockstep_input`` (default ``odom``) it
+waits, bounded by ``lockstep_timeout`` wall seconds, for a ``lockstep_output`` (default
+``cmd_vel``) message with the same header stamp, ignoring the recorded timing: a controller
+then gets every input in order however slow it is (``sdc-guidance rerun`` uses this).  An
+unanswered step is published once more (``lockstep_retries``): a best-effort ``/clock``
+reader that matched late may have missed the clock and dropped the step as from the future.
+``required_subscribers``/``start_trigger`` hold the start until the listeners are matched.
+
+Topics whose type is not installed here, or that are not CDR, are skipped and reported; a
+truncated bag (killed recorder) plays up to its last readable message.  The node exits 0
+when the bag is done (never with ``loop``), 2 for an invalid parameter.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Any, Optional
+
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
+from builtin_interfaces.msg import Time
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackError, PlaybackOptions,
+                                     ScheduledMessage, parse_adapt_entries,
+                                     parse_count_entries, parse_remap_entries, topics_summary)
+from sdc_guidance.nodes.messages import contract_qos, ready_signal_qos
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.recorder import message_class
+from sdc_guidance.nodes.runner import run_node
+
+STRING_ARRAY = Parameter.Type.STRING_ARRAY
+
+PARAMETERS = (
+    Spec('bag', '', 'bag directory (metadata.yaml + .mcap) or .mcap file to play (required)'),
+    Spec('rate', 1.0, 'bag seconds per wall second', low=0.0, low_open=True),
+    Spec('start_offset', 0.0, "start this many s after the bag's first message", low=0.0),
+    Spec('duration', 0.0, 'play this many s of bag time; 0 = to the end', low=0.0),
+    Spec('topics', STRING_ARRAY, 'recorded topics to play; empty = all'),
+    Spec('remap', STRING_ARRAY, "'recorded:=published' names (relative names resolve in the "
+         "node namespace); ROS -r rules apply as well"),
+    Spec('adapt', STRING_ARRAY, "'recorded_topic=adapter' converts its type, adapters: "
+         'pose_to_point (PoseStamped -> PointStamped), odometry_to_point (Odometry -> '
+         'PointStamped)'),
+    Spec('loop', False, 'start over after the last message'),
+    Spec('start_paused', False, 'wait for ~/resume before the first message'),
+    Spec('publish_clock', True, 'publish /clock from bag time (then a recorded /clock is not '
+         'replayed)'),
+    Spec('clock_frequency', 100.0, '/clock messages per wall second between bag messages',
+         low=0.0, low_open=True),
+    Spec('default_qos_depth', 100, 'keep-last depth for topics the bag stores no QoS for',
+         low=1),
+    Spec('required_subscribers', STRING_ARRAY, "start once each 'topic=count' (published "
+         'names) has that many matched subscriptions'),
+    Spec('start_trigger', '', 'also wait for True on this std_msgs/Bool topic (latched), e.g. '
+         "a recorder's 'recorder/ready'; '' = do not wait"),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+    Spec('lockstep', False, 'after each lockstep_input message wait for the lockstep_output '
+         'message with its stamp, ignoring recorded timing'),
+    Spec('lockstep_input', 'odom', 'published topic whose messages must be answered'),
+    Spec('lockstep_output', 'cmd_vel', 'topic answering them, matched by header stamp'),
+    Spec('lockstep_output_type', 'geometry_msgs/msg/TwistStamped',
+         'message type of lockstep_output'),
+    Spec('lockstep_timeout', 2.0, 'wall time to wait for an answer, s; then publish the '
+         "step's messages again (lockstep_retries times), then go on", low=0.0, low_open=True),
+    Spec('lockstep_retries', 1, 'how often an unanswered step is published again (a consumer '
+         'drops what it already had as out of order)', low=0),
+    Spec('transient_local', False, 'subscribe lockstep_output transient-local, so an answer '
+         "sent before its writer matched us is not lost (the writer must offer it)"),
+)
+
+_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
+_CLOCK = '/clock'
+_MAX_SPIN_S = 0.1
+_ACK_TIMEOUT_S = 5.0
+
+
+def _stamp_ns(msg: Any) -> Optional[int]:
+    header = getattr(msg, 'header', None)
+    if header is None:
+        return None
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _time_msg(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class ReplayNode(Node):
+    """ROS adapter around :class:`BagPlayer` and :class:`PlaybackClock`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('replay', **kwargs)
+        self.params = p = declare(self, PARAMETERS)
+        if self.get_parameter('use_sim_time').value:
+            raise ParameterError("parameter 'use_sim_time' must be false: replay is the source "
+                                 'of /clock')
+        if not p['bag']:
+            raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
+                                 'directory or .mcap file>')
+        try:
+            self.required_subscribers = parse_count_entries(p['required_subscribers'] or [],
+                                                            'required_subscribers')
+            adapters = parse_adapt_entries(p['adapt'] or [])
+            options = PlaybackOptions(
+                rate=p['rate'], start_offset=p['start_offset'], duration=p['duration'],
+                topics=tuple(p['topics'] or ()), loop=p['loop'],
+                remap=parse_remap_entries(p['remap'] or []),
+                default_qos_depth=p['default_qos_depth'])
+            self.player = BagPlayer(p['bag'], options)
+        except FileNotFoundError as exc:
+            raise ParameterError(f"parameter 'bag': {exc}") from exc
+        except PlaybackError as exc:
+            raise ParameterError(str(exc)) from exc
+        for topic in adapters:
+            if topic not in self.player.info:
+                raise ParameterError(f"parameter 'adapt': the bag has no topic {topic!r}")
+            recorded = self.player.info[topic].type_name
+            if recorded != adapters[topic].input_type:
+                raise ParameterError(
+                    f"parameter 'adapt': {topic} is {recorded}, adapter "
+                    f"{adapters[topic].name} reads {adapters[topic].input_type}")
+        self.adapters = {t: a for t, a in adapters.items() if t in self.player.topics}
+
+        self.publishers_by_source: dict[str, Any] = {}
+        self.input_classes: dict[str, Any] = {}
+        self.output_classes: dict[str, Any] = {}
+        self._create_publishers()
+        self.clock_pub = self.create_publisher(Clock, _CLOCK, contract_qos()) \
+            if p['publish_clock'] else None
+        self._last_clock_ns: Optional[int] = None
+
+        self.paused_at_start = p['start_paused']
+        self.clock: Optional[PlaybackClock] = None
+        for name, handler in (('~/pause', self._on_pause), ('~/resume', self._on_resume),
+                              ('~/toggle_paused', self._on_toggle)):
+            self.create_service(Trigger, name, handler)
+
+        self.triggered = not p['start_trigger']
+        if p['start_trigger']:
+            self.create_subscription(Bool, p['start_trigger'], self._on_trigger,
+                                     ready_signal_qos())
+        self.lockstep_input = self.resolve_topic_name(p['lockstep_input'])
+        self.lockstep_sub = None
+        self._answered: set[int] = set()
+        self._answers_any = 0
+        if p['lockstep']:
+            if self.lockstep_input not in {self._publisher_name(s) for s in
+                                           self.publishers_by_source}:
+                raise ParameterError(f"parameter 'lockstep_input': {self.lockstep_input} is "
+                                     'not among the played topics')
+            try:
+                reply_type = message_class(p['lockstep_output_type'])
+            except (ImportError, ValueError) as exc:
+                raise ParameterError(f"parameter 'lockstep_output_type': {exc}") from exc
+            self.lockstep_sub = self.create_subscription(
+                reply_type, p['lockstep_output'], self._on_answer,
+                contract_qos(p['transient_local']))
+        self.counts = {'published': 0, 'lockstep_retries': 0, 'lockstep_timeouts': 0,
+                       'loops': 0}
+        self.get_logger().info(
+            f"replaying {p['bag']} at rate {p['rate']:g}"
+            f"{' (lockstep)' if p['lockstep'] else ''}:\n"
+            + topics_summary([self.player.topics[s] for s in self.publishers_by_source]))
+        for topic, reason in self.player.skipped.items():
+            self.get_logger().warning(f'skipping {topic}: {reason}')
+        if self.player.truncated:
+            self.get_logger().warning(f"{p['bag']} was not closed cleanly (killed recorder?): "
+                                      'playing up to its last readable message')
+
+    # ---- set-up -------------------------------------------------------------------------------
+    def _publisher_name(self, source: str) -> str:
+        return self.publishers_by_source[source].topic_name
+
+    def _create_publishers(self) -> None:
+        for source, topic in list(self.player.topics.items()):
+            if self.params['publish_clock'] and topic.output == _CLOCK:
+                self.player.skip(source, '/clock is published from bag time (publish_clock)')
+                continue
+            if topic.message_encoding != 'cdr':
+                self.player.skip(source, f'message encoding {topic.message_encoding!r} is not '
+                                         'ROS 2 CDR')
+                continue
+            adapter = self.adapters.get(source)
+            try:
+                input_class = message_class(topic.type_name)
+                output_class = message_class(adapter.output_type) if adapter else input_class
+            except (ImportError, ValueError) as exc:
+                self.player.skip(source, f'message type {topic.type_name or "(no schema)"} is '
+                                         f'not installed here ({exc})')
+                continue
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topic.qos.depth,
+                             reliability=_RELIABILITY[topic.qos.reliability],
+                             durability=_DURABILITY[topic.qos.durability])
+            try:
+                publisher = self.create_publisher(output_class, topic.output, qos)
+            except Exception as exc:  # noqa: BLE001 - rcl raises several types for bad names
+                raise ParameterError(f"parameter 'remap': cannot publish {source} as "
+                                     f'{topic.output!r}: {exc}') from exc
+            taken = [s for s, pub in self.publishers_by_source.items()
+                     if pub.topic_name == publisher.topic_name]
+            if taken:
+                raise ParameterError(f"parameter 'remap': {source} and {taken[0]} would both be "
+                                     f'published as {publisher.topic_name}')
+            self.player.set_output(source, publisher.topic_name)
+            self.publishers_by_source[source] = publisher
+            self.input_classes[source] = input_class
+            self.output_classes[source] = output_class
+            if topic.qos.note:
+                self.get_logger().warning(f'{source}: {topic.qos.note}')
+        if not self.publishers_by_source:
+            raise ParameterError(f"parameter 'topics': nothing to play in {self.params['bag']} "
+                                 f'(skipped: {self.player.skipped or "none"})')
+
+    # ---- services and inputs ------------------------------------------------------------------
+    def _set_paused(self, paused: bool, response: Trigger.Response) -> Trigger.Response:
+        now = time.monotonic()
+        if self.clock is None:
+            changed = self.paused_at_start != paused
+            self.paused_at_start = paused
+        else:
+            changed = self.clock.pause(now) if paused else self.clock.resume(now)
+        response.success = True
+        response.message = ('paused' if paused else 'playing') + ('' if changed else ' already')
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_pause(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        return self._set_paused(True, response)
+
+    def _on_resume(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        return self._set_paused(False, response)
+
+    def _on_toggle(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        paused = self.clock.paused if self.clock is not None else self.paused_at_start
+        return self._set_paused(not paused, response)
+
+    @property
+    def paused(self) -> bool:
+        return self.clock.paused if self.clock is not None else self.paused_at_start
+
+    def _on_trigger(self, msg: Bool) -> None:
+        self.triggered = self.triggered or bool(msg.data)
+
+    def _on_answer(self, msg: Any) -> None:
+        stamp = _stamp_ns(msg)
+        if stamp is None:
+            self._answers_any += 1
+        else:
+            self._answered.add(stamp)
+
+    # ---- playback -----------------------------------------------------------------------------
+    def _subscriber_count(self, topic: str) -> int:
+        name = self.resolve_topic_name(topic)
+        for publisher in list(self.publishers_by_source.values()) + [self.clock_pub]:
+            if publisher is not None and publisher.topic_name == name:
+                return publisher.get_subscription_count()
+        return self.count_subscribers(name)
+
+    def wait_for_peers(self, spin_once) -> None:
+        """Block until ``required_subscribers``, ``start_trigger`` and (lockstep) a matched
+        answering publisher are there, bounded by ``start_timeout``; never a fixed sleep.
+
+        Meanwhile /clock carries the window's start, so that ``use_sim_time`` nodes already
+        have bag time when the first message comes.
+        """
+        p = self.params
+        deadline = time.monotonic() + p['start_timeout']
+        start_ns = self.player.window[0]
+        while rclpy.ok(context=self.context):
+            self._publish_clock(start_ns, again=True)
+            missing = {t: (self._subscriber_count(t), n) for t, n in
+                       self.required_subscribers.items()}
+            missing = {t: v for t, v in missing.items() if v[0] < v[1]}
+            if self.lockstep_sub is not None and self.lockstep_sub.get_publisher_count() == 0:
+                missing[f"{p['lockstep_output']} publishers"] = (0, 1)
+            if not self.triggered:
+                missing[f"True on {p['start_trigger']}"] = (0, 1)
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"after {p['start_timeout']} s still waiting for " + ', '.join(
+                    f'{t}: {have} of {need}' for t, (have, need) in missing.items()))
+            spin_once(0.05)
+
+    def _publish_clock(self, bag_ns: int, again: bool = False) -> None:
+        """Publish bag time ``bag_ns`` on /clock unless it was reached already
+        (``again``: also when it equals the last one)."""
+        if self.clock_pub is None:
+            return
+        last = self._last_clock_ns
+        if last is not None and (bag_ns < last or bag_ns == last and not again):
+            return
+        self.clock_pub.publish(Clock(clock=_time_msg(bag_ns)))
+        self._last_clock_ns = bag_ns
+
+    def _publish(self, message: ScheduledMessage, again: bool = False
+                 ) -> tuple[bool, Optional[int]]:
+        """Publish one message; return whether to wait for an answer (lockstep) and the
+        stamp it must carry (``None``: the input has no header, any answer counts)."""
+        source = message.source
+        publisher = self.publishers_by_source[source]
+        adapter = self.adapters.get(source)
+        lockstep = self.lockstep_sub is not None and publisher.topic_name == self.lockstep_input
+        decoded = None
+        if adapter is not None or lockstep:
+            try:
+                decoded = deserialize_message(message.data, self.input_classes[source])
+            except Exception as exc:  # noqa: BLE001 - a corrupt message is dropped, not fatal
+                self.counts['dropped_undecodable'] = self.counts.get('dropped_undecodable', 0) + 1
+                self.get_logger().warning(f'dropped an undecodable message on {source}: {exc}',
+                                          throttle_duration_sec=5.0)
+                return False, None
+        self._publish_clock(message.bag_time_ns, again)
+        if adapter is not None:
+            publisher.publish(adapter.convert(decoded, self.output_classes[source]))
+        else:
+            publisher.publish(message.data)
+        if not again:
+            self.counts['published'] += 1
+        return lockstep, _stamp_ns(decoded) if lockstep else None
+
+    def _answered_yet(self, stamp: Optional[int], answers_before: int) -> bool:
+        if stamp is None:
+            return self._answers_any > answers_before
+        if stamp in self._answered:
+            self._answered.discard(stamp)
+            return True
+        return False
+
+    def _wait_answer(self, stamp: Optional[int], answers_before: int, spin_once) -> bool:
+        """Spin until the answer arrives (True) or ``lockstep_timeout`` passes (False)."""
+        deadline = time.monotonic() + self.params['lockstep_timeout']
+        while rclpy.ok(context=self.context):
+            if self._answered_yet(stamp, answers_before):
+                return True
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            spin_once(min(remaining, _MAX_SPIN_S))
+        return False
+
+    def _lockstep(self, step: list[ScheduledMessage], stamp: Optional[int],
+                  answers_before: int, spin_once) -> None:
+        """Wait for the answer to the step's input, publishing the step again if needed."""
+        for attempt in range(1 + self.params['lockstep_retries']):
+            if attempt:
+                self.counts['lockstep_retries'] += 1
+                for message in step:
+                    self._publish(message, again=True)
+            if self._wait_answer(stamp, answers_before, spin_once):
+                return
+            if not rclpy.ok(context=self.context):
+                return
+        self.counts['lockstep_timeouts'] += 1
+        what = 'a message' if stamp is None else f'stamp {stamp * 1e-9:.9f} s'
+        self.get_logger().warning(
+            f'no {self.params["lockstep_output"]} answer to {what} within '
+            f'{self.params["lockstep_timeout"]:g} s, {self.params["lockstep_retries"]} '
+            'times; going on', throttle_duration_sec=5.0)
+
+    def play(self, spin_once=None) -> None:
+        """Play the bag to its end (forever with ``loop``), serving services meanwhile.
+
+        Parameters
+        ----------
+        spin_once : callable, optional
+            ``spin_once(timeout_s)`` processing this node's callbacks; by default
+            ``rclpy.spin_once(self, ...)``.  Tests pass an executor's that also spins theirs.
+        """
+        if spin_once is None:
+            def spin_once(timeout: float) -> None:
+                rclpy.spin_once(self, timeout_sec=timeout)
+        self.wait_for_peers(spin_once)
+        lockstep = self.lockstep_sub is not None
+        self.clock = PlaybackClock(self.params['rate'], time.monotonic(), self.paused_at_start)
+        clock_period = 1.0 / self.params['clock_frequency']
+        next_clock = time.monotonic()
+        loop = 0
+        # lockstep: the messages since the last answered input, published again on a retry
+        step: list[ScheduledMessage] = []
+        answers_before = 0
+        self.get_logger().info('playback started' + (' (paused)' if self.clock.paused else ''))
+        try:
+            for message in self.player.messages():
+                if message.loop != loop:
+                    loop = message.loop
+                    self.counts['loops'] = loop
+                    self._last_clock_ns = None  # the bag clock starts over
+                while rclpy.ok(context=self.context):
+                    now = time.monotonic()
+                    wait = 0.0 if lockstep and not self.clock.paused else \
+                        self.clock.wait_s(message.play_time_ns, now)
+                    if wait <= 0:
+                        break
+                    if now >= next_clock:
+                        # bag time now: the next message's time less what is still to wait
+                        self._publish_clock(message.bag_time_ns - int(
+                            (message.play_time_ns - self.clock.play_time_ns(now))))
+                        next_clock = now + clock_period
+                    spin_once(max(0.0, min(wait, next_clock - now, _MAX_SPIN_S)))
+                if not rclpy.ok(context=self.context):
+                    return
+                if lockstep:
+                    if not step:
+                        answers_before = self._answers_any
+                    step.append(message)
+                wait_answer, stamp = self._publish(message)
+                if wait_answer:
+                    self._lockstep(step, stamp, answers_before, spin_once)
+                    step = []
+                    self.clock.hold(message.play_time_ns, time.monotonic())
+                else:
+                    spin_once(0.0)
+        except PlaybackError as exc:
+            self.get_logger().error(str(exc))
+        self._flush()
+        for problem in self.player.problems:
+            self.get_logger().warning(problem)
+        self.get_logger().info(self.shutdown_report())
+
+    def _flush(self) -> None:
+        """Let reliable subscribers acknowledge what was sent before the process exits."""
+        for publisher in list(self.publishers_by_source.values()) + [self.clock_pub]:
+            if publisher is not None and publisher.get_subscription_count() > 0:
+                publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
+
+    def shutdown_report(self) -> str:
+        extra = ', '.join(f'{k}={v}' for k, v in self.counts.items() if k != 'published')
+        return f'{self.player.report()}; {extra}'
+
+
+def main(args=None) -> int:
+    # Publish synchronously, in call order, as the simulator does: a consumer then sees the
+    # messages of one instant in the recorded order (e.g. an observation before its odometry).
+    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+
+    def spin(node: ReplayNode) -> None:
+        try:
+            node.play()
+        except TimeoutError as exc:
+            node.get_logger().error(str(exc))
+            raise SystemExit(1) from exc
+    return run_node(ReplayNode, args, spin)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,333 @@
+"""Re-run a recorded tracking run: replay its inputs into a fresh tracker, compare commands.
+
+``sdc-guidance rerun RUN`` takes a run directory written by the demo (``bag/`` and
+``tracker_parameters.yaml``) or a bag plus the tracker's parameter file, and
+
+1. writes the recorded inputs (the simulator's topics ``/clock``, ``target/ground_truth``,
+   ``target/observation``, ``odom``) into a new bag, ordered step by step by header stamp
+   and, within one step, in the simulator's publication order (:func:`prepare_inputs`),
+2. starts a recorder, a tracker with the recorded parameters and the ``replay`` node in
+   lockstep: odometry k is published only after the tracker answered odometry k-1, so
+   nothing is lost and the timing cannot change the result,
+3. compares the new ``cmd_vel`` with the recorded one stamp by stamp
+   (:func:`compare_commands`): the tracker stamps each command with its odometry's stamp.
+
+For the deterministic tracker on lockstep sim time the difference is zero.  This module
+never imports rclpy: the nodes run as processes (:class:`sdc_guidance.launcher.ProcessGroup`).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import yaml
+
+from sdc_guidance.bag.player import cdr_stamp_ns
+from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
+from sdc_guidance.bag.writer import McapBagWriter
+from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, OBSERVATION, ODOM,
+                                   RECORDER_READY, TRACKING_TOPICS)
+from sdc_guidance.launcher import ProcessGroup, ros_args
+
+__all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
+           'find_recorded_run', 'prepare_inputs', 'run_rerun']
+
+#: The simulator's topics, in the order it publishes them within one step.
+INPUT_TOPICS = (CLOCK, GROUND_TRUTH, OBSERVATION, ODOM)
+TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
+NS_PER_S = 1_000_000_000
+
+
+class RerunError(RuntimeError):
+    """The run cannot be re-run (missing bag or parameters) or a node failed."""
+
+
+def _absolute(topic: str) -> str:
+    return topic if topic.startswith('/') else '/' + topic
+
+
+def _load_node_parameters(path: Path) -> dict:
+    """Parameters of a ROS 2 parameter file, all node sections merged."""
+    data = yaml.safe_load(path.read_text()) or {}
+    params: dict = {}
+    for section in data.values():
+        params.update((section or {}).get('ros__parameters', {}))
+    return params
+
+
+def find_recorded_run(path: str | os.PathLike[str],
+                      tracker_parameters: Optional[str | os.PathLike[str]] = None
+                      ) -> tuple[Path, dict]:
+    """Bag and tracker parameters of a recorded run.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A run directory (holding ``bag/``) or a bag directory / ``.mcap`` file.
+    tracker_parameters : str or os.PathLike, optional
+        ROS 2 parameter file of the recorded tracker; default: ``tracker_parameters.yaml``
+        in the run directory, else the ``tracker_parameters`` of its ``summary.json``.
+
+    Returns
+    -------
+    (pathlib.Path, dict)
+        Bag path and tracker parameters.
+
+    Raises
+    ------
+    RerunError
+        If there is no bag or the parameters cannot be recovered.
+    """
+    path = Path(path)
+    run_dir = path if (path / 'bag').exists() else path.parent
+    bag = path / 'bag' if (path / 'bag').exists() else path
+    if not bag.exists():
+        raise RerunError(f'no bag at {str(bag)!r}')
+    if tracker_parameters is not None:
+        return bag, _load_node_parameters(Path(tracker_parameters))
+    stored = run_dir / TRACKER_PARAMETERS_FILE
+    if stored.is_file():
+        return bag, _load_node_parameters(stored)
+    summary = run_dir / 'summary.json'
+    if summary.is_file():
+        params = json.loads(summary.read_text()).get('tracker_parameters')
+        if params:
+            # runs from before the parameter file: the demo always added these
+            return bag, {**params, 'use_sim_time': True, 'transient_local': True}
+    raise RerunError(f'cannot recover the tracker parameters of {str(path)!r}: no '
+                     f'{TRACKER_PARAMETERS_FILE} or summary.json beside the bag; pass them '
+                     'with --tracker-params FILE')
+
+
+def prepare_inputs(bag: str | os.PathLike[str], output: str | os.PathLike[str]) -> dict[str, int]:
+    """Write a recorded run's inputs into a bag ordered for lockstep replay.
+
+    Messages are sorted by their stamp (``header.stamp``; the clock value for ``/clock``)
+    and, for one stamp, in the order of :data:`INPUT_TOPICS`; each is logged at its stamp,
+    so replaying it yields the simulator's sequence whatever order the recorder received it
+    in.  The bytes are the recorded ones.
+
+    Parameters
+    ----------
+    bag : str or os.PathLike
+        Recorded bag.
+    output : str or os.PathLike
+        Bag directory to create.
+
+    Returns
+    -------
+    dict of str to int
+        Messages written per topic.
+
+    Raises
+    ------
+    RerunError
+        If the bag has no odometry to replay.
+    """
+    wanted = [_absolute(t) for t in INPUT_TOPICS]
+    info = topic_info(bag)
+    present = [t for t in wanted if t in info]
+    if _absolute(ODOM) not in present:
+        raise RerunError(f'{bag}: no {_absolute(ODOM)} to replay (topics: {sorted(info)})')
+    rank = {topic: k for k, topic in enumerate(wanted)}
+    messages = sorted(((cdr_stamp_ns(m.data), rank[m.topic], k, m)
+                       for k, m in enumerate(read_raw_messages(bag, present))),
+                      key=lambda item: item[:3])
+    counts = {t: 0 for t in present}
+    with McapBagWriter(output) as writer:
+        for topic in present:
+            offered = info[topic].offered_qos_profiles
+            if not isinstance(offered, str):
+                offered = yaml.safe_dump(offered, sort_keys=False).strip() if offered else ''
+            writer.add_topic(topic, info[topic].type_name, offered)
+        for stamp, _, _, message in messages:
+            writer.write(message.topic, message.data, stamp)
+            counts[message.topic] += 1
+    return counts
+
+
+def command_series(bag: str | os.PathLike[str], topic: str = CMD_VEL
+                   ) -> dict[int, tuple[float, float]]:
+    """Commands of a bag by header stamp.
+
+    Returns
+    -------
+    dict of int to (float, float)
+        Stamp (ns) -> (``linear.x`` speed in m/s, ``angular.z`` turn rate in rad/s).
+
+    Raises
+    ------
+    RerunError
+        If the commands carry no stamp (plain Twist) or one stamp occurs twice.
+    """
+    commands: dict[int, tuple[float, float]] = {}
+    for _, _, msg in read_messages(bag, [_absolute(topic)]):
+        if not hasattr(msg, 'header'):
+            raise RerunError(f'{bag}: {topic} is not stamped (Twist), commands cannot be matched')
+        stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+        if stamp in commands:
+            raise RerunError(f'{bag}: two {topic} commands stamped {stamp * 1e-9:.9f} s')
+        commands[stamp] = (float(msg.twist.linear.x), float(msg.twist.angular.z))
+    return commands
+
+
+def compare_commands(recorded: dict[int, tuple[float, float]],
+                     rerun: dict[int, tuple[float, float]], tolerance: float = 1e-9) -> dict:
+    """Difference between two command series matched by stamp.
+
+    Parameters
+    ----------
+    recorded, rerun : dict of int to (float, float)
+        As :func:`command_series` returns them.
+    tolerance : float
+        Largest absolute difference (m/s or rad/s) that still counts as equal.
+
+    Returns
+    -------
+    dict
+        Counts (recorded, rerun, matched, missing from / extra in the rerun), max and RMS
+        of the turn-rate and speed differences over matched stamps, and the first
+        divergence: the earliest stamp where a difference exceeds ``tolerance`` or a
+        recorded command is missing (``first_divergence_stamp_s``, and
+        ``first_divergence_s`` counted from the first recorded command), ``None`` if none.
+    """
+    matched = sorted(set(recorded) & set(rerun))
+    missing = sorted(set(recorded) - set(rerun))
+    extra = sorted(set(rerun) - set(recorded))
+    old = np.array([recorded[s] for s in matched], dtype=float).reshape(-1, 2)
+    new = np.array([rerun[s] for s in matched], dtype=float).reshape(-1, 2)
+    diff = np.abs(new - old)
+    # NaN never compares equal: a non-finite difference is a divergence
+    diff[~np.isfinite(diff)] = math.inf
+
+    def stats(column: np.ndarray) -> tuple[float, float]:
+        if column.size == 0:
+            return 0.0, 0.0
+        return float(column.max()), float(np.sqrt(np.mean(column ** 2)))
+
+    max_turn, rms_turn = stats(diff[:, 1])
+    max_speed, rms_speed = stats(diff[:, 0])
+    diverged = [s for s, d in zip(matched, diff.max(axis=1) if diff.size else []) if d > tolerance]
+    first = min(diverged[:1] + missing[:1], default=None)
+    start = min(recorded) if recorded else 0
+    return {
+        'commands_recorded': len(recorded),
+        'commands_rerun': len(rerun),
+        'commands_matched': len(matched),
+        'missing_in_rerun': len(missing),
+        'extra_in_rerun': len(extra),
+        'max_abs_turn_rate_difference': max_turn,
+        'rms_turn_rate_difference': rms_turn,
+        'max_abs_speed_difference': max_speed,
+        'rms_speed_difference': rms_speed,
+        'tolerance': float(tolerance),
+        'diverging_commands': len(diverged),
+        'first_divergence_stamp_s': None if first is None else first * 1e-9,
+        'first_divergence_s': None if first is None else (first - start) * 1e-9,
+        'identical': not missing and not extra and max_turn == 0.0 and max_speed == 0.0,
+        'within_tolerance': first is None and not extra,
+    }
+
+
+def _last_int(path: Path, pattern: str) -> Optional[int]:
+    try:
+        found = re.findall(pattern, path.read_text())
+    except OSError:
+        return None
+    return int(found[-1]) if found else None
+
+
+def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[str]] = None,
+              tracker_parameters: Optional[str | os.PathLike[str]] = None,
+              tracker_overrides: Optional[dict[str, Any]] = None, tolerance: float = 1e-9,
+              domain_id: Optional[int] = None, timeout: float = 600.0) -> dict:
+    """Replay a recorded run's inputs into a fresh tracker and compare its commands.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Run directory or bag (see :func:`find_recorded_run`).
+    output : str or os.PathLike, optional
+        Directory to create for the re-run (``inputs/`` bag, ``bag/`` recording, ``logs/``,
+        ``tracker_parameters.yaml``, ``rerun.json``); default ``<run>/rerun-<time>``.
+    tracker_parameters : str or os.PathLike, optional
+        Parameter file of the recorded tracker, if the run directory lacks one.
+    tracker_overrides : dict, optional
+        Parameters to change for the new tracker (an experiment: expect a divergence).
+    tolerance : float
+        See :func:`compare_commands`.
+    domain_id : int, optional
+        ROS domain for the processes; default: the demo's isolated choice.
+    timeout : float
+        Wall seconds the replay may take.
+
+    Returns
+    -------
+    dict
+        :func:`compare_commands`'s report plus paths, the tracker parameters used and the
+        replay's lockstep timeouts; also written to ``<output>/rerun.json``.
+
+    Raises
+    ------
+    RerunError
+        If the run cannot be found or a node fails.
+    """
+    from sdc_guidance.demo import isolated_environment, write_node_parameters
+
+    bag, params = find_recorded_run(path, tracker_parameters)
+    params = {**params, **(tracker_overrides or {}), 'use_sim_time': True}
+    if not params.get('stamped_cmd_vel', True):
+        raise RerunError('the tracker publishes plain Twist (stamped_cmd_vel false): its '
+                         'commands carry no stamp to match them by')
+    base = Path(path) if (Path(path) / 'bag').exists() else Path(bag).parent
+    stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
+    out = Path(output) if output is not None else base / f'rerun-{stamp}'
+    if out.exists() and any(out.iterdir()):
+        raise RerunError(f'output directory {str(out)!r} is not empty')
+    out.mkdir(parents=True, exist_ok=True)
+    inputs, recording, logs = out / 'inputs', out / 'bag', out / 'logs'
+    counts = prepare_inputs(bag, inputs)
+    tracker_file = write_node_parameters(str(out / TRACKER_PARAMETERS_FILE), params)
+    transient = bool(params.get('transient_local', False))
+    replay_params = {
+        'bag': str(inputs), 'publish_clock': False, 'lockstep': True,
+        'lockstep_input': ODOM, 'lockstep_output': CMD_VEL,
+        'lockstep_output_type': 'geometry_msgs/msg/TwistStamped',
+        'transient_local': transient, 'start_trigger': RECORDER_READY,
+        # the tracker and the recorder on every stream (the tracker's clock subscription
+        # counts for /clock): the same handshake as the demo's simulator
+        'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
+                                 f'{GROUND_TRUTH}=1'],
+    }
+    group = ProcessGroup(str(logs), isolated_environment(domain_id))
+    with group:
+        # all at once: the replay starts only when the recorder reports every publisher
+        # matched (start_trigger) and the tracker and recorder are subscribed
+        group.start('recorder', ros_args({'output': str(recording), 'topics': TRACKING_TOPICS,
+                                          'use_sim_time': True}))
+        group.start('tracker', ros_args(params_file=tracker_file))
+        replay = group.start('replay', ros_args(replay_params))
+        try:
+            replay.wait(timeout=timeout)
+        except Exception as exc:  # subprocess.TimeoutExpired
+            raise RerunError(f'replay did not finish within {timeout} s; logs in {logs}') from exc
+        codes = group.stop()
+    if any(code != 0 for code in codes.values()):
+        raise RerunError(f'a node failed: exit codes {codes}; logs in {logs}')
+
+    report = compare_commands(command_series(bag), command_series(recording), tolerance)
+    report.update({
+        'recorded_bag': str(bag), 'rerun_bag': str(recording), 'inputs_bag': str(inputs),
+        'inputs_replayed': counts, 'tracker_parameters': params,
+        'lockstep_timeouts': _last_int(logs / 'replay.log', r'lockstep_timeouts=(\d+)'),
+        'lockstep_retries': _last_int(logs / 'replay.log', r'lockstep_retries=(\d+)'),
+        'rerun_commands_published': _last_int(logs / 'tracker.log', r'published (\d+) commands'),
+    })
+    (out / 'rerun.json').write_text(json.dumps(report, indent=2, default=float))
+    return report
