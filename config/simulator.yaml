@@ -9,7 +9,7 @@
     lockstep_timeout: 2.0        # s of wall time to wait for that command
     real_time_factor: 1.0        # when lockstep is false: simulated seconds per wall second
     required_subscribers: ["odom=1"]  # start once each topic=count is met (tracker, recorder, ...)
-    start_trigger: ''            # e.g. recorder/ready: also wait for a recorder to match every publisher
+    start_triggers: ['']         # e.g. [recorder/ready, tracker/ready]: wait until they hear every stream
     start_timeout: 30.0          # s of wall time to wait for them
     transient_local: false       # true: cmd_vel subscribed transient-local (with a transient-local controller)
     frame_id: map

@@ -1,7 +1,7 @@
 # ROS 2 parameter file for `ros2 run sdc_guidance tracker --ros-args --params-file ...`
 /**:
   ros__parameters:
-    policy_table: ''             # path to a .npz table; '' = the table shipped with the package
+    policy_table: ''             # .npz file; '' = shipped table; builtin:observation_loss_0.01_0.1 or _0.05_0.5
     interpolation: linear        # linear | nearest (seed §3.4)
     speed: 10.0                  # m/s, must match the table
     nominal_distance: 50.0       # m, must match the table
@@ -12,3 +12,5 @@
     max_observation_age: 1.0     # s; older observations are stale and dropped
     max_odom_age: 0.5            # s; no command is computed from older odometry
     diagnostics_period: 1.0      # s
+    tau_clock: stamps            # tau = odom stamp - sighting stamp; 'node' = node clock at arrival
+    lost_after: 0.5              # s; diagnostics call the target lost past this age

@@ -631,7 +631,7 @@ def test_tracker_demo_launch_description(colcon_install, monkeypatch):
         assert _param_dicts(simulator)['use_sim_time'] is False
         assert LaunchConfiguration('record') in _predicate(simulator.condition)
     assert RECORDED_RUN_SIMULATOR.items() <= _param_dicts(recorded).items()
-    assert 'start_trigger' not in _param_dicts(plain)
+    assert 'start_triggers' not in _param_dicts(plain)
     (tracker_node,), (recorder_node,) = nodes['tracker'], nodes['recorder']
     assert _param_files(tracker_node) == [str(config / 'tracker.yaml')]
     for path in _param_files(recorded) + _param_files(tracker_node):

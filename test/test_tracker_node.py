@@ -181,6 +181,8 @@ def test_plain_twist_option(ros_context):
     ('interpolation:=cubic', 'interpolation'),
     ('max_observation_age:=-1.0', 'max_observation_age'),
     ('policy_table:=/nonexistent/table.npz', 'policy_table'),
+    ('policy_table:=builtin:no_such_table', 'policy_table'),
+    ('tau_clock:=gps', 'tau_clock'),
 ])
 def test_invalid_parameter_stops_startup_naming_it(override, name, ros_domain_env):
     proc = subprocess.run([sys.executable, '-m', 'sdc_guidance.nodes.tracker', '--ros-args',
@@ -194,3 +196,48 @@ def test_parameter_error_in_process(ros_context):
     with pytest.raises(ParameterError, match="'interpolation'"):
         TrackerNode(context=ros_context,
                     parameter_overrides=[Parameter('interpolation', value='spline')])
+
+
+@pytest.mark.parametrize('clock', ['stamps', 'node'])
+def test_loss_table_reads_tau_since_last_sighting(ros_context, loss_tables, clock):
+    """With an observation-loss table the command is u(r, phi, tau) with (r, phi) measured to
+    the last sighting and tau the time since it, on the configured clock; a new sighting
+    resets tau to 0; diagnostics publish tau and the regime."""
+    from sdc_guidance.policy.defaults import builtin_table_path
+    name = 'observation_loss_0.01_0.1'
+    law = TrackingLaw(loss_tables[name], 'linear')
+    h = Harness(ros_context, [Parameter('policy_table', value=f'builtin:{name}'),
+                              Parameter('tau_clock', value=clock),
+                              Parameter('max_observation_age', value=30.0),
+                              Parameter('diagnostics_period', value=0.05)])
+    try:
+        assert h.tracker.table_path == builtin_table_path(name)
+        # a sighting 12.5 s old on arrival (accepted: younger than max_observation_age)
+        seen = h.now() - 12.5
+        h.send_observation(0.0, 0.0, stamp=seen)
+        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        h.send_odom(-40.0, 0.0, -2.0, stamp=seen + 12.5)
+        assert h.settle(1)
+        # tau is how far the odometry is from the sighting: by stamps 12.5 s; by the node clock
+        # the (small) wall time between the sighting's and the odometry's arrival
+        tau = h.tracker.last_state[2]
+        if clock == 'stamps':
+            assert tau == pytest.approx(12.5)
+        else:
+            assert 0.0 <= tau < 5.0
+        r, phi = relative_state(-40.0, 0.0, -2.0, 0.0, 0.0)     # phi = 2 rad, r = 40 m
+        assert h.commands[-1].twist.angular.z == pytest.approx(
+            float(law.command(r, phi, tau)[0]), abs=1e-12)
+        if clock == 'stamps':
+            assert float(law.command(r, phi, tau)[0]) != float(law.command(r, phi, 0.0)[0])
+            assert spin_until(h.executor, lambda: any(
+                {kv.key: kv.value for kv in st.values}.get('target') ==
+                'lost: anticipating policy' for d in h.diagnostics for st in d.status))
+            again = h.now()
+            h.send_observation(5.0, 0.0, stamp=again)           # found again: tau resets
+            assert spin_until(h.executor, lambda: h.tracker.target == (5.0, 0.0))
+            h.send_odom(-40.0, 0.0, -2.0, stamp=again)
+            assert h.settle(2)
+            assert h.tracker.last_state[2] == 0.0
+    finally:
+        h.destroy()

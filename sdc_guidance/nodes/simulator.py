@@ -15,6 +15,7 @@ import math
 import os
 import sys
 import time
+from functools import partial
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -49,8 +50,8 @@ PARAMETERS = (
          low_open=True),
     Spec('required_subscribers', ['odom=1'], "start once each 'topic=count' has that many "
          'subscribers (e.g. the tracker and a recorder); cmd_vel counts include the simulator'),
-    Spec('start_trigger', '', "also wait for True on this std_msgs/Bool topic (latched), e.g. "
-         "a recorder's 'recorder/ready'; '' = do not wait"),
+    Spec('start_triggers', [''], "also wait for True on each of these std_msgs/Bool topics "
+         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = none"),
     Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
     Spec('transient_local', False, 'subscribe cmd_vel transient-local, so a command sent before '
          "the controller's writer matched us is not lost (it must publish transient-local)"),
@@ -126,9 +127,9 @@ class SimulatorNode(Node):
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
                                                 contract_qos(p['transient_local']))
-        self.triggered = not p['start_trigger']
-        if p['start_trigger']:
-            self.create_subscription(Bool, p['start_trigger'], self.on_trigger,
+        self.waiting_for = {t for t in p['start_triggers'] if t}
+        for topic in self.waiting_for:
+            self.create_subscription(Bool, topic, partial(self.on_trigger, topic),
                                      ready_signal_qos())
 
         self.turn_rate = 0.0              # held command, rad/s
@@ -140,8 +141,9 @@ class SimulatorNode(Node):
                        'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_trigger(self, msg: Bool) -> None:
-        self.triggered = self.triggered or bool(msg.data)
+    def on_trigger(self, topic: str, msg: Bool) -> None:
+        if msg.data:
+            self.waiting_for.discard(topic)
 
     def on_command(self, msg) -> None:
         stamped = isinstance(msg, TwistStamped)
@@ -211,8 +213,8 @@ class SimulatorNode(Node):
             # matched, not merely on the graph: the first command must reach us
             if p['lockstep'] and self.cmd_sub.get_publisher_count() == 0:
                 missing['cmd_vel publishers'] = (0, 1)
-            if not self.triggered:
-                missing[f"True on {p['start_trigger']}"] = (0, 1)
+            for topic in sorted(self.waiting_for):
+                missing[f'True on {topic}'] = (0, 1)
             if not missing:
                 return
             if time.monotonic() > deadline:

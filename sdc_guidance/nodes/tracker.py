@@ -1,7 +1,9 @@
 """`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (seed ch. 4).
 
 Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped)
-Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics
+Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
+            tracker/ready (std_msgs/Bool, latched: True once odom and target/observation are
+            matched with a publisher)
 
 One command per accepted odometry message, stamped with the odometry's stamp (the simulator's
 lockstep waits for exactly that stamp).  The law itself is
@@ -23,14 +25,16 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from std_msgs.msg import Bool
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.geometry import relative_state
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
-                                         stamp_to_seconds)
+                                         ready_signal_qos, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
@@ -64,6 +68,8 @@ PARAMETERS = (
          "odometry stamp minus observation stamp (follows sim time and bag replay), 'node' = "
          "the node clock (wall time, or /clock with use_sim_time) at the odometry's arrival",
          choices=('stamps', 'node')),
+    Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
+         'older than this, s (the law itself reads tau directly)', low=0.0),
 )
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
@@ -86,9 +92,16 @@ class TrackerNode(Node):
                                              contract_qos(self.params['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         # observation first: when both are ready, the executor serves the older subscription first
-        self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos)
-        self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)
+        self.inputs = [
+            self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
+            self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
+        # latched True on tracker/ready once both inputs are matched with a publisher, so a
+        # simulator can wait for this side of the match too; a steady-clock timer, because
+        # on sim time nothing ticks before the simulator starts
+        self.ready_pub = self.create_publisher(Bool, contract.TRACKER_READY, ready_signal_qos())
+        self.ready_timer = self.create_timer(0.02, self.announce_ready,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         frame = self.params['frame_id']
         self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
@@ -122,6 +135,11 @@ class TrackerNode(Node):
 
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def announce_ready(self) -> None:
+        if all(sub.get_publisher_count() > 0 for sub in self.inputs):
+            self.ready_pub.publish(Bool(data=True))
+            self.ready_timer.cancel()
 
     def clock_time(self, stamp) -> float:
         """Now on the tau clock: the message stamp, or the node clock at its arrival."""
@@ -166,7 +184,7 @@ class TrackerNode(Node):
         level = DiagnosticStatus.OK if inside else DiagnosticStatus.WARN
         tau = self.last_state[2]
         values = {'regime': self.regime, 'r': self.last_state[0], 'phi': self.last_state[1],
-                  'tau': tau, 'target': observation_state(tau, self.params['max_observation_age'],
+                  'tau': tau, 'target': observation_state(tau, self.params['lost_after'],
                                                self.law.anticipates_loss),
                   'commands_sent': self.commands_sent, 'policy_table': self.table_path,
                   'interpolation': self.params['interpolation']}
