@@ -32,7 +32,7 @@ from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, OBSERVATION, ODOM,
-                                   RECORDER_READY, TRACKING_TOPICS)
+                                   RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
 from sdc_guidance.launcher import ProcessGroup, ros_args
 
 __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
@@ -299,7 +299,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         'bag': str(inputs), 'publish_clock': False, 'lockstep': True,
         'lockstep_input': ODOM, 'lockstep_output': CMD_VEL,
         'lockstep_output_type': 'geometry_msgs/msg/TwistStamped',
-        'transient_local': transient, 'start_trigger': RECORDER_READY,
+        'transient_local': transient, 'start_triggers': [RECORDER_READY, TRACKER_READY],
         # the tracker and the recorder on every stream (the tracker's clock subscription
         # counts for /clock): the same handshake as the demo's simulator
         'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
@@ -308,7 +308,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     group = ProcessGroup(str(logs), isolated_environment(domain_id))
     with group:
         # all at once: the replay starts only when the recorder reports every publisher
-        # matched (start_trigger) and the tracker and recorder are subscribed
+        # matched and the tracker hears its inputs (start_triggers), and both are subscribed
         group.start('recorder', ros_args({'output': str(recording), 'topics': TRACKING_TOPICS,
                                           'use_sim_time': True}))
         group.start('tracker', ros_args(params_file=tracker_file))

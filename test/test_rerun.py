@@ -65,27 +65,13 @@ def test_rerun_reproduces_every_recorded_command(run, tmp_path):
 
     recorded = command_series(run_dir / 'bag')
     rerun = command_series(tmp_path / 'rerun' / 'bag')
-    later = sorted(recorded)[1:]
-    # from the second step on, every command is bit-identical
-    assert [rerun[s] for s in later] == [recorded[s] for s in later]
-    first = min(recorded)
-    if recorded[first] == rerun[first]:
-        assert report['identical'] and report['within_tolerance']
-        assert report['max_abs_turn_rate_difference'] == 0.0
-        assert report['rms_turn_rate_difference'] == 0.0
-        assert report['first_divergence_s'] is None
-    else:
-        # Known, rare start-up race of the recorded run (simulator/demo, not the replay): the
-        # simulator starts once its writers are matched, which the tracker's observation reader
-        # may not be yet; observation 0 then arrives after odometry 0 and the recorded tracker
-        # held its waiting circle, v/d, for that one step.  The re-run, which hands the step
-        # over in order, must flag exactly that step.
-        params = report['tracker_parameters']
-        hold = min(params['speed'] / params['nominal_distance'], params['max_turn_rate'])
-        assert recorded[first][1] == hold != rerun[first][1]
-        assert report['diverging_commands'] == 1
-        assert report['first_divergence_s'] == 0.0
-        assert not report['within_tolerance']
+    # every command is bit-identical: the recorded run's simulator and the re-run's replay
+    # both start only once the tracker reports its inputs matched (tracker/ready)
+    assert rerun == recorded
+    assert report['identical'] and report['within_tolerance']
+    assert report['max_abs_turn_rate_difference'] == 0.0
+    assert report['rms_turn_rate_difference'] == 0.0
+    assert report['first_divergence_s'] is None
 
 
 def test_rerun_cli_reports_a_changed_parameter_as_divergence(run, tmp_path, capsys):

@@ -25,7 +25,7 @@ Readiness: once every listed topic is subscribed (or after the first graph scan
 when recording everything) the node logs ``recorder ready`` and creates
 ``<output>/.ready``.  Once, in addition, every publisher of every listed topic is
 matched with its subscription, it publishes ``True`` on the latched ``~/ready``
-(std_msgs/Bool): the simulator's ``start_trigger`` waits for it so that no message is lost
+(std_msgs/Bool): the simulator's ``start_triggers`` wait for it so that no message is lost
 to endpoint matching.  SIGINT and SIGTERM close the bag cleanly and exit 0.
 """
 from __future__ import annotations

@@ -21,7 +21,7 @@ waits, bounded by ``lockstep_timeout`` wall seconds, for a ``lockstep_output`` (
 then gets every input in order however slow it is (``sdc-guidance rerun`` uses this).  An
 unanswered step is published once more (``lockstep_retries``): a best-effort ``/clock``
 reader that matched late may have missed the clock and dropped the step as from the future.
-``required_subscribers``/``start_trigger`` hold the start until the listeners are matched.
+``required_subscribers``/``start_triggers`` hold the start until the listeners are matched.
 
 Topics whose type is not installed here, or that are not CDR, are skipped and reported; a
 truncated bag (killed recorder) plays up to its last readable message.  The node exits 0
@@ -32,6 +32,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from functools import partial
 from typing import Any, Optional
 
 import rclpy
@@ -76,8 +77,8 @@ PARAMETERS = (
          low=1),
     Spec('required_subscribers', STRING_ARRAY, "start once each 'topic=count' (published "
          'names) has that many matched subscriptions'),
-    Spec('start_trigger', '', 'also wait for True on this std_msgs/Bool topic (latched), e.g. '
-         "a recorder's 'recorder/ready'; '' = do not wait"),
+    Spec('start_triggers', [''], 'also wait for True on each of these std_msgs/Bool topics '
+         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = do not wait"),
     Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
     Spec('lockstep', False, 'after each lockstep_input message wait for the lockstep_output '
          'message with its stamp, ignoring recorded timing'),
@@ -163,9 +164,9 @@ class ReplayNode(Node):
                               ('~/toggle_paused', self._on_toggle)):
             self.create_service(Trigger, name, handler)
 
-        self.triggered = not p['start_trigger']
-        if p['start_trigger']:
-            self.create_subscription(Bool, p['start_trigger'], self._on_trigger,
+        self.waiting_for = {t for t in p['start_triggers'] if t}
+        for topic in sorted(self.waiting_for):
+            self.create_subscription(Bool, topic, partial(self._on_trigger, topic),
                                      ready_signal_qos())
         self.lockstep_input = self.resolve_topic_name(p['lockstep_input'])
         self.lockstep_sub = None
@@ -266,8 +267,9 @@ class ReplayNode(Node):
     def paused(self) -> bool:
         return self.clock.paused if self.clock is not None else self.paused_at_start
 
-    def _on_trigger(self, msg: Bool) -> None:
-        self.triggered = self.triggered or bool(msg.data)
+    def _on_trigger(self, topic: str, msg: Bool) -> None:
+        if msg.data:
+            self.waiting_for.discard(topic)
 
     def _on_answer(self, msg: Any) -> None:
         stamp = _stamp_ns(msg)
@@ -285,7 +287,7 @@ class ReplayNode(Node):
         return self.count_subscribers(name)
 
     def wait_for_peers(self, spin_once) -> None:
-        """Block until ``required_subscribers``, ``start_trigger`` and (lockstep) a matched
+        """Block until ``required_subscribers``, ``start_triggers`` and (lockstep) a matched
         answering publisher are there, bounded by ``start_timeout``; never a fixed sleep.
 
         Meanwhile /clock carries the window's start, so that ``use_sim_time`` nodes already
@@ -301,8 +303,8 @@ class ReplayNode(Node):
             missing = {t: v for t, v in missing.items() if v[0] < v[1]}
             if self.lockstep_sub is not None and self.lockstep_sub.get_publisher_count() == 0:
                 missing[f"{p['lockstep_output']} publishers"] = (0, 1)
-            if not self.triggered:
-                missing[f"True on {p['start_trigger']}"] = (0, 1)
+            for topic in sorted(self.waiting_for):
+                missing[f'True on {topic}'] = (0, 1)
             if not missing:
                 return
             if time.monotonic() > deadline:
