@@ -29,6 +29,8 @@ setup(
             'tracker = sdc_guidance.nodes.tracker:main',
             'recorder = sdc_guidance.nodes.recorder:main',
             'replay = sdc_guidance.nodes.replay:main',
+            'formation_agent = sdc_guidance.nodes.formation_agent:main',
+            'team_simulator = sdc_guidance.nodes.team_simulator:main',
             'sdc-guidance = sdc_guidance.cli:main',
         ],
     },

@@ -114,7 +114,13 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
                                               r'published (\d+) commands'),
         'lockstep_timeouts': _count_from_log(os.path.join(run_dir, 'logs', 'simulator.log'),
                                              r'lockstep_timeouts=(\d+)'),
+        # the fixed-rate tracker updates at every command; a self-triggered one less often
+        'command_updates': _count_from_log(os.path.join(run_dir, 'logs', 'tracker.log'),
+                                           r'(\d+) command updates'),
     })
+    if summary['command_updates'] is not None and summary['duration_s'] > 0:
+        summary['updates_per_second'] = summary['command_updates'] / summary['duration_s']
+        summary['commands_per_second'] = summary['commands_published'] / summary['duration_s']
     with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
         json.dump(summary, f, indent=2, default=float)
     plot_tracking_run(series, os.path.join(run_dir, 'summary.png'),
@@ -132,3 +138,52 @@ def _count_from_log(path: str, pattern: str) -> Optional[int]:
     with open(path) as f:
         found = re.findall(pattern, f.read())
     return int(found[-1]) if found else None
+
+
+# ------------------------------------------------------------------ formation scenario (ch. 6)
+def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents: int = 5,
+                       mode: str = 'cuf', seed: int = 1, domain_id: Optional[int] = None,
+                       timeout: float = 900.0, distances=None) -> dict:
+    """Five (``agents``) formation_agent processes, a team_simulator and a recorder over DDS.
+
+    Each agent observes all others with the pentagon's δ_mn (side 5 m; or ``distances``,
+    an (N, N) array); the simulator runs in lockstep on sim time.  Writes
+    ``<output_root>/<stamp>/{bag,summary.json,logs}`` and returns the summary.
+    """
+    import numpy as np
+
+    from sdc_guidance.analysis.formation import formation_summary_from_bag
+    from sdc_guidance.models.team import pentagon_distances
+
+    D = np.asarray(distances if distances is not None else pentagon_distances(), float)
+    names = [f'agent{i}' for i in range(agents)]
+    stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S-formation')
+    run_dir = os.path.abspath(os.path.join(output_root, stamp))
+    os.makedirs(run_dir, exist_ok=True)
+    bag = os.path.join(run_dir, 'bag')
+    topics = ['/clock', '/diagnostics'] + [f'/{a}/{t}' for a in names for t in ('odom', 'cmd_vel')]
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
+    with group:
+        group.start('recorder', ros_args({'output': bag, 'topics': topics, 'use_sim_time': True}))
+        wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
+        for i, a in enumerate(names):
+            others = [j for j in range(agents) if j != i]
+            group.start('formation_agent', ros_args(
+                {'mode': mode, 'neighbours': [names[j] for j in others],
+                 'nominal_distances': [float(D[i, j]) for j in others], 'use_sim_time': True,
+                 'transient_local': True, 'publish_path': False}, namespace=a), name=a)
+        sim = group.start('team_simulator', ros_args(
+            {'agents': agents, 'duration': float(duration), 'seed': seed,
+             'odom_subscribers': agents + 1, 'start_triggers': ['recorder/ready']}))
+        sim.wait(timeout=timeout)
+        codes = group.stop()
+    if any(code != 0 for code in codes.values()):
+        raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+    summary = formation_summary_from_bag(bag, names, D)
+    summary.update(bag=bag, mode=mode, seed=seed, agents=agents,
+                   lockstep_timeouts=_count_from_log(
+                       os.path.join(run_dir, 'logs', 'team_simulator.log'),
+                       r'lockstep_timeouts=(\d+)'))
+    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
+        json.dump(summary, f, indent=2, default=float)
+    return summary

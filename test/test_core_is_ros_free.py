@@ -10,7 +10,10 @@ CORE = ['sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance
         'sdc_guidance.sim.tracking_run', 'sdc_guidance.sim.world', 'sdc_guidance.analysis.tracking',
         'sdc_guidance.analysis.bag_series', 'sdc_guidance.bag.writer', 'sdc_guidance.bag.reader',
         'sdc_guidance.input_gate', 'sdc_guidance.contract', 'sdc_guidance.plots',
-        'sdc_guidance.bag.player', 'sdc_guidance.analysis.bag_metrics', 'sdc_guidance.rerun']
+        'sdc_guidance.bag.player', 'sdc_guidance.analysis.bag_metrics', 'sdc_guidance.rerun',
+        'sdc_guidance.models.team', 'sdc_guidance.laws.flocking', 'sdc_guidance.smoothing.urts',
+        'sdc_guidance.smoothing.reference', 'sdc_guidance.smoothing.path_integral',
+        'sdc_guidance.sim.team_run', 'sdc_guidance.analysis.formation']
 
 
 def test_core_imports_without_rclpy():

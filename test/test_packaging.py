@@ -32,9 +32,11 @@ NODE_EXECUTABLES = {
     'simulator': 'sdc_guidance.nodes.simulator',
     'tracker': 'sdc_guidance.nodes.tracker',
     'recorder': 'sdc_guidance.nodes.recorder',
+    'formation_agent': 'sdc_guidance.nodes.formation_agent',
+    'team_simulator': 'sdc_guidance.nodes.team_simulator',
 }
 CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml')
-LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py')
+LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.launch.py')
 
 # ROS packages whose import must be matched by an <exec_depend> in package.xml
 KNOWN_ROS_PACKAGES = frozenset({
@@ -383,6 +385,7 @@ def _launch_nodes(path):
 @pytest.mark.parametrize('name, executables', [
     ('tracker_demo.launch.py', {'simulator', 'tracker', 'recorder'}),
     ('tracker.launch.py', {'tracker'}),
+    ('formation_demo.launch.py', {'team_simulator', 'formation_agent', 'recorder'}),
 ])
 def test_launch_file_uses_declared_executables(name, executables):
     _, _, scripts = _parse_setup_py()

@@ -1,0 +1,58 @@
+"""Formation demo (seed ch. 6): team_simulator + five formation_agent nodes (+ recorder).
+
+    ros2 launch sdc_guidance formation_demo.launch.py
+    ros2 launch sdc_guidance formation_demo.launch.py mode:=ih record:=false
+
+Agent i lives in namespace agent<i>, observes the four others and aims for the regular
+pentagon of side 5 m (diagonal 5φ).  The simulator owns sim time; the launch ends with it.
+Morph to a line at run time (Fig. 6.9), e.g. for agent0:
+    ros2 param set /agent0/formation_agent nominal_distances "[5.0, 10.0, 15.0, 20.0]"
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, Shutdown
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from sdc_guidance.models.team import pentagon_distances
+
+PACKAGE = 'sdc_guidance'
+AGENTS = 5
+
+
+def generate_launch_description():
+    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    D = pentagon_distances()
+    names = [f'agent{i}' for i in range(AGENTS)]
+    agents = []
+    for i, name in enumerate(names):
+        others = [j for j in range(AGENTS) if j != i]
+        agents.append(Node(
+            package=PACKAGE, executable='formation_agent', namespace=name,
+            parameters=[os.path.join(config, 'formation_agent.yaml'),
+                        {'mode': LaunchConfiguration('mode'), 'use_sim_time': True,
+                         'transient_local': True,
+                         'neighbours': [names[j] for j in others],
+                         'nominal_distances': [float(D[i, j]) for j in others]}],
+            output='screen'))
+    topics = ['/clock', '/diagnostics'] + [f'/{n}/{t}' for n in names
+                                           for t in ('odom', 'cmd_vel', 'predicted_path')]
+    recorder = Node(package=PACKAGE, executable='recorder',
+                    parameters=[{'output': LaunchConfiguration('bag'), 'topics': topics,
+                                 'use_sim_time': True}],
+                    condition=IfCondition(LaunchConfiguration('record')), output='screen')
+    simulator = Node(
+        package=PACKAGE, executable='team_simulator',
+        parameters=[os.path.join(config, 'formation_team_simulator.yaml'),
+                    {'use_sim_time': False, 'agents': AGENTS,
+                     'seed': LaunchConfiguration('seed')}],
+        on_exit=[Shutdown(reason='team_simulator exited')], output='screen')
+    return LaunchDescription([
+        DeclareLaunchArgument('mode', default_value='cuf', description='reference, cuf or ih'),
+        DeclareLaunchArgument('record', default_value='true'),
+        DeclareLaunchArgument('bag', default_value='runs/formation/bag'),
+        DeclareLaunchArgument('seed', default_value='1'),
+        recorder, *agents, simulator])

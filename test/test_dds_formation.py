@@ -1,0 +1,48 @@
+"""Five formation_agent processes, a team_simulator and a recorder over DDS (lockstep, sim time).
+
+3 s of CUF from the seeded start: in the ROS-free core, CUF cuts the largest pentagon-distance
+error by ~40-55 % in its first 3-5 s while the reference law alone cuts it by < 10 %
+(test_formation_control.py, bench/formation_closed_loop.py), so requiring a 25 % cut can fail
+only if the loop is broken.
+"""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.demo import run_formation_demo
+
+
+@pytest.fixture(scope='module')
+def formation_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp('formation')
+    return run_formation_demo(str(root), duration=3.0, mode='cuf', seed=1,
+                              domain_id=int(os.environ['ROS_DOMAIN_ID']))
+
+
+def test_five_agent_processes_close_the_loop_in_lockstep(formation_run):
+    s = formation_run
+    assert s['lockstep_timeouts'] == 0
+    assert s['steps_recorded'] == 31                      # t = 0 … 3 s at 0.1 s
+    assert s['final_formation_error_m'] < 0.75 * s['initial_formation_error_m']
+    assert s['min_pair_distance_m'] > 0.5
+
+
+def test_bag_holds_every_agents_commands_stamped_like_its_odometry(formation_run):
+    bag = formation_run['bag']
+    for i in range(5):
+        cmds = [m.header.stamp for _, _, m in read_messages(bag, [f'/agent{i}/cmd_vel'])]
+        odom = [m.header.stamp for _, _, m in read_messages(bag, [f'/agent{i}/odom'])]
+        assert len(cmds) == len(odom) == 31
+        assert [(c.sec, c.nanosec) for c in cmds] == [(o.sec, o.nanosec) for o in odom]
+
+
+def test_bad_nominal_distances_stop_start_up_naming_the_parameter(ros_domain_env):
+    result = subprocess.run(
+        [sys.executable, '-m', 'sdc_guidance.nodes.formation_agent', '--ros-args',
+         '-p', 'neighbours:=[agent1,agent2]', '-p', 'nominal_distances:=[5.0]'],
+        env=ros_domain_env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert 'nominal_distances' in result.stderr
