@@ -43,6 +43,21 @@ def random_starts(n_runs: int, n_agents: int, rng: np.random.Generator, speed: f
     return team
 
 
+def label_around_centroid(team: np.ndarray) -> np.ndarray:
+    """Relabel each run's agents (runs, N, 4) in counter-clockwise order about their centroid.
+
+    A regular polygon's δ_mn say *who* neighbours whom; with labels drawn at random the
+    nominal ring order differs from the agents' actual one in most runs and reaching it means
+    agents crossing through each other — a local minimum of Σ V that neither law leaves in
+    60 s.  The seed does not say how its agents were labelled; labelling by the initial
+    angular order (the same for every law compared) is the assignment a designer would make.
+    """
+    c = team[..., :2].mean(-2, keepdims=True)
+    ang = np.arctan2(team[..., 1] - c[..., 1], team[..., 0] - c[..., 0])
+    order = np.argsort(ang, axis=-1)
+    return np.take_along_axis(team, order[..., None], axis=-2)
+
+
 @dataclass
 class TeamRun:
     """Result of :func:`simulate_team`.
