@@ -13,6 +13,8 @@ import yaml
 def _solve(args: argparse.Namespace) -> int:
     if args.problem == 'tracking-loss':
         return _solve_tracking_loss(args)
+    if args.problem in ('wind-w1', 'wind-w2'):
+        return _solve_wind(args)
     from tqdm import tqdm
 
     from sdc_guidance.mca.solver import ConvergenceError
@@ -106,6 +108,60 @@ def _solve_tracking_loss(args: argparse.Namespace) -> int:
     return 0
 
 
+def _solve_wind(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from sdc_guidance.mca.solver import ConvergenceError
+    from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
+    from sdc_guidance.policy.wind_law import compute_wind_table
+
+    with open(args.config) as f:
+        config = yaml.safe_load(f) or {}
+    if config.get('problem', args.problem) != args.problem:
+        print(f"error: {args.config} describes problem {config.get('problem')!r}, "
+              f'not {args.problem!r}', file=sys.stderr)
+        return 2
+    kind = WindW1Parameters if args.problem == 'wind-w1' else WindW2Parameters
+    try:
+        params = kind(**config.get('parameters', {}))
+    except (TypeError, ValueError) as exc:
+        print(f'error: {args.config}: parameters: {exc}', file=sys.stderr)
+        return 2
+    solver = config.get('solver', {})
+    tolerance = float(solver.get('tolerance', 1e-6))
+    output = args.output or config.get('output', f'{args.problem}.npz')
+    bar = tqdm(desc=f'solving {args.problem}', unit='improvement')
+    history = []
+
+    def level(k: int, n_levels: int, shape: tuple) -> None:
+        bar.set_description(f"solving {args.problem}: grid {'x'.join(map(str, shape))} "
+                            f'(level {k + 1}/{n_levels})')
+
+    def progress(iteration: int, residual: float) -> None:
+        history.append(residual)
+        bar.update(1)
+        bar.set_postfix(residual=f'{residual:.2e}', target=f'{tolerance:.0e}')
+
+    try:
+        table = compute_wind_table(params, tolerance=tolerance,
+                                   coarse_levels=int(solver.get('coarse_levels', 2)),
+                                   evaluation=str(solver.get('evaluation', 'auto')),
+                                   progress=progress, level_progress=level)
+    except ConvergenceError as exc:
+        bar.close()
+        print(f'error: not converged, no table written: {exc}', file=sys.stderr)
+        return 1
+    bar.close()
+    path = table.save(output)
+    report = table.solver
+    print('convergence (Bellman residual max|TV - V| per policy improvement, fine grid): '
+          + ', '.join(f'{r:.2e}' for r in history))
+    print(f"wrote {path}: grid {'x'.join(map(str, table.grid.shape))}, {report['method']}, "
+          f"{report['iterations']} improvements, residual {report['residual']:.3g} "
+          f"(tolerance {tolerance:.0e}), {report['elapsed_s']:.2f} s")
+    return 0
+
+
 def _plot(args: argparse.Namespace) -> int:
     from sdc_guidance.plots import plot_policy, plot_tau_slices
     from sdc_guidance.policy.table import PolicyTable, PolicyTableError
@@ -115,6 +171,16 @@ def _plot(args: argparse.Namespace) -> int:
     except PolicyTableError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    wind = [t for t in tables if t.problem in ('wind_w1', 'wind_w2')]
+    if wind:
+        # Figs. 5.4 and 5.9, with the OPP / OPN switching curves over the stochastic policy
+        from sdc_guidance.plots_wind import DEFAULT_GAMMAS, plot_wind_policy
+        if len(wind) != len(tables):
+            print('error: wind tables cannot share a figure with other tables', file=sys.stderr)
+            return 2
+        gammas = args.gamma if args.gamma else DEFAULT_GAMMAS
+        print(f'wrote {plot_wind_policy(wind, args.output, r_limit=args.r_limit, gammas=gammas)}')
+        return 0
     loss = [t for t in tables if t.grid.names == ('r', 'phi', 'tau')]
     if loss:
         # Figs. 4.5-4.6: one figure per loss table, a continuous table (if given) as panel (a)
@@ -154,6 +220,8 @@ def _demo(args: argparse.Namespace) -> int:
     shown = {k: summary[k] for k in ('duration_s', 'mean_distance', 'std_distance',
                                      'min_distance', 'max_distance', 'commands_published',
                                      'commands_recorded', 'lockstep_timeouts', 'bag')}
+    shown.update({k: summary[k] for k in ('command_updates', 'updates_per_second')
+                  if k in summary})
     shown['steady'] = summary['steady']
     if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
         shown['observation_loss'] = summary['observation_loss']
@@ -222,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True)
 
     solve = sub.add_parser('solve', help='compute a policy table from a YAML problem file')
-    solve.add_argument('problem', choices=['tracking', 'tracking-loss'])
+    solve.add_argument('problem', choices=['tracking', 'tracking-loss', 'wind-w1', 'wind-w2'])
     solve.add_argument('--config', required=True, help='YAML file, e.g. config/tracking_solve.yaml')
     solve.add_argument('--output', help='table file (.npz); default: the config\'s output')
     solve.set_defaults(func=_solve)
@@ -230,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser('plot', help='render policy tables as PNG (seed Fig. 4.3)')
     plot.add_argument('tables', nargs='+')
     plot.add_argument('--output', default='policy.png')
+    plot.add_argument('--gamma', type=float, nargs='+', metavar='RAD',
+                      help='W2 tables: gamma slices to draw (default 0 and pi, Fig. 5.9)')
+    plot.add_argument('--r-limit', type=float, default=3.0, metavar='M',
+                      help='wind tables: largest r drawn (default 3 m)')
     plot.set_defaults(func=_plot)
 
     demo = sub.add_parser('demo', help='simulator + tracker + recorder over DDS, with summary')

@@ -13,7 +13,9 @@ CORE = ['sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance
         'sdc_guidance.bag.player', 'sdc_guidance.analysis.bag_metrics', 'sdc_guidance.rerun',
         'sdc_guidance.models.team', 'sdc_guidance.laws.flocking', 'sdc_guidance.smoothing.urts',
         'sdc_guidance.smoothing.reference', 'sdc_guidance.smoothing.path_integral',
-        'sdc_guidance.sim.team_run', 'sdc_guidance.analysis.formation']
+        'sdc_guidance.sim.team_run', 'sdc_guidance.analysis.formation',
+        'sdc_guidance.models.wind', 'sdc_guidance.laws.dubins', 'sdc_guidance.mca.first_exit',
+        'sdc_guidance.policy.wind_law', 'sdc_guidance.sim.wind_run', 'sdc_guidance.plots_wind']
 
 
 def test_core_imports_without_rclpy():
