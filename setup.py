@@ -31,6 +31,7 @@ setup(
             'replay = sdc_guidance.nodes.replay:main',
             'formation_agent = sdc_guidance.nodes.formation_agent:main',
             'team_simulator = sdc_guidance.nodes.team_simulator:main',
+            'wind_guidance = sdc_guidance.nodes.wind_guidance:main',
             'sdc-guidance = sdc_guidance.cli:main',
         ],
     },

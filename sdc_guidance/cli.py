@@ -201,11 +201,13 @@ def _demo(args: argparse.Namespace) -> int:
     if args.scenario:
         with open(args.scenario) as f:
             scenario = yaml.safe_load(f) or {}
-        unknown = set(scenario) - {'duration', 'simulator', 'tracker'}
+        unknown = set(scenario) - {'kind', 'duration', 'simulator', 'tracker', 'guidance'}
         if unknown:
             print(f"error: {args.scenario}: unknown key(s) {', '.join(sorted(unknown))}; "
-                  "expected duration, simulator, tracker", file=sys.stderr)
+                  "expected kind, duration, simulator, tracker (or guidance)", file=sys.stderr)
             return 2
+        if scenario.get('kind', 'tracking') == 'wind':
+            return _wind_demo(args, scenario)
     overrides = dict(scenario.get('simulator') or {})
     for item in args.set or []:
         name, _, value = item.partition('=')
@@ -228,6 +230,25 @@ def _demo(args: argparse.Namespace) -> int:
     print(json.dumps(shown, indent=2))
     print(f"summary: {args.output}/latest/summary.json, picture: {args.output}/latest/summary.png")
     return 0
+
+
+def _wind_demo(args: argparse.Namespace, scenario: dict) -> int:
+    from sdc_guidance.wind_demo import run_wind_demo
+
+    overrides = dict(scenario.get('simulator') or {})
+    for item in args.set or []:
+        name, _, value = item.partition('=')
+        overrides[name] = yaml.safe_load(value)
+    duration = args.duration if args.duration is not None else \
+        float(scenario.get('duration', 30.0))
+    summary = run_wind_demo(args.output, duration, overrides, scenario.get('guidance'),
+                            args.domain_id)
+    print(json.dumps({k: v for k, v in summary.items()
+                      if k not in ('simulator_parameters', 'guidance_parameters')},
+                     indent=2, default=float))
+    print(f'summary: {args.output}/latest/summary.json, picture: '
+          f'{args.output}/latest/trajectory.png')
+    return 0 if summary['reached_goal'] else 1
 
 
 def _summarize(args: argparse.Namespace) -> int:
@@ -282,6 +303,20 @@ def _analyze(args: argparse.Namespace) -> int:
         return 2
     print(json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures')},
                      indent=2, default=float))
+    return 0
+
+
+def _trigger_figures(args: argparse.Namespace) -> int:
+    from sdc_guidance.trigger.figures import reproduce
+
+    numbers = reproduce(args.output, args.runs, args.seed, args.horizon, args.figures)
+    for key, entry in numbers.items():
+        ours, seed = entry['ours'], entry['seed']
+        shown = ', '.join(f"{k} {ours[k]:.4g} (seed {seed[k]:.4g})" for k in ('mean', 'std', 'min')
+                          if k in seed)
+        print(f"{key} [{entry['label']}]: {shown or 'mean %.4g' % ours['mean']}; "
+              f"E|x|^2 {ours['ms_start']:.3g} -> {ours['ms_end']:.3g}")
+    print(f'figures and numbers.json in {args.output}')
     return 0
 
 
@@ -369,6 +404,15 @@ def build_parser() -> argparse.ArgumentParser:
                               'default 1.5 x their median interval')
     analyze.add_argument('--no-plots', action='store_true')
     analyze.set_defaults(func=_analyze)
+    figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of seed Figs. '
+                                                     '7.1, 7.2, 7.4: PNGs and numbers.json')
+    figures.add_argument('--output', default='runs/trigger_figures')
+    figures.add_argument('--runs', type=int, default=1000)
+    figures.add_argument('--seed', type=int, default=1)
+    figures.add_argument('--horizon', type=float, default=10.0, help='simulated s per run')
+    figures.add_argument('--figures', nargs='+', default=['fig7_1', 'fig7_2', 'fig7_4'],
+                         choices=['fig7_1', 'fig7_2', 'fig7_4'])
+    figures.set_defaults(func=_trigger_figures)
     return parser
 
 

@@ -12,6 +12,43 @@ DIAGNOSTICS = '/diagnostics'                # diagnostic_msgs/DiagnosticArray
 RECORDER_READY = 'recorder/ready'           # std_msgs/Bool, latched: recorder matched all
 TRACKER_READY = 'tracker/ready'             # std_msgs/Bool, latched: tracker hears its inputs
 
+# self-triggered sampling (ch. 7): the self_trigger node and the sampled_plant simulator
+STATE = 'state'                             # sensor_msgs/JointState: position = sampled state
+CONTROL = 'control'                         # sensor_msgs/JointState: effort = held input
+SAMPLE_REQUEST = 'sample_request'           # std_msgs/Empty: "sample now"
+NEXT_UPDATE = '~/next_update'               # builtin_interfaces/Time: scheduled next sample
+SELF_TRIGGER_READY = 'self_trigger/ready'   # std_msgs/Bool, latched: self_trigger hears state
+
+#: What a self-triggered run records, with types (some are not on the graph when the
+#: recorder starts, and none has a conventional type).
+SELF_TRIGGER_TOPICS = [CLOCK, f'{STATE}:sensor_msgs/msg/JointState',
+                       f'{CONTROL}:sensor_msgs/msg/JointState',
+                       f'{SAMPLE_REQUEST}:std_msgs/msg/Empty',
+                       'self_trigger/next_update:builtin_interfaces/msg/Time', DIAGNOSTICS]
+#: sampled_plant parameters for a loss-free recorded run (see RECORDED_RUN_SIMULATOR).
+RECORDED_SELF_TRIGGER_PLANT = {
+    'required_subscribers': [f'{CLOCK}=2', f'{STATE}=2'],
+    'start_triggers': [RECORDER_READY, SELF_TRIGGER_READY],
+    'transient_local': True,
+}
+#: self_trigger parameters for the same run.
+RECORDED_SELF_TRIGGER = {'transient_local': True}
+
+# wind guidance (ch. 5): the wind_guidance node and the simulator's wind scenario
+GOAL = 'goal'                               # geometry_msgs/PointStamped, latched
+WIND = 'wind'                               # geometry_msgs/Vector3Stamped: wind velocity, m/s
+WIND_GUIDANCE_READY = 'wind_guidance/ready'  # std_msgs/Bool, latched: it hears its inputs
+
+#: What a wind run records (goal and wind have no conventional type, so it is given).
+WIND_TOPICS = [CLOCK, ODOM, CMD_VEL, f'{GOAL}:geometry_msgs/msg/PointStamped',
+               f'{WIND}:geometry_msgs/msg/Vector3Stamped', DIAGNOSTICS]
+#: Simulator parameters for a loss-free recorded wind run (as RECORDED_RUN_SIMULATOR).
+RECORDED_WIND_SIMULATOR = {
+    'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{CMD_VEL}=2'],
+    'start_triggers': [RECORDER_READY, WIND_GUIDANCE_READY],
+    'transient_local': True,
+}
+
 #: What a tracking run records.
 TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS]
 

@@ -34,14 +34,17 @@ NODE_EXECUTABLES = {
     'recorder': 'sdc_guidance.nodes.recorder',
     'formation_agent': 'sdc_guidance.nodes.formation_agent',
     'team_simulator': 'sdc_guidance.nodes.team_simulator',
+    'replay': 'sdc_guidance.nodes.replay',
+    'wind_guidance': 'sdc_guidance.nodes.wind_guidance',
 }
-CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml')
+CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml', 'wind_guidance.yaml',
+                'tracking_loss_0.01_0.1.yaml', 'demo_observation_loss.yaml', 'demo_wind_w2.yaml')
 LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.launch.py')
 
 # ROS packages whose import must be matched by an <exec_depend> in package.xml
 KNOWN_ROS_PACKAGES = frozenset({
     'rclpy', 'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
-    'visualization_msgs', 'rosgraph_msgs', 'builtin_interfaces', 'rcl_interfaces',
+    'visualization_msgs', 'rosgraph_msgs', 'builtin_interfaces', 'rcl_interfaces', 'std_srvs',
     'ament_index_python',
 })
 # launch files may also import these; ros2launch (the `ros2 launch` command) exec_depends on both

@@ -19,7 +19,7 @@ from functools import partial
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -34,6 +34,7 @@ from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
+from sdc_guidance.sim.wind_world import WindWorld
 from sdc_guidance.sim.world import TrackingWorld
 
 PARAMETERS = (
@@ -72,7 +73,19 @@ PARAMETERS = (
          low_open=True),
     Spec('seen_duration', 10.0, 'alternating: seen period, s', low=0.0, low_open=True),
     Spec('unseen_duration', 5.0, 'alternating: unseen period, s', low=0.0),
-    Spec('seed', 1, 'random seed (target motion, observation process)', low=0),
+    Spec('seed', 1, 'random seed (target motion, observation process, wind)', low=0),
+    Spec('wind_model', 'none', "'none' = the tracking scenario; 'w1' (Brownian wind) or 'w2' "
+         "(wind of known speed, diffusing direction) = fly to the goal in wind (seed ch. 5)",
+         choices=('none', 'w1', 'w2')),
+    Spec('goal_x', 0.0, 'wind scenario: goal x, m'),
+    Spec('goal_y', 0.0, 'wind scenario: goal y, m'),
+    Spec('target_radius', 0.1, 'wind scenario: radius delta of the target disc, m', low=0.0,
+         low_open=True),
+    Spec('wind_intensity', 0.1, 'W1: sigma_W, m/sqrt(s)', low=0.0),
+    Spec('wind_speed', 0.5, 'W2: v_w, m/s', low=0.0),
+    Spec('direction_intensity', 0.1, 'W2: sigma_theta, rad/sqrt(s)', low=0.0),
+    Spec('wind_direction', 0.0, 'W2: initial direction the wind blows toward, rad'),
+    Spec('stop_at_goal', True, 'wind scenario: end the run when the vehicle enters the disc'),
 )
 
 
@@ -88,8 +101,17 @@ def parse_required_subscribers(entries: list[str]) -> dict[str, int]:
     return required
 
 
-def build_world(p: dict) -> TrackingWorld:
+def build_world(p: dict) -> TrackingWorld | WindWorld:
     """The simulated scenario described by validated parameters."""
+    if p['wind_model'] != 'none':
+        return WindWorld(wind_model=p['wind_model'], speed=p['speed'],
+                         max_turn_rate=p['max_turn_rate'], goal_x=p['goal_x'],
+                         goal_y=p['goal_y'], target_radius=p['target_radius'],
+                         wind_intensity=p['wind_intensity'], wind_speed=p['wind_speed'],
+                         direction_intensity=p['direction_intensity'],
+                         wind_direction=p['wind_direction'], seed=p['seed'],
+                         vehicle_x=p['vehicle_x'], vehicle_y=p['vehicle_y'],
+                         heading=p['vehicle_heading'])
     targets = {'brownian': lambda: BrownianTarget(p['target_noise']),
                'sinusoidal': lambda: SinusoidalTarget(speed=p['target_speed']),
                'stationary': StationaryTarget}
@@ -123,6 +145,12 @@ class SimulatorNode(Node):
         self.odom_pub = self.create_publisher(Odometry, contract.ODOM, qos)
         self.truth_pub = self.create_publisher(PointStamped, contract.GROUND_TRUTH, qos)
         self.obs_pub = self.create_publisher(PointStamped, contract.OBSERVATION, qos)
+        self.wind_scenario = isinstance(self.world, WindWorld)
+        if self.wind_scenario:
+            # the goal is latched: a controller started later still learns it
+            self.goal_pub = self.create_publisher(PointStamped, contract.GOAL,
+                                                  ready_signal_qos())
+            self.wind_pub = self.create_publisher(Vector3Stamped, contract.WIND, qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
@@ -172,6 +200,9 @@ class SimulatorNode(Node):
         w, p = self.world, self.params
         stamp = seconds_to_stamp(w.time)
         self.clock_pub.publish(Clock(clock=stamp))
+        if self.wind_scenario:
+            self.publish_wind_state(stamp)
+            return
         truth = PointStamped()
         truth.header.stamp, truth.header.frame_id = stamp, p['frame_id']
         truth.point.x, truth.point.y = w.target_x, w.target_y
@@ -183,10 +214,31 @@ class SimulatorNode(Node):
                                             w.vehicle_x, w.vehicle_y, w.heading, p['speed'],
                                             float(self.turn_rate)))
 
+    def publish_wind_state(self, stamp) -> None:
+        w, p = self.world, self.params
+        if w.steps == 0:
+            goal = PointStamped()
+            goal.header.stamp, goal.header.frame_id = stamp, p['frame_id']
+            goal.point.x, goal.point.y = w.goal_x, w.goal_y
+            self.goal_pub.publish(goal)
+        if w.wind_model == 'w2':
+            wind = Vector3Stamped()
+            wind.header.stamp, wind.header.frame_id = stamp, p['frame_id']
+            wind.vector.x, wind.vector.y = w.wind_velocity
+            self.wind_pub.publish(wind)
+        self.odom_pub.publish(make_odometry(stamp, p['frame_id'], p['child_frame_id'],
+                                            w.vehicle_x, w.vehicle_y, w.heading, p['speed'],
+                                            float(self.turn_rate)))
+
     def publish_diagnostics(self) -> None:
         late = self.counts['lockstep_timeouts']
         level = DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN
         values = dict(self.counts, sim_time=self.world.time, target_seen=self.world.seen)
+        if self.wind_scenario:
+            values.update(distance_to_goal=self.world.distance_to_goal,
+                          arrived=self.world.arrived,
+                          arrival_time=self.world.arrival_time
+                          if self.world.arrived else math.nan)
         self.diag_pub.publish(make_diagnostics(
             seconds_to_stamp(self.world.time), f'{self.get_fully_qualified_name()}: simulation',
             self.get_fully_qualified_name(), level[0],
@@ -197,6 +249,8 @@ class SimulatorNode(Node):
         """Matched subscriptions for our own publishers, graph count for other topics."""
         own = {contract.CLOCK: self.clock_pub, contract.ODOM: self.odom_pub,
                contract.GROUND_TRUTH: self.truth_pub, contract.OBSERVATION: self.obs_pub}
+        if self.wind_scenario:
+            own.update({contract.GOAL: self.goal_pub, contract.WIND: self.wind_pub})
         if topic in own:
             return own[topic].get_subscription_count()
         return self.count_subscribers(self.resolve_topic_name(topic))
@@ -225,13 +279,17 @@ class SimulatorNode(Node):
     def run(self) -> None:
         p = self.params
         self.wait_for_peers()
-        self.get_logger().info(f'simulating {p["duration"]:g} s, target {p["target_model"]}, '
-                               f'observation {p["observation"]}, '
+        scenario = (f'wind {p["wind_model"]}, goal ({p["goal_x"]:g}, {p["goal_y"]:g})'
+                    if self.wind_scenario else
+                    f'target {p["target_model"]}, observation {p["observation"]}')
+        self.get_logger().info(f'simulating {p["duration"]:g} s, {scenario}, '
                                f'{"lockstep" if p["lockstep"] else "real time"}')
         total_steps = int(round(p['duration'] / p['step'])) if p['duration'] > 0 else None
         diag_every = max(1, int(round(1.0 / p['step'])))
         wall_start = time.monotonic()
         while rclpy.ok() and (total_steps is None or self.counts['steps'] < total_steps):
+            if self.wind_scenario and self.world.arrived and p['stop_at_goal']:
+                break
             self.fresh_command = False
             self.publish_state()
             if self.counts['steps'] % diag_every == 0:
@@ -265,8 +323,13 @@ class SimulatorNode(Node):
             rclpy.spin_once(self, timeout_sec=remaining)
 
     def shutdown_report(self) -> str:
-        return ', '.join(f'{k}={v}' for k, v in self.counts.items()) + \
+        report = ', '.join(f'{k}={v}' for k, v in self.counts.items()) + \
             f', sim_time={self.world.time:.3f}'
+        if self.wind_scenario:
+            arrival = self.world.arrival_time
+            report += f', arrival_time={arrival:.3f}' if arrival is not None else \
+                ', arrival_time=none'
+        return report
 
 
 def main(args=None) -> int:

@@ -1,0 +1,277 @@
+"""`wind_guidance` node: minimum-expected-time guidance of a Dubins vehicle to a goal in wind.
+
+Subscribes  odom (nav_msgs/Odometry), goal (geometry_msgs/PointStamped), and for the W2 laws
+            wind (geometry_msgs/Vector3Stamped: wind velocity in the odom frame, m/s)
+Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics, ~/markers
+            (visualization_msgs/MarkerArray: goal and target disc), wind_guidance/ready
+            (std_msgs/Bool, latched: True once odom and goal are matched with a publisher)
+
+``law`` selects the feedback (seed ch. 5): ``table`` (a W1 or W2 stochastic policy table,
+:class:`~sdc_guidance.policy.wind_law.TableWindLaw`) or the analytic ``gpp``, ``opp`` (W1
+state) and ``gpn``, ``opn`` (W2 state) laws.  Commands: ``command_rate`` 0 (default) answers
+every accepted odometry with a command stamped with its stamp, which a lockstep simulator
+waits for; ``command_rate`` > 0 publishes at that fixed rate on the node clock from the latest
+odometry.  Diagnostics report the distance to the goal, arrival inside delta and the
+time-to-go estimate (the table's expected time; T_DV for OPP).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_msgs.msg import Bool
+from visualization_msgs.msg import MarkerArray
+
+from sdc_guidance import contract
+from sdc_guidance.input_gate import InputGate
+from sdc_guidance.models.wind import relative_state
+from sdc_guidance.nodes.markers import SEEN, circle_marker, point_marker
+from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
+                                         make_velocity_command, odometry_pose,
+                                         ready_signal_qos, stamp_to_seconds)
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.policy.table import PolicyTable, PolicyTableError
+from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
+
+PARAMETERS = (
+    Spec('law', 'table', 'feedback law: the stochastic policy table or an analytic law',
+         choices=('table', 'gpp', 'opp', 'gpn', 'opn')),
+    Spec('wind_model', 'w1', "wind model of the table law: 'w1' (Brownian) or 'w2' (known "
+         'speed, diffusing direction; needs the wind topic)', choices=('w1', 'w2')),
+    Spec('policy_table', '', "policy-table file (.npz); '' = the table shipped for wind_model"),
+    Spec('interpolation', 'nearest', 'how controls are read from the table',
+         choices=('nearest', 'linear')),
+    Spec('speed', 1.0, 'air speed commanded as linear.x, m/s; must match the table',
+         low=0.0, low_open=True),
+    Spec('min_turn_radius', 1.0, 'rho_min, m; must match the table', low=0.0, low_open=True),
+    Spec('target_radius', 0.1, 'delta, m: arrival radius; must match the table', low=0.0,
+         low_open=True),
+    Spec('wind_intensity', 0.1, 'W1 sigma_W the table was solved for, m/sqrt(s)', low=0.0),
+    Spec('wind_speed', 0.5, 'W2 v_w the table was solved for, m/s', low=0.0),
+    Spec('direction_intensity', 0.1, 'W2 sigma_theta the table was solved for, rad/sqrt(s)',
+         low=0.0),
+    Spec('command_rate', 0.0, 'Hz on the node clock; 0 = one command per accepted odometry',
+         low=0.0),
+    Spec('frame_id', 'map', 'frame of odom, goal and wind; other frames are dropped'),
+    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
+    Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)'),
+    Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped', low=0.0,
+         low_open=True),
+    Spec('max_wind_age', 5.0, 'a wind estimate older than this (s) is not used', low=0.0,
+         low_open=True),
+    Spec('diagnostics_period', 1.0, 'period of /diagnostics and ~/markers, s', low=0.0,
+         low_open=True),
+)
+
+TABLE_MODEL = {'w1': 'wind_w1', 'w2': 'wind_w2'}
+
+
+def build_law(p: dict):
+    """The law described by validated parameters; a table is checked against them.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``policy_table`` for a missing, malformed or mismatching table.
+    """
+    if p['law'] != 'table':
+        return AnalyticWindLaw(p['law'], p['speed'], p['min_turn_radius'], p['wind_speed'])
+    model = TABLE_MODEL[p['wind_model']]
+    expected = {'speed': p['speed'], 'min_turn_radius': p['min_turn_radius'],
+                'target_radius': p['target_radius']}
+    if model == 'wind_w1':
+        expected['wind_intensity'] = p['wind_intensity']
+    else:
+        expected.update(wind_speed=p['wind_speed'],
+                        direction_intensity=p['direction_intensity'])
+    try:
+        table = PolicyTable.load(p['policy_table'] or default_wind_table_path(model))
+        if table.problem != model:
+            raise PolicyTableError(f"table is for problem '{table.problem}', wind_model "
+                                   f"{p['wind_model']!r} needs '{model}'")
+        return TableWindLaw(table, p['interpolation'], expected)
+    except PolicyTableError as exc:
+        raise ParameterError(f"parameter 'policy_table': {exc}") from exc
+
+
+def default_wind_table_path(model: str) -> str:
+    from importlib import resources
+    return str(resources.files('sdc_guidance') / 'data' / f'{model}_default.npz')
+
+
+class WindGuidanceNode(Node):
+    """Thin ROS adapter around a wind law (:mod:`sdc_guidance.policy.wind_law`)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('wind_guidance', **kwargs)
+        self.params = p = declare(self, PARAMETERS)
+        self.law = build_law(p)
+        self.needs_wind = getattr(self.law, 'ndim', 2) == 3
+
+        qos = contract_qos()
+        cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
+        self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
+                                             contract_qos(p['transient_local']))
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
+        self.inputs = [self.create_subscription(PointStamped, contract.GOAL, self.on_goal,
+                                                ready_signal_qos())]
+        if self.needs_wind:
+            self.inputs.append(self.create_subscription(Vector3Stamped, contract.WIND,
+                                                        self.on_wind, qos))
+        # odometry last: when inputs are ready together the older subscriptions go first
+        self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos))
+        self.ready_pub = self.create_publisher(Bool, contract.WIND_GUIDANCE_READY,
+                                               ready_signal_qos())
+        self.ready_timer = self.create_timer(0.02, self.announce_ready,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
+        if p['command_rate'] > 0:
+            self.create_timer(1.0 / p['command_rate'], self.on_command_timer)
+
+        frame = p['frame_id']
+        self.odom_gate = InputGate('odom', p['max_odom_age'], frame)
+        self.goal_gate = InputGate('goal', math.inf, frame)
+        self.wind_gate = InputGate('wind', p['max_wind_age'], frame)
+        self.goal = None
+        self.wind_direction, self.wind_stamp = None, -math.inf
+        self.pose = None              # latest accepted (stamp, x, y, yaw, child_frame_id)
+        self.state = None             # latest relative state fed to the law
+        self.regime = 'waiting for goal'
+        self.commands_sent = 0
+        self.arrived_at = None
+        self.last_solve_ms = math.nan
+        self.get_logger().info(f"wind guidance with law {p['law']}"
+                               + (f" ({p['wind_model']} table)" if p['law'] == 'table' else ''))
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def now_seconds(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def announce_ready(self) -> None:
+        if all(sub.get_publisher_count() > 0 for sub in self.inputs):
+            self.ready_pub.publish(Bool(data=True))
+            self.ready_timer.cancel()
+
+    def on_goal(self, msg: PointStamped) -> None:
+        g = msg.point
+        # a goal may be re-sent with an old stamp (latched): only values and frame are checked
+        if self.goal_gate.check(stamp_to_seconds(msg.header.stamp), (g.x, g.y, g.z),
+                                stamp_to_seconds(msg.header.stamp), msg.header.frame_id) is None:
+            if self.goal != (g.x, g.y):
+                self.arrived_at = None
+            self.goal = (g.x, g.y)
+
+    def on_wind(self, msg: Vector3Stamped) -> None:
+        v = msg.vector
+        stamp = stamp_to_seconds(msg.header.stamp)
+        if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.now_seconds(),
+                                msg.header.frame_id) is None and (v.x or v.y):
+            self.wind_direction, self.wind_stamp = math.atan2(v.y, v.x), stamp
+
+    def on_odom(self, msg: Odometry) -> None:
+        x, y, yaw, _ = odometry_pose(msg)
+        stamp = stamp_to_seconds(msg.header.stamp)
+        if self.odom_gate.check(stamp, (x, y, yaw), self.now_seconds(),
+                                msg.header.frame_id) is not None:
+            return
+        self.pose = (msg.header.stamp, x, y, yaw, msg.child_frame_id)
+        if self.params['command_rate'] == 0:
+            self.publish_command(msg.header.stamp)
+
+    def on_command_timer(self) -> None:
+        if self.pose is not None:
+            self.publish_command(self.get_clock().now().to_msg())
+
+    # ---- the law ------------------------------------------------------------------------------
+    def compute(self) -> float:
+        """Turn rate (rad/s) for the latest pose; sets ``regime`` and ``state``."""
+        _, x, y, yaw, _ = self.pose
+        if self.goal is None:
+            self.regime = 'waiting for goal'
+            return 0.0                # fly straight rather than circle somewhere arbitrary
+        dx, dy = x - self.goal[0], y - self.goal[1]
+        fresh_wind = (self.wind_direction is not None and
+                      self.pose_stamp_s() - self.wind_stamp <= self.params['max_wind_age'])
+        if self.needs_wind and not fresh_wind:
+            # no wind estimate: pure pursuit, which needs none (seed GPP)
+            r, phi = relative_state(dx, dy, yaw)
+            self.state = (float(r), float(phi))
+            self.regime = 'no wind estimate: gpp'
+            u = float(AnalyticWindLaw('gpp').command(np.array([[r], [phi]]))[0])
+        else:
+            state = relative_state(dx, dy, yaw, self.wind_direction if self.needs_wind else None)
+            self.state = tuple(float(s) for s in state)
+            self.regime = self.params['law']
+            u = float(np.asarray(self.law.command(np.array(self.state)[:, None]))[0])
+        if self.state[0] <= self.params['target_radius'] and self.arrived_at is None:
+            self.arrived_at = self.pose_stamp_s()
+        return u * self.params['speed'] / self.params['min_turn_radius']
+
+    def pose_stamp_s(self) -> float:
+        return stamp_to_seconds(self.pose[0])
+
+    def publish_command(self, stamp) -> None:
+        start = time.perf_counter()
+        rate = self.compute()
+        if not math.isfinite(rate):
+            self.get_logger().error('non-finite command suppressed')
+            return
+        self.cmd_pub.publish(make_velocity_command(
+            self.params['stamped_cmd_vel'], stamp, self.pose[4], self.params['speed'], rate))
+        self.commands_sent += 1
+        self.last_solve_ms = 1e3 * (time.perf_counter() - start)
+
+    # ---- reporting ----------------------------------------------------------------------------
+    def time_to_go(self) -> float:
+        if self.state is None or not hasattr(self.law, 'time_to_go') or \
+                len(self.state) != getattr(self.law, 'ndim', len(self.state)):
+            return math.nan
+        return float(np.asarray(self.law.time_to_go(np.array(self.state)[:, None]))[0])
+
+    def publish_diagnostics(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        arrived = self.arrived_at is not None
+        distance = self.state[0] if self.state is not None else math.nan
+        values = {'law': self.params['law'], 'regime': self.regime,
+                  'distance_to_goal': distance, 'arrived': arrived,
+                  'arrival_time': self.arrived_at if arrived else math.nan,
+                  'time_to_go_estimate': self.time_to_go(),
+                  'commands_sent': self.commands_sent, 'solve_time_ms': self.last_solve_ms}
+        for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
+            values.update(gate.report())
+        ok = self.goal is not None and not self.regime.startswith('no wind')
+        self.diag_pub.publish(make_diagnostics(
+            stamp, f'{self.get_fully_qualified_name()}: wind guidance',
+            self.get_fully_qualified_name(),
+            (DiagnosticStatus.OK if ok else DiagnosticStatus.WARN)[0],
+            'arrived' if arrived else self.regime, values))
+        if self.goal is not None:
+            frame = self.params['frame_id']
+            self.marker_pub.publish(MarkerArray(markers=[
+                point_marker(stamp, frame, 'goal', 0, *self.goal, 0.05, SEEN),
+                circle_marker(stamp, frame, 'target_set', 1, *self.goal,
+                              self.params['target_radius'], SEEN, width=0.01)]))
+
+    def shutdown_report(self) -> str:
+        dropped = sum(sum(g.rejected.values()) for g in
+                      (self.odom_gate, self.goal_gate, self.wind_gate))
+        arrival = f'{self.arrived_at:.3f}' if self.arrived_at is not None else 'none'
+        return f'published {self.commands_sent} commands, dropped {dropped} inputs, ' \
+               f'arrival_time={arrival}'
+
+
+def main(args=None) -> int:
+    return run_node(WindGuidanceNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
