@@ -297,7 +297,8 @@ def _analyze(args: argparse.Namespace) -> int:
 
     try:
         result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
-                             args.steady_start, args.observation_gap, plots=not args.no_plots)
+                             args.steady_start, args.observation_gap, plots=not args.no_plots,
+                             target_radius=args.target_radius)
     except (FileNotFoundError, ValueError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
@@ -402,6 +403,8 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('--observation-gap', type=float, default=None, metavar='S',
                          help='observations further apart mark a loss of the target; '
                               'default 1.5 x their median interval')
+    analyze.add_argument('--target-radius', type=float, default=0.1, metavar='M',
+                         help='radius of a goal\'s target disc (wind guidance bags)')
     analyze.add_argument('--no-plots', action='store_true')
     analyze.set_defaults(func=_analyze)
     figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of seed Figs. '

@@ -41,7 +41,8 @@ WIND_GUIDANCE_READY = 'wind_guidance/ready'  # std_msgs/Bool, latched: it hears 
 
 #: What a wind run records (goal and wind have no conventional type, so it is given).
 WIND_TOPICS = [CLOCK, ODOM, CMD_VEL, f'{GOAL}:geometry_msgs/msg/PointStamped',
-               f'{WIND}:geometry_msgs/msg/Vector3Stamped', DIAGNOSTICS]
+               f'{WIND}:geometry_msgs/msg/Vector3Stamped',
+               'wind_guidance/markers:visualization_msgs/msg/MarkerArray', DIAGNOSTICS]
 #: Simulator parameters for a loss-free recorded wind run (as RECORDED_RUN_SIMULATOR).
 RECORDED_WIND_SIMULATOR = {
     'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{CMD_VEL}=2'],

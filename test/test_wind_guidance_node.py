@@ -144,3 +144,11 @@ def test_w2_scenario_over_dds_reaches_the_goal(tmp_path):
     assert len(winds) == summary['odometry_samples'] and len(goals) == 1
     assert all(abs(math.hypot(w.vector.x, w.vector.y) - 0.5) < 1e-12 for w in winds)
     assert (tmp_path / 'latest' / 'trajectory.png').stat().st_size > 10_000
+    markers = [m for _, _, m in read_messages(bag, ['/wind_guidance/markers'])]
+    assert markers and {k.ns for k in markers[0].markers} == {'goal', 'target_set'}
+    # `analyze` finds the goal metric in the bag and agrees with the run's summary
+    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    result = analyze_bag(bag, tmp_path / 'analysis', plots=False)
+    goal = result['metrics']['goal']
+    assert goal['reached'] and goal['time_to_goal_s'] == pytest.approx(summary['time_to_goal'])
+    assert 'tracking' in result['not_applicable']

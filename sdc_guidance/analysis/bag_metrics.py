@@ -61,6 +61,8 @@ class AnalysisContext:
         seen (:func:`loss_mask`); ``None`` takes 1.5 times their median interval.
     output_dir : pathlib.Path
         Where figures go.
+    target_radius : float
+        Radius delta of a goal's target disc, m (wind guidance).
     """
 
     bag: str
@@ -70,6 +72,7 @@ class AnalysisContext:
     steady_start: float = 30.0
     observation_gap: Optional[float] = None
     output_dir: Path = field(default_factory=lambda: Path('.'))
+    target_radius: float = 0.1
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a contract topic in this bag's namespace."""
@@ -307,12 +310,42 @@ register_metric(Metric('observation_loss',
                        _observation_loss))
 
 
+# ------------------------------------------------------------------------ goal (ch. 5)
+
+def _goal_track(context: AnalysisContext) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """Odometry stamps (s), distances to the (first) goal (m), and the goal (x, y)."""
+    goals = [m for _, _, m in read_messages(context.bag, [context.topic(contract.GOAL)])]
+    if not goals:
+        raise ValueError(f'{context.bag}: no message on {context.topic(contract.GOAL)}')
+    goal = (goals[0].point.x, goals[0].point.y)
+    stamps, xy = [], []
+    for _, _, m in read_messages(context.bag, [context.topic(contract.ODOM)]):
+        stamps.append(_stamp_ns(m) * 1e-9)
+        xy.append((m.pose.pose.position.x, m.pose.pose.position.y))
+    xy = np.array(xy, dtype=float).reshape(-1, 2)
+    return np.array(stamps), np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1]), goal
+
+
+def _goal(context: AnalysisContext) -> dict:
+    stamps, distance, goal = _goal_track(context)
+    inside = np.flatnonzero(distance <= context.target_radius)
+    return {'goal': list(goal), 'target_radius': context.target_radius,
+            'reached': bool(inside.size),
+            'time_to_goal_s': float(stamps[inside[0]] - stamps[0]) if inside.size else None,
+            'initial_distance': float(distance[0]) if distance.size else None,
+            'closest_approach': float(distance.min()) if distance.size else None,
+            'samples': int(distance.size)}
+
+
+register_metric(Metric('goal', (contract.ODOM, contract.GOAL), _goal))
+
+
 # ------------------------------------------------------------------------------ runner
 
 def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathLike[str]] = None,
                 namespace: str = '', nominal_distance: float = 50.0, steady_start: float = 30.0,
                 observation_gap: Optional[float] = None, plots: bool = True,
-                metrics: Optional[Sequence[str]] = None) -> dict:
+                metrics: Optional[Sequence[str]] = None, target_radius: float = 0.1) -> dict:
     """Compute every applicable registered metric of a bag and write JSON and figures.
 
     Parameters
@@ -333,6 +366,8 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
         Draw the figures.
     metrics : sequence of str, optional
         Only these registered metrics; all by default.
+    target_radius : float
+        Radius of a goal's target disc, m (the ``goal`` metric).
 
     Returns
     -------
@@ -355,7 +390,7 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
     if unknown:
         raise ValueError(f'unknown metric(s) {unknown}; registered: {list(METRICS)}')
     context = AnalysisContext(bag, topic_types(bag), namespace, float(nominal_distance),
-                              float(steady_start), observation_gap, out)
+                              float(steady_start), observation_gap, out, float(target_radius))
     result: dict[str, Any] = {'bag': bag, 'topics': context.topics, 'metrics': {},
                               'not_applicable': {}, 'figures': []}
     out.mkdir(parents=True, exist_ok=True)
