@@ -52,11 +52,15 @@ class FlockingGains:
         Velocity-alignment gain, 1/s.
     v0 : float
         Speed regularising the turn rate at v → 0, m/s.
+    fixed_speed : bool
+        Zero accelerations (speeds held), as in the seed's Fig. 6.3 comparison.
     """
 
     k_p: float = 1.0
     k_v: float = 1.0
     v0: float = 0.05
+    #: Hold every speed fixed (a = 0, the two-agent comparison of Fig. 6.3).
+    fixed_speed: bool = False
 
 
 def potential(r, delta):

@@ -138,6 +138,8 @@ def drift(x: np.ndarray, delta: np.ndarray, gains: FlockingGains) -> np.ndarray:
     out[..., 3::4] = dpy
     out[..., 4::4] = (ax * sm - ay * cm) * v_m / (v_m * v_m + gains.v0 ** 2)
     out[..., 5::4] = -(ax * cm + ay * sm)
+    if gains.fixed_speed:
+        out[..., 1::4] = 0.0
     return out
 
 
