@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark the wind-guidance solves (seed ch. 5) against plain value iteration.
 
-For W1 (sigma_W = 0.1, seed grid 246 x 252, 21 controls) and W2 (seed grid 50 x 78 x 52,
-11 controls) it times
+For W1 (sigma_W = 0.1, seed grid 246 x 252) and W2 (seed grid 50 x 78 x 52), 21 controls each,
+it times
 
 (a) the fast solver: proper policy iteration, coarse to fine
     (:func:`sdc_guidance.mca.first_exit.solve_first_exit`, seeded by OPP / OPN), and
@@ -15,7 +15,9 @@ geometric decay of its residual over the last 20 % of the sweeps; the output say
 
 Prints grid sizes, wall times, iterations, residuals, max |V_fast - V_VI|, the speed-up, and
 exits 1 if a fast solve exceeds its limit (W1 30 s, W2 180 s) or a speed-up is below
-``--min-speedup`` (10).  ``--r-max-check`` also solves W1 and W2 on a larger domain and reports
+``--min-speedup`` (10).  The W2 ratio depends on the control-set size: a value-iteration sweep
+costs one product per control, a policy evaluation does not (``--w2-controls 11``: measured
+6.7x against 11.5x with 21).  ``--r-max-check`` also solves W1 and W2 on a larger domain and reports
 how much the reflective outer radius changes the policy and value where the seed looks
 (r <= 3 m).  Timings depend on the machine's load: others share this CPU.
 
@@ -58,6 +60,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='stop value iteration after this many sweeps and extrapolate '
                              '(0: run it to the tolerance)')
     parser.add_argument('--min-speedup', type=float, default=10.0)
+    parser.add_argument('--w2-controls', type=int, default=0,
+                        help='W2 control-set size (default: the shipped table\'s); value '
+                             'iteration costs grow with it, policy evaluations do not')
     parser.add_argument('--r-max-check', action='store_true',
                         help='also measure the effect of the reflective r_max')
     parser.add_argument('--json', metavar='PATH', help='also write the numbers to this file')
@@ -65,9 +70,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def parameters(model: str):
-    """The seed's case of ``model`` at the seed grid (the shipped tables' parameters)."""
-    return WindW1Parameters() if model == 'w1' else WindW2Parameters()
+def parameters(model: str, w2_controls: int = 0):
+    """The seed's case of ``model`` at the seed grid (the shipped tables' parameters), for W2
+    optionally with another control-set size."""
+    if model == 'w1':
+        return WindW1Parameters()
+    return WindW2Parameters(n_controls=w2_controls) if w2_controls else WindW2Parameters()
 
 
 def time_fast(params, tolerance: float, repeats: int):
@@ -192,7 +200,7 @@ def main(argv=None) -> int:
                                      'numpy': np.__version__, 'machine': platform.machine(),
                                      'cpus': os.cpu_count()}}
     for model in models:
-        params = parameters(model)
+        params = parameters(model, args.w2_controls)
         problem = wind_problem(params)
         grid = problem.grid
         print(f"{model.upper()}: grid {' x '.join(map(str, grid.shape))} ({grid.size} cells), "

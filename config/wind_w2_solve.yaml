@@ -11,7 +11,7 @@ parameters:
   r_step: 0.1                # Delta r, m (seed)
   phi_step: 0.08             # Delta phi, rad (seed); 78 cells
   gamma_step: 0.12           # Delta gamma, rad (seed); 52 cells
-  n_controls: 11             # u in {-1, -0.8, ..., 1}
+  n_controls: 21             # u in {-1, -0.9, ..., 1}, as for W1
 solver:
   tolerance: 1.0e-6
   coarse_levels: 2

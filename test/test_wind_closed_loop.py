@@ -146,7 +146,7 @@ def test_fig_5_13_stochastic_policy_beats_opn(w2_law):
     OPN differ: lower mean hitting time (measured 0.85 / 7.0 / 4.9 s against 12.7 / 11.2 /
     10.0 s; 400 runs per law give SE < 0.07 s, the margin asked is 5 SE).  The standard
     deviation is lower too at the first two (the seed: 'consistently smaller'); at the
-    crosswind state OPN's is lower (0.11 against 1.24 s), an exception we report.
+    crosswind state OPN's is lower (0.11 against 1.22 s), an exception we report.
 
     In a tailwind inside OPN's loops (OPN turns away, the stochastic policy toward) the gain is
     small: 5.20 against 5.51 s (z = 2); the check there is only that the stochastic policy is

@@ -2,7 +2,7 @@
 metadata and the table-backed law, and the `sdc-guidance solve | plot` commands for them.
 
 The shipped tables are the seed's cases at the seed's grids (W1 sigma_W = 0.1: 246 x 252
-cells, 21 controls; W2: 50 x 78 x 52 cells, 11 controls).  The W1 sigma_W = 0.5 table is solved
+cells; W2: 50 x 78 x 52 cells; 21 controls each).  The W1 sigma_W = 0.5 table is solved
 here (about 2-6 s).
 """
 from __future__ import annotations
@@ -227,8 +227,8 @@ def test_fig_5_9_w2_slices(w2_table):
     """W2 (Fig. 5.9): tailwind gamma = 0 is GPN but for vestiges; headwind gamma = pi keeps a
     large 'turn away' region, as OPN does; u(r, -phi, -gamma) = -u(r, phi, gamma).
 
-    Measured, r in [0.3, 3]: tailwind agrees with GPN on 99.5 % of cells (11 of 2106 differ),
-    headwind on 68 % (672 cells turn away), with OPN on 90 % and 82 %."""
+    Measured, r in [0.3, 3]: tailwind agrees with GPN on 99.6 % of cells (8 of 2106 differ),
+    headwind on 68 % (674 cells turn away), with OPN on 91 % and 82 %."""
     R, P, G = _mesh(w2_table)
     u = np.sign(w2_table.control)
     gamma = w2_table.grid.axes[2].points

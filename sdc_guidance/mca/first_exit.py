@@ -164,24 +164,81 @@ def evaluate(chain: MarkovChain, control_index: np.ndarray, method: str = 'direc
     return value
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Inner product without BLAS: numpy's dot calls multithreaded OpenBLAS, whose threads
+    spin against each other on a loaded two-core machine (measured: a W2 solve took 21 s
+    instead of 6.5 s); einsum's own loop is single-threaded and as fast here."""
+    return float(np.einsum('i,i->', a, b))
+
+
+def bicgstab(matrix, rhs: np.ndarray, x0: Optional[np.ndarray] = None, rtol: float = 1e-10,
+             maxiter: int = 10_000) -> tuple[np.ndarray, int]:
+    """Unpreconditioned BiCGSTAB (van der Vorst 1992) for ``matrix x = rhs``.
+
+    The same iteration as :func:`scipy.sparse.linalg.bicgstab` without a preconditioner, with
+    BLAS-free inner products (see :func:`_dot`).  Stops when ``|rhs - matrix x|_2 <=
+    rtol |rhs|_2``.
+
+    Returns
+    -------
+    x : ndarray
+    info : int
+        0 converged, > 0 iterations exhausted, -1 breakdown.
+    """
+    x = np.zeros_like(rhs) if x0 is None else np.array(x0, dtype=float)
+    r = rhs - matrix @ x if x0 is not None else rhs.copy()
+    goal = rtol * np.sqrt(_dot(rhs, rhs))
+    if np.sqrt(_dot(r, r)) <= goal:
+        return x, 0
+    shadow = r.copy()
+    rho = alpha = omega = 1.0
+    v = np.zeros_like(rhs)
+    p = np.zeros_like(rhs)
+    for _ in range(maxiter):
+        rho_new = _dot(shadow, r)
+        if rho_new == 0.0 or omega == 0.0:
+            return x, -1
+        beta = (rho_new / rho) * (alpha / omega)
+        p = r + beta * (p - omega * v)
+        v = matrix @ p
+        denominator = _dot(shadow, v)
+        if denominator == 0.0:
+            return x, -1
+        alpha = rho_new / denominator
+        s = r - alpha * v
+        if np.sqrt(_dot(s, s)) <= goal:
+            return x + alpha * p, 0
+        t = matrix @ s
+        tt = _dot(t, t)
+        if tt == 0.0:
+            return x, -1
+        omega = _dot(t, s) / tt
+        x = x + alpha * p + omega * s
+        r = s - omega * t
+        if np.sqrt(_dot(r, r)) <= goal:
+            return x, 0
+        rho = rho_new
+    return x, maxiter
+
+
 def _iterative_solve(matrix, rhs, initial, rtol: float) -> np.ndarray:
     """``matrix x = rhs`` to ``|rhs - matrix x|_2 <= rtol |rhs|_2``.
 
-    BiCGSTAB was measured fastest on the W2 chain (about 370 matrix products from cold; ILU or
-    value-ordered Gauss-Seidel preconditioners cost more than they save, and LU fill-in on 3-D
-    grids takes minutes).  A warm start is used by solving for the *correction* from it: started
+    BiCGSTAB (:func:`bicgstab`) was measured fastest on the W2 chain (about 370 matrix products
+    from cold; ILU or value-ordered Gauss-Seidel preconditioners cost more than they save, and
+    LU fill-in on 3-D grids takes minutes).  A warm start is used by solving for the *correction* from it: started
     at an almost exact x0, BiCGSTAB breaks down (its inner products underflow).  LGMRES is the
     slower, robust fallback.
     """
-    norm_b = float(np.linalg.norm(rhs))
+    norm_b = np.sqrt(_dot(rhs, rhs))
     base = np.zeros_like(rhs) if initial is None else np.asarray(initial, dtype=float)
     residual = rhs - matrix @ base
-    norm_r = float(np.linalg.norm(residual))
+    norm_r = np.sqrt(_dot(residual, residual))
     if norm_r <= rtol * norm_b:
         return base
     relative = min(0.5, rtol * norm_b / norm_r)
     maxiter = 20 * int(np.sqrt(matrix.shape[0])) + 1000
-    correction, info = spla.bicgstab(matrix, residual, rtol=relative, atol=0.0, maxiter=maxiter)
+    correction, info = bicgstab(matrix, residual, rtol=relative, maxiter=maxiter)
     if info != 0 or not np.all(np.isfinite(correction)):
         correction, info = spla.lgmres(matrix, residual, rtol=relative, atol=0.0, maxiter=2000,
                                        M=sp.diags(1.0 / matrix.diagonal()))
@@ -321,3 +378,32 @@ def solve_first_exit(problem: ControlledDiffusion, initial_control: InitialContr
             f'{problem.name}: policy iteration stopped after {solution.iterations} iterations '
             f'with residual {solution.residual:.3g} > tolerance {tolerance:.3g}')
     return chain, solution
+
+
+def hitting_time_moments(chain: MarkovChain, control_index: np.ndarray,
+                         evaluation: str = 'direct') -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation of the time to absorption under a fixed proper policy.
+
+    The chain's hitting time is T = sum of the intervals dt^h along the path, so with
+    V = E[T] (the policy's value for k = 1, beta = 0) the second moment solves
+    M(x) = dt^2 + 2 dt sum_y p V(y) + sum_y p M(y), i.e. (I - P) M = 2 dt V - dt^2.
+
+    Returns
+    -------
+    mean, std : ndarray (n_active,)
+        Seconds, on the active cells.
+    """
+    rows = np.arange(chain.n_active)
+    dt = chain.interval[control_index, rows]
+    if not np.allclose(chain.step_cost[control_index, rows], dt, rtol=1e-12, atol=0.0) or \
+            not np.all(chain.discount_factor == 1.0):
+        raise ValueError('hitting-time moments need k = 1 and beta = 0 (a minimum-time problem)')
+    policy, _ = proper_policy(chain, control_index)
+    mean = evaluate(chain, policy, evaluation, rtol=1e-10)
+    matrix, _ = _policy_system(chain, policy)
+    rhs = 2.0 * dt * mean - dt * dt          # absorbing cells hold M = 0
+    if evaluation == 'direct':
+        second = spla.spsolve(matrix.tocsc(), rhs)
+    else:
+        second = _iterative_solve(matrix, rhs, None, 1e-10)
+    return mean, np.sqrt(np.maximum(second - mean * mean, 0.0))

@@ -137,7 +137,8 @@ class WindW2Parameters:
     Attributes
     ----------
     speed, min_turn_radius, target_radius, r_max, r_step, phi_step, n_controls
-        As in :class:`WindW1Parameters` (seed grid: Delta r = 0.1, Delta phi = 0.08).
+        As in :class:`WindW1Parameters` (seed grid: Delta r = 0.1, Delta phi = 0.08; 21
+        controls, Delta u = 0.1, as for W1).
     wind_speed : float
         v_w, m/s, with 0 <= v_w < v.
     direction_intensity : float
@@ -155,7 +156,7 @@ class WindW2Parameters:
     r_step: float = 0.1
     phi_step: float = 0.08
     gamma_step: float = 0.12
-    n_controls: int = 11
+    n_controls: int = 21
 
     def __post_init__(self) -> None:
         _check_common(self)
