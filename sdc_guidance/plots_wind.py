@@ -133,19 +133,25 @@ def plot_hit_probability(wind_intensity: np.ndarray, probability: np.ndarray,
 def plot_trajectories(runs: dict, path: str, title: str = '', limit: float = 2.5) -> str:
     """Realisations of several laws (name -> WindRuns with recorded x, y), as in Fig. 5.11.
 
-    First-pass hits of each law are drawn in a lighter shade of its colour."""
-    colours = {0: ('tab:blue', 'tab:green'), 1: ('tab:red', 'salmon'), 2: ('k', 'grey')}
+    Each law has its colour (blue for the first, red for the second, ...); runs that hit on
+    the first pass (before the target came abeam) are drawn on top in a second colour
+    (green for the first law), like the seed's green realisations."""
+    colours = [('tab:blue', 'tab:green'), ('tab:red', 'tab:orange'), ('k', 'grey')]
     fig, ax = plt.subplots(figsize=(6.5, 6))
-    for k, (name, result) in enumerate(runs.items()):
-        other, first = colours[k % 3]
+    items = list(runs.items())
+    # the first law is the one of interest: draw it last, over the others
+    for k in reversed(range(len(items))):
+        name, result = items[k]
+        other, first = colours[k % len(colours)]
         n = result.x.shape[1]
-        for j in range(n):
-            colour = first if result.first_pass[j] else other
-            ax.plot(result.x[:, j], result.y[:, j], '-', color=colour, lw=0.3, alpha=0.5)
-        share = result.first_pass[:n].mean() if n else float('nan')
-        ax.plot([], [], color=other, label=f'{name} ({share:.1%} first pass: {first})')
+        hit_first = result.first_pass[:n]
+        for mask, colour in ((~hit_first, other), (hit_first, first)):
+            for j in np.flatnonzero(mask):
+                ax.plot(result.x[:, j], result.y[:, j], '-', color=colour, lw=0.3, alpha=0.45)
+        ax.plot([], [], color=other, label=f'{name}: circled round ({1 - hit_first.mean():.1%})')
+        ax.plot([], [], color=first, label=f'{name}: first pass ({hit_first.mean():.1%})')
     ax.plot(0, 0, 'kx', ms=10)
-    for result in runs.values():
+    for _, result in items:
         if result.x.shape[1]:
             ax.plot(result.x[0, 0], result.y[0, 0], 'ks', ms=7, mfc='none')
             break
