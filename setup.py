@@ -29,6 +29,8 @@ setup(
             'tracker = sdc_guidance.nodes.tracker:main',
             'recorder = sdc_guidance.nodes.recorder:main',
             'replay = sdc_guidance.nodes.replay:main',
+            'self_trigger = sdc_guidance.nodes.self_trigger:main',
+            'sampled_plant = sdc_guidance.nodes.sampled_plant:main',
             'formation_agent = sdc_guidance.nodes.formation_agent:main',
             'team_simulator = sdc_guidance.nodes.team_simulator:main',
             'wind_guidance = sdc_guidance.nodes.wind_guidance:main',

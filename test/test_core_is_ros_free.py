@@ -2,7 +2,11 @@
 import subprocess
 import sys
 
-CORE = ['sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance.policy.table',
+CORE = ['sdc_guidance.trigger.analytic', 'sdc_guidance.trigger.solver',
+        'sdc_guidance.trigger.simulation', 'sdc_guidance.trigger.table_rule',
+        'sdc_guidance.trigger.schedule', 'sdc_guidance.trigger.examples',
+        'sdc_guidance.trigger.figures', 'sdc_guidance.trigger.run',
+        'sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance.policy.table',
         'sdc_guidance.policy.tracking_law', 'sdc_guidance.policy.defaults',
         'sdc_guidance.laws.fallback', 'sdc_guidance.mca.exits', 'sdc_guidance.mca.hybrid',
         'sdc_guidance.mca.jumps', 'sdc_guidance.models.observation_loss',

@@ -32,14 +32,18 @@ NODE_EXECUTABLES = {
     'simulator': 'sdc_guidance.nodes.simulator',
     'tracker': 'sdc_guidance.nodes.tracker',
     'recorder': 'sdc_guidance.nodes.recorder',
+    'self_trigger': 'sdc_guidance.nodes.self_trigger',
+    'sampled_plant': 'sdc_guidance.nodes.sampled_plant',
     'formation_agent': 'sdc_guidance.nodes.formation_agent',
     'team_simulator': 'sdc_guidance.nodes.team_simulator',
     'replay': 'sdc_guidance.nodes.replay',
     'wind_guidance': 'sdc_guidance.nodes.wind_guidance',
 }
 CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml', 'wind_guidance.yaml',
-                'tracking_loss_0.01_0.1.yaml', 'demo_observation_loss.yaml', 'demo_wind_w2.yaml')
-LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.launch.py')
+                'tracking_loss_0.01_0.1.yaml', 'demo_observation_loss.yaml', 'demo_wind_w2.yaml',
+                'self_trigger.yaml', 'sampled_plant.yaml')
+LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.launch.py',
+                'self_trigger_demo.launch.py')
 
 # ROS packages whose import must be matched by an <exec_depend> in package.xml
 KNOWN_ROS_PACKAGES = frozenset({
@@ -389,6 +393,7 @@ def _launch_nodes(path):
     ('tracker_demo.launch.py', {'simulator', 'tracker', 'recorder'}),
     ('tracker.launch.py', {'tracker'}),
     ('formation_demo.launch.py', {'team_simulator', 'formation_agent', 'recorder'}),
+    ('self_trigger_demo.launch.py', {'sampled_plant', 'self_trigger', 'recorder'}),
 ])
 def test_launch_file_uses_declared_executables(name, executables):
     _, _, scripts = _parse_setup_py()
@@ -402,6 +407,7 @@ def test_launch_file_uses_declared_executables(name, executables):
 @pytest.mark.parametrize('name, configs', [
     ('tracker_demo.launch.py', {'simulator.yaml', 'tracker.yaml'}),
     ('tracker.launch.py', {'tracker.yaml'}),
+    ('self_trigger_demo.launch.py', {'sampled_plant.yaml', 'self_trigger.yaml'}),
 ])
 def test_launch_file_references_existing_configs(name, configs):
     _, tree = _launch_nodes(REPO / 'launch' / name)
@@ -686,3 +692,44 @@ def test_tracker_launch_description(colcon_install, monkeypatch):
     }
     assert node.condition is None
 
+
+def test_self_trigger_demo_launch_description(colcon_install, monkeypatch):
+    from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
+                                       SELF_TRIGGER_TOPICS)
+
+    arguments, nodes = _load_launch_description('self_trigger_demo.launch.py', colcon_install,
+                                                monkeypatch)
+    assert arguments == {'namespace': '', 'system': 'cart', 'rule': 'ab', 'record': 'true',
+                         'bag': 'runs/latest_self_trigger/bag'}
+    assert set(nodes) == {'sampled_plant', 'self_trigger', 'recorder'}
+    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
+    for exe, variants in nodes.items():
+        for node in variants:
+            assert node.package == PACKAGE
+            assert node.namespace == LaunchConfiguration('namespace'), exe
+    # one plant per value of `record`: the recorded one waits for the recorder
+    plants = {type(n.condition): n for n in nodes['sampled_plant']}
+    assert set(plants) == {IfCondition, UnlessCondition}
+    recorded, plain = plants[IfCondition], plants[UnlessCondition]
+    for plant in (recorded, plain):
+        assert _param_files(plant) == [str(config / 'sampled_plant.yaml')]
+        params = _param_dicts(plant)
+        assert params['use_sim_time'] is False and params['transient_local'] is True
+        assert params['system'] == LaunchConfiguration('system')
+        assert LaunchConfiguration('record') in _predicate(plant.condition)
+    assert RECORDED_SELF_TRIGGER_PLANT.items() <= _param_dicts(recorded).items()
+    assert 'required_subscribers' not in _param_dicts(plain)
+    (trigger_node,), (recorder_node,) = nodes['self_trigger'], nodes['recorder']
+    assert _param_files(trigger_node) == [str(config / 'self_trigger.yaml')]
+    for path in _param_files(recorded) + _param_files(trigger_node):
+        assert Path(path).is_file()
+    trigger = _param_dicts(trigger_node)
+    assert trigger['use_sim_time'] is True
+    assert RECORDED_SELF_TRIGGER.items() <= trigger.items()
+    assert trigger['rule'] == LaunchConfiguration('rule')
+    recorder = _param_dicts(recorder_node)
+    assert recorder['use_sim_time'] is True
+    assert recorder['output'] == LaunchConfiguration('bag')
+    assert recorder['topics'] == SELF_TRIGGER_TOPICS
+    assert trigger_node.condition is None
+    assert isinstance(recorder_node.condition, IfCondition)

@@ -13,6 +13,15 @@ Observation loss (seed §4.2): tau is the time since the last accepted observati
 are measured to that last-seen position.  An observation-loss table (axes r, phi, tau) reads
 its command at tau; a continuous-observation table acts on the last observation as if it were
 current, as the seed's baseline does.
+
+Self-triggered updates (``update_rule: self_triggered``, seed §3.4): the command is recomputed
+only when the §3.4 rule (:class:`sdc_guidance.trigger.table_rule.TableTrigger`) says the loop
+must close; in between the last command is held and republished, one per odometry message and
+with its stamp, so a lockstep simulator still gets an answer to every state.  The command is
+recomputed at the last odometry message that arrives no later than the scheduled time
+(:class:`sdc_guidance.trigger.schedule.UpdateSchedule`), and at every message while outside the
+table (approach, evade) or before the first sighting.  Diagnostics report the updates per
+second beside the commands.
 """
 from __future__ import annotations
 
@@ -41,6 +50,7 @@ from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOS
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
+from sdc_guidance.trigger.schedule import UPDATE_RULES, UpdateSchedule
 
 PARAMETERS = (
     Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
@@ -70,6 +80,15 @@ PARAMETERS = (
          choices=('stamps', 'node')),
     Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
          'older than this, s (the law itself reads tau directly)', low=0.0),
+    Spec('update_rule', 'every_sample', "when the command is recomputed: 'every_sample' (each "
+         "odometry message) or 'self_triggered' (at the times of the seed's §3.4 rule, holding "
+         'the command in between; continuous-observation tables only)', choices=UPDATE_RULES),
+    Spec('trigger_tolerance', 100.0, 'self_triggered: added to k in the rule (3.21), the rate '
+         'at which the held command may let the cost-to-go grow, m^2 (V per s); 0 = the '
+         "seed's rule, which near the standoff circle asks for an update at every sample",
+         low=0.0),
+    Spec('max_update_interval', 1.0, 'self_triggered: longest time between updates, s',
+         low=0.0, low_open=True),
 )
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
@@ -85,6 +104,8 @@ class TrackerNode(Node):
         super().__init__('tracker', **kwargs)
         self.params = declare(self, PARAMETERS)
         self.law, self.table_path = self._load_law()
+        self.trigger = self._load_trigger()
+        self.schedule = UpdateSchedule()
 
         qos = contract_qos()
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
@@ -111,6 +132,7 @@ class TrackerNode(Node):
         self.regime = 'waiting for target'
         self.last_state = (math.nan, math.nan, math.nan)
         self.commands_sent = 0
+        self.held_command = 0.0       # turn rate held between self-triggered updates, rad/s
         self.latency = deque(maxlen=2000)
         loss = (f'anticipating observation loss up to tau = {self.law.tau_max:g} s'
                 if self.law.anticipates_loss else 'holding the last observation when lost')
@@ -132,6 +154,22 @@ class TrackerNode(Node):
             raise ParameterError(f"parameter 'policy_table': {exc}") from exc
         law = TrackingLaw(table, self.params['interpolation'], self.params['max_turn_rate'])
         return law, path
+
+    def _load_trigger(self):
+        """The §3.4 rule for the table, or None for the fixed-rate loop."""
+        if self.params['update_rule'] != 'self_triggered':
+            return None
+        from sdc_guidance.trigger.table_rule import TableTrigger, problem_for_table
+        table = self.law.table
+        if self.law.anticipates_loss:
+            raise ParameterError("parameter 'update_rule': self_triggered needs a "
+                                 'continuous-observation (r, phi) table')
+        try:
+            return TableTrigger(problem_for_table(table), table,
+                                tolerance=self.params['trigger_tolerance'],
+                                horizon=self.params['max_update_interval'])
+        except PolicyTableError as exc:
+            raise ParameterError(f"parameter 'update_rule': {exc}") from exc
 
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -156,9 +194,15 @@ class TrackerNode(Node):
     def on_odom(self, msg: Odometry) -> None:
         start = time.perf_counter()
         x, y, yaw, _ = odometry_pose(msg)
-        if self.odom_gate.check(stamp_to_seconds(msg.header.stamp), (x, y, yaw),
+        stamp = stamp_to_seconds(msg.header.stamp)
+        if self.odom_gate.check(stamp, (x, y, yaw),
                                 self.now_seconds(), msg.header.frame_id) is not None:
             return
+        if not self.schedule.due(stamp):
+            # self-triggered: hold the command until its scheduled update
+            self.publish_command(msg, self.held_command, start)
+            return
+        interval = 0.0   # recompute at the next sample unless the rule schedules later
         if self.target is None:
             # no sighting yet: hold a circle of radius d rather than flying off straight
             u = min(self.params['speed'] / self.params['nominal_distance'],
@@ -170,9 +214,18 @@ class TrackerNode(Node):
             command, regime = self.law.command(r, phi, tau)
             u, self.regime = float(command), REGIME_NAMES[Regime(int(regime))]
             self.last_state = (float(r), float(phi), tau)
+            if self.trigger is not None and regime == Regime.TABLE and math.isfinite(u):
+                interval = min(self.trigger.interval((float(r), float(phi)), u),
+                               self.params['max_update_interval'])
         if not math.isfinite(u):  # cannot happen for finite inputs; never actuate on it anyway
             self.get_logger().error('non-finite command suppressed')
             return
+        self.schedule.scheduled(stamp, interval)
+        self.held_command = u
+        self.publish_command(msg, u, start)
+
+    def publish_command(self, msg: Odometry, u: float, start: float) -> None:
+        """cmd_vel answering ``msg`` (its stamp, its child frame) with turn rate ``u``."""
         self.cmd_pub.publish(make_velocity_command(
             self.params['stamped_cmd_vel'], msg.header.stamp, msg.child_frame_id,
             self.params['speed'], u))
@@ -187,7 +240,12 @@ class TrackerNode(Node):
                   'tau': tau, 'target': observation_state(tau, self.params['lost_after'],
                                                self.law.anticipates_loss),
                   'commands_sent': self.commands_sent, 'policy_table': self.table_path,
-                  'interpolation': self.params['interpolation']}
+                  'interpolation': self.params['interpolation'],
+                  'update_rule': self.params['update_rule'],
+                  'command_updates': self.schedule.updates,
+                  'updates_per_second': self.schedule.updates_per_second,
+                  'last_update_interval': self.schedule.last_interval,
+                  'next_update': self.schedule.next_update}
         values.update(self.odom_gate.report())
         values.update(self.observation_gate.report())
         if self.latency:
@@ -200,7 +258,9 @@ class TrackerNode(Node):
 
     def shutdown_report(self) -> str:
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
-        return f'published {self.commands_sent} commands, dropped {dropped} inputs'
+        return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
+                f'{self.schedule.updates} command updates '
+                f'({self.schedule.updates_per_second:.3f} per second)')
 
 
 def observation_state(tau: float, current_within: float, anticipates_loss: bool) -> str:

@@ -14,6 +14,11 @@ Rules implemented
 * :func:`lower_bound_ab`, :func:`lower_bound_cd` -- the analytic lower bounds
   (7.44), (7.48), in a corrected form (see below).
 
+With the identity alpha_v and lambda_c (the default, and the seed's choice in both examples)
+:func:`tau_ab` and :func:`tau_cd` use the closed form / Newton solver of
+:mod:`sdc_guidance.trigger.solver` (a few microseconds per sample); other class-K functions go
+through the vectorised bisection in log(tau) below.
+
 Placement of d_alpha
 --------------------
 (7.39) reads ``lambda_c(A) <= theta * alpha_v(B + d_alpha)`` ("inside"),
@@ -282,7 +287,9 @@ def tau_ab(x, params: TriggerParams, rtol: float = 1e-12):
     params : TriggerParams
         Rule parameters; ``d_alpha`` must be > 0 (Theorem 7.4.1).
     rtol : float
-        Relative tolerance of the bisection on tau.
+        Relative tolerance of the bisection on tau, used only for non-identity alpha_v or
+        lambda_c; with the identity (the default) the fast solver of
+        :mod:`sdc_guidance.trigger.solver` is used, exact to ~1e-12.
 
     Returns
     -------
@@ -300,10 +307,10 @@ def tau_ab(x, params: TriggerParams, rtol: float = 1e-12):
     if not params.d_alpha > 0:
         raise ValueError("Theorem 7.4.1 requires d_alpha > 0 (otherwise tau -> 0 as |x| -> 0)")
     x = _prepare(x)
-    if params.is_identity:  # valid lower bound: bracketing starts from below
-        guess = lower_bound_ab(x, params)
-    else:
-        guess = np.full(x.shape, 1.0 / (12.0 * params.K))
+    if params.is_identity:  # closed form / monotone Newton, exact to ~1e-12 (solver.py)
+        from .solver import InterExecutionRule
+        return InterExecutionRule(params, 'ab').tau(x)
+    guess = np.full(x.shape, 1.0 / (12.0 * params.K))
     up = lambda xx, t: A_bound(xx, t, params.K)  # noqa: E731
     low = lambda xx, t: B_bound(xx, t, params.K)  # noqa: E731
     if np.any(_gap(x, np.zeros_like(x), params, up, low) >= 0):
@@ -352,7 +359,8 @@ def tau_cd(x, params: TriggerParams, rtol: float = 1e-12):
     params : TriggerParams
         Rule parameters; ``d_alpha >= 0``.
     rtol : float
-        Relative tolerance of the bisection.
+        Relative tolerance of the bisection (non-identity alpha_v or lambda_c only; see
+        :func:`tau_ab`).
 
     Returns
     -------
@@ -374,6 +382,9 @@ def tau_cd(x, params: TriggerParams, rtol: float = 1e-12):
     x = _prepare(x)
     if params.d_alpha == 0 and params.is_identity:
         return np.full(x.shape, tau_periodic(params))
+    if params.is_identity:  # closed form (a quadratic in exp(rate tau)), see solver.py
+        from .solver import InterExecutionRule
+        return InterExecutionRule(params, 'cd').tau(x)
     zero = x == 0
     if params.d_alpha == 0 and np.any(zero):
         raise ValueError("Theorem 7.4.2 with d_alpha = 0 requires |x_i| > 0")
@@ -384,10 +395,7 @@ def tau_cd(x, params: TriggerParams, rtol: float = 1e-12):
         low = lambda xx, t: D_bound(xx, t, params.L_m)  # noqa: E731
         if np.any(_gap(xs, np.zeros_like(xs), params, up, low) >= 0):
             raise ValueError("rule violated at tau = 0; check alpha_v/lambda_c")
-        if params.is_identity:
-            guess = lower_bound_cd(xs, params)
-        else:
-            guess = np.full(xs.shape, 1.0 / cd_rate(params.L_m))
+        guess = np.full(xs.shape, 1.0 / cd_rate(params.L_m))
         out[~zero] = _solve_first_crossing(xs, params, up, low, guess, rtol=rtol)
     return out
 

@@ -173,7 +173,7 @@ def initial_states(rng: np.random.Generator, n_runs: int, dim: int, norm: float,
 # --------------------------------------------------------------------------
 @dataclass
 class SimResult:
-    """All trigger events of a Monte Carlo batch.
+    """All trigger events of a Monte Carlo batch, and time-binned ensemble curves.
 
     Attributes
     ----------
@@ -190,9 +190,15 @@ class SimResult:
     horizon : float
         Simulated time per run, s.
     ms_t : (M,) ndarray
-        Left edges of the mean-square time bins, s.
+        Left edges of the time bins, s.
     ms : (M,) ndarray
-        E|x|^2 per bin, averaged over all EM sub-steps of all runs in the bin.
+        E|x|^2 per bin: the time average of |x(t)|^2 over the bin in each run, averaged over
+        runs (Figs. 7.1(a), 7.2, 7.4(a)).
+    ms_runs : (R, M) ndarray
+        The per-run bin averages behind ``ms`` (std bands: ``ms_runs.std(axis=0)``).
+    tau_runs : (R, M) ndarray
+        Per run and bin, the time average of the tau_i in force (``tau(t) = tau_i`` on
+        ``[t_i, t_{i+1})``); its mean over runs is the curve E(tau_i)(t) of Figs. 7.1(b), 7.4(b).
     """
 
     run: np.ndarray
@@ -203,6 +209,18 @@ class SimResult:
     horizon: float
     ms_t: np.ndarray
     ms: np.ndarray
+    ms_runs: np.ndarray = None
+    tau_runs: np.ndarray = None
+
+    @property
+    def ms_std(self) -> np.ndarray:
+        """Standard deviation over runs of the binned |x|^2, shape (M,)."""
+        return self.ms_runs.std(axis=0)
+
+    @property
+    def tau_mean_t(self) -> np.ndarray:
+        """E(tau_i)(t) per bin, s, shape (M,)."""
+        return self.tau_runs.mean(axis=0)
 
     def tau_stats(self) -> dict:
         """Pooled mean, std and min of all tau_i, and the standard error of the
@@ -241,7 +259,7 @@ class SimResult:
 
 def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
                             rng: np.random.Generator, n_sub: int = 10,
-                            ms_bin: float = 0.05) -> SimResult:
+                            ms_bin: float = 0.05, max_step: float | None = None) -> SimResult:
     """Monte Carlo of the self-triggered loop (7.6)-(7.8), runs vectorised.
 
     Parameters
@@ -257,9 +275,13 @@ def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
     rng : numpy.random.Generator
         Source of the Wiener increments.
     n_sub : int
-        Euler-Maruyama steps per hold interval (step ``tau_i / n_sub``).
+        Euler-Maruyama steps per hold interval (step ``tau_i / n_sub``, far below tau_i).
     ms_bin : float
-        Width of the time bins for the mean-square record, s.
+        Width of the time bins of the ensemble curves, s.
+    max_step : float, optional
+        Instead of ``n_sub``: as many sub-steps per interval as the longest hold among the
+        runs needs to keep every step <= ``max_step`` (s).  For the periodic rule, whose
+        intervals (3.5e-5 s) are far below the dynamics' time scale, one step per hold.
 
     Returns
     -------
@@ -269,14 +291,16 @@ def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
     R, n = X.shape
     t = np.zeros(R)
     nb = int(np.ceil(horizon / ms_bin))
-    ms_sum = np.zeros(nb)
-    ms_cnt = np.zeros(nb)
+    # per run and bin: integral of |x|^2 dt, of tau(t) dt, and the time covered
+    ms_acc = np.zeros((R, nb))
+    tau_acc = np.zeros((R, nb))
+    cover = np.zeros((R, nb))
     rec_run, rec_t, rec_x, rec_tau = [], [], [], []
     idx = np.arange(R)
     while idx.size:
         xi = X[idx]
         ti = t[idx]
-        xn = np.linalg.norm(xi, axis=1)
+        xn = np.sqrt(np.einsum("ij,ij->i", xi, xi))
         tau = np.asarray(rule(xn, ti), dtype=float)
         if np.any(~(tau > 0)):
             raise RuntimeError("rule returned a non-positive tau")
@@ -286,23 +310,26 @@ def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
         rec_tau.append(tau)
         u = system.control(xi)
         hold = np.minimum(tau, horizon - ti)
-        dt = hold / n_sub
-        sq = np.sqrt(dt)[:, None]
+        steps = n_sub if max_step is None else max(1, int(np.ceil(hold.max() / max_step)))
+        dt = hold / steps
+        dtc = dt[:, None]
+        dw = rng.standard_normal((steps, idx.size, n)) * np.sqrt(dtc)
         x = xi
-        tt = ti.copy()
-        for _ in range(n_sub):
-            dw = sq * rng.standard_normal((idx.size, n))
-            x = x + system.drift(x, u) * dt[:, None] + system.diffusion(x, dw)
-            tt = tt + dt
-            b = np.minimum((tt / ms_bin).astype(int), nb - 1)
-            np.add.at(ms_sum, b, np.einsum("ij,ij->i", x, x))
-            np.add.at(ms_cnt, b, 1.0)
+        for k in range(steps):
+            x = x + system.drift(x, u) * dtc + system.diffusion(x, dw[k])
+            # every run appears once per sub-step, so plain fancy-index += is exact
+            b = np.minimum(((ti + (k + 0.5) * dt) / ms_bin).astype(np.int64), nb - 1)
+            ms_acc[idx, b] += np.einsum("ij,ij->i", x, x) * dt
+            tau_acc[idx, b] += np.where(np.isfinite(tau), tau, horizon) * dt
+            cover[idx, b] += dt
         X[idx] = x
-        # exact end of the hold interval (avoid round-off drift of tt)
+        # exact end of the hold interval (avoid round-off drift of the sub-steps)
         t[idx] = np.where(tau >= horizon - ti, horizon, ti + tau)
         idx = idx[t[idx] < horizon]
     with np.errstate(invalid="ignore"):
-        ms = ms_sum / ms_cnt
+        ms_runs = ms_acc / cover
+        tau_runs = tau_acc / cover
     return SimResult(run=np.concatenate(rec_run), t=np.concatenate(rec_t),
                      xnorm=np.concatenate(rec_x), tau=np.concatenate(rec_tau),
-                     n_runs=R, horizon=float(horizon), ms_t=np.arange(nb) * ms_bin, ms=ms)
+                     n_runs=R, horizon=float(horizon), ms_t=np.arange(nb) * ms_bin,
+                     ms=ms_runs.mean(axis=0), ms_runs=ms_runs, tau_runs=tau_runs)

@@ -1,0 +1,295 @@
+"""`sampled_plant` node: the §7.5 plants (linear system, wheeled cart) served sample by sample.
+
+Publishes   /clock, state (sensor_msgs/JointState, only when asked), /diagnostics
+Subscribes  control (sensor_msgs/JointState, effort = the input to hold), sample_request
+            (std_msgs/Empty), self_trigger/next_update (builtin_interfaces/Time)
+
+The plant owns sim time and runs in lockstep with the controller, so a run depends on its seed
+only:
+
+1. at t_0 = 0 it publishes the first sample x(0) (the controller's first update);
+2. it waits (wall-time bounded) for the ``control`` stamped with that sample's time, and for a
+   schedule on ``next_update`` later than it;
+3. it holds the input and integrates the SDE with Euler-Maruyama steps of ``step`` up to
+   exactly the scheduled time (the last step is shortened to land on it; time is kept in
+   integer nanoseconds), publishing /clock every ``clock_period`` and at that time;
+4. it waits there for ``sample_request`` (std_msgs/Empty: "sample now") and answers with the
+   state at its current time, which is then exactly the scheduled time; back to 2.
+
+A request that arrives while it waits for a control is answered at once (the controller dropped
+a sample and asks again).  Without an answer within ``lockstep_timeout`` it counts a timeout,
+keeps the held input and samples again ``timeout_hold`` s later.  The run ends at ``duration``.
+The physics is :class:`sdc_guidance.trigger.examples.SampledPlant`, built by
+:func:`~sdc_guidance.trigger.examples.make_plant`; :func:`sdc_guidance.trigger.run.replay_run`
+repeats a run off-line with the same steps, so a recorded run can be checked sample by sample.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from functools import partial
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Empty
+
+from sdc_guidance import contract
+from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ready_signal_qos
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.simulator import parse_required_subscribers
+from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
+
+#: -1 in these parameters means "the seed's value for `system`".
+EXAMPLE_VALUE = -1.0
+_NS = 1_000_000_000
+
+PARAMETERS = (
+    Spec('system', 'cart', "'linear' (Tabuada's system, §7.5.1) or 'cart' (eq. 7.52)",
+         choices=EXAMPLES),
+    Spec('sigma', EXAMPLE_VALUE, 'constant noise intensity sigma; -1 = the seed\'s (linear '
+         '0.1, cart 0.4)', low=EXAMPLE_VALUE),
+    Spec('sigma_x', EXAMPLE_VALUE, 'linear: state-proportional noise sigma_x; -1 = 0.1',
+         low=EXAMPLE_VALUE),
+    Spec('initial_state', [0.0], 'x(0); [0.0] (one value) = a random direction (seeded) of '
+         'norm initial_norm'),
+    Spec('initial_norm', 5.0, '|x(0)| when initial_state is not given', low=0.0),
+    Spec('step', 1e-3, 'Euler-Maruyama step, s; keep it far below the shortest tau_i '
+         '(cart ~0.02 s; the linear system needs ~2e-5 s)', low=0.0, high=1.0, low_open=True),
+    Spec('clock_period', 0.01, 'sim time between /clock messages while integrating, s',
+         low=0.0, low_open=True),
+    Spec('duration', 10.0, 'simulated time to run, s', low=0.0, low_open=True),
+    Spec('lockstep_timeout', 2.0, 'wall time to wait for a control, a schedule or a request, '
+         's', low=0.0, low_open=True),
+    Spec('timeout_hold', 0.1, 'after a timeout, hold the input this long and sample again, s',
+         low=0.0, low_open=True),
+    Spec('required_subscribers', [f'{contract.STATE}=1'], "start once each 'topic=count' has "
+         'that many subscribers (e.g. the controller and a recorder)'),
+    Spec('start_triggers', [contract.SELF_TRIGGER_READY], 'also wait for True on each of these '
+         "latched std_msgs/Bool topics; [''] = none"),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+    Spec('transient_local', False, 'subscribe control and next_update transient-local (the '
+         'controller must publish them transient-local)'),
+    Spec('frame_id', '', 'header.frame_id of the published state'),
+    Spec('seed', 1, 'random seed (initial direction, Wiener increments)', low=0),
+)
+
+
+class SampledPlantNode(Node):
+    """ROS adapter around :class:`SampledPlant`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sampled_plant', **kwargs)
+        self.params = p = declare(self, PARAMETERS)
+        if self.get_parameter('use_sim_time').value:
+            raise ParameterError("parameter 'use_sim_time' must be false: the plant is the "
+                                 'source of /clock')
+        self.required_subscribers = parse_required_subscribers(p['required_subscribers'])
+        overrides = {k: p[k] for k in ('sigma', 'sigma_x') if p[k] != EXAMPLE_VALUE}
+        self.example = ex = example(p['system'], **overrides)
+        n = len(ex.state_names)
+        if len(p['initial_state']) not in (1, n):
+            raise ParameterError(f"parameter 'initial_state' needs {n} values (or one for a "
+                                 f"random direction), got {len(p['initial_state'])}")
+        self.plant = make_plant(ex, p['step'], p['seed'], p['initial_norm'],
+                                p['initial_state'] if len(p['initial_state']) == n else None)
+        self._clock_ns = max(1, int(round(p['clock_period'] * 1e9)))
+        self._end_ns = int(round(p['duration'] * 1e9))
+
+        qos = contract_qos()
+        in_qos = contract_qos(p['transient_local'])
+        self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
+        self.state_pub = self.create_publisher(JointState, contract.STATE, qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.control_sub = self.create_subscription(JointState, contract.CONTROL,
+                                                    self.on_control, in_qos)
+        self.schedule_sub = self.create_subscription(Time, 'self_trigger/next_update',
+                                                     self.on_schedule, in_qos)
+        self.request_sub = self.create_subscription(Empty, contract.SAMPLE_REQUEST,
+                                                    self.on_request, qos)
+        self.waiting_for = {t for t in p['start_triggers'] if t}
+        for topic in self.waiting_for:
+            self.create_subscription(Bool, topic, partial(self.on_trigger, topic),
+                                     ready_signal_qos())
+        self.sample_ns = None         # time of the last published sample, ns
+        self.answered = False         # its control arrived
+        self.schedule_ns = None       # latest schedule later than the last sample, ns
+        self.requested = False
+        self.counts = {'samples': 0, 'controls': 0, 'requests': 0, 'lockstep_timeouts': 0,
+                       'controls_dropped_not_finite': 0, 'controls_dropped_bad_shape': 0,
+                       'controls_dropped_stale': 0}
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def on_trigger(self, topic: str, msg: Bool) -> None:
+        if msg.data:
+            self.waiting_for.discard(topic)
+
+    def on_control(self, msg: JointState) -> None:
+        values = tuple(msg.effort)
+        if len(values) != len(self.example.input_names):
+            self.counts['controls_dropped_bad_shape'] += 1
+            return
+        if not all(math.isfinite(v) for v in values):
+            self.counts['controls_dropped_not_finite'] += 1
+            return
+        stamp = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+        if self.sample_ns is None or stamp != self.sample_ns:
+            # an answer to another sample (e.g. replayed by a transient-local writer)
+            self.counts['controls_dropped_stale'] += 1
+            return
+        self.plant.hold(values)
+        self.answered = True
+        self.counts['controls'] += 1
+
+    def on_schedule(self, msg: Time) -> None:
+        t = msg.sec * _NS + msg.nanosec
+        if self.sample_ns is not None and t > self.sample_ns:
+            self.schedule_ns = t
+
+    def on_request(self, msg: Empty) -> None:
+        self.requested = True
+        self.counts['requests'] += 1
+
+    # ---- outputs ------------------------------------------------------------------------------
+    def publish_clock(self) -> None:
+        t = self.plant.time_ns
+        self.clock_pub.publish(Clock(clock=Time(sec=t // _NS, nanosec=t % _NS)))
+
+    def publish_sample(self) -> None:
+        t = self.plant.time_ns
+        msg = JointState()
+        msg.header.stamp = Time(sec=t // _NS, nanosec=t % _NS)
+        msg.header.frame_id = self.params['frame_id']
+        msg.name = list(self.example.state_names)
+        msg.position = [float(v) for v in self.plant.state]
+        self.sample_ns, self.answered, self.schedule_ns, self.requested = t, False, None, False
+        self.state_pub.publish(msg)
+        self.counts['samples'] += 1
+
+    def publish_diagnostics(self) -> None:
+        late = self.counts['lockstep_timeouts']
+        values = dict(self.counts, sim_time=self.plant.time, state_norm=float(
+            np.linalg.norm(self.plant.state)), steps=self.plant.steps)
+        self.diag_pub.publish(make_diagnostics(
+            self.clock_msg_stamp(), f'{self.get_fully_qualified_name()}: sampled plant',
+            self.get_fully_qualified_name(),
+            (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
+            'running' if late == 0 else f'{late} lockstep timeouts', values))
+
+    def clock_msg_stamp(self) -> Time:
+        t = self.plant.time_ns
+        return Time(sec=t // _NS, nanosec=t % _NS)
+
+    # ---- main loop ----------------------------------------------------------------------------
+    def _subscriber_count(self, topic: str) -> int:
+        own = {contract.CLOCK: self.clock_pub, contract.STATE: self.state_pub}
+        if topic in own:
+            return own[topic].get_subscription_count()
+        return self.count_subscribers(self.resolve_topic_name(topic))
+
+    def wait_for_peers(self) -> None:
+        """Block until the subscribers, the controller's writers and the start triggers are
+        there, bounded by ``start_timeout`` (discovery is waited for, never slept)."""
+        p = self.params
+        deadline = time.monotonic() + p['start_timeout']
+        while rclpy.ok():
+            missing = {t: (self._subscriber_count(t), n)
+                       for t, n in self.required_subscribers.items()
+                       if self._subscriber_count(t) < n}
+            for name, sub in (('control', self.control_sub), ('sample_request', self.request_sub),
+                              ('next_update', self.schedule_sub)):
+                if sub.get_publisher_count() == 0:
+                    missing[f'{name} publishers'] = (0, 1)
+            for topic in sorted(self.waiting_for):
+                missing[f'True on {topic}'] = (0, 1)
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'after {p["start_timeout"]} s still waiting for ' + ', '.join(
+                    f'{t}: {have} of {need}' for t, (have, need) in missing.items()))
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+    def spin_until(self, predicate) -> bool:
+        """Spin until ``predicate()``; False after ``lockstep_timeout`` of wall time."""
+        deadline = time.monotonic() + self.params['lockstep_timeout']
+        while rclpy.ok() and not predicate():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            rclpy.spin_once(self, timeout_sec=remaining)
+        return rclpy.ok()
+
+    def run(self) -> None:
+        p = self.params
+        self.wait_for_peers()
+        self.get_logger().info(f'{p["system"]} plant, |x(0)| = '
+                               f'{np.linalg.norm(self.plant.state):.4g}, {p["duration"]:g} s, '
+                               f'step {p["step"]:g} s')
+        self.publish_clock()
+        self.publish_sample()
+        next_diag = 0
+        while rclpy.ok() and self.plant.time_ns < self._end_ns:
+            # the controller answers the sample with a control and a schedule; a request
+            # instead means it dropped the sample and asks again
+            ok = self.spin_until(lambda: (self.answered and self.schedule_ns is not None)
+                                 or self.requested)
+            if not rclpy.ok():
+                return
+            if self.requested and not self.answered:
+                self.publish_sample()
+                continue
+            if not ok:
+                self.counts['lockstep_timeouts'] += 1
+                target = self.plant.time_ns + int(round(p['timeout_hold'] * 1e9))
+            else:
+                target = self.schedule_ns
+            target = min(target, self._end_ns)
+            # integrate to exactly the scheduled time with the same steps as
+            # SampledPlant.advance_to (so a run can be replayed off-line), publishing /clock
+            # once per clock_period on the way and at the scheduled time
+            step_ns = self.plant.step_ns
+            while self.plant.time_ns < target:
+                before = self.plant.time_ns // self._clock_ns
+                self.plant.advance_step(min(step_ns, target - self.plant.time_ns))
+                if self.plant.time_ns // self._clock_ns != before or \
+                        self.plant.time_ns == target:
+                    self.publish_clock()
+                if self.plant.time_ns >= next_diag:
+                    self.publish_diagnostics()
+                    next_diag = self.plant.time_ns + _NS
+            if self.plant.time_ns >= self._end_ns:
+                break
+            if ok and not self.spin_until(lambda: self.requested):
+                self.counts['lockstep_timeouts'] += 1
+            if not rclpy.ok():
+                return
+            self.publish_sample()
+        self.publish_diagnostics()
+
+    def shutdown_report(self) -> str:
+        return ', '.join(f'{k}={v}' for k, v in self.counts.items()) + \
+            f', steps={self.plant.steps}, sim_time={self.plant.time:.6f}'
+
+
+def main(args=None) -> int:
+    # synchronous publication: /clock reaches a subscriber before the sample published after it
+    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+
+    def spin(node: SampledPlantNode) -> None:
+        try:
+            node.run()
+        except TimeoutError as exc:
+            node.get_logger().error(str(exc))
+            raise SystemExit(1) from exc
+    return run_node(SampledPlantNode, args, spin)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

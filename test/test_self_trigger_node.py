@@ -1,0 +1,194 @@
+"""The self_trigger node over real DDS (in-process peer): feedback, schedule, requests on sim
+time, dropped samples, diagnostics, parameters; and the sampled_plant's parameter checks."""
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Empty
+
+from sdc_guidance.nodes.parameters import ParameterError
+from sdc_guidance.nodes.self_trigger import SelfTriggerNode
+from sdc_guidance.trigger.examples import example
+from sdc_guidance.trigger.solver import InterExecutionRule
+
+NS = 1_000_000_000
+
+
+@pytest.fixture
+def ros_context():
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+def stamp(ns):
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+class Harness:
+    """A peer playing the plant towards one self_trigger node."""
+
+    def __init__(self, context, overrides=(), sim_time=True):
+        self.node = SelfTriggerNode(context=context, parameter_overrides=[
+            Parameter('use_sim_time', value=sim_time), *overrides])
+        self.peer = rclpy.create_node('plant_peer', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.state = self.peer.create_publisher(JointState, 'state', 10)
+        self.clock = self.peer.create_publisher(Clock, '/clock', 10)
+        self.controls, self.schedules, self.requests, self.diagnostics = [], [], [], []
+        self.ready = []
+        self.peer.create_subscription(JointState, 'control', self.controls.append, 10)
+        self.peer.create_subscription(Time, 'self_trigger/next_update', self.schedules.append, 10)
+        self.peer.create_subscription(Empty, 'sample_request', self.requests.append, 10)
+        self.peer.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
+        from sdc_guidance.nodes.messages import ready_signal_qos
+        self.peer.create_subscription(Bool, 'self_trigger/ready', self.ready.append,
+                                      ready_signal_qos())
+        # both sides of every stream matched; the node's latched ready says it hears `state`
+        assert spin_until(self.executor, lambda: self.state.get_subscription_count() >= 1
+                          and (self.clock.get_subscription_count() >= 1 or not sim_time)
+                          and bool(self.ready)
+                          and self.peer.count_publishers('/sample_request') >= 1), 'discovery'
+
+    def send_clock(self, ns):
+        self.clock.publish(Clock(clock=stamp(ns)))
+
+    def send_state(self, ns, values, names=('x1', 'x2'), frame=''):
+        msg = JointState()
+        msg.header.stamp = stamp(ns)
+        msg.header.frame_id = frame
+        msg.name = list(names)
+        msg.position = [float(v) for v in values]
+        self.state.publish(msg)
+
+    def destroy(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+
+
+def test_sample_gets_feedback_schedule_and_a_request_at_the_scheduled_sim_time(ros_context):
+    h = Harness(ros_context)
+    try:
+        ex = example('cart')
+        rule = InterExecutionRule(ex.params, 'ab')
+        t0 = 2 * NS + 5
+        h.send_clock(t0)
+        x = (3.0, -4.0)
+        h.send_state(t0, x)
+        assert spin_until(h.executor, lambda: h.controls and h.schedules)
+        control = h.controls[-1]
+        assert control.header.stamp == stamp(t0)
+        assert list(control.name) == ['v', 'phi_dot']
+        np.testing.assert_array_equal(control.effort, ex.feedback(np.array(x)))   # [k1 x1, k2 x2]
+        tau = rule.tau_scalar(5.0)
+        due = t0 + int(round(tau * 1e9))
+        assert h.schedules[-1] == stamp(due)
+        # no request before sim time reaches the schedule, one when it does
+        h.send_clock(due - 1)
+        assert not spin_until(h.executor, lambda: h.requests, timeout=0.5)
+        h.send_clock(due)
+        assert spin_until(h.executor, lambda: len(h.requests) == 1)
+        h.send_clock(due + 10)
+        assert not spin_until(h.executor, lambda: len(h.requests) > 1, timeout=0.3)
+        assert h.node.updates == 1 and h.node.taus == [pytest.approx(tau, rel=1e-15)]
+    finally:
+        h.destroy()
+
+
+def test_bad_samples_are_dropped_counted_reported_and_asked_again(ros_context):
+    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.05),
+                              Parameter('frame_id', value='plant')])
+    try:
+        t = 10 * NS
+        h.send_clock(t)
+        h.send_state(t, (1.0, 2.0), frame='plant')
+        assert spin_until(h.executor, lambda: len(h.controls) == 1)
+        requests = len(h.requests)
+        h.send_state(t + 1, (math.nan, 2.0), frame='plant')           # not finite
+        h.send_state(t + 2, (1.0, 2.0, 3.0), frame='plant')           # wrong size
+        h.send_state(t + 3, (1.0, 2.0), names=('a', 'b'), frame='plant')   # other names
+        h.send_state(t + 4, (1.0, 2.0), frame='odom')                 # wrong frame
+        h.send_state(t - 1, (1.0, 2.0), frame='plant')                # out of order
+        h.send_state(t - 5 * NS, (1.0, 2.0), frame='plant')           # stale
+        assert spin_until(h.executor, lambda: len(h.requests) == requests + 6)
+        assert len(h.controls) == 1 and len(h.schedules) == 1          # none of them actuated
+        gate = h.node.gate.report()
+        # stale: 5 s older than the node's sim clock (10 s, from /clock); max_sample_age 1 s
+        assert (gate['state_dropped_not_finite'], gate['state_dropped_wrong_frame'],
+                gate['state_dropped_out_of_order'], gate['state_dropped_stale']) == (1, 1, 1, 1)
+        assert h.node.dropped_shape == 2
+        # diagnostics tick on the node clock, i.e. sim time: advance it
+        n, ticks = len(h.diagnostics), iter(range(1, 10**6))
+
+        def advanced():
+            h.send_clock(t + next(ticks) * NS // 100)
+            return len(h.diagnostics) > n
+        assert spin_until(h.executor, advanced)
+        values = {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}
+        assert values['state_dropped_bad_shape'] == '2'
+        assert values['state_dropped_not_finite'] == '1'
+        assert values['state_dropped_stale'] == '1'
+        assert values['updates'] == '1'
+        assert h.diagnostics[-1].status[0].level == b'\x01'                # WARN
+    finally:
+        h.destroy()
+
+
+def test_periodic_rule_and_wall_clock_requests(ros_context):
+    """On wall time the request comes from a timer after tau; the periodic rule's tau does
+    not depend on the sample (linear example: 3.48e-5 s)."""
+    h = Harness(ros_context, [Parameter('system', value='linear'),
+                              Parameter('rule', value='periodic')], sim_time=False)
+    try:
+        now = h.peer.get_clock().now().nanoseconds
+        h.send_state(now, (0.3, 0.4))
+        assert spin_until(h.executor, lambda: h.requests and h.controls)
+        assert h.controls[-1].effort[0] == pytest.approx(0.3 - 4 * 0.4)   # u = x1 - 4 x2
+        assert h.node.taus[0] == pytest.approx(3.4822e-5, rel=1e-4)
+    finally:
+        h.destroy()
+
+
+def test_parameter_error_in_process(ros_context):
+    with pytest.raises(ParameterError, match="'theta'"):
+        SelfTriggerNode(context=ros_context, parameter_overrides=[Parameter('theta', value=0.0)])
+
+
+@pytest.mark.parametrize('node, override, name', [
+    ('self_trigger', 'theta:=1.5', 'theta'),
+    ('self_trigger', 'system:=pendulum', 'system'),
+    ('self_trigger', 'd_alpha:=0.0', 'd_alpha'),       # Theorem 7.4.1 needs d_alpha > 0
+    ('self_trigger', 'max_interval:=0.0', 'max_interval'),
+    ('sampled_plant', 'initial_state:=[1.0,2.0,3.0]', 'initial_state'),
+    ('sampled_plant', 'use_sim_time:=true', 'use_sim_time'),
+    ('sampled_plant', 'step:=-1.0', 'step'),
+])
+def test_invalid_parameter_stops_startup_naming_it(node, override, name, ros_domain_env):
+    proc = subprocess.run([sys.executable, '-m', f'sdc_guidance.nodes.{node}', '--ros-args',
+                           '-p', override], env=ros_domain_env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert f"parameter '{name}'" in proc.stderr
