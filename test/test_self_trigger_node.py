@@ -192,3 +192,63 @@ def test_invalid_parameter_stops_startup_naming_it(node, override, name, ros_dom
                           timeout=60)
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert f"parameter '{name}'" in proc.stderr
+
+
+def test_tracker_self_triggered_mode_holds_the_command_between_updates(ros_context):
+    """The tracker with update_rule self_triggered answers every odometry message (lockstep)
+    but recomputes its command only at the §3.4 schedule, at the last message no later than
+    it; updates are counted and reported."""
+    from test_tracker_node import Harness as TrackerHarness
+
+    from sdc_guidance.models.geometry import relative_state
+    from sdc_guidance.policy.defaults import load_default_tracking_table
+    from sdc_guidance.policy.tracking_law import TrackingLaw
+    from sdc_guidance.trigger.table_rule import TableTrigger, problem_for_table
+
+    h = TrackerHarness(ros_context, [Parameter('update_rule', value='self_triggered'),
+                                     Parameter('diagnostics_period', value=0.1),
+                                     Parameter('max_odom_age', value=10.0),
+                                     Parameter('max_observation_age', value=10.0)])
+    try:
+        table, _ = load_default_tracking_table()
+        law = TrackingLaw(table, 'linear')
+        rule = TableTrigger(problem_for_table(table), table, tolerance=100.0, horizon=1.0)
+        # 2 s of 20 Hz stamps, all within the gate's window [now - 10 s, now + 1 s]
+        t0 = h.now() - 1.0
+        h.send_observation(0.0, 0.0, stamp=t0)
+        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        # circling at the standoff distance: 10 m/s on a 50 m circle, 20 Hz odometry
+        poses = []
+        for k in range(40):
+            a = 0.2 * 0.05 * k
+            poses.append((50 * math.cos(a), 50 * math.sin(a), a + math.pi / 2 + 0.1))
+            h.send_odom(*poses[-1], stamp=t0 + 0.05 * k)
+            assert h.settle(k + 1)
+        z = [c.twist.angular.z for c in h.commands]
+        # replay the schedule: update at message k iff t_k + 0.05 > next update
+        expected, next_update, held = [], -math.inf, None
+        for k, (x, y, yaw) in enumerate(poses):
+            t = 0.05 * k
+            if k == 0 or t + 0.05 > next_update + 1e-9:
+                r, phi = relative_state(x, y, yaw, 0.0, 0.0)
+                held = float(law.command(r, phi)[0])
+                next_update = t + min(rule.interval((r, phi), held), 1.0)
+            expected.append(held)
+        np.testing.assert_allclose(z, expected, rtol=0, atol=1e-12)
+        updates = h.tracker.schedule.updates
+        assert 1 < updates < 40 and h.tracker.commands_sent == 40
+        n = len(h.diagnostics)
+        assert spin_until(h.executor, lambda: len(h.diagnostics) > n)
+        values = {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}
+        assert values['update_rule'] == 'self_triggered'
+        assert values['command_updates'] == str(updates)
+        assert float(values['updates_per_second']) == pytest.approx(updates / 1.95, rel=1e-3)
+    finally:
+        h.destroy()
+
+
+def test_tracker_rejects_an_unknown_update_rule(ros_domain_env):
+    proc = subprocess.run([sys.executable, '-m', 'sdc_guidance.nodes.tracker', '--ros-args',
+                           '-p', 'update_rule:=sometimes'], env=ros_domain_env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "parameter 'update_rule'" in proc.stderr
