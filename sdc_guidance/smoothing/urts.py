@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf
+from scipy.linalg.lapack import dposv, dpotrf
 
 #: A matrix counts as numerically definite for Cholesky when its smallest pivot² exceeds this
 #: fraction of its largest diagonal entry.  Exactly singular covariances (zero variance in
@@ -112,6 +112,16 @@ def psd_sqrt_batch(P: np.ndarray) -> np.ndarray:
     U = np.swapaxes(L, -1, -2).copy()
     U[~ok] = _eigen_sqrt(P[~ok])
     return U
+
+
+def _gain(S: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """Kalman gain cross S⁻¹ for a batch: S (B, p, p) SPD, cross (B, n, p) -> (B, n, p)."""
+    if S.shape[0] == 1:
+        # one agent online: LAPACK's Cholesky solve directly (S = HPHᵀ + R is definite)
+        _, sol, info = dposv(S[0], cross[0].T)
+        if info == 0:
+            return sol.T[None]
+    return np.swapaxes(np.linalg.solve(S, np.swapaxes(cross, 1, 2)), 1, 2)
 
 
 def sigma_points(x: np.ndarray, P: np.ndarray, w: SigmaWeights) -> np.ndarray:
@@ -227,8 +237,8 @@ def forward_pass(fx: Callable[[np.ndarray], np.ndarray], hx: Callable[[np.ndarra
             x, P = m, cov
         else:
             S = zcov + R[k]
-            gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(cross, 1, 2)), 1, 2)
-            x = m + np.einsum('bnp,bp->bn', gain, z - zm)
+            gain = _gain(S, cross)
+            x = m + np.matmul(gain, (z - zm)[:, :, None])[:, :, 0]
             P = cov - gain @ S @ np.swapaxes(gain, 1, 2)
         xf[:, k + 1], Pf[:, k + 1] = x, P
     return ForwardPass(xf, Pf, xp, Pp, D, zp, Sh, Pxz, z)
