@@ -208,6 +208,8 @@ def _demo(args: argparse.Namespace) -> int:
             return 2
         if scenario.get('kind', 'tracking') == 'wind':
             return _wind_demo(args, scenario)
+        if scenario.get('kind') == 'formation':
+            return _formation_demo(args, scenario)
     overrides = dict(scenario.get('simulator') or {})
     for item in args.set or []:
         name, _, value = item.partition('=')
@@ -229,6 +231,21 @@ def _demo(args: argparse.Namespace) -> int:
         shown['observation_loss'] = summary['observation_loss']
     print(json.dumps(shown, indent=2))
     print(f"summary: {args.output}/latest/summary.json, picture: {args.output}/latest/summary.png")
+    return 0
+
+
+def _formation_demo(args: argparse.Namespace, scenario: dict) -> int:
+    """Five formation_agent processes + team_simulator + recorder (config/formation_demo.yaml)."""
+    from sdc_guidance.demo import run_formation_demo
+
+    sim = dict(scenario.get('simulator') or {})
+    guidance = dict(scenario.get('guidance') or {})
+    duration = args.duration if args.duration is not None else \
+        float(scenario.get('duration', 20.0))
+    summary = run_formation_demo(args.output, duration, int(sim.get('agents', 5)),
+                                 guidance.get('mode', 'cuf'), int(sim.get('seed', 1)),
+                                 args.domain_id)
+    print(json.dumps(summary, indent=2, default=float))
     return 0
 
 
