@@ -10,8 +10,9 @@ Sections (each prints its numbers; pictures go to ``--output``, default ``runs/w
    its own optimal policy at the seed grid; ``--runs`` (2000) runs per value -> fig5_5.png.
 3. ``w1``: stochastic policy against OPP (sigma_W = 0.1) from the Fig. 5.11 scenario state and
    others: mean, std and standard error of the hitting time, first-pass fraction;
-   fig5_11_w1.png (trajectories) and fig5_12.png (E and std differences over (r, phi), from
-   the Markov chain, which gives the whole field at once; the table rows are Monte Carlo).
+   fig5_3.png (T_DV level sets), fig5_11_w1.png (trajectories) and fig5_12.png (E and std
+   differences over (r, phi), from the Markov chain, which gives the whole field at once; the
+   table rows are Monte Carlo).
 4. ``w2``: stochastic W2 policy against OPN, and against the sigma_theta = 0 table (the
    deterministic-model law computed the same way), in head-, cross- and tailwind;
    fig5_11_w2.png and fig5_13.png (chain maps at gamma = 0 and pi).
@@ -36,12 +37,11 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from sdc_guidance.laws import dubins
 from sdc_guidance.mca.first_exit import hitting_time_moments, snap_to_controls
 from sdc_guidance.mca.transitions import build_chain
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, wind_problem
 from sdc_guidance.plots_wind import (plot_difference_maps, plot_hit_probability,
-                                     plot_trajectories)
+                                     plot_min_time, plot_trajectories)
 from sdc_guidance.policy.wind_law import (AnalyticWindLaw, TableWindLaw, compute_wind_table,
                                           load_default_wind_table)
 from sdc_guidance.sim.wind_run import simulate_wind
@@ -117,7 +117,7 @@ def fig55(args) -> dict:
     return {'rows': rows, 'png': png}
 
 
-def compare(args, laws: dict, wind, states: dict, label: str) -> list:
+def compare(args, laws: dict, wind, states: dict) -> list:
     rows = []
     for k, (name, state) in enumerate(states.items()):
         x = np.array(state)
@@ -154,7 +154,7 @@ def w1(args, w1_law) -> dict:
     print(f'W1, sigma_W = 0.1: stochastic policy (seed grid) against OPP, {args.runs} runs each')
     wind = WindW1Parameters()
     laws = {'stochastic': w1_law, 'OPP': AnalyticWindLaw('opp')}
-    rows = compare(args, laws, wind, W1_STATES, 'w1')
+    rows = compare(args, laws, wind, W1_STATES)
     scenario = W1_STATES['Fig. 5.11 scenario']
     shown = {name: simulate_wind(law, wind, scenario, 500, horizon=60.0, seed=7, record=500)
              for name, law in laws.items()}
@@ -164,6 +164,7 @@ def w1(args, w1_law) -> dict:
           f'drawn); the seed reports {SEED_FIRST_PASS:.1%} for its unstated initial state')
     png1 = plot_trajectories(shown, os.path.join(args.output, 'fig5_11_w1.png'),
                              title=f'W1 sigma_W = 0.1 from (r, phi) = {scenario}')
+    png0 = plot_min_time(os.path.join(args.output, 'fig5_3.png'))
     grid, maps = chain_maps(wind, laws)
     r, phi = grid.axes[0].points, grid.axes[1].points
     keep = r <= 3.0
@@ -178,10 +179,10 @@ def w1(args, w1_law) -> dict:
     print(f'  chain map r <= 3 m: E(T_OPP) - E(T_stoch) >= {np.nanmin(mean_diff):.2e} s '
           f'everywhere (the stochastic policy is optimal on the chain), std(T_OPP) > '
           f'std(T_stoch) on {share_std:.1%} of the cells where the means differ')
-    print(f'  wrote {png1}, {png2}')
+    print(f'  wrote {png0}, {png1}, {png2}')
     return {'rows': rows, 'first_pass_scenario': rows[0]['stochastic']['first_pass'],
             'seed_first_pass': SEED_FIRST_PASS, 'std_higher_under_opp_share': share_std,
-            'png': [png1, png2]}
+            'png': [png0, png1, png2]}
 
 
 def w2(args, w2_law) -> dict:
@@ -191,12 +192,13 @@ def w2(args, w2_law) -> dict:
           f'sigma_theta = 0 table, {args.runs} runs each')
     laws = {'stochastic': w2_law, 'OPN': AnalyticWindLaw('opn'),
             'sigma_theta=0 table': deterministic}
-    rows = compare(args, laws, wind, W2_STATES, 'w2')
+    rows = compare(args, laws, wind, W2_STATES)
     scenario = W2_STATES['Fig. 5.11 right (some OPN runs go round)']
     shown = {name: simulate_wind(law, wind, scenario, 500, horizon=60.0, seed=8, record=500)
              for name, law in list(laws.items())[:2]}
     png1 = plot_trajectories(shown, os.path.join(args.output, 'fig5_11_w2.png'),
-                             title=f'W2 from (r, phi, gamma) = {tuple(round(v, 2) for v in scenario)}')
+                             title='W2 from (r, phi, gamma) = '
+                                   f'{tuple(round(v, 2) for v in scenario)}')
     grid, maps = chain_maps(wind, {'stochastic': w2_law, 'OPN': laws['OPN']})
     r, phi, gamma = (a.points for a in grid.axes)
     keep = r <= 3.0

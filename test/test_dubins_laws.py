@@ -25,7 +25,8 @@ def test_c_regions_and_opp():
     """C+ (target inside the right turning circle, phi > 0): OPP turns *away* (u = +1);
     C- mirrored; GPP elsewhere; on S_0 (phi = 0) u = 0."""
     rho = 1.0
-    assert dubins.in_c_plus(1.0, 0.6, rho) and not dubins.in_c_plus(1.2, 0.6, rho)  # 2 sin .6 = 1.13
+    # 2 sin 0.6 = 1.13
+    assert dubins.in_c_plus(1.0, 0.6, rho) and not dubins.in_c_plus(1.2, 0.6, rho)
     assert dubins.in_c_minus(1.0, -0.6, rho) and not dubins.in_c_plus(1.0, -0.6, rho)
     assert dubins.opp_control(1.0, 0.6, rho) == 1.0
     assert dubins.opp_control(1.2, 0.6, rho) == -1.0
@@ -124,10 +125,12 @@ def test_opn_switching_curves_are_flown_by_one_turn():
         a = np.linspace(0.0, 2 * np.pi, 13)
         keep = (a > 0.3) & (a < 2.6)                     # inside the first half turn
         n = int(keep.sum())
-        right_turn = type('RightTurn', (), {'command': staticmethod(lambda s: -np.ones(s.shape[1:]))})
+        right_turn = type('RightTurn', (),
+                          {'command': staticmethod(lambda s: -np.ones(s.shape[1:]))})
         runs = simulate_wind(right_turn, wind, np.stack([r[keep], phi[keep], np.full(n, gamma)]),
                              n, horizon=8.0, time_step=1e-3, bridge=False)
-        np.testing.assert_allclose(runs.hitting_time, rho * a[keep] / v, atol=delta / (v - vw) + 5e-3)
+        np.testing.assert_allclose(runs.hitting_time, rho * a[keep] / v,
+                                   atol=delta / (v - vw) + 5e-3)
 
 
 def test_opn_beats_gpn_where_they_differ_in_a_tailwind():

@@ -62,7 +62,7 @@ def test_parameters_go_into_metadata():
     assert w1['max_turn_rate'] == 1.0 and w1['model'] == 'W1' and w2['model'] == 'W2'
 
 
-# ---- the relative state ------------------------------------------------------------------------------
+# ---- the relative state -------------------------------------------------------------------------
 def test_relative_state_convention():
     """phi = theta - atan2(y, x) + pi in (-pi, pi]: 0 pointing at the target, > 0 with the
     target to the right; cartesian_state inverts it."""
@@ -148,7 +148,7 @@ def test_w1_moments_match_the_cartesian_sde():
     assert abs(cov[0, 1]) < 0.06 * np.sqrt(expected[0, 0] * expected[1, 1])
 
 
-# ---- local consistency of the chains --------------------------------------------------------------
+# ---- local consistency of the chains ------------------------------------------------------------
 @pytest.mark.parametrize('model', ['w1', 'w2'])
 def test_chain_is_locally_consistent(model):
     """E[dxi] = f dt exactly; Cov[dxi] = a dt + O(h dt): the diagonal exceeds a dt by the upwind

@@ -47,7 +47,7 @@ def _mesh(table):
     return np.meshgrid(*[a.points for a in table.grid.axes], indexing='ij')
 
 
-# ---- solver ----------------------------------------------------------------------------------------
+# ---- solver -------------------------------------------------------------------------------------
 def test_improper_policy_is_repaired():
     """On the deterministic W2 chain (sigma_theta = 0) 'fly straight' never reaches the
     target from cells heading away: the policy matrix is singular.  proper_policy changes
@@ -90,7 +90,7 @@ def test_refuses_a_non_converged_solve():
         compute_wind_table(WindW1Parameters(r_step=0.1, phi_step=0.1), tolerance=1e-300)
 
 
-# ---- shipped tables: metadata and the law ---------------------------------------------------------------
+# ---- shipped tables: metadata and the law -------------------------------------------------------
 @pytest.mark.parametrize('model', ['wind_w1', 'wind_w2'])
 def test_shipped_tables(model, w1_table, w2_table):
     table = w1_table if model == 'wind_w1' else w2_table
@@ -166,7 +166,7 @@ def test_analytic_laws_share_the_interface():
         AnalyticWindLaw('pure_pursuit')
 
 
-# ---- Fig. 5.4 -------------------------------------------------------------------------------------------
+# ---- Fig. 5.4 -----------------------------------------------------------------------------------
 def _regions(mask: np.ndarray) -> list[int]:
     """Sizes of the 4-connected regions of a (r, phi) mask, phi periodic, largest first."""
     labels, n = ndimage.label(mask)
@@ -260,7 +260,7 @@ def test_shipped_w2_table_is_a_fresh_solve(w2_table):
     assert np.mean(np.isclose(fresh.control, w2_table.control, atol=0)[1:]) >= 0.999
 
 
-# ---- command line ---------------------------------------------------------------------------------------
+# ---- command line -------------------------------------------------------------------------------
 def cli(*args):
     return subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', *args], capture_output=True,
                           text=True, timeout=300)

@@ -78,7 +78,7 @@ def opp_switching_curves(min_turn_radius: float = 1.0, n: int = 400) -> dict:
     return {'S_-': (r, phi), 'S_+': (r, -phi), 'S_0': (np.array([0.0, np.inf]), np.zeros(2))}
 
 
-# ---- still air: minimum time of the Markov-Dubins problem with free final heading -------------------
+# ---- still air: minimum time of the Markov-Dubins problem with free final heading ---------------
 def _target_in_vehicle_frame(r, phi):
     return r * np.cos(phi), -r * np.sin(phi)
 
@@ -169,7 +169,7 @@ def markov_dubins_time(r, phi, speed: float = 1.0, min_turn_radius: float = 1.0)
     return markov_dubins(r, phi, speed, min_turn_radius)[0]
 
 
-# ---- known constant wind: GPN and OPN --------------------------------------------------------------
+# ---- known constant wind: GPN and OPN -----------------------------------------------------------
 def wind_in_vehicle_frame(gamma, wind_speed: float):
     """Wind velocity (m/s) in the vehicle frame: v_w (cos gamma, -sin gamma)."""
     gamma = np.asarray(gamma, dtype=float)

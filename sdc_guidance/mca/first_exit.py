@@ -226,9 +226,9 @@ def _iterative_solve(matrix, rhs, initial, rtol: float) -> np.ndarray:
 
     BiCGSTAB (:func:`bicgstab`) was measured fastest on the W2 chain (about 370 matrix products
     from cold; ILU or value-ordered Gauss-Seidel preconditioners cost more than they save, and
-    LU fill-in on 3-D grids takes minutes).  A warm start is used by solving for the *correction* from it: started
-    at an almost exact x0, BiCGSTAB breaks down (its inner products underflow).  LGMRES is the
-    slower, robust fallback.
+    LU fill-in on 3-D grids takes minutes).  A warm start is used by solving for the
+    *correction* from it: started at an almost exact x0, scipy's BiCGSTAB broke down (its inner
+    products underflow).  LGMRES is the slower, robust fallback.
     """
     norm_b = np.sqrt(_dot(rhs, rhs))
     base = np.zeros_like(rhs) if initial is None else np.asarray(initial, dtype=float)

@@ -255,7 +255,7 @@ def compute_wind_table(parameters, tolerance: float = 1e-6, coarse_levels: int =
                        parameters=dict(problem.parameters), solver=report)
 
 
-# ---- shipped tables -------------------------------------------------------------------------------
+# ---- shipped tables -----------------------------------------------------------------------------
 #: Parameters of the shipped tables: the seed's cases (W1 sigma_W = 0.1, W2) at the seed grids.
 def default_wind_parameters(model: str):
     """WindW1Parameters() for ``'wind_w1'``, WindW2Parameters() for ``'wind_w2'``."""
