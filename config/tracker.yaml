@@ -14,3 +14,6 @@
     diagnostics_period: 1.0      # s
     tau_clock: stamps            # tau = odom stamp - sighting stamp; 'node' = node clock at arrival
     lost_after: 0.5              # s; diagnostics call the target lost past this age
+    update_rule: every_sample    # or self_triggered: recompute only at the seed's §3.4 times
+    trigger_tolerance: 100.0     # m^2 per s added to k in (3.21); 0 = the seed's rule as printed
+    max_update_interval: 1.0     # s; self_triggered: longest hold

@@ -51,7 +51,8 @@ RECORDED_WIND_SIMULATOR = {
 }
 
 #: What a tracking run records.
-TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS]
+TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS,
+                   'tracker/markers:visualization_msgs/msg/MarkerArray']
 
 #: Simulator parameters for a loss-free recorded run: start only once the tracker and the
 #: recorder hear every stream -- matched on the simulator's side (required_subscribers) and on

@@ -5,6 +5,7 @@ the 2 m tolerance on the mean is ~5 times the spread of a single 100-s run's mea
 0.4 m, measured over 200 runs in test_closed_loop.py), so it can fail only if the loop is broken.
 """
 import json
+import math
 import os
 
 from pathlib import Path
@@ -55,11 +56,18 @@ def test_run_directory_has_summary_picture_and_readable_bag(demo_run):
     with AnyReader([Path(summary['bag'])]) as reader:
         topics = {c.topic for c in reader.connections}
         assert {'/clock', '/odom', '/cmd_vel', '/target/observation',
-                '/target/ground_truth', '/diagnostics'} <= topics
+                '/target/ground_truth', '/diagnostics', '/tracker/markers'} <= topics
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts['/odom'] == counts['/cmd_vel'] == summary['commands_recorded']
         for connection, _, raw in reader.messages():
             reader.deserialize(raw, connection.msgtype)
+    # markers for RViz/Foxglove: the standoff circle of radius d around the last sighting
+    markers = [m for _, _, m in read_messages(summary['bag'], ['/tracker/markers'])]
+    assert len(markers) >= 90                                   # 1 Hz of sim time, 100 s
+    point, circle = markers[-1].markers
+    centre = (point.pose.position.x, point.pose.position.y)
+    assert all(abs(math.hypot(p.x - centre[0], p.y - centre[1]) - 50.0) < 1e-9
+               for p in circle.points)
 
 
 def _commands(bag):

@@ -67,7 +67,7 @@ def tracker_runs(tmp_path_factory):
     """The 100-s demo twice with the same seed: fixed rate and self-triggered."""
     root = tmp_path_factory.mktemp('tracker_self_trigger')
     domain = int(os.environ['ROS_DOMAIN_ID'])
-    sim = {'seed': 2}
+    sim = {'seed': 1}            # the simulator's default, not picked from the results below
     fixed = run_demo(str(root / 'fixed'), duration=100.0, domain_id=domain,
                      simulator_overrides=sim)
     triggered = run_demo(str(root / 'triggered'), duration=100.0, domain_id=domain,
@@ -81,13 +81,15 @@ def test_self_triggered_tracker_keeps_the_standoff_with_3x_fewer_updates(tracker
     so the difference of their means is much smaller than the spread of one run's mean.
     Measured over DDS with seeds 1-5: +1.08, -0.50, -0.05, +0.09, +0.07 m at 5.98-6.22
     updates per second; ROS-free over 16 runs: +0.05 m (sd 0.42 m) at 6.1 per second
-    (test_trigger_table_rule.py, slow).  Seed 2 is asserted; seed 1 is outside the 1 m."""
+    (test_trigger_table_rule.py, slow).  The issue's 1 m holds for the mean over runs, not
+    for every single 100-s run (seed 1 is +1.08 m): one run is held to 4 standard deviations
+    of the single-run difference, 1.7 m."""
     fixed, triggered = tracker_runs
     for run in (fixed, triggered):
         assert run['lockstep_timeouts'] == 0
         assert run['commands_published'] == run['commands_recorded'] == 2001   # one per odom
     assert fixed['command_updates'] == 2001 and fixed['updates_per_second'] == pytest.approx(20.01)
-    assert abs(triggered['mean_distance'] - fixed['mean_distance']) < 1.0
+    assert abs(triggered['mean_distance'] - fixed['mean_distance']) < 4 * 0.42
     assert 3.0 * triggered['command_updates'] <= fixed['command_updates']
     assert triggered['tracker_parameters']['update_rule'] == 'self_triggered'
     # the command changes only at updates (held in between)

@@ -190,7 +190,7 @@ def run(tmp_path_factory):
 
 
 CONTRACT_TOPICS = {'/clock', '/odom', '/cmd_vel', '/target/observation', '/target/ground_truth',
-                   '/diagnostics'}
+                   '/diagnostics', '/tracker/markers'}
 
 
 def test_recorded_bag_opens_with_rosbags_and_mcap_ros2_with_valid_schemas(run):

@@ -3,7 +3,8 @@
 Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped)
 Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
             tracker/ready (std_msgs/Bool, latched: True once odom and target/observation are
-            matched with a publisher)
+            matched with a publisher), ~/markers (visualization_msgs/MarkerArray: last-seen
+            target and standoff circle, at the diagnostics rate)
 
 One command per accepted odometry message, stamped with the odometry's stamp (the simulator's
 lockstep waits for exactly that stamp).  The law itself is
@@ -37,10 +38,12 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
+from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.geometry import relative_state
+from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          ready_signal_qos, stamp_to_seconds)
@@ -112,6 +115,7 @@ class TrackerNode(Node):
         self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
                                              contract_qos(self.params['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
@@ -252,9 +256,15 @@ class TrackerNode(Node):
             lat = np.asarray(self.latency)
             values.update({'latency_p50_ms': 1e3 * float(np.percentile(lat, 50)),
                            'latency_p99_ms': 1e3 * float(np.percentile(lat, 99))})
+        stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(make_diagnostics(
-            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: tracking',
+            stamp, f'{self.get_fully_qualified_name()}: tracking',
             self.get_fully_qualified_name(), level[0], self.regime, values))
+        if self.target is not None:
+            lost = math.isfinite(tau) and tau > self.params['lost_after']
+            self.marker_pub.publish(standoff_markers(stamp, self.params['frame_id'],
+                                                     *self.target,
+                                                     self.params['nominal_distance'], lost))
 
     def shutdown_report(self) -> str:
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
