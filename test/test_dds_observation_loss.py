@@ -56,7 +56,7 @@ def test_tracker_commands_follow_the_loss_table_at_tau(loss_run):
     latest, summary = loss_run
     law = TrackingLaw(load_table(summary['policy_table']['path'])[0])
     bag = str(latest / 'bag')
-    seen_at, target, odom, commands = None, None, {}, {}
+    odom, commands = {}, {}
     observations = []
     for topic, _, msg in read_messages(bag, ['/odom', '/target/observation', '/cmd_vel']):
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec

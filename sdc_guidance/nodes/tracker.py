@@ -43,13 +43,13 @@ from visualization_msgs.msg import MarkerArray
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.geometry import relative_state
+from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
 from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          ready_signal_qos, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_node
-from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
