@@ -315,7 +315,7 @@ def _analyze(args: argparse.Namespace) -> int:
     try:
         result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
                              args.steady_start, args.observation_gap, plots=not args.no_plots,
-                             target_radius=args.target_radius)
+                             target_radius=args.target_radius, formation=args.formation)
     except (FileNotFoundError, ValueError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
@@ -422,6 +422,8 @@ def build_parser() -> argparse.ArgumentParser:
                               'default 1.5 x their median interval')
     analyze.add_argument('--target-radius', type=float, default=0.1, metavar='M',
                          help='radius of a goal\'s target disc (wind guidance bags)')
+    analyze.add_argument('--formation', default='pentagon:5', metavar='SHAPE:SIZE',
+                         help='nominal formation of a team bag: pentagon:SIDE or line:SPACING')
     analyze.add_argument('--no-plots', action='store_true')
     analyze.set_defaults(func=_analyze)
     figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of seed Figs. '

@@ -59,7 +59,8 @@ def test_demo_bag_observation_loss(run, tmp_path):
     # the tracker keeps circling the last-seen position: that distance stays near d
     assert abs(last_seen['mean_distance'] - 50.0) < 10.0
     assert loss['observation_gap_s'] == pytest.approx(1.5 * STEP_S)
-    assert result['not_applicable'] == {'goal': 'bag lacks /goal'}   # a tracking bag
+    # a tracking bag: the wind, team and self-trigger metrics do not apply
+    assert set(result['not_applicable']) == {'goal', 'formation', 'self_trigger'}
     assert {p.rsplit('/', 1)[-1] for p in result['figures']} == {'tracking.png',
                                                                   'histograms.png'}
     for figure in result['figures']:
@@ -102,7 +103,9 @@ def test_metrics_run_by_topics_present_and_registry_is_open(tmp_path):
     assert 'commands_recorded' not in result['metrics']['tracking']
     assert result['not_applicable'] == {
         'observation_loss': 'bag lacks /target/observation',
-        'goal': 'bag lacks /goal', 'goal_test': 'bag lacks /goal'}
+        'goal': 'bag lacks /goal', 'goal_test': 'bag lacks /goal',
+        'formation': 'bag lacks /agent0/odom, /agent1/odom',
+        'self_trigger': 'bag lacks /state, /control'}
     assert calls == []
     assert result['figures'] == []
     with pytest.raises(ValueError, match='unknown metric'):

@@ -39,6 +39,17 @@ def test_bag_holds_every_agents_commands_stamped_like_its_odometry(formation_run
         assert [(c.sec, c.nanosec) for c in cmds] == [(o.sec, o.nanosec) for o in odom]
 
 
+def test_analyze_finds_the_team_and_agrees_with_the_run(formation_run, tmp_path):
+    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    result = analyze_bag(formation_run['bag'], tmp_path, plots=False)
+    formation = result['metrics']['formation']
+    assert formation['agents'] == [f'agent{i}' for i in range(5)]
+    for key in ('final_formation_error_m', 'initial_formation_error_m', 'min_pair_distance_m',
+                'steps_recorded'):
+        assert formation[key] == pytest.approx(formation_run[key])
+    assert {'tracking', 'goal', 'self_trigger'} <= set(result['not_applicable'])
+
+
 def test_bad_nominal_distances_stop_start_up_naming_the_parameter(ros_domain_env):
     result = subprocess.run(
         [sys.executable, '-m', 'sdc_guidance.nodes.formation_agent', '--ros-args',

@@ -62,6 +62,18 @@ def test_cart_samples_follow_the_schedule_and_the_rule(cart_run):
     assert summary['final_state_norm'] < 3.0
 
 
+def test_analyze_reports_the_update_intervals(cart_run, tmp_path):
+    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    run = sampled_run_from_bag(cart_run['bag'], DURATION)
+    result = analyze_bag(cart_run['bag'], tmp_path, plots=False)
+    metric = result['metrics']['self_trigger']
+    intervals = np.diff(run.stamp_ns) * 1e-9
+    assert metric['samples'] == run.stamp_ns.size
+    assert metric['interval_min_s'] == pytest.approx(intervals.min())
+    assert metric['interval_mean_s'] == pytest.approx(intervals.mean())
+    assert metric['controls'] == run.stamp_ns.size
+
+
 @pytest.fixture(scope='module')
 def tracker_runs(tmp_path_factory):
     """The 100-s demo twice with the same seed: fixed rate and self-triggered."""

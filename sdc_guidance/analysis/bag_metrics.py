@@ -13,8 +13,16 @@ present, writing one JSON file and the metrics' PNG figures.  Registered here:
     distance to the last-seen position during them.  Needs ``odom``,
     ``target/ground_truth`` and ``target/observation``.
 
-Goal, formation and self-triggering metrics are left to the issues that add those
-controllers; they add themselves with :func:`register_metric`.
+``goal``
+    Time to enter the target disc and closest approach.  Needs ``odom`` and ``goal``.
+``formation``
+    Reach time of the formation set (6.63), formation error and the closest pair, for a team
+    of ``agentN`` namespaces.  Needs two or more ``agentN/odom``.
+``self_trigger``
+    Number, rate and intervals of the samples of a self-triggered loop.  Needs ``state`` and
+    ``control``.
+
+Other metrics add themselves with :func:`register_metric`.
 
 This module never imports rclpy.
 """
@@ -24,6 +32,7 @@ import functools
 import json
 import math
 import os
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,6 +72,8 @@ class AnalysisContext:
         Where figures go.
     target_radius : float
         Radius delta of a goal's target disc, m (wind guidance).
+    formation : str
+        Nominal formation of a team bag: ``pentagon:SIDE`` (5 agents) or ``line:SPACING``, m.
     """
 
     bag: str
@@ -73,6 +84,7 @@ class AnalysisContext:
     observation_gap: Optional[float] = None
     output_dir: Path = field(default_factory=lambda: Path('.'))
     target_radius: float = 0.1
+    formation: str = 'pentagon:5'
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a contract topic in this bag's namespace."""
@@ -340,12 +352,70 @@ def _goal(context: AnalysisContext) -> dict:
 register_metric(Metric('goal', (contract.ODOM, contract.GOAL), _goal))
 
 
+# ------------------------------------------------------------------- formation (ch. 6)
+
+def agent_names(context: AnalysisContext) -> list[str]:
+    """Namespaces ``agentN`` with an odometry topic, in N order."""
+    names = [t.strip('/').split('/')[0] for t in context.topics
+             if re.fullmatch(r'/agent\d+/odom', t)]
+    return sorted(names, key=lambda n: int(n[5:]))
+
+
+@dataclass(frozen=True)
+class FormationMetric(Metric):
+    """Applies to a bag with the odometry of two or more agents (``/agentN/odom``)."""
+
+    def missing_topics(self, context: AnalysisContext) -> list[str]:
+        return [] if len(agent_names(context)) >= 2 else ['/agent0/odom', '/agent1/odom']
+
+
+def _formation(context: AnalysisContext) -> dict:
+    from sdc_guidance.analysis.formation import formation_summary_from_bag
+    from sdc_guidance.models.team import line_distances, pentagon_distances
+
+    names = agent_names(context)
+    shape, _, size = context.formation.partition(':')
+    side = float(size or 5.0)
+    if shape == 'pentagon' and len(names) == 5:
+        distances = pentagon_distances(side)
+    elif shape == 'line':
+        distances = line_distances(len(names), side)
+    else:
+        raise ValueError(f"formation {context.formation!r} does not fit {len(names)} agents: "
+                         "use pentagon:SIDE (5 agents) or line:SPACING")
+    summary = formation_summary_from_bag(context.bag, names, distances)
+    summary.update(agents=names, formation=context.formation)
+    return summary
+
+
+register_metric(FormationMetric('formation', (), _formation))
+
+
+# ------------------------------------------------------------- self-triggering (ch. 7)
+
+def _self_trigger(context: AnalysisContext) -> dict:
+    stamps = np.array(sorted(_stamp_ns(m) for _, _, m in read_messages(
+        context.bag, [context.topic(contract.STATE)])), dtype=float) * 1e-9
+    intervals = np.diff(stamps)
+    duration = float(stamps[-1] - stamps[0]) if stamps.size else 0.0
+    return {'samples': int(stamps.size), 'duration_s': duration,
+            'updates_per_second': float(intervals.size / duration) if duration > 0 else 0.0,
+            'interval_mean_s': float(intervals.mean()) if intervals.size else None,
+            'interval_min_s': float(intervals.min()) if intervals.size else None,
+            'interval_max_s': float(intervals.max()) if intervals.size else None,
+            'controls': context.count(contract.CONTROL)}
+
+
+register_metric(Metric('self_trigger', (contract.STATE, contract.CONTROL), _self_trigger))
+
+
 # ------------------------------------------------------------------------------ runner
 
 def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathLike[str]] = None,
                 namespace: str = '', nominal_distance: float = 50.0, steady_start: float = 30.0,
                 observation_gap: Optional[float] = None, plots: bool = True,
-                metrics: Optional[Sequence[str]] = None, target_radius: float = 0.1) -> dict:
+                metrics: Optional[Sequence[str]] = None, target_radius: float = 0.1,
+                formation: str = 'pentagon:5') -> dict:
     """Compute every applicable registered metric of a bag and write JSON and figures.
 
     Parameters
@@ -368,6 +438,8 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
         Only these registered metrics; all by default.
     target_radius : float
         Radius of a goal's target disc, m (the ``goal`` metric).
+    formation : str
+        Nominal formation of a team (the ``formation`` metric), see :class:`AnalysisContext`.
 
     Returns
     -------
@@ -390,7 +462,8 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
     if unknown:
         raise ValueError(f'unknown metric(s) {unknown}; registered: {list(METRICS)}')
     context = AnalysisContext(bag, topic_types(bag), namespace, float(nominal_distance),
-                              float(steady_start), observation_gap, out, float(target_radius))
+                              float(steady_start), observation_gap, out, float(target_radius),
+                              formation)
     result: dict[str, Any] = {'bag': bag, 'topics': context.topics, 'metrics': {},
                               'not_applicable': {}, 'figures': []}
     out.mkdir(parents=True, exist_ok=True)
