@@ -28,7 +28,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker, MarkerArray
 
 from sdc_guidance import contract
@@ -36,8 +35,9 @@ from sdc_guidance.input_gate import InputGate
 from sdc_guidance.laws.flocking import FlockingGains
 from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement, wrap_angle
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_velocity_command,
-                                         odometry_pose, ready_signal_qos, stamp_to_seconds)
+                                         odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.smoothing.path_integral import MODES, control
 
@@ -123,7 +123,6 @@ class FormationAgentNode(Node):
                                              contract_qos(p['transient_local']))
         self.path_pub = self.create_publisher(MarkerArray, 'predicted_path', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.ready_pub = self.create_publisher(Bool, READY_TOPIC, ready_signal_qos())
         frame = p['frame_id']
         self.own_gate = InputGate('odom', p['max_odom_age'], frame)
         self.gates = {n: InputGate(f'{n}_odom', p['max_odom_age'], frame) for n in self.neighbours}
@@ -131,9 +130,8 @@ class FormationAgentNode(Node):
         self.inputs += [self.create_subscription(Odometry, f'/{n}/{contract.ODOM}',
                                                  partial(self.on_neighbour_odom, n), qos)
                         for n in self.neighbours]
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.ready_timer = self.create_timer(0.02, self.announce_ready, clock=steady)
-        self.create_timer(0.02, self.on_wait_timer, clock=steady)
+        self.ready = ReadySignal(self, READY_TOPIC, inputs_matched(self.inputs))
+        self.create_timer(0.02, self.on_wait_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
 
         self.own = None               # (stamp, x, y, θ, v, child_frame)
@@ -165,11 +163,6 @@ class FormationAgentNode(Node):
     # ---- inputs ----------------------------------------------------------------------------
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def announce_ready(self) -> None:
-        if all(sub.get_publisher_count() > 0 for sub in self.inputs):
-            self.ready_pub.publish(Bool(data=True))
-            self.ready_timer.cancel()
 
     def _accept(self, gate: InputGate, msg: Odometry):
         x, y, yaw, v = odometry_pose(msg)

@@ -31,17 +31,16 @@ from functools import partial
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Empty
+from std_msgs.msg import Empty
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, ready_signal_qos,
-                                         stamp_to_seconds)
+from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, stamp_to_seconds
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.ready import ReadySignal
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.trigger.analytic import TriggerParams
 from sdc_guidance.trigger.examples import EXAMPLES, example
@@ -132,10 +131,7 @@ class SelfTriggerNode(Node):
         self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
         # latched True once state has a publisher and control, sample_request a subscriber:
         # a plant waits for it, as the simulator waits for tracker/ready (one-sided matching)
-        self.ready_pub = self.create_publisher(Bool, contract.SELF_TRIGGER_READY,
-                                               ready_signal_qos())
-        self.ready_timer = self.create_timer(0.02, self.announce_ready,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.ready = ReadySignal(self, contract.SELF_TRIGGER_READY, self.peers_matched)
 
         self.gate = InputGate('state', p['max_sample_age'], p['frame_id'] or None)
         self.dropped_shape = 0
@@ -150,12 +146,10 @@ class SelfTriggerNode(Node):
             f'{self.rule_params.K:g}, L_m = {self.rule_params.L_m:g}, theta = '
             f'{self.rule_params.theta:g}, d_alpha = {self.rule_params.d_alpha:g}')
 
-    def announce_ready(self) -> None:
-        if self.state_sub.get_publisher_count() > 0 and \
-                self.control_pub.get_subscription_count() > 0 and \
-                self.request_pub.get_subscription_count() > 0:
-            self.ready_pub.publish(Bool(data=True))
-            self.ready_timer.cancel()
+    def peers_matched(self) -> bool:
+        return (self.state_sub.get_publisher_count() > 0 and
+                self.control_pub.get_subscription_count() > 0 and
+                self.request_pub.get_subscription_count() > 0)
 
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -35,9 +35,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -47,8 +45,9 @@ from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOS
 from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
-                                         ready_signal_qos, stamp_to_seconds)
+                                         stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
@@ -121,12 +120,7 @@ class TrackerNode(Node):
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
             self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
-        # latched True on tracker/ready once both inputs are matched with a publisher, so a
-        # simulator can wait for this side of the match too; a steady-clock timer, because
-        # on sim time nothing ticks before the simulator starts
-        self.ready_pub = self.create_publisher(Bool, contract.TRACKER_READY, ready_signal_qos())
-        self.ready_timer = self.create_timer(0.02, self.announce_ready,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
         self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
@@ -177,11 +171,6 @@ class TrackerNode(Node):
 
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def announce_ready(self) -> None:
-        if all(sub.get_publisher_count() > 0 for sub in self.inputs):
-            self.ready_pub.publish(Bool(data=True))
-            self.ready_timer.cancel()
 
     def clock_time(self, stamp) -> float:
         """Now on the tau clock: the message stamp, or the node clock at its arrival."""

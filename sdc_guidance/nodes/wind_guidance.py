@@ -24,9 +24,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -37,6 +35,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          ready_signal_qos, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
@@ -129,10 +128,8 @@ class WindGuidanceNode(Node):
                                                         self.on_wind, qos))
         # odometry last: when inputs are ready together the older subscriptions go first
         self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos))
-        self.ready_pub = self.create_publisher(Bool, contract.WIND_GUIDANCE_READY,
-                                               ready_signal_qos())
-        self.ready_timer = self.create_timer(0.02, self.announce_ready,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.ready = ReadySignal(self, contract.WIND_GUIDANCE_READY,
+                                 inputs_matched(self.inputs))
         self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
         if p['command_rate'] > 0:
             self.create_timer(1.0 / p['command_rate'], self.on_command_timer)
@@ -155,11 +152,6 @@ class WindGuidanceNode(Node):
     # ---- inputs -------------------------------------------------------------------------------
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def announce_ready(self) -> None:
-        if all(sub.get_publisher_count() > 0 for sub in self.inputs):
-            self.ready_pub.publish(Bool(data=True))
-            self.ready_timer.cancel()
 
     def on_goal(self, msg: PointStamped) -> None:
         g = msg.point
