@@ -21,6 +21,16 @@ def ros_domain_env():
     return dict(os.environ)
 
 
+@pytest.fixture
+def ros_context():
+    """A fresh rclpy context for an in-process node test, shut down afterwards."""
+    import rclpy
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.shutdown(context=context)
+
+
 @pytest.fixture(scope='session')
 def loss_tables():
     """The two built-in observation-loss tables, solved once per session: name -> table."""

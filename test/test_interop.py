@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +33,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from recorded_run import recorded_run
+from ros_helpers import spin_until as _spin_until
 from sdc_guidance.analysis.bag_metrics import analyze_bag
 from sdc_guidance.bag import get_message_definition
 from sdc_guidance.bag.player import BagPlayer
@@ -100,13 +101,7 @@ def write_foreign_bag(path: Path) -> int:
     return steps
 
 
-def spin_until(executor, predicate, timeout=TIMEOUT_S) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
+spin_until = partial(_spin_until, timeout=TIMEOUT_S, poll=0.02)
 
 
 def test_foreign_bag_replayed_with_remap_and_adapter_drives_the_tracker(tmp_path, ros_domain_env):

@@ -12,6 +12,7 @@ import math
 import threading
 import time
 import warnings
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -28,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from ros_helpers import spin_until as _spin_until
 from sdc_guidance.bag import McapBagWriter, TruncatedBagWarning, get_message_definition
 from sdc_guidance.bag.player import (ADAPTERS, BagPlayer, PlaybackClock, PlaybackError,
                                      PlaybackOptions, cdr_stamp_ns, parse_adapt_entries,
@@ -239,21 +241,7 @@ def test_cdr_stamp_and_adapters():
 
 # ------------------------------------------------------------------------- node over DDS
 
-@pytest.fixture
-def ros_context():
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
-def spin_until(executor, predicate, timeout=TIMEOUT_S) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
+spin_until = partial(_spin_until, timeout=TIMEOUT_S, poll=0.02)
 
 
 def replay_node(context, **params) -> ReplayNode:

@@ -3,7 +3,7 @@ time, dropped samples, diagnostics, parameters; and the sampled_plant's paramete
 import math
 import subprocess
 import sys
-import time
+from functools import partial
 
 import numpy as np
 import pytest
@@ -16,6 +16,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Empty
 
+from ros_helpers import spin_until as _spin_until
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.nodes.self_trigger import SelfTriggerNode
 from sdc_guidance.trigger.examples import example
@@ -24,21 +25,7 @@ from sdc_guidance.trigger.solver import InterExecutionRule
 NS = 1_000_000_000
 
 
-@pytest.fixture
-def ros_context():
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
-def spin_until(executor, predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
+spin_until = partial(_spin_until, poll=0.02)
 
 
 def stamp(ns):

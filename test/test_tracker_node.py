@@ -2,7 +2,6 @@
 import math
 import subprocess
 import sys
-import time
 
 import pytest
 import rclpy
@@ -12,30 +11,13 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from ros_helpers import spin_until
 from sdc_guidance.models.geometry import relative_state
 from sdc_guidance.nodes.messages import make_odometry, seconds_to_stamp
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.nodes.tracker import TrackerNode
 from sdc_guidance.policy.defaults import load_default_tracking_table
 from sdc_guidance.policy.tracking_law import TrackingLaw
-
-
-@pytest.fixture
-def ros_context():
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
-def spin_until(executor, predicate, timeout=10.0):
-    """Spin until ``predicate()`` holds; bounded, never a fixed sleep."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.05)
-    return True
 
 
 class Harness:

@@ -3,7 +3,6 @@ import math
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -13,27 +12,11 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from ros_helpers import spin_until
 from sdc_guidance.models.wind import relative_state
 from sdc_guidance.nodes.messages import make_odometry, ready_signal_qos, seconds_to_stamp
 from sdc_guidance.nodes.wind_guidance import WindGuidanceNode, build_law
 from sdc_guidance.resources import config_file
-
-
-@pytest.fixture
-def ros_context():
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
-def spin_until(executor, predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.05)
-    return True
 
 
 @pytest.mark.parametrize('override, name', [
