@@ -10,6 +10,25 @@ import sys
 import yaml
 
 
+def _solve_config(args: argparse.Namespace, make_parameters):
+    """Read ``args.config`` for ``sdc-guidance solve``: (parameters, solver section, tolerance,
+    output path), or None after printing what is wrong with it."""
+    with open(args.config) as f:
+        config = yaml.safe_load(f) or {}
+    if config.get('problem', args.problem) != args.problem:
+        print(f"error: {args.config} describes problem {config.get('problem')!r}, "
+              f'not {args.problem!r}', file=sys.stderr)
+        return None
+    try:
+        params = make_parameters(config.get('parameters', {}))
+    except (TypeError, ValueError) as exc:
+        print(f'error: {args.config}: parameters: {exc}', file=sys.stderr)
+        return None
+    solver = config.get('solver', {})
+    return (params, solver, float(solver.get('tolerance', 1e-6)),
+            args.output or config.get('output', f'{args.problem}.npz'))
+
+
 def _solve(args: argparse.Namespace) -> int:
     if args.problem == 'tracking-loss':
         return _solve_tracking_loss(args)
@@ -21,20 +40,10 @@ def _solve(args: argparse.Namespace) -> int:
     from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
     from sdc_guidance.policy.solve import compute_table
 
-    with open(args.config) as f:
-        config = yaml.safe_load(f) or {}
-    if config.get('problem', args.problem) != args.problem:
-        print(f"error: {args.config} describes problem {config.get('problem')!r}, "
-              f'not {args.problem!r}', file=sys.stderr)
+    loaded = _solve_config(args, lambda values: TrackingParameters(**values))
+    if loaded is None:
         return 2
-    try:
-        params = TrackingParameters(**config.get('parameters', {}))
-    except (TypeError, ValueError) as exc:
-        print(f'error: {args.config}: parameters: {exc}', file=sys.stderr)
-        return 2
-    solver = config.get('solver', {})
-    tolerance = float(solver.get('tolerance', 1e-6))
-    output = args.output or config.get('output', f'{args.problem}.npz')
+    params, solver, tolerance, output = loaded
     bar = tqdm(desc=f'solving {args.problem} ({params.n_r}x{params.n_phi}, '
                     f'{params.n_controls} controls)', unit='iter')
 
@@ -66,20 +75,10 @@ def _solve_tracking_loss(args: argparse.Namespace) -> int:
     from sdc_guidance.models.observation_loss import ObservationLossParameters
     from sdc_guidance.policy.solve import compute_observation_loss_table
 
-    with open(args.config) as f:
-        config = yaml.safe_load(f) or {}
-    if config.get('problem', args.problem) != args.problem:
-        print(f"error: {args.config} describes problem {config.get('problem')!r}, "
-              f'not {args.problem!r}', file=sys.stderr)
+    loaded = _solve_config(args, ObservationLossParameters.from_flat)
+    if loaded is None:
         return 2
-    try:
-        params = ObservationLossParameters.from_flat(config.get('parameters', {}))
-    except (TypeError, ValueError) as exc:
-        print(f'error: {args.config}: parameters: {exc}', file=sys.stderr)
-        return 2
-    solver = config.get('solver', {})
-    tolerance = float(solver.get('tolerance', 1e-6))
-    output = args.output or config.get('output', f'{args.problem}.npz')
+    params, solver, tolerance, output = loaded
     t = params.tracking
     bar = tqdm(desc=f'solving {args.problem} ({t.n_r}x{t.n_phi}x{params.n_tau}, '
                     f'lambda_12={params.loss_rate:g}, lambda_21={params.recovery_rate:g})',
@@ -115,21 +114,11 @@ def _solve_wind(args: argparse.Namespace) -> int:
     from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
     from sdc_guidance.policy.wind_law import compute_wind_table
 
-    with open(args.config) as f:
-        config = yaml.safe_load(f) or {}
-    if config.get('problem', args.problem) != args.problem:
-        print(f"error: {args.config} describes problem {config.get('problem')!r}, "
-              f'not {args.problem!r}', file=sys.stderr)
-        return 2
     kind = WindW1Parameters if args.problem == 'wind-w1' else WindW2Parameters
-    try:
-        params = kind(**config.get('parameters', {}))
-    except (TypeError, ValueError) as exc:
-        print(f'error: {args.config}: parameters: {exc}', file=sys.stderr)
+    loaded = _solve_config(args, lambda values: kind(**values))
+    if loaded is None:
         return 2
-    solver = config.get('solver', {})
-    tolerance = float(solver.get('tolerance', 1e-6))
-    output = args.output or config.get('output', f'{args.problem}.npz')
+    params, solver, tolerance, output = loaded
     bar = tqdm(desc=f'solving {args.problem}', unit='improvement')
     history = []
 
