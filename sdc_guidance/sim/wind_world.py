@@ -20,12 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdc_guidance.sim.vehicle import step_dubins
+from sdc_guidance.sim.world import FixedStepClock
 
 WIND_MODELS = ('w1', 'w2')
 
 
 @dataclass
-class WindWorld:
+class WindWorld(FixedStepClock):
     """Vehicle, goal and wind, advanced by :meth:`step` under a held turn rate.
 
     Parameters
@@ -72,14 +73,8 @@ class WindWorld:
         if self.wind_model not in WIND_MODELS:
             raise ValueError(f'wind_model must be one of {WIND_MODELS}, got {self.wind_model!r}')
         self._rng = np.random.default_rng(self.seed)
-        self._dt = None
         self.seen = True                 # the goal is always known (diagnostics compatibility)
         self._check_arrival()
-
-    @property
-    def time(self) -> float:
-        """Simulated time, s (a step count times the step, so it never drifts)."""
-        return 0.0 if self._dt is None else self.steps * self._dt
 
     @property
     def distance_to_goal(self) -> float:
@@ -101,10 +96,7 @@ class WindWorld:
     def step(self, turn_rate: float, dt: float) -> None:
         """Advance ``dt`` s holding ``turn_rate`` (rad/s, clipped); ``dt`` is fixed by the
         first call."""
-        if self._dt is None:
-            self._dt = float(dt)
-        elif dt != self._dt:
-            raise ValueError(f'step must stay {self._dt} s, got {dt}')
+        self._fix_step(dt)
         u = float(np.clip(turn_rate, -self.max_turn_rate, self.max_turn_rate))
         x, y, h = step_dubins(np.array([self.vehicle_x]), np.array([self.vehicle_y]),
                               np.array([self.heading]), self.speed, u, dt)

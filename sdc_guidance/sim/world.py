@@ -12,8 +12,26 @@ from sdc_guidance.sim.observation import AlwaysObserved
 from sdc_guidance.sim.vehicle import step_dubins
 
 
+class FixedStepClock:
+    """Simulated time of a world stepped by a fixed step: a step count (the world's ``steps``)
+    times the step, which the first step fixes, so the time never drifts."""
+
+    _dt = None      # s; set by the first step
+
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return 0.0 if self._dt is None else self.steps * self._dt
+
+    def _fix_step(self, dt: float) -> None:
+        if self._dt is None:
+            self._dt = float(dt)
+        elif dt != self._dt:
+            raise ValueError(f'step must stay {self._dt} s, got {dt}')
+
+
 @dataclass
-class TrackingWorld:
+class TrackingWorld(FixedStepClock):
     """Dubins vehicle and target, advanced by :meth:`step` under a held turn rate.
 
     Positions in m (world frame, REP 103), heading in rad, time in s.
@@ -34,20 +52,11 @@ class TrackingWorld:
 
     def __post_init__(self) -> None:
         self._rng = np.random.default_rng(self.seed)
-        self._dt = None
-
-    @property
-    def time(self) -> float:
-        """Simulated time, s (a step count times the step, so it never drifts)."""
-        return 0.0 if self._dt is None else self.steps * self._dt
 
     def step(self, turn_rate: float, dt: float) -> None:
         """Advance ``dt`` s holding ``turn_rate`` (clipped to the bound); ``dt`` is fixed
         by the first call."""
-        if self._dt is None:
-            self._dt = float(dt)
-        elif dt != self._dt:
-            raise ValueError(f'step must stay {self._dt} s, got {dt}')
+        self._fix_step(dt)
         u = float(np.clip(turn_rate, -self.max_turn_rate, self.max_turn_rate))
         x, y, h = step_dubins(np.array([self.vehicle_x]), np.array([self.vehicle_y]),
                               np.array([self.heading]), self.speed, u, dt)
