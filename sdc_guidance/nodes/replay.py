@@ -29,7 +29,6 @@ when the bag is done (never with ``loop``), 2 for an invalid parameter.
 """
 from __future__ import annotations
 
-import os
 import sys
 import time
 from functools import partial
@@ -52,7 +51,7 @@ from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackError, Pl
 from sdc_guidance.nodes.messages import contract_qos, ready_signal_qos
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.recorder import message_class
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.runner import run_lockstep_source
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
 
@@ -460,17 +459,7 @@ class ReplayNode(Node):
 
 
 def main(args=None) -> int:
-    # Publish synchronously, in call order, as the simulator does: a consumer then sees the
-    # messages of one instant in the recorded order (e.g. an observation before its odometry).
-    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
-
-    def spin(node: ReplayNode) -> None:
-        try:
-            node.play()
-        except TimeoutError as exc:
-            node.get_logger().error(str(exc))
-            raise SystemExit(1) from exc
-    return run_node(ReplayNode, args, spin)
+    return run_lockstep_source(ReplayNode, args, loop='play')
 
 
 if __name__ == '__main__':

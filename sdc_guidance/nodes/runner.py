@@ -1,6 +1,7 @@
 """Process entry point shared by the nodes: init, build, spin, clean shutdown, exit code."""
 from __future__ import annotations
 
+import os
 import sys
 from typing import Callable, Optional
 
@@ -42,3 +43,25 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,
+                        loop: str = 'run') -> int:
+    """:func:`run_node` for a node that drives its own loop (``node.<loop>()``) and is the
+    source of the messages a lockstep peer answers (simulators, replay).
+
+    Fast DDS publishes asynchronously by default: a writer thread sends, so the messages of
+    one instant on different topics (an observation and its odometry, /clock and a sample) can
+    reach a subscriber in either order, and a lockstep run would depend on timing; synchronous
+    publication sends in call order.  A ``TimeoutError`` from the loop (the peers never
+    matched) is logged and exits 1.
+    """
+    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+
+    def spin(node: rclpy.node.Node) -> None:
+        try:
+            getattr(node, loop)()
+        except TimeoutError as exc:
+            node.get_logger().error(str(exc))
+            raise SystemExit(1) from exc
+    return run_node(factory, args, spin)

@@ -26,7 +26,6 @@ repeats a run off-line with the same steps, so a recorded run can be checked sam
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from functools import partial
@@ -43,7 +42,7 @@ from std_msgs.msg import Bool, Empty
 from sdc_guidance import contract
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ready_signal_qos
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.simulator import parse_required_subscribers
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
@@ -279,16 +278,7 @@ class SampledPlantNode(Node):
 
 
 def main(args=None) -> int:
-    # synchronous publication: /clock reaches a subscriber before the sample published after it
-    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
-
-    def spin(node: SampledPlantNode) -> None:
-        try:
-            node.run()
-        except TimeoutError as exc:
-            node.get_logger().error(str(exc))
-            raise SystemExit(1) from exc
-    return run_node(SampledPlantNode, args, spin)
+    return run_lockstep_source(SampledPlantNode, args)
 
 
 if __name__ == '__main__':

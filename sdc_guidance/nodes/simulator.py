@@ -12,7 +12,6 @@ the run goes as fast as the controller answers.  Otherwise it steps on a wall ti
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from functools import partial
@@ -30,7 +29,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
                                          ready_signal_qos, seconds_to_stamp,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
@@ -333,18 +332,7 @@ class SimulatorNode(Node):
 
 
 def main(args=None) -> int:
-    # Fast DDS publishes asynchronously by default: a writer thread sends, so the observation
-    # and the odometry of one step can reach the controller in either order, and a lockstep
-    # run would depend on timing.  Synchronous publication sends in call order.
-    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
-
-    def spin(node: SimulatorNode) -> None:
-        try:
-            node.run()
-        except TimeoutError as exc:
-            node.get_logger().error(str(exc))
-            raise SystemExit(1) from exc
-    return run_node(SimulatorNode, args, spin)
+    return run_lockstep_source(SimulatorNode, args)
 
 
 if __name__ == '__main__':

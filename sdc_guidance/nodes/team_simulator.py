@@ -14,7 +14,6 @@ random (:func:`sdc_guidance.sim.team_run.random_starts`).
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from functools import partial
@@ -33,7 +32,7 @@ from sdc_guidance.models.team import team_distances
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
                                          ready_signal_qos, seconds_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.sim.team_run import random_starts
 
 PARAMETERS = (
@@ -201,15 +200,7 @@ class TeamSimulatorNode(Node):
 
 
 def main(args=None) -> int:
-    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
-
-    def spin(node: TeamSimulatorNode) -> None:
-        try:
-            node.run()
-        except TimeoutError as exc:
-            node.get_logger().error(str(exc))
-            raise SystemExit(1) from exc
-    return run_node(TeamSimulatorNode, args, spin)
+    return run_lockstep_source(TeamSimulatorNode, args)
 
 
 if __name__ == '__main__':
