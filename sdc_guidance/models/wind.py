@@ -69,8 +69,25 @@ def _radial_count(lower: float, upper: float, step: float) -> int:
     return max(3, int(round((upper - lower) / step)) + 1)
 
 
+class _VehicleGrid:
+    """What W1 and W2 share: the Dubins vehicle's turn rate and the (r, phi) grid size."""
+
+    @property
+    def max_turn_rate(self) -> float:
+        """v / rho_min, rad/s."""
+        return self.speed / self.min_turn_radius
+
+    @property
+    def n_r(self) -> int:
+        return _radial_count(self.target_radius, self.r_max, self.r_step)
+
+    @property
+    def n_phi(self) -> int:
+        return _periodic_count(self.phi_step)
+
+
 @dataclass(frozen=True)
-class WindW1Parameters:
+class WindW1Parameters(_VehicleGrid):
     """Model W1: Brownian wind (seed §5.3.2).  Defaults: the seed's sigma_W = 0.1 case.
 
     Attributes
@@ -111,19 +128,6 @@ class WindW1Parameters:
             # cells then never reach the target under some controls; use the analytic laws
             raise ValueError(f'wind_intensity must be > 0, got {self.wind_intensity}')
 
-    @property
-    def max_turn_rate(self) -> float:
-        """v / rho_min, rad/s."""
-        return self.speed / self.min_turn_radius
-
-    @property
-    def n_r(self) -> int:
-        return _radial_count(self.target_radius, self.r_max, self.r_step)
-
-    @property
-    def n_phi(self) -> int:
-        return _periodic_count(self.phi_step)
-
     def to_dict(self) -> dict:
         data = asdict(self)
         data.update(max_turn_rate=self.max_turn_rate, wind_speed=0.0, model='W1')
@@ -131,7 +135,7 @@ class WindW1Parameters:
 
 
 @dataclass(frozen=True)
-class WindW2Parameters:
+class WindW2Parameters(_VehicleGrid):
     """Model W2: wind of known speed, stochastically varying direction (seed §5.4.2).
 
     Attributes
@@ -167,19 +171,6 @@ class WindW2Parameters:
             raise ValueError(f'direction_intensity must be >= 0, got {self.direction_intensity}')
         if not self.gamma_step > 0:
             raise ValueError(f'gamma_step must be > 0, got {self.gamma_step}')
-
-    @property
-    def max_turn_rate(self) -> float:
-        """v / rho_min, rad/s."""
-        return self.speed / self.min_turn_radius
-
-    @property
-    def n_r(self) -> int:
-        return _radial_count(self.target_radius, self.r_max, self.r_step)
-
-    @property
-    def n_phi(self) -> int:
-        return _periodic_count(self.phi_step)
 
     @property
     def n_gamma(self) -> int:
