@@ -363,27 +363,6 @@ def _bag_messages(files: list[Path], topics: frozenset[str] | None) -> Iterator[
         yield from heapq.merge(*streams, key=attrgetter('log_time_ns'))
 
 
-def _file_topic_types(path: Path) -> dict[str, str]:
-    """Topic to type name for one file, from its summary or by scanning it."""
-    with open(path, 'rb') as stream:
-        reader = _indexed_reader(stream)
-        if reader is not None:
-            summary = reader.get_summary()
-            assert summary is not None  # guaranteed by _indexed_reader
-            schemas, channels = summary.schemas, list(summary.channels.values())
-        else:
-            schemas, channels = {}, []
-            for record in _scan_records(stream, path):
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels.append(record)
-    return {
-        channel.topic: schemas[channel.schema_id].name if channel.schema_id in schemas else ''
-        for channel in channels
-    }
-
-
 def topic_types(bag_path: str | os.PathLike[str]) -> dict[str, str]:
     """Map every recorded topic to its message type name.
 
@@ -397,10 +376,8 @@ def topic_types(bag_path: str | os.PathLike[str]) -> dict[str, str]:
     dict of str to str
         ``{'/odom': 'nav_msgs/msg/Odometry', ...}``; ``''`` for a channel without schema.
     """
-    types: dict[str, str] = {}
-    for path in bag_files(bag_path):
-        types.update(_file_topic_types(path))
-    return types
+    # a re-typed topic reports the type its messages were recorded with (see topic_info)
+    return {name: info.type_name for name, info in topic_info(bag_path).items()}
 
 
 def _metadata_topics(directory: Path) -> dict[str, dict[str, Any]]:
