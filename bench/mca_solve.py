@@ -19,16 +19,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import platform
 import sys
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from _report import finish, host
 from sdc_guidance.mca.solver import solve_problem, value_iteration
 from sdc_guidance.mca.transitions import build_chain
 from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
@@ -190,34 +188,19 @@ def main(argv=None) -> int:
         if not sol.residual <= args.tolerance:
             failures.append(f'{name} residual {sol.residual:.3e} > {args.tolerance:g}')
 
-    if args.json:
-        record = {
-            'problem': problem.name, 'parameters': params.to_dict(),
-            'grid_shape': list(grid.shape), 'cells': grid.size,
-            'controls': int(problem.controls.size), 'tolerance': args.tolerance,
-            'fast': {'method': fast.method, 'best_s': fast_s, 'times_s': fast_times,
-                     'iterations': fast.iterations, 'residual': fast.residual},
-            'baseline': {'method': 'value_iteration', 'elapsed_s': base_s,
-                         'chain_build_s': build_s, 'iterations': base.iterations,
-                         'residual': base.residual},
-            'max_abs_value_difference': max_diff, 'baseline_error_bound': vi_bound,
-            'speedup': speedup,
-            'passed': not failures, 'failures': failures,
-            'host': {'python': platform.python_version(), 'numpy': np.__version__,
-                     'machine': platform.machine(), 'cpus': os.cpu_count()},
-        }
-        directory = os.path.dirname(os.path.abspath(args.json))
-        os.makedirs(directory, exist_ok=True)
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(record, stream, indent=2)
-        print(f'wrote {args.json}')
-
-    if failures:
-        print('FAIL: ' + '; '.join(failures))
-        return 1
-    print('PASS')
-    return 0
-
+    record = {
+        'problem': problem.name, 'parameters': params.to_dict(),
+        'grid_shape': list(grid.shape), 'cells': grid.size,
+        'controls': int(problem.controls.size), 'tolerance': args.tolerance,
+        'fast': {'method': fast.method, 'best_s': fast_s, 'times_s': fast_times,
+                 'iterations': fast.iterations, 'residual': fast.residual},
+        'baseline': {'method': 'value_iteration', 'elapsed_s': base_s,
+                     'chain_build_s': build_s, 'iterations': base.iterations,
+                     'residual': base.residual},
+        'max_abs_value_difference': max_diff, 'baseline_error_bound': vi_bound,
+        'speedup': speedup, 'host': host(),
+    }
+    return finish(record, failures, args.json)
 
 if __name__ == '__main__':
     sys.exit(main())

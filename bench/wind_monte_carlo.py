@@ -28,15 +28,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from _report import finish, host
 from sdc_guidance.mca.first_exit import hitting_time_moments, snap_to_controls
 from sdc_guidance.mca.transitions import build_chain
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, wind_problem
@@ -225,8 +224,7 @@ def main(argv=None) -> int:
     if args.runs < 1000:
         print(f'note: --runs {args.runs} is below the 1000 the issue asks for')
     os.makedirs(args.output, exist_ok=True)
-    record = {'runs': args.runs, 'host': {'python': platform.python_version(),
-                                          'numpy': np.__version__, 'cpus': os.cpu_count()}}
+    record = {'runs': args.runs, 'host': host()}
     failures = []
     w1_law = TableWindLaw(load_default_wind_table('wind_w1')[0])
     start = time.perf_counter()
@@ -245,17 +243,7 @@ def main(argv=None) -> int:
     if 'w2' in args.sections:
         record['w2'] = w2(args, TableWindLaw(load_default_wind_table('wind_w2')[0]))
     record['elapsed_s'] = time.perf_counter() - start
-    record['failures'] = failures
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(record, stream, indent=2, default=float)
-        print(f'wrote {args.json}')
-    if failures:
-        print('FAIL: ' + '; '.join(failures))
-        return 1
-    print('PASS')
-    return 0
+    return finish(record, failures, args.json)
 
 
 if __name__ == '__main__':

@@ -28,10 +28,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import platform
 import sys
 import time
 from dataclasses import replace
@@ -39,6 +36,7 @@ from dataclasses import replace
 import numpy as np
 from tqdm import tqdm
 
+from _report import finish, host
 from sdc_guidance.mca.first_exit import solve_first_exit
 from sdc_guidance.mca.interpolation import interpolate
 from sdc_guidance.mca.solver import value_iteration
@@ -196,9 +194,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     models = ['w1', 'w2'] if args.model == 'both' else [args.model]
     failures, record = [], {'tolerance': args.tolerance, 'models': {},
-                            'host': {'python': platform.python_version(),
-                                     'numpy': np.__version__, 'machine': platform.machine(),
-                                     'cpus': os.cpu_count()}}
+                            'host': host()}
     for model in models:
         params = parameters(model, args.w2_controls)
         problem = wind_problem(params)
@@ -242,18 +238,7 @@ def main(argv=None) -> int:
             'max_abs_value_difference': max_diff, 'speedup': speedup}
     if args.r_max_check:
         record['r_max_check'] = r_max_check(True)
-    record['passed'] = not failures
-    record['failures'] = failures
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(record, stream, indent=2, default=float)
-        print(f'wrote {args.json}')
-    if failures:
-        print('FAIL: ' + '; '.join(failures))
-        return 1
-    print('PASS')
-    return 0
+    return finish(record, failures, args.json)
 
 
 if __name__ == '__main__':
