@@ -36,7 +36,8 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from sdc_guidance.mca.interpolation import interpolate
 from sdc_guidance.mca.problem import ControlledDiffusion
-from sdc_guidance.mca.solver import ConvergenceError, ProgressFn, Solution, _solution
+from sdc_guidance.mca.solver import (ConvergenceError, ProgressFn, Solution, policy_improvement,
+                                     solution_from)
 from sdc_guidance.mca.transitions import MarkovChain, build_chain
 
 #: ``initial_control(states) -> u``: an analytic law on (ndim, n) states, values in the
@@ -257,7 +258,6 @@ def first_exit_policy_iteration(chain: MarkovChain, initial_policy: np.ndarray,
     figure value iteration reports.  ``Solution.history`` holds it per improvement.
     """
     start = time.perf_counter()
-    rows = np.arange(chain.n_active)
     policy = np.asarray(initial_policy, dtype=np.int64)
     value = None if initial_value is None else np.asarray(initial_value, dtype=float)
     history: list = []
@@ -282,16 +282,12 @@ def first_exit_policy_iteration(chain: MarkovChain, initial_policy: np.ndarray,
             if not repaired:
                 raise
             value = evaluate(chain, policy, evaluation, None, rtol)
-        q = chain.q_values(chain.extend(value))
-        best = np.argmin(q, axis=0)
-        q_best = q[best, rows]
-        residual = float(np.max(np.abs(q_best - value)))
+        best, residual, improves = policy_improvement(chain, value, policy)
         history.append(residual)
         if progress is not None:
             progress(iteration, residual)
         if residual <= tolerance:
             break
-        improves = q_best < q[policy, rows] - 1e-12 * (1.0 + np.abs(value))
         if not np.any(improves):
             if evaluation == 'iterative' and rtol > floor:
                 rtol = max(floor, rtol * 1e-2)   # the residual may be evaluation error
@@ -299,7 +295,7 @@ def first_exit_policy_iteration(chain: MarkovChain, initial_policy: np.ndarray,
             break
         policy = np.where(improves, best, policy)
         rtol = float(np.clip(1e-2 * residual, floor, 1e-2))
-    return _solution(chain, value, policy, residual, iteration, start,
+    return solution_from(chain, value, policy, residual, iteration, start,
                      f'policy_iteration ({evaluation} evaluation)', tolerance, history)
 
 

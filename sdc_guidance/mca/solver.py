@@ -78,9 +78,33 @@ def bellman_update(chain: MarkovChain, active_value: np.ndarray) -> tuple[np.nda
     return np.take_along_axis(q, best[None], axis=0)[0], best
 
 
-def _solution(chain: MarkovChain, value: np.ndarray, best: np.ndarray, residual: float,
-              iterations: int, start: float, method: str, tolerance: float,
-              history: list) -> Solution:
+def policy_improvement(chain: MarkovChain, value: np.ndarray, policy: np.ndarray
+                       ) -> tuple[np.ndarray, float, np.ndarray]:
+    """Howard's improvement step of ``policy`` against its value.
+
+    Returns
+    -------
+    best : ndarray of int, shape (n_active,)
+        Greedy control index per active cell.
+    residual : float
+        Bellman residual max |T V - V|.
+    improves : ndarray of bool, shape (n_active,)
+        Cells where ``best`` beats the incumbent by more than round-off; ties keep the
+        incumbent so that bang-bang policies do not cycle between equal actions.
+    """
+    q = chain.q_values(chain.extend(value))
+    best = np.argmin(q, axis=0)
+    rows = np.arange(chain.n_active)
+    q_best = q[best, rows]
+    residual = float(np.max(np.abs(q_best - value)))
+    improves = q_best < q[policy, rows] - 1e-12 * (1.0 + np.abs(value))
+    return best, residual, improves
+
+
+def solution_from(chain: MarkovChain, value: np.ndarray, best: np.ndarray, residual: float,
+                  iterations: int, start: float, method: str, tolerance: float,
+                  history: list) -> Solution:
+    """The :class:`Solution` of a solver that ran since ``start`` (``time.perf_counter``)."""
     return Solution(
         value=chain.full_value(value), control=chain.full_field(chain.controls[best]),
         control_index=best, residual=residual, iterations=iterations,
@@ -106,7 +130,7 @@ def value_iteration(chain: MarkovChain, tolerance: float = 1e-6, max_iterations:
             progress(iteration, residual)
         if residual <= tolerance:
             break
-    return _solution(chain, value, best, residual, iteration, start, 'value_iteration',
+    return solution_from(chain, value, best, residual, iteration, start, 'value_iteration',
                      tolerance, history)
 
 
@@ -160,21 +184,16 @@ def policy_iteration(chain: MarkovChain, tolerance: float = 1e-6, max_iterations
     _, policy = bellman_update(chain, value)
     history: list = []
     residual = np.inf
-    rows = np.arange(chain.n_active)
     for iteration in range(1, max_iterations + 1):
         value = evaluate_policy(chain, policy)
-        q = chain.q_values(chain.extend(value))
-        best = np.argmin(q, axis=0)
-        q_best = q[best, rows]
-        residual = float(np.max(np.abs(q_best - value)))
+        best, residual, improves = policy_improvement(chain, value, policy)
         history.append(residual)
         if progress is not None:
             progress(iteration, residual)
-        improves = q_best < q[policy, rows] - 1e-12 * (1.0 + np.abs(value))
         if residual <= tolerance or not np.any(improves):
             break
         policy = np.where(improves, best, policy)
-    return _solution(chain, value, policy, residual, iteration, start, 'policy_iteration',
+    return solution_from(chain, value, policy, residual, iteration, start, 'policy_iteration',
                      tolerance, history)
 
 
