@@ -47,6 +47,7 @@ from sdc_guidance.bag import (
     topic_types,
 )
 from sdc_guidance.bag import message_definitions
+from sdc_guidance.bag.reader import topic_info
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DISCOVERY_TIMEOUT_S = 20.0
@@ -552,6 +553,8 @@ def test_recorder_ready_before_publishers_and_fixes_assumed_type(
     info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
            for t in info['topics_with_message_count']}
-    assert qos[retyped].startswith('- history:')
+    # both were subscribed before their publishers existed: the QoS comes with the first message
+    assert qos[retyped].startswith('- history:') and qos[early].startswith('- history:')
+    assert topic_info(bag_dir)[early].offered_qos_profiles == qos[early]
     with AnyReader([bag_dir]) as reader:
         assert sum(1 for _ in reader.messages()) == 10

@@ -165,6 +165,10 @@ class McapBagWriter:
         """Type name of every added topic."""
         return {name: topic.type_name for name, topic in self._topics.items()}
 
+    def offered_qos_profiles(self, name: str) -> str:
+        """The publishers' QoS stored for topic ``name`` (``''`` if none was known)."""
+        return self._topic(name).offered_qos_profiles
+
     def _check_open(self) -> None:
         if self._closed:
             raise ValueError(f'bag {str(self.path)!r} is closed')

@@ -518,9 +518,30 @@ class Recorder(Node):
 
     def _callback_for(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
+            if self._writer.message_counts[topic] == 0:
+                self._store_offered_qos(topic)
             self._writer.write(topic, data, self._log_time_ns())
 
         return on_message
+
+    def _store_offered_qos(self, name: str) -> None:
+        """Store the publishers' QoS of a topic that was subscribed before they existed.
+
+        Listed topics are subscribed as soon as the recorder starts, usually before their
+        publishers, so nothing was known of their QoS then.  A player needs it (a latched
+        topic must be replayed transient-local), and at the first message the publisher is
+        on the graph; the topic gets a new channel carrying it, as a re-typed one does.
+        """
+        if self._writer.offered_qos_profiles(name):
+            return
+        recorded = self._writer.topics[name]
+        publishers = [info for info in self.get_publishers_info_by_topic(name)
+                      if info.topic_type == recorded]
+        if not publishers:
+            return
+        self._writer.replace_topic_type(
+            name, recorded, qos_profiles_to_yaml([info.qos_profile for info in publishers]),
+            type_description_hash=self._type_hash(name, recorded, publishers))
 
     def _log_time_ns(self) -> int:
         """Receive time on the node clock, never reordering messages by jitter."""
