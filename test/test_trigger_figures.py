@@ -7,6 +7,7 @@ error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (seed 1): 
 runs fewer runs; every tolerance below is at least 5 standard errors at its size.  The 1000-run
 cases are marked slow (``scripts/test -m slow``).
 """
+import dataclasses
 import json
 import math
 
@@ -96,12 +97,22 @@ def test_fig7_2_1000_runs_with_periodic_switch():
 
 
 def test_fig7_4_wheeled_cart_1000_runs():
-    """1000 runs of the cart take about a second (intervals of 0.02-0.46 s)."""
+    """Fig. 7.4 (1000 runs, about a second): what is reproduced, and what is not and why.
+
+    Checked: mean(tau) within 15 % of 0.2375 s; the spread over runs within 50 % of 0.0282 s;
+    E|x|^2 inside the bound under (7.54) and settled; and the minimum tau_i is the rule's own
+    tau at the largest sampled |x_i|, i.e. at most tau(|x0| = 5) = 0.023 s, not the seed's
+    0.195 s (the reason is test_fig7_4_min_tau_is_out_of_reach_of_the_rule below).
+    """
     res = figure_runs('fig7_4', runs=1000, seed=1)['A/B rule']
     stats = statistics(res)
     seed = SEED_NUMBERS['fig7_4']
+    params = example('cart').params
     # 15 % of 0.2375 is 0.036; SE at 1000 runs is 1.1e-3 (ours 0.2246, 5 % low)
     assert abs(stats['mean'] - seed['mean']) < 0.15 * seed['mean']
+    assert 5 * stats['se_mean'] < 0.15 * seed['mean']
+    # spread over runs of the per-run time average (ours 0.034 s against 0.0282 s)
+    assert 0.5 * seed['std'] < stats['std'] < 1.5 * seed['std']
     # the bound under (7.54): E|x| <= E(|x|^2)^(1/2) <= sigma^2 (1 + theta_d kbar / sqrt(theta))
     # / (k - kbar sqrt(theta)) "for a sufficiently large t"; k = min(k1, 0.1 k2) = 0.05,
     # kbar = max(k1, 0.1 k2) = 0.5, theta = 0.009, theta_d = 1/sigma (d_alpha = 1)
@@ -109,16 +120,56 @@ def test_fig7_4_wheeled_cart_1000_runs():
     bound = sigma ** 2 * (1 + (1 / sigma) * kbar / math.sqrt(theta)) / (k - kbar * math.sqrt(theta))
     assert bound == pytest.approx(884.0, rel=1e-3)
     late = res.ms_t >= 5.0
-    assert np.all(np.sqrt(res.ms[late]) <= bound)
+    assert np.all(np.sqrt(res.ms[late]) <= bound) and np.all(res.ms[late] <= bound)
     # far inside it: the noise floor (disc of radius sigma / sqrt(k) = 1.8 for continuous
     # feedback) is reached; measured E|x|^2 ~ 0.64-0.68 at t = 10 s
     assert 0.3 < stats['ms_tail_mean'] < 1.0
     _settles_and_stays_bounded(stats, 25.0, drop=0.05)
-    # Deviation: the seed's min(tau_i) = 0.195 s is not reproduced by any statistic here: the
-    # first interval from |x0| = 5 is tau(5) = 0.023 s in every run, and the smallest per-run
-    # time average is 0.13 s (horizons 10-30 s and a box start were tried; see README)
-    assert stats['min'] == pytest.approx(float(tau_ab(5.0, example('cart').params)), rel=0.2)
-    assert 0.10 < res.time_averaged_stats()['min'] < 0.16
+    # min(tau_i): tau(|x|) decreases in |x|, so the shortest interval is tau at the largest
+    # sampled norm (noise pushes |x| a little past 5 early on), never above tau(5) = 0.023 s,
+    # which every run's first interval is
+    tau5 = float(tau_ab(5.0, params))
+    assert stats['min'] == pytest.approx(float(tau_ab(res.xnorm.max(), params)), rel=1e-9)
+    assert stats['min'] <= tau5 < 0.15 * seed['min']
+    np.testing.assert_allclose(res.tau[res.t == 0.0], tau5, rtol=1e-12)
+
+
+def test_fig7_4_min_tau_is_out_of_reach_of_the_rule():
+    """Why min(tau_i) = 0.195 s (seed Fig. 7.4) cannot be a minimum over the tau_i of (7.54).
+
+    Every run starts at |x0| = 5, so min(tau_i) <= tau(5).  The cart's rule is Theorem 7.4.1
+    with A, B (7.28-7.29; C, D need g(0, 0) = 0, and sigma = 0.4 does not vanish), identity
+    alpha_v and lambda_c, K = kbar/2 v sigma^2 = 0.25 and d_alpha = theta_d^2 sigma^2 = 1:
+    A(5, tau) <= theta B(5, tau) + 1 gives tau(5) = 0.023 s.  Both bounds scale with |x_i|^2
+    (A ~ (2/3)|x|^2 (e^{12 K tau} - 1), B ~ |x|^2 (5/3 e^{-6 K tau} - 2/3)), so tau has a
+    large-|x| limit, but one fixed by theta alone: 2 (E^2 - 1) = theta (5/E - 2), E =
+    e^{6 K tau}, i.e. tau_inf ~ 3 theta / (4 * 6 K) = 0.0044 s.  To lift tau(5) to 0.195 s
+    one needs either d_alpha = 13.4 (then tau(|x| <= 2) > 0.56 s and the 10-s mean is
+    0.80 s, 3.4x the seed's 0.2375) or theta = 0.92 for the limit alone, 92x the largest
+    theta < (k/kbar)^2 = 0.01 for which (7.54) proves stability.  The "inside" placement
+    (7.39) only shortens tau (<= 0.009 s for every |x|).  Measured besides (300 runs,
+    10 s, K = 0.25): theta = 0.9 gives min 0.197 s but mean 0.29 s; theta = 0.9, d_alpha = 0.5
+    mean 0.22 s, std 0.009 s -- no (theta, d_alpha) pair gives the seed's three numbers.
+    """
+    from scipy.optimize import brentq
+    params = example('cart').params
+    assert (params.K, params.theta, params.d_alpha) == (0.25, 0.009, 1.0)
+    x = np.linspace(0.0, 50.0, 2001)
+    tau = tau_ab(x, params)
+    assert np.all(np.diff(tau) < 0)                       # decreasing in |x|
+    assert float(tau_ab(5.0, params)) == pytest.approx(0.0230, abs=5e-5)
+    assert float(tau_ab(1e300, params)) == pytest.approx(0.00442, abs=1e-5)
+    # d_alpha that would make tau(5) = 0.195 s, and what it does near the noise floor
+    d = brentq(lambda d: float(tau_ab(5.0, dataclasses.replace(params, d_alpha=d))) - 0.195,
+               1.0, 100.0)
+    assert d == pytest.approx(13.39, abs=0.01)
+    assert np.all(tau_ab(np.linspace(0, 2, 21), dataclasses.replace(params, d_alpha=d)) > 0.56)
+    # theta that would make the large-|x| limit 0.195 s: far outside theta < 0.01
+    theta = brentq(lambda th: float(tau_ab(1e300, dataclasses.replace(params, theta=th)))
+                   - 0.195, 0.01, 0.999)
+    assert theta == pytest.approx(0.918, abs=1e-3)
+    inside = dataclasses.replace(params, placement='inside')
+    assert np.all(tau_ab(x, inside) < 0.0095)
 
 
 def test_cli_writes_figures_and_numbers(tmp_path, capsys):
