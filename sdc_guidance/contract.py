@@ -67,3 +67,34 @@ RECORDED_RUN_SIMULATOR = {
 }
 #: Tracker parameters for the same run.
 RECORDED_RUN_TRACKER = {'transient_local': True}
+
+# formation control (ch. 6): formation_agent nodes in namespaces agent<i>, one team_simulator
+FORMATION_AGENT_READY = 'formation_agent/ready'  # std_msgs/Bool, latched: it hears every odom
+PREDICTED_PATH = 'predicted_path'                 # visualization_msgs/MarkerArray, per agent
+
+
+def formation_topics(names, predicted_path=False):
+    """What a formation run records: /clock, /diagnostics and every agent's odom and cmd_vel
+    (and its predicted_path markers, typed: they need not be on the graph yet).
+
+    Parameters
+    ----------
+    names : sequence of str
+        Agent namespaces, e.g. ``['agent0', …, 'agent4']``.
+    predicted_path : bool
+        Also record ``/<name>/predicted_path``.
+    """
+    per_agent = [ODOM, CMD_VEL] + (
+        [f'{PREDICTED_PATH}:visualization_msgs/msg/MarkerArray'] if predicted_path else [])
+    return [CLOCK, DIAGNOSTICS] + [f'/{n}/{t}' for n in names for t in per_agent]
+
+
+def recorded_formation_simulator(agents):
+    """team_simulator parameters for a loss-free recorded formation run of ``agents`` agents.
+
+    As RECORDED_RUN_SIMULATOR: start only once every odom is matched with the agent, its
+    N − 1 neighbours and the recorder (N + 1 subscribers), and the recorder's latched ready
+    says it is matched with every publisher; the agents' formation_agent/ready the team
+    simulator always waits for.  cmd_vel is transient-local on both sides by default.
+    """
+    return {'odom_subscribers': int(agents) + 1, 'start_triggers': [RECORDER_READY]}

@@ -17,7 +17,8 @@ from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import (CMD_VEL, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
-                                   TRACKING_TOPICS)
+                                   TRACKING_TOPICS, formation_topics,
+                                   recorded_formation_simulator)
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.plots import plot_tracking_run
 from sdc_guidance.policy.defaults import BUILTIN_PREFIX, load_table
@@ -161,7 +162,7 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
     run_dir = os.path.abspath(os.path.join(output_root, stamp))
     os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
-    topics = ['/clock', '/diagnostics'] + [f'/{a}/{t}' for a in names for t in ('odom', 'cmd_vel')]
+    topics = formation_topics(names)
     group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
     with group:
         group.start('recorder', ros_args({'output': bag, 'topics': topics, 'use_sim_time': True}))
@@ -174,7 +175,7 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
                  'transient_local': True, 'publish_path': False}, namespace=a), name=a)
         sim = group.start('team_simulator', ros_args(
             {'agents': agents, 'duration': float(duration), 'seed': seed,
-             'odom_subscribers': agents + 1, 'start_triggers': ['recorder/ready']}))
+             **recorded_formation_simulator(agents)}))
         sim.wait(timeout=timeout)
         codes = group.stop()
     if any(code != 0 for code in codes.values()):

@@ -408,6 +408,7 @@ def test_launch_file_uses_declared_executables(name, executables):
     ('tracker_demo.launch.py', {'simulator.yaml', 'tracker.yaml'}),
     ('tracker.launch.py', {'tracker.yaml'}),
     ('self_trigger_demo.launch.py', {'sampled_plant.yaml', 'self_trigger.yaml'}),
+    ('formation_demo.launch.py', {'formation_agent.yaml', 'formation_team_simulator.yaml'}),
 ])
 def test_launch_file_references_existing_configs(name, configs):
     _, tree = _launch_nodes(REPO / 'launch' / name)
@@ -733,3 +734,72 @@ def test_self_trigger_demo_launch_description(colcon_install, monkeypatch):
     assert recorder['topics'] == SELF_TRIGGER_TOPICS
     assert trigger_node.condition is None
     assert isinstance(recorder_node.condition, IfCondition)
+
+
+def test_formation_demo_launch_description(colcon_install, monkeypatch):
+    """The team simulator starts stepping only once the recorder and all five agents are
+    ready: it always waits for every agent's latched formation_agent/ready, and the recorded
+    variant also for the recorder's latched ready and for the recorder on every odom."""
+    import yaml
+
+    from sdc_guidance.contract import formation_topics, recorded_formation_simulator
+    from sdc_guidance.models.team import pentagon_distances
+
+    arguments, nodes = _load_launch_description('formation_demo.launch.py', colcon_install,
+                                                monkeypatch)
+    assert arguments == {'mode': 'cuf', 'record': 'true', 'bag': 'runs/formation/bag',
+                         'seed': '1'}
+    assert set(nodes) == {'team_simulator', 'formation_agent', 'recorder'}
+    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
+    for variants in nodes.values():
+        assert all(node.package == PACKAGE for node in variants)
+
+    # five agents agent0 … agent4, each seeing the four others at the pentagon's distances
+    names = [f'agent{i}' for i in range(5)]
+    agents = {node.namespace: node for node in nodes['formation_agent']}
+    assert sorted(agents) == names
+    D = pentagon_distances()
+    for i, name in enumerate(names):
+        node = agents[name]
+        assert node.condition is None
+        assert _param_files(node) == [str(config / 'formation_agent.yaml')]
+        params = _param_dicts(node)
+        others = [j for j in range(5) if j != i]
+        assert params['neighbours'] == [names[j] for j in others]
+        assert params['nominal_distances'] == pytest.approx([D[i, j] for j in others])
+        assert params['use_sim_time'] is True and params['transient_local'] is True
+        assert params['mode'] == LaunchConfiguration('mode')
+
+    # one team simulator per value of `record`
+    simulators = {type(n.condition): n for n in nodes['team_simulator']}
+    assert set(simulators) == {IfCondition, UnlessCondition}
+    recorded, plain = simulators[IfCondition], simulators[UnlessCondition]
+    sim_yaml = config / 'formation_team_simulator.yaml'
+    defaults = yaml.safe_load(sim_yaml.read_text())['/**']['ros__parameters']
+    for simulator in (recorded, plain):
+        assert simulator.namespace is None
+        assert _param_files(simulator) == [str(sim_yaml)]
+        params = _param_dicts(simulator)
+        assert params['use_sim_time'] is False and params['agents'] == 5
+        assert LaunchConfiguration('record') in _predicate(simulator.condition)
+        # the agents' ready topics the simulator always waits for are these agents'
+        prefix = params.get('namespace_prefix', defaults['namespace_prefix'])
+        assert [f'{prefix}{i}' for i in range(params['agents'])] == names
+    assert 'start_triggers' not in _param_dicts(plain)
+    waits = _param_dicts(recorded)
+    assert recorded_formation_simulator(5).items() <= waits.items()
+    assert waits['odom_subscribers'] == 5 + 1          # agent, its 4 neighbours, recorder
+
+    # ... and the trigger is this recorder's latched ~/ready (both in the root namespace)
+    (recorder_node,) = nodes['recorder']
+    assert recorder_node.namespace is None
+    assert waits['start_triggers'] == ['recorder/ready']
+    condition = recorder_node.condition
+    assert isinstance(condition, IfCondition) and not isinstance(condition, UnlessCondition)
+    assert LaunchConfiguration('record') in _predicate(condition)
+    recorder = _param_dicts(recorder_node)
+    assert recorder['use_sim_time'] is True
+    assert recorder['output'] == LaunchConfiguration('bag')
+    assert recorder['topics'] == formation_topics(names, predicted_path=True)
+    for name in names:
+        assert {f'/{name}/odom', f'/{name}/cmd_vel'} <= set(recorder['topics'])

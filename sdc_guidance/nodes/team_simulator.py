@@ -88,7 +88,7 @@ class TeamSimulatorNode(Node):
                          for i, a in enumerate(self.names)]
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.waiting_for = {t for t in p['start_triggers'] if t}
-        self.waiting_for |= {f'/{a}/formation_agent/ready' for a in self.names}
+        self.waiting_for |= {f'/{a}/{contract.FORMATION_AGENT_READY}' for a in self.names}
         for topic in self.waiting_for:
             self.create_subscription(Bool, topic, partial(self.on_trigger, topic),
                                      ready_signal_qos())
