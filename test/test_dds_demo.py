@@ -15,6 +15,7 @@ from rosbags.highlevel import AnyReader
 
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.demo import run_demo
+from sdc_guidance.sim.tracking_twin import twin_of_demo
 
 
 @pytest.fixture(scope='module')
@@ -30,6 +31,17 @@ def test_tracker_holds_standoff_distance_over_dds(demo_run):
     assert abs(summary['mean_distance'] - 50.0) < 2.0
     assert abs(summary['steady']['mean_distance'] - 50.0) < 2.0
     assert summary['lockstep_timeouts'] == 0
+
+
+def test_lockstep_run_is_its_offline_twin(demo_run):
+    """The fixed-rate run equals, command for command, the same lockstep run computed without
+    ROS (sim.tracking_twin), which test_dds_self_trigger.py uses as the fixed-rate loop."""
+    _, summary = demo_run
+    twin = twin_of_demo(summary)
+    commands = [m.twist.angular.z for _, _, m in read_messages(summary['bag'], ['/cmd_vel'])]
+    assert commands == twin.turn_rate.tolist()
+    assert summary['mean_distance'] == twin.mean_distance
+    assert summary['command_updates'] == twin.updates == len(commands)
 
 
 def test_bag_holds_every_command_the_tracker_sent(demo_run):

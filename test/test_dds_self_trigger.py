@@ -3,7 +3,8 @@
 * The wheeled cart (seed eq. 7.52): sampled_plant + self_trigger + recorder.  The plant owns
   sim time and runs in lockstep, so the recorded run equals, sample for sample and bit for bit,
   the same run computed off-line (trigger.run.replay_run).
-* The tracker with the §3.4 rule (update_rule: self_triggered) against the fixed 20 Hz loop.
+* The tracker with the §3.4 rule (update_rule: self_triggered) against the fixed 20 Hz loop on
+  the same seed; both loops are computed off-line by sim.tracking_twin, which the DDS runs equal.
 """
 import os
 
@@ -12,6 +13,7 @@ import pytest
 
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.demo import run_demo
+from sdc_guidance.sim.tracking_twin import twin_of_demo
 from sdc_guidance.trigger.examples import example
 from sdc_guidance.trigger.run import replay_run, run_self_trigger_demo, sampled_run_from_bag
 from sdc_guidance.trigger.solver import InterExecutionRule
@@ -74,37 +76,55 @@ def test_analyze_reports_the_update_intervals(cart_run, tmp_path):
     assert metric['controls'] == run.stamp_ns.size
 
 
+#: Length of the self-triggered DDS run, s: long enough that the spread of the paired
+#: difference (below) is well under the issue's 1 m, short enough for CI (~35 s over DDS).
+TRACKER_DURATION = 150.0
+# The sd of (self-triggered - fixed-rate) whole-run mean distance over one TRACKER_DURATION run
+# of this scenario on the same seed is 0.297 m, measured with the twin over seeds 101-124
+# (test_trigger_table_rule.test_self_triggered_twin_paired_monte_carlo, slow, asserts < 0.35).
+
+
 @pytest.fixture(scope='module')
-def tracker_runs(tmp_path_factory):
-    """The 100-s demo twice with the same seed: fixed rate and self-triggered."""
+def tracker_run(tmp_path_factory):
+    """The demo with the tracker self-triggered, default seed and parameters."""
     root = tmp_path_factory.mktemp('tracker_self_trigger')
-    domain = int(os.environ['ROS_DOMAIN_ID'])
-    sim = {'seed': 1}            # the simulator's default, not picked from the results below
-    fixed = run_demo(str(root / 'fixed'), duration=100.0, domain_id=domain,
-                     simulator_overrides=sim)
-    triggered = run_demo(str(root / 'triggered'), duration=100.0, domain_id=domain,
-                         simulator_overrides=sim,
-                         tracker_overrides={'update_rule': 'self_triggered'})
-    return fixed, triggered
+    return run_demo(str(root), duration=TRACKER_DURATION,
+                    domain_id=int(os.environ['ROS_DOMAIN_ID']),
+                    tracker_overrides={'update_rule': 'self_triggered'})
 
 
-def test_self_triggered_tracker_keeps_the_standoff_with_3x_fewer_updates(tracker_runs):
-    """Both loops see the same target path (same seed; the vehicle draws no random numbers),
-    so the difference of their means is much smaller than the spread of one run's mean.
-    Measured over DDS with seeds 1-5: +1.08, -0.50, -0.05, +0.09, +0.07 m at 5.98-6.22
-    updates per second; ROS-free over 16 runs: +0.05 m (sd 0.42 m) at 6.1 per second
-    (test_trigger_table_rule.py, slow).  The issue's 1 m holds for the mean over runs, not
-    for every single 100-s run (seed 1 is +1.08 m): one run is held to 4 standard deviations
-    of the single-run difference, 1.7 m."""
-    fixed, triggered = tracker_runs
-    for run in (fixed, triggered):
-        assert run['lockstep_timeouts'] == 0
-        assert run['commands_published'] == run['commands_recorded'] == 2001   # one per odom
-    assert fixed['command_updates'] == 2001 and fixed['updates_per_second'] == pytest.approx(20.01)
-    assert abs(triggered['mean_distance'] - fixed['mean_distance']) < 4 * 0.42
-    assert 3.0 * triggered['command_updates'] <= fixed['command_updates']
-    assert triggered['tracker_parameters']['update_rule'] == 'self_triggered'
+def test_self_triggered_tracker_keeps_the_standoff_with_3x_fewer_updates(tracker_run):
+    """Issue 6: mean standoff within 1 m of the fixed-rate loop's, >= 3x fewer updates.
+
+    The fixed-rate loop is the same lockstep run with every sample updating, on the same seed
+    (common random numbers: the same target path), computed by the twin: the DDS run equals
+    its self-triggered twin command for command here, and the fixed-rate DDS demo equals its
+    twin in test_dds_demo.py, so the twin *is* each DDS loop.  Pairing removes the target
+    path's share of the run-to-run spread; what is left is the sd of the paired difference,
+    0.30 m at 150 s (0.51 m at 100 s, 0.82 m at 50 s; 24 seeds), so 1 m is 3.4 sd
+    (a false failure about once in 1000 seeds if the difference is normal; the largest of the
+    24 was 0.75 m).  Longer runs barely help (0.30 m at 200 s) and cost CI time.  Seed: the
+    simulator's default (1), not chosen from results; it gives +0.57 m at 5.99 updates per
+    second against 20.0.
+    """
+    run = tracker_run
+    assert run['simulator_parameters']['seed'] == 1
+    assert run['lockstep_timeouts'] == 0
+    steps = round(TRACKER_DURATION / run['simulator_parameters']['step']) + 1
+    assert run['commands_published'] == run['commands_recorded'] == steps   # one per odom
+    assert run['tracker_parameters']['update_rule'] == 'self_triggered'
+    # the DDS run is its twin, to the last bit
+    twin = twin_of_demo(run)
+    commands = np.array([m.twist.angular.z for _, _, m in read_messages(run['bag'],
+                                                                         ['/cmd_vel'])])
+    np.testing.assert_array_equal(commands, twin.turn_rate)
+    assert run['mean_distance'] == twin.mean_distance
+    assert run['command_updates'] == twin.updates
     # the command changes only at updates (held in between)
-    commands = [m.twist.angular.z for _, _, m in read_messages(triggered['bag'], ['/cmd_vel'])]
-    changes = int(np.count_nonzero(np.diff(commands)))
-    assert changes < triggered['command_updates']
+    assert int(np.count_nonzero(np.diff(commands))) < run['command_updates']
+    # against the fixed-rate loop on the same seed
+    fixed = twin_of_demo(run, 'every_sample')
+    assert fixed.updates == steps and fixed.updates_per_second == pytest.approx(20.0, rel=1e-3)
+    difference = run['mean_distance'] - fixed.mean_distance
+    assert abs(difference) < 1.0, difference        # 1 m = 3.4 sd of 0.30 m
+    assert 3.0 * run['command_updates'] <= fixed.updates

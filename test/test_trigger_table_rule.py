@@ -43,7 +43,7 @@ def reference_interval(problem, table, state, control, tolerance):
     cell of length dt(cell, control) where the chain can move; zero-length edges to '†' from
     cells meeting (3.21) (not from the start cell) and from terminal cells."""
     grid = problem.grid
-    shape, h = grid.shape, grid.spacing
+    h = grid.spacing
     V, U = table.value, table.control
 
     def wrap(index):
@@ -262,6 +262,37 @@ def test_self_triggered_tracker_monte_carlo_16_runs(shipped):
     diff = means[1] - means[0]
     assert abs(diff.mean()) < 1.0
     assert rates[0] == pytest.approx(20.01, rel=1e-3) and rates[1] * 3 <= rates[0]
+
+
+@pytest.mark.slow
+def test_self_triggered_twin_paired_monte_carlo(shipped):
+    """The DDS scenario (sim.tracking_twin: start at (-80, 0) m, Brownian target, lockstep
+    20 Hz), 150 s, seeds 101-124 (not the DDS test's seed 1), each seed run by both loops
+    (common random numbers).  Reports the mean and sd of the paired difference of the
+    whole-run mean distance and the updates per second; asserts the mean within 1 m (with 5
+    standard errors to spare), >= 3x fewer updates, and the sd below 0.35 m, so that
+    test_dds_self_trigger.py's single-run 1 m tolerance stays ~3 sd or more.  Measured:
+    +0.07 m (sd 0.297 m, SE 0.061 m) at 6.06 updates per second (5.83-6.27) against 20.0; the
+    sd is 0.82 / 0.51 / 0.30 / 0.30 m at 50 / 100 / 150 / 200 s (same 24 seeds)."""
+    from sdc_guidance.sim.tracking_twin import tracking_twin_run
+    problem, table = shipped
+    law = TrackingLaw(table, 'linear', 1.0)
+    trigger = TableTrigger(problem, table, tolerance=100.0, horizon=1.0)
+    seeds, duration = range(101, 125), 150.0
+    diff, rate = [], []
+    for seed in seeds:
+        fixed = tracking_twin_run(law, None, duration, seed)
+        triggered = tracking_twin_run(law, trigger, duration, seed)
+        diff.append(triggered.mean_distance - fixed.mean_distance)
+        rate.append(triggered.updates_per_second / fixed.updates_per_second)
+    diff, rate = np.array(diff), np.array(rate)
+    mean, sd = diff.mean(), diff.std(ddof=1)
+    se = sd / math.sqrt(diff.size)
+    print(f'paired difference {mean:+.3f} m (sd {sd:.3f} m, SE {se:.3f} m), updates '
+          f'{20.0 * rate.mean():.2f} per s against 20 ({1 / rate.max():.2f}x fewer at worst)')
+    assert abs(mean) + 5 * se < 1.0
+    assert sd < 0.35
+    assert np.all(3.0 * rate <= 1.0)
 
 
 @pytest.mark.parametrize('model', ['w1', 'w2'])
