@@ -272,7 +272,7 @@ def test_self_triggered_twin_paired_monte_carlo(shipped):
     whole-run mean distance and the updates per second; asserts the mean within 1 m (with 5
     standard errors to spare), >= 3x fewer updates, and the sd below 0.35 m, so that
     test_dds_self_trigger.py's single-run 1 m tolerance stays ~3 sd or more.  Measured:
-    +0.07 m (sd 0.297 m, SE 0.061 m) at 6.06 updates per second (5.83-6.27) against 20.0; the
+    +0.070 m (sd 0.297 m, SE 0.061 m) at 6.05 updates per second (3.18x fewer at worst); the
     sd is 0.82 / 0.51 / 0.30 / 0.30 m at 50 / 100 / 150 / 200 s (same 24 seeds)."""
     from sdc_guidance.sim.tracking_twin import tracking_twin_run
     problem, table = shipped
