@@ -15,7 +15,8 @@ import numpy as np
 
 from sdc_guidance.models.team import (FormationParameters, agent_views, complete_neighbours,
                                       in_formation, state_cost, team_distances,
-                                      team_in_formation, team_reference, formation_error)
+                                      team_in_formation, team_reference, formation_error,
+                                      wrap_angle)
 from sdc_guidance.smoothing.path_integral import control
 
 
@@ -58,6 +59,16 @@ def label_around_centroid(team: np.ndarray) -> np.ndarray:
     return np.take_along_axis(team, order[..., None], axis=-2)
 
 
+def settled_start(positions: np.ndarray, speed: float, n_runs: int = 1,
+                  heading: float = 0.0) -> np.ndarray:
+    """A formation already reached: agents at ``positions`` (N, 2) m, common heading (rad)
+    and speed (m/s); ``n_runs`` copies, shape (runs, N, 4).  The start of "keeping" a
+    formation and of a morph (Figs. 6.6, 6.9)."""
+    one = np.column_stack([positions, np.full(len(positions), heading),
+                           np.full(len(positions), speed)])
+    return np.repeat(one[None], n_runs, 0)
+
+
 @dataclass
 class TeamRun:
     """Result of :func:`simulate_team`.
@@ -74,7 +85,14 @@ class TeamRun:
         Team inside the formation set (6.63), every pair.
     cost : ndarray, shape (runs,)
         Realised discounted cost (6.17) summed over agents (each agent's k(x) and its own
-        applied correction's uᵀRu).
+        applied correction's uᵀRu).  Every link enters two agents' k(x), so relative to
+        :attr:`link_cost` this weights the state cost twice.
+    distances : ndarray, shape (N, N)
+        Nominal δ_mn in force at the end (after any schedule), m.
+    nominal : ndarray, shape (K, N, N)
+        δ_mn in force at each step, m.
+    params : FormationParameters
+        The parameters of the run (discount, weights).
     """
 
     t: np.ndarray
@@ -83,6 +101,8 @@ class TeamRun:
     formation: np.ndarray
     cost: np.ndarray
     distances: np.ndarray
+    nominal: np.ndarray
+    params: FormationParameters
 
     @property
     def reach_time(self) -> np.ndarray:
@@ -97,6 +117,30 @@ class TeamRun:
         r = team_distances(self.states)
         n = r.shape[-1]
         return np.where(np.eye(n, dtype=bool), np.inf, r).min(axis=(1, 2, 3))
+
+    @property
+    def link_cost(self) -> np.ndarray:
+        """Realised discounted cost with every link counted once, shape (runs,):
+
+            ½ ∫ e^{−βt} ( Σ_{m<n} k_mn + Σ_n u_nᵀ R u_n ) dt,
+            k_mn = q [ (r_mn − δ_mn)² + wrap(θ_m − θ_n)² + (v_m − v_n)² ],
+
+        (left Riemann sum at Δt).  For two agents this is *each* agent's (6.17) exactly (its
+        k(x) is the one link's, its u holds both agents' corrections); for more it is the sum
+        of the pairwise problems the decentralised agents solve, since each agent models a
+        neighbour's control through their link only (Fig. 6.1).
+        """
+        p = self.params
+        st = self.states[:, :-1]
+        n = st.shape[-2]
+        iu = np.triu_indices(n, 1)
+        dr = team_distances(st)[..., iu[0], iu[1]] - self.nominal[:, iu[0], iu[1]]
+        dth = wrap_angle(st[..., iu[0], 2] - st[..., iu[1], 2])
+        dv = st[..., iu[0], 3] - st[..., iu[1], 3]
+        k = p.q * np.sum(dr * dr + dth * dth + dv * dv, -1)
+        uu = np.sum(p.control_weights(0) * self.corrections ** 2, axis=(-1, -2))
+        disc = np.exp(-p.beta * self.t[:-1])
+        return np.sum(disc * 0.5 * p.dt * (k + uu), -1)
 
     def error(self) -> np.ndarray:
         """Largest |r_mn − δ_mn| per run and time, shape (runs, K + 1)."""
@@ -128,6 +172,7 @@ def simulate_team(mode: str, start: np.ndarray, distances: np.ndarray, duration:
     steps = int(round(duration / p.dt))
     states = np.empty((runs, steps + 1, n_agents, 4))
     corr = np.zeros((runs, steps, n_agents, 2))
+    nominal = np.empty((steps, n_agents, n_agents))
     states[:, 0] = team
     cost = np.zeros(runs)
     weights = p.control_weights(0)            # λ/σ² of (ω, a)
@@ -142,6 +187,7 @@ def simulate_team(mode: str, start: np.ndarray, distances: np.ndarray, duration:
         t = k * p.dt
         while pending and pending[0][0] <= t + 1e-9:
             dist = np.asarray(pending.pop(0)[1], float)
+        nominal[k] = dist
         delta = dist[np.arange(n_agents)[:, None], nb]                     # (N, M)
         views = agent_views(team, nb).reshape(runs * n_agents, -1)
         deltas = np.broadcast_to(delta, (runs, n_agents, delta.shape[1])).reshape(
@@ -167,4 +213,4 @@ def simulate_team(mode: str, start: np.ndarray, distances: np.ndarray, duration:
         states[:, k + 1] = team
     t_axis = p.dt * np.arange(steps + 1)
     formation = team_in_formation(states, dist, p)
-    return TeamRun(t_axis, states, corr, formation, cost, dist)
+    return TeamRun(t_axis, states, corr, formation, cost, dist, nominal, p)
