@@ -49,6 +49,34 @@ def test_ih_cost_is_below_the_reference_laws():
     assert ih.min_distance.min() > 0.5
 
 
+def test_ih_correction_is_optimal_for_the_agents_own_cost(monkeypatch):
+    # Is the small IH gain genuine?  Scale the applied correction by c (same starts,
+    # noise-free truth so the comparison is exact per start): for a pair, link_cost is each
+    # agent's own (6.17), the objective Algorithm 2 minimises, so c = 1 must beat c = 0.5 and
+    # c = 2 in every run (bench/formation_ih_gain.py: 16 of 16 pairs, 4 of 4 five-agent
+    # teams).  Under TeamRun.cost, which counts each link in both agents' k(x), c = 2 does
+    # better instead (15 of 16): the small gain is the parameters', not a scaling bug.
+    import sdc_guidance.sim.team_run as team_run
+    from sdc_guidance.smoothing.path_integral import Correction
+
+    rng = np.random.default_rng(7)
+    n = 4
+    start = np.zeros((n, 2, 4))
+    sep, ang = rng.uniform(1.5, 12.0, n), rng.uniform(-np.pi, np.pi, n)
+    start[:, 1, 0], start[:, 1, 1] = sep * np.cos(ang), sep * np.sin(ang)
+    start[:, :, 2] = rng.uniform(-np.pi, np.pi, (n, 1)) + rng.uniform(-0.5, 0.5, (n, 2))
+    start[:, :, 3] = 1.0
+    pair = np.array([[0.0, 5.0], [5.0, 0.0]])
+    original = team_run.control
+    cost = {}
+    for c in (0.5, 1.0, 2.0):
+        monkeypatch.setattr(team_run, 'control',
+                            lambda *a, c=c, **k: Correction(c * original(*a, **k).u))
+        # 10 s carry 99.3 % of the discounted weight
+        cost[c] = simulate_team('ih', start, pair, 10.0, P, noise=False).link_cost
+    assert np.all(cost[1.0] < cost[0.5]) and np.all(cost[1.0] < cost[2.0])
+
+
 def test_linearised_noise_spread_matches_the_reference_law():
     # The bound of the next test comes from team_linear: check its distance-error spread
     # against 200 seeded noisy runs of the reference law from an exact pentagon at 1 m/s.

@@ -118,6 +118,11 @@ class TeamRun:
         n = r.shape[-1]
         return np.where(np.eye(n, dtype=bool), np.inf, r).min(axis=(1, 2, 3))
 
+    def select(self, runs) -> 'TeamRun':
+        """The result restricted to ``runs`` (an index array or slice over the run axis)."""
+        return TeamRun(self.t, self.states[runs], self.corrections[runs], self.formation[runs],
+                       self.cost[runs], self.distances, self.nominal, self.params)
+
     @property
     def link_cost(self) -> np.ndarray:
         """Realised discounted cost with every link counted once, shape (runs,):
