@@ -36,3 +36,17 @@ def loss_tables():
     """The two built-in observation-loss tables, solved once per session: name -> table."""
     from sdc_guidance.policy.defaults import BUILTIN_LOSS_TABLES, load_builtin_table
     return {name: load_builtin_table(name)[0] for name in BUILTIN_LOSS_TABLES}
+
+
+# Test modules that start formation_agent processes.  Each agent compiles the numba smoother
+# (or loads it from numba's cache) before its ready signal; compiling it here first means the
+# agents only load it, whichever tests run and in whatever order.
+_STARTS_FORMATION_AGENTS = frozenset({'test_dds_formation', 'test_formation_agent_node'})
+
+
+@pytest.fixture(autouse=True, scope='module')
+def _compiled_smoother_for_agents(request):
+    if request.module.__name__.rpartition('.')[2] in _STARTS_FORMATION_AGENTS:
+        from sdc_guidance.smoothing.path_integral import warm_up
+        warm_up()
+    yield

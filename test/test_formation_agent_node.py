@@ -63,3 +63,6 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
         proc.terminate()
         out, _ = proc.communicate(timeout=30)
     assert 'neighbour ghost silent' in out
+    # the compiled smoother is compiled/loaded during start-up, before the subscriptions and
+    # the ready signal (logged at the end of start-up): the first command is not late for it
+    assert 0 <= out.find('smoother: numba, ready in') < out.find('ih formation agent observing')

@@ -12,7 +12,9 @@ with its stamp, computed once every live neighbour's odometry of that stamp has 
 lockstep simulator gets a deterministic run) or after ``neighbour_wait`` s of wall time with
 the latest states.  A neighbour whose last odometry is older than ``neighbour_timeout`` is
 dropped from the cost and reported, not waited for.  Setting ``nominal_distances`` at run
-time morphs the formation (Fig. 6.9).  The maths is :mod:`sdc_guidance.smoothing.path_integral`.
+time morphs the formation (Fig. 6.9).  The maths is :mod:`sdc_guidance.smoothing.path_integral`;
+before it subscribes to anything (so before its ready signal) the node compiles, or loads
+from numba's disk cache, the compiled smoother, so that its first command is not late.
 """
 from __future__ import annotations
 
@@ -39,6 +41,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_ve
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
 
 PARAMETERS = (
@@ -115,6 +118,11 @@ class FormationAgentNode(Node):
                 not p['cuf_horizons']:
             raise ParameterError("parameter 'cuf_horizons' must be positive times")
         self.core = formation_parameters(p)
+        if p['mode'] != 'reference':
+            # numba compiles on first use (seconds; cached on disk after the first run): do it
+            # now, before any subscription or the ready signal, so no command is late for it
+            seconds = path_integral.warm_up()
+            self.get_logger().info(f'smoother: {path_integral.BACKEND}, ready in {seconds:.2f} s')
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         qos = contract_qos()
@@ -285,7 +293,8 @@ class FormationAgentNode(Node):
 
     def publish_diagnostics(self) -> None:
         level = DiagnosticStatus.WARN if self.dropped else DiagnosticStatus.OK
-        values = {'mode': self.params['mode'], 'commands_sent': self.commands_sent,
+        values = {'mode': self.params['mode'], 'smoother': path_integral.BACKEND,
+                  'commands_sent': self.commands_sent,
                   'neighbours_live': len(self.neighbours) - len(self.dropped),
                   'neighbours_dropped': ','.join(sorted(self.dropped)) or 'none',
                   'nominal_distances': ','.join(f'{d:g}' for d in self.delta), **self.last}

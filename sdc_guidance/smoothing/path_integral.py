@@ -11,9 +11,19 @@ the *uncontrolled* dynamics (6.28) observed through pseudo-measurements y_k = μ
 
 Everything is batched over a leading axis: B agents (or agents × Monte Carlo runs) solve at
 once.  ``x`` is each agent's state in :mod:`sdc_guidance.models.team` layout.
+
+Two implementations of the same smoother (:data:`BACKENDS`), chosen once at import:
+
+* ``'numba'``: :mod:`sdc_guidance.smoothing.compiled`, the model and every pass compiled
+  (the default wherever numba imports);
+* ``'numpy'``: :mod:`sdc_guidance.smoothing.urts` with the NumPy model (the fallback).
+
+The environment variable ``SDC_GUIDANCE_SMOOTHER`` (``auto``, ``numba`` or ``numpy``) overrides
+the choice for a process; the ``backend`` argument of the controls overrides it per call.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Optional
 
@@ -25,6 +35,48 @@ from sdc_guidance.smoothing import urts
 from sdc_guidance.smoothing.reference import reference_smooth
 
 MODES = ('reference', 'cuf', 'ih')
+BACKENDS = ('numba', 'numpy')
+BACKEND_ENV = 'SDC_GUIDANCE_SMOOTHER'
+
+
+def _select_backend():
+    """(name, compiled module or None) from ``$SDC_GUIDANCE_SMOOTHER`` and numba's presence."""
+    choice = os.environ.get(BACKEND_ENV, 'auto').strip().lower() or 'auto'
+    if choice not in ('auto',) + BACKENDS:
+        raise ValueError(f'{BACKEND_ENV} must be auto, numba or numpy, got {choice!r}')
+    if choice == 'numpy':
+        return 'numpy', None
+    try:
+        from sdc_guidance.smoothing import compiled
+    except ImportError as exc:
+        if choice == 'numba':
+            raise ImportError(f'{BACKEND_ENV}=numba but the compiled smoother cannot be '
+                              f'imported: {exc}') from exc
+        return 'numpy', None
+    return 'numba', compiled
+
+
+#: The implementation the controls use unless told otherwise: 'numba' or 'numpy'.
+BACKEND, _compiled = _select_backend()
+
+
+def _backend(backend: Optional[str]) -> str:
+    """``backend`` checked (None: :data:`BACKEND`); 'numba' imports the compiled smoother."""
+    global _compiled
+    backend = BACKEND if backend is None else backend
+    if backend not in BACKENDS:
+        raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
+    if backend == 'numba' and _compiled is None:
+        from sdc_guidance.smoothing import compiled as _compiled   # ImportError without numba
+    return backend
+
+
+def warm_up(backend: Optional[str] = None) -> float:
+    """Compile (or load from numba's cache) the smoother of ``backend`` so that the first control
+    is not late; returns the seconds it took (0 for the NumPy path)."""
+    if _backend(backend) == 'numba':
+        return _compiled.warm_up()
+    return 0.0
 
 
 @dataclass
@@ -59,6 +111,16 @@ class FormationProblem:
     def z(self) -> np.ndarray:
         """μ (6.16) per agent, shape (B, 3 M)."""
         return goal(self.delta)
+
+    def forward_pass(self, x0: np.ndarray, Q: np.ndarray, R: np.ndarray, update_last: bool,
+                     backend: Optional[str] = None) -> urts.ForwardPass:
+        """:func:`urts.forward_pass` of this model from x0 (B, n), by ``backend``."""
+        if _backend(backend) == 'numba':
+            return _compiled.formation_forward_pass(x0, self.delta, self.params.gains,
+                                                    self.params.dt, Q, R, self.z(),
+                                                    self.weights, update_last)
+        return urts.forward_pass(self.fx, self.hx, x0, Q, R, self.z(), self.weights,
+                                 update_last=update_last)
 
     def noise(self, steps: int, beta: float):
         """Q (steps, n, n) of ε_k (6.56 / 6.58) and R (steps, p, p) of η_{k+1} (6.57 / 6.59)."""
@@ -128,19 +190,23 @@ def cuf_steps(params: FormationParameters) -> np.ndarray:
 
 
 def cuf_control(x0: np.ndarray, delta: np.ndarray, params: FormationParameters,
-                trajectories: bool = False) -> Correction:
+                trajectories: bool = False, backend: Optional[str] = None) -> Correction:
     """Control until formation, Algorithm 1 (6.42): average over τ_i of the smoothed
-    corrections.  x0 (B, n), delta (B, M)."""
+    corrections.  x0 (B, n), delta (B, M); ``backend`` in :data:`BACKENDS` (default
+    :data:`BACKEND`)."""
+    backend = _backend(backend)
     x0 = np.atleast_2d(np.asarray(x0, float))
     prob = FormationProblem(params, np.broadcast_to(delta, (x0.shape[0], np.shape(delta)[-1])))
     steps = cuf_steps(params)
     K = int(steps.max())
     Q, R = prob.noise(K, 0.0)
-    fp = urts.forward_pass(prob.fx, prob.hx, x0, Q, R, prob.z(), prob.weights, update_last=False)
+    fp = prob.forward_pass(x0, Q, R, False, backend)
+    smooth_horizons = _compiled.smooth_all_horizons if backend == 'numba' \
+        else urts.smooth_horizons
     if trajectories:
-        first, traj = urts.smooth_horizons(fp, steps, trajectories=True)
+        first, traj = smooth_horizons(fp, steps, trajectories=True)
     else:
-        first, traj = urts.smooth_horizons(fp, steps), None
+        first, traj = smooth_horizons(fp, steps), None
     u = prob.correction(x0, first).mean(axis=1)
     if not trajectories:
         return Correction(u)
@@ -150,24 +216,25 @@ def cuf_control(x0: np.ndarray, delta: np.ndarray, params: FormationParameters,
 
 
 def ih_control(x0: np.ndarray, delta: np.ndarray, params: FormationParameters,
-               trajectories: bool = False) -> Correction:
+               trajectories: bool = False, backend: Optional[str] = None) -> Correction:
     """Discounted infinite horizon, Algorithm 2 (6.52), horizon T with growing noise."""
+    backend = _backend(backend)
     x0 = np.atleast_2d(np.asarray(x0, float))
     prob = FormationProblem(params, np.broadcast_to(delta, (x0.shape[0], np.shape(delta)[-1])))
     K = int(round(params.horizon / params.dt))
     Q, R = prob.noise(K, params.beta)
-    fp = urts.forward_pass(prob.fx, prob.hx, x0, Q, R, prob.z(), prob.weights)
-    xs = urts.smooth(fp)
+    fp = prob.forward_pass(x0, Q, R, True, backend)
+    xs = (_compiled.smooth_pass if backend == 'numba' else urts.smooth)(fp)
     return Correction(prob.correction(x0, xs[:, 1]), xs if trajectories else None)
 
 
 def control(mode: str, x0: np.ndarray, delta: np.ndarray, params: FormationParameters,
-            trajectories: bool = False) -> Correction:
+            trajectories: bool = False, backend: Optional[str] = None) -> Correction:
     """Correction for ``mode`` in :data:`MODES` ('reference' = zero)."""
     if mode == 'cuf':
-        return cuf_control(x0, delta, params, trajectories)
+        return cuf_control(x0, delta, params, trajectories, backend)
     if mode == 'ih':
-        return ih_control(x0, delta, params, trajectories)
+        return ih_control(x0, delta, params, trajectories, backend)
     if mode == 'reference':
         x0 = np.atleast_2d(x0)
         m = np.shape(delta)[-1]

@@ -67,7 +67,17 @@ class SigmaWeights:
 
 def _eigen_sqrt(P: np.ndarray) -> np.ndarray:
     """Symmetric square root S (S S = P) of PSD matrices (..., n, n); negative round-off
-    eigenvalues are set to 0.  Unique, so any two computations agree to round-off."""
+    eigenvalues are set to 0.  Unique, so any two computations agree to round-off.
+
+    A matrix with a non-finite entry (a state the model maps to inf, e.g. a neighbour at
+    distance 0) gets NaN, as every other step of the smoother would give, instead of
+    LAPACK's "did not converge" error: the control comes out NaN and the caller decides."""
+    finite = np.isfinite(P).all(axis=(-1, -2))
+    if not np.all(finite):
+        out = np.full(np.shape(P), np.nan)
+        if np.any(finite):
+            out[finite] = _eigen_sqrt(P[finite])
+        return out
     w, V = np.linalg.eigh(0.5 * (P + np.swapaxes(P, -1, -2)))
     return (V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]) @ np.swapaxes(V, -1, -2)
 
