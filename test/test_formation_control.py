@@ -41,9 +41,12 @@ def test_ih_cost_is_below_the_reference_laws():
     # stabilises the team and R = λ/σ² = 1e4 ≫ q: the linearised discounted LQ problem
     # predicts 0.5 % (README).  It is consistent across starts (paired SE ~0.05 % over 4
     # runs), so 4 paired runs and a 99 % one-sided t limit decide it.
+    # Runs in which an agent reverses (v < 0) are outside the comparison, as in the slow test.
     start = random_starts(4, 5, np.random.default_rng(12), 1.0)
     ref = simulate_team('reference', start, D, 5.0, P, seed=4)
     ih = simulate_team('ih', start, D, 5.0, P, seed=4)
+    for run in (ref, ih):
+        assert run.states[..., 3].min() > 0
     assert paired_upper_limit(ih.cost, ref.cost) < 0
     assert paired_upper_limit(ih.link_cost, ref.link_cost) < 0
     assert ih.min_distance.min() > 0.5
@@ -99,14 +102,15 @@ def test_ih_keeps_the_pentagon_within_the_noise_spread():
     # Seed §6.5: IH at 1 m/s keeps the pentagon.  From an exact pentagon the noise alone
     # spreads the distances; under the reference law, linearised, max |r − δ| after 10 s
     # exceeds the union bound b(α = 0.01) = 0.22 m with probability ≤ 1 %, and the IH
-    # correction only adds stiffness (30 s / 20 runs: test_formation_monte_carlo.py).
+    # correction only adds stiffness (30 s / 20 runs: test_formation_monte_carlo.py).  Only
+    # distances are bounded: the common speed and heading are neutral random walks (the
+    # reference law conserves the mean velocity; the cost sees differences only).
     pos = regular_polygon(5, 5.0)
     steps = 100
     bound = union_bound(distance_error_std(pos, D, 0.0, 1.0, P.gains, P.dt, P.sigma_theta,
                                            P.sigma_v, steps), 0.01)
     run = simulate_team('ih', settled_start(pos, 1.0), D, steps * P.dt, P, seed=5)
     assert run.error()[0, -1] < bound
-    assert run.states[0, -1, :, 3].min() > 0.9             # still moving at ~1 m/s
 
 
 def test_morph_to_a_line_without_the_reference_reaches_the_formation_set():

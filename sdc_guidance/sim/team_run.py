@@ -131,9 +131,11 @@ class TeamRun:
             k_mn = q [ (r_mn − δ_mn)² + wrap(θ_m − θ_n)² + (v_m − v_n)² ],
 
         (left Riemann sum at Δt).  For two agents this is *each* agent's (6.17) exactly (its
-        k(x) is the one link's, its u holds both agents' corrections); for more it is the sum
-        of the pairwise problems the decentralised agents solve, since each agent models a
-        neighbour's control through their link only (Fig. 6.1).
+        k(x) is the one link's, its u holds both agents' corrections).  For more agents it is
+        the team analogue, each link's cost and each agent's effort once: an agent models a
+        neighbour's control through their link only (Fig. 6.1), so both ends of a link
+        correct it as one pair would.  Under it the best uniform scale of the applied IH
+        correction is 1, under :attr:`cost` 2 (bench/formation_ih_gain.py).
         """
         p = self.params
         st = self.states[:, :-1]
