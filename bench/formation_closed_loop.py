@@ -13,7 +13,8 @@
   Fig. 6.6) to the line δ_mn = 5|m − n| at t = 0, CUF for 60 s, with the reference control
   dropped as the seed does (noisy and noise-free truth) and, for contrast, kept.
 
-Writes formation_closed_loop.json and formation_closed_loop.png (error vs time).
+Writes formation_closed_loop.json (merged: a subset of --stages updates its keys only) and, when
+every stage ran, formation_closed_loop.png (error vs time).
 """
 from __future__ import annotations
 
@@ -112,9 +113,16 @@ def main() -> None:
     if 'ih' in stages:
         ih, ref = runs['ih_1.0'], runs['reference_1.0']
         out.pop('ih_cost_below_reference_fraction', None)
+        # runs in which an agent reverses (v < 0) under either law: the reference law's
+        # velocity alignment and the heading/speed terms of (6.15) disagree there (README)
+        fwd = (ih.states[..., 3].min(axis=(1, 2)) > 0) & (ref.states[..., 3].min(axis=(1, 2)) > 0)
         out['ih_vs_reference_random_starts'] = {
             'cost': paired(ih.cost, ref.cost), 'link_cost': paired(ih.link_cost, ref.link_cost),
-            'error_30s': paired(ih.error()[:, -1], ref.error()[:, -1])}
+            'error_30s': paired(ih.error()[:, -1], ref.error()[:, -1]),
+            'runs_without_reversing_agent': int(fwd.sum()),
+            'cost_without_reversing': paired(ih.cost[fwd], ref.cost[fwd]),
+            'link_cost_without_reversing': paired(ih.link_cost[fwd], ref.link_cost[fwd]),
+            'cost_relative_per_run': (ih.cost / ref.cost - 1).round(5).tolist()}
         predicted = distance_error_std(pent, D, 0.0, 1.0, p.gains, p.dt, p.sigma_theta,
                                        p.sigma_v, 300)
         bound = union_bound(predicted, 0.01)
@@ -157,6 +165,8 @@ def main() -> None:
     os.makedirs(a.out, exist_ok=True)
     with open(path, 'w') as f:
         json.dump(out, f, indent=2)
+    if not {'cuf', 'ih', 'morph'} <= stages:
+        return                                  # the picture needs every stage's runs
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
