@@ -66,3 +66,40 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
     # the compiled smoother is compiled/loaded during start-up, before the subscriptions and
     # the ready signal (logged at the end of start-up): the first command is not late for it
     assert 0 <= out.find('smoother: numba, ready in') < out.find('ih formation agent observing')
+
+
+def test_morph_and_retune_at_run_time_atomically(ros_context):
+    """The seed's Fig. 6.9 morph as a user does it on a running agent: new nominal distances
+    and the reference law dropped (k_p = k_v = 0) in one request; a request with one bad value
+    changes nothing; start-up-only parameters are refused."""
+    import numpy as np
+    from rclpy.parameter import Parameter
+
+    from sdc_guidance.nodes.formation_agent import FormationAgentNode
+
+    node = FormationAgentNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='reference'), Parameter('neighbours', value=['a1', 'a2']),
+        Parameter('nominal_distances', value=[5.0, 5.0])])
+    try:
+        result = node.set_parameters_atomically([
+            Parameter('nominal_distances', value=[5.0, 10.0]),
+            Parameter('k_p', value=0.0), Parameter('k_v', value=0.0)])
+        assert result.successful, result.reason
+        assert (node.core.gains.k_p, node.core.gains.k_v) == (0.0, 0.0)
+        np.testing.assert_array_equal(node.delta, [5.0, 10.0])
+
+        core, delta = node.core, node.delta
+        result = node.set_parameters_atomically([
+            Parameter('nominal_distances', value=[6.0, 6.0]), Parameter('k_p', value=2.0),
+            Parameter('lam', value=0.0)])
+        assert not result.successful and "'lam'" in result.reason
+        assert node.core is core and node.delta is delta
+
+        result = node.set_parameters_atomically([Parameter('lam', value=50.0)])
+        assert result.successful and node.core.lam == 50.0 and node.core.gains.k_p == 0.0
+
+        result = node.set_parameters([Parameter('mode', value='ih')])[0]
+        assert not result.successful and 'mode' in result.reason
+        assert node.params['mode'] == 'reference'
+    finally:
+        node.destroy_node()

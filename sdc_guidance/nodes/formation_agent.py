@@ -64,7 +64,8 @@ PARAMETERS = (
     Spec('eps_r', 0.1, 'formation tolerance on distances, m', low=0.0, low_open=True),
     Spec('eps_theta_deg', 10.0, 'formation tolerance on headings, deg', low=0.0, low_open=True),
     Spec('eps_v', 0.1, 'formation tolerance on speeds, m/s', low=0.0, low_open=True),
-    Spec('k_p', 1.0, 'reference law potential gain', low=0.0, low_open=True),
+    Spec('k_p', 1.0, 'reference law potential gain; k_p = k_v = 0 drops the reference law, as '
+         "the seed's morph to a line does (Fig. 6.9)", low=0.0),
     Spec('k_v', 1.0, 'reference law velocity-alignment gain, 1/s', low=0.0),
     Spec('neighbour_timeout', 1.0, 'a neighbour silent for longer than this (odom stamps, s) '
          'is dropped from the cost', low=0.0, low_open=True),
@@ -80,6 +81,12 @@ PARAMETERS = (
 )
 
 READY_TOPIC = 'formation_agent/ready'
+
+#: Parameters of the model and cost that may change at run time (the next solve uses them);
+#: the others are fixed at start-up, except ``nominal_distances`` (morphing).
+RUNTIME_PARAMETERS = frozenset({'lam', 'sigma_theta', 'sigma_v', 'q', 'beta', 'horizon',
+                                'eps_r', 'eps_theta_deg', 'eps_v', 'k_p', 'k_v'})
+_SPECS = {spec.name: spec for spec in PARAMETERS}
 
 
 def formation_parameters(p: dict) -> FormationParameters:
@@ -156,16 +163,26 @@ class FormationAgentNode(Node):
 
     # ---- parameters ------------------------------------------------------------------------
     def on_set_parameters(self, params) -> SetParametersResult:
-        for param in params:
-            if param.name == 'nominal_distances':
-                try:
-                    self.delta = check_distances(self.neighbours, param.value)
-                except ParameterError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-                self.get_logger().info(f'nominal distances now {self.delta.tolist()} m')
-            elif param.name in ('neighbours', 'mode', 'dt', 'cuf_horizons'):
-                return SetParametersResult(successful=False,
-                                           reason=f'{param.name} is fixed at start-up')
+        """Morph (``nominal_distances``) or retune (:data:`RUNTIME_PARAMETERS`) atomically:
+        every value of one request is checked before any is used."""
+        values, delta = dict(self.params), self.delta
+        try:
+            for param in params:
+                if param.name == 'nominal_distances':
+                    delta = check_distances(self.neighbours, param.value)
+                elif param.name in RUNTIME_PARAMETERS:
+                    values[param.name] = _SPECS[param.name].check(param.value)
+                elif param.name in _SPECS:
+                    raise ParameterError(f'{param.name} is fixed at start-up')
+            core = formation_parameters(values)
+        except (ParameterError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if delta is not self.delta:
+            self.get_logger().info(f'nominal distances now {delta.tolist()} m')
+        changed = {k: v for k, v in values.items() if v != self.params[k]}
+        if changed:
+            self.get_logger().info(f'parameters now {changed}')
+        self.params, self.core, self.delta = values, core, delta
         return SetParametersResult(successful=True)
 
     # ---- inputs ----------------------------------------------------------------------------
