@@ -77,6 +77,10 @@ def test_ih_accumulates_less_cost_and_closes_faster_than_the_reference_law(ih_ru
               f'{d.std(ddof=1) / np.sqrt(d.size):.5f}, 99 % upper '
               f'{paired_upper_limit(a[sel], b[sel]):+.5f}, below 0 in {np.sum(d < 0)}/{d.size}; '
               f'medians {np.median(a):.4g} vs {np.median(b):.4g}')
+    # over all runs, reversing ones included: IH's cost is the lower one in clearly more than
+    # half of the pairs (sign test, one-sided, 1 %)
+    lower = int(np.sum(ih.cost < ref.cost))
+    assert stats.binomtest(lower, RUNS, 0.5, alternative='greater').pvalue < 0.01, lower
     # (6.17) over 30 s (e^{−βT} = 3e-7: the rest is negligible), either accounting
     assert paired_upper_limit(ih.cost[forward], ref.cost[forward]) < 0
     assert paired_upper_limit(ih.link_cost[forward], ref.link_cost[forward]) < 0
