@@ -8,8 +8,11 @@ pentagon of side 5 m (diagonal 5φ).  The simulator owns sim time; the launch en
 It starts stepping only when every agent's latched formation_agent/ready is True and, when
 recording, also the recorder's recorder/ready (matched with every publisher) and every odom has
 the recorder among its subscribers -- as `sdc-guidance demo` does -- so the bag starts at t = 0.
-Morph to a line at run time (Fig. 6.9), e.g. for agent0:
+Morph to a line at run time (Fig. 6.9), e.g. for agent0 (the seed also drops the reference
+law: k_p = k_v = 0 on every agent):
     ros2 param set /agent0/formation_agent nominal_distances "[5.0, 10.0, 15.0, 20.0]"
+    ros2 param set /agent0/formation_agent k_p 0.0
+    ros2 param set /agent0/formation_agent k_v 0.0
 """
 import os
 
