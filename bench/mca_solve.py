@@ -19,14 +19,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 
 import numpy as np
-from tqdm import tqdm
 
-from _report import finish, host
+from _report import finish, host, value_iteration_progress
 from sdc_guidance.mca.solver import solve_problem, value_iteration
 from sdc_guidance.mca.transitions import build_chain
 from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
@@ -113,29 +111,9 @@ def time_baseline(problem, tolerance: float, max_iterations: int, show_progress:
     start = time.perf_counter()
     chain = build_chain(problem)
     build_s = time.perf_counter() - start
-    goal = -math.log10(tolerance)
-    bar = tqdm(total=1.0, desc='value iteration', unit='decade', leave=True,
-               disable=not show_progress, bar_format='{l_bar}{bar}| {postfix}')
-    state = {'start': None, 'shown': 0.0}
-
-    def progress(iteration: int, residual: float) -> None:
-        decades = -math.log10(max(residual, 1e-300))
-        if state['start'] is None:  # the bar spans the first residual down to the tolerance
-            state['start'] = decades
-            bar.reset(total=round(max(goal - decades, 1e-2), 2))
-        if iteration % 25 and residual > tolerance:
-            return
-        level = round(min(goal, decades) - state['start'], 2)
-        if level > state['shown']:
-            bar.update(level - state['shown'])
-            state['shown'] = level
-        bar.set_postfix_str(f'sweep {iteration}, residual {residual:.2e}', refresh=False)
-
-    try:
+    with value_iteration_progress(tolerance, show_progress) as progress:
         solution = value_iteration(chain, tolerance=tolerance, max_iterations=max_iterations,
                                    progress=progress)
-    finally:
-        bar.close()
     return time.perf_counter() - start, build_s, chain, solution
 
 

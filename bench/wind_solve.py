@@ -34,9 +34,8 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from tqdm import tqdm
 
-from _report import finish, host
+from _report import finish, host, value_iteration_progress
 from sdc_guidance.mca.first_exit import solve_first_exit
 from sdc_guidance.mca.interpolation import interpolate
 from sdc_guidance.mca.solver import value_iteration
@@ -114,30 +113,10 @@ def time_baseline(params, tolerance: float, sweeps: int, show_progress: bool):
     start = time.perf_counter()
     chain = build_chain(wind_problem(params))
     build_s = time.perf_counter() - start
-    goal = -math.log10(tolerance)
-    bar = tqdm(total=1.0, desc='value iteration', unit='decade', disable=not show_progress,
-               bar_format='{l_bar}{bar}| {postfix}')
-    state = {'start': None, 'shown': 0.0}
-
-    def progress(iteration: int, residual: float) -> None:
-        decades = -math.log10(max(residual, 1e-300))
-        if state['start'] is None:
-            state['start'] = decades
-            bar.reset(total=round(max(goal - decades, 1e-2), 2))
-        if iteration % 25:
-            return
-        level = round(min(goal, decades) - state['start'], 2)
-        if level > state['shown']:
-            bar.update(level - state['shown'])
-            state['shown'] = level
-        bar.set_postfix_str(f'sweep {iteration}, residual {residual:.2e}', refresh=False)
-
-    try:
+    with value_iteration_progress(tolerance, show_progress) as progress:
         solution = value_iteration(chain, tolerance=tolerance,
                                    max_iterations=sweeps if sweeps else 1_000_000,
                                    progress=progress)
-    finally:
-        bar.close()
     elapsed = time.perf_counter() - start
     history = np.asarray(solution.history)
     tail = history[int(0.8 * history.size):]
