@@ -17,3 +17,4 @@
     update_rule: every_sample    # or self_triggered: recompute only at the seed's §3.4 times
     trigger_tolerance: 100.0     # m^2 per s added to k in (3.21); 0 = the seed's rule as printed
     max_update_interval: 1.0     # s; self_triggered: longest hold
+    observation_wait: 0.0        # s of wall time to hold odometry for its step's observation (lockstep sims: 0.5)

@@ -65,8 +65,9 @@ RECORDED_RUN_SIMULATOR = {
     'start_triggers': [RECORDER_READY, TRACKER_READY],
     'transient_local': True,
 }
-#: Tracker parameters for the same run.
-RECORDED_RUN_TRACKER = {'transient_local': True}
+#: Tracker parameters for the same run: the observation of a step may arrive after its odometry
+#: (DDS orders per topic), so the tracker waits for it (0.5 s < the simulator's lockstep_timeout).
+RECORDED_RUN_TRACKER = {'transient_local': True, 'observation_wait': 0.5}
 
 # formation control (ch. 6): formation_agent nodes in namespaces agent<i>, one team_simulator
 FORMATION_AGENT_READY = 'formation_agent/ready'  # std_msgs/Bool, latched: it hears every odom

@@ -31,6 +31,8 @@ def test_tracker_holds_standoff_distance_over_dds(demo_run):
     assert abs(summary['mean_distance'] - 50.0) < 2.0
     assert abs(summary['steady']['mean_distance'] - 50.0) < 2.0
     assert summary['lockstep_timeouts'] == 0
+    # always observed: an odometry held for its observation always got it (README, Lockstep)
+    assert summary['observation_wait_timeouts'] == summary['observations_late'] == 0
 
 
 def test_lockstep_run_is_its_offline_twin(demo_run):
@@ -91,6 +93,9 @@ def test_lockstep_runs_are_reproducible(tmp_path):
     domain = int(os.environ['ROS_DOMAIN_ID'])
     first = run_demo(str(tmp_path / 'a'), duration=20.0, domain_id=domain)
     second = run_demo(str(tmp_path / 'b'), duration=20.0, domain_id=domain)
+    waits = [{k: run[k] for k in ('observation_waits', 'observation_wait_timeouts',
+                                  'observations_late', 'lockstep_timeouts')}
+             for run in (first, second)]
     assert len(_commands(first['bag'])) == 401
-    assert _commands(first['bag']) == _commands(second['bag'])
+    assert _commands(first['bag']) == _commands(second['bag']), waits
     assert first['mean_distance'] == second['mean_distance']

@@ -223,3 +223,59 @@ def test_loss_table_reads_tau_since_last_sighting(ros_context, loss_tables, cloc
             assert h.tracker.last_state[2] == 0.0
     finally:
         h.destroy()
+
+
+@pytest.mark.parametrize('wait', [1.0, 0.0])
+def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros_context, wait):
+    """Lockstep (observation_wait > 0): an odometry message that overtook its step's
+    observation is held until that observation arrives, then answered with it; at a loss onset
+    the wait times out and the last sighting is used.  Without the wait the odometry is
+    answered at once and the overtaken observation is counted late."""
+    table, _ = load_default_tracking_table()
+    law = TrackingLaw(table, 'linear')
+
+    def expected(target):
+        return float(law.command(*relative_state(-60.0, 5.0, 1.2, *target))[0])
+
+    h = Harness(ros_context, [Parameter('observation_wait', value=wait)])
+    try:
+        t = h.now()
+        h.send_observation(0.0, 0.0, stamp=t)
+        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        h.send_odom(-60.0, 5.0, 1.2, stamp=t)
+        assert h.settle(1)
+        # step 2: the odometry comes before the observation of its stamp
+        t2 = h.now()
+        h.send_odom(-60.0, 5.0, 1.2, stamp=t2)
+        if wait:
+            assert spin_until(h.executor, lambda: h.tracker.pending is not None)
+            assert len(h.commands) == 1                      # held, not answered
+        else:
+            assert h.settle(2)
+            assert h.commands[-1].twist.angular.z == pytest.approx(expected((0.0, 0.0)),
+                                                                   abs=1e-12)
+        h.send_observation(8.0, -3.0, stamp=t2)
+        assert spin_until(h.executor, lambda: h.tracker.target == (8.0, -3.0))
+        assert h.settle(2)
+        waits = h.tracker.waits
+        if wait:
+            assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
+                                                                   abs=1e-12)
+            assert h.commands[-1].header.stamp == seconds_to_stamp(t2)
+            assert waits == {'observation_waits': 1, 'observation_wait_timeouts': 0,
+                             'observations_late': 0}
+            # step 3: the target is lost, no observation comes: answered after the wait
+            h.send_odom(-60.0, 5.0, 1.2)
+            assert h.settle(3, timeout=10.0)
+            assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
+                                                                   abs=1e-12)
+            assert waits['observation_waits'] == 2 and waits['observation_wait_timeouts'] == 1
+            # step 4: not seen at the previous step, so nothing is waited for
+            h.send_odom(-60.0, 5.0, 1.2)
+            assert h.settle(4)
+            assert waits['observation_waits'] == 2
+        else:
+            assert waits == {'observation_waits': 0, 'observation_wait_timeouts': 0,
+                             'observations_late': 1}
+    finally:
+        h.destroy()

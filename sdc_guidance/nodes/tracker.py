@@ -7,7 +7,14 @@ Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
             target and standoff circle, at the diagnostics rate)
 
 One command per accepted odometry message, stamped with the odometry's stamp (the simulator's
-lockstep waits for exactly that stamp).  The law itself is
+lockstep waits for exactly that stamp).  DDS orders messages per topic only, so a step's
+observation can reach us after that step's odometry.  With ``observation_wait`` > 0 an
+odometry message is held (bounded, wall time) for the observation of its own stamp whenever
+the target was seen at the previous odometry's stamp, so a lockstep run no longer depends on
+delivery timing, except at a first sighting after a loss, which nothing announces.
+Diagnostics count the waits, those that timed out (the target was lost at that step) and the
+observations stamped no later than an odometry message already answered
+(``observations_late``: in lockstep, the race; in real time, mere sensor latency).  The law is
 :class:`sdc_guidance.policy.tracking_law.TrackingLaw`; this file only wires it to ROS.
 
 Observation loss (seed §4.2): tau is the time since the last accepted observation and (r, phi)
@@ -35,6 +42,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
@@ -91,6 +99,10 @@ PARAMETERS = (
          low=0.0),
     Spec('max_update_interval', 1.0, 'self_triggered: longest time between updates, s',
          low=0.0, low_open=True),
+    Spec('observation_wait', 0.0, 'wall time, s, to hold an odometry message for the '
+         'observation of the same stamp when the target was seen at the previous odometry '
+         "stamp (lockstep simulation: DDS orders messages per topic only); keep it below the "
+         "simulator's lockstep_timeout; 0 = answer at once (real vehicles)", low=0.0),
 )
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
@@ -120,6 +132,9 @@ class TrackerNode(Node):
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
             self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
+        if self.params['observation_wait'] > 0:
+            self.create_timer(0.01, self.on_wait_timer,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
@@ -131,6 +146,10 @@ class TrackerNode(Node):
         self.last_state = (math.nan, math.nan, math.nan)
         self.commands_sent = 0
         self.held_command = 0.0       # turn rate held between self-triggered updates, rad/s
+        self.pending = None           # (odometry, stamp, perf_counter at arrival, due, wall time)
+        self.answered = -math.inf     # stamp of the last odometry answered, s
+        self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
+                      'observations_late': 0}
         self.latency = deque(maxlen=2000)
         loss = (f'anticipating observation loss up to tau = {self.law.tau_max:g} s'
                 if self.law.anticipates_loss else 'holding the last observation when lost')
@@ -179,19 +198,55 @@ class TrackerNode(Node):
 
     def on_observation(self, msg: PointStamped) -> None:
         p = msg.point
-        if self.observation_gate.check(stamp_to_seconds(msg.header.stamp), (p.x, p.y, p.z),
-                                       self.now_seconds(), msg.header.frame_id) is None:
-            self.target = (p.x, p.y)
-            self.target_seen_at = self.clock_time(msg.header.stamp)
+        stamp = stamp_to_seconds(msg.header.stamp)
+        if self.observation_gate.check(stamp, (p.x, p.y, p.z), self.now_seconds(),
+                                       msg.header.frame_id) is not None:
+            return
+        self.target = (p.x, p.y)
+        self.target_seen_at = self.clock_time(msg.header.stamp)
+        if stamp <= self.answered:
+            self.waits['observations_late'] += 1   # its step was answered without it
+        if self.pending is not None and stamp >= self.pending[1]:
+            self.answer(*self.pending[:4])
 
     def on_odom(self, msg: Odometry) -> None:
         start = time.perf_counter()
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
+        previous = self.odom_gate.last_stamp
         if self.odom_gate.check(stamp, (x, y, yaw),
                                 self.now_seconds(), msg.header.frame_id) is not None:
             return
-        if not self.schedule.due(stamp):
+        if self.pending is not None:      # a newer state came first: answer the older one now
+            self.answer(*self.pending[:4])
+        due = self.schedule.due(stamp)    # False: self-triggered, hold the command
+        if due and self.observation_expected(previous, stamp):
+            self.pending = (msg, stamp, start, due, time.monotonic())
+            self.waits['observation_waits'] += 1
+            return
+        self.answer(msg, stamp, start, due)
+
+    def observation_expected(self, previous: float | None, stamp: float) -> bool:
+        """Whether to hold the odometry stamped ``stamp`` for its observation: waiting is on
+        and the target was seen at the previous odometry's stamp ``previous`` but not yet at
+        this one."""
+        seen = self.observation_gate.last_stamp
+        return (self.params['observation_wait'] > 0 and previous is not None
+                and seen is not None and previous <= seen < stamp)
+
+    def on_wait_timer(self) -> None:
+        if self.pending is not None and \
+                time.monotonic() - self.pending[4] > self.params['observation_wait']:
+            self.waits['observation_wait_timeouts'] += 1   # lost at this step, or very late
+            self.answer(*self.pending[:4])
+
+    def answer(self, msg: Odometry, stamp: float, start: float, due: bool) -> None:
+        """Publish the command for the accepted odometry ``msg`` stamped ``stamp`` (s):
+        recomputed if ``due``, else the held one."""
+        self.pending = None
+        self.answered = stamp
+        x, y, yaw, _ = odometry_pose(msg)
+        if not due:
             # self-triggered: hold the command until its scheduled update
             self.publish_command(msg, self.held_command, start)
             return
@@ -241,6 +296,7 @@ class TrackerNode(Node):
                   'next_update': self.schedule.next_update}
         values.update(self.odom_gate.report())
         values.update(self.observation_gate.report())
+        values.update(self.waits)
         if self.latency:
             lat = np.asarray(self.latency)
             values.update({'latency_p50_ms': 1e3 * float(np.percentile(lat, 50)),
@@ -259,7 +315,8 @@ class TrackerNode(Node):
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
                 f'{self.schedule.updates} command updates '
-                f'({self.schedule.updates_per_second:.3f} per second)')
+                f'({self.schedule.updates_per_second:.3f} per second), '
+                + ', '.join(f'{k}={v}' for k, v in self.waits.items()))
 
 
 def observation_state(tau: float, current_within: float, anticipates_loss: bool) -> str:
