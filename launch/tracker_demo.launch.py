@@ -74,7 +74,8 @@ def generate_launch_description():
                 tracker_params,
                 {
                     'use_sim_time': True,
-                    # transient-local cmd_vel: a recorder matched late still gets every command
+                    # transient-local cmd_vel: a recorder matched late still gets every
+                    # command; observation_wait: each step answered with its own observation
                     **RECORDED_RUN_TRACKER,
                     # value_type=str: keep '' (and paths YAML would retype) a string
                     'policy_table': ParameterValue(policy_table, value_type=str),

@@ -203,7 +203,7 @@ def test_tracker_self_triggered_mode_holds_the_command_between_updates(ros_conte
         # 2 s of 20 Hz stamps, all within the gate's window [now - 10 s, now + 1 s]
         t0 = h.now() - 1.0
         h.send_observation(0.0, 0.0, stamp=t0)
-        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         # circling at the standoff distance: 10 m/s on a 50 m circle, 20 Hz odometry
         poses = []
         for k in range(40):
@@ -222,7 +222,7 @@ def test_tracker_self_triggered_mode_holds_the_command_between_updates(ros_conte
                 next_update = t + min(rule.interval((r, phi), held), 1.0)
             expected.append(held)
         np.testing.assert_allclose(z, expected, rtol=0, atol=1e-12)
-        updates = h.tracker.schedule.updates
+        updates = h.tracker.controller.schedule.updates
         assert 1 < updates < 40 and h.tracker.commands_sent == 40
         n = len(h.diagnostics)
         assert spin_until(h.executor, lambda: len(h.diagnostics) > n)

@@ -68,7 +68,7 @@ def test_command_matches_table_law_and_echoes_stamp(ros_context):
     h = Harness(ros_context)
     try:
         h.send_observation(0.0, 0.0)
-        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         stamp = h.now()
         h.send_odom(-60.0, 5.0, 1.2, stamp=stamp)
         assert h.settle(1)
@@ -89,7 +89,7 @@ def test_bad_inputs_are_dropped_counted_and_never_commanded(ros_context):
     try:
         now = h.now()
         h.send_observation(0.0, 0.0, stamp=now)
-        assert spin_until(h.executor, lambda: h.tracker.target == (0.0, 0.0))
+        assert spin_until(h.executor, lambda: h.tracker.controller.target == (0.0, 0.0))
         # observations: NaN, wrong frame, stale, out of order -> the target must not move
         h.send_observation(math.nan, 1.0)
         h.send_observation(5.0, 5.0, frame='odom')
@@ -97,7 +97,7 @@ def test_bad_inputs_are_dropped_counted_and_never_commanded(ros_context):
         h.send_observation(5.0, 5.0, stamp=now - 1e-3)
         gate = h.tracker.observation_gate
         assert spin_until(h.executor, lambda: sum(gate.rejected.values()) == 4)
-        assert h.tracker.target == (0.0, 0.0)
+        assert h.tracker.controller.target == (0.0, 0.0)
         # odometry: NaN position, inf yaw via NaN quaternion, stale, wrong frame -> no command
         h.send_odom(math.nan, 0.0, 0.0)
         bad = make_odometry(seconds_to_stamp(h.now()), 'map', 'base_link', 0.0, 0.0, 0.0, 10.0, 0.0)
@@ -130,7 +130,7 @@ def test_outside_table_domain_commands_fallback_and_warns(ros_context):
     h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1)])
     try:
         h.send_observation(0.0, 0.0)
-        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         # 500 m away, target 0.1 rad to the left of the heading: turn left (u > 0)
         yaw = -0.1
         h.send_odom(-500.0, 0.0, yaw)
@@ -149,7 +149,7 @@ def test_plain_twist_option(ros_context):
     h = Harness(ros_context, [Parameter('stamped_cmd_vel', value=False)], stamped=False)
     try:
         h.send_observation(0.0, 0.0)
-        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         h.send_odom(-50.0, 0.0, 0.0)
         assert h.settle(1)
         assert isinstance(h.commands[-1], Twist)
@@ -197,12 +197,12 @@ def test_loss_table_reads_tau_since_last_sighting(ros_context, loss_tables, cloc
         # a sighting 12.5 s old on arrival (accepted: younger than max_observation_age)
         seen = h.now() - 12.5
         h.send_observation(0.0, 0.0, stamp=seen)
-        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         h.send_odom(-40.0, 0.0, -2.0, stamp=seen + 12.5)
         assert h.settle(1)
         # tau is how far the odometry is from the sighting: by stamps 12.5 s; by the node clock
         # the (small) wall time between the sighting's and the odometry's arrival
-        tau = h.tracker.last_state[2]
+        tau = h.tracker.controller.last_state[2]
         if clock == 'stamps':
             assert tau == pytest.approx(12.5)
         else:
@@ -217,10 +217,10 @@ def test_loss_table_reads_tau_since_last_sighting(ros_context, loss_tables, cloc
                 'lost: anticipating policy' for d in h.diagnostics for st in d.status))
             again = h.now()
             h.send_observation(5.0, 0.0, stamp=again)           # found again: tau resets
-            assert spin_until(h.executor, lambda: h.tracker.target == (5.0, 0.0))
+            assert spin_until(h.executor, lambda: h.tracker.controller.target == (5.0, 0.0))
             h.send_odom(-40.0, 0.0, -2.0, stamp=again)
             assert h.settle(2)
-            assert h.tracker.last_state[2] == 0.0
+            assert h.tracker.controller.last_state[2] == 0.0
     finally:
         h.destroy()
 
@@ -241,7 +241,7 @@ def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros
     try:
         t = h.now()
         h.send_observation(0.0, 0.0, stamp=t)
-        assert spin_until(h.executor, lambda: h.tracker.target is not None)
+        assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         h.send_odom(-60.0, 5.0, 1.2, stamp=t)
         assert h.settle(1)
         # step 2: the odometry comes before the observation of its stamp
@@ -255,7 +255,7 @@ def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros
             assert h.commands[-1].twist.angular.z == pytest.approx(expected((0.0, 0.0)),
                                                                    abs=1e-12)
         h.send_observation(8.0, -3.0, stamp=t2)
-        assert spin_until(h.executor, lambda: h.tracker.target == (8.0, -3.0))
+        assert spin_until(h.executor, lambda: h.tracker.controller.target == (8.0, -3.0))
         assert h.settle(2)
         waits = h.tracker.waits
         if wait:

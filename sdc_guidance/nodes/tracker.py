@@ -48,7 +48,6 @@ from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
-from sdc_guidance.models.geometry import relative_state
 from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
 from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
@@ -59,8 +58,9 @@ from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
+from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
-from sdc_guidance.trigger.schedule import UPDATE_RULES, UpdateSchedule
+from sdc_guidance.trigger.schedule import UPDATE_RULES
 
 PARAMETERS = (
     Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
@@ -107,19 +107,21 @@ PARAMETERS = (
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
 
-REGIME_NAMES = {Regime.TABLE: 'table', Regime.APPROACH: 'approach (r > r_max)',
-                Regime.EVADE: 'evade (r < r_min)'}
+REGIME_NAMES = {None: 'waiting for target', Regime.TABLE: 'table',
+                Regime.APPROACH: 'approach (r > r_max)', Regime.EVADE: 'evade (r < r_min)'}
 
 
 class TrackerNode(Node):
-    """Thin ROS adapter around :class:`TrackingLaw`."""
+    """Thin ROS adapter around :class:`TrackingController`."""
 
     def __init__(self, **kwargs):
         super().__init__('tracker', **kwargs)
-        self.params = declare(self, PARAMETERS)
+        self.params = p = declare(self, PARAMETERS)
         self.law, self.table_path = self._load_law()
-        self.trigger = self._load_trigger()
-        self.schedule = UpdateSchedule()
+        self.controller = TrackingController(
+            self.law, self._load_trigger(),
+            waiting_turn_rate=min(p['speed'] / p['nominal_distance'], p['max_turn_rate']),
+            max_update_interval=p['max_update_interval'])
 
         qos = contract_qos()
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
@@ -140,12 +142,7 @@ class TrackerNode(Node):
         frame = self.params['frame_id']
         self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
         self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
-        self.target = None            # last accepted target position (x, y), m
-        self.target_seen_at = None    # when it was seen, s, on the tau_clock
-        self.regime = 'waiting for target'
-        self.last_state = (math.nan, math.nan, math.nan)
         self.commands_sent = 0
-        self.held_command = 0.0       # turn rate held between self-triggered updates, rad/s
         self.pending = None           # (odometry, stamp, perf_counter at arrival, due, wall time)
         self.answered = -math.inf     # stamp of the last odometry answered, s
         self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
@@ -202,8 +199,7 @@ class TrackerNode(Node):
         if self.observation_gate.check(stamp, (p.x, p.y, p.z), self.now_seconds(),
                                        msg.header.frame_id) is not None:
             return
-        self.target = (p.x, p.y)
-        self.target_seen_at = self.clock_time(msg.header.stamp)
+        self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
         if stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
@@ -213,13 +209,13 @@ class TrackerNode(Node):
         start = time.perf_counter()
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
-        previous = self.odom_gate.last_stamp
+        previous = self.odom_gate.last_stamp   # before this message
         if self.odom_gate.check(stamp, (x, y, yaw),
                                 self.now_seconds(), msg.header.frame_id) is not None:
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
             self.answer(*self.pending[:4])
-        due = self.schedule.due(stamp)    # False: self-triggered, hold the command
+        due = self.controller.sample(stamp)   # False: self-triggered, hold the command
         if due and self.observation_expected(previous, stamp):
             self.pending = (msg, stamp, start, due, time.monotonic())
             self.waits['observation_waits'] += 1
@@ -246,30 +242,10 @@ class TrackerNode(Node):
         self.pending = None
         self.answered = stamp
         x, y, yaw, _ = odometry_pose(msg)
-        if not due:
-            # self-triggered: hold the command until its scheduled update
-            self.publish_command(msg, self.held_command, start)
-            return
-        interval = 0.0   # recompute at the next sample unless the rule schedules later
-        if self.target is None:
-            # no sighting yet: hold a circle of radius d rather than flying off straight
-            u = min(self.params['speed'] / self.params['nominal_distance'],
-                    self.params['max_turn_rate'])
-            self.regime = 'waiting for target'
-        else:
-            r, phi = relative_state(x, y, yaw, *self.target)
-            tau = max(0.0, self.clock_time(msg.header.stamp) - self.target_seen_at)
-            command, regime = self.law.command(r, phi, tau)
-            u, self.regime = float(command), REGIME_NAMES[Regime(int(regime))]
-            self.last_state = (float(r), float(phi), tau)
-            if self.trigger is not None and regime == Regime.TABLE and math.isfinite(u):
-                interval = min(self.trigger.interval((float(r), float(phi)), u),
-                               self.params['max_update_interval'])
+        u = self.controller.command(stamp, x, y, yaw, self.clock_time(msg.header.stamp), due)
         if not math.isfinite(u):  # cannot happen for finite inputs; never actuate on it anyway
             self.get_logger().error('non-finite command suppressed')
             return
-        self.schedule.scheduled(stamp, interval)
-        self.held_command = u
         self.publish_command(msg, u, start)
 
     def publish_command(self, msg: Odometry, u: float, start: float) -> None:
@@ -281,19 +257,20 @@ class TrackerNode(Node):
         self.latency.append(time.perf_counter() - start)
 
     def publish_diagnostics(self) -> None:
-        inside = self.regime == REGIME_NAMES[Regime.TABLE]
-        level = DiagnosticStatus.OK if inside else DiagnosticStatus.WARN
-        tau = self.last_state[2]
-        values = {'regime': self.regime, 'r': self.last_state[0], 'phi': self.last_state[1],
-                  'tau': tau, 'target': observation_state(tau, self.params['lost_after'],
-                                               self.law.anticipates_loss),
+        c, schedule = self.controller, self.controller.schedule
+        regime = REGIME_NAMES[c.regime]
+        level = DiagnosticStatus.OK if c.regime == Regime.TABLE else DiagnosticStatus.WARN
+        r, phi, tau = c.last_state
+        values = {'regime': regime, 'r': r, 'phi': phi, 'tau': tau,
+                  'target': observation_state(tau, self.params['lost_after'],
+                                              self.law.anticipates_loss),
                   'commands_sent': self.commands_sent, 'policy_table': self.table_path,
                   'interpolation': self.params['interpolation'],
                   'update_rule': self.params['update_rule'],
-                  'command_updates': self.schedule.updates,
-                  'updates_per_second': self.schedule.updates_per_second,
-                  'last_update_interval': self.schedule.last_interval,
-                  'next_update': self.schedule.next_update}
+                  'command_updates': schedule.updates,
+                  'updates_per_second': schedule.updates_per_second,
+                  'last_update_interval': schedule.last_interval,
+                  'next_update': schedule.next_update}
         values.update(self.odom_gate.report())
         values.update(self.observation_gate.report())
         values.update(self.waits)
@@ -304,18 +281,18 @@ class TrackerNode(Node):
         stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(make_diagnostics(
             stamp, f'{self.get_fully_qualified_name()}: tracking',
-            self.get_fully_qualified_name(), level[0], self.regime, values))
-        if self.target is not None:
+            self.get_fully_qualified_name(), level[0], regime, values))
+        if c.target is not None:
             lost = math.isfinite(tau) and tau > self.params['lost_after']
-            self.marker_pub.publish(standoff_markers(stamp, self.params['frame_id'],
-                                                     *self.target,
+            self.marker_pub.publish(standoff_markers(stamp, self.params['frame_id'], *c.target,
                                                      self.params['nominal_distance'], lost))
 
     def shutdown_report(self) -> str:
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
+        schedule = self.controller.schedule
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
-                f'{self.schedule.updates} command updates '
-                f'({self.schedule.updates_per_second:.3f} per second), '
+                f'{schedule.updates} command updates '
+                f'({schedule.updates_per_second:.3f} per second), '
                 + ', '.join(f'{k}={v}' for k, v in self.waits.items()))
 
 

@@ -8,9 +8,10 @@ quaternion):
 
 * the world: :class:`sdc_guidance.sim.world.TrackingWorld`, built by the simulator's own
   :func:`sdc_guidance.nodes.simulator.build_world` parameters (here: always observed);
-* the tracker: :class:`~sdc_guidance.policy.tracking_law.TrackingLaw`, the update schedule
-  :class:`~sdc_guidance.trigger.schedule.UpdateSchedule` and, for ``self_triggered``, the §3.4
-  rule :class:`~sdc_guidance.trigger.table_rule.TableTrigger`.
+* the tracker: the node's own
+  :class:`~sdc_guidance.policy.tracking_controller.TrackingController` (law, update schedule
+  and, for ``self_triggered``, the §3.4 rule
+  :class:`~sdc_guidance.trigger.table_rule.TableTrigger`), fed as the node feeds it.
 
 ``test/test_dds_self_trigger.py`` checks that a DDS run equals its twin command for command;
 the twin then gives the fixed-rate loop on the same seed (common random numbers: the same
@@ -18,20 +19,15 @@ target path) without a second DDS run, and runs many seeds for the spread of the
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from sdc_guidance.models.geometry import (
-    quaternion_from_yaw,
-    relative_state,
-    yaw_from_quaternion,
-)
-from sdc_guidance.policy.tracking_law import Regime
+from sdc_guidance.models.geometry import quaternion_from_yaw, yaw_from_quaternion
+from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.sim.targets import BrownianTarget
 from sdc_guidance.sim.world import TrackingWorld
-from sdc_guidance.trigger.schedule import UPDATE_RULES, UpdateSchedule
+from sdc_guidance.trigger.schedule import UPDATE_RULES
 
 __all__ = ['TwinRun', 'tracking_twin_run', 'twin_of_demo']
 
@@ -115,30 +111,22 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
     world = TrackingWorld(speed=speed, max_turn_rate=max_turn_rate,
                           target_model=BrownianTarget(target_noise), seed=seed,
                           vehicle_x=vehicle_x, vehicle_y=vehicle_y, heading=vehicle_heading)
-    schedule = UpdateSchedule()
-    held = 0.0
+    tracker = TrackingController(law, trigger, max_update_interval=max_update_interval)
     steps = round(duration / step)
     time, turn_rate, positions = np.empty(steps + 1), np.empty(steps + 1), np.empty((steps + 1, 4))
     updated = np.zeros(steps + 1, dtype=bool)
     for k in range(steps + 1):
         stamp = _stamp_seconds(world.time)
-        target = (world.target_x, world.target_y)       # observation precedes odometry
+        # the observation precedes the odometry of its stamp (the node waits for it)
+        tracker.observe(world.target_x, world.target_y, stamp)
         yaw = yaw_from_quaternion(*quaternion_from_yaw(world.heading))
-        if schedule.due(stamp):   # the fixed-rate loop is due at every sample
-            interval = 0.0
-            r, phi = relative_state(world.vehicle_x, world.vehicle_y, yaw, *target)
-            command, regime = law.command(r, phi, 0.0)   # seen at this stamp: tau = 0
-            u = float(command)
-            if trigger is not None and regime == Regime.TABLE and math.isfinite(u):
-                interval = min(trigger.interval((float(r), float(phi)), u),
-                               max_update_interval)
-            schedule.scheduled(stamp, interval)
-            held, updated[k] = u, True
+        updated[k] = tracker.sample(stamp)
+        u = tracker.command(stamp, world.vehicle_x, world.vehicle_y, yaw, stamp, updated[k])
         time[k] = world.time
         positions[k] = world.vehicle_x, world.vehicle_y, world.target_x, world.target_y
-        turn_rate[k] = held
+        turn_rate[k] = u
         if k < steps:
-            world.step(held, step)
+            world.step(u, step)
     # as TrackingSeries.distance computes it from a bag, so the means agree to the last bit
     distance = np.hypot(positions[:, 2] - positions[:, 0], positions[:, 3] - positions[:, 1])
     return TwinRun(time, distance, turn_rate, updated)
