@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import sys
 import time
-from functools import partial
 from typing import Any, Optional
 
 import rclpy
@@ -42,16 +41,16 @@ from rclpy.serialization import deserialize_message
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from builtin_interfaces.msg import Time
-from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackError, PlaybackOptions,
                                      ScheduledMessage, parse_adapt_entries,
                                      parse_count_entries, parse_remap_entries, topics_summary)
-from sdc_guidance.nodes.messages import contract_qos, ready_signal_qos
+from sdc_guidance.nodes.messages import contract_qos
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.start_gate import StartGate
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
 
@@ -163,10 +162,6 @@ class ReplayNode(Node):
                               ('~/toggle_paused', self._on_toggle)):
             self.create_service(Trigger, name, handler)
 
-        self.waiting_for = {t for t in p['start_triggers'] if t}
-        for topic in sorted(self.waiting_for):
-            self.create_subscription(Bool, topic, partial(self._on_trigger, topic),
-                                     ready_signal_qos())
         self.lockstep_input = self.resolve_topic_name(p['lockstep_input'])
         self.lockstep_sub = None
         self._answered: set[int] = set()
@@ -185,6 +180,10 @@ class ReplayNode(Node):
                 contract_qos(p['transient_local']))
         self.counts = {'published': 0, 'lockstep_retries': 0, 'lockstep_timeouts': 0,
                        'loops': 0}
+        self.start_gate = StartGate(
+            self, p['start_timeout'], self.required_subscribers, self._own_publishers(),
+            {p['lockstep_output']: self.lockstep_sub} if self.lockstep_sub is not None else {},
+            p['start_triggers'])
         self.get_logger().info(
             f"replaying {p['bag']} at rate {p['rate']:g}"
             f"{' (lockstep)' if p['lockstep'] else ''}:\n"
@@ -266,10 +265,6 @@ class ReplayNode(Node):
     def paused(self) -> bool:
         return self.clock.paused if self.clock is not None else self.paused_at_start
 
-    def _on_trigger(self, topic: str, msg: Bool) -> None:
-        if msg.data:
-            self.waiting_for.discard(topic)
-
     def _on_answer(self, msg: Any) -> None:
         stamp = _stamp_ns(msg)
         if stamp is None:
@@ -278,38 +273,11 @@ class ReplayNode(Node):
             self._answered.add(stamp)
 
     # ---- playback -----------------------------------------------------------------------------
-    def _subscriber_count(self, topic: str) -> int:
-        name = self.resolve_topic_name(topic)
-        for publisher in list(self.publishers_by_source.values()) + [self.clock_pub]:
-            if publisher is not None and publisher.topic_name == name:
-                return publisher.get_subscription_count()
-        return self.count_subscribers(name)
-
-    def wait_for_peers(self, spin_once) -> None:
-        """Block until ``required_subscribers``, ``start_triggers`` and (lockstep) a matched
-        answering publisher are there, bounded by ``start_timeout``; never a fixed sleep.
-
-        Meanwhile /clock carries the window's start, so that ``use_sim_time`` nodes already
-        have bag time when the first message comes.
-        """
-        p = self.params
-        deadline = time.monotonic() + p['start_timeout']
-        start_ns = self.player.window[0]
-        while rclpy.ok(context=self.context):
-            self._publish_clock(start_ns, again=True)
-            missing = {t: (self._subscriber_count(t), n) for t, n in
-                       self.required_subscribers.items()}
-            missing = {t: v for t, v in missing.items() if v[0] < v[1]}
-            if self.lockstep_sub is not None and self.lockstep_sub.get_publisher_count() == 0:
-                missing[f"{p['lockstep_output']} publishers"] = (0, 1)
-            for topic in sorted(self.waiting_for):
-                missing[f'True on {topic}'] = (0, 1)
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"after {p['start_timeout']} s still waiting for " + ', '.join(
-                    f'{t}: {have} of {need}' for t, (have, need) in missing.items()))
-            spin_once(0.05)
+    def _own_publishers(self) -> dict:
+        """Our publishers on the ``required_subscribers`` topics, by the names given there."""
+        ours = [*self.publishers_by_source.values(), self.clock_pub]
+        return {topic: pub for topic in self.required_subscribers for pub in ours
+                if pub is not None and pub.topic_name == self.resolve_topic_name(topic)}
 
     def _publish_clock(self, bag_ns: int, again: bool = False) -> None:
         """Publish bag time ``bag_ns`` on /clock unless it was reached already
@@ -399,7 +367,10 @@ class ReplayNode(Node):
         if spin_once is None:
             def spin_once(timeout: float) -> None:
                 rclpy.spin_once(self, timeout_sec=timeout)
-        self.wait_for_peers(spin_once)
+        # meanwhile /clock carries the window's start, so that use_sim_time nodes already have
+        # bag time when the first message comes
+        start_ns = self.player.window[0]
+        self.start_gate.wait(spin_once, lambda: self._publish_clock(start_ns, again=True))
         lockstep = self.lockstep_sub is not None
         self.clock = PlaybackClock(self.params['rate'], time.monotonic(), self.paused_at_start)
         clock_period = 1.0 / self.params['clock_frequency']

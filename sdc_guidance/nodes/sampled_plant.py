@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from functools import partial
 
 import numpy as np
 import rclpy
@@ -37,13 +36,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Empty
+from std_msgs.msg import Empty
 
 from sdc_guidance import contract
-from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ready_signal_qos
+from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_lockstep_source
-from sdc_guidance.nodes.simulator import parse_required_subscribers
+from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
 #: -1 in these parameters means "the seed's value for `system`".
@@ -90,7 +89,6 @@ class SampledPlantNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: the plant is the "
                                  'source of /clock')
-        self.required_subscribers = parse_required_subscribers(p['required_subscribers'])
         overrides = {k: p[k] for k in ('sigma', 'sigma_x') if p[k] != EXAMPLE_VALUE}
         self.example = ex = example(p['system'], **overrides)
         n = len(ex.state_names)
@@ -113,10 +111,11 @@ class SampledPlantNode(Node):
                                                      self.on_schedule, in_qos)
         self.request_sub = self.create_subscription(Empty, contract.SAMPLE_REQUEST,
                                                     self.on_request, qos)
-        self.waiting_for = {t for t in p['start_triggers'] if t}
-        for topic in self.waiting_for:
-            self.create_subscription(Bool, topic, partial(self.on_trigger, topic),
-                                     ready_signal_qos())
+        self.start_gate = StartGate(
+            self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
+            {contract.CLOCK: self.clock_pub, contract.STATE: self.state_pub},
+            {'control': self.control_sub, 'sample_request': self.request_sub,
+             'next_update': self.schedule_sub}, p['start_triggers'])
         self.sample_ns = None         # time of the last published sample, ns
         self.answered = False         # its control arrived
         self.schedule_ns = None       # latest schedule later than the last sample, ns
@@ -126,10 +125,6 @@ class SampledPlantNode(Node):
                        'controls_dropped_stale': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_trigger(self, topic: str, msg: Bool) -> None:
-        if msg.data:
-            self.waiting_for.discard(topic)
-
     def on_control(self, msg: JointState) -> None:
         values = tuple(msg.effort)
         if len(values) != len(self.example.input_names):
@@ -187,34 +182,6 @@ class SampledPlantNode(Node):
         return Time(sec=t // _NS, nanosec=t % _NS)
 
     # ---- main loop ----------------------------------------------------------------------------
-    def _subscriber_count(self, topic: str) -> int:
-        own = {contract.CLOCK: self.clock_pub, contract.STATE: self.state_pub}
-        if topic in own:
-            return own[topic].get_subscription_count()
-        return self.count_subscribers(self.resolve_topic_name(topic))
-
-    def wait_for_peers(self) -> None:
-        """Block until the subscribers, the controller's writers and the start triggers are
-        there, bounded by ``start_timeout`` (discovery is waited for, never slept)."""
-        p = self.params
-        deadline = time.monotonic() + p['start_timeout']
-        while rclpy.ok():
-            missing = {t: (self._subscriber_count(t), n)
-                       for t, n in self.required_subscribers.items()
-                       if self._subscriber_count(t) < n}
-            for name, sub in (('control', self.control_sub), ('sample_request', self.request_sub),
-                              ('next_update', self.schedule_sub)):
-                if sub.get_publisher_count() == 0:
-                    missing[f'{name} publishers'] = (0, 1)
-            for topic in sorted(self.waiting_for):
-                missing[f'True on {topic}'] = (0, 1)
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'after {p["start_timeout"]} s still waiting for ' + ', '.join(
-                    f'{t}: {have} of {need}' for t, (have, need) in missing.items()))
-            rclpy.spin_once(self, timeout_sec=0.05)
-
     def spin_until(self, predicate) -> bool:
         """Spin until ``predicate()``; False after ``lockstep_timeout`` of wall time."""
         deadline = time.monotonic() + self.params['lockstep_timeout']
@@ -227,7 +194,7 @@ class SampledPlantNode(Node):
 
     def run(self) -> None:
         p = self.params
-        self.wait_for_peers()
+        self.start_gate.wait()
         self.get_logger().info(f'{p["system"]} plant, |x(0)| = '
                                f'{np.linalg.norm(self.plant.state):.4g}, {p["duration"]:g} s, '
                                f'step {p["step"]:g} s')

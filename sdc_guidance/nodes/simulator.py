@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from functools import partial
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -22,7 +21,6 @@ from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Bool
 
 from sdc_guidance import contract
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
@@ -30,6 +28,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
@@ -88,18 +87,6 @@ PARAMETERS = (
 )
 
 
-def parse_required_subscribers(entries: list[str]) -> dict[str, int]:
-    """``['odom=2', 'cmd_vel=2']`` -> ``{'odom': 2, 'cmd_vel': 2}``."""
-    required = {}
-    for entry in entries:
-        topic, _, count = entry.partition('=')
-        if not topic.strip() or not count.strip().isdigit():
-            raise ParameterError(f"parameter 'required_subscribers': entry {entry!r} is not "
-                                 "'topic=count'")
-        required[topic.strip()] = int(count)
-    return required
-
-
 def build_world(p: dict) -> TrackingWorld | WindWorld:
     """The simulated scenario described by validated parameters."""
     if p['wind_model'] != 'none':
@@ -136,9 +123,8 @@ class SimulatorNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: the simulator is "
                                  'the source of /clock')
-        self.required_subscribers = parse_required_subscribers(p['required_subscribers'])
         self.world = build_world(p)
-        # outputs volatile: wait_for_peers checks their matching from this (the writer) side
+        # outputs volatile: the start gate checks their matching from this (the writer) side
         qos = contract_qos()
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.odom_pub = self.create_publisher(Odometry, contract.ODOM, qos)
@@ -154,10 +140,14 @@ class SimulatorNode(Node):
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
                                                 contract_qos(p['transient_local']))
-        self.waiting_for = {t for t in p['start_triggers'] if t}
-        for topic in self.waiting_for:
-            self.create_subscription(Bool, topic, partial(self.on_trigger, topic),
-                                     ready_signal_qos())
+        own = {contract.CLOCK: self.clock_pub, contract.ODOM: self.odom_pub,
+               contract.GROUND_TRUTH: self.truth_pub, contract.OBSERVATION: self.obs_pub}
+        if self.wind_scenario:
+            own.update({contract.GOAL: self.goal_pub, contract.WIND: self.wind_pub})
+        # in lockstep the controller's cmd_vel must be matched, or the first command is lost
+        self.start_gate = StartGate(
+            self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
+            own, {'cmd_vel': self.cmd_sub} if p['lockstep'] else {}, p['start_triggers'])
 
         self.turn_rate = 0.0              # held command, rad/s
         self.command_stamp = -math.inf    # stamp of the last accepted command, s
@@ -168,10 +158,6 @@ class SimulatorNode(Node):
                        'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_trigger(self, topic: str, msg: Bool) -> None:
-        if msg.data:
-            self.waiting_for.discard(topic)
-
     def on_command(self, msg) -> None:
         stamped = isinstance(msg, TwistStamped)
         twist = msg.twist if stamped else msg
@@ -244,40 +230,9 @@ class SimulatorNode(Node):
             'running' if late == 0 else f'{late} lockstep timeouts', values))
 
     # ---- main loop ----------------------------------------------------------------------------
-    def _subscriber_count(self, topic: str) -> int:
-        """Matched subscriptions for our own publishers, graph count for other topics."""
-        own = {contract.CLOCK: self.clock_pub, contract.ODOM: self.odom_pub,
-               contract.GROUND_TRUTH: self.truth_pub, contract.OBSERVATION: self.obs_pub}
-        if self.wind_scenario:
-            own.update({contract.GOAL: self.goal_pub, contract.WIND: self.wind_pub})
-        if topic in own:
-            return own[topic].get_subscription_count()
-        return self.count_subscribers(self.resolve_topic_name(topic))
-
-    def wait_for_peers(self) -> None:
-        """Block until every ``required_subscribers`` entry is met (and, in lockstep, cmd_vel
-        has a publisher), bounded by ``start_timeout``: discovery is waited for, not slept."""
-        p = self.params
-        deadline = time.monotonic() + p['start_timeout']
-        while rclpy.ok():
-            counts = {t: self._subscriber_count(t) for t in self.required_subscribers}
-            missing = {t: (counts[t], n) for t, n in self.required_subscribers.items()
-                       if counts[t] < n}
-            # matched, not merely on the graph: the first command must reach us
-            if p['lockstep'] and self.cmd_sub.get_publisher_count() == 0:
-                missing['cmd_vel publishers'] = (0, 1)
-            for topic in sorted(self.waiting_for):
-                missing[f'True on {topic}'] = (0, 1)
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'after {p["start_timeout"]} s still waiting for ' + ', '.join(
-                    f'{t}: {have} of {need}' for t, (have, need) in missing.items()))
-            rclpy.spin_once(self, timeout_sec=0.05)
-
     def run(self) -> None:
         p = self.params
-        self.wait_for_peers()
+        self.start_gate.wait()
         scenario = (f'wind {p["wind_model"]}, goal ({p["goal_x"]:g}, {p["goal_y"]:g})'
                     if self.wind_scenario else
                     f'target {p["target_model"]}, observation {p["observation"]}')

@@ -25,14 +25,14 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Bool
 
 from sdc_guidance import contract
 from sdc_guidance.models.team import team_distances
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
-                                         ready_signal_qos, seconds_to_stamp, stamp_to_seconds)
+                                         seconds_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
 
 PARAMETERS = (
@@ -87,19 +87,18 @@ class TeamSimulatorNode(Node):
                                                   contract_qos(p['transient_local']))
                          for i, a in enumerate(self.names)]
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.waiting_for = {t for t in p['start_triggers'] if t}
-        self.waiting_for |= {f'/{a}/{contract.FORMATION_AGENT_READY}' for a in self.names}
-        for topic in self.waiting_for:
-            self.create_subscription(Bool, topic, partial(self.on_trigger, topic),
-                                     ready_signal_qos())
+        need = p['odom_subscribers'] or n
+        odom_topics = [f'/{a}/{contract.ODOM}' for a in self.names]
+        self.start_gate = StartGate(
+            self, p['start_timeout'], {t: need for t in odom_topics},
+            dict(zip(odom_topics, self.odom_pubs)),
+            {f'{a}/{contract.CMD_VEL}': sub for a, sub in zip(self.names, self.cmd_subs)},
+            [*p['start_triggers'], *(f'/{a}/{contract.FORMATION_AGENT_READY}'
+                                     for a in self.names)])
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'missing_commands': 0, 'commands_dropped_not_finite': 0,
                        'commands_dropped_stale': 0}
         self.min_distance = math.inf
-
-    def on_trigger(self, topic: str, msg: Bool) -> None:
-        if msg.data:
-            self.waiting_for.discard(topic)
 
     def on_command(self, i: int, msg: TwistStamped) -> None:
         w, v = msg.twist.angular.z, msg.twist.linear.x
@@ -133,24 +132,6 @@ class TeamSimulatorNode(Node):
             'running' if late == 0 else f'{late} lockstep timeouts',
             dict(self.counts, sim_time=self.time, min_distance=self.min_distance)))
 
-    def wait_for_peers(self) -> None:
-        p = self.params
-        need = p['odom_subscribers'] or p['agents']
-        deadline = time.monotonic() + p['start_timeout']
-        while rclpy.ok():
-            missing = [f'{self.names[i]}/odom subscribers {pub.get_subscription_count()}/{need}'
-                       for i, pub in enumerate(self.odom_pubs)
-                       if pub.get_subscription_count() < need]
-            missing += [f'{self.names[i]}/cmd_vel publisher' for i, sub in enumerate(self.cmd_subs)
-                        if sub.get_publisher_count() == 0]
-            missing += [f'True on {t}' for t in sorted(self.waiting_for)]
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'after {p["start_timeout"]} s still waiting for '
-                                   + ', '.join(missing))
-            rclpy.spin_once(self, timeout_sec=0.05)
-
     def wait_for_commands(self) -> None:
         deadline = time.monotonic() + self.params['lockstep_timeout']
         while rclpy.ok() and not self.fresh.all():
@@ -176,7 +157,7 @@ class TeamSimulatorNode(Node):
 
     def run(self) -> None:
         p = self.params
-        self.wait_for_peers()
+        self.start_gate.wait()
         self.get_logger().info(f'simulating {len(self.names)} unicycles for {p["duration"]:g} s')
         total = int(round(p['duration'] / p['step']))
         diag_every = max(1, int(round(1.0 / p['step'])))
