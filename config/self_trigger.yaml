@@ -14,5 +14,5 @@
     max_interval: 10.0           # s; cap on tau_i (rule cd never samples again at x = 0)
     frame_id: ''                 # required frame of state samples; '' = any
     max_sample_age: 1.0          # s; older samples are dropped (and a new one requested)
-    transient_local: false       # true: control and ~/next_update transient-local (recording)
+    transient_local: false       # true: control, ~/next_update, sample_request transient-local (recording)
     diagnostics_period: 1.0      # s

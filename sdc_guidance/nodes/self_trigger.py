@@ -73,8 +73,8 @@ PARAMETERS = (
     Spec('frame_id', '', "required header.frame_id of state samples; '' = any"),
     Spec('max_sample_age', 1.0, 'samples older than this (s) on arrival are dropped',
          low=0.0, low_open=True),
-    Spec('transient_local', False, 'publish control and ~/next_update transient-local, so a '
-         'recorder matched late still gets them'),
+    Spec('transient_local', False, 'publish control, ~/next_update and sample_request '
+         'transient-local, so a recorder matched late still gets them'),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s (node clock)', low=0.0,
          low_open=True),
 )
@@ -122,7 +122,9 @@ class SelfTriggerNode(Node):
         out_qos = contract_qos(p['transient_local'])
         self.control_pub = self.create_publisher(JointState, contract.CONTROL, out_qos)
         self.schedule_pub = self.create_publisher(Time, contract.NEXT_UPDATE, out_qos)
-        self.request_pub = self.create_publisher(Empty, contract.SAMPLE_REQUEST, qos)
+        # the plant subscribes volatile (no old requests); a recorder re-subscribes transient-
+        # local and so also gets the first request, sent before it was matched
+        self.request_pub = self.create_publisher(Empty, contract.SAMPLE_REQUEST, out_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state, qos)
         if self.sim_time:
