@@ -230,7 +230,7 @@ def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros
     """Lockstep (observation_wait > 0): an odometry message that overtook its step's
     observation is held until that observation arrives, then answered with it; at a loss onset
     the wait times out and the last sighting is used.  Without the wait the odometry is
-    answered at once and the overtaken observation is counted late."""
+    answered at once (and nothing is counted: in real time late observations are normal)."""
     table, _ = load_default_tracking_table()
     law = TrackingLaw(table, 'linear')
 
@@ -271,11 +271,16 @@ def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros
                                                                    abs=1e-12)
             assert waits['observation_waits'] == 2 and waits['observation_wait_timeouts'] == 1
             # step 4: not seen at the previous step, so nothing is waited for
-            h.send_odom(-60.0, 5.0, 1.2)
+            t4 = h.now()
+            h.send_odom(-60.0, 5.0, 1.2, stamp=t4)
             assert h.settle(4)
             assert waits['observation_waits'] == 2
+            # its observation, after the answer, is counted late
+            h.send_observation(1.0, 1.0, stamp=t4)
+            assert spin_until(h.executor, lambda: h.tracker.controller.target == (1.0, 1.0))
+            assert waits['observations_late'] == 1
         else:
             assert waits == {'observation_waits': 0, 'observation_wait_timeouts': 0,
-                             'observations_late': 1}
+                             'observations_late': 0}
     finally:
         h.destroy()

@@ -12,9 +12,9 @@ observation can reach us after that step's odometry.  With ``observation_wait`` 
 odometry message is held (bounded, wall time) for the observation of its own stamp whenever
 the target was seen at the previous odometry's stamp, so a lockstep run no longer depends on
 delivery timing, except at a first sighting after a loss, which nothing announces.
-Diagnostics count the waits, those that timed out (the target was lost at that step) and the
-observations stamped no later than an odometry message already answered
-(``observations_late``: in lockstep, the race; in real time, mere sensor latency).  The law is
+Diagnostics count the waits, those that timed out (the target was lost at that step) and,
+while waiting is on, the observations stamped no later than an odometry message already
+answered (``observations_late``; in real time that is mere sensor latency).  The law is
 :class:`sdc_guidance.policy.tracking_law.TrackingLaw`; this file only wires it to ROS.
 
 Observation loss (seed §4.2): tau is the time since the last accepted observation and (r, phi)
@@ -200,7 +200,7 @@ class TrackerNode(Node):
                                        msg.header.frame_id) is not None:
             return
         self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
-        if stamp <= self.answered:
+        if self.params['observation_wait'] > 0 and stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
             self.answer(*self.pending[:4])
