@@ -14,8 +14,9 @@ the target was seen at the previous odometry's stamp, so a lockstep run no longe
 delivery timing, except at a first sighting after a loss, which nothing announces.
 Diagnostics count the waits, those that timed out (the target was lost at that step) and,
 while waiting is on, the observations stamped no later than an odometry message already
-answered (``observations_late``; in real time that is mere sensor latency).  The law is
-:class:`sdc_guidance.policy.tracking_law.TrackingLaw`; this file only wires it to ROS.
+answered (``observations_late``; in real time that is mere sensor latency).  The decisions
+are :class:`sdc_guidance.policy.tracking_controller.TrackingController` (the law:
+:class:`sdc_guidance.policy.tracking_law.TrackingLaw`); this file only wires them to ROS.
 
 Observation loss (seed §4.2): tau is the time since the last accepted observation and (r, phi)
 are measured to that last-seen position.  An observation-loss table (axes r, phi, tau) reads
