@@ -33,6 +33,12 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         code = EXIT_BAD_PARAMETER
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down while the executor was building its wait set:
+        # rclpy then raises RCLError ('context is not valid'), not ExternalShutdownException.
+        # That is a normal stop; anything raised while the context is still up is not.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             report = getattr(node, 'shutdown_report', None)
