@@ -144,7 +144,7 @@ class TrackerNode(Node):
         self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
         self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
         self.commands_sent = 0
-        self.pending = None           # (odometry, stamp, perf_counter at arrival, due, wall time)
+        self.pending = None           # held odometry: (message, stamp, wall time held)
         self.answered = -math.inf     # stamp of the last odometry answered, s
         self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
                       'observations_late': 0}
@@ -204,7 +204,7 @@ class TrackerNode(Node):
         if self.params['observation_wait'] > 0 and stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
-            self.answer(*self.pending[:4])
+            self.release()
 
     def on_odom(self, msg: Odometry) -> None:
         start = time.perf_counter()
@@ -215,10 +215,10 @@ class TrackerNode(Node):
                                 self.now_seconds(), msg.header.frame_id) is not None:
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
-            self.answer(*self.pending[:4])
+            self.release()
         due = self.controller.sample(stamp)   # False: self-triggered, hold the command
         if due and self.observation_expected(previous, stamp):
-            self.pending = (msg, stamp, start, due, time.monotonic())
+            self.pending = (msg, stamp, time.monotonic())
             self.waits['observation_waits'] += 1
             return
         self.answer(msg, stamp, start, due)
@@ -233,9 +233,15 @@ class TrackerNode(Node):
 
     def on_wait_timer(self) -> None:
         if self.pending is not None and \
-                time.monotonic() - self.pending[4] > self.params['observation_wait']:
+                time.monotonic() - self.pending[2] > self.params['observation_wait']:
             self.waits['observation_wait_timeouts'] += 1   # lost at this step, or very late
-            self.answer(*self.pending[:4])
+            self.release()
+
+    def release(self) -> None:
+        """Answer the held odometry now (its latency counts from here; waits are counted
+        apart).  Only odometry whose command is due is ever held."""
+        msg, stamp, _ = self.pending
+        self.answer(msg, stamp, time.perf_counter(), True)
 
     def answer(self, msg: Odometry, stamp: float, start: float, due: bool) -> None:
         """Publish the command for the accepted odometry ``msg`` stamped ``stamp`` (s):
