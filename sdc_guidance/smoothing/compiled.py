@@ -293,6 +293,24 @@ def _sub_abt(C, A, B, Bt, out):
 
 
 @_jit
+def _upper_solve_transposed(U, Y, X, p, n):
+    """Back substitution U Y = Y in place, U upper triangular in ``U[:p, :p]`` (its upper
+    triangle is read) and Y in ``Y[:p, :n]``, then ``X[:n, :p]`` = Yᵀ: the last step of both
+    solves below (workspace arrays may be larger than p, n)."""
+    for i in range(p - 1, -1, -1):
+        for k in range(i + 1, p):
+            f = U[i, k]
+            for c in range(n):
+                Y[i, c] -= f * Y[k, c]
+        d = U[i, i]
+        for c in range(n):
+            Y[i, c] /= d
+    for c in range(n):
+        for i in range(p):
+            X[c, i] = Y[i, c]
+
+
+@_jit
 def _solve_t(A, C, X, W, piv, Y, transpose_a):
     """X = solve(A, Cᵀ)ᵀ (A Xᵀ = Cᵀ; with ``transpose_a`` Aᵀ Xᵀ = Cᵀ, i.e. X = C A⁻¹) by LU
     with partial pivoting, as ``np.linalg.solve`` does, for A (p, p), C (n, p).  ``W``
@@ -330,17 +348,7 @@ def _solve_t(A, C, X, W, piv, Y, transpose_a):
             f = W[i, k]
             for c in range(n):
                 Y[i, c] -= f * Y[k, c]
-    for i in range(p - 1, -1, -1):
-        for k in range(i + 1, p):
-            f = W[i, k]
-            for c in range(n):
-                Y[i, c] -= f * Y[k, c]
-        d = W[i, i]
-        for c in range(n):
-            Y[i, c] /= d
-    for c in range(n):
-        for i in range(p):
-            X[c, i] = Y[i, c]
+    _upper_solve_transposed(W, Y, X, p, n)
 
 
 @_jit
@@ -363,17 +371,7 @@ def _spd_solve_right(S, C, X, W, piv, Y):
         d = W[i, i]
         for c in range(n):
             Y[i, c] /= d
-    for i in range(p - 1, -1, -1):      # U Y = Z
-        for k in range(i + 1, p):
-            f = W[i, k]
-            for c in range(n):
-                Y[i, c] -= f * Y[k, c]
-        d = W[i, i]
-        for c in range(n):
-            Y[i, c] /= d
-    for c in range(n):
-        for i in range(p):
-            X[c, i] = Y[i, c]
+    _upper_solve_transposed(W, Y, X, p, n)             # U Y = Z
 
 
 # ----------------------------------------------------------------------------------- passes
