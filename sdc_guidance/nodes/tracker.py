@@ -135,16 +135,20 @@ class TrackerNode(Node):
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
             self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
+        # one-shot: started when an odometry message is held, cancelled when it is answered
+        self.wait_timer = None
         if self.params['observation_wait'] > 0:
-            self.create_timer(0.01, self.on_wait_timer,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.wait_timer = self.create_timer(self.params['observation_wait'],
+                                                self.on_wait_timer,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.wait_timer.cancel()
         self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
         self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
         self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
         self.commands_sent = 0
-        self.pending = None           # held odometry: (message, stamp, wall time held)
+        self.pending = None           # held odometry: (message, stamp, pose, tau-clock time)
         self.answered = -math.inf     # stamp of the last odometry answered, s
         self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
                       'observations_late': 0}
@@ -217,11 +221,13 @@ class TrackerNode(Node):
         if self.pending is not None:      # a newer state came first: answer the older one now
             self.release()
         due = self.controller.sample(stamp)   # False: self-triggered, hold the command
+        now = self.clock_time(msg.header.stamp)   # at arrival, also for a held message
         if due and self.observation_expected(previous, stamp):
-            self.pending = (msg, stamp, time.monotonic())
+            self.pending = (msg, stamp, (x, y, yaw), now)
+            self.wait_timer.reset()
             self.waits['observation_waits'] += 1
             return
-        self.answer(msg, stamp, start, due)
+        self.answer(msg, stamp, (x, y, yaw), now, start, due)
 
     def observation_expected(self, previous: float | None, stamp: float) -> bool:
         """Whether to hold the odometry stamped ``stamp`` for its observation: waiting is on
@@ -232,24 +238,25 @@ class TrackerNode(Node):
                 and seen is not None and previous <= seen < stamp)
 
     def on_wait_timer(self) -> None:
-        if self.pending is not None and \
-                time.monotonic() - self.pending[2] > self.params['observation_wait']:
+        self.wait_timer.cancel()
+        if self.pending is not None:
             self.waits['observation_wait_timeouts'] += 1   # lost at this step, or very late
             self.release()
 
     def release(self) -> None:
         """Answer the held odometry now (its latency counts from here; waits are counted
         apart).  Only odometry whose command is due is ever held."""
-        msg, stamp, _ = self.pending
-        self.answer(msg, stamp, time.perf_counter(), True)
+        self.wait_timer.cancel()
+        self.answer(*self.pending, time.perf_counter(), True)
 
-    def answer(self, msg: Odometry, stamp: float, start: float, due: bool) -> None:
-        """Publish the command for the accepted odometry ``msg`` stamped ``stamp`` (s):
-        recomputed if ``due``, else the held one."""
+    def answer(self, msg: Odometry, stamp: float, pose: tuple, now: float, start: float,
+               due: bool) -> None:
+        """Publish the command for the accepted odometry ``msg`` stamped ``stamp`` (s), the
+        vehicle at ``pose`` (x, y m, yaw rad) and ``now`` (s) on the tau clock: recomputed if
+        ``due``, else the held one."""
         self.pending = None
         self.answered = stamp
-        x, y, yaw, _ = odometry_pose(msg)
-        u = self.controller.command(stamp, x, y, yaw, self.clock_time(msg.header.stamp), due)
+        u = self.controller.command(stamp, *pose, now, due)
         if not math.isfinite(u):  # cannot happen for finite inputs; never actuate on it anyway
             self.get_logger().error('non-finite command suppressed')
             return
