@@ -102,7 +102,8 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
 
     sim_all = {**_node_parameters(sim_file), **sim_params}
     series = tracking_series_from_bag(bag)
-    tracker_log = os.path.join(run_dir, 'logs', 'tracker.log')
+    with open(os.path.join(run_dir, 'logs', 'tracker.log')) as f:
+        tracker_log = f.read()
     summary = tracking_summary(series, table.parameters['nominal_distance'], steady_start)
     summary.update({
         'bag': bag,
@@ -112,14 +113,14 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         'tracker_parameters': {**_node_parameters(trk_file), **tracker_overrides,
                                'policy_table': table_path},
         'commands_recorded': sum(1 for _ in read_messages(bag, ['/' + CMD_VEL])),
-        'commands_published': _count_from_log(tracker_log, r'published (\d+) commands'),
+        'commands_published': _last_count(tracker_log, r'published (\d+) commands'),
         'lockstep_timeouts': _count_from_log(os.path.join(run_dir, 'logs', 'simulator.log'),
                                              r'lockstep_timeouts=(\d+)'),
         # the tracker's lockstep waits: observations that came after their step's odometry
-        **{key: _count_from_log(tracker_log, key + r'=(\d+)')
+        **{key: _last_count(tracker_log, key + r'=(\d+)')
            for key in ('observation_waits', 'observation_wait_timeouts', 'observations_late')},
         # the fixed-rate tracker updates at every command; a self-triggered one less often
-        'command_updates': _count_from_log(tracker_log, r'(\d+) command updates'),
+        'command_updates': _last_count(tracker_log, r'(\d+) command updates'),
     })
     if summary['command_updates'] is not None and summary['duration_s'] > 0:
         summary['updates_per_second'] = summary['command_updates'] / summary['duration_s']
@@ -139,7 +140,12 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
 
 def _count_from_log(path: str, pattern: str) -> Optional[int]:
     with open(path) as f:
-        found = re.findall(pattern, f.read())
+        return _last_count(f.read(), pattern)
+
+
+def _last_count(text: str, pattern: str) -> Optional[int]:
+    """The integer of the last match of ``pattern`` in a node's log ``text``, or None."""
+    found = re.findall(pattern, text)
     return int(found[-1]) if found else None
 
 
