@@ -29,6 +29,7 @@ when the bag is done (never with ``loop``), 2 for an invalid parameter.
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import Any, Optional
@@ -36,16 +37,19 @@ from typing import Any, Optional
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 from rclpy.serialization import deserialize_message
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from builtin_interfaces.msg import Time
 from std_srvs.srv import Trigger
 
-from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackError, PlaybackOptions,
-                                     ScheduledMessage, parse_adapt_entries,
-                                     parse_count_entries, parse_remap_entries, topics_summary)
+from sdc_guidance.bag.player import (NS_PER_S, BagPlayer, PlaybackClock, PlaybackCursor,
+                                     PlaybackError, PlaybackOptions, QosSpec, ScheduledMessage,
+                                     parse_adapt_entries, parse_count_entries,
+                                     parse_remap_entries, read_qos_override_file,
+                                     topics_summary)
 from sdc_guidance.nodes.messages import contract_qos
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.recorder import message_class
@@ -54,48 +58,97 @@ from sdc_guidance.nodes.start_gate import StartGate
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
 
+RO = {'read_only': True}        # fixed at start-up: publishers and the schedule depend on it
+
 PARAMETERS = (
-    Spec('bag', '', 'bag directory (metadata.yaml + .mcap) or .mcap file to play (required)'),
-    Spec('rate', 1.0, 'bag seconds per wall second', low=0.0, low_open=True),
-    Spec('start_offset', 0.0, "start this many s after the bag's first message", low=0.0),
-    Spec('duration', 0.0, 'play this many s of bag time; 0 = to the end', low=0.0),
-    Spec('topics', STRING_ARRAY, 'recorded topics to play; empty = all'),
+    Spec('bag', '', 'bag directory (metadata.yaml + .mcap) or .mcap file to play (required)', **RO),
+    Spec('rate', 1.0, 'bag seconds per wall second (live; also set by ~/set_rate)', low=0.0,
+         low_open=True),
+    Spec('start_offset', 0.0, "start this many s after the bag's first message", low=0.0, **RO),
+    Spec('duration', 0.0, 'play this many s of bag time; 0 = to the end', low=0.0, **RO),
+    Spec('playback_until_sec', -1.0, 'stop before the first message recorded after this bag '
+         'time, s (as ros2 bag play --playback-until-sec); < 0 = no limit; with duration the '
+         'later end applies', **RO),
+    Spec('playback_until_nsec', -1, 'the same in ns (--playback-until-nsec); set at most one '
+         'of the two', **RO),
+    Spec('topics', STRING_ARRAY, 'recorded topics to play; empty (and no regex) = all', **RO),
+    Spec('regex', '', 'also play recorded topics whose whole name matches this regular '
+         "expression (ros2 bag play --regex); '' = none", **RO),
+    Spec('exclude_regex', '', 'do not play topics whose whole name matches it (ros2 bag play '
+         "--exclude-regex), even if listed in topics; '' = none", **RO),
     Spec('remap', STRING_ARRAY, "'recorded:=published' names (relative names resolve in the "
-         "node namespace); ROS -r rules apply as well"),
+         "node namespace); ROS -r rules apply as well", **RO),
     Spec('adapt', STRING_ARRAY, "'recorded_topic=adapter' converts its type, adapters: "
          'pose_to_point (PoseStamped -> PointStamped), odometry_to_point (Odometry -> '
-         'PointStamped)'),
-    Spec('loop', False, 'start over after the last message'),
-    Spec('start_paused', False, 'wait for ~/resume before the first message'),
+         'PointStamped)', **RO),
+    Spec('qos_profile_overrides_path', '', 'YAML file of QoS profiles by recorded topic, the '
+         "format of ros2 bag play --qos-profile-overrides-path; '' = none", **RO),
+    Spec('loop', False, 'start over after the last message', **RO),
+    Spec('delay', 0.0, 'wall s to wait before playing, and before each loop pass (ros2 bag play '
+         '--delay); live: read when a pass starts', low=0.0),
+    Spec('start_paused', False, 'wait for ~/resume (or ~/play_next, ~/burst) before the first '
+         'message; the pause state is then changed by the services', **RO),
     Spec('publish_clock', True, 'publish /clock from bag time (then a recorded /clock is not '
-         'replayed)'),
-    Spec('clock_frequency', 100.0, '/clock messages per wall second between bag messages',
-         low=0.0, low_open=True),
+         'replayed)', **RO),
+    Spec('clock_frequency', 100.0, '/clock messages per wall second between bag messages '
+         '(ros2 bag play --clock HZ); live', low=0.0, low_open=True),
     Spec('default_qos_depth', 100, 'keep-last depth for topics the bag stores no QoS for',
-         low=1),
+         low=1, **RO),
+    Spec('burst.num_messages', 0, 'messages ~/burst plays (rosbag2 Burst.num_messages); 0 = to '
+         'the end of the bag (pass); live', low=0),
+    Spec('seek.time', 0.0, 'bag time ~/seek moves to, s (rosbag2 Seek.time); before the start '
+         '= the start; live'),
+    Spec('set_rate.rate', 1.0, 'rate ~/set_rate applies (rosbag2 SetRate.rate); live', low=0.0,
+         low_open=True),
     Spec('required_subscribers', STRING_ARRAY, "start once each 'topic=count' (published "
-         'names) has that many matched subscriptions'),
+         'names) has that many matched subscriptions', **RO),
     Spec('start_triggers', [''], 'also wait for True on each of these std_msgs/Bool topics '
-         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = do not wait"),
-    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = do not wait", **RO),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True, **RO),
     Spec('lockstep', False, 'after each lockstep_input message wait for the lockstep_output '
-         'message with its stamp, ignoring recorded timing'),
-    Spec('lockstep_input', 'odom', 'published topic whose messages must be answered'),
-    Spec('lockstep_output', 'cmd_vel', 'topic answering them, matched by header stamp'),
+         'message with its stamp, ignoring recorded timing', **RO),
+    Spec('lockstep_input', 'odom', 'published topic whose messages must be answered', **RO),
+    Spec('lockstep_output', 'cmd_vel', 'topic answering them, matched by header stamp', **RO),
     Spec('lockstep_output_type', 'geometry_msgs/msg/TwistStamped',
-         'message type of lockstep_output'),
+         'message type of lockstep_output', **RO),
     Spec('lockstep_timeout', 2.0, 'wall time to wait for an answer, s; then publish the '
-         "step's messages again (lockstep_retries times), then go on", low=0.0, low_open=True),
+         "step's messages again (lockstep_retries times), then go on; live", low=0.0,
+         low_open=True),
     Spec('lockstep_retries', 1, 'how often an unanswered step is published again (a consumer '
-         'drops what it already had as out of order)', low=0),
+         'drops what it already had as out of order); live', low=0),
     Spec('transient_local', False, 'subscribe lockstep_output transient-local, so an answer '
-         "sent before its writer matched us is not lost (the writer must offer it)"),
+         "sent before its writer matched us is not lost (the writer must offer it)", **RO),
 )
 
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
-                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+                'best_effort': ReliabilityPolicy.BEST_EFFORT,
+                'system_default': ReliabilityPolicy.SYSTEM_DEFAULT,
+                'best_available': ReliabilityPolicy.BEST_AVAILABLE}
 _DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
-               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL,
+               'system_default': DurabilityPolicy.SYSTEM_DEFAULT,
+               'best_available': DurabilityPolicy.BEST_AVAILABLE}
+_HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL,
+            'system_default': HistoryPolicy.SYSTEM_DEFAULT}
+_LIVELINESS = {'system_default': LivelinessPolicy.SYSTEM_DEFAULT,
+               'automatic': LivelinessPolicy.AUTOMATIC,
+               'manual_by_topic': LivelinessPolicy.MANUAL_BY_TOPIC,
+               'best_available': LivelinessPolicy.BEST_AVAILABLE}
+
+
+def publisher_qos(qos: QosSpec) -> QoSProfile:
+    """The rclpy profile of a :class:`~sdc_guidance.bag.player.QosSpec`."""
+    profile = QoSProfile(history=_HISTORY[qos.history], depth=qos.depth,
+                         reliability=_RELIABILITY[qos.reliability],
+                         durability=_DURABILITY[qos.durability],
+                         liveliness=_LIVELINESS[qos.liveliness],
+                         avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+    # 0 leaves rclpy's default (unspecified: the middleware's, infinite)
+    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+        value = getattr(qos, f'{name}_ns')
+        if value:
+            setattr(profile, name, Duration(nanoseconds=value))
+    return profile
 _CLOCK = '/clock'
 _MAX_SPIN_S = 0.1
 _ACK_TIMEOUT_S = 5.0
@@ -106,6 +159,17 @@ def _stamp_ns(msg: Any) -> Optional[int]:
     if header is None:
         return None
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _playback_until_ns(p: dict) -> Optional[int]:
+    """``playback_until_sec``/``_nsec`` as one bag time, ns (``None``: not set)."""
+    sec, nsec = p['playback_until_sec'], p['playback_until_nsec']
+    if sec >= 0 and nsec >= 0:
+        raise ParameterError("parameter 'playback_until_sec': set it or "
+                             "'playback_until_nsec', not both")
+    if sec >= 0:
+        return int(round(sec * NS_PER_S))
+    return nsec if nsec >= 0 else None
 
 
 def _time_msg(ns: int) -> Time:
@@ -132,7 +196,10 @@ class ReplayNode(Node):
                 rate=p['rate'], start_offset=p['start_offset'], duration=p['duration'],
                 topics=tuple(p['topics'] or ()), loop=p['loop'],
                 remap=parse_remap_entries(p['remap'] or []),
-                default_qos_depth=p['default_qos_depth'])
+                default_qos_depth=p['default_qos_depth'], regex=p['regex'],
+                exclude_regex=p['exclude_regex'], playback_until_ns=_playback_until_ns(p),
+                qos_overrides=read_qos_override_file(p['qos_profile_overrides_path'])
+                if p['qos_profile_overrides_path'] else {})
             self.player = BagPlayer(p['bag'], options)
         except FileNotFoundError as exc:
             raise ParameterError(f"parameter 'bag': {exc}") from exc
@@ -158,8 +225,13 @@ class ReplayNode(Node):
 
         self.paused_at_start = p['start_paused']
         self.clock: Optional[PlaybackClock] = None
+        self.cursor: Optional[PlaybackCursor] = None
+        # std_srvs/Trigger: rosbag2_interfaces has no PyPI wheel; a service's argument is the
+        # parameter '<service>.<field>' named after rosbag2's request field (docs/replay.md)
         for name, handler in (('~/pause', self._on_pause), ('~/resume', self._on_resume),
-                              ('~/toggle_paused', self._on_toggle)):
+                              ('~/toggle_paused', self._on_toggle),
+                              ('~/play_next', self._on_play_next), ('~/burst', self._on_burst),
+                              ('~/seek', self._on_seek), ('~/set_rate', self._on_set_rate)):
             self.create_service(Trigger, name, handler)
 
         self.lockstep_input = self.resolve_topic_name(p['lockstep_input'])
@@ -179,7 +251,7 @@ class ReplayNode(Node):
                 reply_type, p['lockstep_output'], self._on_answer,
                 contract_qos(p['transient_local']))
         self.counts = {'published': 0, 'lockstep_retries': 0, 'lockstep_timeouts': 0,
-                       'loops': 0}
+                       'loops': 0, 'burst': 0, 'seeks': 0}
         self.start_gate = StartGate(
             self, p['start_timeout'], self.required_subscribers, self._own_publishers(),
             {p['lockstep_output']: self.lockstep_sub} if self.lockstep_sub is not None else {},
@@ -193,6 +265,13 @@ class ReplayNode(Node):
         if self.player.truncated:
             self.get_logger().warning(f"{p['bag']} was not closed cleanly (killed recorder?): "
                                       'playing up to its last readable message')
+        for source, topic in self.player.topics.items():
+            if topic.qos.overridden:
+                self.get_logger().info(f'overriding QoS profile for topic {source}')
+        if self.player.unused_qos_overrides:
+            self.get_logger().warning(
+                f"{p['qos_profile_overrides_path']}: no played topic "
+                f"{', '.join(self.player.unused_qos_overrides)}: those overrides are unused")
 
     # ---- set-up -------------------------------------------------------------------------------
     def _publisher_name(self, source: str) -> str:
@@ -215,11 +294,9 @@ class ReplayNode(Node):
                 self.player.skip(source, f'message type {topic.type_name or "(no schema)"} is '
                                          f'not installed here ({exc})')
                 continue
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topic.qos.depth,
-                             reliability=_RELIABILITY[topic.qos.reliability],
-                             durability=_DURABILITY[topic.qos.durability])
             try:
-                publisher = self.create_publisher(output_class, topic.output, qos)
+                publisher = self.create_publisher(output_class, topic.output,
+                                                  publisher_qos(topic.qos))
             except Exception as exc:  # noqa: BLE001 - rcl raises several types for bad names
                 raise ParameterError(f"parameter 'remap': cannot publish {source} as "
                                      f'{topic.output!r}: {exc}') from exc
@@ -264,6 +341,88 @@ class ReplayNode(Node):
     @property
     def paused(self) -> bool:
         return self.clock.paused if self.clock is not None else self.paused_at_start
+
+    def _step_refused(self, what: str) -> Optional[str]:
+        """Why ``~/play_next`` or ``~/burst`` cannot run now (``None``: it can)."""
+        if self.lockstep_sub is not None:
+            return f'{what} is not available with lockstep (playback waits for answers)'
+        if self.clock is None:
+            return f'{what}: playback has not started yet (waiting for subscribers)'
+        if not self.clock.paused:
+            return f'{what} only while paused (as ros2 bag play)'
+        return None
+
+    def _play_step(self, messages: list[ScheduledMessage]) -> None:
+        """Publish messages taken out of turn; the clock jumps to the last one, as rosbag2's."""
+        for message in messages:
+            self._publish(message)
+        if messages:
+            self.clock.hold(messages[-1].play_time_ns, time.monotonic())
+
+    def _on_play_next(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        refused = self._step_refused('play_next')
+        taken = self.cursor.take(1) if refused is None else []
+        self._play_step(taken)
+        response.success = bool(taken)
+        response.message = refused or ('played the message at '
+                                       f'{taken[0].bag_time_ns * 1e-9:.9f} s' if taken else
+                                       'nothing left to play')
+        if not taken:
+            self.get_logger().warning(response.message)
+        return response
+
+    def _on_burst(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        refused = self._step_refused('burst')
+        if refused is not None:
+            response.success, response.message = False, refused
+            self.get_logger().warning(refused)
+            return response
+        taken = self.cursor.take(self.params['burst.num_messages'])
+        self._play_step(taken)
+        self.counts['burst'] += len(taken)
+        response.success = bool(taken)
+        response.message = f'burst {len(taken)} messages'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_seek(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if self.cursor is None:
+            response.success = False
+            response.message = 'seek: playback has not started yet (waiting for subscribers)'
+            self.get_logger().warning(response.message)
+            return response
+        target_ns = int(round(self.params['seek.time'] * NS_PER_S))
+        play_ns = self.cursor.seek(target_ns)
+        self.clock.hold(play_ns, time.monotonic())
+        self.counts['seeks'] += 1
+        # /clock follows the jump, backwards too: use_sim_time nodes reset on a backward jump
+        self._last_clock_ns = None
+        self._publish_clock(max(target_ns, self.cursor.start_ns), again=True)
+        nxt = self.cursor.peek()
+        response.success = nxt is not None
+        response.message = (f'next message at {nxt.bag_time_ns * 1e-9:.9f} s' if nxt else
+                            f'nothing recorded at or after {target_ns * 1e-9:.9f} s')
+        self.get_logger().info(f'seek to {target_ns * 1e-9:.9f} s: {response.message}')
+        return response
+
+    def _on_set_rate(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        rate = self.params['set_rate.rate']
+        result = self.set_parameters([Parameter('rate', value=float(rate))])[0]
+        response.success = result.successful
+        if result.successful:
+            self.params['rate'] = float(rate)
+            self._apply_rate()
+            response.message = f'rate {rate:g}'
+            self.get_logger().info(f'set rate to {rate:g}')
+        else:
+            response.message = f'rate {rate!r} refused: {result.reason}'
+            self.get_logger().warning(response.message)
+        return response
+
+    def _apply_rate(self) -> None:
+        """Follow the live ``rate`` parameter (``ros2 param set`` or ``~/set_rate``)."""
+        if self.clock is not None and self.params['rate'] != self.clock.rate:
+            self.clock.set_rate(self.params['rate'], time.monotonic())
 
     def _on_answer(self, msg: Any) -> None:
         stamp = _stamp_ns(msg)
@@ -372,34 +531,43 @@ class ReplayNode(Node):
         start_ns = self.player.window[0]
         self.start_gate.wait(spin_once, lambda: self._publish_clock(start_ns, again=True))
         lockstep = self.lockstep_sub is not None
+        cursor = self.cursor = self.player.cursor()
         self.clock = PlaybackClock(self.params['rate'], time.monotonic(), self.paused_at_start)
-        clock_period = 1.0 / self.params['clock_frequency']
+        self.clock.postpone(self.params['delay'])
         next_clock = time.monotonic()
         loop = 0
         # lockstep: the messages since the last answered input, published again on a retry
         step: list[ScheduledMessage] = []
         answers_before = 0
-        self.get_logger().info('playback started' + (' (paused)' if self.clock.paused else ''))
+        self.get_logger().info('playback started' + (' (paused)' if self.clock.paused else '')
+                               + (f", {self.params['delay']:g} s delay"
+                                  if self.params['delay'] else ''))
         try:
-            for message in self.player.messages():
-                if message.loop != loop:
+            # services (play_next, burst, seek) run inside spin_once and move the cursor: the
+            # next message is looked up again after every spin
+            while rclpy.ok(context=self.context):
+                message = cursor.peek()
+                if message is None and not self.clock.paused:
+                    break           # the end; while paused a seek may still go back (rosbag2)
+                if message is not None and message.loop != loop:
                     loop = message.loop
                     self.counts['loops'] = loop
                     self._last_clock_ns = None  # the bag clock starts over
-                while rclpy.ok(context=self.context):
-                    now = time.monotonic()
-                    wait = 0.0 if lockstep and not self.clock.paused else \
-                        self.clock.wait_s(message.play_time_ns, now)
-                    if wait <= 0:
-                        break
-                    if now >= next_clock:
+                    self.clock.postpone(self.params['delay'])
+                self._apply_rate()
+                now = time.monotonic()
+                wait = math.inf if message is None else \
+                    0.0 if lockstep and not self.clock.paused else \
+                    self.clock.wait_s(message.play_time_ns, now)
+                if wait > 0:
+                    if now >= next_clock and message is not None:
                         # bag time now: the next message's time less what is still to wait
-                        self._publish_clock(message.bag_time_ns - int(
-                            (message.play_time_ns - self.clock.play_time_ns(now))))
-                        next_clock = now + clock_period
+                        self._publish_clock(message.bag_time_ns - max(0, int(
+                            message.play_time_ns - self.clock.play_time_ns(now))))
+                        next_clock = now + 1.0 / self.params['clock_frequency']
                     spin_once(max(0.0, min(wait, next_clock - now, _MAX_SPIN_S)))
-                if not rclpy.ok(context=self.context):
-                    return
+                    continue
+                cursor.next()
                 if lockstep:
                     if not step:
                         answers_before = self._answers_any
