@@ -342,6 +342,12 @@ class ReplayNode(Node):
     def paused(self) -> bool:
         return self.clock.paused if self.clock is not None else self.paused_at_start
 
+    def _argument(self, name: str) -> Any:
+        """A service's argument: its parameter's value at the call (``ros2 param set``
+        just before the call counts; the descriptor's range has checked it)."""
+        value = self.get_parameter(name).value
+        return float(value) if isinstance(self.params[name], float) else value
+
     def _step_refused(self, what: str) -> Optional[str]:
         """Why ``~/play_next`` or ``~/burst`` cannot run now (``None``: it can)."""
         if self.lockstep_sub is not None:
@@ -377,7 +383,7 @@ class ReplayNode(Node):
             response.success, response.message = False, refused
             self.get_logger().warning(refused)
             return response
-        taken = self.cursor.take(self.params['burst.num_messages'])
+        taken = self.cursor.take(self._argument('burst.num_messages'))
         self._play_step(taken)
         self.counts['burst'] += len(taken)
         response.success = bool(taken)
@@ -391,7 +397,12 @@ class ReplayNode(Node):
             response.message = 'seek: playback has not started yet (waiting for subscribers)'
             self.get_logger().warning(response.message)
             return response
-        target_ns = int(round(self.params['seek.time'] * NS_PER_S))
+        seconds = self._argument('seek.time')
+        if not math.isfinite(seconds):
+            response.success, response.message = False, f"seek.time {seconds!r} is not finite"
+            self.get_logger().warning(response.message)
+            return response
+        target_ns = int(round(seconds * NS_PER_S))
         play_ns = self.cursor.seek(target_ns)
         self.clock.hold(play_ns, time.monotonic())
         self.counts['seeks'] += 1
@@ -406,7 +417,11 @@ class ReplayNode(Node):
         return response
 
     def _on_set_rate(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        rate = self.params['set_rate.rate']
+        rate = self._argument('set_rate.rate')
+        if not (math.isfinite(rate) and rate > 0):
+            response.success, response.message = False, f'rate {rate!r} refused: must be > 0'
+            self.get_logger().warning(response.message)
+            return response
         result = self.set_parameters([Parameter('rate', value=float(rate))])[0]
         response.success = result.successful
         if result.successful:
