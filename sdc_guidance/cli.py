@@ -273,10 +273,21 @@ def _replay(args: argparse.Namespace) -> int:
 
     params = {'bag': args.bag, 'rate': args.rate, 'start_offset': args.start_offset,
               'duration': args.duration, 'loop': args.loop, 'start_paused': args.paused,
-              'publish_clock': not args.no_clock}
+              'publish_clock': not args.no_clock, 'delay': args.delay}
     for name, values in (('topics', args.topics), ('remap', args.remap), ('adapt', args.adapt)):
         if values:
             params[name] = values
+    # names as ros2 bag play's options
+    for name, value in (('regex', args.regex), ('exclude_regex', args.exclude_regex),
+                        ('qos_profile_overrides_path', args.qos_profile_overrides_path),
+                        ('clock_frequency', args.clock),
+                        ('playback_until_sec', args.playback_until_sec),
+                        ('playback_until_nsec', args.playback_until_nsec)):
+        if value is None:
+            continue
+        # a regex or path could read as YAML (e.g. '[ab].*' as a list): pass it quoted
+        params[name] = "'" + value.replace("'", "''") + "'" \
+            if isinstance(value, str) and value else value
     return replay_main(ros_args(params) + list(args.ros_args or []))
 
 
@@ -381,7 +392,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help='convert a topic\'s type, e.g. /target_pose=pose_to_point')
     replay.add_argument('--loop', action='store_true')
     replay.add_argument('--paused', action='store_true', help='start paused (~/resume service)')
-    replay.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    replay.add_argument('-e', '--regex', metavar='REGEX',
+                        help='also play the topics whose whole name matches REGEX')
+    replay.add_argument('-x', '--exclude-regex', metavar='REGEX',
+                        help='do not play the topics whose whole name matches REGEX')
+    replay.add_argument('--qos-profile-overrides-path', metavar='YAML',
+                        help='QoS profiles by recorded topic (rosbag2\'s override file)')
+    replay.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
+                        help='wall seconds to wait before playing (and before each loop pass)')
+    until = replay.add_mutually_exclusive_group()
+    until.add_argument('--playback-until-sec', type=float, metavar='T',
+                       help='stop after the messages recorded up to bag time T (s)')
+    until.add_argument('--playback-until-nsec', type=int, metavar='T',
+                       help='the same in nanoseconds')
+    clock = replay.add_mutually_exclusive_group()
+    clock.add_argument('--clock', type=float, metavar='HZ',
+                       help='/clock messages per wall second between bag messages (default 100)')
+    clock.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     replay.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args',
                         help='further ROS arguments, e.g. --ros-args -p lockstep:=true')
     replay.set_defaults(func=_replay)

@@ -10,6 +10,8 @@ the only fixed waits check that nothing arrives while playback is paused.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import threading
 import time
 from functools import partial
@@ -430,3 +432,42 @@ def test_live_rate_and_delay_are_read_at_use(bag, ros_context):
     finally:
         executor.shutdown()
         replay.destroy_node()
+
+
+# ------------------------------------------------------------------------ sdc-guidance replay
+
+def test_cli_replay_with_rosbag2_play_options(bag, tmp_path, ros_context, ros_domain_env):
+    path, written = bag
+    overrides = tmp_path / 'qos.yaml'
+    overrides.write_text(yaml.safe_dump({'/points': {
+        'reliability': 'reliable', 'durability': 'transient_local', 'depth': 50}}))
+    peer = rclpy.create_node('cli_replay_peer', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(peer)
+    received = []
+    peer.create_subscription(PointStamped, '/points', received.append,
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    until = T0 + 5 * STEP
+    command = [sys.executable, '-m', 'sdc_guidance.cli', 'replay', str(path), '--rate', '2',
+               '-e', '/[p]oints|/odom', '-x', '/od.*', '--playback-until-nsec', str(until),
+               '--delay', '0.2', '--clock', '50', '--qos-profile-overrides-path',
+               str(overrides), '--ros-args', '-p', "required_subscribers:=['/points=1']"]
+    try:
+        proc = subprocess.Popen(command, env=ros_domain_env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        assert spin_until(executor, lambda: proc.poll() is not None), 'replay did not end'
+        log = proc.stdout.read()
+        assert proc.returncode == 0, log
+        assert spin_until(executor, lambda: len(received) == 6), log
+        assert [round(m.point.x) for m in received] == list(range(6))
+        assert 'overriding QoS profile for topic /points' in log
+        assert '/points [geometry_msgs/msg/PointStamped, reliable transient_local 50' in log
+        assert 'played 6 messages (/points: 6)' in log and '0.2 s delay' in log
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+    bad = subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', 'replay', str(path),
+                          '--delay', '-1'], env=ros_domain_env, capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2
+    assert "parameter 'delay'" in bad.stderr and 'Traceback' not in bad.stderr
