@@ -2,13 +2,22 @@
 
 Publishes   every played topic as recorded (serialized CDR, byte for byte), ``/clock`` from
             bag time (``publish_clock``)
-Services    ``~/pause``, ``~/resume``, ``~/toggle_paused`` (std_srvs/Trigger)
+Services    ``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/play_next``, ``~/burst``,
+            ``~/seek``, ``~/set_rate`` (std_srvs/Trigger; the argument of burst, seek and
+            set_rate is the live parameter ``burst.num_messages``, ``seek.time``,
+            ``set_rate.rate``, named after rosbag2_interfaces' request field)
 
-What is played when is decided by :class:`sdc_guidance.bag.player.BagPlayer` and
+What is played when is decided by :class:`sdc_guidance.bag.player.BagPlayer`,
+:class:`~sdc_guidance.bag.player.PlaybackCursor` and
 :class:`~sdc_guidance.bag.player.PlaybackClock` (ROS-free); this node creates the publishers,
 keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``duration``,
-``topics``, ``remap`` (or ROS ``-r`` rules), ``loop``, ``adapt`` (convert a type, e.g. a
-``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``.
+``playback_until_sec``/``_nsec``, ``topics``, ``regex``, ``exclude_regex``, ``remap`` (or ROS
+``-r`` rules), ``loop``, ``delay``, ``qos_profile_overrides_path``, ``adapt`` (convert a type,
+e.g. a ``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``; the
+semantics of ``ros2 bag play``, compared side by side in docs/replay.md.  Live parameters
+(read at use from ``self.params``): ``rate``, ``clock_frequency``, ``delay``,
+``lockstep_timeout``, ``lockstep_retries`` and the three service arguments; every other one
+is read-only.
 
 ``/clock`` carries the recorded log time of each message just before the message, and
 ``clock_frequency`` times a second in between, so nodes with ``use_sim_time`` see the
