@@ -263,6 +263,32 @@ def test_controls_on_a_bag_written_by_rosbags(tmp_path):
     assert [(m.bag_time_ns, m.data) for m in cursor.take(0)] == expected[15:]
 
 
+def test_controls_on_a_killed_recording(tmp_path):
+    """Our recorder's file cut in the middle (as a killed recorder leaves it; rosbags' own
+    writer keeps its one chunk in memory, so a killed one leaves no message): seek and burst
+    end at the last readable message, and what plays is what rosbags reads from the whole
+    bag."""
+    path = tmp_path / 'bag'
+    write_bag(path, steps=400, chunk_size=1024)
+    with AnyReader([path]) as reader:
+        theirs = [(t, bytes(d)) for c, t, d in reader.messages() if c.topic == '/points']
+    whole = next(path.glob('*.mcap'))
+    cut = tmp_path / 'killed.mcap'
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    player = BagPlayer(cut, PlaybackOptions(topics=('/points',)))
+    assert player.truncated
+    cursor = player.cursor()
+    readable = cursor.take(0)
+    assert 100 < len(readable) < len(theirs)
+    assert [(m.bag_time_ns, m.data) for m in readable] == theirs[:len(readable)]
+    assert player.problems and 'last readable message' in player.problems[0]
+    # a seek back into the readable part plays it again up to the same end
+    cursor.seek(theirs[10][0])
+    assert [(m.bag_time_ns, m.data) for m in cursor.take(0)] == theirs[10:len(readable)]
+    cursor.seek(theirs[len(readable) + 5][0])          # into the lost part: nothing
+    assert cursor.peek() is None
+
+
 # --------------------------------------------------------------------------- node parameters
 
 def test_replay_parameters_are_live_or_read_only():
