@@ -406,8 +406,9 @@ def build_parser() -> argparse.ArgumentParser:
     until.add_argument('--playback-until-nsec', type=int, metavar='T',
                        help='the same in nanoseconds')
     clock = replay.add_mutually_exclusive_group()
-    clock.add_argument('--clock', type=float, metavar='HZ',
-                       help='/clock messages per wall second between bag messages (default 100)')
+    clock.add_argument('--clock', type=float, nargs='?', const=40.0, metavar='HZ',
+                       help='/clock messages per wall second between bag messages (default 100; '
+                            '--clock alone: 40, as ros2 bag play)')
     clock.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     replay.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args',
                         help='further ROS arguments, e.g. --ros-args -p lockstep:=true')

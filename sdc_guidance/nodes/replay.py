@@ -14,10 +14,10 @@ keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``dur
 ``playback_until_sec``/``_nsec``, ``topics``, ``regex``, ``exclude_regex``, ``remap`` (or ROS
 ``-r`` rules), ``loop``, ``delay``, ``qos_profile_overrides_path``, ``adapt`` (convert a type,
 e.g. a ``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``; the
-semantics of ``ros2 bag play``, compared side by side in docs/replay.md.  Live parameters
-(read at use from ``self.params``): ``rate``, ``clock_frequency``, ``delay``,
-``lockstep_timeout``, ``lockstep_retries`` and the three service arguments; every other one
-is read-only.
+semantics of ``ros2 bag play``, compared side by side in docs/replay.md.  Live parameters,
+read at use: ``rate``, ``clock_frequency``, ``delay``, ``lockstep_timeout``,
+``lockstep_retries`` (from ``self.params``) and the three service arguments (from the
+parameter itself, at the call); every other one is read-only.
 
 ``/clock`` carries the recorded log time of each message just before the message, and
 ``clock_frequency`` times a second in between, so nodes with ``use_sim_time`` see the
