@@ -346,7 +346,8 @@ def test_services_play_next_burst_seek_set_rate_from_a_client(bag, ros_context):
     peer.create_subscription(PointStamped, '/points', received.append, qos)
     peer.create_subscription(Clock, '/clock', lambda m: clocks.append(
         m.clock.sec * 10**9 + m.clock.nanosec), qos)
-    services = ('play_next', 'burst', 'seek', 'set_rate', 'pause', 'resume')
+    services = ('play_next', 'burst', 'seek', 'set_rate', 'pause', 'resume', 'is_paused',
+                'get_rate')
     clients = {n: peer.create_client(Trigger, f'/replay/{n}') for n in services}
     set_params = peer.create_client(SetParameters, '/replay/set_parameters')
     replay_executor = SingleThreadedExecutor(context=ros_context)
@@ -374,6 +375,7 @@ def test_services_play_next_burst_seek_set_rate_from_a_client(bag, ros_context):
     try:
         player.start()
         assert spin_until(executor, lambda: replay.clock is not None), 'playback never started'
+        assert trigger('is_paused').success and trigger('get_rate').message == '1'
         # play_next: one message while paused, the clock jumps to it
         response = trigger('play_next')
         assert response.success, response.message
@@ -407,10 +409,12 @@ def test_services_play_next_burst_seek_set_rate_from_a_client(bag, ros_context):
         set_parameter('set_rate.rate', ParameterType.PARAMETER_DOUBLE, 'double_value', 4.0)
         assert trigger('set_rate').success
         assert replay.clock.rate == 4.0 and replay.get_parameter('rate').value == 4.0
+        assert trigger('get_rate').message == '4'
         set_parameter('set_rate.rate', ParameterType.PARAMETER_DOUBLE, 'double_value', 0.0)
         assert not trigger('set_rate').success and replay.clock.rate == 4.0
         # play_next and burst only while paused (rosbag2): resume, then they are refused
         assert trigger('resume').success
+        assert not trigger('is_paused').success
         assert not trigger('play_next').success
         assert not trigger('burst').success
         assert spin_until(executor, lambda: steps()[-4:] == [16, 17, 18, 19])

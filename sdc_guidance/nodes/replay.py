@@ -3,7 +3,7 @@
 Publishes   every played topic as recorded (serialized CDR, byte for byte), ``/clock`` from
             bag time (``publish_clock``)
 Services    ``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/play_next``, ``~/burst``,
-            ``~/seek``, ``~/set_rate`` (std_srvs/Trigger; the argument of burst, seek and
+            ``~/seek``, ``~/set_rate``, ``~/is_paused``, ``~/get_rate`` (std_srvs/Trigger; the argument of burst, seek and
             set_rate is the live parameter ``burst.num_messages``, ``seek.time``,
             ``set_rate.rate``, named after rosbag2_interfaces' request field)
 
@@ -240,7 +240,9 @@ class ReplayNode(Node):
         for name, handler in (('~/pause', self._on_pause), ('~/resume', self._on_resume),
                               ('~/toggle_paused', self._on_toggle),
                               ('~/play_next', self._on_play_next), ('~/burst', self._on_burst),
-                              ('~/seek', self._on_seek), ('~/set_rate', self._on_set_rate)):
+                              ('~/seek', self._on_seek), ('~/set_rate', self._on_set_rate),
+                              ('~/is_paused', self._on_is_paused),
+                              ('~/get_rate', self._on_get_rate)):
             self.create_service(Trigger, name, handler)
 
         self.lockstep_input = self.resolve_topic_name(p['lockstep_input'])
@@ -441,6 +443,16 @@ class ReplayNode(Node):
         else:
             response.message = f'rate {rate!r} refused: {result.reason}'
             self.get_logger().warning(response.message)
+        return response
+
+    def _on_is_paused(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        response.success = self.paused     # rosbag2 IsPaused.paused
+        response.message = 'paused' if self.paused else 'playing'
+        return response
+
+    def _on_get_rate(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        rate = self.clock.rate if self.clock is not None else self.params['rate']
+        response.success, response.message = True, f'{rate:g}'   # rosbag2 GetRate.rate
         return response
 
     def _apply_rate(self) -> None:
