@@ -267,6 +267,22 @@ def _summarize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bag_repair(args: argparse.Namespace) -> int:
+    from sdc_guidance.bag.repair import repair_bag
+
+    try:
+        report = repair_bag(args.bag, keep_original=not args.no_backup)
+    except (FileNotFoundError, ValueError) as err:
+        print(f'error: bag: {err}', file=sys.stderr)
+        return 2
+    for entry in report.files:
+        if entry.rewritten:
+            print(f'{entry.path.name}: {entry.message_count} messages kept'
+                  + (f' (read stopped: {entry.reason})' if entry.reason else ''))
+    print(report.describe())
+    return 0
+
+
 def _replay(args: argparse.Namespace) -> int:
     from sdc_guidance.launcher import ros_args
     from sdc_guidance.nodes.replay import main as replay_main
@@ -366,6 +382,17 @@ def build_parser() -> argparse.ArgumentParser:
     summ.add_argument('--nominal-distance', type=float, default=50.0)
     summ.add_argument('--steady-start', type=float, default=30.0)
     summ.set_defaults(func=_summarize)
+
+    bag = sub.add_parser('bag', help='bag tools (like ros2 bag): repair')
+    bag_sub = bag.add_subparsers(dest='bag_command', required=True)
+    repair = bag_sub.add_parser(
+        'repair', help='make a bag whose recorder was killed complete again (footer, index, '
+                       'metadata.yaml), like ros2 bag reindex / mcap recover')
+    repair.add_argument('bag', help='bag directory')
+    repair.add_argument('--no-backup', action='store_true',
+                        help='do not keep the original bytes of a rewritten file as '
+                             '<name>.mcap.orig')
+    repair.set_defaults(func=_bag_repair)
 
     replay = sub.add_parser('replay', help='play a bag onto its topics (like ros2 bag play)')
     replay.add_argument('bag', help='bag directory or .mcap file')

@@ -380,7 +380,9 @@ def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
         proc.stderr.close()
-    assert not (bag_dir / 'metadata.yaml').exists()
+    # written at open and at every flush, so it names the file even after a SIGKILL
+    listed = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+    assert listed['rosbag2_bagfile_information']['relative_file_paths'] == ['killed_0.mcap']
 
     with pytest.warns(TruncatedBagWarning):
         got = list(read_messages(bag_dir))
