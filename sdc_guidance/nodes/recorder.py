@@ -15,6 +15,25 @@ topics : string array
     topic on the graph, re-scanned each second.
 qos_depth : int
     Keep-last depth of every subscription (>= 1, default 1000).
+flush_interval : float
+    Seconds of wall time after which received messages are written out and
+    ``metadata.yaml`` rewritten (default 0.5; 0: only at full 64-KiB chunks).  A SIGKILL
+    loses at most this window (measured in docs/bags.md); ``sdc-guidance bag repair`` makes
+    the rest a complete bag.
+compression : str
+    MCAP chunk compression: ``none`` (default), ``zstd`` or ``lz4``.
+max_bag_size : int
+    Split the bag into a new file once the current one holds this many bytes (0: never),
+    as ``ros2 bag record --max-bag-size``; files are ``<output name>_<i>.mcap``.
+max_bag_duration : float
+    Split once a file spans this many seconds of log time (0: never), as
+    ``--max-bag-duration``.
+snapshot_duration : float
+    Snapshot mode when > 0: keep only the last this-many seconds in memory and write them
+    to the bag at each call of the ``~/snapshot`` service (std_srvs/Trigger), as
+    ``ros2 bag record --snapshot-mode``.  Default 0 (record everything).
+
+All parameters are read-only: they apply at start-up.
 
 A listed topic takes its type from the graph.  If it is not on the graph yet but its
 type is given in the entry or conventional (:data:`CONVENTIONAL_TYPES`), it is
@@ -26,7 +45,10 @@ when recording everything) the node logs ``recorder ready`` and creates
 ``<output>/.ready``.  Once, in addition, every publisher of every listed topic is
 matched with its subscription, it publishes ``True`` on the latched ``~/ready``
 (std_msgs/Bool): the simulator's ``start_triggers`` wait for it so that no message is lost
-to endpoint matching.  SIGINT and SIGTERM close the bag cleanly and exit 0.
+to endpoint matching.  A topic whose publishers are all transient-local is matched only once
+it is subscribed transient-local, so a message sent while the publisher had not matched our
+subscription yet is still delivered.  SIGINT and SIGTERM stop it: it then takes every message
+DDS has already delivered (until no callback is ready for a moment), closes the bag and exits 0.
 """
 from __future__ import annotations
 
@@ -44,7 +66,7 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock, ClockType
 import yaml
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
@@ -55,9 +77,12 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
 from sdc_guidance.bag.message_definitions import normalize_type_name
+from sdc_guidance.bag.snapshot import SnapshotBuffer
+from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.nodes.messages import ready_signal_qos
 
 __all__ = [
@@ -100,8 +125,10 @@ _SPIN_PERIOD_S = 0.1
 # A receive clock that steps back by less than this is jitter (or a sim clock that
 # updated between two callbacks): keep receive order. Larger steps are clock resets.
 _MAX_REORDER_NS = 1_000_000_000
-_DRAIN_QUIET_S = 0.1
-_DRAIN_LIMIT_S = 1.0
+# Stopping: done once no callback became ready for this long (the wait set stayed empty, so
+# DDS holds nothing more for us), or at the limit should publishers never fall silent.
+_DRAIN_QUIET_S = 0.2
+_DRAIN_LIMIT_S = 10.0
 _INT32_MAX = 2**31 - 1
 
 
@@ -119,6 +146,12 @@ class RecorderConfig:
     qos_depth: int
     #: Types given in ``name:type`` entries, by resolved name.
     type_hints: dict[str, str]
+    flush_interval: float = DEFAULT_FLUSH_INTERVAL_S
+    compression: str = 'none'
+    max_bag_size: int = 0
+    max_bag_duration: float = 0.0
+    #: Snapshot window, s; 0 records everything.
+    snapshot_duration: float = 0.0
 
 
 def conventional_type(resolved_name: str) -> str | None:
@@ -231,13 +264,15 @@ class Recorder(Node):
         super().__init__('recorder', **kwargs)
         try:
             self.config = self._read_config()
-            self._writer = self._open_bag(self.config.output)
+            self._writer = self._open_bag(self.config)
         except BaseException:
             self.destroy_node()
             raise
         self._subscriptions_by_topic: dict[str, Subscription] = {}
         self._skipped: set[str] = set()
         self._type_conflicts: set[str] = set()
+        #: Topics a message arrived on (their QoS is then stored; no re-subscription).
+        self._seen: set[str] = set()
         self._last_log_ns = 0
         self._ready = False
         self._matched = False
@@ -246,6 +281,16 @@ class Recorder(Node):
         self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         # latched, so a simulator started later still hears it: "every publisher is matched"
         self._matched_pub = self.create_publisher(Bool, '~/ready', ready_signal_qos())
+        self._snapshot: SnapshotBuffer | None = None
+        if self.config.snapshot_duration > 0:
+            self._snapshot = SnapshotBuffer(self.config.snapshot_duration)
+            self._snapshot_service = self.create_service(Trigger, '~/snapshot', self._on_snapshot)
+        # a chunk in progress is written out at least this often, also when messages pause
+        self._flush_timer = None
+        if self.config.flush_interval > 0:
+            self._flush_timer = self.create_timer(
+                self.config.flush_interval / 4, self._writer.flush_if_due,
+                clock=self._steady_clock)
         self._log_start()
         self._scan_period = _PENDING_SCAN_PERIOD_S if self.config.topics else _SCAN_PERIOD_S
         self._scan_timer = self.create_timer(self._scan_period, self._scan_graph,
@@ -279,6 +324,27 @@ class Recorder(Node):
             'Keep-last depth of each subscription.',
             integer_range=[IntegerRange(from_value=1, to_value=_INT32_MAX, step=1)],
         )
+        flush_interval = self._declare(
+            'flush_interval', DEFAULT_FLUSH_INTERVAL_S,
+            'Seconds after which received messages reach the file and metadata.yaml is '
+            'rewritten (bounds the loss of a SIGKILL); 0: only at full chunks.',
+            floating_point_range=[_non_negative()])
+        compression = self._declare(
+            'compression', 'none', 'MCAP chunk compression: ' + ', '.join(COMPRESSIONS) + '.')
+        max_bag_size = self._declare(
+            'max_bag_size', 0, 'Split into a new file at this many bytes (0: never).',
+            integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])
+        max_bag_duration = self._declare(
+            'max_bag_duration', 0.0, 'Split into a new file at this many seconds (0: never).',
+            floating_point_range=[_non_negative()])
+        snapshot_duration = self._declare(
+            'snapshot_duration', 0.0,
+            'Snapshot mode when > 0: keep the last this-many seconds in memory and write '
+            'them at each ~/snapshot service call.', floating_point_range=[_non_negative()])
+        if compression not in COMPRESSIONS:
+            raise RecorderConfigError(
+                f"parameter 'compression' must be one of {list(COMPRESSIONS)}, got "
+                f'{compression!r}')
         if not isinstance(output, str) or not output.strip():
             raise RecorderConfigError(
                 "parameter 'output' is required: pass --ros-args -p output:=<bag directory>"
@@ -286,7 +352,9 @@ class Recorder(Node):
         if not isinstance(depth, int) or depth < 1:
             raise RecorderConfigError(f"parameter 'qos_depth' must be >= 1, got {depth!r}")
         names, hints = self._parse_topics(topics or [])
-        return RecorderConfig(Path(output), names, depth, hints)
+        return RecorderConfig(Path(output), names, depth, hints, float(flush_interval),
+                              compression, int(max_bag_size), float(max_bag_duration),
+                              float(snapshot_duration))
 
     def _parse_topics(self, entries: Sequence[str]) -> tuple[tuple[str, ...], dict[str, str]]:
         """Resolve ``name`` / ``name:pkg/msg/Type`` entries; errors name the parameter."""
@@ -313,9 +381,13 @@ class Recorder(Node):
         return tuple(dict.fromkeys(names)), hints
 
     @staticmethod
-    def _open_bag(output: Path) -> McapBagWriter:
+    def _open_bag(config: RecorderConfig) -> McapBagWriter:
+        output = config.output
         try:
-            return McapBagWriter(output)
+            return McapBagWriter(output, compression=config.compression,
+                                 flush_interval=config.flush_interval,
+                                 max_bag_size=config.max_bag_size,
+                                 max_bag_duration=config.max_bag_duration)
         except OSError as err:
             raise RecorderConfigError(
                 f"parameter 'output': cannot create bag at {str(output)!r}: {err}"
@@ -326,8 +398,12 @@ class Recorder(Node):
             what = 'topics ' + ', '.join(self.config.topics)
         else:
             what = f'all topics (graph re-scanned every {_SCAN_PERIOD_S:g} s)'
+        c = self.config
+        mode = f'snapshot mode, last {c.snapshot_duration:g} s' if c.snapshot_duration else \
+            f'flush_interval {c.flush_interval:g} s'
         self.get_logger().info(
-            f'recording {what} into {str(self._writer.path)!r} (qos_depth {self.config.qos_depth})'
+            f'recording {what} into {str(self._writer.path)!r} (qos_depth {c.qos_depth}, '
+            f'{mode}, compression {c.compression})'
         )
 
     # -- discovery and subscription -------------------------------------------------
@@ -386,8 +462,16 @@ class Recorder(Node):
             return False
         for name in self.config.topics:
             subscription = self._subscriptions_by_topic.get(name)
-            on_graph = self.count_publishers(name)
-            if subscription is None or on_graph == 0 or subscription.get_publisher_count() < on_graph:
+            if subscription is None:
+                return False
+            publishers = self.get_publishers_info_by_topic(name)
+            if not publishers or subscription.get_publisher_count() < len(publishers):
+                return False
+            # The race behind a bag missing the first commands: a volatile subscription
+            # counted as matched once the graph showed transient-local publishers, before
+            # the re-subscription below; the publishers had not matched it yet and their
+            # first messages never came.  Judged on the same publisher list as the count.
+            if self._check_durability(name, publishers):
                 return False
         return True
 
@@ -439,7 +523,7 @@ class Recorder(Node):
         if recorded in published:
             self._check_durability(name, publishers)
             return
-        if len(published) == 1 and self._writer.message_counts[name] == 0:
+        if len(published) == 1 and not self._received(name):
             self._retype(name, recorded, published[0], publishers)
         elif name not in self._type_conflicts:
             self._type_conflicts.add(name)
@@ -448,23 +532,33 @@ class Recorder(Node):
                 'publishers of other types are not recorded'
             )
 
-    def _check_durability(self, name: str, publishers: Sequence[Any]) -> None:
+    def _check_durability(self, name: str, publishers: Sequence[Any]) -> bool:
         """Re-subscribe transient-local once every publisher turns out to offer it.
 
         A topic subscribed before its publishers appeared is volatile; with transient-local
         publishers, a transient-local subscription also receives what they sent before
         matching completed, so nothing is lost to discovery.  Only before the first message,
         so the bag never holds a sample twice.
+
+        Returns
+        -------
+        bool
+            Whether it re-subscribed (the new subscription is not matched yet).
         """
         subscription = self._subscriptions_by_topic[name]
         offered = [info.qos_profile for info in publishers]
         wanted = subscription_qos(offered, self.config.qos_depth)
         if (wanted.durability == subscription.qos_profile.durability
-                or self._writer.message_counts[name] != 0):
-            return
+                or self._received(name)):
+            return False
         msg_type = subscription.msg_type
         self.destroy_subscription(self._subscriptions_by_topic.pop(name))
         self._create_subscription(name, msg_type, offered)
+        return True
+
+    def _received(self, name: str) -> bool:
+        """Whether a message of the topic arrived (written, or held for a snapshot)."""
+        return self._writer.message_counts[name] != 0 or name in self._seen
 
     def _retype(self, name: str, assumed: str, actual: str, publishers: Sequence[Any]) -> None:
         """Re-subscribe a topic whose assumed type no publisher uses."""
@@ -518,9 +612,13 @@ class Recorder(Node):
 
     def _callback_for(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
-            if self._writer.message_counts[topic] == 0:
+            if topic not in self._seen:
+                self._seen.add(topic)
                 self._store_offered_qos(topic)
-            self._writer.write(topic, data, self._log_time_ns())
+            if self._snapshot is not None:
+                self._snapshot.add(topic, data, self._log_time_ns())
+            else:
+                self._writer.write(topic, data, self._log_time_ns())
 
         return on_message
 
@@ -557,26 +655,48 @@ class Recorder(Node):
         self._last_log_ns = now
         return now
 
+    def _on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """``~/snapshot``: append the buffered window to the bag and flush it."""
+        assert self._snapshot is not None
+        taken = self._snapshot.take()
+        for message in taken:
+            self._writer.write(message.topic, message.data, message.log_time_ns)
+        self._writer.flush()
+        response.success = True
+        span = (taken[-1].log_time_ns - taken[0].log_time_ns) / 1e9 if taken else 0.0
+        response.message = f'wrote {len(taken)} messages ({span:.3f} s) into ' \
+                           f'{self._writer.mcap_path.name}'
+        self.get_logger().info(f'snapshot: {response.message}')
+        return response
+
     @property
     def message_count(self) -> int:
         """Messages recorded so far over all topics."""
         return sum(self._writer.message_counts.values())
 
-    def drain(self, executor: SingleThreadedExecutor) -> None:
-        """Process messages already delivered before stopping, within a short bound.
+    @property
+    def received_count(self) -> int:
+        """Messages received so far (recorded, or held for a snapshot)."""
+        held = len(self._snapshot) + self._snapshot.dropped if self._snapshot else 0
+        return self.message_count + held
 
-        DDS may hold messages that arrived just before the stop signal; spinning until
-        no new one shows up for a moment keeps them in the bag.
+    def drain(self, executor: SingleThreadedExecutor) -> None:
+        """Process every message DDS has delivered before stopping.
+
+        Stops once a wait of ``_DRAIN_QUIET_S`` found no callback ready -- the measure is
+        the wait set, not wall time between messages, so a recorder starved of CPU still
+        takes everything queued -- or after ``_DRAIN_LIMIT_S`` if publishers keep sending.
         """
+        self._scan_timer.cancel()  # a ready timer would end a wait early
+        if self._flush_timer is not None:
+            self._flush_timer.cancel()
         deadline = time.monotonic() + _DRAIN_LIMIT_S
-        count = self.message_count
-        quiet_since = time.monotonic()
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=_DRAIN_QUIET_S / 5)
-            now = time.monotonic()
-            if self.message_count != count:
-                count, quiet_since = self.message_count, now
-            elif now - quiet_since >= _DRAIN_QUIET_S:
+            before = self.received_count
+            started = time.monotonic()
+            executor.spin_once(timeout_sec=_DRAIN_QUIET_S)
+            waited = time.monotonic() - started
+            if self.received_count == before and waited >= 0.9 * _DRAIN_QUIET_S:
                 return
 
     def close(self) -> None:
@@ -584,6 +704,8 @@ class Recorder(Node):
         if self._writer.closed:
             return
         self._scan_timer.cancel()
+        if self._flush_timer is not None:
+            self._flush_timer.cancel()
         for subscription in self._subscriptions_by_topic.values():
             self.destroy_subscription(subscription)
         self._subscriptions_by_topic.clear()
@@ -593,6 +715,14 @@ class Recorder(Node):
         self.get_logger().info(
             f'recorded {sum(counts.values())} messages into {str(self._writer.path)!r} ({detail})'
         )
+        if self._snapshot is not None and len(self._snapshot):
+            self.get_logger().info(
+                f'snapshot mode: {len(self._snapshot)} buffered messages not asked for, '
+                'not written')
+
+
+def _non_negative() -> FloatingPointRange:
+    return FloatingPointRange(from_value=0.0, to_value=1e300, step=0.0)
 
 
 def _install_stop_handlers(stop: threading.Event) -> dict[int, Any]:
