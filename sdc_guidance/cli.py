@@ -455,8 +455,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from sdc_guidance.launcher import RunFailedError
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except RunFailedError as err:
+        # a failed recorded run is said in one line, never a traceback and never exit 0
+        print(f'error: run failed: {err}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

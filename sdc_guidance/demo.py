@@ -16,10 +16,11 @@ import yaml
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.contract import (CMD_VEL, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
-                                   TRACKING_TOPICS, formation_topics,
+from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, ODOM, RECORDED_RUN_SIMULATOR,
+                                   RECORDED_RUN_TRACKER, TRACKING_TOPICS, formation_topics,
                                    recorded_formation_simulator)
-from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
+from sdc_guidance.launcher import (ProcessGroup, RunFailedError, finish_recorded_run, ros_args,
+                                   wait_for_file)
 from sdc_guidance.plots import plot_tracking_run
 from sdc_guidance.policy.defaults import BUILTIN_PREFIX, load_table
 from sdc_guidance.resources import config_file
@@ -96,9 +97,8 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         group.start('tracker', ros_args(params_file=tracker_file))
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
         simulator.wait(timeout=timeout)
-        codes = group.stop()
-    if any(code != 0 for code in codes.values()):
-        raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+        finish_recorded_run(group, bag, lambda: published_counts(
+            group, 'simulator', 'tracker', ['/' + ODOM, '/' + GROUND_TRUTH]))
 
     sim_all = {**_node_parameters(sim_file), **sim_params}
     series = tracking_series_from_bag(bag)
@@ -136,6 +136,26 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
             os.unlink(latest)
         os.symlink(stamp, latest)
     return summary
+
+
+def published_counts(group: ProcessGroup, simulator: str, controller: str,
+                     state_topics: list[str]) -> dict[str, int]:
+    """What a lockstep run published, from its nodes' shutdown reports: the simulator's
+    ``steps=N`` means N + 1 messages on each of ``state_topics`` (the final state is
+    published too), the controller's ``published N commands`` N on /cmd_vel.
+
+    Raises
+    ------
+    RunFailedError
+        If a report is missing: what was published cannot be checked, so the run fails.
+    """
+    steps = _count_from_log(group.log_path(simulator), r'\bsteps=(\d+)')
+    commands = _count_from_log(group.log_path(controller), r'published (\d+) commands')
+    if steps is None or commands is None:
+        missing = simulator if steps is None else controller
+        raise RunFailedError(f'{missing} did not report what it published; see '
+                             f'{group.log_path(missing)}')
+    return {**{topic: steps + 1 for topic in state_topics}, '/' + CMD_VEL: commands}
 
 
 def _count_from_log(path: str, pattern: str) -> Optional[int]:

@@ -11,7 +11,9 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
+
+import yaml
 
 
 def ros_args(params: dict | None = None, params_file: Optional[str] = None,
@@ -33,6 +35,11 @@ def ros_args(params: dict | None = None, params_file: Optional[str] = None,
     if namespace:
         args += ['-r', f'__ns:=/{namespace.strip("/")}']
     return args
+
+
+class RunFailedError(RuntimeError):
+    """A recorded run failed: a node exited with an error, or the bag misses messages that
+    were published (the message says which and where the logs are)."""
 
 
 @dataclass
@@ -60,10 +67,13 @@ class ProcessGroup:
                 raise RuntimeError(f'{label} exited with code {code}; see '
                                    f'{os.path.join(self.log_dir, label + ".log")}')
 
-    def stop(self, grace: float = 10.0) -> dict[str, int]:
-        """SIGINT every process (last started first), wait, SIGKILL stragglers; exit codes."""
+    def stop(self, grace: float = 10.0, keep: Sequence[str] = ()) -> dict[str, int]:
+        """SIGINT every process (last started first) except those labelled in ``keep``,
+        wait, SIGKILL stragglers; exit codes."""
         codes = {}
         for label, proc, log in reversed(self.processes):
+            if label in keep:
+                continue
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
                 try:
@@ -73,8 +83,11 @@ class ProcessGroup:
                     proc.wait()
             codes[label] = proc.returncode
             log.close()
-        self.processes.clear()
+        self.processes[:] = [entry for entry in self.processes if entry[0] in keep]
         return codes
+
+    def log_path(self, label: str) -> str:
+        return os.path.join(self.log_dir, label + '.log')
 
     def __enter__(self) -> 'ProcessGroup':
         return self
@@ -92,3 +105,70 @@ def wait_for_file(path: str, timeout: float, group: Optional[ProcessGroup] = Non
         if time.monotonic() > deadline:
             raise TimeoutError(f'{path} did not appear within {timeout} s')
         time.sleep(0.05)
+
+
+def bag_message_counts(bag: str) -> dict[str, int]:
+    """Messages per topic a bag's ``metadata.yaml`` lists (the recorder keeps it current
+    while recording, at every flush); ``{}`` while it names none."""
+    try:
+        with open(os.path.join(bag, 'metadata.yaml')) as f:
+            info = yaml.safe_load(f)['rosbag2_bagfile_information']
+        return {e['topic_metadata']['name']: int(e['message_count'])
+                for e in info['topics_with_message_count']}
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return {}
+
+
+def _shortfall(recorded: dict[str, int], expected: dict[str, int]) -> dict[str, tuple[int, int]]:
+    return {topic: (recorded.get(topic, 0), n) for topic, n in expected.items()
+            if recorded.get(topic, 0) < n}
+
+
+def finish_recorded_run(group: ProcessGroup, bag: str,
+                        published: Callable[[], dict[str, int]], recorder: str = 'recorder',
+                        timeout: float = 30.0, say: Callable[[str], None] = print) -> dict[str, int]:
+    """Stop a recorded run so that its bag holds everything that was published.
+
+    The other processes are stopped first (last started first), so their publishing is over
+    and their logs name what they sent; ``published()`` then returns those counts by topic.
+    The recorder is stopped only once its bag lists at least as many (bounded by
+    ``timeout``).  A recorder that died is reported and its bag repaired
+    (:func:`sdc_guidance.bag.repair.repair_bag`).  Finally the bag is counted.
+
+    Returns
+    -------
+    dict
+        Exit codes by process label.
+
+    Raises
+    ------
+    RunFailedError
+        If a process exited with an error, the recorder died, or the bag holds fewer
+        messages on a topic than were published -- such a run is never a success.
+    """
+    from sdc_guidance.bag.reader import topic_info
+    from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
+
+    codes = group.stop(keep=(recorder,))
+    logs = group.log_dir
+    expected = published()
+    deadline = time.monotonic() + timeout
+    alive = [proc for label, proc, _ in group.processes if label == recorder]
+    while alive and alive[0].poll() is None and time.monotonic() < deadline and \
+            _shortfall(bag_message_counts(bag), expected):
+        time.sleep(0.05)
+    codes.update(group.stop())
+    problems = [f'{label} exited with code {code}' for label, code in codes.items() if code != 0]
+    if os.path.isdir(bag) and bag_needs_repair(bag):
+        report = repair_bag(bag)
+        say(f'the recorder did not close the bag (exit code {codes.get(recorder)}); '
+            + report.describe())
+    if problems:
+        raise RunFailedError(f"{'; '.join(problems)}; logs in {logs}")
+    recorded = {name: info.message_count for name, info in topic_info(bag).items()}
+    missing = _shortfall(recorded, expected)
+    if missing:
+        detail = ', '.join(f'{topic}: {got} of {n}' for topic, (got, n) in missing.items())
+        raise RunFailedError(f'the bag misses published messages ({detail}); bag {bag}, '
+                             f'logs in {logs}')
+    return codes

@@ -12,8 +12,8 @@ import numpy as np
 
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import CMD_VEL, ODOM, RECORDED_WIND_SIMULATOR, WIND_TOPICS
-from sdc_guidance.demo import isolated_environment, write_node_parameters
-from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
+from sdc_guidance.demo import isolated_environment, published_counts, write_node_parameters
+from sdc_guidance.launcher import ProcessGroup, finish_recorded_run, ros_args, wait_for_file
 from sdc_guidance.resources import config_file
 
 #: The wind scenario's simulator: vehicle and goal of the seed's scale (v = 1 m/s,
@@ -50,9 +50,8 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
         simulator = group.start('simulator', ros_args(sim_params,
                                                       params_file=config_file('simulator.yaml')))
         simulator.wait(timeout=timeout)
-        codes = group.stop()
-    if any(code != 0 for code in codes.values()):
-        raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+        finish_recorded_run(group, bag, lambda: published_counts(
+            group, 'simulator', 'wind_guidance', ['/' + ODOM]))
     summary = wind_summary(bag, sim)
     summary.update(bag=bag, simulator_parameters=sim_params, guidance_parameters=guidance,
                    arrival_time_simulator=_arrival(os.path.join(run_dir, 'logs',

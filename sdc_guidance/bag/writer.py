@@ -282,6 +282,8 @@ class McapBagWriter:
         self._files: list[_File] = []
         self._closed = False
         self._next_flush = float('inf')
+        # something written or declared since the last flush (an idle bag is not rewritten)
+        self._dirty = False
         self._open_file()
 
     def _prepare_directory(self) -> None:
@@ -415,6 +417,7 @@ class McapBagWriter:
         topic = _Topic(name, type_name, offered_qos_profiles, type_description_hash)
         self._register_channel(topic)
         self._topics[name] = topic
+        self._dirty = True
 
     def replace_topic_type(
         self,
@@ -503,6 +506,7 @@ class McapBagWriter:
         )
         entry.message_count += 1
         current.message_count += 1
+        self._dirty = True
         if current.start_ns is None or current.end_ns is None:
             current.start_ns = current.end_ns = log_time_ns
         else:
@@ -532,13 +536,17 @@ class McapBagWriter:
         self._check_open()
         self._file.writer.flush()
         self._write_metadata()
+        self._dirty = False
         self._restart_flush_clock()
 
     def flush_if_due(self) -> None:
         """:meth:`flush` if ``flush_interval`` has passed since the last one (for idle
         periods, when no :meth:`write` checks it)."""
         if not self._closed and time.monotonic() >= self._next_flush:
-            self.flush()
+            if self._dirty:
+                self.flush()
+            else:
+                self._restart_flush_clock()
 
     def split(self) -> None:
         """Close the current file (summary, footer) and continue in the next one, as
