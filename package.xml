@@ -30,6 +30,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- MCAP chunk compression (recorder compression:=zstd / lz4) -->
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
   <!-- not in rosdep's Debian keys on every platform: installed with pip (requirements.txt) -->
   <exec_depend>python3-filterpy-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>

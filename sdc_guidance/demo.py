@@ -158,6 +158,18 @@ def published_counts(group: ProcessGroup, simulator: str, controller: str,
     return {**{topic: steps + 1 for topic in state_topics}, '/' + CMD_VEL: commands}
 
 
+def _agent_commands(group: ProcessGroup, names: list[str]) -> dict[str, int]:
+    """Commands each formation agent reports publishing, by its cmd_vel topic."""
+    counts = {}
+    for name in names:
+        n = _count_from_log(group.log_path(name), r'published (\d+) commands')
+        if n is None:
+            raise RunFailedError(f'{name} did not report what it published; see '
+                                 f'{group.log_path(name)}')
+        counts[f'/{name}/{CMD_VEL}'] = n
+    return counts
+
+
 def _count_from_log(path: str, pattern: str) -> Optional[int]:
     with open(path) as f:
         return _last_count(f.read(), pattern)
@@ -205,9 +217,7 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
             {'agents': agents, 'duration': float(duration), 'seed': seed,
              **recorded_formation_simulator(agents)}))
         sim.wait(timeout=timeout)
-        codes = group.stop()
-    if any(code != 0 for code in codes.values()):
-        raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+        finish_recorded_run(group, bag, lambda: _agent_commands(group, names))
     summary = formation_summary_from_bag(bag, names, D)
     summary.update(bag=bag, mode=mode, seed=seed, agents=agents,
                    lockstep_timeouts=_count_from_log(
