@@ -17,6 +17,7 @@ import rclpy
 import yaml
 from geometry_msgs.msg import PointStamped
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -55,14 +56,15 @@ def rosbags_messages(bag: Path) -> list[tuple[str, int, object]]:
 
 
 def mcap_count(bag: Path) -> int:
-    """Messages of every file via the mcap library's indexed reader (needs a footer)."""
+    """Messages of every file via the mcap library's indexed reader (needs a footer),
+    each decoded by mcap_ros2 from the stored schema."""
     total = 0
     for path in sorted(bag.glob('*.mcap')):
         with open(path, 'rb') as stream:
-            reader = make_reader(stream)
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
             summary = reader.get_summary()
             assert summary is not None and summary.statistics is not None
-            n = sum(1 for _ in reader.iter_messages())
+            n = sum(1 for _ in reader.iter_decoded_messages())
             assert n == summary.statistics.message_count
             total += n
     return total

@@ -107,3 +107,17 @@ def test_demo_repairs_the_bag_of_a_killed_recorder_and_fails(tmp_path, capsys):
     ours = sum(1 for _ in read_messages(bag))
     with AnyReader([bag]) as reader:
         assert sum(1 for _ in reader.messages()) == ours >= 40
+
+
+def test_cli_demo_failed_run_is_one_line_and_exit_1(monkeypatch, capsys):
+    import sdc_guidance.demo
+    from sdc_guidance.cli import main
+
+    def failing(*args, **kwargs):
+        raise RunFailedError('the bag misses published messages (/cmd_vel: 398 of 401)')
+
+    monkeypatch.setattr(sdc_guidance.demo, 'run_demo', failing)
+    assert main(['demo', '--duration', '1']) == 1
+    err = capsys.readouterr().err
+    assert err == 'error: run failed: the bag misses published messages (/cmd_vel: 398 of ' \
+                  '401)\n'
