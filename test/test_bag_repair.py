@@ -300,7 +300,8 @@ def test_sigkilled_recorder_bag_repaired_holds_what_was_published(tmp_path, ros_
     assert mcap_count(bag_dir) == len(xs)
 
 
-def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context):
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGKILL], ids=['sigint', 'sigkill'])
+def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context, stop):
     bag_dir = tmp_path / 'snap'
     topic = '/repair_test/snap'
     proc, log = start_recorder(tmp_path, '-p', f'output:={bag_dir}', '-p', f'topics:=[{topic}]',
@@ -324,7 +325,7 @@ def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context):
             pub.publish(make_point(i))   # after the snapshot: buffered, never asked for
         assert pub.wait_for_all_acked(Duration(seconds=10))
     finally:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(stop)
         try:
             returncode = proc.wait(timeout=20)
         finally:
@@ -332,10 +333,18 @@ def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context):
                 proc.kill()
             executor.shutdown()
             node.destroy_node()
-    assert returncode == 0, log.read_text()
-    xs = [m.point.x for _, _, m in rosbags_messages(bag_dir)]
-    # the window: 0.5 s at 100 Hz under load is 35..51 messages, the newest ones
-    assert 25 <= len(xs) <= 55, xs
+    if stop == signal.SIGKILL:
+        # a snapshot is flushed when the service answers: a kill afterwards loses none of it
+        assert returncode == -signal.SIGKILL
+        assert bag_needs_repair(bag_dir)
+        repair_bag(bag_dir)
+    else:
+        assert returncode == 0, log.read_text()
+    got = rosbags_messages(bag_dir)
+    xs = [m.point.x for _, _, m in got]
+    # the window: the newest messages, within 0.5 s of receive (log) time of the last one
+    assert 10 <= len(xs) < 150, xs
+    assert got[-1][1] - got[0][1] <= 500_000_000
     assert xs == [float(k) for k in range(150 - len(xs), 150)]
     assert mcap_count(bag_dir) == len(xs)
     assert 'snapshot: wrote' in log.read_text()
