@@ -352,3 +352,14 @@ def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context, stop):
     files = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())[
         'rosbag2_bagfile_information']['relative_file_paths']
     assert len(files) >= 2 and set(files) == {p.name for p in bag_dir.glob('*.mcap')}
+
+
+@pytest.mark.parametrize('setting, named', [('compression:=gzip', "'compression'"),
+                                            ('max_bag_duration:=-1.0', "'max_bag_duration'")])
+def test_recorder_bad_record_control_stops_startup_naming_it(tmp_path, ros_domain, setting,
+                                                              named):
+    proc, log = start_recorder(tmp_path, '-p', f'output:={tmp_path / "bad"}', '-p', setting)
+    assert proc.wait(timeout=30) == 2
+    lines = [line for line in log.read_text().splitlines() if 'FATAL' in line]
+    assert len(lines) == 1 and named in lines[0]
+    assert not (tmp_path / 'bad').exists()
