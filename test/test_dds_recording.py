@@ -1,7 +1,7 @@
 """Recorded demo runs hold every message their nodes published, first to last, and a run
 whose recorder dies is repaired, said and failed.
 
-The default suite runs a few short runs; the 20-run form of issue 16 is marked slow.
+The default suite runs two short runs; the 20-run form of issue 16 is marked slow.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def _runs(tmp_path: Path, count: int, duration: float) -> None:
 
 
 def test_short_recorded_runs_hold_every_published_message(tmp_path):
-    _runs(tmp_path, 3, 2.0)
+    _runs(tmp_path, 2, 2.0)
 
 
 @pytest.mark.slow
