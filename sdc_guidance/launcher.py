@@ -126,7 +126,8 @@ def _shortfall(recorded: dict[str, int], expected: dict[str, int]) -> dict[str, 
 
 def finish_recorded_run(group: ProcessGroup, bag: str,
                         published: Callable[[], dict[str, int]], recorder: str = 'recorder',
-                        timeout: float = 30.0, say: Callable[[str], None] = print) -> dict[str, int]:
+                        timeout: float = 30.0,
+                        say: Callable[[str], None] = print) -> dict[str, int]:
     """Stop a recorded run so that its bag holds everything that was published.
 
     The other processes are stopped first (last started first), so their publishing is over

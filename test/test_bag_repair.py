@@ -4,7 +4,6 @@ compression, snapshot) -- each checked with independent readers (rosbags' ``AnyR
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
