@@ -1,11 +1,17 @@
-"""Declaring and validating ROS parameters: a bad value stops start-up naming the parameter."""
+"""Declaring and validating ROS parameters: a bad value stops start-up naming the parameter.
+
+Every parameter either applies live or is read-only (``Spec.read_only``): rclpy then refuses
+``ros2 param set`` with the reason, so no value is ever accepted and ignored.  Live sets go
+through :func:`apply_live`: the whole request is validated before any of it is used.
+"""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Optional, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.node import Node
 
 
@@ -19,6 +25,7 @@ class Spec:
 
     ``low``/``high`` bound numbers (inclusive unless ``low_open``); ``choices`` lists the admitted
     strings.  Integers and floats get ROS ranges in their descriptor so tools can show them.
+    ``read_only`` parameters are fixed at start-up: rclpy refuses to set them at run time.
     """
 
     name: str
@@ -28,12 +35,15 @@ class Spec:
     high: Optional[float] = None
     low_open: bool = False
     choices: Optional[Sequence[str]] = None
+    read_only: bool = False
 
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
         if self.choices:
             text += f" (one of: {', '.join(self.choices)})"
-        d = ParameterDescriptor(description=text)
+        if self.read_only:
+            text += ' [read-only: fixed at start-up]'
+        d = ParameterDescriptor(description=text, read_only=self.read_only)
         big = 1e300
         if isinstance(self.default, bool) or self.low is None and self.high is None:
             return d
@@ -80,8 +90,60 @@ def declare(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
             param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
         except Exception as exc:  # rclpy raises several types: wrong type, out of range
             raise ParameterError(f"parameter '{spec.name}': {exc}") from exc
-        value = param.value
-        if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        values[spec.name] = spec.check(value)
+        values[spec.name] = spec.check(_as_declared(spec, param.value))
     return values
+
+
+def _as_declared(spec: Spec, value: Any) -> Any:
+    if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> None:
+    """Apply run-time sets of the live parameters among ``specs`` to ``params``.
+
+    ``params`` is the dict :func:`declare` returned (code reading it at use time is then live).
+    One callback validates each request as a whole: every value by its :meth:`Spec.check`,
+    then the request by ``node.validate_parameters(new, changed)`` if the node defines it
+    (cross-parameter checks, e.g. a policy table against ``speed``; it raises
+    :class:`ParameterError` to refuse, and may prepare what the change needs).  Only then are
+    the values written into ``params`` and ``node.on_parameters_changed(changed)`` called to
+    rebuild what depends on them (timers, the law).  A refused request changes nothing and
+    its reason names the parameter.  Read-only parameters never get here: rclpy refuses them
+    first.  Parameters not in ``specs`` (``use_sim_time``) are left to rclpy.
+
+    Register it after :func:`declare`: rclpy also calls the callback for declarations.
+    """
+    by_name = {spec.name: spec for spec in specs}
+
+    def on_set(parameters) -> SetParametersResult:
+        changed = {}
+        try:
+            for param in parameters:
+                spec = by_name.get(param.name)
+                if spec is not None:
+                    changed[spec.name] = spec.check(_as_declared(spec, param.value))
+            if changed:
+                validate = getattr(node, 'validate_parameters', None)
+                if validate is not None:
+                    validate({**params, **changed}, changed)
+        except ValueError as exc:   # ParameterError, and the core's own checks
+            return SetParametersResult(successful=False, reason=str(exc))
+        if changed:
+            params.update(changed)
+            hook = getattr(node, 'on_parameters_changed', None)
+            if hook is not None:
+                hook(changed)
+            node.get_logger().info('parameters now ' + ', '.join(
+                f'{k}={v!r}' for k, v in changed.items()))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+
+
+def use_sim_time_read_only(node: Node, why: str) -> None:
+    """Make rclpy's own ``use_sim_time`` read-only on ``node`` (a clock source, or a node
+    that decides at start-up how it follows the clock), saying ``why`` in its description."""
+    node.set_descriptor('use_sim_time', ParameterDescriptor(
+        description=f'use /clock as the node clock [read-only: {why}]', read_only=True))

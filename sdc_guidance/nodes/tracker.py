@@ -54,7 +54,7 @@ from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.parameters import ParameterError, Spec, apply_live, declare
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.defaults import load_table
@@ -77,9 +77,12 @@ PARAMETERS = (
     Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; must match the table',
          low=0.0, low_open=True),
     Spec('frame_id', 'map', 'frame of odom and target/observation; other frames are dropped'),
-    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
+    # the type and QoS of a publisher are fixed: its subscribers would be orphaned
+    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
+         read_only=True),
     Spec('transient_local', False, 'publish cmd_vel transient-local, so a recorder matched late '
-         'still gets every command; keep false if an actuator subscribes transient-local'),
+         'still gets every command; keep false if an actuator subscribes transient-local',
+         read_only=True),
     Spec('max_observation_age', 1.0, 'observations older than this (s) on arrival are dropped',
          low=0.0, low_open=True),
     Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped',
@@ -88,7 +91,8 @@ PARAMETERS = (
     Spec('tau_clock', 'stamps', "how tau (time since the last sighting) is measured: 'stamps' = "
          "odometry stamp minus observation stamp (follows sim time and bag replay), 'node' = "
          "the node clock (wall time, or /clock with use_sim_time) at the odometry's arrival",
-         choices=('stamps', 'node')),
+         # the last sighting's time is on this clock: switching would mix the two
+         choices=('stamps', 'node'), read_only=True),
     Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
          'older than this, s (the law itself reads tau directly)', low=0.0),
     Spec('update_rule', 'every_sample', "when the command is recomputed: 'every_sample' (each "
@@ -108,6 +112,13 @@ PARAMETERS = (
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
 
+#: Live parameters that rebuild the law: a table and the parameters it was solved for
+#: change together (one request), or the table check refuses the request.
+LAW_PARAMETERS = frozenset({'policy_table', 'interpolation', 'speed', 'nominal_distance',
+                            'max_turn_rate'})
+#: Live parameters that rebuild the self-triggered rule.
+TRIGGER_PARAMETERS = frozenset({'update_rule', 'trigger_tolerance', 'max_update_interval'})
+
 REGIME_NAMES = {None: 'waiting for target', Regime.TABLE: 'table',
                 Regime.APPROACH: 'approach (r > r_max)', Regime.EVADE: 'evade (r < r_min)'}
 
@@ -118,9 +129,10 @@ class TrackerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('tracker', **kwargs)
         self.params = p = declare(self, PARAMETERS)
-        self.law, self.table_path = self._load_law()
+        apply_live(self, PARAMETERS, self.params)
+        self.law, self.table_path = self._load_law(p)
         self.controller = TrackingController(
-            self.law, self._load_trigger(),
+            self.law, self._load_trigger(p, self.law),
             waiting_turn_rate=min(p['speed'] / p['nominal_distance'], p['max_turn_rate']),
             max_update_interval=p['max_update_interval'])
 
@@ -134,14 +146,14 @@ class TrackerNode(Node):
         self.inputs = [
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
             self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
-        self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
-        # one-shot: started when an odometry message is held, cancelled when it is answered
-        self.wait_timer = None
-        if self.params['observation_wait'] > 0:
-            self.wait_timer = self.create_timer(self.params['observation_wait'],
-                                                self.on_wait_timer,
-                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self.wait_timer.cancel()
+        self.diag_timer = self.create_timer(self.params['diagnostics_period'],
+                                            self.publish_diagnostics)
+        # one-shot: started when an odometry message is held, cancelled when it is answered;
+        # it exists with observation_wait 0 as well, so that the wait can be turned on live
+        self.wait_timer = self.create_timer(self.params['observation_wait'] or 1.0,
+                                            self.on_wait_timer,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.wait_timer.cancel()
         self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
@@ -159,36 +171,67 @@ class TrackerNode(Node):
             f'tracking with table {self.table_path} ({self.params["interpolation"]} '
             f'interpolation, r in [{self.law.r_min:g}, {self.law.r_max:g}] m, {loss})')
 
-    def _load_law(self) -> tuple[TrackingLaw, str]:
-        path = self.params['policy_table']
+    def _load_law(self, p: dict) -> tuple[TrackingLaw, str]:
+        """The law of the table ``p['policy_table']``, checked against ``p``."""
+        path = p['policy_table']
         try:
             table, path = load_table(path, self.get_logger().info)
             if table.problem not in TABLE_PROBLEMS:
                 raise PolicyTableError(f"policy table is for problem '{table.problem}', "
                                        f"not one of {', '.join(TABLE_PROBLEMS)}")
-            table.check_parameters({'speed': self.params['speed'],
-                                    'nominal_distance': self.params['nominal_distance'],
-                                    'max_turn_rate': self.params['max_turn_rate']})
+            table.check_parameters({'speed': p['speed'],
+                                    'nominal_distance': p['nominal_distance'],
+                                    'max_turn_rate': p['max_turn_rate']})
         except PolicyTableError as exc:
             raise ParameterError(f"parameter 'policy_table': {exc}") from exc
-        law = TrackingLaw(table, self.params['interpolation'], self.params['max_turn_rate'])
+        law = TrackingLaw(table, p['interpolation'], p['max_turn_rate'])
         return law, path
 
-    def _load_trigger(self):
-        """The §3.4 rule for the table, or None for the fixed-rate loop."""
-        if self.params['update_rule'] != 'self_triggered':
+    def _load_trigger(self, p: dict, law: TrackingLaw):
+        """The §3.4 rule for ``law``'s table, or None for the fixed-rate loop."""
+        if p['update_rule'] != 'self_triggered':
             return None
         from sdc_guidance.trigger.table_rule import TableTrigger, problem_for_table
-        table = self.law.table
-        if self.law.anticipates_loss:
+        table = law.table
+        if law.anticipates_loss:
             raise ParameterError("parameter 'update_rule': self_triggered needs a "
                                  'continuous-observation (r, phi) table')
         try:
             return TableTrigger(problem_for_table(table), table,
-                                tolerance=self.params['trigger_tolerance'],
-                                horizon=self.params['max_update_interval'])
+                                tolerance=p['trigger_tolerance'],
+                                horizon=p['max_update_interval'])
         except PolicyTableError as exc:
             raise ParameterError(f"parameter 'update_rule': {exc}") from exc
+
+    # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    def validate_parameters(self, new: dict, changed: dict) -> None:
+        """Build the law and rule a request asks for (refusing it if the table does not
+        match), so that applying it cannot fail."""
+        law, path, trigger = self.law, self.table_path, self.controller.trigger
+        if changed.keys() & LAW_PARAMETERS:
+            law, path = self._load_law(new)
+        if law is not self.law or changed.keys() & TRIGGER_PARAMETERS:
+            trigger = self._load_trigger(new, law)
+        self._staged = (law, path, trigger)
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        p, c = self.params, self.controller
+        law, path, trigger = self._staged
+        if law is not self.law or trigger is not c.trigger:
+            self.law, self.table_path = law, path
+            c.law, c.trigger = law, trigger
+            c.schedule.next_update = -math.inf   # the new law or rule decides the next sample
+        c.waiting_turn_rate = min(p['speed'] / p['nominal_distance'], p['max_turn_rate'])
+        c.max_update_interval = p['max_update_interval']
+        self.odom_gate.max_age, self.observation_gate.max_age = (p['max_odom_age'],
+                                                                 p['max_observation_age'])
+        self.odom_gate.frame_id = self.observation_gate.frame_id = p['frame_id']
+        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        if 'observation_wait' in changed:
+            if self.pending is not None:
+                self.release()           # answered now; a new wait starts with the next one
+            self.wait_timer.timer_period_ns = int(round((p['observation_wait'] or 1.0) * 1e9))
+            self.wait_timer.cancel()
 
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
