@@ -71,7 +71,7 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
 def test_morph_and_retune_at_run_time_atomically(ros_context):
     """The seed's Fig. 6.9 morph as a user does it on a running agent: new nominal distances
     and the reference law dropped (k_p = k_v = 0) in one request; a request with one bad value
-    changes nothing; start-up-only parameters are refused."""
+    changes nothing; read-only parameters are refused, the mode is live."""
     import numpy as np
     from rclpy.parameter import Parameter
 
@@ -98,8 +98,11 @@ def test_morph_and_retune_at_run_time_atomically(ros_context):
         result = node.set_parameters_atomically([Parameter('lam', value=50.0)])
         assert result.successful and node.core.lam == 50.0 and node.core.gains.k_p == 0.0
 
+        result = node.set_parameters([Parameter('dt', value=0.2)])[0]
+        assert not result.successful and 'read-only' in result.reason and 'dt' in result.reason
+        assert node.params['dt'] == 0.1 and node.core.dt == 0.1
+
         result = node.set_parameters([Parameter('mode', value='ih')])[0]
-        assert not result.successful and 'mode' in result.reason
-        assert node.params['mode'] == 'reference'
+        assert result.successful and node.params['mode'] == 'ih'
     finally:
         node.destroy_node()

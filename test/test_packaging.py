@@ -49,7 +49,7 @@ LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.l
 KNOWN_ROS_PACKAGES = frozenset({
     'rclpy', 'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
     'visualization_msgs', 'rosgraph_msgs', 'builtin_interfaces', 'rcl_interfaces', 'std_srvs',
-    'ament_index_python',
+    'ament_index_python', 'lifecycle_msgs',
 })
 # launch files may also import these; ros2launch (the `ros2 launch` command) exec_depends on both
 LAUNCH_PACKAGES = frozenset({'launch', 'launch_ros'})

@@ -13,6 +13,7 @@ import math
 
 import pytest
 import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterValue
 from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
                                 SetParametersAtomically)
 from rclpy.executors import SingleThreadedExecutor
@@ -65,18 +66,20 @@ class ParameterClient:
 
     def get(self, name):
         value = self.call('get_parameters', GetParameters.Request(names=[name])).values[0]
-        return Parameter.from_parameter_msg(
-            rclpy.parameter.ParameterMsg(name=name, value=value))
+        return Parameter.from_parameter_msg(ParameterMsg(name=name, value=value))
 
     def set(self, values: dict):
         msgs = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         return self.call('set_parameters_atomically',
                          SetParametersAtomically.Request(parameters=msgs)).result
 
-    def set_same(self, name):
-        """Set ``name`` to its current value (whatever its type)."""
+    def set_same(self, name, type_):
+        """Set ``name`` to its current value (whatever its type; one declared with a type but
+        no value, e.g. an empty string array, to an empty value of that type ``type_``)."""
+        values = self.call('get_parameters', GetParameters.Request(names=[name])).values
+        value = values[0] if values else ParameterValue(type=type_)
         return self.call('set_parameters_atomically', SetParametersAtomically.Request(
-            parameters=[self.get(name).to_parameter_msg()])).result
+            parameters=[ParameterMsg(name=name, value=value)])).result
 
     def destroy(self):
         self.executor.remove_node(self.node)
@@ -129,7 +132,175 @@ def _tracker(tmp_path):
     return TrackerNode, [], live
 
 
-CASES = {'tracker': _tracker}
+def _wind_copy(path, model, **parameters) -> str:
+    """The shipped wind table of ``model`` saved again, claiming ``parameters``."""
+    from sdc_guidance.nodes.wind_guidance import default_wind_table_path
+    from sdc_guidance.policy.table import PolicyTable
+    table = PolicyTable.load(default_wind_table_path(model))
+    return dataclasses.replace(table, parameters={**table.parameters, **parameters}).save(path)
+
+
+def _wind_guidance(tmp_path):
+    from sdc_guidance.nodes.wind_guidance import WindGuidanceNode
+    from sdc_guidance.policy.wind_law import AnalyticWindLaw
+    marked = _wind_copy(tmp_path / 'marked.npz', 'wind_w2', copy=1.0)
+
+    def w2(name, value):
+        return _wind_copy(tmp_path / f'{name}.npz', 'wind_w2', **{name: value})
+
+    def table(name, value):
+        return lambda n: n.law.table.parameters[name] == value
+    live = {
+        'law': ({'law': 'gpp'}, lambda n: isinstance(n.law, AnalyticWindLaw)
+                and n.law.name == 'gpp'),
+        'wind_model': ({'law': 'table', 'wind_model': 'w2'},
+                       lambda n: n.law.table.problem == 'wind_w2' and n.needs_wind
+                       and n.wind_sub is not None),
+        'policy_table': ({'policy_table': marked}, table('copy', 1.0)),
+        'interpolation': ({'interpolation': 'linear'},
+                          lambda n: n.law.interpolation == 'linear'),
+        'speed': ({'policy_table': w2('speed', 2.0), 'speed': 2.0}, table('speed', 2.0)),
+        'min_turn_radius': ({'policy_table': w2('min_turn_radius', 2.0), 'speed': 1.0,
+                             'min_turn_radius': 2.0}, table('min_turn_radius', 2.0)),
+        'target_radius': ({'policy_table': w2('target_radius', 0.2), 'min_turn_radius': 1.0,
+                           'target_radius': 0.2}, table('target_radius', 0.2)),
+        'wind_speed': ({'policy_table': w2('wind_speed', 0.7), 'target_radius': 0.1,
+                        'wind_speed': 0.7}, table('wind_speed', 0.7)),
+        'direction_intensity': ({'policy_table': w2('direction_intensity', 0.2),
+                                 'wind_speed': 0.5, 'direction_intensity': 0.2},
+                                table('direction_intensity', 0.2)),
+        'wind_intensity': ({'wind_model': 'w1', 'direction_intensity': 0.1,
+                            'policy_table': _wind_copy(tmp_path / 'w1.npz', 'wind_w1',
+                                                       wind_intensity=0.2),
+                            'wind_intensity': 0.2},
+                           lambda n: n.law.table.problem == 'wind_w1'
+                           and n.law.table.parameters['wind_intensity'] == 0.2),
+        'command_rate': ({'command_rate': 5.0},
+                         lambda n: _period_s(n.command_timer) == pytest.approx(0.2)),
+        'frame_id': ({'frame_id': 'odom'}, lambda n: {g.frame_id for g in (
+            n.odom_gate, n.goal_gate, n.wind_gate)} == {'odom'}),
+        'max_odom_age': ({'max_odom_age': 0.25}, lambda n: n.odom_gate.max_age == 0.25),
+        'max_wind_age': ({'max_wind_age': 2.0}, lambda n: n.wind_gate.max_age == 2.0),
+        'diagnostics_period': ({'diagnostics_period': 0.25},
+                               lambda n: _period_s(n.diag_timer) == pytest.approx(0.25)),
+        'use_sim_time': ({'use_sim_time': True}, lambda n: n.get_clock().ros_time_is_active),
+    }
+    return WindGuidanceNode, [], live
+
+
+def _self_trigger(tmp_path):
+    from sdc_guidance.nodes.self_trigger import SelfTriggerNode
+
+    def constant(name, value):
+        return lambda n: getattr(n.rule_params, name) == value and n.rule.params is n.rule_params
+    live = {
+        'rule': ({'rule': 'cd'}, lambda n: n.rule.theorem == 'cd'),
+        'placement': ({'placement': 'inside'}, constant('placement', 'inside')),
+        'K': ({'K': 0.5}, constant('K', 0.5)),
+        'L_m': ({'L_m': 2.0}, constant('L_m', 2.0)),
+        'theta': ({'theta': 0.01}, constant('theta', 0.01)),
+        'd_alpha': ({'d_alpha': 0.5}, constant('d_alpha', 0.5)),
+        'k1': ({'k1': 0.6}, lambda n: n.example.system.k1 == 0.6),
+        'k2': ({'k2': 0.7}, lambda n: n.example.system.k2 == 0.7),
+        'max_interval': ({'max_interval': 5.0}, lambda n: n.params['max_interval'] == 5.0),
+        'frame_id': ({'frame_id': 'plant'}, lambda n: n.gate.frame_id == 'plant'),
+        'max_sample_age': ({'max_sample_age': 2.0}, lambda n: n.gate.max_age == 2.0),
+        'diagnostics_period': ({'diagnostics_period': 0.25},
+                               lambda n: _period_s(n.diag_timer) == pytest.approx(0.25)),
+    }
+    return SelfTriggerNode, [], live
+
+
+def _formation_agent(tmp_path):
+    import numpy as np
+    from sdc_guidance.nodes.formation_agent import FormationAgentNode
+
+    def core(name, value):
+        return lambda n: getattr(n.core, name) == value
+    live = {
+        'mode': ({'mode': 'ih'}, lambda n: n.params['mode'] == 'ih'),
+        'nominal_distances': ({'nominal_distances': [6.0]},
+                              lambda n: np.array_equal(n.delta, [6.0])),
+        'lam': ({'lam': 50.0}, core('lam', 50.0)),
+        'sigma_theta': ({'sigma_theta': 0.2}, core('sigma_theta', 0.2)),
+        'sigma_v': ({'sigma_v': 0.2}, core('sigma_v', 0.2)),
+        'q': ({'q': 50.0}, core('q', 50.0)),
+        'beta': ({'beta': 1.0}, core('beta', 1.0)),
+        'horizon': ({'horizon': 5.0}, core('horizon', 5.0)),
+        'cuf_horizons': ({'cuf_horizons': [1.0, 2.0]}, core('cuf_horizons', (1.0, 2.0))),
+        'eps_r': ({'eps_r': 0.2}, core('eps_r', 0.2)),
+        'eps_theta_deg': ({'eps_theta_deg': 20.0}, core('eps_theta', math.radians(20.0))),
+        'eps_v': ({'eps_v': 0.2}, core('eps_v', 0.2)),
+        'k_p': ({'k_p': 0.5}, lambda n: n.core.gains.k_p == 0.5),
+        'k_v': ({'k_v': 0.4}, lambda n: n.core.gains.k_v == 0.4),
+        'neighbour_timeout': ({'neighbour_timeout': 2.0},
+                              lambda n: n.params['neighbour_timeout'] == 2.0),
+        'neighbour_wait': ({'neighbour_wait': 0.3}, lambda n: n.params['neighbour_wait'] == 0.3),
+        'max_odom_age': ({'max_odom_age': 2.0}, lambda n: n.own_gate.max_age == 2.0
+                         and n.gates['a1'].max_age == 2.0),
+        'frame_id': ({'frame_id': 'odom'}, lambda n: n.own_gate.frame_id == 'odom'
+                     and n.gates['a1'].frame_id == 'odom'),
+        'publish_path': ({'publish_path': False}, lambda n: n.params['publish_path'] is False),
+        'diagnostics_period': ({'diagnostics_period': 0.25},
+                               lambda n: _period_s(n.diag_timer) == pytest.approx(0.25)),
+        'use_sim_time': ({'use_sim_time': True}, lambda n: n.get_clock().ros_time_is_active),
+    }
+    overrides = [Parameter('mode', value='reference'), Parameter('neighbours', value=['a1']),
+                 Parameter('nominal_distances', value=[5.0])]
+    return FormationAgentNode, overrides, live
+
+
+def _lockstep_wait(**extra):
+    """Live parameters the clock sources read at use time (their lockstep waits)."""
+    live = {'lockstep_timeout': ({'lockstep_timeout': 3.0},
+                                 lambda n: n.params['lockstep_timeout'] == 3.0)}
+    live.update({k: ({k: v}, lambda n, k=k, v=v: n.params[k] == v) for k, v in extra.items()})
+    return live
+
+
+def _simulator(tmp_path):
+    from sdc_guidance.nodes.simulator import SimulatorNode
+    return SimulatorNode, [], _lockstep_wait()
+
+
+def _sampled_plant(tmp_path):
+    from sdc_guidance.nodes.sampled_plant import SampledPlantNode
+    return SampledPlantNode, [], _lockstep_wait(timeout_hold=0.2)
+
+
+def _team_simulator(tmp_path):
+    from sdc_guidance.nodes.team_simulator import TeamSimulatorNode
+    return TeamSimulatorNode, [Parameter('agents', value=2)], _lockstep_wait()
+
+
+def _replay(tmp_path):
+    import time
+    from sdc_guidance.bag.player import PlaybackClock
+    from sdc_guidance.nodes.replay import ReplayNode
+    from test_replay import write_bag
+    write_bag(tmp_path / 'bag', steps=4)
+
+    def playing(**kwargs):
+        node = ReplayNode(**kwargs)
+        node.clock = PlaybackClock(1.0, time.monotonic())   # as play() has it
+        return node
+    live = _lockstep_wait(lockstep_retries=3)
+    live['rate'] = ({'rate': 2.0}, lambda n: n.params['rate'] == 2.0 and n.clock.rate == 2.0)
+    return playing, [Parameter('bag', value=str(tmp_path / 'bag'))], live
+
+
+def _recorder(tmp_path):
+    from sdc_guidance.nodes.recorder import Recorder
+    live = {'use_sim_time': ({'use_sim_time': True},
+                             lambda n: n.get_clock().ros_time_is_active)}
+    return Recorder, [Parameter('output', value=str(tmp_path / 'recorded')),
+                      Parameter('topics', value=['odom'])], live
+
+
+CASES = {'tracker': _tracker, 'wind_guidance': _wind_guidance,
+         'self_trigger': _self_trigger, 'formation_agent': _formation_agent,
+         'simulator': _simulator, 'sampled_plant': _sampled_plant,
+         'team_simulator': _team_simulator, 'replay': _replay, 'recorder': _recorder}
 
 
 @pytest.mark.parametrize('name', sorted(CASES))
@@ -150,14 +321,15 @@ def test_every_parameter_is_live_or_read_only(ros_context, tmp_path, name):
         assert not both, f'{name}: read-only but listed as live: {both}'
         assert not set(live) - set(names), f'{name}: probes for undeclared {set(live) - set(names)}'
         for parameter in read_only:
-            result = client.set_same(parameter)
+            result = client.set_same(parameter, descriptors[parameter].type)
             assert not result.successful, f'{name}: read-only {parameter} was accepted'
             assert 'read-only' in result.reason and parameter in result.reason, result.reason
         for parameter, (request, effect) in live.items():
             result = client.set(request)
             assert result.successful, f'{name}: {parameter} {request} refused: {result.reason}'
             for key, value in request.items():
-                assert client.get(key).value == value
+                got = client.get(key).value
+                assert (list(got) if isinstance(value, list) else got) == value
             assert effect(node), f'{name}: {parameter} {request} accepted without effect'
     finally:
         client.destroy()

@@ -12,7 +12,10 @@ with its stamp, computed once every live neighbour's odometry of that stamp has 
 lockstep simulator gets a deterministic run) or after ``neighbour_wait`` s of wall time with
 the latest states.  A neighbour whose last odometry is older than ``neighbour_timeout`` is
 dropped from the cost and reported, not waited for.  Setting ``nominal_distances`` at run
-time morphs the formation (Fig. 6.9).  The maths is :mod:`sdc_guidance.smoothing.path_integral`;
+time morphs the formation (Fig. 6.9); every parameter applies live or is read-only
+(``neighbours``, ``dt`` and the cmd_vel type and QoS).  A lifecycle node
+(:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure compiles the
+smoother, deactivate withholds commands.  The maths is :mod:`sdc_guidance.smoothing.path_integral`;
 before it subscribes to anything (so before its ready signal) the node compiles, or loads
 from numba's disk cache, the compiled smoother, so that its first command is not late.
 """
@@ -27,9 +30,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from sdc_guidance import contract
@@ -38,7 +39,8 @@ from sdc_guidance.laws.flocking import FlockingGains
 from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement, wrap_angle
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_velocity_command,
                                          odometry_pose, stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.managed import ManagedNode
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.smoothing import path_integral
@@ -48,10 +50,12 @@ PARAMETERS = (
     Spec('mode', 'cuf', "correction added to the reference law: 'reference' = none, 'cuf' = "
          "control until formation (Algorithm 1), 'ih' = discounted infinite horizon "
          '(Algorithm 2)', choices=MODES),
-    Spec('neighbours', [''], 'namespaces of the observed neighbours, e.g. [agent1, agent2]'),
+    Spec('neighbours', [''], 'namespaces of the observed neighbours, e.g. [agent1, agent2]',
+         read_only=True),   # they fix the subscriptions and the size of the smoother
     Spec('nominal_distances', [0.0], 'nominal distance δ_m to each neighbour, m (same order); '
          'settable at run time (morphing)'),
-    Spec('dt', 0.1, 'control and smoother step Δt, s', low=0.0, low_open=True),
+    Spec('dt', 0.1, 'control and smoother step Δt, s (the plant\'s step)', low=0.0,
+         low_open=True, read_only=True),
     Spec('lam', 100.0, 'λ of the log transform', low=0.0, low_open=True),
     Spec('sigma_theta', 0.1, 'heading noise σ_θ (own and neighbours), rad/√s', low=0.0,
          low_open=True),
@@ -74,19 +78,17 @@ PARAMETERS = (
     Spec('max_odom_age', 1.0, 'odometry older than this (s) on arrival is dropped', low=0.0,
          low_open=True),
     Spec('frame_id', 'map', 'world frame of every odom; other frames are dropped'),
-    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
-    Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)'),
+    # the type and QoS of a publisher are fixed: its subscribers would be orphaned
+    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
+         read_only=True),
+    Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)',
+         read_only=True),
     Spec('publish_path', True, 'publish the predicted smoothed trajectory as markers'),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
 )
 
 READY_TOPIC = 'formation_agent/ready'
 
-#: Parameters of the model and cost that may change at run time (the next solve uses them);
-#: the others are fixed at start-up, except ``nominal_distances`` (morphing).
-RUNTIME_PARAMETERS = frozenset({'lam', 'sigma_theta', 'sigma_v', 'q', 'beta', 'horizon',
-                                'eps_r', 'eps_theta_deg', 'eps_v', 'k_p', 'k_v'})
-_SPECS = {spec.name: spec for spec in PARAMETERS}
 
 
 def formation_parameters(p: dict) -> FormationParameters:
@@ -109,33 +111,38 @@ def check_distances(neighbours: list[str], distances) -> np.ndarray:
     return d
 
 
-class FormationAgentNode(Node):
-    """Thin ROS adapter around :func:`sdc_guidance.smoothing.path_integral.control`."""
+def check_horizons(horizons) -> None:
+    if not horizons or any(t <= 0 or not math.isfinite(t) for t in horizons):
+        raise ParameterError("parameter 'cuf_horizons' must be positive times")
+
+
+class FormationAgentNode(ManagedNode):
+    """Thin ROS adapter around :func:`sdc_guidance.smoothing.path_integral.control`; a
+    lifecycle node (:class:`~sdc_guidance.nodes.managed.ManagedNode`): configure compiles the
+    smoother kernels."""
 
     def __init__(self, **kwargs):
-        super().__init__('formation_agent', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
+        super().__init__('formation_agent', PARAMETERS, **kwargs)
+
+    def configure(self) -> None:
+        p = self.params
         self.neighbours = [n.strip('/') for n in p['neighbours'] if n.strip('/')]
         if not self.neighbours:
             raise ParameterError("parameter 'neighbours' must list at least one namespace")
         if len(set(self.neighbours)) != len(self.neighbours):
             raise ParameterError(f"parameter 'neighbours' has duplicates: {self.neighbours}")
         self.delta = check_distances(self.neighbours, p['nominal_distances'])
-        if any(t <= 0 or not math.isfinite(t) for t in p['cuf_horizons']) or \
-                not p['cuf_horizons']:
-            raise ParameterError("parameter 'cuf_horizons' must be positive times")
+        check_horizons(p['cuf_horizons'])
         self.core = formation_parameters(p)
         if p['mode'] != 'reference':
             # numba compiles on first use (seconds; cached on disk after the first run): do it
             # now, before any subscription or the ready signal, so no command is late for it
-            seconds = path_integral.warm_up()
-            self.get_logger().info(f'smoother: {path_integral.BACKEND}, ready in {seconds:.2f} s')
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+            self.warm_up()
 
         qos = contract_qos()
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
-        self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
-                                             contract_qos(p['transient_local']))
+        self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
+                                                       contract_qos(p['transient_local']))
         self.path_pub = self.create_publisher(MarkerArray, 'predicted_path', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         frame = p['frame_id']
@@ -147,7 +154,7 @@ class FormationAgentNode(Node):
                         for n in self.neighbours]
         self.ready = ReadySignal(self, READY_TOPIC, inputs_matched(self.inputs))
         self.create_timer(0.02, self.on_wait_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
+        self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
 
         self.own = None               # (stamp, x, y, θ, v, child_frame)
         self.pending_since = None     # wall time the current own odometry started waiting
@@ -161,29 +168,30 @@ class FormationAgentNode(Node):
         self.get_logger().info(f'{p["mode"]} formation agent observing {self.neighbours} at '
                                f'{self.delta.tolist()} m')
 
-    # ---- parameters ------------------------------------------------------------------------
-    def on_set_parameters(self, params) -> SetParametersResult:
-        """Morph (``nominal_distances``) or retune (:data:`RUNTIME_PARAMETERS`) atomically:
-        every value of one request is checked before any is used."""
-        values, delta = dict(self.params), self.delta
-        try:
-            for param in params:
-                if param.name == 'nominal_distances':
-                    delta = check_distances(self.neighbours, param.value)
-                elif param.name in RUNTIME_PARAMETERS:
-                    values[param.name] = _SPECS[param.name].check(param.value)
-                elif param.name in _SPECS:
-                    raise ParameterError(f'{param.name} is fixed at start-up')
-            core = formation_parameters(values)
-        except (ParameterError, ValueError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        if delta is not self.delta:
-            self.get_logger().info(f'nominal distances now {delta.tolist()} m')
-        changed = {k: v for k, v in values.items() if v != self.params[k]}
-        if changed:
-            self.get_logger().info(f'parameters now {changed}')
-        self.params, self.core, self.delta = values, core, delta
-        return SetParametersResult(successful=True)
+    def warm_up(self) -> None:
+        seconds = path_integral.warm_up()
+        self.get_logger().info(f'smoother: {path_integral.BACKEND}, ready in {seconds:.2f} s')
+
+    def release_resources(self) -> None:
+        self.core = self._staged = None
+
+    # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) --------------------
+    def validate_parameters(self, new: dict, changed: dict) -> None:
+        """Morph (``nominal_distances``) or retune the model, cost and tolerances: the whole
+        request is checked, and the smoother compiled for a mode that needs it, before any
+        of it is used."""
+        delta = check_distances(self.neighbours, new['nominal_distances'])
+        check_horizons(new['cuf_horizons'])
+        self._staged = (formation_parameters(new), delta)
+        if changed.get('mode', 'reference') != 'reference':
+            self.warm_up()            # at once if already compiled (or cached on disk)
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        p = self.params
+        self.core, self.delta = self._staged
+        for gate in (self.own_gate, *self.gates.values()):
+            gate.max_age, gate.frame_id = p['max_odom_age'], p['frame_id']
+        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
 
     # ---- inputs ----------------------------------------------------------------------------
     def now_seconds(self) -> float:
@@ -230,6 +238,9 @@ class FormationAgentNode(Node):
 
     def try_command(self, force: bool) -> None:
         if self.own is None or self.own[0] <= self.answered:
+            return
+        if self.withhold():             # inactive: this stamp is not answered
+            self.answered, self.pending_since = self.own[0], None
             return
         stamp = self.own[0]
         live = self.live_neighbours(stamp)
@@ -324,11 +335,13 @@ class FormationAgentNode(Node):
         message = 'in formation' if self.last['in_formation'] else 'forming'
         if self.dropped:
             message += f'; dropped {",".join(sorted(self.dropped))}'
-        self.diag_pub.publish(make_diagnostics(
+        self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: formation',
-            self.get_fully_qualified_name(), level[0], message, values))
+            self.get_fully_qualified_name(), level[0], message, values)))
 
     def shutdown_report(self) -> str:
+        if not hasattr(self, 'own_gate'):
+            return 'never configured'
         dropped = sum(sum(g.rejected.values()) for g in [self.own_gate, *self.gates.values()])
         return f'published {self.commands_sent} commands, dropped {dropped} inputs'
 

@@ -110,8 +110,9 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
     :class:`ParameterError` to refuse, and may prepare what the change needs).  Only then are
     the values written into ``params`` and ``node.on_parameters_changed(changed)`` called to
     rebuild what depends on them (timers, the law).  A refused request changes nothing and
-    its reason names the parameter.  Read-only parameters never get here: rclpy refuses them
-    first.  Parameters not in ``specs`` (``use_sim_time``) are left to rclpy.
+    its reason names the parameter.  A managed node (:mod:`sdc_guidance.nodes.managed`) that
+    is not configured only stores the checked values.  Read-only parameters never get here:
+    rclpy refuses them first.  Parameters not in ``specs`` (``use_sim_time``) are left to rclpy.
 
     Register it after :func:`declare`: rclpy also calls the callback for declarations.
     """
@@ -124,7 +125,10 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
                 spec = by_name.get(param.name)
                 if spec is not None:
                     changed[spec.name] = spec.check(_as_declared(spec, param.value))
-            if changed:
+            # a managed node that is not configured only stores the values: configure
+            # validates them together and builds from them
+            built = getattr(node, 'configured', True)
+            if changed and built:
                 validate = getattr(node, 'validate_parameters', None)
                 if validate is not None:
                     validate({**params, **changed}, changed)
@@ -133,7 +137,7 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
         if changed:
             params.update(changed)
             hook = getattr(node, 'on_parameters_changed', None)
-            if hook is not None:
+            if hook is not None and built:
                 hook(changed)
             node.get_logger().info('parameters now ' + ', '.join(
                 f'{k}={v!r}' for k, v in changed.items()))
@@ -146,4 +150,5 @@ def use_sim_time_read_only(node: Node, why: str) -> None:
     """Make rclpy's own ``use_sim_time`` read-only on ``node`` (a clock source, or a node
     that decides at start-up how it follows the clock), saying ``why`` in its description."""
     node.set_descriptor('use_sim_time', ParameterDescriptor(
-        description=f'use /clock as the node clock [read-only: {why}]', read_only=True))
+        type=node.describe_parameter('use_sim_time').type, read_only=True,
+        description=f'use /clock as the node clock [read-only: {why}]'))

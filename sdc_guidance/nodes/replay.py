@@ -47,49 +47,58 @@ from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackError, Pl
                                      ScheduledMessage, parse_adapt_entries,
                                      parse_count_entries, parse_remap_entries, topics_summary)
 from sdc_guidance.nodes.messages import contract_qos
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
+                                           use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
 
+# What is played is fixed at start-up (read-only); rate and the lockstep wait apply live.
 PARAMETERS = (
-    Spec('bag', '', 'bag directory (metadata.yaml + .mcap) or .mcap file to play (required)'),
+    Spec('bag', '', 'bag directory (metadata.yaml + .mcap) or .mcap file to play (required)',
+         read_only=True),
     Spec('rate', 1.0, 'bag seconds per wall second', low=0.0, low_open=True),
-    Spec('start_offset', 0.0, "start this many s after the bag's first message", low=0.0),
-    Spec('duration', 0.0, 'play this many s of bag time; 0 = to the end', low=0.0),
-    Spec('topics', STRING_ARRAY, 'recorded topics to play; empty = all'),
+    Spec('start_offset', 0.0, "start this many s after the bag's first message", low=0.0,
+         read_only=True),
+    Spec('duration', 0.0, 'play this many s of bag time; 0 = to the end', low=0.0, read_only=True),
+    Spec('topics', STRING_ARRAY, 'recorded topics to play; empty = all', read_only=True),
     Spec('remap', STRING_ARRAY, "'recorded:=published' names (relative names resolve in the "
-         "node namespace); ROS -r rules apply as well"),
+         "node namespace); ROS -r rules apply as well", read_only=True),
     Spec('adapt', STRING_ARRAY, "'recorded_topic=adapter' converts its type, adapters: "
          'pose_to_point (PoseStamped -> PointStamped), odometry_to_point (Odometry -> '
-         'PointStamped)'),
-    Spec('loop', False, 'start over after the last message'),
-    Spec('start_paused', False, 'wait for ~/resume before the first message'),
+         'PointStamped)', read_only=True),
+    Spec('loop', False, 'start over after the last message', read_only=True),
+    Spec('start_paused', False, 'wait for ~/resume before the first message', read_only=True),
     Spec('publish_clock', True, 'publish /clock from bag time (then a recorded /clock is not '
-         'replayed)'),
+         'replayed)', read_only=True),
     Spec('clock_frequency', 100.0, '/clock messages per wall second between bag messages',
-         low=0.0, low_open=True),
+         low=0.0, low_open=True, read_only=True),
     Spec('default_qos_depth', 100, 'keep-last depth for topics the bag stores no QoS for',
-         low=1),
+         low=1, read_only=True),
     Spec('required_subscribers', STRING_ARRAY, "start once each 'topic=count' (published "
-         'names) has that many matched subscriptions'),
+         'names) has that many matched subscriptions', read_only=True),
     Spec('start_triggers', [''], 'also wait for True on each of these std_msgs/Bool topics '
-         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = do not wait"),
-    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = do not wait",
+         read_only=True),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True,
+         read_only=True),
     Spec('lockstep', False, 'after each lockstep_input message wait for the lockstep_output '
-         'message with its stamp, ignoring recorded timing'),
-    Spec('lockstep_input', 'odom', 'published topic whose messages must be answered'),
-    Spec('lockstep_output', 'cmd_vel', 'topic answering them, matched by header stamp'),
+         'message with its stamp, ignoring recorded timing', read_only=True),
+    Spec('lockstep_input', 'odom', 'published topic whose messages must be answered',
+         read_only=True),
+    Spec('lockstep_output', 'cmd_vel', 'topic answering them, matched by header stamp',
+         read_only=True),
     Spec('lockstep_output_type', 'geometry_msgs/msg/TwistStamped',
-         'message type of lockstep_output'),
+         'message type of lockstep_output', read_only=True),
     Spec('lockstep_timeout', 2.0, 'wall time to wait for an answer, s; then publish the '
          "step's messages again (lockstep_retries times), then go on", low=0.0, low_open=True),
     Spec('lockstep_retries', 1, 'how often an unanswered step is published again (a consumer '
          'drops what it already had as out of order)', low=0),
     Spec('transient_local', False, 'subscribe lockstep_output transient-local, so an answer '
-         "sent before its writer matched us is not lost (the writer must offer it)"),
+         "sent before its writer matched us is not lost (the writer must offer it)",
+         read_only=True),
 )
 
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
@@ -121,6 +130,8 @@ class ReplayNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: replay is the source "
                                  'of /clock')
+        use_sim_time_read_only(self, 'replay is the source of /clock')
+        apply_live(self, PARAMETERS, self.params)
         if not p['bag']:
             raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
                                  'directory or .mcap file>')
@@ -237,6 +248,13 @@ class ReplayNode(Node):
         if not self.publishers_by_source:
             raise ParameterError(f"parameter 'topics': nothing to play in {self.params['bag']} "
                                  f'(skipped: {self.player.skipped or "none"})')
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        """A new ``rate`` applies from the current playback time on."""
+        if 'rate' in changed and self.clock is not None:
+            now = time.monotonic()
+            self.clock.hold(self.clock.play_time_ns(now), now)
+            self.clock.rate = float(changed['rate'])
 
     # ---- services and inputs ------------------------------------------------------------------
     def _set_paused(self, paused: bool, response: Trigger.Response) -> Trigger.Response:

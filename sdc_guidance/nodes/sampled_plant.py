@@ -40,7 +40,8 @@ from std_msgs.msg import Empty
 
 from sdc_guidance import contract
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
+                                           use_sim_time_read_only)
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
@@ -49,34 +50,38 @@ from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 EXAMPLE_VALUE = -1.0
 _NS = 1_000_000_000
 
+# A run's scenario is fixed at start-up (read-only); the lockstep wait and the hold after a
+# timeout apply live.
 PARAMETERS = (
     Spec('system', 'cart', "'linear' (Tabuada's system, §7.5.1) or 'cart' (eq. 7.52)",
-         choices=EXAMPLES),
+         choices=EXAMPLES, read_only=True),
     Spec('sigma', EXAMPLE_VALUE, 'constant noise intensity sigma; -1 = the seed\'s (linear '
-         '0.1, cart 0.4)', low=EXAMPLE_VALUE),
+         '0.1, cart 0.4)', low=EXAMPLE_VALUE, read_only=True),
     Spec('sigma_x', EXAMPLE_VALUE, 'linear: state-proportional noise sigma_x; -1 = 0.1',
-         low=EXAMPLE_VALUE),
+         low=EXAMPLE_VALUE, read_only=True),
     Spec('initial_state', [0.0], 'x(0); [0.0] (one value) = a random direction (seeded) of '
-         'norm initial_norm'),
-    Spec('initial_norm', 5.0, '|x(0)| when initial_state is not given', low=0.0),
+         'norm initial_norm', read_only=True),
+    Spec('initial_norm', 5.0, '|x(0)| when initial_state is not given', low=0.0, read_only=True),
     Spec('step', 1e-3, 'Euler-Maruyama step, s; keep it far below the shortest tau_i '
-         '(cart ~0.02 s; the linear system needs ~2e-5 s)', low=0.0, high=1.0, low_open=True),
+         '(cart ~0.02 s; the linear system needs ~2e-5 s)', low=0.0, high=1.0, low_open=True,
+         read_only=True),
     Spec('clock_period', 0.01, 'sim time between /clock messages while integrating, s',
-         low=0.0, low_open=True),
-    Spec('duration', 10.0, 'simulated time to run, s', low=0.0, low_open=True),
+         low=0.0, low_open=True, read_only=True),
+    Spec('duration', 10.0, 'simulated time to run, s', low=0.0, low_open=True, read_only=True),
     Spec('lockstep_timeout', 2.0, 'wall time to wait for a control, a schedule or a request, '
          's', low=0.0, low_open=True),
     Spec('timeout_hold', 0.1, 'after a timeout, hold the input this long and sample again, s',
          low=0.0, low_open=True),
     Spec('required_subscribers', [f'{contract.STATE}=1'], "start once each 'topic=count' has "
-         'that many subscribers (e.g. the controller and a recorder)'),
+         'that many subscribers (e.g. the controller and a recorder)', read_only=True),
     Spec('start_triggers', [contract.SELF_TRIGGER_READY], 'also wait for True on each of these '
-         "latched std_msgs/Bool topics; [''] = none"),
-    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+         "latched std_msgs/Bool topics; [''] = none", read_only=True),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True,
+         read_only=True),
     Spec('transient_local', False, 'subscribe control and next_update transient-local (the '
-         'controller must publish them transient-local)'),
-    Spec('frame_id', '', 'header.frame_id of the published state'),
-    Spec('seed', 1, 'random seed (initial direction, Wiener increments)', low=0),
+         'controller must publish them transient-local)', read_only=True),
+    Spec('frame_id', '', 'header.frame_id of the published state', read_only=True),
+    Spec('seed', 1, 'random seed (initial direction, Wiener increments)', low=0, read_only=True),
 )
 
 
@@ -89,6 +94,8 @@ class SampledPlantNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: the plant is the "
                                  'source of /clock')
+        use_sim_time_read_only(self, 'the plant is the source of /clock')
+        apply_live(self, PARAMETERS, self.params)
         overrides = {k: p[k] for k in ('sigma', 'sigma_x') if p[k] != EXAMPLE_VALUE}
         self.example = ex = example(p['system'], **overrides)
         n = len(ex.state_names)

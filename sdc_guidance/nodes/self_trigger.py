@@ -21,6 +21,11 @@ request, which makes the loop over DDS deterministic; a real sensor just answers
 A sample that is not finite, has the wrong number of values or other names, the wrong frame,
 or is stale, out of order or from the future is dropped, counted (diagnostics) and answered by
 an immediate new request, never by a control.
+
+Lifecycle (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): while inactive
+samples are withheld (no control, schedule or request; counted); activating again requests a
+fresh sample.  Every parameter applies live (the rule and its constants, rebuilt as a whole)
+or is read-only (``system``, ``transient_local``, ``use_sim_time``).
 """
 from __future__ import annotations
 
@@ -31,7 +36,6 @@ from functools import partial
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
@@ -39,7 +43,8 @@ from std_msgs.msg import Empty
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, stamp_to_seconds
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.managed import ManagedNode
+from sdc_guidance.nodes.parameters import ParameterError, Spec, use_sim_time_read_only
 from sdc_guidance.nodes.ready import ReadySignal
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.trigger.analytic import TriggerParams
@@ -51,7 +56,8 @@ EXAMPLE_VALUE = -1.0
 
 PARAMETERS = (
     Spec('system', 'cart', "the §7.5 example whose feedback is applied: 'linear' (Tabuada, "
-         "u = x1 - 4 x2) or 'cart' (eq. 7.52, u = [k1 x1, k2 x2])", choices=EXAMPLES),
+         "u = x1 - 4 x2) or 'cart' (eq. 7.52, u = [k1 x1, k2 x2])", choices=EXAMPLES,
+         read_only=True),   # it fixes the state and input names the plant exchanges
     Spec('rule', 'ab', "'ab' = Theorem 7.4.1 (A, B; noise need not vanish), 'cd' = Theorem "
          "7.4.2 (C, D; g(0,0) = 0), 'periodic' = the periodic rule of §7.5.1",
          choices=('ab', 'cd', 'periodic')),
@@ -74,7 +80,7 @@ PARAMETERS = (
     Spec('max_sample_age', 1.0, 'samples older than this (s) on arrival are dropped',
          low=0.0, low_open=True),
     Spec('transient_local', False, 'publish control, ~/next_update and sample_request '
-         'transient-local, so a recorder matched late still gets them'),
+         'transient-local, so a recorder matched late still gets them', read_only=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s (node clock)', low=0.0,
          low_open=True),
 )
@@ -108,29 +114,44 @@ def rule_parameters(p: dict) -> tuple[object, TriggerParams]:
     return ex, params
 
 
-class SelfTriggerNode(Node):
-    """Thin ROS adapter around the example's feedback and :class:`InterExecutionRule`."""
+#: Live parameters that rebuild the feedback and the rule.
+RULE_PARAMETERS = frozenset({'rule', 'placement', 'K', 'L_m', 'theta', 'd_alpha', 'k1', 'k2'})
+
+
+def build_rule(p: dict):
+    """(example, rule constants, :class:`InterExecutionRule`) for validated parameters."""
+    ex, params = rule_parameters(p)
+    return ex, params, InterExecutionRule(params, 'ab' if p['rule'] == 'ab' else 'cd')
+
+
+class SelfTriggerNode(ManagedNode):
+    """Thin ROS adapter around the example's feedback and :class:`InterExecutionRule`; a
+    lifecycle node (:class:`~sdc_guidance.nodes.managed.ManagedNode`)."""
 
     def __init__(self, **kwargs):
-        super().__init__('self_trigger', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        self.example, self.rule_params = rule_parameters(p)
-        self.rule = InterExecutionRule(self.rule_params, 'ab' if p['rule'] == 'ab' else 'cd')
+        super().__init__('self_trigger', PARAMETERS, **kwargs)
+        # how requests follow the clock (timer or /clock) is decided at configure
+        use_sim_time_read_only(self, 'requests follow the clock chosen at start-up')
+
+    def configure(self) -> None:
+        p = self.params
+        self.example, self.rule_params, self.rule = build_rule(p)
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
 
         qos = contract_qos()
         out_qos = contract_qos(p['transient_local'])
-        self.control_pub = self.create_publisher(JointState, contract.CONTROL, out_qos)
-        self.schedule_pub = self.create_publisher(Time, contract.NEXT_UPDATE, out_qos)
+        self.control_pub = self.create_lifecycle_publisher(JointState, contract.CONTROL, out_qos)
+        self.schedule_pub = self.create_lifecycle_publisher(Time, contract.NEXT_UPDATE, out_qos)
         # the plant subscribes volatile (no old requests); a recorder re-subscribes transient-
         # local and so also gets the first request, sent before it was matched
-        self.request_pub = self.create_publisher(Empty, contract.SAMPLE_REQUEST, out_qos)
+        self.request_pub = self.create_lifecycle_publisher(Empty, contract.SAMPLE_REQUEST,
+                                                           out_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state, qos)
         if self.sim_time:
             # request on sim time: compare the schedule with /clock itself, in one callback
             self.create_subscription(ClockMsg, contract.CLOCK, self.on_clock, qos)
-        self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
+        self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
         # latched True once state has a publisher and control, sample_request a subscriber:
         # a plant waits for it, as the simulator waits for tracker/ready (one-sided matching)
         self.ready = ReadySignal(self, contract.SELF_TRIGGER_READY, self.peers_matched)
@@ -148,6 +169,32 @@ class SelfTriggerNode(Node):
             f'{self.rule_params.K:g}, L_m = {self.rule_params.L_m:g}, theta = '
             f'{self.rule_params.theta:g}, d_alpha = {self.rule_params.d_alpha:g}')
 
+    def release_resources(self) -> None:
+        self.rule = self._staged = None
+        self.request_timer = self.request_at_ns = None
+
+    def activate(self) -> None:
+        if getattr(self, 'updates', 0) > 0:
+            self.request_sample()      # after a pause: the loop goes on from a fresh sample
+
+    def deactivate(self) -> None:
+        self.cancel_request()
+
+    # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    def validate_parameters(self, new: dict, changed: dict) -> None:
+        """Build the rule a request asks for (refusing constants the theorems exclude)."""
+        if new['system'] != 'cart' and changed.keys() & {'k1', 'k2'}:
+            raise ParameterError("parameters 'k1', 'k2' are gains of the cart system, "
+                                 f"not of {new['system']!r}")
+        self._staged = build_rule(new) if changed.keys() & RULE_PARAMETERS else None
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        p = self.params
+        if self._staged is not None:
+            self.example, self.rule_params, self.rule = self._staged
+        self.gate.max_age, self.gate.frame_id = p['max_sample_age'], p['frame_id'] or None
+        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+
     def peers_matched(self) -> bool:
         return (self.state_sub.get_publisher_count() > 0 and
                 self.control_pub.get_subscription_count() > 0 and
@@ -158,6 +205,8 @@ class SelfTriggerNode(Node):
 
     # ---- samples ---------------------------------------------------------------------------------
     def on_state(self, msg: JointState) -> None:
+        if self.withhold():
+            return                      # inactive: neither control nor schedule nor request
         names = tuple(msg.name)
         values = tuple(msg.position)
         stamp = stamp_to_seconds(msg.header.stamp)
@@ -193,12 +242,16 @@ class SelfTriggerNode(Node):
         self.last_stamp = stamp
         self.arm_request(next_ns)
 
-    def arm_request(self, next_ns: int) -> None:
-        """Request the next sample at ``next_ns`` on the node clock."""
+    def cancel_request(self) -> None:
         if self.request_timer is not None:
             self.request_timer.cancel()
             self.destroy_timer(self.request_timer)
             self.request_timer = None
+        self.request_at_ns = None
+
+    def arm_request(self, next_ns: int) -> None:
+        """Request the next sample at ``next_ns`` on the node clock."""
+        self.cancel_request()
         if self.sim_time:
             self.request_at_ns = next_ns      # on_clock publishes the request
             return
@@ -238,12 +291,14 @@ class SelfTriggerNode(Node):
                   'placement': self.params['placement'], **self.tau_summary(),
                   'state_dropped_bad_shape': self.dropped_shape}
         values.update(self.gate.report())
-        self.diag_pub.publish(make_diagnostics(
+        self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: self-trigger',
             self.get_fully_qualified_name(), level[0],
-            'sampling' if dropped == 0 else f'{dropped} samples dropped', values))
+            'sampling' if dropped == 0 else f'{dropped} samples dropped', values)))
 
     def shutdown_report(self) -> str:
+        if not hasattr(self, 'gate'):
+            return 'never configured'
         s = self.tau_summary()
         dropped = sum(self.gate.rejected.values()) + self.dropped_shape
         text = f"{s['updates']} updates, {s['requests']} requests, dropped {dropped} samples"

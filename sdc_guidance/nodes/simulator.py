@@ -26,7 +26,8 @@ from sdc_guidance import contract
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
                                          ready_signal_qos, seconds_to_stamp,
                                          stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
+                                           use_sim_time_read_only)
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
@@ -35,55 +36,66 @@ from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, Stationar
 from sdc_guidance.sim.wind_world import WindWorld
 from sdc_guidance.sim.world import TrackingWorld
 
+# A run's scenario is fixed at start-up (read-only); the lockstep wait applies live.
 PARAMETERS = (
-    Spec('speed', 10.0, 'vehicle speed, m/s', low=0.0, low_open=True),
+    Spec('speed', 10.0, 'vehicle speed, m/s', low=0.0, low_open=True, read_only=True),
     Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; commands are clipped to it',
-         low=0.0, low_open=True),
+         low=0.0, low_open=True, read_only=True),
     Spec('step', 0.05, 'simulated time per step, s (command zero-order hold)',
-         low=0.0, high=10.0, low_open=True),
-    Spec('duration', 200.0, 'simulated time to run, s; 0 = until stopped', low=0.0),
-    Spec('lockstep', True, 'wait for the command to each state before stepping'),
+         low=0.0, high=10.0, low_open=True, read_only=True),
+    Spec('duration', 200.0, 'simulated time to run, s; 0 = until stopped', low=0.0,
+         read_only=True),
+    Spec('lockstep', True, 'wait for the command to each state before stepping', read_only=True),
     Spec('lockstep_timeout', 2.0, 'wall time to wait for that command, s; then hold the '
          'previous command', low=0.0, low_open=True),
     Spec('real_time_factor', 1.0, 'sim/wall speed when lockstep is false', low=0.0,
-         low_open=True),
+         low_open=True, read_only=True),
     Spec('required_subscribers', ['odom=1'], "start once each 'topic=count' has that many "
-         'subscribers (e.g. the tracker and a recorder); cmd_vel counts include the simulator'),
+         'subscribers (e.g. the tracker and a recorder); cmd_vel counts include the simulator',
+         read_only=True),
     Spec('start_triggers', [''], "also wait for True on each of these std_msgs/Bool topics "
-         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = none"),
-    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True),
+         "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = none", read_only=True),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True,
+         read_only=True),
     Spec('transient_local', False, 'subscribe cmd_vel transient-local, so a command sent before '
-         "the controller's writer matched us is not lost (it must publish transient-local)"),
-    Spec('frame_id', 'map', 'world frame of odom and target topics'),
-    Spec('child_frame_id', 'base_link', 'vehicle body frame'),
-    Spec('stamped_cmd_vel', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)'),
-    Spec('vehicle_x', -80.0, 'initial vehicle x, m'),
-    Spec('vehicle_y', 0.0, 'initial vehicle y, m'),
-    Spec('vehicle_heading', math.pi / 2, 'initial heading, rad (REP 103: CCW from x)'),
+         "the controller's writer matched us is not lost (it must publish transient-local)",
+         read_only=True),
+    Spec('frame_id', 'map', 'world frame of odom and target topics', read_only=True),
+    Spec('child_frame_id', 'base_link', 'vehicle body frame', read_only=True),
+    Spec('stamped_cmd_vel', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)',
+         read_only=True),
+    Spec('vehicle_x', -80.0, 'initial vehicle x, m', read_only=True),
+    Spec('vehicle_y', 0.0, 'initial vehicle y, m', read_only=True),
+    Spec('vehicle_heading', math.pi / 2, 'initial heading, rad (REP 103: CCW from x)',
+         read_only=True),
     Spec('target_model', 'brownian', 'target motion',
-         choices=('brownian', 'sinusoidal', 'stationary')),
-    Spec('target_noise', 5.0, 'Brownian target noise sigma, m/sqrt(s)', low=0.0),
-    Spec('target_speed', 4.0, 'sinusoidal target speed, m/s', low=0.0),
+         choices=('brownian', 'sinusoidal', 'stationary'), read_only=True),
+    Spec('target_noise', 5.0, 'Brownian target noise sigma, m/sqrt(s)', low=0.0, read_only=True),
+    Spec('target_speed', 4.0, 'sinusoidal target speed, m/s', low=0.0, read_only=True),
     Spec('observation', 'always', "observation process; 'once' = seen at t = 0 only",
-         choices=('always', 'exponential', 'alternating', 'once')),
-    Spec('loss_rate', 0.01, 'lambda_12: rate of losing the target, 1/s', low=0.0),
+         choices=('always', 'exponential', 'alternating', 'once'), read_only=True),
+    Spec('loss_rate', 0.01, 'lambda_12: rate of losing the target, 1/s', low=0.0, read_only=True),
     Spec('recovery_rate', 0.1, 'lambda_21: rate of finding it again, 1/s', low=0.0,
-         low_open=True),
-    Spec('seen_duration', 10.0, 'alternating: seen period, s', low=0.0, low_open=True),
-    Spec('unseen_duration', 5.0, 'alternating: unseen period, s', low=0.0),
-    Spec('seed', 1, 'random seed (target motion, observation process, wind)', low=0),
+         low_open=True, read_only=True),
+    Spec('seen_duration', 10.0, 'alternating: seen period, s', low=0.0, low_open=True,
+         read_only=True),
+    Spec('unseen_duration', 5.0, 'alternating: unseen period, s', low=0.0, read_only=True),
+    Spec('seed', 1, 'random seed (target motion, observation process, wind)', low=0,
+         read_only=True),
     Spec('wind_model', 'none', "'none' = the tracking scenario; 'w1' (Brownian wind) or 'w2' "
          "(wind of known speed, diffusing direction) = fly to the goal in wind (seed ch. 5)",
-         choices=('none', 'w1', 'w2')),
-    Spec('goal_x', 0.0, 'wind scenario: goal x, m'),
-    Spec('goal_y', 0.0, 'wind scenario: goal y, m'),
+         choices=('none', 'w1', 'w2'), read_only=True),
+    Spec('goal_x', 0.0, 'wind scenario: goal x, m', read_only=True),
+    Spec('goal_y', 0.0, 'wind scenario: goal y, m', read_only=True),
     Spec('target_radius', 0.1, 'wind scenario: radius delta of the target disc, m', low=0.0,
-         low_open=True),
-    Spec('wind_intensity', 0.1, 'W1: sigma_W, m/sqrt(s)', low=0.0),
-    Spec('wind_speed', 0.5, 'W2: v_w, m/s', low=0.0),
-    Spec('direction_intensity', 0.1, 'W2: sigma_theta, rad/sqrt(s)', low=0.0),
-    Spec('wind_direction', 0.0, 'W2: initial direction the wind blows toward, rad'),
-    Spec('stop_at_goal', True, 'wind scenario: end the run when the vehicle enters the disc'),
+         low_open=True, read_only=True),
+    Spec('wind_intensity', 0.1, 'W1: sigma_W, m/sqrt(s)', low=0.0, read_only=True),
+    Spec('wind_speed', 0.5, 'W2: v_w, m/s', low=0.0, read_only=True),
+    Spec('direction_intensity', 0.1, 'W2: sigma_theta, rad/sqrt(s)', low=0.0, read_only=True),
+    Spec('wind_direction', 0.0, 'W2: initial direction the wind blows toward, rad',
+         read_only=True),
+    Spec('stop_at_goal', True, 'wind scenario: end the run when the vehicle enters the disc',
+         read_only=True),
 )
 
 
@@ -123,6 +135,8 @@ class SimulatorNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: the simulator is "
                                  'the source of /clock')
+        use_sim_time_read_only(self, 'the simulator is the source of /clock')
+        apply_live(self, PARAMETERS, self.params)
         self.world = build_world(p)
         # outputs volatile: the start gate checks their matching from this (the writer) side
         qos = contract_qos()

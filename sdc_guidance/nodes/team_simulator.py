@@ -30,34 +30,41 @@ from sdc_guidance import contract
 from sdc_guidance.models.team import team_distances
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
                                          seconds_to_stamp, stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
+                                           use_sim_time_read_only)
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
 
+# A run's scenario is fixed at start-up (read-only); the lockstep wait applies live.
 PARAMETERS = (
-    Spec('agents', 5, 'number of unicycles N', low=1, high=64),
-    Spec('namespace_prefix', 'agent', 'agent i lives in namespace <prefix><i>'),
-    Spec('step', 0.1, 'simulated time per step, s', low=0.0, high=10.0, low_open=True),
-    Spec('duration', 40.0, 'simulated time to run, s', low=0.0, low_open=True),
-    Spec('sigma_theta', 0.1, 'heading noise σ_θ, rad/√s', low=0.0),
-    Spec('sigma_v', 0.1, 'speed noise σ_v, m/s/√s', low=0.0),
-    Spec('speed', 2.5, 'common initial speed, m/s', low=0.0),
+    Spec('agents', 5, 'number of unicycles N', low=1, high=64, read_only=True),
+    Spec('namespace_prefix', 'agent', 'agent i lives in namespace <prefix><i>', read_only=True),
+    Spec('step', 0.1, 'simulated time per step, s', low=0.0, high=10.0, low_open=True,
+         read_only=True),
+    Spec('duration', 40.0, 'simulated time to run, s', low=0.0, low_open=True, read_only=True),
+    Spec('sigma_theta', 0.1, 'heading noise σ_θ, rad/√s', low=0.0, read_only=True),
+    Spec('sigma_v', 0.1, 'speed noise σ_v, m/s/√s', low=0.0, read_only=True),
+    Spec('speed', 2.5, 'common initial speed, m/s', low=0.0, read_only=True),
     Spec('half_width', 10.0, 'initial positions uniform in a square of this half-width, m',
-         low=0.0, low_open=True),
-    Spec('min_separation', 2.0, 'initial pairwise distance at least this, m', low=0.0),
+         low=0.0, low_open=True, read_only=True),
+    Spec('min_separation', 2.0, 'initial pairwise distance at least this, m', low=0.0,
+         read_only=True),
     Spec('heading_spread', 45.0, 'initial headings within ± this of a random direction, deg',
-         low=0.0, high=180.0),
-    Spec('seed', 1, 'random seed (initial states, noise)', low=0),
+         low=0.0, high=180.0, read_only=True),
+    Spec('seed', 1, 'random seed (initial states, noise)', low=0, read_only=True),
     Spec('lockstep_timeout', 5.0, 'wall time to wait for all commands of a step, s', low=0.0,
          low_open=True),
     Spec('odom_subscribers', 0, 'start once every odom has this many subscribers '
-         '(0 = N: the agent and its N − 1 neighbours)', low=0),
+         '(0 = N: the agent and its N − 1 neighbours)', low=0, read_only=True),
     Spec('start_triggers', [''], "also wait for True on these latched std_msgs/Bool topics "
-         "(e.g. ['recorder/ready']); every agent's formation_agent/ready is always waited for"),
-    Spec('start_timeout', 60.0, 'wall time to wait for them, s', low=0.0, low_open=True),
-    Spec('transient_local', True, 'subscribe cmd_vel transient-local (agents publish so)'),
-    Spec('frame_id', 'map', 'world frame'),
+         "(e.g. ['recorder/ready']); every agent's formation_agent/ready is always waited for",
+         read_only=True),
+    Spec('start_timeout', 60.0, 'wall time to wait for them, s', low=0.0, low_open=True,
+         read_only=True),
+    Spec('transient_local', True, 'subscribe cmd_vel transient-local (agents publish so)',
+         read_only=True),
+    Spec('frame_id', 'map', 'world frame', read_only=True),
 )
 
 
@@ -68,6 +75,8 @@ class TeamSimulatorNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: the simulator is "
                                  'the source of /clock')
+        use_sim_time_read_only(self, 'the simulator is the source of /clock')
+        apply_live(self, PARAMETERS, self.params)
         n = p['agents']
         self.names = [f'{p["namespace_prefix"]}{i}' for i in range(n)]
         rng = np.random.default_rng(p['seed'])

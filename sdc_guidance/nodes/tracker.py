@@ -31,6 +31,12 @@ recomputed at the last odometry message that arrives no later than the scheduled
 (:class:`sdc_guidance.trigger.schedule.UpdateSchedule`), and at every message while outside the
 table (approach, evade) or before the first sighting.  Diagnostics report the updates per
 second beside the commands.
+
+Lifecycle (:mod:`sdc_guidance.nodes.managed`): configure loads and checks the table, activate
+starts commanding, deactivate withholds commands (counted, reported on /diagnostics);
+``autostart`` (default true) does configure and activate at start-up.  Every parameter applies
+live or is read-only (see PARAMETERS); a table and the speed, standoff distance and turn-rate
+bound it was solved for change together, in one request.
 """
 from __future__ import annotations
 
@@ -44,7 +50,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -54,7 +59,8 @@ from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, apply_live, declare
+from sdc_guidance.nodes.managed import ManagedNode
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.defaults import load_table
@@ -123,13 +129,15 @@ REGIME_NAMES = {None: 'waiting for target', Regime.TABLE: 'table',
                 Regime.APPROACH: 'approach (r > r_max)', Regime.EVADE: 'evade (r < r_min)'}
 
 
-class TrackerNode(Node):
-    """Thin ROS adapter around :class:`TrackingController`."""
+class TrackerNode(ManagedNode):
+    """Thin ROS adapter around :class:`TrackingController`; a lifecycle node
+    (:class:`~sdc_guidance.nodes.managed.ManagedNode`): configure loads and checks the table."""
 
     def __init__(self, **kwargs):
-        super().__init__('tracker', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        apply_live(self, PARAMETERS, self.params)
+        super().__init__('tracker', PARAMETERS, **kwargs)
+
+    def configure(self) -> None:
+        p = self.params
         self.law, self.table_path = self._load_law(p)
         self.controller = TrackingController(
             self.law, self._load_trigger(p, self.law),
@@ -138,8 +146,8 @@ class TrackerNode(Node):
 
         qos = contract_qos()
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
-        self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
-                                             contract_qos(self.params['transient_local']))
+        self.cmd_pub = self.create_lifecycle_publisher(
+            cmd_type, contract.CMD_VEL, contract_qos(self.params['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # observation first: when both are ready, the executor serves the older subscription first
@@ -202,6 +210,11 @@ class TrackerNode(Node):
                                 horizon=p['max_update_interval'])
         except PolicyTableError as exc:
             raise ParameterError(f"parameter 'update_rule': {exc}") from exc
+
+    def release_resources(self) -> None:
+        self.law = self._staged = None
+        if hasattr(self, 'controller'):
+            self.controller.law = self.controller.trigger = None
 
     # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
     def validate_parameters(self, new: dict, changed: dict) -> None:
@@ -307,6 +320,8 @@ class TrackerNode(Node):
 
     def publish_command(self, msg: Odometry, u: float, start: float) -> None:
         """cmd_vel answering ``msg`` (its stamp, its child frame) with turn rate ``u``."""
+        if self.withhold():
+            return
         self.cmd_pub.publish(make_velocity_command(
             self.params['stamped_cmd_vel'], msg.header.stamp, msg.child_frame_id,
             self.params['speed'], u))
@@ -336,15 +351,17 @@ class TrackerNode(Node):
             values.update({'latency_p50_ms': 1e3 * float(np.percentile(lat, 50)),
                            'latency_p99_ms': 1e3 * float(np.percentile(lat, 99))})
         stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(make_diagnostics(
+        self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             stamp, f'{self.get_fully_qualified_name()}: tracking',
-            self.get_fully_qualified_name(), level[0], regime, values))
+            self.get_fully_qualified_name(), level[0], regime, values)))
         if c.target is not None:
             lost = math.isfinite(tau) and tau > self.params['lost_after']
             self.marker_pub.publish(standoff_markers(stamp, self.params['frame_id'], *c.target,
                                                      self.params['nominal_distance'], lost))
 
     def shutdown_report(self) -> str:
+        if not hasattr(self, 'controller'):
+            return 'never configured'
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
         schedule = self.controller.schedule
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '

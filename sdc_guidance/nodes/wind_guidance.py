@@ -13,6 +13,10 @@ every accepted odometry with a command stamped with its stamp, which a lockstep 
 waits for; ``command_rate`` > 0 publishes at that fixed rate on the node clock from the latest
 odometry.  Diagnostics report the distance to the goal, arrival inside delta and the
 time-to-go estimate (the table's expected time; T_DV for OPP).
+
+Lifecycle (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure loads
+the table, deactivate withholds commands.  Every parameter applies live (a table together with
+the parameters it was solved for, in one request) or is read-only.
 """
 from __future__ import annotations
 
@@ -24,7 +28,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -34,7 +37,8 @@ from sdc_guidance.nodes.markers import SEEN, circle_marker, point_marker
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          ready_signal_qos, stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.managed import ManagedNode
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
@@ -60,8 +64,11 @@ PARAMETERS = (
     Spec('command_rate', 0.0, 'Hz on the node clock; 0 = one command per accepted odometry',
          low=0.0),
     Spec('frame_id', 'map', 'frame of odom, goal and wind; other frames are dropped'),
-    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
-    Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)'),
+    # the type and QoS of a publisher are fixed: its subscribers would be orphaned
+    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
+         read_only=True),
+    Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)',
+         read_only=True),
     Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped', low=0.0,
          low_open=True),
     Spec('max_wind_age', 5.0, 'a wind estimate older than this (s) is not used', low=0.0,
@@ -71,6 +78,12 @@ PARAMETERS = (
 )
 
 TABLE_MODEL = {'w1': 'wind_w1', 'w2': 'wind_w2'}
+
+#: Live parameters that rebuild the law: a table and the parameters it was solved for change
+#: together (one request), or the table check refuses the request.
+LAW_PARAMETERS = frozenset({'law', 'wind_model', 'policy_table', 'interpolation', 'speed',
+                            'min_turn_radius', 'target_radius', 'wind_intensity', 'wind_speed',
+                            'direction_intensity'})
 
 
 def build_law(p: dict):
@@ -106,33 +119,36 @@ def default_wind_table_path(model: str) -> str:
     return str(resources.files('sdc_guidance') / 'data' / f'{model}_default.npz')
 
 
-class WindGuidanceNode(Node):
-    """Thin ROS adapter around a wind law (:mod:`sdc_guidance.policy.wind_law`)."""
+class WindGuidanceNode(ManagedNode):
+    """Thin ROS adapter around a wind law (:mod:`sdc_guidance.policy.wind_law`); a lifecycle
+    node (:class:`~sdc_guidance.nodes.managed.ManagedNode`): configure loads the table."""
 
     def __init__(self, **kwargs):
-        super().__init__('wind_guidance', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
+        super().__init__('wind_guidance', PARAMETERS, **kwargs)
+
+    def configure(self) -> None:
+        p = self.params
         self.law = build_law(p)
         self.needs_wind = getattr(self.law, 'ndim', 2) == 3
 
         qos = contract_qos()
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
-        self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
-                                             contract_qos(p['transient_local']))
+        self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
+                                                       contract_qos(p['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         self.inputs = [self.create_subscription(PointStamped, contract.GOAL, self.on_goal,
                                                 ready_signal_qos())]
+        self.wind_sub = None
         if self.needs_wind:
-            self.inputs.append(self.create_subscription(Vector3Stamped, contract.WIND,
-                                                        self.on_wind, qos))
+            self.inputs.append(self.subscribe_wind())
         # odometry last: when inputs are ready together the older subscriptions go first
         self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos))
         self.ready = ReadySignal(self, contract.WIND_GUIDANCE_READY,
                                  inputs_matched(self.inputs))
-        self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
-        if p['command_rate'] > 0:
-            self.create_timer(1.0 / p['command_rate'], self.on_command_timer)
+        self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
+        self.command_timer = None
+        self.start_command_timer()
 
         frame = p['frame_id']
         self.odom_gate = InputGate('odom', p['max_odom_age'], frame)
@@ -148,6 +164,41 @@ class WindGuidanceNode(Node):
         self.last_solve_ms = math.nan
         self.get_logger().info(f"wind guidance with law {p['law']}"
                                + (f" ({p['wind_model']} table)" if p['law'] == 'table' else ''))
+
+    def subscribe_wind(self):
+        self.wind_sub = self.create_subscription(Vector3Stamped, contract.WIND, self.on_wind,
+                                                 contract_qos())
+        return self.wind_sub
+
+    def start_command_timer(self) -> None:
+        """The fixed-rate command timer of ``command_rate`` (none for 0)."""
+        if self.command_timer is not None:
+            self.destroy_timer(self.command_timer)
+            self.command_timer = None
+        if self.params['command_rate'] > 0:
+            self.command_timer = self.create_timer(1.0 / self.params['command_rate'],
+                                                   self.on_command_timer)
+
+    def release_resources(self) -> None:
+        self.law = self._staged = None
+
+    # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    def validate_parameters(self, new: dict, changed: dict) -> None:
+        """Build the law a request asks for (refusing a table that does not match it)."""
+        self._staged = build_law(new) if changed.keys() & LAW_PARAMETERS else self.law
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        p = self.params
+        self.law = self._staged
+        self.needs_wind = getattr(self.law, 'ndim', 2) == 3
+        if self.needs_wind and self.wind_sub is None:
+            self.subscribe_wind()     # a W2 law from now on; the ready signal was W1's
+        self.odom_gate.max_age, self.wind_gate.max_age = p['max_odom_age'], p['max_wind_age']
+        for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
+            gate.frame_id = p['frame_id']
+        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        if 'command_rate' in changed:
+            self.start_command_timer()
 
     # ---- inputs -------------------------------------------------------------------------------
     def now_seconds(self) -> float:
@@ -212,6 +263,8 @@ class WindGuidanceNode(Node):
         return stamp_to_seconds(self.pose[0])
 
     def publish_command(self, stamp) -> None:
+        if self.withhold():
+            return
         start = time.perf_counter()
         rate = self.compute()
         if not math.isfinite(rate):
@@ -241,11 +294,11 @@ class WindGuidanceNode(Node):
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             values.update(gate.report())
         ok = self.goal is not None and not self.regime.startswith('no wind')
-        self.diag_pub.publish(make_diagnostics(
+        self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             stamp, f'{self.get_fully_qualified_name()}: wind guidance',
             self.get_fully_qualified_name(),
             (DiagnosticStatus.OK if ok else DiagnosticStatus.WARN)[0],
-            'arrived' if arrived else self.regime, values))
+            'arrived' if arrived else self.regime, values)))
         if self.goal is not None:
             frame = self.params['frame_id']
             self.marker_pub.publish(MarkerArray(markers=[
@@ -254,6 +307,8 @@ class WindGuidanceNode(Node):
                               self.params['target_radius'], SEEN, width=0.01)]))
 
     def shutdown_report(self) -> str:
+        if not hasattr(self, 'odom_gate'):
+            return 'never configured'
         dropped = sum(sum(g.rejected.values()) for g in
                       (self.odom_gate, self.goal_gate, self.wind_gate))
         arrival = f'{self.arrived_at:.3f}' if self.arrived_at is not None else 'none'
