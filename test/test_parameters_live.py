@@ -339,9 +339,9 @@ def test_every_parameter_is_live_or_read_only(ros_context, tmp_path, name):
 
 
 def test_tracker_table_swap_moves_speed_and_a_mismatch_is_refused(ros_context, tmp_path):
-    """Observable over DDS: the commanded speed follows a live table swap; a speed that no
-    table matches, or a table for another problem, is refused naming the parameter and
-    changes nothing."""
+    """Observable over DDS: a live table swap also moves the speed the table was solved for,
+    and the commanded speed follows; a speed or standoff distance the table was not solved
+    for is refused naming the parameter and changes nothing."""
     from test_tracker_node import Harness
     h = Harness(ros_context)
     client = ParameterClient(ros_context, h.executor, 'tracker')
@@ -355,10 +355,14 @@ def test_tracker_table_swap_moves_speed_and_a_mismatch_is_refused(ros_context, t
         assert not refused.successful and "'policy_table'" in refused.reason \
             and 'speed' in refused.reason, refused.reason
         assert client.get('speed').value == 10.0 and h.tracker.params['speed'] == 10.0
+        refused = client.set({'nominal_distance': 40.0})     # the issue's example
+        assert not refused.successful and 'nominal_distance' in refused.reason
         law = h.tracker.law
         fast = _table_copy(tmp_path / 'fast.npz', speed=12.0)
-        assert client.set({'policy_table': fast, 'speed': 12.0}).successful
-        assert h.tracker.law is not law
+        refused = client.set({'policy_table': fast, 'speed': 10.0})   # contradicts the table
+        assert not refused.successful and h.tracker.law is law
+        assert client.set({'policy_table': fast}).successful   # the swap moves speed
+        assert client.get('speed').value == 12.0 and h.tracker.law is not law
         h.send_odom(-60.0, 5.0, 1.2, stamp=h.now())
         assert h.settle(2)
         assert h.commands[-1].twist.linear.x == 12.0
@@ -370,3 +374,27 @@ def test_tracker_table_swap_moves_speed_and_a_mismatch_is_refused(ros_context, t
     finally:
         client.destroy()
         h.destroy()
+
+
+def test_wind_table_swap_moves_the_model_and_what_the_table_was_solved_for(ros_context,
+                                                                           tmp_path):
+    from sdc_guidance.nodes.wind_guidance import WindGuidanceNode
+    node = WindGuidanceNode(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    client = ParameterClient(ros_context, executor, 'wind_guidance')
+    try:
+        assert node.law.table.problem == 'wind_w1' and not node.needs_wind
+        fast = _wind_copy(tmp_path / 'fast_w2.npz', 'wind_w2', speed=2.0, wind_speed=0.7)
+        refused = client.set({'speed': 2.0})
+        assert not refused.successful and 'speed' in refused.reason
+        assert client.set({'policy_table': fast}).successful
+        assert client.get('wind_model').value == 'w2' and client.get('speed').value == 2.0
+        assert client.get('wind_speed').value == 0.7
+        assert node.law.table.problem == 'wind_w2' and node.needs_wind
+        assert node.wind_sub is not None and node.params['speed'] == 2.0
+    finally:
+        client.destroy()
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()

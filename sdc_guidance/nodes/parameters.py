@@ -13,6 +13,7 @@ from typing import Any, Iterable, Optional, Sequence
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 
 class ParameterError(ValueError):
@@ -110,7 +111,9 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
     :class:`ParameterError` to refuse, and may prepare what the change needs).  Only then are
     the values written into ``params`` and ``node.on_parameters_changed(changed)`` called to
     rebuild what depends on them (timers, the law).  A refused request changes nothing and
-    its reason names the parameter.  A managed node (:mod:`sdc_guidance.nodes.managed`) that
+    its reason names the parameter.  If the node defines ``complete_parameters(request) ->
+    dict``, what it returns joins the request for the names the request does not set (a
+    policy-table swap moves the parameters the table was solved for).  A managed node (:mod:`sdc_guidance.nodes.managed`) that
     is not configured only stores the checked values.  Read-only parameters never get here:
     rclpy refuses them first.  Parameters not in ``specs`` (``use_sim_time``) are left to rclpy.
 
@@ -144,6 +147,23 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)
+
+    complete = getattr(node, 'complete_parameters', None)
+    if complete is None:
+        return
+
+    def pre_set(parameters: list) -> list:
+        """Add what ``node.complete_parameters(request)`` derives from the request (a policy
+        table's speed, ...) for the names it does not set itself, so they change with it."""
+        request = {p.name: p.value for p in parameters}
+        try:
+            extra = complete(request) if getattr(node, 'configured', True) else {}
+        except Exception:  # noqa: BLE001 - raised here it would end the node's executor
+            extra = {}                  # on_set refuses the request, naming the parameter
+        return [*parameters, *(Parameter(name, value=_as_declared(by_name[name], value))
+                               for name, value in extra.items() if name not in request)]
+
+    node.add_pre_set_parameters_callback(pre_set)
 
 
 def use_sim_time_read_only(node: Node, why: str) -> None:

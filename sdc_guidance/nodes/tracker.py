@@ -122,6 +122,8 @@ TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
 #: change together (one request), or the table check refuses the request.
 LAW_PARAMETERS = frozenset({'policy_table', 'interpolation', 'speed', 'nominal_distance',
                             'max_turn_rate'})
+#: The parameters a tracking table is solved for: a live ``policy_table`` swap moves them.
+TABLE_IDENTIFIED = ('speed', 'nominal_distance', 'max_turn_rate')
 #: Live parameters that rebuild the self-triggered rule.
 TRIGGER_PARAMETERS = frozenset({'update_rule', 'trigger_tolerance', 'max_update_interval'})
 
@@ -132,6 +134,8 @@ REGIME_NAMES = {None: 'waiting for target', Regime.TABLE: 'table',
 class TrackerNode(ManagedNode):
     """Thin ROS adapter around :class:`TrackingController`; a lifecycle node
     (:class:`~sdc_guidance.nodes.managed.ManagedNode`): configure loads and checks the table."""
+
+    _peeked = None     # (policy_table value, table, path) loaded for the request being set
 
     def __init__(self, **kwargs):
         super().__init__('tracker', PARAMETERS, **kwargs)
@@ -183,7 +187,10 @@ class TrackerNode(ManagedNode):
         """The law of the table ``p['policy_table']``, checked against ``p``."""
         path = p['policy_table']
         try:
-            table, path = load_table(path, self.get_logger().info)
+            if self._peeked is not None and self._peeked[0] == path:
+                _, table, path = self._peeked
+            else:
+                table, path = load_table(path, self.get_logger().info)
             if table.problem not in TABLE_PROBLEMS:
                 raise PolicyTableError(f"policy table is for problem '{table.problem}', "
                                        f"not one of {', '.join(TABLE_PROBLEMS)}")
@@ -217,6 +224,16 @@ class TrackerNode(ManagedNode):
             self.controller.law = self.controller.trigger = None
 
     # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    def complete_parameters(self, request: dict) -> dict:
+        """A request naming ``policy_table`` also sets the speed, standoff distance and
+        turn-rate bound the table was solved for, unless it sets them itself."""
+        self._peeked = None
+        if 'policy_table' not in request:
+            return {}
+        table, path = load_table(request['policy_table'], self.get_logger().info)
+        self._peeked = (request['policy_table'], table, path)
+        return {k: table.parameters[k] for k in TABLE_IDENTIFIED if k in table.parameters}
+
     def validate_parameters(self, new: dict, changed: dict) -> None:
         """Build the law and rule a request asks for (refusing it if the table does not
         match), so that applying it cannot fail."""

@@ -86,8 +86,20 @@ LAW_PARAMETERS = frozenset({'law', 'wind_model', 'policy_table', 'interpolation'
                             'direction_intensity'})
 
 
-def build_law(p: dict):
-    """The law described by validated parameters; a table is checked against them.
+#: The parameters a wind table of each model is solved for: a live table swap moves them.
+TABLE_IDENTIFIED = {'wind_w1': ('speed', 'min_turn_radius', 'target_radius', 'wind_intensity'),
+                    'wind_w2': ('speed', 'min_turn_radius', 'target_radius', 'wind_speed',
+                                'direction_intensity')}
+
+
+def table_path(p: dict) -> str:
+    """The table file the parameters ``p`` name ('' = the one shipped for ``wind_model``)."""
+    return p['policy_table'] or default_wind_table_path(TABLE_MODEL[p['wind_model']])
+
+
+def build_law(p: dict, table: PolicyTable | None = None):
+    """The law described by validated parameters; a table (``table``, already loaded from
+    :func:`table_path`, or loaded here) is checked against them.
 
     Raises
     ------
@@ -105,7 +117,8 @@ def build_law(p: dict):
         expected.update(wind_speed=p['wind_speed'],
                         direction_intensity=p['direction_intensity'])
     try:
-        table = PolicyTable.load(p['policy_table'] or default_wind_table_path(model))
+        if table is None:
+            table = PolicyTable.load(table_path(p))
         if table.problem != model:
             raise PolicyTableError(f"table is for problem '{table.problem}', wind_model "
                                    f"{p['wind_model']!r} needs '{model}'")
@@ -183,9 +196,38 @@ class WindGuidanceNode(ManagedNode):
         self.law = self._staged = None
 
     # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    _peeked = None     # (path, table) loaded for the request being set
+
+    def complete_parameters(self, request: dict) -> dict:
+        """A request that changes the table (``policy_table``, ``wind_model`` with the
+        shipped table, ``law`` back to ``table``) also sets the wind model and the
+        parameters the table was solved for, unless it sets them itself."""
+        self._peeked = None
+        if not request.keys() & {'policy_table', 'wind_model', 'law'}:
+            return {}
+        p = {**self.params, **request}
+        if p['law'] != 'table':
+            return {}
+        path = table_path(p)
+        table = PolicyTable.load(path)
+        self._peeked = (path, table)
+        extra = {k: table.parameters[k] for k in TABLE_IDENTIFIED.get(table.problem, ())
+                 if k in table.parameters}
+        models = {m: w for w, m in TABLE_MODEL.items()}
+        if table.problem in models:
+            extra['wind_model'] = models[table.problem]
+        return extra
+
     def validate_parameters(self, new: dict, changed: dict) -> None:
         """Build the law a request asks for (refusing a table that does not match it)."""
-        self._staged = build_law(new) if changed.keys() & LAW_PARAMETERS else self.law
+        if not changed.keys() & LAW_PARAMETERS:
+            self._staged = self.law
+            return
+        peeked = self._peeked
+        if new['law'] == 'table' and peeked is not None and peeked[0] == table_path(new):
+            self._staged = build_law(new, peeked[1])
+        else:
+            self._staged = build_law(new)
 
     def on_parameters_changed(self, changed: dict) -> None:
         p = self.params
