@@ -113,9 +113,10 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
     rebuild what depends on them (timers, the law).  A refused request changes nothing and
     its reason names the parameter.  If the node defines ``complete_parameters(request) ->
     dict``, what it returns joins the request for the names the request does not set (a
-    policy-table swap moves the parameters the table was solved for).  A managed node (:mod:`sdc_guidance.nodes.managed`) that
-    is not configured only stores the checked values.  Read-only parameters never get here:
-    rclpy refuses them first.  Parameters not in ``specs`` (``use_sim_time``) are left to rclpy.
+    policy-table swap moves the parameters the table was solved for).  A managed node
+    (:mod:`sdc_guidance.nodes.managed`) that is not configured only stores the checked
+    values.  Read-only parameters never get here: rclpy refuses them first.  Parameters not
+    in ``specs`` (``use_sim_time``) are left to rclpy.
 
     Register it after :func:`declare`: rclpy also calls the callback for declarations.
     """
