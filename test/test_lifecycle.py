@@ -131,16 +131,32 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
         spin_until(lambda: change.service_is_ready() and get.service_is_ready(), 30.0,
                    'the lifecycle services')
 
+        def call(client, request, timeout):
+            """The response, or None: a service is "ready" once its request topic matched,
+            and a response sent before its own topic matched us is lost."""
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                assert proc.poll() is None, f'{name} exited: {proc.stdout.read()}'
+                executor.spin_once(timeout_sec=0.02)
+            return future.result() if future.done() else None
+
         def state() -> str:
-            future = get.call_async(GetState.Request())
-            spin_until(future.done, 10.0, 'get_state')
-            return future.result().current_state.label
+            for _ in range(5):
+                response = call(get, GetState.Request(), 2.0)
+                if response is not None:
+                    return response.current_state.label
+            raise AssertionError(f'{name}: no get_state response')
 
         def transition(transition_id, expected):
-            future = change.call_async(ChangeState.Request(
-                transition=Transition(id=transition_id)))
-            spin_until(future.done, 120.0, f'transition {transition_id}')   # may compile
-            assert future.result().success, f'{name}: transition {transition_id} failed'
+            request = ChangeState.Request(transition=Transition(id=transition_id))
+            for _ in range(3):
+                response = call(change, request, 60.0)    # configure may compile kernels
+                if response is not None:
+                    assert response.success, f'{name}: transition {transition_id} failed'
+                    break
+                if state() == expected:                   # done, its response was lost
+                    break
             assert state() == expected
 
         k = [0]
@@ -184,10 +200,9 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
         silent()
         transition(Transition.TRANSITION_ACTIVATE, 'active')
         answered_while_active()
-        refused = change.call_async(ChangeState.Request(       # not from active: refused,
-            transition=Transition(id=Transition.TRANSITION_CLEANUP)))   # the node lives on
-        spin_until(refused.done, 10.0, 'a refused transition')
-        assert not refused.result().success and state() == 'active'
+        refused = call(change, ChangeState.Request(       # not from active: refused, and
+            transition=Transition(id=Transition.TRANSITION_CLEANUP)), 10.0)   # the node lives
+        assert refused is not None and not refused.success and state() == 'active'
         transition(Transition.TRANSITION_DEACTIVATE, 'inactive')
         transition(Transition.TRANSITION_CLEANUP, 'unconfigured')
         spin_until(lambda: node.count_publishers(feeder.command_topic) == 0, 10.0,

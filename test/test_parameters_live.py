@@ -54,9 +54,13 @@ class ParameterClient:
             f'parameter services of {target} not discovered'
 
     def call(self, name, request):
-        future = self.clients[name].call_async(request)
-        assert spin_until(self.executor, future.done, 30.0), f'{name} timed out'
-        return future.result()
+        # a service is "ready" once its request topic matched; a response sent before the
+        # response topic matched is lost, so ask again (every call here may be repeated)
+        for _ in range(4):
+            future = self.clients[name].call_async(request)
+            if spin_until(self.executor, future.done, 5.0):
+                return future.result()
+        raise AssertionError(f'{name}: no response')
 
     def names(self) -> list[str]:
         return list(self.call('list_parameters', ListParameters.Request()).result.names)

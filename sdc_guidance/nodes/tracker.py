@@ -239,7 +239,13 @@ class TrackerNode(ManagedNode):
         match), so that applying it cannot fail."""
         law, path, trigger = self.law, self.table_path, self.controller.trigger
         if changed.keys() & LAW_PARAMETERS:
-            law, path = self._load_law(new)
+            try:
+                law, path = self._load_law(new)
+            except ParameterError as exc:
+                if 'policy_table' in changed:
+                    raise
+                raise ParameterError(f'{exc}; set policy_table to a table solved for it '
+                                     '(that moves it)') from exc
         if law is not self.law or changed.keys() & TRIGGER_PARAMETERS:
             trigger = self._load_trigger(new, law)
         self._staged = (law, path, trigger)
