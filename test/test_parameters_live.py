@@ -41,7 +41,8 @@ class ParameterClient:
     """Talks to one node through its parameter services only."""
 
     def __init__(self, context, executor, target: str):
-        self.node = rclpy.create_node('param_client', context=context)
+        self.node = rclpy.create_node(f"param_client_{target.replace('/', '_')}",
+                                      context=context)
         self.executor = executor
         executor.add_node(self.node)
         self.clients = {name: self.node.create_client(srv, f'/{target}/{name}') for name, srv in
@@ -401,4 +402,71 @@ def test_wind_table_swap_moves_the_model_and_what_the_table_was_solved_for(ros_c
         client.destroy()
         executor.remove_node(node)
         node.destroy_node()
+        executor.shutdown()
+
+
+def test_wind_command_rate_and_tracker_diagnostics_period_are_live_over_dds(ros_context):
+    """Two knobs observed from outside: wind_guidance starts and stops its fixed-rate
+    commands as ``command_rate`` is set; the tracker's /diagnostics follow
+    ``diagnostics_period``."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, TwistStamped
+    from nav_msgs.msg import Odometry
+
+    from sdc_guidance.nodes.messages import (contract_qos, make_odometry, ready_signal_qos,
+                                             seconds_to_stamp)
+    from sdc_guidance.nodes.tracker import TrackerNode
+    from sdc_guidance.nodes.wind_guidance import WindGuidanceNode
+    wind = WindGuidanceNode(context=ros_context)
+    tracker = TrackerNode(context=ros_context, parameter_overrides=[
+        Parameter('diagnostics_period', value=1.0)])
+    executor = SingleThreadedExecutor(context=ros_context)
+    for node in (wind, tracker):
+        executor.add_node(node)
+    wind_client = ParameterClient(ros_context, executor, 'wind_guidance')
+    peer = rclpy.create_node('knob_peer', context=ros_context)
+    executor.add_node(peer)
+    try:
+        commands, diagnostics = [], []
+        peer.create_subscription(TwistStamped, 'cmd_vel', commands.append, contract_qos())
+        peer.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diagnostics.extend(
+            s for s in m.status if s.hardware_id == '/tracker'), 50)
+        goal = peer.create_publisher(PointStamped, 'goal', ready_signal_qos())
+        odom = peer.create_publisher(Odometry, 'odom', contract_qos())
+        assert spin_until(executor, lambda: odom.get_subscription_count() >= 2
+                          and goal.get_subscription_count() >= 1
+                          and peer.count_publishers('/cmd_vel') >= 2, 15.0)
+        msg = PointStamped()
+        msg.header.frame_id, msg.point.x = 'map', 5.0
+        goal.publish(msg)
+        assert spin_until(executor, lambda: wind.goal is not None, 10.0)
+        odom.publish(make_odometry(seconds_to_stamp(wind.now_seconds()), 'map', 'base_link',
+                                   0.0, 0.0, 0.0, 1.0, 0.0))
+        assert spin_until(executor, lambda: wind.pose is not None, 10.0)
+        # (the tracker answers that odometry too; only wind's timer commands come later)
+        spin_until(executor, lambda: False, 0.3)
+        before = len(commands)
+        assert wind_client.set({'command_rate': 20.0}).successful
+        assert spin_until(executor, lambda: len(commands) >= before + 10, 10.0)
+        assert wind_client.set({'command_rate': 0.0}).successful
+        spin_until(executor, lambda: False, 0.3)
+        stopped = len(commands)
+        spin_until(executor, lambda: False, 0.5)
+        assert len(commands) == stopped, 'commands went on at command_rate 0'
+
+        tracker_client = ParameterClient(ros_context, executor, 'tracker')
+        try:
+            assert tracker_client.set({'diagnostics_period': 0.05}).successful
+            start = len(diagnostics)
+            spin_until(executor, lambda: False, 1.0)
+            # 20 expected in 1 s; >= 8 leaves room for a loaded machine, and at the old
+            # period of 1 s at most 2 could come
+            assert len(diagnostics) - start >= 8
+        finally:
+            tracker_client.destroy()
+    finally:
+        wind_client.destroy()
+        for node in (wind, tracker, peer):
+            executor.remove_node(node)
+            node.destroy_node()
         executor.shutdown()
