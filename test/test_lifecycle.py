@@ -6,7 +6,8 @@ Each node is started with ``autostart:=false`` and taken through configure, acti
 deactivate, activate, (deactivate: cleanup is not a transition of the active state) cleanup
 and shutdown while this process feeds it inputs stamped with
 fresh stamps; it must answer (commands echo the input stamps) only while active, say
-"inactive" on /diagnostics when deactivated, and release its publishers on cleanup.
+"inactive" on /diagnostics when deactivated, signal ready (latched) only while active, and
+release its publishers on cleanup.
 """
 import signal
 import subprocess
@@ -21,6 +22,7 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Empty
 
 from sdc_guidance.nodes.messages import (contract_qos, make_odometry, ready_signal_qos,
                                          seconds_to_stamp)
@@ -55,6 +57,8 @@ class Feeder:
         else:
             self.pubs = [node.create_publisher(JointState, '/state', contract_qos())]
             self.command_topic, self.command_type = '/control', JointState
+            # its ready signal also needs a reader of its requests
+            node.create_subscription(Empty, '/sample_request', lambda m: None, contract_qos())
 
     def matched(self) -> bool:
         return all(p.get_subscription_count() > 0 for p in self.pubs)
@@ -88,19 +92,19 @@ class Feeder:
         return _key(stamp)
 
 
-NODES = {
-    'tracker': ([], '/tracker'),
-    'wind_guidance': ([], '/wind_guidance'),
+NODES = {   # name: (arguments, node name, ready topic)
+    'tracker': ([], '/tracker', '/tracker/ready'),
+    'wind_guidance': ([], '/wind_guidance', '/wind_guidance/ready'),
     'formation_agent': (['-r', '__ns:=/lc0', '-p', 'mode:=cuf', '-p', 'neighbours:=[lc1]',
                          '-p', 'nominal_distances:=[5.0]', '-p', 'neighbour_wait:=0.2'],
-                        '/lc0/formation_agent'),
-    'self_trigger': ([], '/self_trigger'),
+                        '/lc0/formation_agent', '/lc0/formation_agent/ready'),
+    'self_trigger': ([], '/self_trigger', '/self_trigger/ready'),
 }
 
 
 @pytest.mark.parametrize('name', sorted(NODES))
 def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
-    args, fqn = NODES[name]
+    args, fqn, ready_topic = NODES[name]
     proc = subprocess.Popen(
         [sys.executable, '-m', f'sdc_guidance.nodes.{name}', '--ros-args',
          '-p', 'autostart:=false', '-p', 'diagnostics_period:=0.2', *args],
@@ -123,6 +127,9 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
         commands = set()
         node.create_subscription(feeder.command_type, feeder.command_topic,
                                  lambda m: commands.add(_key(m.header.stamp)), contract_qos())
+        ready = []
+        node.create_subscription(Bool, ready_topic, lambda m: ready.append(m.data),
+                                 ready_signal_qos())
         diagnostics = []
         node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diagnostics.extend(
             s for s in m.status if s.hardware_id == fqn), 50)
@@ -190,9 +197,12 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
         spin_until(lambda: feeder.matched() and node.count_publishers(feeder.command_topic) > 0,
                    15.0, 'inputs and commands matched')
         silent()
+        assert True not in ready, 'ready before active'
         transition(Transition.TRANSITION_ACTIVATE, 'active')
+        spin_until(lambda: ready[-1:] == [True], 10.0, 'ready once active')
         answered_while_active()
         transition(Transition.TRANSITION_DEACTIVATE, 'inactive')
+        spin_until(lambda: ready[-1:] == [False], 10.0, 'ready withdrawn')
         spin_until(lambda: any(('lifecycle_state', 'inactive') in
                                {(v.key, v.value) for v in s.values} and s.level[0] == 1
                                and s.message.startswith('inactive') for s in diagnostics),

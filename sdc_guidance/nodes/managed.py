@@ -9,6 +9,7 @@ configure   loads and validates what the node needs (policy table, compiled smoo
 activate    starts commanding;
 deactivate  stops publishing commands (the command publishers are lifecycle publishers, and
             the nodes count what they withhold) and says so on /diagnostics, which go on;
+            the latched ``<node>/ready`` signal, True only while active, turns False;
 cleanup     destroys everything configure created (and the node's
             :meth:`~ManagedNode.release_resources` drops the table or law), back to
             unconfigured;
@@ -171,6 +172,9 @@ class ManagedNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = False
         self.deactivate()
+        ready = getattr(self, 'ready', None)
+        if ready is not None:
+            ready.withdraw()                    # ready/ says False until active again
         result = super().on_deactivate(state)
         self.get_logger().info('inactive: commands withheld')
         publish = getattr(self, 'publish_diagnostics', None)
