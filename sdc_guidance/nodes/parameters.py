@@ -138,6 +138,8 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
                     validate({**params, **changed}, changed)
         except ValueError as exc:   # ParameterError, and the core's own checks
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # noqa: BLE001 - raised here it would end the node's executor
+            return SetParametersResult(successful=False, reason=f'{type(exc).__name__}: {exc}')
         if changed:
             params.update(changed)
             hook = getattr(node, 'on_parameters_changed', None)

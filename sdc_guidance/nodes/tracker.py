@@ -35,8 +35,9 @@ second beside the commands.
 Lifecycle (:mod:`sdc_guidance.nodes.managed`): configure loads and checks the table, activate
 starts commanding, deactivate withholds commands (counted, reported on /diagnostics);
 ``autostart`` (default true) does configure and activate at start-up.  Every parameter applies
-live or is read-only (see PARAMETERS); a table and the speed, standoff distance and turn-rate
-bound it was solved for change together, in one request.
+live or is read-only (see PARAMETERS); a live ``policy_table`` swap also moves the speed,
+standoff distance and turn-rate bound to the values the table was solved for, which alone
+are refused unless they match the table.
 """
 from __future__ import annotations
 

@@ -15,8 +15,8 @@ odometry.  Diagnostics report the distance to the goal, arrival inside delta and
 time-to-go estimate (the table's expected time; T_DV for OPP).
 
 Lifecycle (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure loads
-the table, deactivate withholds commands.  Every parameter applies live (a table together with
-the parameters it was solved for, in one request) or is read-only.
+the table, deactivate withholds commands.  Every parameter applies live or is read-only; a
+live table swap also moves ``wind_model`` and the parameters the table was solved for.
 """
 from __future__ import annotations
 
