@@ -60,7 +60,8 @@ from sdc_guidance.bag.player import (NS_PER_S, BagPlayer, PlaybackClock, Playbac
                                      parse_remap_entries, read_qos_override_file,
                                      topics_summary)
 from sdc_guidance.nodes.messages import contract_qos
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
+                                           use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate
@@ -194,6 +195,8 @@ class ReplayNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time' must be false: replay is the source "
                                  'of /clock')
+        use_sim_time_read_only(self, 'replay is the source of /clock')
+        apply_live(self, PARAMETERS, self.params)
         if not p['bag']:
             raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
                                  'directory or .mcap file>')
@@ -325,6 +328,11 @@ class ReplayNode(Node):
         if not self.publishers_by_source:
             raise ParameterError(f"parameter 'topics': nothing to play in {self.params['bag']} "
                                  f'(skipped: {self.player.skipped or "none"})')
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        """A new ``rate`` applies from the current playback time on."""
+        if 'rate' in changed:
+            self._apply_rate()
 
     # ---- services and inputs ------------------------------------------------------------------
     def _set_paused(self, paused: bool, response: Trigger.Response) -> Trigger.Response:

@@ -31,6 +31,13 @@ recomputed at the last odometry message that arrives no later than the scheduled
 (:class:`sdc_guidance.trigger.schedule.UpdateSchedule`), and at every message while outside the
 table (approach, evade) or before the first sighting.  Diagnostics report the updates per
 second beside the commands.
+
+Lifecycle (:mod:`sdc_guidance.nodes.managed`): configure loads and checks the table, activate
+starts commanding, deactivate withholds commands (counted, reported on /diagnostics);
+``autostart`` (default true) does configure and activate at start-up.  Every parameter applies
+live or is read-only (see PARAMETERS); a live ``policy_table`` swap also moves the speed,
+standoff distance and turn-rate bound to the values the table was solved for, which alone
+are refused unless they match the table.
 """
 from __future__ import annotations
 
@@ -44,7 +51,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -54,7 +60,8 @@ from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
-from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.managed import ManagedNode
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.defaults import load_table
@@ -77,9 +84,12 @@ PARAMETERS = (
     Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; must match the table',
          low=0.0, low_open=True),
     Spec('frame_id', 'map', 'frame of odom and target/observation; other frames are dropped'),
-    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)'),
+    # the type and QoS of a publisher are fixed: its subscribers would be orphaned
+    Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
+         read_only=True),
     Spec('transient_local', False, 'publish cmd_vel transient-local, so a recorder matched late '
-         'still gets every command; keep false if an actuator subscribes transient-local'),
+         'still gets every command; keep false if an actuator subscribes transient-local',
+         read_only=True),
     Spec('max_observation_age', 1.0, 'observations older than this (s) on arrival are dropped',
          low=0.0, low_open=True),
     Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped',
@@ -88,7 +98,8 @@ PARAMETERS = (
     Spec('tau_clock', 'stamps', "how tau (time since the last sighting) is measured: 'stamps' = "
          "odometry stamp minus observation stamp (follows sim time and bag replay), 'node' = "
          "the node clock (wall time, or /clock with use_sim_time) at the odometry's arrival",
-         choices=('stamps', 'node')),
+         # the last sighting's time is on this clock: switching would mix the two
+         choices=('stamps', 'node'), read_only=True),
     Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
          'older than this, s (the law itself reads tau directly)', low=0.0),
     Spec('update_rule', 'every_sample', "when the command is recomputed: 'every_sample' (each "
@@ -108,40 +119,54 @@ PARAMETERS = (
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
 
+#: Live parameters that rebuild the law: a table and the parameters it was solved for
+#: change together (one request), or the table check refuses the request.
+LAW_PARAMETERS = frozenset({'policy_table', 'interpolation', 'speed', 'nominal_distance',
+                            'max_turn_rate'})
+#: The parameters a tracking table is solved for: a live ``policy_table`` swap moves them.
+TABLE_IDENTIFIED = ('speed', 'nominal_distance', 'max_turn_rate')
+#: Live parameters that rebuild the self-triggered rule.
+TRIGGER_PARAMETERS = frozenset({'update_rule', 'trigger_tolerance', 'max_update_interval'})
+
 REGIME_NAMES = {None: 'waiting for target', Regime.TABLE: 'table',
                 Regime.APPROACH: 'approach (r > r_max)', Regime.EVADE: 'evade (r < r_min)'}
 
 
-class TrackerNode(Node):
-    """Thin ROS adapter around :class:`TrackingController`."""
+class TrackerNode(ManagedNode):
+    """Thin ROS adapter around :class:`TrackingController`; a lifecycle node
+    (:class:`~sdc_guidance.nodes.managed.ManagedNode`): configure loads and checks the table."""
+
+    _peeked = None     # (policy_table value, table, path) loaded for the request being set
 
     def __init__(self, **kwargs):
-        super().__init__('tracker', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        self.law, self.table_path = self._load_law()
+        super().__init__('tracker', PARAMETERS, **kwargs)
+
+    def configure(self) -> None:
+        p = self.params
+        self.law, self.table_path = self._load_law(p)
         self.controller = TrackingController(
-            self.law, self._load_trigger(),
+            self.law, self._load_trigger(p, self.law),
             waiting_turn_rate=min(p['speed'] / p['nominal_distance'], p['max_turn_rate']),
             max_update_interval=p['max_update_interval'])
 
         qos = contract_qos()
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
-        self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
-                                             contract_qos(self.params['transient_local']))
+        self.cmd_pub = self.create_lifecycle_publisher(
+            cmd_type, contract.CMD_VEL, contract_qos(self.params['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
             self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
-        self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
-        # one-shot: started when an odometry message is held, cancelled when it is answered
-        self.wait_timer = None
-        if self.params['observation_wait'] > 0:
-            self.wait_timer = self.create_timer(self.params['observation_wait'],
-                                                self.on_wait_timer,
-                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self.wait_timer.cancel()
+        self.diag_timer = self.create_timer(self.params['diagnostics_period'],
+                                            self.publish_diagnostics)
+        # one-shot: started when an odometry message is held, cancelled when it is answered;
+        # it exists with observation_wait 0 as well, so that the wait can be turned on live
+        self.wait_timer = self.create_timer(self.params['observation_wait'] or 1.0,
+                                            self.on_wait_timer,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.wait_timer.cancel()
         self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
@@ -159,36 +184,91 @@ class TrackerNode(Node):
             f'tracking with table {self.table_path} ({self.params["interpolation"]} '
             f'interpolation, r in [{self.law.r_min:g}, {self.law.r_max:g}] m, {loss})')
 
-    def _load_law(self) -> tuple[TrackingLaw, str]:
-        path = self.params['policy_table']
+    def _load_law(self, p: dict) -> tuple[TrackingLaw, str]:
+        """The law of the table ``p['policy_table']``, checked against ``p``."""
+        path = p['policy_table']
         try:
-            table, path = load_table(path, self.get_logger().info)
+            if self._peeked is not None and self._peeked[0] == path:
+                _, table, path = self._peeked
+            else:
+                table, path = load_table(path, self.get_logger().info)
             if table.problem not in TABLE_PROBLEMS:
                 raise PolicyTableError(f"policy table is for problem '{table.problem}', "
                                        f"not one of {', '.join(TABLE_PROBLEMS)}")
-            table.check_parameters({'speed': self.params['speed'],
-                                    'nominal_distance': self.params['nominal_distance'],
-                                    'max_turn_rate': self.params['max_turn_rate']})
+            table.check_parameters({'speed': p['speed'],
+                                    'nominal_distance': p['nominal_distance'],
+                                    'max_turn_rate': p['max_turn_rate']})
         except PolicyTableError as exc:
             raise ParameterError(f"parameter 'policy_table': {exc}") from exc
-        law = TrackingLaw(table, self.params['interpolation'], self.params['max_turn_rate'])
+        law = TrackingLaw(table, p['interpolation'], p['max_turn_rate'])
         return law, path
 
-    def _load_trigger(self):
-        """The §3.4 rule for the table, or None for the fixed-rate loop."""
-        if self.params['update_rule'] != 'self_triggered':
+    def _load_trigger(self, p: dict, law: TrackingLaw):
+        """The §3.4 rule for ``law``'s table, or None for the fixed-rate loop."""
+        if p['update_rule'] != 'self_triggered':
             return None
         from sdc_guidance.trigger.table_rule import TableTrigger, problem_for_table
-        table = self.law.table
-        if self.law.anticipates_loss:
+        table = law.table
+        if law.anticipates_loss:
             raise ParameterError("parameter 'update_rule': self_triggered needs a "
                                  'continuous-observation (r, phi) table')
         try:
             return TableTrigger(problem_for_table(table), table,
-                                tolerance=self.params['trigger_tolerance'],
-                                horizon=self.params['max_update_interval'])
+                                tolerance=p['trigger_tolerance'],
+                                horizon=p['max_update_interval'])
         except PolicyTableError as exc:
             raise ParameterError(f"parameter 'update_rule': {exc}") from exc
+
+    def release_resources(self) -> None:
+        self.law = self._staged = None
+        if hasattr(self, 'controller'):
+            self.controller.law = self.controller.trigger = None
+
+    # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    def complete_parameters(self, request: dict) -> dict:
+        """A request naming ``policy_table`` also sets the speed, standoff distance and
+        turn-rate bound the table was solved for, unless it sets them itself."""
+        self._peeked = None
+        if 'policy_table' not in request:
+            return {}
+        table, path = load_table(request['policy_table'], self.get_logger().info)
+        self._peeked = (request['policy_table'], table, path)
+        return {k: table.parameters[k] for k in TABLE_IDENTIFIED if k in table.parameters}
+
+    def validate_parameters(self, new: dict, changed: dict) -> None:
+        """Build the law and rule a request asks for (refusing it if the table does not
+        match), so that applying it cannot fail."""
+        law, path, trigger = self.law, self.table_path, self.controller.trigger
+        if changed.keys() & LAW_PARAMETERS:
+            try:
+                law, path = self._load_law(new)
+            except ParameterError as exc:
+                if 'policy_table' in changed:
+                    raise
+                raise ParameterError(f'{exc}; set policy_table to a table solved for it '
+                                     '(that moves it)') from exc
+        if law is not self.law or changed.keys() & TRIGGER_PARAMETERS:
+            trigger = self._load_trigger(new, law)
+        self._staged = (law, path, trigger)
+
+    def on_parameters_changed(self, changed: dict) -> None:
+        p, c = self.params, self.controller
+        law, path, trigger = self._staged
+        if law is not self.law or trigger is not c.trigger:
+            self.law, self.table_path = law, path
+            c.law, c.trigger = law, trigger
+            c.schedule.next_update = -math.inf   # the new law or rule decides the next sample
+        c.waiting_turn_rate = min(p['speed'] / p['nominal_distance'], p['max_turn_rate'])
+        c.max_update_interval = p['max_update_interval']
+        self.odom_gate.max_age, self.observation_gate.max_age = (p['max_odom_age'],
+                                                                 p['max_observation_age'])
+        self.odom_gate.frame_id = self.observation_gate.frame_id = p['frame_id']
+        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        if 'observation_wait' in changed:
+            if self.pending is not None:
+                self.release()           # answered now; a new wait starts with the next one
+            self.wait_timer.timer_period_ns = int(round((p['observation_wait'] or 1.0) * 1e9))
+            self.wait_timer.cancel()
 
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -264,6 +344,8 @@ class TrackerNode(Node):
 
     def publish_command(self, msg: Odometry, u: float, start: float) -> None:
         """cmd_vel answering ``msg`` (its stamp, its child frame) with turn rate ``u``."""
+        if self.withhold():
+            return
         self.cmd_pub.publish(make_velocity_command(
             self.params['stamped_cmd_vel'], msg.header.stamp, msg.child_frame_id,
             self.params['speed'], u))
@@ -293,15 +375,17 @@ class TrackerNode(Node):
             values.update({'latency_p50_ms': 1e3 * float(np.percentile(lat, 50)),
                            'latency_p99_ms': 1e3 * float(np.percentile(lat, 99))})
         stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(make_diagnostics(
+        self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             stamp, f'{self.get_fully_qualified_name()}: tracking',
-            self.get_fully_qualified_name(), level[0], regime, values))
+            self.get_fully_qualified_name(), level[0], regime, values)))
         if c.target is not None:
             lost = math.isfinite(tau) and tau > self.params['lost_after']
             self.marker_pub.publish(standoff_markers(stamp, self.params['frame_id'], *c.target,
                                                      self.params['nominal_distance'], lost))
 
     def shutdown_report(self) -> str:
+        if not hasattr(self, 'controller'):
+            return 'never configured'
         dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
         schedule = self.controller.schedule
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
