@@ -291,6 +291,12 @@ def _replay(tmp_path):
         return node
     live = _lockstep_wait(lockstep_retries=3)
     live['rate'] = ({'rate': 2.0}, lambda n: n.params['rate'] == 2.0 and n.clock.rate == 2.0)
+    # read when used: delay at the start of a pass, clock_frequency between messages, the
+    # service arguments at the call (test_replay_controls drives each of them)
+    live.update({k: ({k: v}, lambda n, k=k, v=v: n.params[k] == v)
+                 for k, v in (('delay', 0.5), ('clock_frequency', 40.0),
+                              ('burst.num_messages', 3), ('seek.time', 1.5),
+                              ('set_rate.rate', 4.0))})
     return playing, [Parameter('bag', value=str(tmp_path / 'bag'))], live
 
 

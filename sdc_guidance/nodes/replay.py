@@ -108,8 +108,9 @@ PARAMETERS = (
          'the end of the bag (pass); live', low=0),
     Spec('seek.time', 0.0, 'bag time ~/seek moves to, s (rosbag2 Seek.time); before the start '
          '= the start; live'),
-    Spec('set_rate.rate', 1.0, 'rate ~/set_rate applies (rosbag2 SetRate.rate); live', low=0.0,
-         low_open=True),
+    # unbounded: ~/set_rate itself refuses a rate <= 0 with an answer, as rosbag2's does
+    Spec('set_rate.rate', 1.0, 'rate ~/set_rate applies (rosbag2 SetRate.rate; the service '
+         'refuses <= 0); live'),
     Spec('required_subscribers', STRING_ARRAY, "start once each 'topic=count' (published "
          'names) has that many matched subscriptions', **RO),
     Spec('start_triggers', [''], 'also wait for True on each of these std_msgs/Bool topics '
