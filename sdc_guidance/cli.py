@@ -3,11 +3,12 @@ replay and analyse bags, re-run a recorded run."""
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
 import yaml
+
+from sdc_guidance import strict_json
 
 
 def _solve_config(args: argparse.Namespace, make_parameters):
@@ -218,7 +219,7 @@ def _demo(args: argparse.Namespace) -> int:
     shown['steady'] = summary['steady']
     if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
         shown['observation_loss'] = summary['observation_loss']
-    print(json.dumps(shown, indent=2))
+    print(strict_json.dumps(shown))
     print(f"summary: {args.output}/latest/summary.json, picture: {args.output}/latest/summary.png")
     return 0
 
@@ -234,7 +235,7 @@ def _formation_demo(args: argparse.Namespace, scenario: dict) -> int:
     summary = run_formation_demo(args.output, duration, int(sim.get('agents', 5)),
                                  guidance.get('mode', 'cuf'), int(sim.get('seed', 1)),
                                  args.domain_id)
-    print(json.dumps(summary, indent=2, default=float))
+    print(strict_json.dumps(summary))
     return 0
 
 
@@ -249,28 +250,45 @@ def _wind_demo(args: argparse.Namespace, scenario: dict) -> int:
         float(scenario.get('duration', 30.0))
     summary = run_wind_demo(args.output, duration, overrides, scenario.get('guidance'),
                             args.domain_id)
-    print(json.dumps({k: v for k, v in summary.items()
-                      if k not in ('simulator_parameters', 'guidance_parameters')},
-                     indent=2, default=float))
+    print(strict_json.dumps({k: v for k, v in summary.items()
+                            if k not in ('simulator_parameters', 'guidance_parameters')}))
     print(f'summary: {args.output}/latest/summary.json, picture: '
           f'{args.output}/latest/trajectory.png')
     return 0 if summary['reached_goal'] else 1
 
 
+def _bad_bag(exc: Exception) -> int:
+    """A bad bag argument: its one line on stderr, exit code 2 (no traceback)."""
+    print(f'error: {exc}', file=sys.stderr)
+    return 2
+
+
 def _summarize(args: argparse.Namespace) -> int:
     from sdc_guidance.analysis.bag_series import tracking_series_from_bag
-    from sdc_guidance.analysis.tracking import tracking_summary
+    from sdc_guidance.analysis.tracking import REFERENCE_MEANING, tracking_summary
+    from sdc_guidance.bag_checks import BagInputError, check_bag, require_scenario
 
-    series = tracking_series_from_bag(args.bag, args.namespace)
-    print(json.dumps(tracking_summary(series, args.nominal_distance, args.steady_start),
-                     indent=2))
+    try:
+        bag = check_bag(args.bag)
+        require_scenario(bag, ('tracking', 'tracking-observed'), 'summarize', args.namespace)
+    except BagInputError as exc:
+        return _bad_bag(exc)
+    series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
+    print(strict_json.dumps(tracking_summary(series, args.nominal_distance, args.steady_start)))
+    print(f'reference {series.reference}: {REFERENCE_MEANING[series.reference]}',
+          file=sys.stderr)
     return 0
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from sdc_guidance.bag_checks import BagInputError, check_bag
     from sdc_guidance.launcher import ros_args
     from sdc_guidance.nodes.replay import main as replay_main
 
+    try:
+        check_bag(args.bag)
+    except BagInputError as exc:
+        return _bad_bag(exc)
     params = {'bag': args.bag, 'rate': args.rate, 'start_offset': args.start_offset,
               'duration': args.duration, 'loop': args.loop, 'start_paused': args.paused,
               'publish_clock': not args.no_clock}
@@ -294,7 +312,7 @@ def _rerun(args: argparse.Namespace) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     shown = {k: v for k, v in report.items() if k != 'tracker_parameters'}
-    print(json.dumps(shown, indent=2))
+    print(strict_json.dumps(shown))
     return 0 if report['within_tolerance'] else 1
 
 
@@ -305,11 +323,14 @@ def _analyze(args: argparse.Namespace) -> int:
         result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
                              args.steady_start, args.observation_gap, plots=not args.no_plots,
                              target_radius=args.target_radius, formation=args.formation)
-    except (FileNotFoundError, ValueError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 2
-    print(json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures')},
-                     indent=2, default=float))
+    except (FileNotFoundError, ValueError) as exc:   # BagInputError is a ValueError
+        return _bad_bag(exc)
+    print(strict_json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures')}))
+    tracking = result['metrics'].get('tracking')
+    if tracking:
+        from sdc_guidance.analysis.tracking import REFERENCE_MEANING
+        print(f"reference {tracking['reference']}: {REFERENCE_MEANING[tracking['reference']]}",
+              file=sys.stderr)
     return 0
 
 
@@ -360,11 +381,15 @@ def build_parser() -> argparse.ArgumentParser:
                       help='override a simulator parameter, e.g. --set target_model=sinusoidal')
     demo.set_defaults(func=_demo)
 
-    summ = sub.add_parser('summarize', help='standoff-distance statistics of a tracking bag')
+    summ = sub.add_parser('summarize', help='standoff-distance statistics of a tracking bag '
+                                            '(against the ground truth, else the observations)')
     summ.add_argument('bag')
     summ.add_argument('--namespace', default='')
     summ.add_argument('--nominal-distance', type=float, default=50.0)
     summ.add_argument('--steady-start', type=float, default=30.0)
+    summ.add_argument('--observation-gap', type=float, default=None, metavar='S',
+                      help='a bag without ground truth: observations further apart mark a '
+                           'loss of the target; default 1.5 x their median interval')
     summ.set_defaults(func=_summarize)
 
     replay = sub.add_parser('replay', help='play a bag onto its topics (like ros2 bag play)')

@@ -6,13 +6,13 @@ the result depends on the seed only, not on machine load.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import os
 import re
 from typing import Optional
 
 import yaml
 
+from sdc_guidance import strict_json
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
@@ -125,8 +125,7 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
     if summary['command_updates'] is not None and summary['duration_s'] > 0:
         summary['updates_per_second'] = summary['command_updates'] / summary['duration_s']
         summary['commands_per_second'] = summary['commands_published'] / summary['duration_s']
-    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
-        json.dump(summary, f, indent=2, default=float)
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
     plot_tracking_run(series, os.path.join(run_dir, 'summary.png'),
                       table.parameters['nominal_distance'],
                       title=f"{sim_all.get('target_model')} target, {duration:g} s")
@@ -193,6 +192,5 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
                    lockstep_timeouts=_count_from_log(
                        os.path.join(run_dir, 'logs', 'team_simulator.log'),
                        r'lockstep_timeouts=(\d+)'))
-    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
-        json.dump(summary, f, indent=2, default=float)
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
     return summary

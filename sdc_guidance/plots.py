@@ -9,7 +9,7 @@ matplotlib.use('Agg')  # files only; no display on robots and CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sdc_guidance.analysis.tracking import TrackingSeries  # noqa: E402
+from sdc_guidance.analysis.tracking import REFERENCE_OBSERVATION, TrackingSeries  # noqa: E402
 from sdc_guidance.policy.table import PolicyTable  # noqa: E402
 
 
@@ -96,7 +96,10 @@ def plot_tracking_run(series: TrackingSeries, path: str, nominal_distance: float
     """Trajectories (vehicle red, target blue) and r(t) against d, as in seed Fig. 4.8."""
     fig, (ax_xy, ax_r) = plt.subplots(1, 2, figsize=(12, 5))
     ax_xy.plot(series.vehicle_x, series.vehicle_y, 'r-', lw=0.8, label='vehicle')
-    ax_xy.plot(series.target_x, series.target_y, 'b-', lw=1.0, label='target')
+    # a bag without ground truth is scored against the observations: say so on the plot
+    observed = series.reference == REFERENCE_OBSERVATION
+    ax_xy.plot(series.target_x, series.target_y, 'b-', lw=1.0,
+               label='target (last observation)' if observed else 'target')
     ax_xy.plot(series.vehicle_x[:1], series.vehicle_y[:1], 'ro')
     ax_xy.plot(series.target_x[:1], series.target_y[:1], 'bo')
     ax_xy.set_aspect('equal', adjustable='datalim')

@@ -28,9 +28,11 @@ from typing import Any, Optional
 import numpy as np
 import yaml
 
+from sdc_guidance import strict_json
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
+from sdc_guidance.bag_checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
 from sdc_guidance.launcher import ProcessGroup, ros_args
@@ -82,24 +84,32 @@ def find_recorded_run(path: str | os.PathLike[str],
     Raises
     ------
     RerunError
-        If there is no bag or the parameters cannot be recovered.
+        If there is no bag, it is not a tracking bag (the message names the scenario and
+        the command that reads it) or the parameters cannot be recovered.
     """
     path = Path(path)
-    run_dir = path if (path / 'bag').exists() else path.parent
-    bag = path / 'bag' if (path / 'bag').exists() else path
-    if not bag.exists():
-        raise RerunError(f'no bag at {str(bag)!r}')
+    try:
+        bag = check_bag(path)
+        require_scenario(bag, ('tracking', 'tracking-observed'), 'rerun')
+    except BagInputError as exc:
+        raise RerunError(str(exc)) from None
     if tracker_parameters is not None:
         return bag, _load_node_parameters(Path(tracker_parameters))
-    stored = run_dir / TRACKER_PARAMETERS_FILE
-    if stored.is_file():
-        return bag, _load_node_parameters(stored)
-    summary = run_dir / 'summary.json'
-    if summary.is_file():
-        params = json.loads(summary.read_text()).get('tracker_parameters')
-        if params:
-            # runs from before the parameter file: the demo always added these
-            return bag, {**params, 'use_sim_time': True, 'transient_local': True}
+    # the run folder: the one holding bag/, or the bag folder's parent for a .mcap file
+    folders = [bag.parent] if bag.is_dir() else [bag.parent, bag.parent.parent]
+    for run_dir in folders:
+        stored = run_dir / TRACKER_PARAMETERS_FILE
+        if stored.is_file():
+            return bag, _load_node_parameters(stored)
+        summary = run_dir / 'summary.json'
+        if summary.is_file():
+            params = json.loads(summary.read_text()).get('tracker_parameters')
+            if params:
+                # runs from before the parameter file: the demo always added these
+                return bag, {**params, 'use_sim_time': True, 'transient_local': True}
+            raise RerunError(f'cannot recover the tracker parameters of {str(path)!r}: no '
+                             f'{TRACKER_PARAMETERS_FILE} beside the bag and {str(summary)!r} '
+                             'holds no tracker_parameters; pass them with --tracker-params FILE')
     raise RerunError(f'cannot recover the tracker parameters of {str(path)!r}: no '
                      f'{TRACKER_PARAMETERS_FILE} or summary.json beside the bag; pass them '
                      'with --tracker-params FILE')
@@ -285,7 +295,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     if not params.get('stamped_cmd_vel', True):
         raise RerunError('the tracker publishes plain Twist (stamped_cmd_vel false): its '
                          'commands carry no stamp to match them by')
-    base = Path(path) if (Path(path) / 'bag').exists() else Path(bag).parent
+    base = Path(bag).parent      # the run folder of <run>/bag
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
     out = Path(output) if output is not None else base / f'rerun-{stamp}'
     if out.exists() and any(out.iterdir()):
@@ -329,5 +339,5 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         'lockstep_retries': _last_int(logs / 'replay.log', r'lockstep_retries=(\d+)'),
         'rerun_commands_published': _last_int(logs / 'tracker.log', r'published (\d+) commands'),
     })
-    (out / 'rerun.json').write_text(json.dumps(report, indent=2, default=float))
+    strict_json.dump(report, out / 'rerun.json')
     return report

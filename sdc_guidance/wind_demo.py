@@ -3,13 +3,13 @@ each its own process, in lockstep on sim time (seed ch. 5)."""
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import os
 import re
 from typing import Optional
 
 import numpy as np
 
+from sdc_guidance import strict_json
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import CMD_VEL, ODOM, RECORDED_WIND_SIMULATOR, WIND_TOPICS
 from sdc_guidance.demo import isolated_environment, write_node_parameters
@@ -57,8 +57,7 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
     summary.update(bag=bag, simulator_parameters=sim_params, guidance_parameters=guidance,
                    arrival_time_simulator=_arrival(os.path.join(run_dir, 'logs',
                                                                 'simulator.log')))
-    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
-        json.dump(summary, f, indent=2, default=float)
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
     _plot(bag, sim, os.path.join(run_dir, 'trajectory.png'), summary)
     latest = os.path.join(output_root, 'latest')
     if os.path.islink(latest):

@@ -19,6 +19,7 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
+import small_bags
 from recorded_run import recorded_run
 from sdc_guidance import cli, demo
 from sdc_guidance.bag import McapBagWriter
@@ -165,11 +166,16 @@ def _bag_without_odom(tmp_path):
 
 
 def test_find_recorded_run_needs_parameters(tmp_path):
-    bag = _bag_without_odom(tmp_path)
+    with pytest.raises(RerunError, match='none of those topics'):
+        find_recorded_run(_bag_without_odom(tmp_path))
+    bag = small_bags.tracking_bag(tmp_path / 'bag')
     with pytest.raises(RerunError, match='tracker parameters'):
         find_recorded_run(bag)
-    with pytest.raises(RerunError, match='no bag'):
+    with pytest.raises(RerunError, match='no such file'):
         find_recorded_run(tmp_path / 'missing')
+    (tmp_path / 'summary.json').write_text(json.dumps({'reached_goal': True}))
+    with pytest.raises(RerunError, match='holds no tracker_parameters'):
+        find_recorded_run(bag)
     (tmp_path / 'summary.json').write_text(json.dumps({'tracker_parameters': {'speed': 10.0}}))
     found, params = find_recorded_run(bag)
     assert found == bag and params['speed'] == 10.0 and params['transient_local'] is True

@@ -7,11 +7,13 @@ present, writing one JSON file and the metrics' PNG figures.  Registered here:
 ``tracking``
     Standoff-distance statistics of the run, the same numbers (same code) as the demo's
     ``summary.json``; figures: trajectories and r(t) (seed Fig. 4.8, as the demo draws them)
-    and histograms of r.  Needs ``odom`` and ``target/ground_truth``.
+    and histograms of r.  Needs ``odom`` and ``target/ground_truth`` or, for a bag from a
+    robot stack, ``target/observation``: then the distances are to the last observation at
+    or before each odometry stamp (``reference`` says which).
 ``observation_loss``
-    Periods in which ``target/observation`` stops while the ground truth goes on, and the
-    distance to the last-seen position during them.  Needs ``odom``,
-    ``target/ground_truth`` and ``target/observation``.
+    Periods in which ``target/observation`` stops while the odometry goes on, and the
+    distance to the last-seen position during them (and to the true target, with ground
+    truth).  Needs ``odom`` and ``target/observation``.
 
 ``goal``
     Time to enter the target disc and closest approach.  Needs ``odom`` and ``goal``.
@@ -29,8 +31,6 @@ This module never imports rclpy.
 from __future__ import annotations
 
 import functools
-import json
-import math
 import os
 import re
 from collections.abc import Callable, Sequence
@@ -40,10 +40,13 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sdc_guidance import contract
+from sdc_guidance import contract, strict_json
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
-from sdc_guidance.analysis.tracking import TrackingSeries, distance_statistics, tracking_summary
+from sdc_guidance.analysis.observation_loss import loss_intervals, loss_mask, observation_gap
+from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, TrackingSeries,
+                                            distance_statistics, tracking_summary)
 from sdc_guidance.bag.reader import read_messages, topic_types
+from sdc_guidance.bag_checks import BagInputError, check_bag
 
 __all__ = ['AnalysisContext', 'METRICS', 'Metric', 'analyze_bag', 'loss_intervals',
            'loss_mask', 'register_metric']
@@ -96,17 +99,19 @@ class AnalysisContext:
     @functools.cached_property
     def tracking_series(self) -> TrackingSeries:
         """Samples at each odometry stamp (see :func:`tracking_series_from_bag`)."""
-        return tracking_series_from_bag(self.bag, self.namespace)
+        return tracking_series_from_bag(self.bag, self.namespace, self.observation_gap)
 
     @functools.cached_property
     def sample_stamps_s(self) -> np.ndarray:
         """Absolute stamps of the tracking series' samples, s, shape (n,)."""
-        # the same samples as tracking_series_from_bag: odometry stamps with a ground truth
+        # the same samples as tracking_series_from_bag: odometry stamps with a ground truth,
+        # every odometry stamp in a bag without ground truth
         odom = {_stamp_ns(m) for _, _, m in read_messages(self.bag, [self.topic(
             contract.ODOM)])}
-        truth = {_stamp_ns(m) for _, _, m in read_messages(self.bag, [self.topic(
-            contract.GROUND_TRUTH)])}
-        return np.array(sorted(odom & truth), dtype=float) * 1e-9
+        if self.topic(contract.GROUND_TRUTH) in self.topics:
+            odom &= {_stamp_ns(m) for _, _, m in read_messages(self.bag, [self.topic(
+                contract.GROUND_TRUTH)])}
+        return np.array(sorted(odom), dtype=float) * 1e-9
 
     @functools.cached_property
     def observation_stamps_s(self) -> np.ndarray:
@@ -171,6 +176,15 @@ def _tracking(context: AnalysisContext) -> dict:
     return summary
 
 
+def _bins(values: np.ndarray, bins: int = 40) -> int:
+    """``bins``, or 1 for values (nearly) all alike: matplotlib cannot split a zero range."""
+    finite = np.asarray(values, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    if finite.size == 0:
+        return 1
+    return bins if np.ptp(finite) > 1e-9 * max(1.0, float(np.abs(finite).max())) else 1
+
+
 def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: float,
                 path: str) -> str:
     """Histograms of r (whole run) and, if the target was lost, of both distances then."""
@@ -182,7 +196,7 @@ def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: floa
     panels = 2 if lost.any() else 1
     fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 4.5), squeeze=False)
     ax = axes[0][0]
-    ax.hist(d[np.isfinite(d)], bins=40, color='0.4')
+    ax.hist(d[np.isfinite(d)], bins=_bins(d), color='0.4')
     ax.axvline(nominal_distance, color='g', ls='--', label=f'd = {nominal_distance:g} m')
     ax.set_xlabel('distance to target r [m]')
     ax.set_ylabel('samples')
@@ -190,8 +204,10 @@ def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: floa
     ax.legend(loc='best')
     if panels == 2:
         ax = axes[0][1]
-        ax.hist(series.distance_to_last_seen[lost], bins=40, alpha=0.6, label='to last seen')
-        ax.hist(d[lost], bins=40, alpha=0.6, label='to true target')
+        to_seen = series.distance_to_last_seen[lost]
+        ax.hist(to_seen, bins=_bins(to_seen), alpha=0.6, label='to last seen')
+        if series.reference == REFERENCE_GROUND_TRUTH:   # else d is the distance to last seen
+            ax.hist(d[lost], bins=_bins(d[lost]), alpha=0.6, label='to true target')
         ax.axvline(nominal_distance, color='g', ls='--')
         ax.set_xlabel('distance while the target is not seen [m]')
         ax.set_ylabel('samples')
@@ -216,51 +232,25 @@ def _plot_tracking(context: AnalysisContext, values: dict) -> list[str]:
     return figures
 
 
-register_metric(Metric('tracking', (contract.ODOM, contract.GROUND_TRUTH), _tracking,
-                       _plot_tracking))
+@dataclass(frozen=True)
+class TrackingMetric(Metric):
+    """Applies to a bag with odometry and either the target's ground truth or observations."""
+
+    def missing_topics(self, context: AnalysisContext) -> list[str]:
+        missing = super().missing_topics(context)
+        references = [context.topic(t) for t in (contract.GROUND_TRUTH, contract.OBSERVATION)]
+        if not any(t in context.topics for t in references):
+            missing.append(' or '.join(references))
+        return missing
+
+
+register_metric(TrackingMetric('tracking', (contract.ODOM,), _tracking, _plot_tracking))
 
 
 # -------------------------------------------------------------------- observation loss
 
 def _observation_gap(context: AnalysisContext) -> float:
-    if context.observation_gap is not None:
-        return float(context.observation_gap)
-    seen = context.observation_stamps_s
-    if seen.size < 2:
-        return math.inf
-    return 1.5 * float(np.median(np.diff(seen)))
-
-
-def loss_mask(samples: np.ndarray, seen: np.ndarray, gap: float) -> np.ndarray:
-    """Which samples fall in a period without observations.
-
-    A period without observations is a gap longer than ``gap`` between two consecutive
-    observations, or after the last one when the recording goes on for longer than ``gap``;
-    the samples strictly after the last observation before it and before the next one are
-    lost.  Samples before the first observation are not (the target was never seen).
-
-    Parameters
-    ----------
-    samples : ndarray, shape (n,)
-        Sample times, s, increasing.
-    seen : ndarray, shape (m,)
-        Observation times, s, increasing.
-    gap : float
-        Longest normal interval between observations, s.
-
-    Returns
-    -------
-    ndarray of bool, shape (n,)
-    """
-    samples = np.asarray(samples, dtype=float)
-    seen = np.asarray(seen, dtype=float)
-    if seen.size == 0 or samples.size == 0:
-        return np.zeros(samples.shape, dtype=bool)
-    last = np.searchsorted(seen, samples, side='right') - 1
-    valid = last >= 0
-    previous = seen[np.clip(last, 0, None)]
-    following = np.append(seen, samples[-1])[np.clip(last + 1, 0, None)]
-    return valid & (samples > previous) & (following - previous > gap)
+    return observation_gap(context.observation_stamps_s, context.observation_gap)
 
 
 def _loss_mask(context: AnalysisContext) -> np.ndarray:
@@ -268,41 +258,13 @@ def _loss_mask(context: AnalysisContext) -> np.ndarray:
                      _observation_gap(context))
 
 
-def loss_intervals(time: np.ndarray, lost: np.ndarray) -> list[tuple[float, float]]:
-    """Runs of lost samples as ``(start, end)`` times.
-
-    Parameters
-    ----------
-    time : ndarray, shape (n,)
-        Sample times, s, increasing.
-    lost : ndarray of bool, shape (n,)
-        Whether the target was not seen at each sample.
-
-    Returns
-    -------
-    list of (float, float)
-        First lost sample of a run and the first sample after it (the run's last sample
-        when the run ends the recording), s.
-    """
-    intervals = []
-    start = None
-    for k, flag in enumerate(lost):
-        if flag and start is None:
-            start = k
-        elif not flag and start is not None:
-            intervals.append((float(time[start]), float(time[k])))
-            start = None
-    if start is not None:
-        intervals.append((float(time[start]), float(time[-1])))
-    return intervals
-
-
 def _observation_loss(context: AnalysisContext) -> dict:
     series = context.tracking_series
     lost = _loss_mask(context)
     intervals = loss_intervals(series.time, lost)
     durations = [b - a for a, b in intervals]
-    return {
+    values = {
+        'reference': series.reference,
         'observation_gap_s': _observation_gap(context),
         'observations': int(context.observation_stamps_s.size),
         'samples': int(lost.size),
@@ -313,12 +275,14 @@ def _observation_loss(context: AnalysisContext) -> dict:
         'loss_intervals_s': [list(i) for i in intervals],
         'distance_to_last_seen_during_loss': distance_statistics(
             series.distance_to_last_seen[lost], series.time[lost]),
-        'distance_during_loss': distance_statistics(series.distance[lost], series.time[lost]),
     }
+    if series.reference == REFERENCE_GROUND_TRUTH:
+        values['distance_during_loss'] = distance_statistics(series.distance[lost],
+                                                             series.time[lost])
+    return values
 
 
-register_metric(Metric('observation_loss',
-                       (contract.ODOM, contract.GROUND_TRUTH, contract.OBSERVATION),
+register_metric(Metric('observation_loss', (contract.ODOM, contract.OBSERVATION),
                        _observation_loss))
 
 
@@ -449,12 +413,12 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
 
     Raises
     ------
-    FileNotFoundError
-        If there is no bag.
+    sdc_guidance.bag_checks.BagInputError
+        If there is no bag at ``bag``, it is empty or not MCAP, or no metric applies to it.
     ValueError
         If a metric name is unknown.
     """
-    bag = os.fspath(bag)
+    bag = os.fspath(check_bag(bag))
     out = Path(output_dir) if output_dir is not None else \
         Path(os.path.normpath(bag)).parent / 'analysis'
     names = list(metrics) if metrics is not None else list(METRICS)
@@ -466,17 +430,26 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
                               formation)
     result: dict[str, Any] = {'bag': bag, 'topics': context.topics, 'metrics': {},
                               'not_applicable': {}, 'figures': []}
-    out.mkdir(parents=True, exist_ok=True)
+    applicable = []
     for name in names:
-        metric = METRICS[name]
-        missing = metric.missing_topics(context)
+        missing = METRICS[name].missing_topics(context)
         if missing:
             result['not_applicable'][name] = f'bag lacks {", ".join(missing)}'
-            continue
+        else:
+            applicable.append(name)
+    if not applicable:
+        shown = ', '.join(sorted(context.topics)[:8]) + (', ...' if len(context.topics) > 8
+                                                         else '')
+        where = f" in namespace '{namespace}'" if namespace.strip('/') else ''
+        raise BagInputError(f'{bag}: no metric applies: it has none of the topics of a '
+                            f'tracking, wind, formation or self-triggered run{where} '
+                            f'(it has {shown})')
+    out.mkdir(parents=True, exist_ok=True)
+    for name in applicable:
+        metric = METRICS[name]
         values = metric.compute(context)
         result['metrics'][name] = values
         if plots and metric.plot is not None:
             result['figures'] += metric.plot(context, values)
-    with open(out / 'metrics.json', 'w') as f:
-        json.dump(result, f, indent=2, default=float)
+    strict_json.dump(result, out / 'metrics.json')
     return result

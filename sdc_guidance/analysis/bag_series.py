@@ -2,10 +2,13 @@
 from __future__ import annotations
 
 import bisect
+from typing import Optional
 
 import numpy as np
 
-from sdc_guidance.analysis.tracking import TrackingSeries
+from sdc_guidance.analysis.observation_loss import loss_mask, observation_gap
+from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, REFERENCE_OBSERVATION,
+                                            TrackingSeries)
 from sdc_guidance.bag.reader import read_messages
 
 
@@ -13,12 +16,38 @@ def _stamp(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def tracking_series_from_bag(bag_path: str, namespace: str = '') -> TrackingSeries:
-    """Samples at every odometry stamp, matched by header stamp to the ground truth and the
-    command of the same step, and to the latest observation at or before it.
+def tracking_series_from_bag(bag_path: str, namespace: str = '',
+                             gap: Optional[float] = None) -> TrackingSeries:
+    """Samples at every odometry stamp of a tracking bag, scored against the best reference.
 
-    Topics: ``<ns>/odom``, ``<ns>/target/ground_truth``, ``<ns>/target/observation``,
-    ``<ns>/cmd_vel``.
+    With ``target/ground_truth`` (a simulated run) the samples are the odometry stamps that
+    have a ground truth of the same stamp, matched to the command of the same step and to
+    the latest observation at or before it; ``seen`` is whether an observation has the
+    sample's stamp.  Without ground truth (a bag recorded from a robot stack) every
+    odometry stamp is a sample and the target is the last observation at or before it
+    (NaN before the first one); ``seen`` is false inside periods without observations
+    (:func:`~sdc_guidance.analysis.observation_loss.loss_mask` with ``gap``).
+
+    Parameters
+    ----------
+    bag_path : str
+        Bag directory or ``.mcap`` file.  Topics: ``<ns>/odom``, ``<ns>/target/ground_truth``,
+        ``<ns>/target/observation``, ``<ns>/cmd_vel``.
+    namespace : str
+        Namespace of those topics.
+    gap : float, optional
+        Observations further apart than this, s, mark a loss of the target (observation
+        reference only); default 1.5 times their median interval.
+
+    Returns
+    -------
+    TrackingSeries
+        ``reference`` says which reference the distances are to.
+
+    Raises
+    ------
+    ValueError
+        If the bag has no odometry, or neither ground truth nor observations.
     """
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     names = {f'{ns}/odom': 'odom', f'{ns}/target/ground_truth': 'truth',
@@ -34,22 +63,30 @@ def tracking_series_from_bag(bag_path: str, namespace: str = '') -> TrackingSeri
             observation[_stamp(msg)] = (msg.point.x, msg.point.y)
         elif hasattr(msg, 'header'):  # TwistStamped; plain Twist has no stamp to match
             command[_stamp(msg)] = msg.twist.angular.z
-    stamps = sorted(s for s in odom if s in truth)
-    if not stamps:
-        raise ValueError(f'{bag_path}: no odometry with matching target ground truth on '
-                         f'{sorted(names)}')
+    reference = REFERENCE_GROUND_TRUTH if truth else REFERENCE_OBSERVATION
+    stamps = sorted(s for s in odom if s in truth) if truth else sorted(odom)
+    if not stamps or not (truth or observation):
+        raise ValueError(f'{bag_path}: no odometry with target ground truth or observations '
+                         f'on {sorted(names)}')
     seen_stamps = sorted(observation)
     last_seen = []
     for s in stamps:
         i = bisect.bisect_right(seen_stamps, s) - 1
         last_seen.append(observation[seen_stamps[i]] if i >= 0 else (np.nan, np.nan))
     vehicle = np.array([odom[s] for s in stamps])
-    target = np.array([truth[s] for s in stamps])
-    seen = np.array(last_seen, dtype=float)
+    seen = np.array(last_seen, dtype=float).reshape(-1, 2)
+    if truth:
+        target = np.array([truth[s] for s in stamps])
+        observed = np.array([s in observation for s in stamps], dtype=bool)
+    else:
+        target = seen
+        sample_s = np.array(stamps, dtype=float) * 1e-9
+        seen_s = np.array(seen_stamps, dtype=float) * 1e-9
+        observed = ~loss_mask(sample_s, seen_s, observation_gap(seen_s, gap))
     return TrackingSeries(
         time=(np.array(stamps) - stamps[0]) * 1e-9,
         vehicle_x=vehicle[:, 0], vehicle_y=vehicle[:, 1],
         target_x=target[:, 0], target_y=target[:, 1],
         last_seen_x=seen[:, 0], last_seen_y=seen[:, 1],
         turn_rate=np.array([command.get(s, np.nan) for s in stamps]),
-        seen=np.array([s in observation for s in stamps], dtype=bool))
+        seen=observed, reference=reference)

@@ -13,10 +13,11 @@ smallest tau_i of any run.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 
 import numpy as np
+
+from sdc_guidance import strict_json
 
 from .examples import example
 from .simulation import (initial_states, rule_ab, rule_cd, rule_periodic,
@@ -142,6 +143,5 @@ def reproduce(output: str, runs: int = 1000, seed: int = 1, horizon: float = 10.
                 f"{name}_{['ab', 'cd', 'periodic'][list(rows).index(label)]}"
             numbers[key] = {'ours': statistics(res), 'seed': SEED_NUMBERS.get(key, {}),
                             'label': label}
-    with open(os.path.join(output, 'numbers.json'), 'w') as f:
-        json.dump(numbers, f, indent=2)
+    strict_json.dump(numbers, os.path.join(output, 'numbers.json'))
     return numbers

@@ -9,7 +9,6 @@ No rclpy here: the nodes are other processes.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -17,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from sdc_guidance import strict_json
 from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
                                    SELF_TRIGGER_TOPICS)
 
@@ -166,6 +166,5 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
                    r'lockstep_timeouts=(\d+)'),
                'updates_reported': _count_from_log(
                    os.path.join(run_dir, 'logs', 'self_trigger.log'), r'(\d+) updates')}
-    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
-        json.dump(summary, f, indent=2, default=float)
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
     return summary

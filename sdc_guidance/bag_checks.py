@@ -1,0 +1,177 @@
+"""Checks on the bag a user hands to ``summarize``, ``analyze``, ``rerun`` or ``replay``.
+
+Each check answers a bad input with a :class:`BagInputError` whose message is one line that
+says what is wrong and, for a bag of another scenario, which scenario it is and the command
+that reads it; the CLI prints it and exits with 2.  The scenario of a bag is told from its
+topics (:func:`bag_scenario`), so a bag from a user's own robot stack is recognised as well
+as one of the package's demos.
+
+This module never imports rclpy.
+"""
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Optional
+
+from sdc_guidance import contract
+from sdc_guidance.bag.reader import topic_info
+
+__all__ = ['BagInputError', 'SCENARIOS', 'bag_scenario', 'check_bag', 'require_scenario']
+
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
+class BagInputError(ValueError):
+    """A path given as a bag is not a readable bag, or not one of the scenario asked for."""
+
+
+#: Scenarios told apart by their topics: name -> (what it is, the command that reads it;
+#: ``{bag}`` is replaced by the bag's path).
+SCENARIOS = {
+    'tracking': ('a target-tracking run (odom, target/ground_truth)',
+                 'sdc-guidance summarize {bag}'),
+    'tracking-observed': ('a target-tracking recording without ground truth '
+                          '(odom, target/observation)', 'sdc-guidance summarize {bag}'),
+    'wind': ('a wind-guidance run (odom, goal)', 'sdc-guidance analyze {bag}'),
+    'formation': ('a formation run (agentN/odom)', 'sdc-guidance analyze {bag}'),
+    'self-trigger': ('a self-triggered run (state, control)', 'sdc-guidance analyze {bag}'),
+}
+
+
+def _absolute(name: str, namespace: str) -> str:
+    if name.startswith('/'):
+        return name
+    ns = namespace.strip('/')
+    return f'/{ns}/{name}' if ns else f'/{name}'
+
+
+def bag_scenario(topics: Iterable[str], namespace: str = '') -> Optional[str]:
+    """Which scenario of :data:`SCENARIOS` a bag's topics describe.
+
+    Parameters
+    ----------
+    topics : iterable of str
+        The bag's (fully qualified) topic names.
+    namespace : str
+        Namespace of the contract topics.
+
+    Returns
+    -------
+    str or None
+        A key of :data:`SCENARIOS`, ``None`` if the topics fit none.
+    """
+    present = set(topics)
+
+    def has(*names: str) -> bool:
+        return all(_absolute(n, namespace) in present for n in names)
+
+    if sum(1 for t in present if re.fullmatch(r'/agent\d+/odom', t)) >= 2:
+        return 'formation'
+    if has(contract.STATE, contract.CONTROL):
+        return 'self-trigger'
+    if has(contract.ODOM, contract.GOAL):
+        return 'wind'
+    if has(contract.ODOM, contract.GROUND_TRUTH):
+        return 'tracking'
+    if has(contract.ODOM, contract.OBSERVATION):
+        return 'tracking-observed'
+    return None
+
+
+def _check_file(path: Path, given: str) -> None:
+    size = path.stat().st_size
+    if size == 0:
+        raise BagInputError(f'{given}: {path.name} is empty (0 bytes), not a bag')
+    with open(path, 'rb') as f:
+        head = f.read(len(_MCAP_MAGIC))
+    if head != _MCAP_MAGIC:
+        if _MCAP_MAGIC.startswith(head):
+            raise BagInputError(f'{given}: {path.name} ends inside the MCAP header '
+                                f'({size} bytes): its recorder was killed at start-up')
+        hint = (' (an SQLite rosbag2 bag: convert it with `ros2 bag convert` to MCAP)'
+                if head.startswith(b'SQLite f') else '')
+        raise BagInputError(f'{given}: {path.name} is not an MCAP file{hint}')
+
+
+def check_bag(path: str | os.PathLike[str]) -> Path:
+    """The bag at ``path``, checked to be one: a ``.mcap`` file or a folder holding them.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A bag folder, a ``.mcap`` file, or a run folder holding ``bag/``.
+
+    Returns
+    -------
+    pathlib.Path
+        The bag folder or file (``<run>/bag`` for a run folder).
+
+    Raises
+    ------
+    BagInputError
+        If the path does not exist, is a folder without ``.mcap`` files, a file that is
+        empty or not MCAP, or a bag without messages.
+    """
+    given = os.fspath(path)
+    bag = Path(path)
+    if not bag.exists():
+        raise BagInputError(f'{given}: no such file or folder')
+    if bag.is_dir():
+        if not any(bag.glob('*.mcap')) and (bag / 'bag').is_dir():
+            bag = bag / 'bag'   # a run folder
+        files = sorted(bag.glob('*.mcap'))
+        if not files:
+            raise BagInputError(f'{given}: not a bag (a folder without .mcap files; a bag is a '
+                                'folder holding <name>_0.mcap, or one .mcap file)')
+    else:
+        files = [bag]
+    for file in files:
+        _check_file(file, given)
+    if not any(entry.message_count for entry in topic_info(bag).values()):
+        raise BagInputError(f'{given}: the bag holds no message')
+    return bag
+
+
+def require_scenario(bag: str | os.PathLike[str], accepted: Iterable[str], verb: str,
+                     namespace: str = '') -> tuple[str, dict[str, str]]:
+    """Check that a bag is one of the ``accepted`` scenarios, for the ``verb`` that reads it.
+
+    Parameters
+    ----------
+    bag : str or os.PathLike
+        A bag checked by :func:`check_bag`.
+    accepted : iterable of str
+        Keys of :data:`SCENARIOS` that ``verb`` reads.
+    verb : str
+        The command, for the message (``'summarize'``).
+    namespace : str
+        Namespace of the contract topics.
+
+    Returns
+    -------
+    (str, dict of str to str)
+        The scenario and the bag's topics with their types.
+
+    Raises
+    ------
+    BagInputError
+        If the bag's topics are another scenario's (the message names it and the command
+        that reads it) or none of them.
+    """
+    topics = {name: entry.type_name for name, entry in topic_info(bag).items()}
+    scenario = bag_scenario(topics, namespace)
+    accepted = list(accepted)
+    if scenario in accepted:
+        return scenario, topics
+    wanted = ' or '.join(SCENARIOS[a][0] for a in accepted)
+    where = f" in namespace '{namespace}'" if namespace.strip('/') else ''
+    if scenario is None:
+        shown = ', '.join(sorted(topics)[:8]) + (', ...' if len(topics) > 8 else '')
+        raise BagInputError(f'{os.fspath(bag)}: `{verb}` reads {wanted}; this bag has none of '
+                            f'those topics{where} (it has {shown})')
+    what, command = SCENARIOS[scenario]
+    raise BagInputError(f'{os.fspath(bag)} is {what}, not {wanted} that `{verb}` reads; '
+                        f'use `{command.format(bag=os.fspath(bag))}`')
