@@ -17,9 +17,11 @@ from pathlib import Path
 from typing import Optional
 
 from sdc_guidance import contract
-from sdc_guidance.bag.reader import topic_info
+from sdc_guidance.bag.player import cdr_stamp_ns
+from sdc_guidance.bag.reader import read_raw_messages, topic_info
 
-__all__ = ['BagInputError', 'SCENARIOS', 'bag_scenario', 'check_bag', 'require_scenario']
+__all__ = ['BagInputError', 'SCENARIOS', 'bag_scenario', 'check_bag', 'require_scenario',
+           'stamp_reversals']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -175,3 +177,39 @@ def require_scenario(bag: str | os.PathLike[str], accepted: Iterable[str], verb:
     what, command = SCENARIOS[scenario]
     raise BagInputError(f'{os.fspath(bag)} is {what}, not {wanted} that `{verb}` reads; '
                         f'use `{command.format(bag=os.fspath(bag))}`')
+
+
+def stamp_reversals(bag: str | os.PathLike[str],
+                    topics: Optional[Iterable[str]] = None) -> dict[str, int]:
+    """Messages whose stamp lies before the previous one's on the same topic.
+
+    One simulator publishes ``/clock`` and odometry with increasing stamps, and a reliable
+    topic keeps one publisher's order; a stamp going back means a second source on the
+    topic (another run on the same ROS domain).
+
+    Parameters
+    ----------
+    bag : str or os.PathLike
+        Bag folder or ``.mcap`` file.
+    topics : iterable of str, optional
+        Topics to look at (their stamp must be the first field: a header, or
+        ``rosgraph_msgs/Clock``); default ``/clock`` and every ``.../odom``.
+
+    Returns
+    -------
+    dict of str to int
+        Topic -> number of backward steps, only topics that have any.
+    """
+    if topics is None:
+        topics = [t for t in topic_info(bag) if t == contract.CLOCK or t.endswith('/odom')]
+    last: dict[str, int] = {}
+    reversals: dict[str, int] = {}
+    for message in read_raw_messages(bag, list(topics)):
+        try:
+            stamp = cdr_stamp_ns(message.data)
+        except ValueError:
+            continue    # not CDR: nothing to compare
+        if stamp < last.get(message.topic, stamp):
+            reversals[message.topic] = reversals.get(message.topic, 0) + 1
+        last[message.topic] = stamp
+    return reversals

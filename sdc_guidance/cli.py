@@ -185,6 +185,17 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from sdc_guidance.domain import DomainError, ForeignPublisherError
+
+    try:
+        return _demo_scenario(args)
+    except (DomainError, ForeignPublisherError) as exc:
+        # no domain of its own, or another process published into the run's bag
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+
+
+def _demo_scenario(args: argparse.Namespace) -> int:
     from sdc_guidance.demo import run_demo
 
     scenario = {}

@@ -19,6 +19,7 @@ from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import (CMD_VEL, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
                                    TRACKING_TOPICS, formation_topics,
                                    recorded_formation_simulator)
+from sdc_guidance.domain import RunWatch
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.plots import plot_tracking_run
 from sdc_guidance.policy.defaults import BUILTIN_PREFIX, load_table
@@ -47,14 +48,21 @@ def write_node_parameters(path: str, params: dict) -> str:
 
 
 def isolated_environment(domain_id: Optional[int] = None) -> dict:
-    """Environment for the demo's processes: its own ROS domain unless the user set one, and
-    discovery kept on this machine unless the user chose otherwise."""
+    """Environment for a run's processes: a ROS domain of its own, discovery on this machine.
+
+    The domain is ``domain_id``, else the user's ``ROS_DOMAIN_ID``, else one on which no
+    other ROS node is present (:func:`sdc_guidance.domain.choose_domain_id`, which looks
+    before the run starts); discovery stays on this machine unless the user chose otherwise.
+    Every runner (demos, wind, formation, self-trigger, rerun) takes its domain from here.
+    """
     env = dict(os.environ)
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
-    env.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('PYTHONUNBUFFERED', '1')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    elif not env.get('ROS_DOMAIN_ID', '').strip():
+        from sdc_guidance.domain import choose_domain_id
+        env['ROS_DOMAIN_ID'] = str(choose_domain_id(env=env))
     return env
 
 
@@ -82,8 +90,9 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
     sim_params = {'duration': float(duration), **RECORDED_RUN_SIMULATOR,
                   **(simulator_overrides or {})}
 
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
-    with group:
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
+    with group, RunWatch(env, TRACKING_TOPICS, duration, 'tracking demo') as watch:
         group.start('recorder', ros_args({'output': bag, 'topics': TRACKING_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
@@ -95,10 +104,11 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
              'policy_table': policy_table, **tracker_overrides, **RECORDED_RUN_TRACKER})
         group.start('tracker', ros_args(params_file=tracker_file))
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
-        simulator.wait(timeout=timeout)
+        watch.wait(simulator, group, timeout)
         codes = group.stop()
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+    watch.check(bag)
 
     sim_all = {**_node_parameters(sim_file), **sim_params}
     series = tracking_series_from_bag(bag)
@@ -106,7 +116,7 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         tracker_log = f.read()
     summary = tracking_summary(series, table.parameters['nominal_distance'], steady_start)
     summary.update({
-        'bag': bag,
+        'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']),
         'policy_table': {'path': table_path, 'problem': table.problem,
                          'parameters': table.parameters, 'solver': table.solver},
         'simulator_parameters': sim_all,
@@ -170,8 +180,9 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
     os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
     topics = formation_topics(names)
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
-    with group:
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
+    with group, RunWatch(env, topics, duration, 'formation demo') as watch:
         group.start('recorder', ros_args({'output': bag, 'topics': topics, 'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
         for i, a in enumerate(names):
@@ -183,12 +194,14 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
         sim = group.start('team_simulator', ros_args(
             {'agents': agents, 'duration': float(duration), 'seed': seed,
              **recorded_formation_simulator(agents)}))
-        sim.wait(timeout=timeout)
+        watch.wait(sim, group, timeout)
         codes = group.stop()
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+    watch.check(bag)
     summary = formation_summary_from_bag(bag, names, D)
-    summary.update(bag=bag, mode=mode, seed=seed, agents=agents,
+    summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']), mode=mode, seed=seed,
+                   agents=agents,
                    lockstep_timeouts=_count_from_log(
                        os.path.join(run_dir, 'logs', 'team_simulator.log'),
                        r'lockstep_timeouts=(\d+)'))

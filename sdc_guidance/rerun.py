@@ -289,6 +289,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         If the run cannot be found or a node fails.
     """
     from sdc_guidance.demo import isolated_environment, write_node_parameters
+    from sdc_guidance.domain import ForeignPublisherError, RunWatch
 
     bag, params = find_recorded_run(path, tracker_parameters)
     params = {**params, **(tracker_overrides or {}), 'use_sim_time': True}
@@ -315,8 +316,11 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
                                  f'{GROUND_TRUTH}=1'],
     }
-    group = ProcessGroup(str(logs), isolated_environment(domain_id))
-    with group:
+    recorded = command_series(bag)
+    duration = (max(recorded) - min(recorded)) * 1e-9 if recorded else 0.0
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(str(logs), env)
+    with group, RunWatch(env, TRACKING_TOPICS, duration, 'rerun') as watch:
         # all at once: the replay starts only when the recorder reports every publisher
         # matched and the tracker hears its inputs (start_triggers), and both are subscribed
         group.start('recorder', ros_args({'output': str(recording), 'topics': TRACKING_TOPICS,
@@ -324,14 +328,18 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         group.start('tracker', ros_args(params_file=tracker_file))
         replay = group.start('replay', ros_args(replay_params))
         try:
-            replay.wait(timeout=timeout)
+            watch.wait(replay, group, timeout)
         except Exception as exc:  # subprocess.TimeoutExpired
             raise RerunError(f'replay did not finish within {timeout} s; logs in {logs}') from exc
         codes = group.stop()
     if any(code != 0 for code in codes.values()):
         raise RerunError(f'a node failed: exit codes {codes}; logs in {logs}')
+    try:
+        watch.check(recording)
+    except ForeignPublisherError as exc:
+        raise RerunError(str(exc)) from None
 
-    report = compare_commands(command_series(bag), command_series(recording), tolerance)
+    report = compare_commands(recorded, command_series(recording), tolerance)
     report.update({
         'recorded_bag': str(bag), 'rerun_bag': str(recording), 'inputs_bag': str(inputs),
         'inputs_replayed': counts, 'tracker_parameters': params,

@@ -13,6 +13,7 @@ from sdc_guidance import strict_json
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import CMD_VEL, ODOM, RECORDED_WIND_SIMULATOR, WIND_TOPICS
 from sdc_guidance.demo import isolated_environment, write_node_parameters
+from sdc_guidance.domain import RunWatch
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.resources import config_file
 
@@ -41,20 +42,22 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
     guidance_file = write_node_parameters(
         os.path.join(run_dir, 'wind_guidance_parameters.yaml'),
         {'use_sim_time': True, 'transient_local': True, **guidance})
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
-    with group:
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
+    with group, RunWatch(env, WIND_TOPICS, duration, 'wind demo') as watch:
         group.start('recorder', ros_args({'output': bag, 'topics': WIND_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
         group.start('wind_guidance', ros_args(params_file=guidance_file))
         simulator = group.start('simulator', ros_args(sim_params,
                                                       params_file=config_file('simulator.yaml')))
-        simulator.wait(timeout=timeout)
+        watch.wait(simulator, group, timeout)
         codes = group.stop()
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+    watch.check(bag)
     summary = wind_summary(bag, sim)
-    summary.update(bag=bag, simulator_parameters=sim_params, guidance_parameters=guidance,
+    summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']), simulator_parameters=sim_params, guidance_parameters=guidance,
                    arrival_time_simulator=_arrival(os.path.join(run_dir, 'logs',
                                                                 'simulator.log')))
     strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))

@@ -134,6 +134,7 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
     """sampled_plant + self_trigger + recorder over DDS; writes
     ``<output_root>/<stamp>-self-trigger/{bag,summary.json,logs}`` and returns the summary."""
     from sdc_guidance.demo import _count_from_log, isolated_environment
+    from sdc_guidance.domain import RunWatch
     from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
     from sdc_guidance.resources import config_file
 
@@ -145,8 +146,9 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
                     **RECORDED_SELF_TRIGGER_PLANT, **(plant_overrides or {})}
     trigger_params = {'system': system, 'use_sim_time': True, **RECORDED_SELF_TRIGGER,
                       **(trigger_overrides or {})}
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
-    with group:
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
+    with group, RunWatch(env, SELF_TRIGGER_TOPICS, duration, 'self-trigger demo') as watch:
         group.start('recorder', ros_args({'output': bag, 'topics': SELF_TRIGGER_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
@@ -154,12 +156,13 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
                                              params_file=config_file('self_trigger.yaml')))
         plant = group.start('sampled_plant', ros_args(
             plant_params, params_file=config_file('sampled_plant.yaml')))
-        plant.wait(timeout=timeout)
+        watch.wait(plant, group, timeout)
         codes = group.stop()
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
+    watch.check(bag)
     run = sampled_run_from_bag(bag, duration)
-    summary = {'bag': bag, 'system': system, 'seed': seed, **run.summary(),
+    summary = {'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']), 'system': system, 'seed': seed, **run.summary(),
                'plant_parameters': plant_params, 'self_trigger_parameters': trigger_params,
                'lockstep_timeouts': _count_from_log(
                    os.path.join(run_dir, 'logs', 'sampled_plant.log'),

@@ -1,0 +1,328 @@
+"""A ROS domain of the run's own: choose a free ``ROS_DOMAIN_ID``, watch it, check the bag.
+
+A demo's nodes talk over DDS; another ROS process on the same domain (another demo, a test
+session, a robot stack) would put its messages into the run's bag.  So the runners
+
+1. choose the domain with :func:`choose_domain_id` -- unless the user set one -- taking the
+   first candidate on which, after a bounded wait for discovery, no other ROS node is seen;
+2. follow the run with a :class:`RunWatch`: a hidden node on that domain that reads the sim
+   time from ``/diagnostics`` for a progress bar and samples the graph: every publisher of
+   a recorded topic must belong to a node the run started;
+3. check after the run (:meth:`RunWatch.check`) that the graph showed no other publisher and
+   that the bag's clock and odometry stamps only move forward, as one simulator's do
+   (:func:`sdc_guidance.bag_checks.stamp_reversals`); otherwise the run fails with a
+   :class:`ForeignPublisherError` that says so.
+
+rclpy is imported only inside the functions: the runners that import this module stay
+importable without ROS.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import time
+from collections import Counter
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Optional
+
+__all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
+           'choose_domain_id', 'domain_nodes']
+
+#: Wall time to wait for the participants already on a domain to be discovered, s.  On one
+#: host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) Fast DDS discovers a running node within
+#: ~0.1-0.3 s; 1.5 s leaves room for a loaded machine.
+DISCOVERY_WAIT_S = 1.5
+#: Domains tried: 1-101 are valid on Linux with the default port mapping; 0 is left to the
+#: user's own stack.
+DOMAIN_RANGE = range(1, 102)
+#: The watch node's name: a leading underscore hides it from ``ros2 node list``.
+WATCH_NODE = '_sdc_guidance_run_watch'
+#: What rmw reports as the node of an endpoint whose participant is not fully discovered yet.
+_UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+#: Environment variables that decide whom a participant discovers.
+_DISCOVERY_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                        'ROS_LOCALHOST_ONLY', 'RMW_IMPLEMENTATION')
+
+
+class DomainError(RuntimeError):
+    """No free ROS domain was found."""
+
+
+class ForeignPublisherError(RuntimeError):
+    """Another process published on the run's topics: the bag is not the run's own."""
+
+
+@contextlib.contextmanager
+def _discovery_environment(env: Optional[dict]) -> Iterator[None]:
+    """``os.environ`` with ``env``'s discovery settings while a context is created (rmw
+    reads them then), restored afterwards."""
+    saved = {k: os.environ.get(k) for k in _DISCOVERY_VARIABLES}
+    try:
+        for key in _DISCOVERY_VARIABLES:
+            if env is not None and key in env:
+                os.environ[key] = env[key]
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+class _GraphNode:
+    """A hidden rclpy node in a context of its own on one domain."""
+
+    def __init__(self, domain_id: int, env: Optional[dict] = None) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.domain_id = int(domain_id)
+        self.context = rclpy.context.Context()
+        with _discovery_environment(env):
+            rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.node = rclpy.create_node(WATCH_NODE, context=self.context, enable_rosout=False,
+                                      start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin(self, seconds: float) -> None:
+        """Handle callbacks for up to ``seconds`` of wall time."""
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def nodes(self) -> list[str]:
+        """Fully qualified names of the other ROS nodes on the domain."""
+        return sorted(_qualified(ns, name) for name, ns in
+                      self.node.get_node_names_and_namespaces() if name != WATCH_NODE)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _qualified(namespace: str, name: str) -> str:
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+def domain_nodes(domain_id: int, wait: float = DISCOVERY_WAIT_S,
+                 env: Optional[dict] = None) -> list[str]:
+    """The ROS nodes present on a domain.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS domain to look at.
+    wait : float
+        Longest wall time to wait for discovery, s; returns as soon as a node is seen.
+    env : dict, optional
+        Environment whose discovery settings (``ROS_AUTOMATIC_DISCOVERY_RANGE``, ...) the
+        look uses, i.e. the one the run's processes will get; default ``os.environ``.
+
+    Returns
+    -------
+    list of str
+        Fully qualified node names (a node twice if two have the same name), ``[]`` if none.
+
+    See Also
+    --------
+    choose_domain_id : the first domain without any.
+    """
+    probe = _GraphNode(domain_id, env)
+    try:
+        deadline = time.monotonic() + wait
+        while True:
+            found = probe.nodes()
+            if found or time.monotonic() >= deadline:
+                return found
+            probe.spin(0.05)
+    finally:
+        probe.close()
+
+
+def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = DISCOVERY_WAIT_S,
+                     attempts: int = 8, env: Optional[dict] = None, log=print) -> int:
+    """A ROS domain on which no other ROS node is present.
+
+    Parameters
+    ----------
+    candidates : iterable of int, optional
+        Domains to try in order; default: :data:`DOMAIN_RANGE` starting at a place derived
+        from the process id, so that runs started at the same time try different domains.
+    wait : float
+        Discovery wait per candidate, s (see :func:`domain_nodes`).
+    attempts : int
+        Most candidates tried.
+    env : dict, optional
+        Environment of the run's processes (its discovery settings count).
+    log : callable
+        Receives one line per occupied domain skipped.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    DomainError
+        If every candidate tried has other nodes on it.
+    """
+    if candidates is None:
+        start = os.getpid() % len(DOMAIN_RANGE)
+        candidates = [DOMAIN_RANGE[(start + 7 * k) % len(DOMAIN_RANGE)]
+                      for k in range(len(DOMAIN_RANGE))]
+    tried = []
+    for domain_id in list(candidates)[:attempts]:
+        found = domain_nodes(domain_id, wait, env)
+        if not found:
+            return int(domain_id)
+        shown = ', '.join(found[:4]) + (', ...' if len(found) > 4 else '')
+        log(f'ROS domain {domain_id} is in use ({shown}); trying another')
+        tried.append(domain_id)
+    raise DomainError(f'no free ROS domain among {tried}: set ROS_DOMAIN_ID (or --domain-id) '
+                      'to one that no other ROS process uses')
+
+
+class RunWatch:
+    """Follows a run on its domain: sim-time progress bar and the recorded topics' publishers.
+
+    Parameters
+    ----------
+    env : dict
+        The run's environment (``ROS_DOMAIN_ID`` and discovery settings).
+    topics : sequence of str
+        The recorded topics, as the recorder is given them (``name`` or ``name:type``;
+        relative names are taken in the root namespace).
+    duration : float
+        Simulated seconds of the run, the progress bar's total.
+    label : str
+        Progress bar description.
+
+    Notes
+    -----
+    The sim time comes from the ``/diagnostics`` stamps (every node stamps them with sim
+    time; the simulators publish once per simulated second), not from ``/clock``: a
+    ``/clock`` subscription would count in the simulators' ``required_subscribers`` start
+    handshake, which is meant for the tracker and the recorder only.  The subscription is
+    best effort, so it never slows a reliable publisher down.
+    """
+
+    def __init__(self, env: dict, topics: Sequence[str], duration: float,
+                 label: str = 'sim time') -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import qos_profile_sensor_data
+        from tqdm import tqdm
+
+        self.topics = sorted({_topic_name(t) for t in topics})
+        self.duration = float(duration)
+        self.foreign: dict[str, set[str]] = {}
+        self.sim_time = 0.0
+        self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
+        self._graph.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                             qos_profile_sensor_data)
+        self.bar = tqdm(total=round(self.duration, 3), desc=label, unit='sim s',
+                        mininterval=0.5, bar_format='{desc}: {percentage:3.0f}%|{bar}| '
+                        '{n:.1f}/{total:g} sim s [{elapsed}<{remaining}]')
+
+    def _on_diagnostics(self, msg) -> None:
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if stamp > self.sim_time:
+            self.sim_time = stamp
+            self.bar.n = min(round(stamp, 3), self.bar.total)
+            self.bar.refresh()
+
+    def sample(self, ours: Counter) -> None:
+        """Note every publisher of a recorded topic that is not one of ``ours`` (node base
+        name -> how many of them the run started)."""
+        for topic in self.topics:
+            # an endpoint is discovered a moment before its node's name: skip it until then
+            endpoints = [_qualified(info.node_namespace, info.node_name)
+                         for info in self._graph.node.get_publishers_info_by_topic(topic)
+                         if info.node_name != _UNKNOWN_NODE]
+            # one publisher per topic and node: more than the run started is a stranger's
+            per_name = Counter(node.rpartition('/')[2] for node in endpoints)
+            for node in endpoints:
+                name = node.rpartition('/')[2]
+                if name != WATCH_NODE and per_name[name] > ours.get(name, 0):
+                    self.foreign.setdefault(topic, set()).add(node)
+
+    def wait(self, process: subprocess.Popen, group, timeout: float) -> int:
+        """Wait for ``process`` to end like ``process.wait(timeout)``, meanwhile updating the
+        bar and sampling the publishers of the recorded topics.
+
+        Parameters
+        ----------
+        process : subprocess.Popen
+            The node that ends the run (the simulator).
+        group : sdc_guidance.launcher.ProcessGroup
+            The run's processes: the nodes they run are the expected publishers.
+        timeout : float
+            Wall seconds.
+
+        Raises
+        ------
+        subprocess.TimeoutExpired
+            As ``Popen.wait``.
+        """
+        ours = Counter(_node_of(proc) for _, proc, _ in group.processes)
+        deadline = time.monotonic() + timeout
+        while process.poll() is None:
+            if time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(process.args, timeout)
+            self._graph.spin(0.25)
+            self.sample(ours)
+        self.sample(ours)
+        return process.returncode
+
+    def close(self) -> None:
+        self.bar.close()
+        self._graph.close()
+
+    def __enter__(self) -> 'RunWatch':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def check(self, bag: str | os.PathLike[str]) -> None:
+        """Fail the run if another process published on its topics.
+
+        Raises
+        ------
+        ForeignPublisherError
+            If the graph showed a publisher of a recorded topic that the run did not start,
+            or the bag's clock or odometry goes back in time (two sources interleaved).
+        """
+        from sdc_guidance.bag_checks import stamp_reversals
+
+        problems = [f"{topic} published by {', '.join(sorted(nodes))}"
+                    for topic, nodes in sorted(self.foreign.items())]
+        problems += [f'{topic} goes back in time {count} times'
+                     for topic, count in sorted(stamp_reversals(bag).items())]
+        if problems:
+            raise ForeignPublisherError(
+                f"the bag {os.fspath(bag)} is not this run's alone: another process on ROS "
+                f"domain {self._graph.domain_id} published on its topics "
+                f"({'; '.join(problems)}); run again on a free domain (unset ROS_DOMAIN_ID "
+                'to let the demo choose one)')
+
+
+def _topic_name(entry: str) -> str:
+    name = entry.partition(':')[0]
+    return name if name.startswith('/') else '/' + name
+
+
+def _node_of(process: subprocess.Popen) -> str:
+    """Node base name of a :class:`~sdc_guidance.launcher.ProcessGroup` process
+    (``python -u -m sdc_guidance.nodes.<node> ...``: each node module names its node so)."""
+    args = list(process.args)
+    module = args[args.index('-m') + 1] if '-m' in args else ''
+    return module.rpartition('.')[2]

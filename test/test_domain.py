@@ -1,0 +1,167 @@
+"""A domain of the run's own: a free ROS_DOMAIN_ID is chosen, strangers' publishers fail the run.
+
+The foreign participant is an rclpy node in a context of its own on the domain it occupies
+(another process would be seen the same way: discovery does not care).  The domains used
+here (220-232) are outside the range the demos choose from (1-101) and the test sessions'
+(120 + pid % 100), so other test sessions on this machine do not take them.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+from collections import Counter
+
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+
+from sdc_guidance.bag import McapBagWriter
+from sdc_guidance.bag_checks import stamp_reversals
+from sdc_guidance.demo import isolated_environment, run_demo
+from sdc_guidance.domain import (ForeignPublisherError, RunWatch, choose_domain_id,
+                                 domain_nodes)
+
+# a per-session pick from 220-232, so two sessions running this file at once rarely collide
+BASE = 220 + os.getpid() % 10
+
+
+class Stranger:
+    """A node named ``name`` on ``domain_id`` that publishes odometry at 10 Hz (stamps from
+    1000 s, far from any run's) while it lives."""
+
+    def __init__(self, domain_id: int, name: str = 'stranger') -> None:
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.publisher = self.node.create_publisher(Odometry, '/odom', 10)
+        self.sent = 0
+        self.node.create_timer(0.1, self._publish)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _publish(self) -> None:
+        msg = Odometry()
+        msg.header.stamp = Time(sec=1000 + self.sent)
+        self.publisher.publish(msg)
+        self.sent += 1
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def stranger():
+    occupant = Stranger(BASE)
+    yield occupant
+    occupant.close()
+
+
+def test_choose_domain_id_skips_a_domain_with_another_node(stranger):
+    assert '/stranger' in domain_nodes(BASE)                # the look can see it ...
+    skipped = []
+    chosen = choose_domain_id([BASE, BASE + 1, BASE + 2], log=skipped.append)
+    assert chosen in (BASE + 1, BASE + 2)                   # ... and goes elsewhere
+    assert len(skipped) == 1 and f'ROS domain {BASE} is in use (/stranger)' in skipped[0]
+
+
+def test_isolated_environment_keeps_a_domain_the_user_chose(monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '57')
+    assert isolated_environment()['ROS_DOMAIN_ID'] == '57'
+    assert isolated_environment(58)['ROS_DOMAIN_ID'] == '58'
+    monkeypatch.delenv('ROS_DOMAIN_ID')
+    import sdc_guidance.domain as domain
+    monkeypatch.setattr(domain, 'choose_domain_id', lambda env: 99)
+    env = isolated_environment()
+    assert env['ROS_DOMAIN_ID'] == '99' and env['ROS_AUTOMATIC_DISCOVERY_RANGE']
+
+
+def _odometry_bag(path, stamps_s, clock_s=()):
+    with McapBagWriter(path) as writer:
+        writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
+        writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        for k, t in enumerate(stamps_s):
+            msg = Odometry()
+            msg.header.stamp = Time(sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+            writer.write('/odom', serialize_message(msg), k)
+        for k, t in enumerate(clock_s):
+            writer.write('/clock', serialize_message(Clock(clock=Time(sec=int(t)))), k)
+    return path
+
+
+def test_stamp_reversals_find_a_second_source(tmp_path):
+    assert stamp_reversals(_odometry_bag(tmp_path / 'own', [0.0, 0.05, 0.1, 0.1],
+                                         [0, 1, 2])) == {}
+    # two simulators interleaved: ours at 0, 1, 2, 3 s and a stranger's at 100, 101 s
+    mixed = _odometry_bag(tmp_path / 'mixed', [0, 100, 1, 2, 101, 3], [5, 6, 0])
+    assert stamp_reversals(mixed) == {'/odom': 2, '/clock': 1}
+
+
+class _Group:
+    """What RunWatch.wait reads of a ProcessGroup: (label, process, log) per node."""
+
+    def __init__(self, *processes):
+        self.processes = [(str(k), p, None) for k, p in enumerate(processes)]
+
+
+def _sleeping_node(node: str, seconds: float) -> subprocess.Popen:
+    """A process launched as ProcessGroup launches ``node`` (it only sleeps)."""
+    return subprocess.Popen([sys.executable, '-c', f'import time; time.sleep({seconds})',
+                             '-m', f'sdc_guidance.nodes.{node}'])
+
+
+def test_run_watch_fails_the_run_for_a_stranger_publishing_on_its_topics(stranger, tmp_path):
+    env = {**isolated_environment(BASE)}
+    bag = _odometry_bag(tmp_path / 'bag', [0.0, 0.05])
+    # the stranger is named as none of the run's nodes
+    with RunWatch(env, ['odom', '/clock'], 1.0) as watch:
+        simulator = _sleeping_node('simulator', 30.0)
+        try:
+            for _ in range(100):                           # bounded wait for discovery
+                watch._graph.spin(0.05)
+                watch.sample(Counter(simulator=1))
+                if watch.foreign:
+                    break
+        finally:
+            simulator.kill()
+            simulator.wait()
+    assert watch.foreign == {'/odom': {'/stranger'}}
+    with pytest.raises(ForeignPublisherError, match=r'/odom published by /stranger'):
+        watch.check(bag)
+
+
+def test_run_watch_accepts_the_runs_own_publisher(tmp_path):
+    own = Stranger(BASE + 3, name='simulator')         # a node of the run's name: ours
+    try:
+        env = isolated_environment(BASE + 3)
+        with RunWatch(env, ['odom'], 1.0) as watch:
+            simulator = _sleeping_node('simulator', 1.5)
+            assert watch.wait(simulator, _Group(simulator), 30.0) == 0
+            # it was on the graph all along: the watch saw it and did not count it foreign
+            assert watch._graph.node.count_publishers('/odom') == 1
+            watch.sample(Counter(recorder=1))          # as a stranger's, it is reported
+        assert watch.foreign == {'/odom': {'/simulator'}}
+        watch.foreign.clear()
+        watch.check(_odometry_bag(tmp_path / 'bag', [0.0, 0.05]))
+    finally:
+        own.close()
+
+
+def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path):
+    # the issue's failed demo: another process's odometry in the bag
+    with pytest.raises(ForeignPublisherError) as failure:
+        run_demo(str(tmp_path), duration=2.0, domain_id=BASE)
+    message = str(failure.value)
+    print(message)
+    assert f'ROS domain {BASE}' in message
+    assert '/odom published by /stranger' in message and '/odom goes back in time' in message
+    assert not (tmp_path / 'latest').exists()       # no summary of a contaminated run
