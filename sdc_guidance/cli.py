@@ -274,9 +274,16 @@ def _bad_bag(exc: Exception) -> int:
     return 2
 
 
+def _print_reference(reference: str) -> None:
+    """Say on stderr what a tracking bag's distances were measured to."""
+    from sdc_guidance.analysis.tracking import REFERENCE_MEANING
+
+    print(f'reference {reference}: {REFERENCE_MEANING[reference]}', file=sys.stderr)
+
+
 def _summarize(args: argparse.Namespace) -> int:
     from sdc_guidance.analysis.bag_series import tracking_series_from_bag
-    from sdc_guidance.analysis.tracking import REFERENCE_MEANING, tracking_summary
+    from sdc_guidance.analysis.tracking import tracking_summary
     from sdc_guidance.bag_checks import BagInputError, check_bag, require_scenario
 
     try:
@@ -286,8 +293,7 @@ def _summarize(args: argparse.Namespace) -> int:
         return _bad_bag(exc)
     series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
     print(strict_json.dumps(tracking_summary(series, args.nominal_distance, args.steady_start)))
-    print(f'reference {series.reference}: {REFERENCE_MEANING[series.reference]}',
-          file=sys.stderr)
+    _print_reference(series.reference)
     return 0
 
 
@@ -297,10 +303,10 @@ def _replay(args: argparse.Namespace) -> int:
     from sdc_guidance.nodes.replay import main as replay_main
 
     try:
-        check_bag(args.bag)
+        bag = check_bag(args.bag)     # a run folder plays its bag/
     except BagInputError as exc:
         return _bad_bag(exc)
-    params = {'bag': args.bag, 'rate': args.rate, 'start_offset': args.start_offset,
+    params = {'bag': str(bag), 'rate': args.rate, 'start_offset': args.start_offset,
               'duration': args.duration, 'loop': args.loop, 'start_paused': args.paused,
               'publish_clock': not args.no_clock}
     for name, values in (('topics', args.topics), ('remap', args.remap), ('adapt', args.adapt)):
@@ -337,11 +343,8 @@ def _analyze(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:   # BagInputError is a ValueError
         return _bad_bag(exc)
     print(strict_json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures')}))
-    tracking = result['metrics'].get('tracking')
-    if tracking:
-        from sdc_guidance.analysis.tracking import REFERENCE_MEANING
-        print(f"reference {tracking['reference']}: {REFERENCE_MEANING[tracking['reference']]}",
-              file=sys.stderr)
+    if 'tracking' in result['metrics']:
+        _print_reference(result['metrics']['tracking']['reference'])
     return 0
 
 

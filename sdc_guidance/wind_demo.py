@@ -57,7 +57,8 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
     watch.check(bag)
     summary = wind_summary(bag, sim)
-    summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']), simulator_parameters=sim_params, guidance_parameters=guidance,
+    summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']),
+                   simulator_parameters=sim_params, guidance_parameters=guidance,
                    arrival_time_simulator=_arrival(os.path.join(run_dir, 'logs',
                                                                 'simulator.log')))
     strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))

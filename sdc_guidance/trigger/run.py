@@ -162,7 +162,8 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
     watch.check(bag)
     run = sampled_run_from_bag(bag, duration)
-    summary = {'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']), 'system': system, 'seed': seed, **run.summary(),
+    summary = {'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']), 'system': system,
+               'seed': seed, **run.summary(),
                'plant_parameters': plant_params, 'self_trigger_parameters': trigger_params,
                'lockstep_timeouts': _count_from_log(
                    os.path.join(run_dir, 'logs', 'sampled_plant.log'),
