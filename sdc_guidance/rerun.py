@@ -55,12 +55,31 @@ def _absolute(topic: str) -> str:
 
 
 def _load_node_parameters(path: Path) -> dict:
-    """Parameters of a ROS 2 parameter file, all node sections merged."""
-    data = yaml.safe_load(path.read_text()) or {}
-    params: dict = {}
-    for section in data.values():
-        params.update((section or {}).get('ros__parameters', {}))
+    """Parameters of a ROS 2 parameter file, all node sections merged.
+
+    Raises
+    ------
+    RerunError
+        If the file is missing or not a ROS 2 parameter file.
+    """
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+        params: dict = {}
+        for section in data.values():
+            params.update((section or {}).get('ros__parameters', {}))
+    except (OSError, yaml.YAMLError, AttributeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else 'not a ROS 2 parameter file'
+        raise RerunError(f'tracker parameters {str(path)!r}: {reason}') from None
     return params
+
+
+def _summary_tracker_parameters(path: Path) -> Optional[dict]:
+    """The ``tracker_parameters`` block of a run's summary.json, None if it has none."""
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RerunError(f'{str(path)!r} is not readable JSON ({exc})') from None
+    return summary.get('tracker_parameters') if isinstance(summary, dict) else None
 
 
 def find_recorded_run(path: str | os.PathLike[str],
@@ -103,7 +122,7 @@ def find_recorded_run(path: str | os.PathLike[str],
             return bag, _load_node_parameters(stored)
         summary = run_dir / 'summary.json'
         if summary.is_file():
-            params = json.loads(summary.read_text()).get('tracker_parameters')
+            params = _summary_tracker_parameters(summary)
             if params:
                 # runs from before the parameter file: the demo always added these
                 return bag, {**params, 'use_sim_time': True, 'transient_local': True}

@@ -176,6 +176,14 @@ def test_find_recorded_run_needs_parameters(tmp_path):
     (tmp_path / 'summary.json').write_text(json.dumps({'reached_goal': True}))
     with pytest.raises(RerunError, match='holds no tracker_parameters'):
         find_recorded_run(bag)
+    (tmp_path / 'summary.json').write_text('{"cut off')
+    with pytest.raises(RerunError, match='is not readable JSON'):
+        find_recorded_run(bag)
+    with pytest.raises(RerunError, match='No such file'):
+        find_recorded_run(bag, tmp_path / 'none.yaml')
+    (tmp_path / 'bad.yaml').write_text('[1, 2')
+    with pytest.raises(RerunError, match='not a ROS 2 parameter file'):
+        find_recorded_run(bag, tmp_path / 'bad.yaml')
     (tmp_path / 'summary.json').write_text(json.dumps({'tracker_parameters': {'speed': 10.0}}))
     found, params = find_recorded_run(bag)
     assert found == bag and params['speed'] == 10.0 and params['transient_local'] is True
