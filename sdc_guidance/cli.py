@@ -284,14 +284,14 @@ def _print_reference(reference: str) -> None:
 def _summarize(args: argparse.Namespace) -> int:
     from sdc_guidance.analysis.bag_series import tracking_series_from_bag
     from sdc_guidance.analysis.tracking import tracking_summary
-    from sdc_guidance.bag_checks import BagInputError, check_bag, require_scenario
+    from sdc_guidance.bag_checks import check_bag, require_scenario
 
     try:
         bag = check_bag(args.bag)
         require_scenario(bag, ('tracking', 'tracking-observed'), 'summarize', args.namespace)
-    except BagInputError as exc:
+        series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
+    except ValueError as exc:     # BagInputError, or odometry and ground truth never matched
         return _bad_bag(exc)
-    series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
     print(strict_json.dumps(tracking_summary(series, args.nominal_distance, args.steady_start)))
     _print_reference(series.reference)
     return 0

@@ -228,13 +228,18 @@ class RunWatch:
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
         self._graph.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                              qos_profile_sensor_data)
-        self.bar = tqdm(total=round(self.duration, 3), desc=label, unit='sim s',
+        self.label = label
+        # until the first stamp: the nodes are starting (and the simulator waits for them)
+        self.bar = tqdm(total=round(self.duration, 3), desc=f'{label} (starting nodes)',
+                        unit='sim s',
                         mininterval=0.5, bar_format='{desc}: {percentage:3.0f}%|{bar}| '
                         '{n:.1f}/{total:g} sim s [{elapsed}<{remaining}]')
 
     def _on_diagnostics(self, msg) -> None:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if stamp > self.sim_time:
+            if self.sim_time == 0.0:
+                self.bar.set_description(self.label, refresh=False)
             self.sim_time = stamp
             self.bar.n = min(round(stamp, 3), self.bar.total)
             self.bar.refresh()

@@ -69,14 +69,15 @@ def robot_stack_bag(path: Path) -> Path:
     return path
 
 
-def tracking_bag(path: Path, steps: int = 5) -> Path:
-    """odom and target/ground_truth, 1 s apart (a simulated tracking run, briefly)."""
+def tracking_bag(path: Path, steps: int = 5, truth_offset_ns: int = 0) -> Path:
+    """odom and target/ground_truth, 1 s apart (a simulated tracking run, briefly); the
+    ground truth stamped ``truth_offset_ns`` after the odometry (0: matched)."""
     with McapBagWriter(path) as writer:
         writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
         writer.add_topic('/target/ground_truth', 'geometry_msgs/msg/PointStamped')
         for k in range(steps):
-            writer.write('/target/ground_truth', serialize_message(_point(k * NS, 0.0, 0.0)),
-                         k * NS)
+            writer.write('/target/ground_truth', serialize_message(
+                _point(k * NS + truth_offset_ns, 0.0, 0.0)), k * NS)
             writer.write('/odom', serialize_message(_odometry(k * NS, -40.0 - k, 0.0)), k * NS)
     return path
 

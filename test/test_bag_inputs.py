@@ -84,6 +84,12 @@ def test_a_bag_of_another_scenario_names_it_and_the_command_that_reads_it(tmp_pa
     assert not (tmp_path / 'analysis').exists()     # nothing written for a refused bag
 
 
+def test_summarize_says_when_odometry_and_ground_truth_never_share_a_stamp(tmp_path, capsys):
+    bag = small_bags.tracking_bag(tmp_path / 'bag', truth_offset_ns=1000)
+    assert cli.main(['summarize', str(bag)]) == 2
+    assert 'no odometry with target ground truth' in _one_error_line(capsys)
+
+
 def test_bag_scenarios_are_told_from_topics():
     assert bag_scenario(['/odom', '/target/ground_truth', '/target/observation']) == 'tracking'
     assert bag_scenario(['/odom', '/target/observation']) == 'tracking-observed'
