@@ -106,9 +106,9 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
         watch.wait(simulator, group, timeout)
         codes = group.stop()
+    watch.check(bag)    # first: a stranger on the domain is the likelier cause of a failure
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
-    watch.check(bag)
 
     sim_all = {**_node_parameters(sim_file), **sim_params}
     series = tracking_series_from_bag(bag)
@@ -196,9 +196,9 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
              **recorded_formation_simulator(agents)}))
         watch.wait(sim, group, timeout)
         codes = group.stop()
+    watch.check(bag)    # first: a stranger on the domain is the likelier cause of a failure
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
-    watch.check(bag)
     summary = formation_summary_from_bag(bag, names, D)
     summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']), mode=mode, seed=seed,
                    agents=agents,

@@ -239,7 +239,7 @@ class RunWatch:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if stamp > self.sim_time:
             if self.sim_time == 0.0:
-                self.bar.set_description(self.label, refresh=False)
+                self.bar.set_description_str(self.label, refresh=False)
             self.sim_time = stamp
             self.bar.n = min(round(stamp, 3), self.bar.total)
             self.bar.refresh()
@@ -305,13 +305,18 @@ class RunWatch:
         ForeignPublisherError
             If the graph showed a publisher of a recorded topic that the run did not start,
             or the bag's clock or odometry goes back in time (two sources interleaved).
+            Called before a failed node is reported: a stranger is the likelier cause.
         """
         from sdc_guidance.bag_checks import stamp_reversals
 
         problems = [f"{topic} published by {', '.join(sorted(nodes))}"
                     for topic, nodes in sorted(self.foreign.items())]
+        try:
+            reversals = stamp_reversals(bag)
+        except (OSError, ValueError):
+            reversals = {}      # no readable bag (a node failed): the graph has to tell
         problems += [f'{topic} goes back in time {count} times'
-                     for topic, count in sorted(stamp_reversals(bag).items())]
+                     for topic, count in sorted(reversals.items())]
         if problems:
             raise ForeignPublisherError(
                 f"the bag {os.fspath(bag)} is not this run's alone: another process on ROS "

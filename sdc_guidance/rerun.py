@@ -351,12 +351,12 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         except Exception as exc:  # subprocess.TimeoutExpired
             raise RerunError(f'replay did not finish within {timeout} s; logs in {logs}') from exc
         codes = group.stop()
-    if any(code != 0 for code in codes.values()):
-        raise RerunError(f'a node failed: exit codes {codes}; logs in {logs}')
     try:
-        watch.check(recording)
+        watch.check(recording)  # first: a stranger on the domain is the likelier cause
     except ForeignPublisherError as exc:
         raise RerunError(str(exc)) from None
+    if any(code != 0 for code in codes.values()):
+        raise RerunError(f'a node failed: exit codes {codes}; logs in {logs}')
 
     report = compare_commands(recorded, command_series(recording), tolerance)
     report.update({

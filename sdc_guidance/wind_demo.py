@@ -53,9 +53,9 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
                                                       params_file=config_file('simulator.yaml')))
         watch.wait(simulator, group, timeout)
         codes = group.stop()
+    watch.check(bag)    # first: a stranger on the domain is the likelier cause of a failure
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
-    watch.check(bag)
     summary = wind_summary(bag, sim)
     summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']),
                    simulator_parameters=sim_params, guidance_parameters=guidance,

@@ -161,7 +161,38 @@ def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path):
     with pytest.raises(ForeignPublisherError) as failure:
         run_demo(str(tmp_path), duration=2.0, domain_id=BASE)
     message = str(failure.value)
-    print(message)
-    assert f'ROS domain {BASE}' in message
-    assert '/odom published by /stranger' in message and '/odom goes back in time' in message
+    assert f'ROS domain {BASE}' in message and '/odom published by /stranger' in message
+    # whether the stranger's messages also reached the bag depends on the QoS the recorder
+    # chose before it discovered the stranger; test_stamp_reversals_find_a_second_source
+    # checks that bag check
     assert not (tmp_path / 'latest').exists()       # no summary of a contaminated run
+
+
+def test_run_watch_shows_sim_time_from_diagnostics():
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    env = isolated_environment(BASE + 4)
+    node = Stranger(BASE + 4, name='simulator')
+    publisher = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+    try:
+        with RunWatch(env, ['odom'], 2.0, 'test run') as watch:
+            assert watch.bar.desc == 'test run (starting nodes)'
+            message = DiagnosticArray()
+            message.header.stamp = Time(sec=1, nanosec=250_000_000)
+            for _ in range(100):                     # bounded: until matched and received
+                publisher.publish(message)
+                watch._graph.spin(0.05)
+                if watch.sim_time:
+                    break
+            assert watch.sim_time == pytest.approx(1.25)
+            assert watch.bar.n == pytest.approx(1.25) and watch.bar.total == 2.0
+            assert watch.bar.desc == 'test run'
+            message.header.stamp = Time(sec=9)       # past the duration: the bar stops full
+            publisher.publish(message)
+            for _ in range(100):
+                watch._graph.spin(0.05)
+                if watch.sim_time > 2:
+                    break
+            assert watch.bar.n == 2.0
+    finally:
+        node.close()

@@ -158,9 +158,9 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
             plant_params, params_file=config_file('sampled_plant.yaml')))
         watch.wait(plant, group, timeout)
         codes = group.stop()
+    watch.check(bag)    # first: a stranger on the domain is the likelier cause of a failure
     if any(code != 0 for code in codes.values()):
         raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
-    watch.check(bag)
     run = sampled_run_from_bag(bag, duration)
     summary = {'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']), 'system': system,
                'seed': seed, **run.summary(),
