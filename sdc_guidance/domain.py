@@ -226,14 +226,14 @@ class RunWatch:
         self.foreign: dict[str, set[str]] = {}
         self.sim_time = 0.0
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
-        self._graph.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
-                                             qos_profile_sensor_data)
+        self._graph.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                             self._on_diagnostics, qos_profile_sensor_data)
         self.label = label
         # until the first stamp: the nodes are starting (and the simulator waits for them)
         self.bar = tqdm(total=round(self.duration, 3), desc=f'{label} (starting nodes)',
-                        unit='sim s',
-                        mininterval=0.5, bar_format='{desc}: {percentage:3.0f}%|{bar}| '
-                        '{n:.1f}/{total:g} sim s [{elapsed}<{remaining}]')
+                        unit='sim s', mininterval=0.5,
+                        bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} sim s '
+                                   '[{elapsed}<{remaining}]')
 
     def _on_diagnostics(self, msg) -> None:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
@@ -241,8 +241,8 @@ class RunWatch:
             if self.sim_time == 0.0:
                 self.bar.set_description_str(self.label, refresh=False)
             self.sim_time = stamp
-            self.bar.n = min(round(stamp, 3), self.bar.total)
-            self.bar.refresh()
+            # update() redraws at most every mininterval: cheap however often nodes report
+            self.bar.update(min(round(stamp, 3), self.bar.total) - self.bar.n)
 
     def sample(self, ours: Counter) -> None:
         """Note every publisher of a recorded topic that is not one of ``ours`` (node base
