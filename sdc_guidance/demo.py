@@ -58,10 +58,11 @@ def isolated_environment(domain_id: Optional[int] = None) -> dict:
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('PYTHONUNBUFFERED', '1')
+    from sdc_guidance.domain import check_domain_id, choose_domain_id
+
     if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
+        env['ROS_DOMAIN_ID'] = str(check_domain_id(domain_id))
     elif not env.get('ROS_DOMAIN_ID', '').strip():
-        from sdc_guidance.domain import choose_domain_id
         env['ROS_DOMAIN_ID'] = str(choose_domain_id(env=env))
     return env
 

@@ -21,21 +21,25 @@ from __future__ import annotations
 import contextlib
 import os
 import subprocess
+import sys
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Optional
 
 __all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
-           'choose_domain_id', 'domain_nodes']
+           'check_domain_id', 'choose_domain_id', 'domain_nodes']
 
 #: Wall time to wait for the participants already on a domain to be discovered, s.  On one
-#: host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) Fast DDS discovers a running node within
-#: ~0.1-0.3 s; 1.5 s leaves room for a loaded machine.
-DISCOVERY_WAIT_S = 1.5
+#: host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) Fast DDS often finds a running node within
+#: 0.2-0.6 s, but measured on this (loaded) machine it took up to 3.1 s in 25 looks: a reply
+#: missed at the start waits for the next periodic announcement, 3 s later.  So 4 s.
+DISCOVERY_WAIT_S = 4.0
 #: Domains tried: 1-101 are valid on Linux with the default port mapping; 0 is left to the
 #: user's own stack.
 DOMAIN_RANGE = range(1, 102)
+#: The largest domain id with valid ports (7400 + 250 d + 11 <= 65535).
+MAX_DOMAIN_ID = 232
 #: The watch node's name: a leading underscore hides it from ``ros2 node list``.
 WATCH_NODE = '_sdc_guidance_run_watch'
 #: What rmw reports as the node of an endpoint whose participant is not fully discovered yet.
@@ -71,6 +75,18 @@ def _discovery_environment(env: Optional[dict]) -> Iterator[None]:
                 os.environ[key] = value
 
 
+def check_domain_id(domain_id: int) -> int:
+    """``domain_id`` if DDS can use it (0-232), else :class:`DomainError`.
+
+    With the default port mapping, domain d listens on ports from 7400 + 250 d; above 232
+    they pass 65535, and Fast DDS ends the process without an error message.
+    """
+    if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
+        raise DomainError(f'ROS domain {domain_id} has no valid ports: use 0-{MAX_DOMAIN_ID} '
+                          '(0-101 avoids the ephemeral ports on Linux)')
+    return int(domain_id)
+
+
 class _GraphNode:
     """A hidden rclpy node in a context of its own on one domain."""
 
@@ -78,7 +94,7 @@ class _GraphNode:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
-        self.domain_id = int(domain_id)
+        self.domain_id = check_domain_id(domain_id)
         self.context = rclpy.context.Context()
         with _discovery_environment(env):
             rclpy.init(context=self.context, domain_id=self.domain_id)
@@ -148,8 +164,12 @@ def domain_nodes(domain_id: int, wait: float = DISCOVERY_WAIT_S,
         probe.close()
 
 
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
 def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = DISCOVERY_WAIT_S,
-                     attempts: int = 8, env: Optional[dict] = None, log=print) -> int:
+                     attempts: int = 8, env: Optional[dict] = None, log=_stderr) -> int:
     """A ROS domain on which no other ROS node is present.
 
     Parameters
@@ -164,7 +184,8 @@ def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = D
     env : dict, optional
         Environment of the run's processes (its discovery settings count).
     log : callable
-        Receives one line per occupied domain skipped.
+        Receives one line when the look starts, one per occupied domain skipped and one for
+        the domain chosen (default: stderr).
 
     Returns
     -------
@@ -180,9 +201,12 @@ def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = D
         candidates = [DOMAIN_RANGE[(start + 7 * k) % len(DOMAIN_RANGE)]
                       for k in range(len(DOMAIN_RANGE))]
     tried = []
+    log(f'looking for a free ROS domain ({wait:g} s per candidate; set ROS_DOMAIN_ID to '
+        'choose one yourself)')
     for domain_id in list(candidates)[:attempts]:
         found = domain_nodes(domain_id, wait, env)
         if not found:
+            log(f'ROS domain {domain_id}: no other node seen, the run uses it')
             return int(domain_id)
         shown = ', '.join(found[:4]) + (', ...' if len(found) > 4 else '')
         log(f'ROS domain {domain_id} is in use ({shown}); trying another')

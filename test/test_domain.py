@@ -2,7 +2,7 @@
 
 The foreign participant is an rclpy node in a context of its own on the domain it occupies
 (another process would be seen the same way: discovery does not care).  The domains used
-here (220-232) are outside the range the demos choose from (1-101) and the test sessions'
+here (220-231) are outside the range the demos choose from (1-101) and the test sessions'
 (120 + pid % 100), so other test sessions on this machine do not take them.
 """
 from __future__ import annotations
@@ -22,12 +22,14 @@ from rosgraph_msgs.msg import Clock
 
 from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag_checks import stamp_reversals
-from sdc_guidance.demo import isolated_environment, run_demo
-from sdc_guidance.domain import (ForeignPublisherError, RunWatch, choose_domain_id,
-                                 domain_nodes)
+from sdc_guidance import cli
+from sdc_guidance.demo import isolated_environment
+from sdc_guidance.domain import (DomainError, ForeignPublisherError, RunWatch,
+                                 choose_domain_id, domain_nodes)
 
-# a per-session pick from 220-232, so two sessions running this file at once rarely collide
-BASE = 220 + os.getpid() % 10
+# a per-session pick from 220-231 (BASE + 4 at most 231: ids above 232 have no valid port),
+# so two sessions running this file at once rarely collide
+BASE = 220 + os.getpid() % 8
 
 
 class Stranger:
@@ -67,11 +69,23 @@ def stranger():
 
 
 def test_choose_domain_id_skips_a_domain_with_another_node(stranger):
-    assert '/stranger' in domain_nodes(BASE)                # the look can see it ...
-    skipped = []
-    chosen = choose_domain_id([BASE, BASE + 1, BASE + 2], log=skipped.append)
-    assert chosen in (BASE + 1, BASE + 2)                   # ... and goes elsewhere
-    assert len(skipped) == 1 and f'ROS domain {BASE} is in use (/stranger)' in skipped[0]
+    # an occupied domain answers as soon as its node is discovered; the waits here are far
+    # above DISCOVERY_WAIT_S so that a slow discovery on a loaded machine does not fail this
+    assert '/stranger' in domain_nodes(BASE, wait=15.0)      # the look can see it ...
+    said = []
+    chosen = choose_domain_id([BASE, BASE + 1], wait=6.0, log=said.append)
+    assert chosen == BASE + 1                                # ... and goes elsewhere
+    assert f'ROS domain {BASE} is in use (/stranger); trying another' in said
+    assert said[-1] == f'ROS domain {BASE + 1}: no other node seen, the run uses it'
+    with pytest.raises(DomainError, match=rf'no free ROS domain among \[{BASE}\]'):
+        choose_domain_id([BASE], wait=15.0, log=said.append)
+
+
+def test_a_domain_id_without_ports_is_refused_before_dds_sees_it():
+    # Fast DDS would exit the process without a word: the port of domain 233 is above 65535
+    for bad in (233, -1):
+        with pytest.raises(DomainError, match=f'ROS domain {bad}.*0-232'):
+            domain_nodes(bad)
 
 
 def test_isolated_environment_keeps_a_domain_the_user_chose(monkeypatch):
@@ -126,7 +140,7 @@ def test_run_watch_fails_the_run_for_a_stranger_publishing_on_its_topics(strange
     with RunWatch(env, ['odom', '/clock'], 1.0) as watch:
         simulator = _sleeping_node('simulator', 30.0)
         try:
-            for _ in range(100):                           # bounded wait for discovery
+            for _ in range(200):                           # bounded wait (10 s) for discovery
                 watch._graph.spin(0.05)
                 watch.sample(Counter(simulator=1))
                 if watch.foreign:
@@ -156,11 +170,14 @@ def test_run_watch_accepts_the_runs_own_publisher(tmp_path):
         own.close()
 
 
-def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path):
+def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path, capsys):
     # the issue's failed demo: another process's odometry in the bag
-    with pytest.raises(ForeignPublisherError) as failure:
-        run_demo(str(tmp_path), duration=2.0, domain_id=BASE)
-    message = str(failure.value)
+    assert cli.main(['demo', '--duration', '2', '--output', str(tmp_path),
+                     '--domain-id', str(BASE)]) == 1
+    err = capsys.readouterr().err.replace('\r', '\n')
+    errors = [line for line in err.splitlines() if line.startswith('error: ')]
+    assert len(errors) == 1 and 'Traceback' not in err, err
+    message = errors[0]
     assert f'ROS domain {BASE}' in message and '/odom published by /stranger' in message
     # whether the stranger's messages also reached the bag depends on the QoS the recorder
     # chose before it discovered the stranger; test_stamp_reversals_find_a_second_source
@@ -179,7 +196,7 @@ def test_run_watch_shows_sim_time_from_diagnostics():
             assert watch.bar.desc == 'test run (starting nodes)'
             message = DiagnosticArray()
             message.header.stamp = Time(sec=1, nanosec=250_000_000)
-            for _ in range(100):                     # bounded: until matched and received
+            for _ in range(200):                     # bounded (10 s): until matched and received
                 publisher.publish(message)
                 watch._graph.spin(0.05)
                 if watch.sim_time:
