@@ -158,14 +158,17 @@ def test_run_watch_accepts_the_runs_own_publisher(tmp_path):
     try:
         env = isolated_environment(BASE + 3)
         with RunWatch(env, ['odom'], 1.0) as watch:
-            simulator = _sleeping_node('simulator', 1.5)
+            for _ in range(200):                     # bounded (10 s): discovered, with its name
+                watch._graph.spin(0.05)
+                if any(info.node_name == 'simulator' for info in
+                       watch._graph.node.get_publishers_info_by_topic('/odom')):
+                    break
+            simulator = _sleeping_node('simulator', 0.5)
             assert watch.wait(simulator, _Group(simulator), 30.0) == 0
-            # it was on the graph all along: the watch saw it and did not count it foreign
-            assert watch._graph.node.count_publishers('/odom') == 1
+            assert watch.foreign == {}                 # the run's own simulator
+            watch.check(_odometry_bag(tmp_path / 'bag', [0.0, 0.05]))
             watch.sample(Counter(recorder=1))          # as a stranger's, it is reported
         assert watch.foreign == {'/odom': {'/simulator'}}
-        watch.foreign.clear()
-        watch.check(_odometry_bag(tmp_path / 'bag', [0.0, 0.05]))
     finally:
         own.close()
 
@@ -206,7 +209,7 @@ def test_run_watch_shows_sim_time_from_diagnostics():
             assert watch.bar.desc == 'test run'
             message.header.stamp = Time(sec=9)       # past the duration: the bar stops full
             publisher.publish(message)
-            for _ in range(100):
+            for _ in range(200):
                 watch._graph.spin(0.05)
                 if watch.sim_time > 2:
                     break
