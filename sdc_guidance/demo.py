@@ -6,19 +6,20 @@ the result depends on the seed only, not on machine load.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import os
 import re
 from typing import Optional
 
 import yaml
 
+from sdc_guidance import strict_json
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, ODOM, RECORDED_RUN_SIMULATOR,
                                    RECORDED_RUN_TRACKER, TRACKING_TOPICS, formation_topics,
                                    recorded_formation_simulator)
+from sdc_guidance.domain import RunWatch
 from sdc_guidance.launcher import (ProcessGroup, RunFailedError, finish_recorded_run, ros_args,
                                    wait_for_file)
 from sdc_guidance.plots import plot_tracking_run
@@ -48,14 +49,22 @@ def write_node_parameters(path: str, params: dict) -> str:
 
 
 def isolated_environment(domain_id: Optional[int] = None) -> dict:
-    """Environment for the demo's processes: its own ROS domain unless the user set one, and
-    discovery kept on this machine unless the user chose otherwise."""
+    """Environment for a run's processes: a ROS domain of its own, discovery on this machine.
+
+    The domain is ``domain_id``, else the user's ``ROS_DOMAIN_ID``, else one on which no
+    other ROS node is present (:func:`sdc_guidance.domain.choose_domain_id`, which looks
+    before the run starts); discovery stays on this machine unless the user chose otherwise.
+    Every runner (demos, wind, formation, self-trigger, rerun) takes its domain from here.
+    """
     env = dict(os.environ)
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
-    env.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('PYTHONUNBUFFERED', '1')
+    from sdc_guidance.domain import check_domain_id, choose_domain_id
+
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(check_domain_id(domain_id))
+    elif not env.get('ROS_DOMAIN_ID', '').strip():
+        env['ROS_DOMAIN_ID'] = str(choose_domain_id(env=env))
     return env
 
 
@@ -83,8 +92,9 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
     sim_params = {'duration': float(duration), **RECORDED_RUN_SIMULATOR,
                   **(simulator_overrides or {})}
 
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
-    with group:
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
+    with group, RunWatch(env, TRACKING_TOPICS, duration, 'tracking demo') as watch:
         group.start('recorder', ros_args({'output': bag, 'topics': TRACKING_TOPICS,
                                           'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
@@ -96,9 +106,10 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
              'policy_table': policy_table, **tracker_overrides, **RECORDED_RUN_TRACKER})
         group.start('tracker', ros_args(params_file=tracker_file))
         simulator = group.start('simulator', ros_args(sim_params, params_file=sim_file))
-        simulator.wait(timeout=timeout)
-        finish_recorded_run(group, bag, lambda: published_counts(
-            group, 'simulator', 'tracker', ['/' + ODOM, '/' + GROUND_TRUTH]))
+        watch.wait(simulator, group, timeout)
+        with watch.checking(bag):
+            finish_recorded_run(group, bag, lambda: published_counts(
+                group, 'simulator', 'tracker', ['/' + ODOM, '/' + GROUND_TRUTH]))
 
     sim_all = {**_node_parameters(sim_file), **sim_params}
     series = tracking_series_from_bag(bag)
@@ -106,7 +117,7 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
         tracker_log = f.read()
     summary = tracking_summary(series, table.parameters['nominal_distance'], steady_start)
     summary.update({
-        'bag': bag,
+        'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']),
         'policy_table': {'path': table_path, 'problem': table.problem,
                          'parameters': table.parameters, 'solver': table.solver},
         'simulator_parameters': sim_all,
@@ -125,8 +136,7 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
     if summary['command_updates'] is not None and summary['duration_s'] > 0:
         summary['updates_per_second'] = summary['command_updates'] / summary['duration_s']
         summary['commands_per_second'] = summary['commands_published'] / summary['duration_s']
-    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
-        json.dump(summary, f, indent=2, default=float)
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
     plot_tracking_run(series, os.path.join(run_dir, 'summary.png'),
                       table.parameters['nominal_distance'],
                       title=f"{sim_all.get('target_model')} target, {duration:g} s")
@@ -203,8 +213,9 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
     os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
     topics = formation_topics(names)
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
-    with group:
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
+    with group, RunWatch(env, topics, duration, 'formation demo') as watch:
         group.start('recorder', ros_args({'output': bag, 'topics': topics, 'use_sim_time': True}))
         wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
         for i, a in enumerate(names):
@@ -216,13 +227,14 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
         sim = group.start('team_simulator', ros_args(
             {'agents': agents, 'duration': float(duration), 'seed': seed,
              **recorded_formation_simulator(agents)}))
-        sim.wait(timeout=timeout)
-        finish_recorded_run(group, bag, lambda: _agent_commands(group, names))
+        watch.wait(sim, group, timeout)
+        with watch.checking(bag):
+            finish_recorded_run(group, bag, lambda: _agent_commands(group, names))
     summary = formation_summary_from_bag(bag, names, D)
-    summary.update(bag=bag, mode=mode, seed=seed, agents=agents,
+    summary.update(bag=bag, ros_domain_id=int(env['ROS_DOMAIN_ID']), mode=mode, seed=seed,
+                   agents=agents,
                    lockstep_timeouts=_count_from_log(
                        os.path.join(run_dir, 'logs', 'team_simulator.log'),
                        r'lockstep_timeouts=(\d+)'))
-    with open(os.path.join(run_dir, 'summary.json'), 'w') as f:
-        json.dump(summary, f, indent=2, default=float)
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
     return summary

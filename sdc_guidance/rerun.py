@@ -28,9 +28,11 @@ from typing import Any, Optional
 import numpy as np
 import yaml
 
+from sdc_guidance import strict_json
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
+from sdc_guidance.bag_checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
 from sdc_guidance.launcher import ProcessGroup, ros_args
@@ -53,12 +55,31 @@ def _absolute(topic: str) -> str:
 
 
 def _load_node_parameters(path: Path) -> dict:
-    """Parameters of a ROS 2 parameter file, all node sections merged."""
-    data = yaml.safe_load(path.read_text()) or {}
-    params: dict = {}
-    for section in data.values():
-        params.update((section or {}).get('ros__parameters', {}))
+    """Parameters of a ROS 2 parameter file, all node sections merged.
+
+    Raises
+    ------
+    RerunError
+        If the file is missing or not a ROS 2 parameter file.
+    """
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+        params: dict = {}
+        for section in data.values():
+            params.update((section or {}).get('ros__parameters', {}))
+    except (OSError, yaml.YAMLError, AttributeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else 'not a ROS 2 parameter file'
+        raise RerunError(f'tracker parameters {str(path)!r}: {reason}') from None
     return params
+
+
+def _summary_tracker_parameters(path: Path) -> Optional[dict]:
+    """The ``tracker_parameters`` block of a run's summary.json, None if it has none."""
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RerunError(f'{str(path)!r} is not readable JSON ({exc})') from None
+    return summary.get('tracker_parameters') if isinstance(summary, dict) else None
 
 
 def find_recorded_run(path: str | os.PathLike[str],
@@ -82,24 +103,32 @@ def find_recorded_run(path: str | os.PathLike[str],
     Raises
     ------
     RerunError
-        If there is no bag or the parameters cannot be recovered.
+        If there is no bag, it is not a tracking bag (the message names the scenario and
+        the command that reads it) or the parameters cannot be recovered.
     """
     path = Path(path)
-    run_dir = path if (path / 'bag').exists() else path.parent
-    bag = path / 'bag' if (path / 'bag').exists() else path
-    if not bag.exists():
-        raise RerunError(f'no bag at {str(bag)!r}')
+    try:
+        bag = check_bag(path)
+        require_scenario(bag, ('tracking', 'tracking-observed'), 'rerun')
+    except BagInputError as exc:
+        raise RerunError(str(exc)) from None
     if tracker_parameters is not None:
         return bag, _load_node_parameters(Path(tracker_parameters))
-    stored = run_dir / TRACKER_PARAMETERS_FILE
-    if stored.is_file():
-        return bag, _load_node_parameters(stored)
-    summary = run_dir / 'summary.json'
-    if summary.is_file():
-        params = json.loads(summary.read_text()).get('tracker_parameters')
-        if params:
-            # runs from before the parameter file: the demo always added these
-            return bag, {**params, 'use_sim_time': True, 'transient_local': True}
+    # the run folder: the one holding bag/, or the bag folder's parent for a .mcap file
+    folders = [bag.parent] if bag.is_dir() else [bag.parent, bag.parent.parent]
+    for run_dir in folders:
+        stored = run_dir / TRACKER_PARAMETERS_FILE
+        if stored.is_file():
+            return bag, _load_node_parameters(stored)
+        summary = run_dir / 'summary.json'
+        if summary.is_file():
+            params = _summary_tracker_parameters(summary)
+            if params:
+                # runs from before the parameter file: the demo always added these
+                return bag, {**params, 'use_sim_time': True, 'transient_local': True}
+            raise RerunError(f'cannot recover the tracker parameters of {str(path)!r}: no '
+                             f'{TRACKER_PARAMETERS_FILE} beside the bag and {str(summary)!r} '
+                             'holds no tracker_parameters; pass them with --tracker-params FILE')
     raise RerunError(f'cannot recover the tracker parameters of {str(path)!r}: no '
                      f'{TRACKER_PARAMETERS_FILE} or summary.json beside the bag; pass them '
                      'with --tracker-params FILE')
@@ -279,13 +308,14 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         If the run cannot be found or a node fails.
     """
     from sdc_guidance.demo import isolated_environment, write_node_parameters
+    from sdc_guidance.domain import ForeignPublisherError, RunWatch
 
     bag, params = find_recorded_run(path, tracker_parameters)
     params = {**params, **(tracker_overrides or {}), 'use_sim_time': True}
     if not params.get('stamped_cmd_vel', True):
         raise RerunError('the tracker publishes plain Twist (stamped_cmd_vel false): its '
                          'commands carry no stamp to match them by')
-    base = Path(path) if (Path(path) / 'bag').exists() else Path(bag).parent
+    base = Path(bag).parent      # the run folder of <run>/bag
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
     out = Path(output) if output is not None else base / f'rerun-{stamp}'
     if out.exists() and any(out.iterdir()):
@@ -305,8 +335,11 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
                                  f'{GROUND_TRUTH}=1'],
     }
-    group = ProcessGroup(str(logs), isolated_environment(domain_id))
-    with group:
+    recorded = command_series(bag)
+    duration = (max(recorded) - min(recorded)) * 1e-9 if recorded else 0.0
+    env = isolated_environment(domain_id)
+    group = ProcessGroup(str(logs), env)
+    with group, RunWatch(env, TRACKING_TOPICS, duration, 'rerun') as watch:
         # all at once: the replay starts only when the recorder reports every publisher
         # matched and the tracker hears its inputs (start_triggers), and both are subscribed
         group.start('recorder', ros_args({'output': str(recording), 'topics': TRACKING_TOPICS,
@@ -314,14 +347,18 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         group.start('tracker', ros_args(params_file=tracker_file))
         replay = group.start('replay', ros_args(replay_params))
         try:
-            replay.wait(timeout=timeout)
+            watch.wait(replay, group, timeout)
         except Exception as exc:  # subprocess.TimeoutExpired
             raise RerunError(f'replay did not finish within {timeout} s; logs in {logs}') from exc
         codes = group.stop()
+    try:
+        watch.check(recording)  # first: a stranger on the domain is the likelier cause
+    except ForeignPublisherError as exc:
+        raise RerunError(str(exc)) from None
     if any(code != 0 for code in codes.values()):
         raise RerunError(f'a node failed: exit codes {codes}; logs in {logs}')
 
-    report = compare_commands(command_series(bag), command_series(recording), tolerance)
+    report = compare_commands(recorded, command_series(recording), tolerance)
     report.update({
         'recorded_bag': str(bag), 'rerun_bag': str(recording), 'inputs_bag': str(inputs),
         'inputs_replayed': counts, 'tracker_parameters': params,
@@ -329,5 +366,5 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         'lockstep_retries': _last_int(logs / 'replay.log', r'lockstep_retries=(\d+)'),
         'rerun_commands_published': _last_int(logs / 'tracker.log', r'published (\d+) commands'),
     })
-    (out / 'rerun.json').write_text(json.dumps(report, indent=2, default=float))
+    strict_json.dump(report, out / 'rerun.json')
     return report
