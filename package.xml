@@ -30,6 +30,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- sdc-guidance campaign: Dask distributed (Debian/Ubuntu package python3-distributed) -->
+  <exec_depend>python3-distributed</exec_depend>
   <!-- not in rosdep's Debian keys on every platform: installed with pip (requirements.txt) -->
   <exec_depend>python3-filterpy-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>

@@ -327,6 +327,35 @@ def _trigger_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from sdc_guidance.campaign.config import CampaignConfigError, load_campaign
+    from sdc_guidance.campaign.engine import cluster_client, run_campaign
+
+    try:
+        campaign = load_campaign(args.config)
+    except CampaignConfigError as exc:
+        print(f'error: {args.config}: {exc}', file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 0:
+        print(f'error: --workers must be >= 0 (0: inline), got {args.workers}', file=sys.stderr)
+        return 2
+    output = args.output or os.path.join(
+        'runs', 'campaigns', os.path.splitext(os.path.basename(args.config))[0])
+    points, laws = len(campaign.points), len(campaign.laws)
+    print(f'campaign {campaign.scenario.name}: {points} point(s) x {laws} law(s) x '
+          f'{campaign.runs} runs in chunks of {campaign.chunk_runs} -> {output}')
+    try:
+        with cluster_client(args.scheduler, args.workers) as client:
+            result = run_campaign(campaign, output, client)
+    except KeyboardInterrupt:
+        print(f'interrupted: the finished chunks are in {output}/chunks; run the same command '
+              'again to resume', file=sys.stderr)
+        return 130
+    print(f"wrote {output}/results.csv, results.json, differences.csv, runs.csv, plots/ "
+          f"({len(result['results'])} point-law rows)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='sdc-guidance', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -424,6 +453,19 @@ def build_parser() -> argparse.ArgumentParser:
     figures.add_argument('--figures', nargs='+', default=['fig7_1', 'fig7_2', 'fig7_4'],
                          choices=['fig7_1', 'fig7_2', 'fig7_4'])
     figures.set_defaults(func=_trigger_figures)
+
+    campaign = sub.add_parser('campaign', help='Monte Carlo evaluation / parameter sweep from a '
+                                               'YAML config, inline or on Dask (docs/campaigns.md)')
+    campaign.add_argument('config', help='campaign YAML, e.g. config/campaigns/fig5_5.yaml')
+    campaign.add_argument('--scheduler', metavar='ADDRESS',
+                          help='attach to a running Dask scheduler, e.g. tcp://host:8786')
+    campaign.add_argument('--workers', type=int, default=None, metavar='N',
+                          help='worker processes of the embedded LocalCluster (default: the '
+                               'cores); 0 runs inline without a cluster')
+    campaign.add_argument('--output', metavar='DIR',
+                          help='campaign folder (default runs/campaigns/<config name>); '
+                               're-running resumes it')
+    campaign.set_defaults(func=_campaign)
     return parser
 
 

@@ -1,0 +1,67 @@
+"""Plots of a campaign aggregate: each metric against the swept parameter, 95 % CI bars.
+
+One PNG per metric (``<metric>.png``).  The x axis is the first swept parameter; every law,
+and every combination of the other swept parameters, is one line.  Without a swept
+parameter the laws are the x axis.  The Fig. 5.5 config gives Fig. 5.5 as ``hit_within.png``.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+
+def plot_campaign(result: dict, folder: str) -> list[str]:
+    """Write one PNG per metric of ``result`` (:func:`~.results.aggregate`) into ``folder``;
+    returns the paths."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    os.makedirs(folder, exist_ok=True)
+    campaign = result['campaign']
+    swept = campaign['swept']
+    laws = campaign['laws']
+    paths = []
+    for metric in result['metrics']:
+        name = metric['name']
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        if swept:
+            x_name, others = swept[0], swept[1:]
+            series: dict = {}
+            for row in result['results']:
+                label = ', '.join([row['law']] + [f'{k}={row["parameters"][k]}'
+                                                  for k in others])
+                series.setdefault(label, []).append((row['parameters'][x_name],
+                                                     row['metrics'][name]))
+            for label, items in series.items():
+                items.sort(key=lambda item: item[0])
+                x = np.array([float(i[0]) for i in items])
+                e = [i[1] for i in items]
+                y = np.array([v['value'] for v in e], dtype=float)
+                err = np.array([[v['value'] - v['ci_low'] for v in e],
+                                [v['ci_high'] - v['value'] for v in e]], dtype=float)
+                ax.errorbar(x, y, yerr=np.nan_to_num(err), marker='o', capsize=3,
+                            label=label)
+            ax.set_xlabel(x_name)
+        else:
+            e = {row['law']: row['metrics'][name] for row in result['results']}
+            y = np.array([e[law]['value'] for law in laws], dtype=float)
+            err = np.array([[e[law]['value'] - e[law]['ci_low'] for law in laws],
+                            [e[law]['ci_high'] - e[law]['value'] for law in laws]])
+            ax.errorbar(np.arange(len(laws)), y, yerr=np.nan_to_num(err), fmt='o', capsize=4)
+            ax.set_xticks(np.arange(len(laws)), laws)
+            ax.set_xlabel('law')
+        runs = campaign['runs']
+        ax.set_ylabel(f"{name} [{metric['unit']}]")
+        ax.set_title(f"{campaign['title'] or campaign['scenario']}: {metric['label']}\n"
+                     f'{runs} runs per point and law, 95 % CI', fontsize=9)
+        ax.grid(True, alpha=0.3)
+        if swept:
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(folder, f'{name}.png')
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,201 @@
+"""A campaign as tasks: one table solve per distinct table, Monte Carlo chunks per point and law.
+
+Both kinds of task are pure functions of their description, so running one twice (a worker
+lost mid-task and the task retried, a resumed campaign) gives the same result bit for bit:
+
+* :func:`solve_table` writes the table into the shared cache under a content hash of its
+  parameters (``<kind>-<sha256[:16]>.npz``, atomically), or finds it there -- every point and
+  every campaign that needs the same table reads the same file;
+* :func:`run_chunk` simulates ``n_runs`` runs of one law at one point from its own random
+  stream, :func:`chunk_seed`.
+
+Random streams.  A chunk's stream is ``SeedSequence(master seed, spawn_key=(point hash,
+law slot, chunk index))``.  Laws compared at a point are *paired*: they all use law slot 0,
+so run i of chunk k sees the same initial state and noise under every law (common random
+numbers; the paired differences in :mod:`.results` rely on it).  The point enters by the hash
+of its parameters, not its position in the grid, so adding points to a sweep leaves the
+streams -- and the stored chunks -- of the others unchanged.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from typing import Mapping, Optional
+
+import numpy as np
+
+from sdc_guidance.campaign.config import Campaign, point_key
+
+#: Bump when a chunk's content would change for the same description (invalidates stores).
+CHUNK_FORMAT = 1
+#: All compared laws use this slot of the spawn key: paired noise.
+PAIRED_LAW_SLOT = 0
+
+
+@dataclass(frozen=True)
+class TableTask:
+    """Solve (or find) one policy table.  ``path`` is where it is cached."""
+
+    kind: str
+    parameters: tuple   # sorted (name, value) pairs: hashable
+    path: str
+
+    @property
+    def key(self) -> str:
+        return os.path.basename(self.path)[:-len('.npz')]
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """``n_runs`` runs of ``law`` at grid point ``point_index`` (chunk ``chunk`` of it)."""
+
+    scenario: str
+    point_index: int
+    point: tuple        # sorted (name, value) pairs
+    law: str
+    chunk: int
+    n_runs: int
+    duration: float
+    seed: int
+    table: Optional[str]        # key of the TableTask it needs, or None
+
+    @property
+    def point_dict(self) -> dict:
+        return dict(self.point)
+
+    @property
+    def key(self) -> str:
+        """Content hash naming the chunk's result file: everything the result depends on."""
+        text = json.dumps({'format': CHUNK_FORMAT, 'scenario': self.scenario,
+                           'point': self.point_dict, 'law': self.law, 'chunk': self.chunk,
+                           'n_runs': self.n_runs, 'duration': self.duration,
+                           'seed': self.seed, 'table': self.table}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def chunk_seed(master_seed: int, point: Mapping, chunk: int,
+               law_slot: int = PAIRED_LAW_SLOT) -> np.random.SeedSequence:
+    """The random stream of a chunk (see the module docstring)."""
+    return np.random.SeedSequence(master_seed, spawn_key=(int(point_key(point)[:15], 16),
+                                                          law_slot, chunk))
+
+
+# ---- tables -----------------------------------------------------------------------------------
+def table_parameters_object(kind: str, parameters: Mapping):
+    """The problem parameters of a table kind, built from a flat mapping.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For parameters the problem refuses.
+    """
+    if kind == 'tracking':
+        from sdc_guidance.models.tracking import TrackingParameters
+        return TrackingParameters(**parameters)
+    if kind == 'observation-loss':
+        from sdc_guidance.models.observation_loss import ObservationLossParameters
+        return ObservationLossParameters.from_flat(parameters)
+    if kind in ('wind-w1', 'wind-w2'):
+        from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
+        return (WindW1Parameters if kind == 'wind-w1' else WindW2Parameters)(**parameters)
+    if kind == 'shipped-tracking':
+        return None
+    raise ValueError(f'unknown table kind {kind!r}')
+
+
+def table_task(kind: str, parameters: Mapping, cache: str) -> TableTask:
+    """The task of the table ``kind`` with ``parameters``, cached in directory ``cache``."""
+    params = tuple(sorted(parameters.items()))
+    if kind == 'shipped-tracking':
+        from sdc_guidance.policy.defaults import default_tracking_table_path
+        return TableTask(kind, params, default_tracking_table_path())
+    digest = hashlib.sha256(json.dumps({'kind': kind, 'parameters': dict(params)},
+                                       sort_keys=True).encode()).hexdigest()
+    return TableTask(kind, params, os.path.join(cache, f'{kind}-{digest[:16]}.npz'))
+
+
+def solve_table(task: TableTask) -> str:
+    """Make sure the table of ``task`` is in the cache; returns its path.
+
+    A table the package ships or builds in (the shipped tracking and wind tables, the two
+    built-in observation-loss tables) is copied from there instead of solved again.
+
+    Raises
+    ------
+    sdc_guidance.mca.solver.ConvergenceError
+        If the solve does not converge (nothing is cached then).
+    """
+    if os.path.isfile(task.path):
+        return task.path
+    if task.kind == 'shipped-tracking':
+        from sdc_guidance.policy.defaults import load_default_tracking_table
+        return load_default_tracking_table()[1]
+    params = table_parameters_object(task.kind, dict(task.parameters))
+    table = _known_table(task.kind, params)
+    if table is None:
+        if task.kind == 'tracking':
+            from sdc_guidance.models.tracking import tracking_problem
+            from sdc_guidance.policy.solve import compute_table
+            table = compute_table(tracking_problem(params))
+        elif task.kind == 'observation-loss':
+            from sdc_guidance.policy.solve import compute_observation_loss_table
+            table = compute_observation_loss_table(params)
+        else:
+            from sdc_guidance.policy.wind_law import compute_wind_table
+            table = compute_wind_table(params)
+    return table.save(task.path)
+
+
+def _known_table(kind: str, params):
+    """The shipped or built-in table with exactly these parameters, or None."""
+    from sdc_guidance.policy import defaults
+    if kind == 'tracking' and params == defaults.DEFAULT_TRACKING:
+        return defaults.load_default_tracking_table()[0]
+    if kind == 'observation-loss':
+        for name, builtin in defaults.BUILTIN_LOSS_TABLES.items():
+            if builtin == params:
+                return defaults.load_builtin_table(name)[0]
+    if kind in ('wind-w1', 'wind-w2'):
+        from sdc_guidance.policy.wind_law import default_wind_parameters, load_default_wind_table
+        model = kind.replace('-', '_')
+        if params == default_wind_parameters(model):
+            return load_default_wind_table(model)[0]
+    return None
+
+
+# ---- expansion ------------------------------------------------------------------------------------
+def expand(campaign: Campaign) -> tuple[dict, list]:
+    """Tables (key -> TableTask, each distinct table once) and chunks (in the canonical
+    order: point, law, chunk) of ``campaign``."""
+    tables: dict[str, TableTask] = {}
+    chunks: list[ChunkTask] = []
+    sizes = campaign.chunk_sizes()
+    for index, point in enumerate(campaign.points):
+        items = tuple(sorted(point.items()))
+        for law in campaign.laws:
+            spec = campaign.scenario.table(law, point)
+            key = None
+            if spec is not None:
+                task = table_task(spec[0], spec[1], campaign.table_cache)
+                tables.setdefault(task.key, task)
+                key = task.key
+            for chunk, n_runs in enumerate(sizes):
+                chunks.append(ChunkTask(campaign.scenario.name, index, items, law, chunk,
+                                        n_runs, campaign.duration, campaign.seed, key))
+    return tables, chunks
+
+
+def run_chunk(task: ChunkTask, table_path: Optional[str] = None) -> dict:
+    """Simulate one chunk: per-run arrays (name -> ndarray (n_runs,)).
+
+    ``table_path`` is the result of the chunk's :func:`solve_table` (Dask passes it in once
+    the table task has finished); the table is read once per worker process.
+    """
+    from sdc_guidance.campaign.scenarios import SCENARIOS
+    scenario = SCENARIOS[task.scenario]
+    point = task.point_dict
+    raw = scenario.simulate(task.law, point, task.n_runs, task.duration,
+                            chunk_seed(task.seed, point, task.chunk), table_path)
+    return {name: np.asarray(value) for name, value in raw.items()}
