@@ -30,7 +30,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping
 
 import yaml
 
@@ -163,8 +163,13 @@ def parse_campaign(data: Any) -> Campaign:
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise CampaignConfigError(f"'seed' must be a non-negative integer, got {seed!r}")
     points, swept = _expand(scenario, data.get('parameters') or {}, data.get('zip') or [])
-    for law in laws:             # every table definition must build before anything runs
-        for point in points:
+    for point in points:         # every point and table must build before anything runs
+        if scenario.check is not None:
+            try:
+                scenario.check(point)
+            except (TypeError, ValueError) as exc:
+                raise CampaignConfigError(str(exc))
+        for law in laws:
             _check_table(scenario, law, point)
     cache = data.get('table_cache') or default_table_cache()
     return Campaign(scenario, tuple(laws), runs, chunk_runs, float(duration), seed,
@@ -276,16 +281,12 @@ def _expand(scenario: Scenario, parameters: Any, zipped: Any) -> tuple[list, lis
 
 
 def _check_table(scenario: Scenario, law: str, point: Mapping) -> None:
-    from sdc_guidance.campaign.tasks import table_parameters_object
+    from sdc_guidance.campaign.tasks import table_grid
     spec = scenario.table(law, point)
     if spec is None:
         return
     try:
-        table_parameters_object(*spec)
+        table_grid(*spec)
     except (TypeError, ValueError) as exc:
         raise CampaignConfigError(f'parameters of the {spec[0]} table: {exc}')
 
-
-def campaign_hash(campaign: Campaign) -> Optional[str]:
-    """Content hash of the whole campaign (for the folder's description)."""
-    return hashlib.sha256(json.dumps(campaign.describe(), sort_keys=True).encode()).hexdigest()

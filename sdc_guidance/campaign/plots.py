@@ -11,6 +11,11 @@ import os
 import numpy as np
 
 
+def _bars(err: np.ndarray) -> np.ndarray:
+    """Error bar lengths: NaN (no interval) as 0, round-off below 0 (a proportion of 1) as 0."""
+    return np.maximum(np.nan_to_num(err), 0.0)
+
+
 def plot_campaign(result: dict, folder: str) -> list[str]:
     """Write one PNG per metric of ``result`` (:func:`~.results.aggregate`) into ``folder``;
     returns the paths."""
@@ -41,7 +46,7 @@ def plot_campaign(result: dict, folder: str) -> list[str]:
                 y = np.array([v['value'] for v in e], dtype=float)
                 err = np.array([[v['value'] - v['ci_low'] for v in e],
                                 [v['ci_high'] - v['value'] for v in e]], dtype=float)
-                ax.errorbar(x, y, yerr=np.nan_to_num(err), marker='o', capsize=3,
+                ax.errorbar(x, y, yerr=_bars(err), marker='o', capsize=3,
                             label=label)
             ax.set_xlabel(x_name)
         else:
@@ -49,7 +54,7 @@ def plot_campaign(result: dict, folder: str) -> list[str]:
             y = np.array([e[law]['value'] for law in laws], dtype=float)
             err = np.array([[e[law]['value'] - e[law]['ci_low'] for law in laws],
                             [e[law]['ci_high'] - e[law]['value'] for law in laws]])
-            ax.errorbar(np.arange(len(laws)), y, yerr=np.nan_to_num(err), fmt='o', capsize=4)
+            ax.errorbar(np.arange(len(laws)), y, yerr=_bars(err), fmt='o', capsize=4)
             ax.set_xticks(np.arange(len(laws)), laws)
             ax.set_xlabel('law')
         runs = campaign['runs']

@@ -66,6 +66,9 @@ class Scenario:
         numpy.random.SeedSequence.
     per_run : callable (raw, point, duration) -> dict
         Per-run values of each metric (NaN where a run has none, e.g. a miss's hitting time).
+    check : callable (point) -> None, optional
+        Raises ValueError or TypeError for a point the simulation would refuse (checked
+        before anything runs).
     """
 
     name: str
@@ -76,6 +79,7 @@ class Scenario:
     table: Callable[[str, dict], Optional[TableSpec]]
     simulate: Callable
     per_run: Callable
+    check: Optional[Callable] = None
 
 
 # ---- law loading (cached per worker process: one table read per process, not per chunk) ----
@@ -329,6 +333,25 @@ TRIGGER_METRICS = (
 )
 
 
+def _choice(point: Mapping, name: str, choices: tuple) -> None:
+    if point[name] not in choices:
+        raise ValueError(f"parameter {name!r} must be one of {', '.join(choices)}, got "
+                         f'{point[name]!r}')
+
+
+def _check_tracking(point: Mapping) -> None:
+    _choice(point, 'target', ('brownian', 'sinusoidal', 'stationary'))
+    _choice(point, 'interpolation', ('nearest', 'linear'))
+
+
+def _check_wind(w2: bool):
+    def check(point: Mapping) -> None:
+        cls = _wind_class(w2)
+        cls(**_pick(point, _fields(cls)))
+        _choice(point, 'interpolation', ('nearest', 'linear'))
+    return check
+
+
 # ---- registry --------------------------------------------------------------------------------------
 def _tracking_parameters() -> dict:
     values = _tracking_table_fields()
@@ -362,21 +385,24 @@ def _formation_parameters() -> dict:
 SCENARIOS = {
     'tracking': Scenario('tracking', _tracking_parameters(), ('table', 'shipped'),
                          TRACKING_METRICS, 200.0, _tracking_table, _tracking_simulate,
-                         _tracking_per_run),
+                         _tracking_per_run, _check_tracking),
     'observation-loss': Scenario('observation-loss', _loss_parameters(),
                                  ('anticipating', 'holding'), LOSS_METRICS, 630.0, _loss_table,
-                                 _loss_simulate, _loss_per_run),
+                                 _loss_simulate, _loss_per_run, _check_tracking),
     'wind-w1': Scenario('wind-w1', _wind_parameters(False), ('table', 'gpp', 'opp'),
                         WIND_METRICS, 20.0, _wind_table(False), _wind_simulate(False),
-                        _wind_per_run),
+                        _wind_per_run, _check_wind(False)),
     'wind-w2': Scenario('wind-w2', _wind_parameters(True),
                         ('table', 'gpp', 'opp', 'gpn', 'opn'), WIND_METRICS, 20.0,
-                        _wind_table(True), _wind_simulate(True), _wind_per_run),
+                        _wind_table(True), _wind_simulate(True), _wind_per_run,
+                        _check_wind(True)),
     'formation': Scenario('formation', _formation_parameters(), ('cuf', 'ih', 'reference'),
                           FORMATION_METRICS, 40.0, lambda law, point: None,
-                          _formation_simulate, _formation_per_run),
+                          _formation_simulate, _formation_per_run,
+                          lambda point: _choice(point, 'shape', ('pentagon', 'line'))),
     'self-trigger': Scenario('self-trigger', {'system': 'linear', 'sigma': 0.1, 'sigma_x': 0.1,
                                               'initial_norm': 5.0, 'n_sub': 4},
                              ('ab', 'cd', 'periodic'), TRIGGER_METRICS, 10.0,
-                             lambda law, point: None, _trigger_simulate, _trigger_per_run),
+                             lambda law, point: None, _trigger_simulate, _trigger_per_run,
+                             lambda point: _choice(point, 'system', ('linear', 'cart'))),
 }

@@ -105,6 +105,28 @@ def table_parameters_object(kind: str, parameters: Mapping):
     raise ValueError(f'unknown table kind {kind!r}')
 
 
+def table_grid(kind: str, parameters: Mapping):
+    """The grid of a table kind's problem (None for the shipped table): building it checks
+    the parameters without solving anything.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For parameters the problem refuses.
+    """
+    params = table_parameters_object(kind, parameters)
+    if kind == 'tracking':
+        from sdc_guidance.models.tracking import tracking_grid
+        return tracking_grid(params)
+    if kind == 'observation-loss':
+        from sdc_guidance.models.observation_loss import observation_loss_grid
+        return observation_loss_grid(params)
+    if kind in ('wind-w1', 'wind-w2'):
+        from sdc_guidance.models.wind import w1_grid, w2_grid
+        return (w1_grid if kind == 'wind-w1' else w2_grid)(params)
+    return None
+
+
 def table_task(kind: str, parameters: Mapping, cache: str) -> TableTask:
     """The task of the table ``kind`` with ``parameters``, cached in directory ``cache``."""
     params = tuple(sorted(parameters.items()))

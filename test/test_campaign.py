@@ -1,0 +1,152 @@
+"""Campaigns (issue 15): config checks, determinism inline vs Dask, resume, a killed worker.
+
+The determinism checks are exact (bit for bit): every chunk's random stream is fixed by
+(master seed, point, chunk) and the aggregate is computed from the stored chunks in a fixed
+order, so no tolerance is needed -- any difference is a bug.  The campaigns are tiny
+(tens of runs of tens of seconds) because what is tested is the plumbing, not the statistics.
+"""
+from __future__ import annotations
+
+import os
+import signal
+
+import numpy as np
+import pytest
+import yaml
+
+from sdc_guidance import cli
+from sdc_guidance.campaign.config import CampaignConfigError, parse_campaign
+from sdc_guidance.campaign.engine import cluster_client, run_campaign
+from sdc_guidance.campaign.store import ChunkStore
+from sdc_guidance.campaign.tasks import chunk_seed, expand
+
+
+def _tracking_config(cache, **changes) -> dict:
+    config = {'scenario': 'tracking', 'laws': ['shipped', 'table'], 'runs': 12,
+              'chunk_runs': 4, 'duration': 30.0, 'seed': 7, 'table_cache': str(cache),
+              'parameters': {'target_noise': [4.0, 6.0], 'n_r': 41, 'n_phi': 32,
+                             'steady_start': 10.0}}
+    config.update(changes)
+    return config
+
+
+def _files(folder) -> dict:
+    return {name: open(os.path.join(folder, name), 'rb').read()
+            for name in ('results.json', 'results.csv', 'differences.csv', 'runs.csv')}
+
+
+@pytest.fixture(scope='module')
+def inline(tmp_path_factory):
+    """The reference: the small tracking campaign run inline, without a cluster."""
+    root = tmp_path_factory.mktemp('campaign')
+    campaign = parse_campaign(_tracking_config(root / 'tables'))
+    run_campaign(campaign, str(root / 'inline'), None, progress=False)
+    return campaign, root, _files(root / 'inline')
+
+
+@pytest.fixture(scope='module')
+def client():
+    with cluster_client(workers=2, log=lambda message: None) as c:
+        yield c
+
+
+# ---- config -------------------------------------------------------------------------------------
+@pytest.mark.parametrize('change, message', [
+    ({'parameters': {'target_sigma': [1.0, 2.0]}}, "unknown parameter 'target_sigma'"),
+    ({'parameters': {'target_noise': []}}, "parameter 'target_noise': empty grid"),
+    ({'parameters': {'target_noise': {'start': 5.0, 'stop': 1.0, 'step': 1.0}}},
+     "parameter 'target_noise': empty grid"),
+    ({'laws': ['table', 'gpp']}, "unknown law 'gpp'"),
+    ({'scenario': 'trackng'}, "unknown scenario 'trackng'"),
+    ({'runs': 0}, "'runs' must be a positive integer"),
+    ({'parameters': {'target_noise': 'loud'}}, "parameter 'target_noise' must be a float"),
+    ({'parameters': {'n_r': 2}}, 'parameters of the tracking table'),
+    ({'extra': 1}, "unknown key 'extra'"),
+])
+def test_bad_config_is_refused_before_any_task_runs(tmp_path, capsys, change, message):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(_tracking_config(tmp_path / 'tables', **change)))
+    output = tmp_path / 'out'
+    assert cli.main(['campaign', str(path), '--workers', '0', '--output', str(output)]) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert len(err.strip().splitlines()) == 1, err       # one line, no traceback
+    assert not output.exists()                           # nothing ran, nothing written
+    assert not (tmp_path / 'tables').exists()            # no table solved
+
+
+def test_grid_expands_lists_ranges_and_zipped_lists(tmp_path):
+    campaign = parse_campaign({
+        'scenario': 'observation-loss', 'runs': 10, 'table_cache': str(tmp_path),
+        'parameters': {'loss_rate': [0.01, 0.05], 'recovery_rate': [0.1, 0.5],
+                       'target_noise': {'start': 4.0, 'stop': 6.0, 'step': 1.0}},
+        'zip': [['loss_rate', 'recovery_rate']]})
+    pairs = [(p['loss_rate'], p['recovery_rate'], p['target_noise']) for p in campaign.points]
+    assert pairs == [(0.01, 0.1, 4.0), (0.01, 0.1, 5.0), (0.01, 0.1, 6.0),
+                     (0.05, 0.5, 4.0), (0.05, 0.5, 5.0), (0.05, 0.5, 6.0)]
+    assert campaign.swept == ('loss_rate', 'recovery_rate', 'target_noise')
+    with pytest.raises(CampaignConfigError, match='differ in length'):
+        parse_campaign({'scenario': 'observation-loss', 'table_cache': str(tmp_path),
+                        'parameters': {'loss_rate': [0.01, 0.05], 'recovery_rate': [0.1]},
+                        'zip': [['loss_rate', 'recovery_rate']]})
+
+
+def test_one_table_task_per_distinct_table_and_paired_streams(tmp_path):
+    campaign = parse_campaign(_tracking_config(tmp_path))
+    tables, chunks = expand(campaign)
+    # two sigmas -> two solved tables; the shipped table once, shared by both points
+    assert sorted(t.kind for t in tables.values()) == ['shipped-tracking', 'tracking',
+                                                       'tracking']
+    assert len(chunks) == 2 * 2 * 3
+    a, b = campaign.points
+    # paired: the stream depends on (seed, point, chunk), not on the law
+    draw = [np.random.default_rng(chunk_seed(7, p, k)).random(3) for p in (a, b)
+            for k in range(2)]
+    assert len({tuple(d) for d in draw}) == 4
+    np.testing.assert_array_equal(np.random.default_rng(chunk_seed(7, a, 1)).random(3), draw[1])
+
+
+# ---- determinism, resume, worker loss -----------------------------------------------------------
+def test_two_worker_cluster_equals_inline_bit_for_bit(inline, client, tmp_path):
+    campaign, _, reference = inline
+    result = run_campaign(campaign, str(tmp_path / 'cluster'), client, progress=False)
+    assert _files(tmp_path / 'cluster') == reference
+    rows = {(r['point'], r['law']): r for r in result['results']}
+    assert rows[(0, 'table')]['metrics']['mean_distance']['runs'] == 12
+    assert os.path.isfile(tmp_path / 'cluster' / 'plots' / 'rms_error.png')
+
+
+def test_interrupted_campaign_resumes_to_the_same_result(inline, tmp_path):
+    campaign, _, reference = inline
+    folder = str(tmp_path / 'resumed')
+
+    def interrupt(task, done):
+        if done == 5:
+            raise KeyboardInterrupt      # what Ctrl-C does between two chunks
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(campaign, folder, None, progress=False, on_chunk=interrupt)
+    assert len(os.listdir(os.path.join(folder, 'chunks'))) == 5
+    computed = []
+    run_campaign(campaign, folder, None, progress=False,
+                 on_chunk=lambda task, done: computed.append(task.key))
+    _, chunks = expand(campaign)
+    assert len(computed) == len(chunks) - 5              # finished chunks were skipped
+    assert _files(folder) == reference
+
+
+def test_killed_worker_mid_campaign_loses_nothing(inline, client, tmp_path):
+    campaign, _, reference = inline
+    pids = client.run(os.getpid)
+    killed = []
+
+    def kill_one(task, done):
+        if not killed:
+            pid = next(iter(pids.values()))
+            os.kill(pid, signal.SIGKILL)   # the nanny restarts it; its task is re-run
+            killed.append(pid)
+    folder = str(tmp_path / 'killed')
+    run_campaign(campaign, folder, client, progress=False, on_chunk=kill_one)
+    assert killed
+    assert _files(folder) == reference
+    store = ChunkStore(folder)
+    assert all(store.has(c) for c in expand(campaign)[1])
