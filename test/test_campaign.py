@@ -150,3 +150,45 @@ def test_killed_worker_mid_campaign_loses_nothing(inline, client, tmp_path):
     assert _files(folder) == reference
     store = ChunkStore(folder)
     assert all(store.has(c) for c in expand(campaign)[1])
+
+
+# ---- every scenario runs through its simulator ------------------------------------------------
+SMALL = {
+    'observation-loss': {'laws': ['anticipating', 'holding'], 'duration': 60.0,
+                         'parameters': {'n_r': 21, 'n_phi': 16, 'tau_max': 10.0,
+                                        'tau_step': 1.0, 'loss_rate': 0.1,
+                                        'recovery_rate': 0.5, 'steady_start': 5.0}},
+    'wind-w2': {'laws': ['table', 'opn'], 'duration': 5.0, 'parameters': {'initial_r': 0.5}},
+    'formation': {'laws': ['reference', 'cuf'], 'duration': 1.0, 'runs': 2, 'chunk_runs': 1},
+    'self-trigger': {'laws': ['ab', 'cd'], 'duration': 0.5},
+}
+
+
+@pytest.mark.parametrize('name', list(SMALL))
+def test_each_scenario_runs_and_reports_its_metrics(name, tmp_path):
+    config = {'scenario': name, 'runs': 6, 'chunk_runs': 3, 'seed': 2,
+              'table_cache': str(tmp_path / 'tables'), **SMALL[name]}
+    campaign = parse_campaign(config)
+    result = run_campaign(campaign, str(tmp_path / 'out'), None, progress=False)
+    runs = campaign.runs
+    for row in result['results']:
+        for metric in campaign.scenario.metrics:
+            e = row['metrics'][metric.name]
+            assert e['runs'] <= runs
+            if metric.kind == 'proportion':
+                assert 0.0 <= e['value'] <= 1.0 and e['ci_low'] <= e['value'] <= e['ci_high']
+    rows = {r['law']: r['metrics'] for r in result['results']}
+    if name == 'observation-loss':
+        # 60 s at loss rate 0.1, recovery 0.5: the target is lost ~1/6 of the time
+        assert 0.0 < rows['holding']['lost_fraction']['value'] < 0.6
+        # paired: the observation process is the same under both laws, run by run
+        per_run = result['per_run']
+        np.testing.assert_array_equal(per_run[(0, 'holding')]['lost_fraction'],
+                                      per_run[(0, 'anticipating')]['lost_fraction'])
+    if name == 'self-trigger':
+        assert rows['ab']['updates_per_second']['value'] > 1.0 / 0.5
+        assert rows['ab']['mean_tau']['value'] > 0.0
+    if name == 'formation':
+        assert rows['cuf']['min_distance']['value'] > 0.5
+    if name == 'wind-w2':
+        assert rows['table']['hit']['runs'] == runs

@@ -41,6 +41,20 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+#: Imported on every worker when the client connects, so the first chunk on a worker does not
+#: pay for them (about a second per process here): start-up cost, not per-task cost.
+WORKER_IMPORTS = ('sdc_guidance.campaign.tasks', 'sdc_guidance.campaign.scenarios',
+                  'sdc_guidance.sim.tracking_run', 'sdc_guidance.sim.wind_run',
+                  'sdc_guidance.policy.tracking_law', 'sdc_guidance.policy.wind_law',
+                  'sdc_guidance.analysis.tracking', 'sdc_guidance.analysis.observation_loss')
+
+
+def _import_on_worker(names: tuple) -> None:
+    import importlib
+    for name in names:
+        importlib.import_module(name)
+
+
 @contextlib.contextmanager
 def cluster_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
                    log: Callable[[str], None] = print) -> Iterator:
@@ -62,18 +76,20 @@ def cluster_client(scheduler: Optional[str] = None, workers: Optional[int] = Non
     from dask.distributed import Client, LocalCluster
     cluster = None
     if scheduler is None:
-        # the dashboard needs bokeh; without it, ask for none rather than warn
-        dashboard = ':0' if importlib.util.find_spec('bokeh') is not None else None
+        # ':0': a free port, so campaigns running side by side do not collide on 8787
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
-                               processes=True, dashboard_address=dashboard,
+                               processes=True, dashboard_address=':0',
                                silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
         client = Client(scheduler)
     try:
+        client.run(_import_on_worker, WORKER_IMPORTS)
         services = client.scheduler_info().get('services', {})
         if 'dashboard' in services:
-            log(f'Dask dashboard: {client.dashboard_link}')
+            # distributed serves the address without bokeh too, with a page asking for it
+            hint = '' if importlib.util.find_spec('bokeh') else ' (pip install bokeh to see it)'
+            log(f'Dask dashboard: {client.dashboard_link}{hint}')
         yield client
     finally:
         client.close()
@@ -83,7 +99,7 @@ def cluster_client(scheduler: Optional[str] = None, workers: Optional[int] = Non
 
 def run_campaign(campaign: Campaign, output: str, client=None, progress: bool = True,
                  on_chunk: Optional[Callable[[ChunkTask, int], None]] = None,
-                 log: Callable[[str], None] = print) -> dict:
+                 log: Callable[[str], None] = print, plot: bool = True) -> dict:
     """Run (or resume) ``campaign`` into the folder ``output``; returns the aggregate.
 
     Parameters
@@ -100,6 +116,8 @@ def run_campaign(campaign: Campaign, output: str, client=None, progress: bool = 
         Called after each stored chunk.
     log : callable
         Where messages go (table solves, skipped chunks).
+    plot : bool
+        Write ``plots/`` (False: numbers only).
 
     Returns
     -------
@@ -152,7 +170,8 @@ def run_campaign(campaign: Campaign, output: str, client=None, progress: bool = 
         bar.close()
     result = aggregate(campaign, store)
     write_results(result, output)
-    plot_campaign(result, os.path.join(output, 'plots'))
+    if plot:
+        plot_campaign(result, os.path.join(output, 'plots'))
     return result
 
 

@@ -255,7 +255,7 @@ def _wind_per_run(raw, point, duration):
 
 
 WIND_METRICS = (
-    Metric('hit_within', 'proportion', '1', 'P(hit <= T), T = the parameter within'),
+    Metric('hit_within', 'proportion', '1', 'P(hit within "within" s)'),
     Metric('hitting_time', 'mean', 's', 'hitting time of the runs that hit'),
     Metric('hit', 'proportion', '1', 'P(hit within the duration)'),
     Metric('first_pass', 'proportion', '1', 'first-pass hits (before the target is abeam)'),
