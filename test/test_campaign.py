@@ -192,3 +192,64 @@ def test_each_scenario_runs_and_reports_its_metrics(name, tmp_path):
         assert rows['cuf']['min_distance']['value'] > 0.5
     if name == 'wind-w2':
         assert rows['table']['hit']['runs'] == runs
+
+
+@pytest.mark.slow      # two cluster start-ups in subprocesses: ~20 s idle, ~1 min loaded
+def test_ctrl_c_on_the_command_leaves_a_resumable_folder(inline, tmp_path):
+    """SIGINT to ``sdc-guidance campaign`` on a 2-worker LocalCluster: exit 130, the chunks
+    stored so far stay, and the same command then finishes with the uninterrupted result."""
+    import subprocess
+    import sys
+    import time
+    campaign, root, reference = inline
+    # the inline reference's config, with longer chunks so the signal lands mid-campaign
+    config = _tracking_config(root / 'tables', duration=30.0)
+    path = tmp_path / 'c.yaml'
+    path.write_text(yaml.safe_dump(config))
+    folder = tmp_path / 'out'
+    command = [sys.executable, '-m', 'sdc_guidance.cli', 'campaign', str(path), '--workers',
+               '2', '--output', str(folder)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    chunks = folder / 'chunks'
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and process.poll() is None:
+        if chunks.is_dir() and len(list(chunks.glob('*.npz'))) >= 1:
+            break
+        time.sleep(0.02)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    stored = len(list(chunks.glob('*.npz')))
+    if process.returncode == 0:           # it finished before the signal: nothing to test
+        pytest.skip('campaign finished before the interrupt')
+    assert process.returncode == 130, err
+    assert 'run the same command again to resume' in err
+    assert 1 <= stored < len(expand(campaign)[1])
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f'{stored} of 12 chunks already in' in done.stdout
+    assert _files(folder) == reference
+
+
+def test_shipped_campaign_configs_are_valid():
+    folder = os.path.join(os.path.dirname(__file__), '..', 'config', 'campaigns')
+    names = sorted(os.listdir(folder))
+    assert names == ['fig5_5.yaml', 'formation_reach.yaml', 'observation_loss_gain.yaml',
+                     'tracking_standoff_sigma.yaml']
+    from sdc_guidance.campaign.config import load_campaign
+    swept = {name: load_campaign(os.path.join(folder, name)).swept for name in names}
+    assert swept['fig5_5.yaml'] == ('wind_intensity',)
+    assert swept['observation_loss_gain.yaml'] == ('recovery_rate',)
+    assert swept['tracking_standoff_sigma.yaml'] == ('target_noise',)
+
+
+def test_estimates_and_intervals():
+    from sdc_guidance.campaign.results import estimate
+    # Wilson interval of 0 hits in 20: [0, z^2 / (n + z^2)] = [0, 0.161]
+    e = estimate(np.zeros(20), 'proportion')
+    assert e['value'] == 0.0 and e['ci_low'] == pytest.approx(0.0, abs=1e-15)
+    assert e['ci_high'] == pytest.approx(1.959963984540054 ** 2 / (20 + 1.959963984540054 ** 2))
+    m = estimate(np.array([1.0, 2.0, 3.0, np.nan]), 'mean')
+    assert (m['value'], m['runs']) == (2.0, 3) and m['se'] == pytest.approx(1 / np.sqrt(3))
+    s = estimate(np.array([1.0, 2.0, 3.0]), 'spread')
+    assert s['value'] == pytest.approx(1.0) and s['se'] == pytest.approx(0.5)

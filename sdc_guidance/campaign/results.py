@@ -11,12 +11,16 @@ Confidence intervals (95 %):
   SE = std (ddof 1) / sqrt(n) -- runs are independent, so n is the number of runs with a value
   (a run's own samples are correlated and are not counted);
 * a proportion: Wilson's score interval, with the binomial SE sqrt(p (1 - p) / n) beside it
-  (Wilson stays inside [0, 1] and is not degenerate at p = 0 or 1).
+  (Wilson stays inside [0, 1] and is not degenerate at p = 0 or 1);
+* a spread (std over runs, ddof 1): +- 1.96 SE with SE = s / sqrt(2 (n - 1)), the normal
+  approximation of the sampling error of a standard deviation.
 
 Paired differences ``law - baseline`` (the baseline is the first law of the config) use
 :func:`sdc_guidance.analysis.observation_loss.paired_difference` on the per-run values: the
 laws saw the same noise run by run (:mod:`.tasks`), so the difference is far more precise
-than the two intervals suggest.
+than the two intervals suggest.  A spread has no per-run values to pair: its difference is
+that of the two values, with SE sqrt(SE_a^2 + SE_b^2) (conservative under positive
+correlation).
 """
 from __future__ import annotations
 
@@ -50,6 +54,10 @@ def estimate(values: np.ndarray, kind: str) -> dict:
         half = Z95 / (1 + Z95 ** 2 / n) * math.sqrt(value * (1 - value) / n
                                                    + Z95 ** 2 / (4 * n * n))
         low, high = centre - half, centre + half
+    elif kind == 'spread':
+        value = float(v.std(ddof=1)) if n > 1 else math.nan
+        se = value / math.sqrt(2 * (n - 1)) if n > 1 else math.nan
+        low, high = value - Z95 * se, value + Z95 * se
     else:
         se = float(v.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
         low, high = value - Z95 * se, value + Z95 * se
@@ -83,21 +91,28 @@ def aggregate(campaign: Campaign, store: ChunkStore) -> dict:
             values = scenario.per_run(arrays, point, campaign.duration)
             per_run[(index, law)] = values
             rows.append({'point': index, 'parameters': swept, 'law': law,
-                         'metrics': {m.name: estimate(values[m.name], m.kind)
+                         'metrics': {m.name: estimate(values[m.values], m.kind)
                                      for m in scenario.metrics}})
         base = campaign.laws[0]
         for law in campaign.laws[1:]:
             entry = {'point': index, 'parameters': swept, 'law': law, 'baseline': base,
                      'metrics': {}}
+            estimates = {r['law']: r['metrics'] for r in rows if r['point'] == index}
             for m in scenario.metrics:
-                a, b = per_run[(index, law)][m.name], per_run[(index, base)][m.name]
+                a, b = per_run[(index, law)][m.values], per_run[(index, base)][m.values]
                 both = int(np.sum(np.isfinite(a) & np.isfinite(b)))
-                mean, se = paired_difference(a, b) if both > 1 else (math.nan, math.nan)
+                if m.kind == 'spread':
+                    ea, eb = estimates[law][m.name], estimates[base][m.name]
+                    mean, se = ea['value'] - eb['value'], math.hypot(ea['se'], eb['se'])
+                elif both > 1:
+                    mean, se = paired_difference(a, b)
+                else:
+                    mean, se = math.nan, math.nan
                 entry['metrics'][m.name] = {'difference': mean, 'se': se, 'runs': both}
             differences.append(entry)
     return {'campaign': campaign.describe(),
-            'metrics': [{'name': m.name, 'kind': m.kind, 'unit': m.unit, 'label': m.label}
-                        for m in scenario.metrics],
+            'metrics': [{'name': m.name, 'kind': m.kind, 'unit': m.unit, 'label': m.label,
+                         'values': m.values} for m in scenario.metrics],
             'results': rows, 'differences': differences, 'per_run': per_run}
 
 
@@ -119,6 +134,8 @@ def write_results(result: dict, folder: str) -> list[str]:
     run's metric values) into ``folder``; returns the paths."""
     swept = result['campaign']['swept']
     metrics = [m['name'] for m in result['metrics']]
+    # runs.csv: one column per distinct per-run series (a spread reads its mean's values)
+    series = list(dict.fromkeys(m['values'] for m in result['metrics']))
     paths = []
     path = os.path.join(folder, 'results.csv')
     with open(path, 'w', newline='') as f:
@@ -146,9 +163,9 @@ def write_results(result: dict, folder: str) -> list[str]:
     path = os.path.join(folder, 'runs.csv')
     with open(path, 'w', newline='') as f:
         w = csv.writer(f)
-        w.writerow(['point', 'law', 'run', *metrics])
+        w.writerow(['point', 'law', 'run', *series])
         for (index, law), values in result['per_run'].items():
-            columns = [values[m] for m in metrics]
+            columns = [values[m] for m in series]
             for run in range(len(columns[0])):
                 w.writerow([index, law, run, *(repr(float(c[run])) for c in columns)])
     paths.append(path)

@@ -37,12 +37,19 @@ TableSpec = tuple
 @dataclass(frozen=True)
 class Metric:
     """One reported metric.  ``kind`` is 'mean' (mean of the finite per-run values, standard
-    error std/sqrt(n)) or 'proportion' (fraction of runs, binomial standard error)."""
+    error std/sqrt(n)), 'proportion' (fraction of runs, binomial standard error) or 'spread'
+    (standard deviation over runs of the finite per-run values).  ``source`` names the
+    per-run values it is computed from (default: ``name``)."""
 
     name: str
     kind: str
     unit: str
     label: str
+    source: str = ''
+
+    @property
+    def values(self) -> str:
+        return self.source or self.name
 
 
 @dataclass(frozen=True)
@@ -257,6 +264,8 @@ def _wind_per_run(raw, point, duration):
 WIND_METRICS = (
     Metric('hit_within', 'proportion', '1', 'P(hit within "within" s)'),
     Metric('hitting_time', 'mean', 's', 'hitting time of the runs that hit'),
+    Metric('hitting_time_std', 'spread', 's', 'std of the hitting time of the runs that hit',
+           'hitting_time'),
     Metric('hit', 'proportion', '1', 'P(hit within the duration)'),
     Metric('first_pass', 'proportion', '1', 'first-pass hits (before the target is abeam)'),
 )
@@ -297,6 +306,8 @@ def _formation_per_run(raw, point, duration):
 FORMATION_METRICS = (
     Metric('reached', 'proportion', '1', 'reach rate of the formation set (6.63)'),
     Metric('reach_time', 'mean', 's', 'reach time of the runs that reach it'),
+    Metric('reach_time_std', 'spread', 's', 'std of the reach time of the runs that reach it',
+           'reach_time'),
     Metric('final_error', 'mean', 'm', 'formation error max|r_mn - delta_mn| at the end'),
     Metric('min_distance', 'mean', 'm', 'closest approach of any pair'),
 )
