@@ -329,7 +329,8 @@ def _trigger_figures(args: argparse.Namespace) -> int:
 
 def _campaign(args: argparse.Namespace) -> int:
     from sdc_guidance.campaign.config import CampaignConfigError, load_campaign
-    from sdc_guidance.campaign.engine import cluster_client, run_campaign
+    from sdc_guidance.campaign.engine import (SchedulerConnectionError, cluster_client,
+                                              run_campaign)
 
     try:
         campaign = load_campaign(args.config)
@@ -344,6 +345,7 @@ def _campaign(args: argparse.Namespace) -> int:
     points, laws = len(campaign.points), len(campaign.laws)
     print(f'campaign {campaign.scenario.name}: {points} point(s) x {laws} law(s) x '
           f'{campaign.runs} runs in chunks of {campaign.chunk_runs} -> {output}')
+    from sdc_guidance.mca.solver import ConvergenceError
     try:
         with cluster_client(args.scheduler, args.workers) as client:
             result = run_campaign(campaign, output, client)
@@ -351,6 +353,23 @@ def _campaign(args: argparse.Namespace) -> int:
         print(f'interrupted: the finished chunks are in {output}/chunks; run the same command '
               'again to resume', file=sys.stderr)
         return 130
+    except SchedulerConnectionError as exc:
+        print(f'error: --scheduler: {exc}', file=sys.stderr)
+        return 2
+    except ConvergenceError as exc:
+        print(f'error: a policy table did not converge, nothing cached for it: {exc}',
+              file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 -- a lost cluster: KilledWorker, CommClosedError
+        if type(exc).__module__.startswith('distributed'):
+            print(f'error: the Dask cluster failed ({type(exc).__name__}: {exc}); the finished '
+                  f'chunks are in {output}/chunks, run the command again to resume',
+                  file=sys.stderr)
+            return 1
+        raise
     print(f"wrote {output}/results.csv, results.json, differences.csv, runs.csv, plots/ "
           f"({len(result['results'])} point-law rows)")
     return 0

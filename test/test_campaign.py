@@ -253,3 +253,23 @@ def test_estimates_and_intervals():
     assert (m['value'], m['runs']) == (2.0, 3) and m['se'] == pytest.approx(1 / np.sqrt(3))
     s = estimate(np.array([1.0, 2.0, 3.0]), 'spread')
     assert s['value'] == pytest.approx(1.0) and s['se'] == pytest.approx(0.5)
+
+
+def test_attach_to_a_running_scheduler_by_address(inline, client, tmp_path, capsys):
+    """``--scheduler ADDRESS``: the same campaign on an existing cluster, same result."""
+    _, root, reference = inline
+    path = tmp_path / 'c.yaml'
+    path.write_text(yaml.safe_dump(_tracking_config(root / 'tables')))
+    address = client.scheduler.address
+    assert cli.main(['campaign', str(path), '--scheduler', address, '--output',
+                     str(tmp_path / 'attached')]) == 0
+    assert _files(tmp_path / 'attached') == reference
+
+
+def test_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys):
+    path = tmp_path / 'c.yaml'
+    path.write_text(yaml.safe_dump(_tracking_config(tmp_path / 'tables')))
+    assert cli.main(['campaign', str(path), '--scheduler', 'no-port-here', '--output',
+                     str(tmp_path / 'out')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('error: --scheduler:') and len(err.strip().splitlines()) == 1

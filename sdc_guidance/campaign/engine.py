@@ -29,8 +29,14 @@ from sdc_guidance.campaign.config import Campaign
 from sdc_guidance.campaign.store import ChunkStore
 from sdc_guidance.campaign.tasks import ChunkTask, expand, run_chunk, solve_table
 
+#: How long to try to reach a given scheduler, s.
+SCHEDULER_TIMEOUT_S = 10.0
 #: Retries of a task that raised (a lost worker is retried by the scheduler regardless).
 TASK_RETRIES = 2
+
+
+class SchedulerConnectionError(ConnectionError):
+    """The scheduler given by address cannot be reached."""
 
 
 def default_workers() -> int:
@@ -63,7 +69,8 @@ def cluster_client(scheduler: Optional[str] = None, workers: Optional[int] = Non
     Parameters
     ----------
     scheduler : str, optional
-        Address of a running scheduler, e.g. ``tcp://host:8786``; attach to it.
+        Address of a running scheduler, e.g. ``tcp://host:8786``; attach to it
+        (:class:`SchedulerConnectionError` if it cannot be reached).
     workers : int, optional
         Otherwise: worker processes of an embedded LocalCluster (one thread each; default
         :func:`default_workers`).  0 yields None: run inline, without a cluster.
@@ -82,7 +89,11 @@ def cluster_client(scheduler: Optional[str] = None, workers: Optional[int] = Non
                                silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+        except (OSError, ValueError) as exc:   # refused, timed out, malformed address
+            raise SchedulerConnectionError(f'cannot connect to the Dask scheduler '
+                                           f'{scheduler!r}: {exc}') from exc
     try:
         client.run(_import_on_worker, WORKER_IMPORTS)
         services = client.scheduler_info().get('services', {})
