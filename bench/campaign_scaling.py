@@ -69,14 +69,23 @@ def _noop(i: int) -> int:
     return i
 
 
-def _timed(campaign, folder: str, client) -> tuple[float, bytes]:
+def _cpu_seconds(client) -> float:
+    """CPU time used so far by this process and by every worker process, s."""
+    workers = client.run(time.process_time).values() if client is not None else ()
+    return time.process_time() + sum(workers)
+
+
+def _timed(campaign, folder: str, client) -> tuple[float, float, bytes]:
+    """Wall time, CPU time (this process + workers) and the aggregate of one campaign."""
     shutil.rmtree(folder, ignore_errors=True)
+    cpu = _cpu_seconds(client)
     start = time.perf_counter()
     run_campaign(campaign, folder, client, progress=False, log=lambda message: None,
                  plot=False)
     elapsed = time.perf_counter() - start
+    cpu = _cpu_seconds(client) - cpu
     with open(os.path.join(folder, 'results.json'), 'rb') as f:
-        return elapsed, f.read()
+        return elapsed, cpu, f.read()
 
 
 def _empty_task_round_trip(client) -> float:
@@ -101,6 +110,7 @@ def main(argv=None) -> int:
     record = {'host': host(), 'runs': args.runs, 'chunk_runs': args.chunk_runs,
               'duration_s': args.duration, 'chunks': chunks}
     inline, timings, startup, round_trip, load = [], {1: [], 2: []}, {}, {}, []
+    cpu = {0: [], 1: [], 2: []}
     reference, same = None, True
     with contextlib.ExitStack() as stack:
         clients = {}
@@ -110,14 +120,16 @@ def main(argv=None) -> int:
                                                                   log=lambda message: None))
             startup[workers] = time.perf_counter() - start
         for rep in range(args.repeat):
-            elapsed, result = _timed(campaign, os.path.join(root, 'inline'), None)
+            elapsed, used, result = _timed(campaign, os.path.join(root, 'inline'), None)
             inline.append(elapsed)
+            cpu[0].append(used)
             reference = reference or result
             same &= result == reference
             for workers in (1, 2):
-                elapsed, result = _timed(campaign, os.path.join(root, f'workers{workers}'),
-                                         clients[workers])
+                elapsed, used, result = _timed(campaign, os.path.join(root, f'workers{workers}'),
+                                               clients[workers])
                 timings[workers].append(elapsed)
+                cpu[workers].append(used)
                 same &= result == reference
             load.append(os.getloadavg()[0])
             print(f'repetition {rep + 1}: inline {inline[-1]:.2f} s, 1 worker '
@@ -135,12 +147,19 @@ def main(argv=None) -> int:
               f'{args.runs / elapsed:7.1f} runs/s, {args.runs / elapsed / workers:7.1f} runs/s '
               f'per worker (cluster start-up {startup[workers]:.1f} s, not counted; empty-task '
               f'round trip {round_trip[workers] * 1e3:.2f} ms)')
+    best_cpu = {k: min(v) for k, v in cpu.items()}
+    cpu_per_task = (best_cpu[1] - best_cpu[0]) / chunks
+    print(f'CPU time (this process + workers, best): inline {best_cpu[0]:.2f} s, 1 worker '
+          f'{best_cpu[1]:.2f} s, 2 workers {best_cpu[2]:.2f} s; CPU overhead per task '
+          f'{cpu_per_task * 1e3:.1f} ms ({best_cpu[1] / best_cpu[0] - 1:+.1%} for 1 worker): '
+          'what the cluster costs in work, independent of how the load shares the cores')
     speedup = timings[1] / timings[2]
     overhead = timings[1] / inline_s - 1.0
     per_task = (timings[1] - inline_s) / chunks
     per_worker_rate = args.runs / timings[1]
     chunk_s = timings[1] / chunks
-    print(f'2 workers vs 1: {speedup:.2f}x (target >= {TARGET_SPEEDUP}x)')
+    print(f'2 workers vs 1: {speedup:.2f}x (target >= {TARGET_SPEEDUP}x); the CPU times allow '
+          f'{2 * best_cpu[1] / best_cpu[2]:.2f}x on two free cores (2 x CPU_1 / CPU_2)')
     print(f'1 worker vs inline: {overhead:+.1%} (target within {TARGET_OVERHEAD:.0%})')
     print(f'per-task overhead: {per_task * 1e3:.1f} ms from (T_1 - T_inline) / {chunks} '
           f'chunks; scheduler round trip of an empty task {round_trip[1] * 1e3:.2f} ms')
@@ -155,7 +174,7 @@ def main(argv=None) -> int:
           f'at chunks of {chunk_s:.2f} s); scheduler below {SCHEDULER_SHARE:.0%} for chunks '
           f'of >= {min_chunk_s:.1f} s, i.e. >= {min_chunk_runs:.0f} runs of {args.duration:g} s')
     print(f'aggregates inline / 1 worker / 2 workers bit-identical: {same}')
-    record.update(inline_s=inline_s, workers_s=timings, inline_all_s=inline,
+    record.update(cpu_s=cpu, cpu_bound_speedup=2 * best_cpu[1] / best_cpu[2], cpu_overhead_per_task_s=cpu_per_task, inline_s=inline_s, workers_s=timings, inline_all_s=inline,
                   workers_all_s=all_timings, startup_s=startup, load_average=load, speedup_2_over_1=speedup,
                   overhead_1_vs_inline=overhead, per_task_overhead_s=per_task,
                   empty_task_round_trip_s=round_trip, runs_per_s_per_worker={
