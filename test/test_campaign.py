@@ -201,11 +201,15 @@ def test_ctrl_c_on_the_command_leaves_a_resumable_folder(inline, tmp_path):
     import subprocess
     import sys
     import time
-    campaign, root, reference = inline
-    # the inline reference's config, with longer chunks so the signal lands mid-campaign
-    config = _tracking_config(root / 'tables', duration=30.0)
+    _, root, _ = inline
+    # 24 short chunks, so the signal lands while most are still to come
+    config = _tracking_config(root / 'tables', duration=60.0, chunk_runs=2)
     path = tmp_path / 'c.yaml'
     path.write_text(yaml.safe_dump(config))
+    campaign = parse_campaign(config)
+    total = len(expand(campaign)[1])
+    run_campaign(campaign, str(tmp_path / 'reference'), None, progress=False)
+    reference = _files(tmp_path / 'reference')
     folder = tmp_path / 'out'
     command = [sys.executable, '-m', 'sdc_guidance.cli', 'campaign', str(path), '--workers',
                '2', '--output', str(folder)]
@@ -223,11 +227,12 @@ def test_ctrl_c_on_the_command_leaves_a_resumable_folder(inline, tmp_path):
     if process.returncode == 0:           # it finished before the signal: nothing to test
         pytest.skip('campaign finished before the interrupt')
     assert process.returncode == 130, err
-    assert 'run the same command again to resume' in err
-    assert 1 <= stored < len(expand(campaign)[1])
+    assert 'run the same command again to resume' in err, err
+    # a signal that lands late (aggregating, closing the cluster) finds every chunk stored
+    assert 1 <= stored <= total, (stored, err)
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert f'{stored} of 12 chunks already in' in done.stdout
+    assert f'{stored} of {total} chunks already in' in done.stdout, done.stdout
     assert _files(folder) == reference
 
 
