@@ -25,12 +25,12 @@ correlation).
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 
 import numpy as np
 
+from sdc_guidance import strict_json
 from sdc_guidance.analysis.observation_loss import paired_difference
 from sdc_guidance.campaign.config import Campaign
 from sdc_guidance.campaign.store import ChunkStore
@@ -116,19 +116,6 @@ def aggregate(campaign: Campaign, store: ChunkStore) -> dict:
             'results': rows, 'differences': differences, 'per_run': per_run}
 
 
-def _clean(value):
-    """JSON without NaN/inf (null instead), numpy scalars as Python numbers."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
 def write_results(result: dict, folder: str) -> list[str]:
     """``results.csv``/``.json`` (metrics), ``differences.csv`` and ``runs.csv`` (every
     run's metric values) into ``folder``; returns the paths."""
@@ -170,7 +157,6 @@ def write_results(result: dict, folder: str) -> list[str]:
                 w.writerow([index, law, run, *(repr(float(c[run])) for c in columns)])
     paths.append(path)
     path = os.path.join(folder, 'results.json')
-    with open(path, 'w') as f:
-        json.dump(_clean({k: v for k, v in result.items() if k != 'per_run'}), f, indent=1)
+    strict_json.dump({k: v for k, v in result.items() if k != 'per_run'}, path, indent=1)
     paths.append(path)
     return paths
