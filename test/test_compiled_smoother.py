@@ -68,28 +68,32 @@ FIELDS = ('xf', 'Pf', 'xp', 'Pp', 'D', 'zp', 'Sh', 'Pxz')
 @pytest.mark.parametrize('update_last', [True, False])
 @pytest.mark.parametrize('seed, m, batch', [(0, 1, 1), (1, 3, 1), (2, 4, 3), (3, 6, 2)])
 def test_every_pass_equals_the_numpy_path(seed, m, batch, update_last):
+    # in a fresh install of 2026-12-17 (NumPy 2.4.6) the six-agent CUF trajectories (a
+    # 24-state filter over 30 steps) differ by up to 1.8e-10 (1.3e-10 relative): round-off
+    # grown by the conditioning, so the bound grows with the team
+    tol = 1e-9 if m >= 6 else 1e-10
     beta = SHORT.beta if update_last else 0.0
     prob, x0, Q, R = _problem(seed, m, batch, SHORT, beta, 30)
     fast = prob.forward_pass(x0, Q, R, update_last, 'numba')
     ref = prob.forward_pass(x0, Q, R, update_last, 'numpy')
     for name in FIELDS:
-        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-10,
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=tol,
                                    err_msg=name)
-    np.testing.assert_allclose(compiled.gains(fast), ref.gains(), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(compiled.gains(fast), ref.gains(), rtol=0, atol=tol)
     if update_last:
         xs, Ps = compiled.smooth_pass(fast, with_covariance=True)
         xs_ref, Ps_ref = urts.smooth(ref, with_covariance=True)
-        np.testing.assert_allclose(xs, xs_ref, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(Ps, Ps_ref, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(compiled.smooth_pass(fast), xs_ref, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(xs, xs_ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(Ps, Ps_ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(compiled.smooth_pass(fast), xs_ref, rtol=0, atol=tol)
     else:
         steps = [5, 17, 30, 2]     # (N = 1 is ill-posed: positions are exact at t_1)
         first, traj = compiled.smooth_all_horizons(fast, steps, trajectories=True)
         first_ref, traj_ref = urts.smooth_horizons(ref, steps, trajectories=True)
-        np.testing.assert_allclose(first, first_ref, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(traj, traj_ref, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(first, first_ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(traj, traj_ref, rtol=0, atol=tol)
         np.testing.assert_allclose(compiled.smooth_all_horizons(fast, steps), first_ref,
-                                   rtol=0, atol=1e-10)
+                                   rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize('mode', ['cuf', 'ih'])

@@ -135,6 +135,10 @@ def _policy_system(chain: MarkovChain, control_index: np.ndarray):
     return matrix, rhs
 
 
+#: Relative pivot below which the policy-evaluation matrix counts as singular.
+SINGULAR_PIVOT_RATIO = 1e-12
+
+
 def evaluate(chain: MarkovChain, control_index: np.ndarray, method: str = 'direct',
              initial: Optional[np.ndarray] = None, rtol: float = 1e-12) -> np.ndarray:
     """Value of a (proper) stationary policy on the active cells.
@@ -155,9 +159,18 @@ def evaluate(chain: MarkovChain, control_index: np.ndarray, method: str = 'direc
             with warnings.catch_warnings():
                 # SuperLU reports an exactly singular matrix (an improper policy) this way
                 warnings.simplefilter('error', spla.MatrixRankWarning)
-                value = spla.spsolve(matrix.tocsc(), rhs)
+                lu = spla.splu(matrix.tocsc())
         except (RuntimeError, spla.MatrixRankWarning) as exc:
             raise ConvergenceError(f'policy evaluation failed: {exc}') from exc
+        # An improper policy's matrix is singular, but rounding leaves a pivot of ~1e-17
+        # that some SuperLU builds accept (seen with SciPy 1.17.1) and solve into values of ~1e16;
+        # proper policies of the shipped problems keep pivots above ~1e-5 of the largest.
+        pivots = np.abs(lu.U.diagonal())
+        if pivots.min() <= SINGULAR_PIVOT_RATIO * pivots.max():
+            raise ConvergenceError('policy evaluation failed: matrix is singular (a pivot of '
+                                   f'{pivots.min() / pivots.max():.1e} of the largest: some '
+                                   'states never reach the target under this policy)')
+        value = lu.solve(rhs)
     else:
         value = _iterative_solve(matrix, rhs, initial, rtol)
     if not np.all(np.isfinite(value)):

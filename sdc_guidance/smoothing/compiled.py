@@ -16,7 +16,7 @@ of a batch runs in one compiled loop.
   initial state is exact, so the first covariances are singular.  Rearranged only to save
   work: covariances are computed as symmetric matrices, and cross-covariances with the sigma
   points use σ − x = ±U_r (the square root's rows) directly, so the two paths differ by
-  round-off (~1e-13; the tests bound it by 1e-10).
+  round-off (~1e-13; the tests bound it by 1e-10, 1e-9 for six agents).
 
 Compilation happens on first use (~17 s for every kernel on a 2-core machine) and is cached
 on disk (``cache=True``):
