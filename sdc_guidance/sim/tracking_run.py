@@ -11,7 +11,10 @@ from typing import Callable, Optional
 import numpy as np
 
 from sdc_guidance.models.geometry import relative_state
-from sdc_guidance.sim.observation import AlwaysObserved
+from sdc_guidance.sim.backend import resolve
+from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
+                                          ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.vehicle import step_dubins
 
 #: ``controller(r, phi, tau) -> turn rate`` on arrays (one entry per run).
@@ -54,7 +57,8 @@ def initial_states_at_distance(n_runs: int, distance: float, rng: np.random.Gene
 def simulate_tracking(controller: Controller, target_model, n_runs: int, duration: float,
                       speed: float, max_turn_rate: float, control_period: float = 0.05,
                       initial_distance: float = 80.0, initial_heading: Optional[float] = None,
-                      observation=None, seed: int = 0, record_every: int = 1) -> TrackingRuns:
+                      observation=None, seed: int = 0, record_every: int = 1,
+                      backend: str = 'auto') -> TrackingRuns:
     """Simulate ``n_runs`` independent closed loops for ``duration`` s.
 
     Parameters
@@ -76,11 +80,33 @@ def simulate_tracking(controller: Controller, target_model, n_runs: int, duratio
         Seed of the NumPy generator; the whole experiment is reproducible from it.
     record_every : int
         Keep one sample every ``record_every`` steps.
+    backend : {'auto', 'compiled', 'numpy'}
+        'compiled': the step kernel of :mod:`sdc_guidance.sim.tracking_kernel` (needs numba
+        and a :func:`table_controller` of a :class:`~sdc_guidance.policy.tracking_law.TrackingLaw`,
+        a target and an observation process of :mod:`sdc_guidance.sim.targets` and
+        :mod:`sdc_guidance.sim.observation`); 'numpy': the vectorised reference loop; 'auto':
+        the kernel where it applies (see :mod:`sdc_guidance.sim.backend`).  Both draw the same
+        random numbers and agree to round-off.
+
+    Returns
+    -------
+    TrackingRuns
+        ``n_samples = steps // record_every + 1`` samples of every run.
+
+    See Also
+    --------
+    table_controller, sdc_guidance.sim.backend
     """
     rng = np.random.default_rng(seed)
     observation = observation or AlwaysObserved()
     steps = int(round(duration / control_period))
+    kernel = resolve(backend, lambda: _unsupported(controller, target_model, observation),
+                     _kernel)
     xa, ya, theta = initial_states_at_distance(n_runs, initial_distance, rng, initial_heading)
+    if kernel is not None:
+        return _simulate_compiled(kernel, controller.law, target_model, observation, rng,
+                                  (xa, ya, theta), steps, control_period, speed, max_turn_rate,
+                                  record_every)
     xt, yt = np.zeros(n_runs), np.zeros(n_runs)
     seen = np.ones(n_runs, dtype=bool)
     last_x, last_y, last_seen_time = xt.copy(), yt.copy(), np.zeros(n_runs)
@@ -111,8 +137,55 @@ def simulate_tracking(controller: Controller, target_model, n_runs: int, duratio
     return TrackingRuns(**{k: np.asarray(v) for k, v in records.items()})
 
 
+def _unsupported(controller, target_model, observation) -> Optional[str]:
+    """Why the step kernel cannot run these arguments, or None: it knows the law, targets and
+    observation processes of this package, not arbitrary callables."""
+    from sdc_guidance.policy.tracking_law import TrackingLaw
+    if not (isinstance(controller, TableController) and type(controller.law) is TrackingLaw):
+        return 'the controller is not table_controller(TrackingLaw)'
+    if type(target_model) not in (BrownianTarget, StationaryTarget, SinusoidalTarget):
+        return f'unknown target model {type(target_model).__name__}'
+    if type(observation) not in (AlwaysObserved, ExponentialObservation,
+                                 AlternatingObservation, ObservedOnlyAtStart):
+        return f'unknown observation process {type(observation).__name__}'
+    return None
+
+
+def _kernel():
+    from sdc_guidance.sim import tracking_kernel
+    return tracking_kernel
+
+
+def _simulate_compiled(kernel, law, target_model, observation, rng, vehicle, steps, dt, speed,
+                       max_turn_rate, record_every) -> TrackingRuns:
+    """:func:`simulate_tracking` by the step kernel, from the drawn initial vehicle states."""
+    xa, ya, theta = vehicle
+    n = xa.size
+    # vehicle x, y, heading; target x, y (at the origin); last-seen x, y, time
+    state = np.zeros((8, n))
+    state[0], state[1], state[2] = xa, ya, theta
+    seen = np.ones(n, dtype=bool)
+    records, seen_record = kernel.simulate(law, target_model, observation, rng, state, seen,
+                                           steps, dt, speed, max_turn_rate, record_every)
+    fields = dict(zip(kernel.RECORDED, records))
+    return TrackingRuns(time=np.array([k * dt for k in range(0, steps + 1, record_every)]),
+                        seen=seen_record, **fields)
+
+
+class TableController:
+    """A :class:`~sdc_guidance.policy.tracking_law.TrackingLaw` as a :data:`Controller`; made by
+    :func:`table_controller`, and recognised by :func:`simulate_tracking`, which then runs the
+    law inside its compiled kernel."""
+
+    def __init__(self, law) -> None:
+        self.law = law
+
+    def __call__(self, r, phi, tau):
+        return self.law.command(r, phi, tau)[0]
+
+
 def table_controller(law) -> Controller:
     """Adapt a :class:`~sdc_guidance.policy.tracking_law.TrackingLaw` to
     :func:`simulate_tracking`.  A continuous-observation table ignores tau and acts on the last
     observation; an observation-loss table reads u(r, phi, tau)."""
-    return lambda r, phi, tau: law.command(r, phi, tau)[0]
+    return TableController(law)

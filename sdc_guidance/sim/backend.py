@@ -1,0 +1,102 @@
+"""Which implementation runs a Monte Carlo: the compiled step kernels or the NumPy reference.
+
+:func:`~sdc_guidance.sim.tracking_run.simulate_tracking` and
+:func:`~sdc_guidance.sim.wind_run.simulate_wind` each have two implementations of the same
+closed loop (:data:`BACKENDS`):
+
+* ``'compiled'``: one numba kernel advances every run (:mod:`sdc_guidance.sim.tracking_kernel`,
+  :mod:`sdc_guidance.sim.wind_kernel`), the policy-table lookup inside.  The random numbers
+  are still drawn by NumPy, in the NumPy path's order, and handed to the kernel, so both paths
+  consume the same stream and agree to round-off (the tests bound it by 1e-12);
+* ``'numpy'``: the vectorised reference, one NumPy call per operation and step.
+
+``backend='auto'`` (the default of both functions) takes the compiled kernel when numba
+imports and the kernel covers the arguments (known target, observation and law types), and the
+NumPy path otherwise.  The environment variable ``SDC_GUIDANCE_MONTE_CARLO`` (``auto``,
+``compiled`` or ``numpy``), read at import, says what ``'auto'`` means for a process.
+
+Compiled kernels are cached on disk (``cache=True``, as :mod:`sdc_guidance.smoothing.compiled`):
+the first use on a machine compiles them (about 10 s per kernel), later processes load them.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+
+BACKENDS = ('compiled', 'numpy')
+BACKEND_ENV = 'SDC_GUIDANCE_MONTE_CARLO'
+
+
+def _default() -> str:
+    choice = os.environ.get(BACKEND_ENV, 'auto').strip().lower() or 'auto'
+    if choice not in ('auto',) + BACKENDS:
+        raise ValueError(f'{BACKEND_ENV} must be auto, compiled or numpy, got {choice!r}')
+    return choice
+
+
+#: What ``backend='auto'`` means in this process: 'auto', 'compiled' or 'numpy'.
+DEFAULT = _default()
+
+#: Whether the kernels are cached on disk (false if no cache location is writable).
+CACHED = True
+
+
+def jit(fn, nogil: bool = True):
+    """``numba.njit`` with NumPy float semantics (x/0 = inf, not an exception), no fast-math
+    (the kernels must round as NumPy does), no GIL, and disk caching where possible."""
+    import numba
+    global CACHED
+    options = {'error_model': 'numpy', 'nogil': nogil}
+    try:
+        return numba.njit(cache=True, **options)(fn)
+    except RuntimeError as exc:            # numba: "no locator available" (no writable dir)
+        if CACHED:
+            warnings.warn(f'numba cannot cache the Monte Carlo kernels ({exc}); they compile '
+                          'once per process. Set NUMBA_CACHE_DIR to a writable directory.',
+                          RuntimeWarning, stacklevel=2)
+        CACHED = False
+        return numba.njit(**options)(fn)
+
+
+def jit_gil(fn):
+    """:func:`jit` keeping the GIL: for kernels that call back into NumPy (``numba.objmode``)."""
+    return jit(fn, nogil=False)
+
+
+def resolve(backend: str, unsupported, load_kernel):
+    """The kernel module to run with, or None for the NumPy path.
+
+    Parameters
+    ----------
+    backend : {'auto', 'compiled', 'numpy'}
+        The caller's choice; 'auto' follows :data:`DEFAULT`.
+    unsupported : callable
+        ``unsupported() -> str or None``: why the kernel cannot run these arguments (None: it
+        can).  Called only when the kernel is wanted.
+    load_kernel : callable
+        Imports and returns the kernel module (ImportError without numba).
+
+    Raises
+    ------
+    ValueError
+        Unknown ``backend``, or 'compiled' asked for arguments the kernel does not cover.
+    ImportError
+        'compiled' asked for but numba cannot be imported.
+    """
+    if backend not in ('auto',) + BACKENDS:
+        raise ValueError(f"backend must be 'auto', 'compiled' or 'numpy', got {backend!r}")
+    if backend == 'auto':
+        backend = DEFAULT
+    if backend == 'numpy':
+        return None
+    reason = unsupported()
+    if reason is not None:
+        if backend == 'compiled':
+            raise ValueError(f"backend='compiled' cannot run this simulation: {reason}")
+        return None
+    try:
+        return load_kernel()
+    except ImportError as exc:
+        if backend == 'compiled':
+            raise ImportError(f"backend='compiled' needs numba: {exc}") from exc
+        return None

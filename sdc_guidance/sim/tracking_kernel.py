@@ -1,0 +1,327 @@
+"""Compiled step kernel of the tracking Monte Carlo (:func:`~sdc_guidance.sim.tracking_run.simulate_tracking`).
+
+One call advances every run over a block of steps: last-seen bookkeeping, the relative state
+(r, phi) to the last-seen position, the policy-table lookup (nearest or multilinear, as
+:func:`sdc_guidance.mca.interpolation.interpolate`, periodic axes wrapping, others clamping),
+the approach / evade laws outside the table's r range (:mod:`sdc_guidance.laws.fallback`), the
+command bounds, the record, the exact Dubins arc (:func:`sdc_guidance.sim.vehicle.step_dubins`),
+the target's step and the observation's step.  Every formula is the NumPy path's, operation
+for operation and in the same order (no fast-math, no fused multiply-add), so the two differ
+only where libm and NumPy's own transcendental functions round differently (~1e-16 a step).
+
+The random numbers are not drawn here: :func:`simulate` draws them with the caller's NumPy
+generator in the order the NumPy path does (per step: the target's two normals, then the
+observation's uniforms) and passes them per block of steps, so both paths consume the same
+stream.  For the Python overhead to vanish at a few hundred runs a block is many steps long;
+its noise is drawn in one NumPy call when only one kind of draw is made per step.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from sdc_guidance.laws.fallback import SATURATION_BAND
+from sdc_guidance.sim.backend import jit, jit_gil
+from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
+                                          ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
+
+TWO_PI = 2.0 * np.pi
+# target kinds of the kernel: no motion, Brownian (normals per run), a common displacement
+TARGET_STILL, TARGET_BROWNIAN, TARGET_SHARED = 0, 1, 2
+# observation kinds: the same for every run (given per step), two-state Markov (uniforms)
+OBSERVE_SHARED, OBSERVE_MARKOV = 0, 1
+NEAREST, LINEAR = 0, 1
+#: Rows of the float record array, in :class:`~sdc_guidance.sim.tracking_run.TrackingRuns` order.
+RECORDED = ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distance',
+            'distance_to_last_seen', 'turn_rate')
+
+
+@jit
+def _mod(a, b):
+    """np.mod(a, b) for b > 0, bit for bit: fmod is exact, so on [-b, b) it is a or a + b,
+    without the slow fmod call (numba's float % has np.mod's semantics for the rest)."""
+    if 0.0 <= a < b:
+        return a
+    if -b <= a < 0.0:
+        return a + b
+    return a % b
+
+
+@jit
+def _wrap(angle):
+    """:func:`sdc_guidance.models.geometry.wrap_angle`."""
+    return _mod(angle + math.pi, TWO_PI) - math.pi
+
+
+@jit
+def _clip(value, bound):
+    """np.clip(value, -bound, bound), NaN passing through."""
+    if value < -bound:
+        return -bound
+    if value > bound:
+        return bound
+    return value
+
+
+@jit
+def _axis_position(value, lower, spacing, n, periodic):
+    """Fractional grid index of ``value`` on one axis: wrapped or clamped, as
+    :func:`sdc_guidance.mca.interpolation.interpolate` computes it."""
+    s = (value - lower) / spacing
+    if periodic:
+        return _mod(s, float(n))
+    return min(max(s, 0.0), n - 1.0)
+
+
+@jit
+def _nearest_index(s, n, periodic):
+    i = np.int64(np.rint(s))
+    if periodic:
+        return i % n
+    return min(max(i, 0), n - 1)
+
+
+@jit
+def _lower_index(s, n, periodic):
+    i = np.int64(math.floor(s))
+    if periodic:
+        return i
+    return min(max(i, 0), n - 2)
+
+
+@jit
+def _corner(i, c, n, periodic):
+    i = i + c
+    if periodic:
+        return i % n
+    return i
+
+
+@jit
+def _table(r, phi, tau, lower, spacing, sizes, periodic, strides, field, method):
+    """:func:`sdc_guidance.mca.interpolation.interpolate` at one state (r, phi[, tau]) of a
+    table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table."""
+    three = lower.shape[0] == 3
+    s0 = _axis_position(r, lower[0], spacing[0], sizes[0], periodic[0])
+    s1 = _axis_position(phi, lower[1], spacing[1], sizes[1], periodic[1])
+    s2 = _axis_position(tau, lower[2], spacing[2], sizes[2], periodic[2]) if three else 0.0
+    if method == NEAREST:
+        flat = (_nearest_index(s0, sizes[0], periodic[0]) * strides[0]
+                + _nearest_index(s1, sizes[1], periodic[1]) * strides[1])
+        if three:
+            flat += _nearest_index(s2, sizes[2], periodic[2]) * strides[2]
+        return field[flat]
+    i0 = _lower_index(s0, sizes[0], periodic[0])
+    i1 = _lower_index(s1, sizes[1], periodic[1])
+    t0 = s0 - i0
+    t1 = s1 - i1
+    i2 = _lower_index(s2, sizes[2], periodic[2]) if three else 0
+    t2 = s2 - i2
+    result = 0.0
+    # corners in itertools.product((0, 1), repeat=ndim) order (first axis slowest), each weight
+    # built as the product over the axes in axis order, summed in that order
+    for c0 in range(2):
+        w0 = t0 if c0 else 1.0 - t0
+        f0 = _corner(i0, c0, sizes[0], periodic[0]) * strides[0]
+        for c1 in range(2):
+            w1 = w0 * (t1 if c1 else 1.0 - t1)
+            f1 = f0 + _corner(i1, c1, sizes[1], periodic[1]) * strides[1]
+            if three:
+                for c2 in range(2):
+                    w2 = w1 * (t2 if c2 else 1.0 - t2)
+                    f2 = f1 + _corner(i2, c2, sizes[2], periodic[2]) * strides[2]
+                    result = result + w2 * field[f2]
+            else:
+                result = result + w1 * field[f1]
+    return result
+
+
+@jit_gil
+def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
+                   state, seen, law, lower, spacing, sizes, periodic, strides, field, method,
+                   target_kind, target_scale, normals, shared_step,
+                   observe_kind, probabilities, uniforms, shared_seen, records, seen_record):
+    """Advance every run over steps k0 <= k < k1 (of ``steps``), in place.
+
+    Parameters
+    ----------
+    state : ndarray (8, n_runs)
+        Vehicle x, y, heading; target x, y; last-seen x, y and time (m, rad, s).
+    seen : ndarray of bool (n_runs,)
+    law : ndarray (4,)
+        r_min, r_max (m), the law's turn-rate bound (rad/s), the fallback saturation band
+        (rad).
+    lower, spacing, sizes, periodic, strides, field, method
+        The table: per-axis lower bound, step, size, periodicity and C stride, the flattened
+        control, NEAREST or LINEAR.  ``field.size`` == 0... not allowed; ndim 2 (r, phi) or 3
+        (r, phi, tau).
+    normals : ndarray (k1 - k0, 2, n_runs)
+        TARGET_BROWNIAN: the standard normals of the target's x and y steps.
+    shared_step : ndarray (k1 - k0, 2)
+        TARGET_SHARED: the target displacement of each step, the same for every run, m.
+    probabilities : ndarray (2,)
+        OBSERVE_MARKOV: the probabilities of losing and of regaining the target in a step.
+    uniforms : ndarray (k1 - k0, n_runs)
+        OBSERVE_MARKOV: the uniform draws of the switch.
+    shared_seen : ndarray of bool (k1 - k0,)
+        OBSERVE_SHARED: whether the target is seen after each step.
+    records, seen_record : ndarray (8, n_samples, n_runs), (n_samples, n_runs)
+        Filled at the recorded steps (rows as :data:`RECORDED`).
+    """
+    n_runs = state.shape[1]
+    r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
+    length = speed * dt
+    dx = np.empty(n_runs)
+    dy = np.empty(n_runs)
+    bearing = np.empty(n_runs)
+    # sinc of the last command of each run: a saturated or table-cell command repeats for
+    # many steps, and sin is the dearest call of the step
+    last_u = np.full(n_runs, np.nan)
+    last_ratio = np.empty(n_runs)
+    for k in range(k0, k1):
+        j = k - k0
+        t = k * dt
+        record = k % record_every == 0
+        row = k // record_every
+        for i in range(n_runs):
+            if seen[i]:
+                state[5, i] = state[3, i]
+                state[6, i] = state[4, i]
+                state[7, i] = t
+            dx[i] = state[5, i] - state[0, i]
+            dy[i] = state[6, i] - state[1, i]
+        # NumPy's arctan2 is not libm's on every CPU (AVX-512 builds use their own SIMD
+        # routine, 1 ulp apart in ~8 % of cases, and the closed loop amplifies that): the
+        # bearing comes from NumPy itself, one call per step for all runs, which is also
+        # faster than libm's scalar atan2
+        with numba.objmode():
+            np.arctan2(dy, dx, out=bearing)
+        for i in range(n_runs):
+            xa = state[0, i]
+            ya = state[1, i]
+            theta = state[2, i]
+            xt = state[3, i]
+            yt = state[4, i]
+            s = seen[i]
+            r = math.hypot(dx[i], dy[i])
+            phi = _wrap(bearing[i] - theta)
+            u = _table(r, phi, t - state[7, i], lower, spacing, sizes, periodic, strides,
+                       field, method)
+            if r > r_max:
+                u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
+            elif r < r_min:
+                u = law_bound * _clip(_wrap(phi - math.pi) / band, 1.0)
+            u = _clip(_clip(u, law_bound), max_turn_rate)
+            if record:
+                records[0, row, i] = xa
+                records[1, row, i] = ya
+                records[2, row, i] = theta
+                records[3, row, i] = xt
+                records[4, row, i] = yt
+                # seen: the last-seen position is the target's, the same differences
+                records[5, row, i] = r if s else math.hypot(xt - xa, yt - ya)
+                records[6, row, i] = r
+                records[7, row, i] = u
+                seen_record[row, i] = s
+            if k == steps:
+                continue
+            # step_dubins: chord = v dt sinc(dtheta / 2 pi), np.sinc's zero guard included
+            dtheta = u * dt
+            if u != last_u[i]:
+                y = math.pi * (dtheta / TWO_PI)
+                if y == 0.0:
+                    y = 2.220446049250313e-16
+                last_u[i] = u
+                last_ratio[i] = math.sin(y) / y
+            chord = length * last_ratio[i]
+            mid = theta + 0.5 * dtheta
+            state[0, i] = xa + chord * math.cos(mid)
+            state[1, i] = ya + chord * math.sin(mid)
+            state[2, i] = _wrap(theta + dtheta)
+            if target_kind == TARGET_BROWNIAN:
+                state[3, i] = xt + target_scale * normals[j, 0, i]
+                state[4, i] = yt + target_scale * normals[j, 1, i]
+            elif target_kind == TARGET_SHARED:
+                state[3, i] = xt + shared_step[j, 0]
+                state[4, i] = yt + shared_step[j, 1]
+            if observe_kind == OBSERVE_MARKOV:
+                p = probabilities[0] if s else probabilities[1]
+                seen[i] = s ^ (uniforms[j, i] < p)
+            else:
+                seen[i] = shared_seen[j]
+
+
+# ------------------------------------------------------------------------- Python interface
+def _table_args(law):
+    grid = law.table.grid
+    axes = grid.axes
+    sizes = np.array([a.n for a in axes], dtype=np.int64)
+    strides = np.array([int(np.prod(sizes[a + 1:])) for a in range(len(axes))], dtype=np.int64)
+    return (np.array([a.lower for a in axes]), np.array([a.spacing for a in axes]), sizes,
+            np.array([a.periodic for a in axes]), strides,
+            np.ascontiguousarray(law.table.control, dtype=np.float64).ravel(),
+            NEAREST if law.interpolation == 'nearest' else LINEAR)
+
+
+def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
+             max_turn_rate, record_every):
+    """Run the closed loop from ``state`` (8, n) and ``seen`` (n,) with the kernel; returns the
+    float records (8, n_samples, n) and the seen record (n_samples, n).  ``rng`` is drawn from
+    exactly as the NumPy loop of :func:`simulate_tracking` draws."""
+    n = state.shape[1]
+    n_samples = steps // record_every + 1
+    records = np.empty((len(RECORDED), n_samples, n))
+    seen_record = np.empty((n_samples, n), dtype=bool)
+    law_args = np.array([law.r_min, law.r_max, law.max_turn_rate, SATURATION_BAND])
+    table = _table_args(law)
+    brownian = type(target_model) is BrownianTarget
+    target_kind = TARGET_BROWNIAN if brownian else \
+        TARGET_SHARED if type(target_model) is SinusoidalTarget else TARGET_STILL
+    markov = type(observation) is ExponentialObservation
+    # the Brownian step's scale, computed as BrownianTarget.step does
+    scale = target_model.noise * np.sqrt(dt) if brownian else 0.0
+    probabilities = np.array([-np.expm1(-observation.loss_rate * dt),
+                              -np.expm1(-observation.recovery_rate * dt)]) if markov \
+        else np.zeros(2)
+    # a block of steps per call: its noise a few MB, so that it stays in cache
+    block = max(16, (1 << 19) // max(n, 1))
+    empty2, empty3 = np.zeros((0, 2)), np.zeros((0, 2, n))
+    for k0 in range(0, steps + 1, block):
+        k1 = min(k0 + block, steps + 1)
+        moves = min(k1, steps) - k0            # steps of the block that advance the state
+        normals, shared_step, uniforms = empty3, empty2, np.zeros((0, n))
+        shared_seen = np.ones(max(moves, 0), dtype=bool)
+        if brownian and markov:
+            normals, uniforms = np.empty((moves, 2, n)), np.empty((moves, n))
+            for j in range(moves):                # target's x, y normals, then the switch
+                rng.standard_normal(out=normals[j, 0])
+                rng.standard_normal(out=normals[j, 1])
+                rng.random(out=uniforms[j])
+        elif brownian:
+            normals = rng.standard_normal((moves, 2, n))
+        elif markov:
+            uniforms = rng.random((moves, n))
+        if target_kind == TARGET_SHARED:
+            # the model's own step from the origin is its displacement (0 + d = d exactly)
+            origin = np.zeros(1)
+            shared_step = np.empty((moves, 2))
+            for j in range(moves):
+                tx, ty = target_model.step(origin, origin, (k0 + j) * dt, dt, rng)
+                shared_step[j] = tx[0], ty[0]
+        if type(observation) is ObservedOnlyAtStart:
+            shared_seen[:] = False
+        elif type(observation) is AlternatingObservation:
+            one = np.ones(1, dtype=bool)
+            for j in range(moves):
+                shared_seen[j] = observation.step(one, (k0 + j) * dt, dt, rng)[0]
+        tracking_block(k0, k1, steps, float(dt), int(record_every), float(speed),
+                       float(max_turn_rate), state, seen, law_args, *table, target_kind,
+                       float(scale), normals, shared_step, MARKOV_OR_SHARED[markov],
+                       probabilities, uniforms, shared_seen, records, seen_record)
+    return records, seen_record
+
+
+MARKOV_OR_SHARED = {True: OBSERVE_MARKOV, False: OBSERVE_SHARED}
