@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, cartesian_state
+from sdc_guidance.sim.backend import resolve
 
 
 @dataclass
@@ -115,9 +116,27 @@ def _chord_hit(x0, y0, x1, y1, radius):
     return hit, np.where(inside0, 0.0, np.clip(s, 0.0, 1.0))
 
 
+def _unsupported(law, ndim: int):
+    """Why the step kernel cannot run ``law``, or None: it knows the table laws and the
+    analytic GPP / GPN of :mod:`sdc_guidance.policy.wind_law`, not arbitrary objects."""
+    from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
+    if type(law) is TableWindLaw and law.ndim == ndim:
+        return None
+    if type(law) is AnalyticWindLaw and law.name in ('gpp', 'gpn') and law.ndim == ndim:
+        return None
+    what = f"AnalyticWindLaw('{law.name}')" if type(law) is AnalyticWindLaw else \
+        type(law).__name__
+    return f'it runs TableWindLaw, GPP and GPN of the wind model, not {what}'
+
+
+def _kernel():
+    from sdc_guidance.sim import wind_kernel
+    return wind_kernel
+
+
 def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 20.0,
                   time_step: float = 0.01, seed: int = 0, record: int = 0,
-                  bridge: bool = True) -> WindRuns:
+                  bridge: bool = True, backend: str = 'auto') -> WindRuns:
     """Simulate ``n_runs`` closed loops from ``initial_state`` until each hits the disc or
     ``horizon`` s pass.
 
@@ -139,12 +158,23 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
         Keep the trajectories of the first ``record`` runs (for pictures like Fig. 5.11).
     bridge : bool
         Apply the Brownian-bridge hit correction (W1).
+    backend : {'auto', 'compiled', 'numpy'}
+        'compiled': the step kernel of :mod:`sdc_guidance.sim.wind_kernel` (needs numba and a
+        :class:`~sdc_guidance.policy.wind_law.TableWindLaw` or the analytic GPP / GPN);
+        'numpy': the vectorised reference loop; 'auto': the kernel where it applies (see
+        :mod:`sdc_guidance.sim.backend`).  Both draw the same random numbers and agree to
+        round-off.
+
+    See Also
+    --------
+    sdc_guidance.sim.backend
     """
     start_wall = time.perf_counter()
     w2 = isinstance(parameters, WindW2Parameters)
     if not (w2 or isinstance(parameters, WindW1Parameters)):
         raise TypeError('parameters must be WindW1Parameters or WindW2Parameters')
     ndim = 3 if w2 else 2
+    kernel = resolve(backend, lambda: _unsupported(law, ndim), _kernel)
     state0 = np.asarray(initial_state, dtype=float)
     if state0.shape[0] != ndim:
         raise ValueError(f'initial_state needs {ndim} rows, got shape {state0.shape}')
@@ -180,6 +210,14 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
     ids, x, y, heading, abeam = ids[keep], x[keep], y[keep], heading[keep], abeam[keep]
     if w2:
         wind_dir = wind_dir[keep]
+    if kernel is not None:
+        step_args = (time_step, v * time_step, rate * time_step, delta, reach, noise,
+                     direction_noise, 0.5 * parameters.wind_speed * time_step if w2 else 0.0,
+                     bridge_scale, 0.0)
+        vehicle_steps = kernel.simulate(law, w2, bool(bridge), rng, x, y, heading, wind_dir,
+                                        abeam, ids, steps, step_args, hitting_time,
+                                        first_pass, rec_x, rec_y)
+        ids = ids[:0]                       # every run is done: skip the NumPy loop
     for k in range(steps):
         if ids.size == 0:
             break

@@ -1,0 +1,258 @@
+"""Compiled step kernel of the wind Monte Carlo (:func:`~sdc_guidance.sim.wind_run.simulate_wind`).
+
+One call advances every run still flying by one step: the relative state, the law (a
+``wind_w1`` / ``wind_w2`` :class:`~sdc_guidance.policy.wind_law.TableWindLaw`, nearest or
+multilinear, with its far law and its zero command inside the disc, or the analytic GPP /
+GPN), the exact arc, the W1 gust or the W2 wind-direction step, the chord and Brownian-bridge
+hit tests, and the removal of the runs that hit.  Every formula is the NumPy path's, operation
+for operation and in the same order.
+
+The random numbers are drawn by NumPy, in the NumPy path's order, between the kernel calls:
+how many a step needs (the runs still flying, and for the bridge those within reach of the
+disc) depends on the step before, so the loop over steps stays in Python and each step is one
+kernel call; the Python cost per step is a few microseconds against the NumPy path's
+hundreds.  The line-of-sight angle comes from NumPy's arctan2 too (NumPy's AVX-512 arctan2 is
+not libm's, see :mod:`sdc_guidance.sim.tracking_kernel`).  Two libm calls remain where NumPy
+may round differently in the last bit: ``exp`` of the bridge probability and GPN's
+``arctan2``; both only feed a comparison (a uniform draw against the probability, the sign of
+an angle), which a 1-ulp difference flips with probability ~1e-16 per evaluation.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sdc_guidance.sim.backend import jit
+from sdc_guidance.sim.tracking_kernel import TWO_PI, _clip, _mod, _table
+
+# law kinds of the kernel
+TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
+
+
+@jit
+def _wrap(angle):
+    """Wrap to (-pi, pi]: the ``_wrap`` of :mod:`sdc_guidance.sim.wind_run` and
+    :mod:`sdc_guidance.laws.dubins`."""
+    return math.pi - _mod(math.pi - angle, TWO_PI)
+
+
+@jit
+def _gpp(phi):
+    """:func:`sdc_guidance.laws.dubins.gpp_control`."""
+    phi = _wrap(phi)
+    if phi > 0.0:
+        return -1.0
+    if phi < 0.0:
+        return 1.0
+    return 0.0
+
+
+@jit
+def _gpn(phi, gamma, speed, wind_speed):
+    """:func:`sdc_guidance.laws.dubins.gpn_control`."""
+    wx = wind_speed * math.cos(gamma)
+    wy = -wind_speed * math.sin(gamma)
+    return _gpp(_wrap(phi + math.atan2(wy, speed + wx)))
+
+
+@jit
+def _nearest(r, phi, gamma, lower, inverse_step, sizes, strides, field):
+    """``TableWindLaw._nearest``: r clamped to the solved rings, angles wrapped."""
+    i = min(max(np.int64(np.rint((r - lower[0]) * inverse_step[0])), 1), sizes[0] - 1)
+    flat = i * strides[0]
+    flat += (np.int64(np.rint((phi - lower[1]) * inverse_step[1])) % sizes[1]) * strides[1]
+    if lower.shape[0] == 3:
+        flat += (np.int64(np.rint((gamma - lower[2]) * inverse_step[2])) % sizes[2]) \
+            * strides[2]
+    return field[flat]
+
+
+@jit
+def _command(kind, r, phi, gamma, law, lower, spacing, inverse_step, sizes, periodic,
+             strides, field):
+    """u of the law at one state; ``law`` = (r_first, r_max, target_radius, speed,
+    wind_speed) of a table law (speed and wind_speed also for GPN)."""
+    if kind == GPP:
+        return _gpp(phi)
+    if kind == GPN:
+        return _gpn(phi, gamma, law[3], law[4])
+    if kind == TABLE_NEAREST:
+        u = _nearest(r, phi, gamma, lower, inverse_step, sizes, strides, field)
+    else:
+        u = _table(min(max(r, law[0]), law[1]), phi, gamma, lower, spacing, sizes, periodic,
+                   strides, field, 1)
+    if r > law[1]:
+        u = _gpn(phi, gamma, law[3], law[4]) if lower.shape[0] == 3 else _gpp(phi)
+    if r <= law[2]:
+        return 0.0
+    return u
+
+
+@jit
+def wind_step(k, m, w2, bridge, p, kind, law, lower, spacing, inverse_step, sizes, periodic,
+              strides, field, runs, flags, ids, bearing, normals, uniforms, hitting_time,
+              first_pass, rec_x, rec_y):
+    """Advance the first ``m`` (flying) runs by step ``k``, in place; returns the runs still
+    flying and how many of them start the next step within reach of the disc.
+
+    Parameters
+    ----------
+    w2, bridge : bool
+        Wind model W2 (else W1); Brownian-bridge hit test (W1).
+    p : ndarray (10,)
+        time_step, v dt, turn rate x dt, delta, reach, W1 gust scale, W2 direction-noise scale,
+        half the W2 wind displacement, the bridge scale 2 / (sigma_W^2 dt), unused.
+    runs : ndarray (5, n)
+        x, y, heading, W2 wind direction, r = hypot(x, y) of every flying run (first m).
+    flags : ndarray of bool (n,)
+        Abeam yet (the target first came abeam).
+    ids : ndarray of int64 (n,)
+        Run number of each slot.
+    bearing : ndarray (n,)
+        arctan2(y, x) of the flying runs (NumPy's).
+    normals : ndarray (2, m) for W1, (1, m) for W2
+    uniforms : ndarray (q,)
+        The bridge draws, one per run within reach, in slot order.
+    """
+    dt, length, turn_step, delta, reach = p[0], p[1], p[2], p[3], p[4]
+    noise, direction_noise, half_wind, bridge_scale = p[5], p[6], p[7], p[8]
+    n_rec = rec_x.shape[1]
+    t = k * dt
+    kept = 0
+    within = 0
+    q = 0
+    for i in range(m):
+        x0 = runs[0, i]
+        y0 = runs[1, i]
+        h0 = runs[2, i]
+        wd = runs[3, i]
+        r = runs[4, i]
+        run = ids[i]
+        if run < n_rec:
+            rec_x[k, run] = x0
+            rec_y[k, run] = y0
+        phi = _wrap(h0 - bearing[i] + math.pi)
+        abeam = flags[i] or abs(phi) >= 0.5 * math.pi
+        gamma = _wrap(h0 - wd) if w2 else 0.0
+        u = _clip(_command(kind, r, phi, gamma, law, lower, spacing, inverse_step, sizes,
+                           periodic, strides, field), 1.0)
+        # _arc: chord / arc length = sin(half) / half
+        turn = u * turn_step
+        half = 0.5 * turn
+        ratio = math.sin(half) / half if half != 0.0 else 1.0
+        chord = length * ratio
+        mid = h0 + half
+        x1 = x0 + chord * math.cos(mid)
+        y1 = y0 + chord * math.sin(mid)
+        h1 = h0 + turn
+        w1 = wd
+        if w2:
+            w1 = wd + direction_noise * normals[0, i]
+            x1 = x1 + half_wind * (math.cos(wd) + math.cos(w1))
+            y1 = y1 + half_wind * (math.sin(wd) + math.sin(w1))
+        else:
+            x1 = x1 + noise * normals[0, i]
+            y1 = y1 + noise * normals[1, i]
+        hit = False
+        when = 0.0
+        if r < reach:
+            # _chord_hit
+            dx = x1 - x0
+            dy = y1 - y0
+            a = dx * dx + dy * dy
+            b = x0 * dx + y0 * dy
+            c = x0 * x0 + y0 * y0 - delta * delta
+            disc = b * b - a * c
+            s = (-b - math.sqrt(max(disc, 0.0))) / a if a > 0 else 0.0
+            inside0 = c <= 0.0
+            hit = inside0 or (disc >= 0.0 and s >= 0.0 and s <= 1.0)
+            when = t + (0.0 if inside0 else min(max(s, 0.0), 1.0)) * dt
+            if bridge and not w2:
+                d0 = r - delta
+                d1 = math.hypot(x1, y1) - delta
+                draw = uniforms[q]
+                q += 1
+                if not hit and draw < math.exp(-bridge_scale * d0 * d1):
+                    hit = True
+                    when = t + 0.5 * dt
+        if hit:
+            hitting_time[run] = when
+            first_pass[run] = not abeam
+            if run < n_rec:
+                rec_x[k + 1, run] = x1
+                rec_y[k + 1, run] = y1
+            continue
+        # compact the survivors in place (kept <= i: slot i is read before it is written)
+        runs[0, kept] = x1
+        runs[1, kept] = y1
+        runs[2, kept] = h1
+        runs[3, kept] = w1
+        r1 = math.hypot(x1, y1)
+        runs[4, kept] = r1
+        flags[kept] = abeam
+        ids[kept] = run
+        within += r1 < reach
+        kept += 1
+    return kept, within
+
+
+# ------------------------------------------------------------------------- Python interface
+def _law_args(law):
+    """(kind, law parameters, table arrays) of a supported law."""
+    from sdc_guidance.policy.wind_law import AnalyticWindLaw
+    empty_f, empty_i = np.zeros(0), np.zeros(0, dtype=np.int64)
+    if isinstance(law, AnalyticWindLaw):
+        kind = GPP if law.name == 'gpp' else GPN
+        params = np.array([0.0, 0.0, 0.0, law.speed, law.wind_speed])
+        return kind, params, (empty_f, empty_f, empty_f, empty_i, np.zeros(0, dtype=bool),
+                              empty_i, empty_f)
+    axes = law.table.grid.axes
+    params = np.array([law.r_first, law.r_max, law.target_radius, law.speed, law.wind_speed])
+    if law.interpolation == 'nearest':
+        kind, field = TABLE_NEAREST, np.ascontiguousarray(law._flat_control, dtype=np.float64)
+    else:
+        kind, field = TABLE_LINEAR, np.ascontiguousarray(law._control, dtype=np.float64).ravel()
+    return kind, params, (np.array(law._lower, dtype=np.float64),
+                          np.array([a.spacing for a in axes]),
+                          np.array(law._inverse_step, dtype=np.float64),
+                          np.array(law._sizes, dtype=np.int64),
+                          np.array([a.periodic for a in axes]),
+                          np.array(law._strides, dtype=np.int64), field)
+
+
+def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, step_args,
+             hitting_time, first_pass, rec_x, rec_y):
+    """Fly the runs (arrays of the runs not already inside the disc) with the kernel; fills
+    ``hitting_time``, ``first_pass``, ``rec_x``, ``rec_y``; returns the vehicle-steps done.
+    ``rng`` is drawn from exactly as the NumPy loop of :func:`simulate_wind` draws."""
+    kind, law_params, table = _law_args(law)
+    m = ids.size
+    runs = np.empty((5, m))
+    runs[0], runs[1], runs[2] = x, y, heading
+    runs[3] = wind_dir if w2 else 0.0
+    runs[4] = np.hypot(x, y)
+    flags = np.array(abeam, dtype=bool)
+    slots = np.array(ids, dtype=np.int64)
+    bearing = np.empty(m)
+    p = np.asarray(step_args, dtype=np.float64)
+    reach = p[4]
+    within = int(np.count_nonzero(runs[4] < reach))
+    no_uniforms = np.zeros(0)
+    vehicle_steps = 0
+    for k in range(steps):
+        if m == 0:
+            break
+        np.arctan2(runs[1, :m], runs[0, :m], out=bearing[:m])
+        normals = rng.standard_normal(m)[None] if w2 else rng.standard_normal((2, m))
+        uniforms = rng.random(within) if bridge and not w2 and within else no_uniforms
+        vehicle_steps += m
+        m, within = wind_step(k, m, w2, bridge, p, kind, law_params, *table, runs, flags,
+                              slots, bearing, normals, uniforms, hitting_time, first_pass,
+                              rec_x, rec_y)
+    n_rec = rec_x.shape[1]
+    if n_rec and m:
+        shown = slots[:m] < n_rec
+        rec_x[steps, slots[:m][shown]] = runs[0, :m][shown]
+        rec_y[steps, slots[:m][shown]] = runs[1, :m][shown]
+    return vehicle_steps
