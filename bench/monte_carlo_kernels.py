@@ -1,0 +1,174 @@
+#!/usr/bin/env python3
+"""Speed of the compiled Monte Carlo kernels against the NumPy reference, in one run.
+
+* tracking: :func:`simulate_tracking` with the shipped table (linear), a Brownian target
+  (sigma = 5 m/sqrt(s)), 200 s at 20 Hz, continuous observation, at 200 and 2000 runs; and
+  the observation-loss variant (a synthetic (r, phi, tau) table, loss 0.05/s, recovery 0.5/s)
+  at 200 runs.  Figure: run-steps per second (runs x steps / wall time).
+* wind: :func:`simulate_wind` with the shipped W1 table (nearest) from random states in
+  r in [0.5, 3] m, every run flown to the target (the ``throughput`` case of
+  ``bench/wind_monte_carlo.py``), at 200 and 1000 runs, and the shipped W2 table at 200
+  runs.  Figure: vehicle-steps per second (steps of the runs still flying / wall time).
+
+Each case runs both backends on the same seed, checks that they agree (the largest difference
+is printed), and prints both figures and their ratio.  Wall time is the best of ``--repeat``
+runs (the NumPy path once at 2000 runs: it takes seconds); the CPU time of the process is
+printed beside it, since the machine may be shared (its load average is printed too).  The
+kernels are compiled (or loaded from numba's disk cache) before timing; that time is printed
+separately.  Fails if a compiled figure at 200 runs is below ``--min-rate`` (10 M/s).
+
+Usage::
+
+    python bench/monte_carlo_kernels.py [--repeat N] [--min-rate R] [--json PATH]
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from _report import finish, host
+from sdc_guidance.mca.grid import Axis, Boundary, Grid
+from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
+from sdc_guidance.policy.defaults import load_default_tracking_table
+from sdc_guidance.policy.table import PolicyTable
+from sdc_guidance.policy.tracking_law import TrackingLaw
+from sdc_guidance.policy.wind_law import TableWindLaw, load_default_wind_table
+from sdc_guidance.sim.observation import ExponentialObservation
+from sdc_guidance.sim.targets import BrownianTarget
+from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
+from sdc_guidance.sim.wind_run import simulate_wind
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--repeat', type=int, default=3, help='timed runs per case (best kept)')
+    parser.add_argument('--min-rate', type=float, default=10e6,
+                        help='least compiled run-steps/s at 200 runs')
+    parser.add_argument('--json', metavar='PATH')
+    return parser.parse_args(argv)
+
+
+def loss_table() -> PolicyTable:
+    """An (r, phi, tau) table shaped like the built-in observation-loss tables (the kernel's
+    cost does not depend on the values; solving a real one takes minutes)."""
+    grid = Grid([Axis('r', 10.0, 90.0, 161, unit='m'), Axis.periodic_angle('phi', 128),
+                 Axis('tau', 0.0, 30.0, 31, Boundary.REFLECTIVE, Boundary.REFLECTIVE, 's')])
+    base = load_default_tracking_table()[0].control
+    control = np.repeat(base[:, :, None], 31, axis=2) * np.linspace(1.0, 0.5, 31)
+    return PolicyTable(grid=grid, control=control, value=np.zeros(grid.shape),
+                       control_set=np.linspace(-1.0, 1.0, 21), problem='tracking',
+                       parameters={'max_turn_rate': 1.0}, solver={})
+
+
+def timed(fn, repeat: int):
+    """(result, best wall s, CPU s of that run)."""
+    best = None
+    for _ in range(repeat):
+        wall, cpu = time.perf_counter(), time.process_time()
+        result = fn()
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        if best is None or wall < best[1]:
+            best = (result, wall, cpu)
+    return best
+
+
+def tracking_case(law, n_runs, observation, backend):
+    return lambda: simulate_tracking(table_controller(law), BrownianTarget(5.0), n_runs, 200.0,
+                                     10.0, 1.0, observation=observation, seed=1,
+                                     backend=backend)
+
+
+def tracking_difference(a, b) -> float:
+    if not np.array_equal(a.seen, b.seen):
+        return float('inf')
+    return max(float(np.max(np.abs(getattr(a, f) - getattr(b, f))))
+               for f in ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'distance',
+                         'distance_to_last_seen', 'turn_rate'))
+
+
+def wind_case(law, wind, state, backend):
+    return lambda: simulate_wind(law, wind, state, state.shape[1], horizon=60.0, seed=1,
+                                 backend=backend)
+
+
+def wind_difference(a, b) -> float:
+    if not (np.array_equal(a.hit, b.hit) and np.array_equal(a.first_pass, b.first_pass)):
+        return float('inf')
+    return float(np.max(np.abs(a.hitting_time[a.hit] - b.hitting_time[a.hit]), initial=0.0))
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    record = {'host': host(), 'uptime_before': subprocess.run(
+        ['uptime'], capture_output=True, text=True).stdout.strip(), 'cases': []}
+    print(record['uptime_before'])
+    tracking = TrackingLaw(load_default_tracking_table()[0], 'linear')
+    lossy = TrackingLaw(loss_table(), 'linear')
+    loss = ExponentialObservation(0.05, 0.5)
+    w1 = TableWindLaw(load_default_wind_table('wind_w1')[0])
+    w2 = TableWindLaw(load_default_wind_table('wind_w2')[0])
+    rng = np.random.default_rng(0)
+
+    def starts(n, ndim):
+        rows = [rng.uniform(0.5, 3.0, n), rng.uniform(-np.pi, np.pi, n)]
+        return np.stack(rows + ([rng.uniform(-np.pi, np.pi, n)] if ndim == 3 else []))
+
+    steps = int(round(200.0 / 0.05))
+    cases = [  # name, unit, work per run or None (wind: counted by the run), factory, runs
+        ('tracking, 200 runs', 'run-steps', lambda b: tracking_case(tracking, 200, None, b), 200),
+        ('tracking, 2000 runs', 'run-steps', lambda b: tracking_case(tracking, 2000, None, b),
+         2000),
+        ('tracking with observation loss (r, phi, tau), 200 runs', 'run-steps',
+         lambda b: tracking_case(lossy, 200, loss, b), 200),
+        ('wind W1 table, 200 runs', 'vehicle-steps',
+         (lambda s: lambda b: wind_case(w1, WindW1Parameters(), s, b))(starts(200, 2)), 200),
+        ('wind W1 table, 1000 runs', 'vehicle-steps',
+         (lambda s: lambda b: wind_case(w1, WindW1Parameters(), s, b))(starts(1000, 2)), 1000),
+        ('wind W2 table, 200 runs', 'vehicle-steps',
+         (lambda s: lambda b: wind_case(w2, WindW2Parameters(), s, b))(starts(200, 3)), 200),
+    ]
+    start = time.perf_counter()
+    tracking_case(lossy, 2, loss, 'compiled')()        # compile or load every kernel
+    wind_case(w1, WindW1Parameters(), starts(2, 2), 'compiled')()
+    wind_case(w2, WindW2Parameters(), starts(2, 3), 'compiled')()
+    record['compile_or_load_s'] = time.perf_counter() - start
+    print(f"kernels compiled or loaded from the cache in {record['compile_or_load_s']:.1f} s")
+    failures = []
+    for name, unit, factory, n_runs in tqdm(cases, desc='cases', leave=False):
+        results = {}
+        for backend in ('numpy', 'compiled'):
+            repeat = 1 if backend == 'numpy' and n_runs >= 2000 else args.repeat
+            results[backend] = timed(factory(backend), repeat)
+        rates = {}
+        for backend, (runs, wall, cpu) in results.items():
+            work = n_runs * steps if unit == 'run-steps' else runs.vehicle_steps
+            rates[backend] = (work / wall, work / cpu)
+        a, b = results['numpy'][0], results['compiled'][0]
+        difference = tracking_difference(a, b) if unit == 'run-steps' else wind_difference(a, b)
+        ratio = rates['compiled'][0] / rates['numpy'][0]
+        tqdm.write(f'{name}: numpy {rates["numpy"][0]:.3g} {unit}/s (CPU {rates["numpy"][1]:.3g}), '
+                   f'compiled {rates["compiled"][0]:.3g} {unit}/s (CPU {rates["compiled"][1]:.3g})'
+                   f', ratio {ratio:.1f}x; largest difference {difference:.2g}')
+        record['cases'].append({'case': name, 'unit': unit, 'numpy_per_s': rates['numpy'][0],
+                                'numpy_per_cpu_s': rates['numpy'][1],
+                                'compiled_per_s': rates['compiled'][0],
+                                'compiled_per_cpu_s': rates['compiled'][1], 'ratio': ratio,
+                                'largest_difference': difference})
+        if difference > 1e-12:
+            failures.append(f'{name}: backends differ by {difference:.2g}')
+        if n_runs == 200 and rates['compiled'][0] < args.min_rate:
+            failures.append(f'{name}: compiled {rates["compiled"][0]:.3g} {unit}/s < '
+                            f'{args.min_rate:.3g}')
+    record['uptime_after'] = subprocess.run(['uptime'], capture_output=True,
+                                            text=True).stdout.strip()
+    print(record['uptime_after'])
+    return finish(record, failures, args.json)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
