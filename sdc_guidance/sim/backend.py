@@ -41,12 +41,12 @@ DEFAULT = _default()
 CACHED = True
 
 
-def jit(fn, nogil: bool = True):
+def jit(fn, nogil: bool = True, **extra):
     """``numba.njit`` with NumPy float semantics (x/0 = inf, not an exception), no fast-math
     (the kernels must round as NumPy does), no GIL, and disk caching where possible."""
     import numba
     global CACHED
-    options = {'error_model': 'numpy', 'nogil': nogil}
+    options = {'error_model': 'numpy', 'nogil': nogil, **extra}
     try:
         return numba.njit(cache=True, **options)(fn)
     except RuntimeError as exc:            # numba: "no locator available" (no writable dir)
@@ -61,6 +61,11 @@ def jit(fn, nogil: bool = True):
 def jit_gil(fn):
     """:func:`jit` keeping the GIL: for kernels that call back into NumPy (``numba.objmode``)."""
     return jit(fn, nogil=False)
+
+
+def jit_inline(fn):
+    """:func:`jit` inlined into its callers by numba: for the small helpers of the kernels."""
+    return jit(fn, inline='always')
 
 
 def resolve(backend: str, unsupported, load_kernel):

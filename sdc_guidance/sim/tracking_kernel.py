@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from sdc_guidance.laws.fallback import SATURATION_BAND
-from sdc_guidance.sim.backend import jit, jit_gil
+from sdc_guidance.sim.backend import jit_gil, jit_inline
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
@@ -39,7 +39,7 @@ RECORDED = ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distan
             'distance_to_last_seen', 'turn_rate')
 
 
-@jit
+@jit_inline
 def _mod(a, b):
     """np.mod(a, b) for b > 0, bit for bit: fmod is exact, so on [-b, b) it is a or a + b,
     without the slow fmod call (numba's float % has np.mod's semantics for the rest)."""
@@ -50,13 +50,26 @@ def _mod(a, b):
     return a % b
 
 
-@jit
+@jit_inline
+def _imod(i, n):
+    """i % n (Python's, as NumPy's) for n > 0 without the slow integer division where the
+    index is at most one period off, as grid indices of wrapped angles are."""
+    if 0 <= i < n:
+        return i
+    if n <= i < 2 * n:
+        return i - n
+    if -n <= i < 0:
+        return i + n
+    return i % n
+
+
+@jit_inline
 def _wrap(angle):
     """:func:`sdc_guidance.models.geometry.wrap_angle`."""
     return _mod(angle + math.pi, TWO_PI) - math.pi
 
 
-@jit
+@jit_inline
 def _clip(value, bound):
     """np.clip(value, -bound, bound), NaN passing through."""
     if value < -bound:
@@ -66,7 +79,7 @@ def _clip(value, bound):
     return value
 
 
-@jit
+@jit_inline
 def _axis_position(value, lower, spacing, n, periodic):
     """Fractional grid index of ``value`` on one axis: wrapped or clamped, as
     :func:`sdc_guidance.mca.interpolation.interpolate` computes it."""
@@ -76,15 +89,15 @@ def _axis_position(value, lower, spacing, n, periodic):
     return min(max(s, 0.0), n - 1.0)
 
 
-@jit
+@jit_inline
 def _nearest_index(s, n, periodic):
     i = np.int64(np.rint(s))
     if periodic:
-        return i % n
+        return _imod(i, n)
     return min(max(i, 0), n - 1)
 
 
-@jit
+@jit_inline
 def _lower_index(s, n, periodic):
     i = np.int64(math.floor(s))
     if periodic:
@@ -92,56 +105,77 @@ def _lower_index(s, n, periodic):
     return min(max(i, 0), n - 2)
 
 
-@jit
+@jit_inline
 def _corner(i, c, n, periodic):
     i = i + c
     if periodic:
-        return i % n
+        return _imod(i, n)
     return i
 
 
-@jit
-def _table(r, phi, tau, lower, spacing, sizes, periodic, strides, field, method):
+@jit_inline
+def _table(r, phi, tau, geometry, field, method):
     """:func:`sdc_guidance.mca.interpolation.interpolate` at one state (r, phi[, tau]) of a
-    table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table."""
-    three = lower.shape[0] == 3
-    s0 = _axis_position(r, lower[0], spacing[0], sizes[0], periodic[0])
-    s1 = _axis_position(phi, lower[1], spacing[1], sizes[1], periodic[1])
-    s2 = _axis_position(tau, lower[2], spacing[2], sizes[2], periodic[2]) if three else 0.0
+    table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table.
+
+    ``geometry`` is :func:`table_geometry`'s tuple of scalars: arrays passed between compiled
+    functions are reference counted at every call, which cost more than the lookup itself.
+    """
+    (ndim, l0, h0, n0, p0, c0, l1, h1, n1, p1, c1, l2, h2, n2, p2, c2) = geometry
+    three = ndim == 3
+    s0 = _axis_position(r, l0, h0, n0, p0)
+    s1 = _axis_position(phi, l1, h1, n1, p1)
+    s2 = _axis_position(tau, l2, h2, n2, p2) if three else 0.0
     if method == NEAREST:
-        flat = (_nearest_index(s0, sizes[0], periodic[0]) * strides[0]
-                + _nearest_index(s1, sizes[1], periodic[1]) * strides[1])
+        flat = _nearest_index(s0, n0, p0) * c0 + _nearest_index(s1, n1, p1) * c1
         if three:
-            flat += _nearest_index(s2, sizes[2], periodic[2]) * strides[2]
+            flat += _nearest_index(s2, n2, p2) * c2
         return field[flat]
-    i0 = _lower_index(s0, sizes[0], periodic[0])
-    i1 = _lower_index(s1, sizes[1], periodic[1])
+    i0 = _lower_index(s0, n0, p0)
+    i1 = _lower_index(s1, n1, p1)
     t0 = s0 - i0
     t1 = s1 - i1
-    i2 = _lower_index(s2, sizes[2], periodic[2]) if three else 0
+    i2 = _lower_index(s2, n2, p2) if three else 0
     t2 = s2 - i2
     result = 0.0
     # corners in itertools.product((0, 1), repeat=ndim) order (first axis slowest), each weight
     # built as the product over the axes in axis order, summed in that order
-    for c0 in range(2):
-        w0 = t0 if c0 else 1.0 - t0
-        f0 = _corner(i0, c0, sizes[0], periodic[0]) * strides[0]
-        for c1 in range(2):
-            w1 = w0 * (t1 if c1 else 1.0 - t1)
-            f1 = f0 + _corner(i1, c1, sizes[1], periodic[1]) * strides[1]
+    for a in range(2):
+        w0 = t0 if a else 1.0 - t0
+        f0 = _corner(i0, a, n0, p0) * c0
+        for b in range(2):
+            w1 = w0 * (t1 if b else 1.0 - t1)
+            f1 = f0 + _corner(i1, b, n1, p1) * c1
             if three:
-                for c2 in range(2):
-                    w2 = w1 * (t2 if c2 else 1.0 - t2)
-                    f2 = f1 + _corner(i2, c2, sizes[2], periodic[2]) * strides[2]
+                for c in range(2):
+                    w2 = w1 * (t2 if c else 1.0 - t2)
+                    f2 = f1 + _corner(i2, c, n2, p2) * c2
                     result = result + w2 * field[f2]
             else:
                 result = result + w1 * field[f1]
     return result
 
 
+def table_geometry(grid):
+    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`_table` reads: ndim, then per
+    axis lower bound, step, size, periodic and C stride (a dummy third axis for 2-D)."""
+    axes = list(grid.axes)
+    sizes = [a.n for a in axes]
+    strides = [int(np.prod(sizes[k + 1:])) for k in range(len(axes))]
+    values = [len(axes)]
+    for k in range(3):
+        if k < len(axes):
+            a = axes[k]
+            values += [float(a.lower), float(a.spacing), int(a.n), bool(a.periodic),
+                       int(strides[k])]
+        else:
+            values += [0.0, 1.0, 1, False, 0]
+    return tuple(values)
+
+
 @jit_gil
 def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
-                   state, seen, law, lower, spacing, sizes, periodic, strides, field, method,
+                   state, seen, law, geometry, field, method,
                    target_kind, target_scale, normals, shared_step,
                    observe_kind, probabilities, uniforms, shared_seen, records, seen_record):
     """Advance every run over steps k0 <= k < k1 (of ``steps``), in place.
@@ -154,10 +188,9 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
     law : ndarray (4,)
         r_min, r_max (m), the law's turn-rate bound (rad/s), the fallback saturation band
         (rad).
-    lower, spacing, sizes, periodic, strides, field, method
-        The table: per-axis lower bound, step, size, periodicity and C stride, the flattened
-        control, NEAREST or LINEAR.  ``field.size`` == 0... not allowed; ndim 2 (r, phi) or 3
-        (r, phi, tau).
+    geometry, field, method
+        The table: :func:`table_geometry` of its grid ((r, phi) or (r, phi, tau)), the
+        flattened control, NEAREST or LINEAR.
     normals : ndarray (k1 - k0, 2, n_runs)
         TARGET_BROWNIAN: the standard normals of the target's x and y steps.
     shared_step : ndarray (k1 - k0, 2)
@@ -174,9 +207,9 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
     length = speed * dt
-    dx = np.empty(n_runs)
-    dy = np.empty(n_runs)
-    bearing = np.empty(n_runs)
+    # dx, dy to the last-seen position and the bearing: one array, boxed once per step
+    offsets = np.empty((3, n_runs))
+    dx, dy, bearing = offsets[0], offsets[1], offsets[2]
     # sinc of the last command of each run: a saturated or table-cell command repeats for
     # many steps, and sin is the dearest call of the step
     last_u = np.full(n_runs, np.nan)
@@ -198,7 +231,7 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
         # bearing comes from NumPy itself, one call per step for all runs, which is also
         # faster than libm's scalar atan2
         with numba.objmode():
-            np.arctan2(dy, dx, out=bearing)
+            np.arctan2(offsets[1], offsets[0], out=offsets[2])
         for i in range(n_runs):
             xa = state[0, i]
             ya = state[1, i]
@@ -208,8 +241,7 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
             s = seen[i]
             r = math.hypot(dx[i], dy[i])
             phi = _wrap(bearing[i] - theta)
-            u = _table(r, phi, t - state[7, i], lower, spacing, sizes, periodic, strides,
-                       field, method)
+            u = _table(r, phi, t - state[7, i], geometry, field, method)
             if r > r_max:
                 u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
             elif r < r_min:
@@ -256,12 +288,7 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
 
 # ------------------------------------------------------------------------- Python interface
 def _table_args(law):
-    grid = law.table.grid
-    axes = grid.axes
-    sizes = np.array([a.n for a in axes], dtype=np.int64)
-    strides = np.array([int(np.prod(sizes[a + 1:])) for a in range(len(axes))], dtype=np.int64)
-    return (np.array([a.lower for a in axes]), np.array([a.spacing for a in axes]), sizes,
-            np.array([a.periodic for a in axes]), strides,
+    return (table_geometry(law.table.grid),
             np.ascontiguousarray(law.table.control, dtype=np.float64).ravel(),
             NEAREST if law.interpolation == 'nearest' else LINEAR)
 
