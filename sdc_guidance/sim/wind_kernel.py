@@ -23,21 +23,21 @@ import math
 
 import numpy as np
 
-from sdc_guidance.sim.backend import jit
-from sdc_guidance.sim.tracking_kernel import TWO_PI, _clip, _mod, _table
+from sdc_guidance.sim.backend import jit, jit_inline
+from sdc_guidance.sim.tracking_kernel import TWO_PI, _clip, _imod, _mod, _table, table_geometry
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
 
 
-@jit
+@jit_inline
 def _wrap(angle):
     """Wrap to (-pi, pi]: the ``_wrap`` of :mod:`sdc_guidance.sim.wind_run` and
     :mod:`sdc_guidance.laws.dubins`."""
     return math.pi - _mod(math.pi - angle, TWO_PI)
 
 
-@jit
+@jit_inline
 def _gpp(phi):
     """:func:`sdc_guidance.laws.dubins.gpp_control`."""
     phi = _wrap(phi)
@@ -48,7 +48,7 @@ def _gpp(phi):
     return 0.0
 
 
-@jit
+@jit_inline
 def _gpn(phi, gamma, speed, wind_speed):
     """:func:`sdc_guidance.laws.dubins.gpn_control`."""
     wx = wind_speed * math.cos(gamma)
@@ -56,42 +56,41 @@ def _gpn(phi, gamma, speed, wind_speed):
     return _gpp(_wrap(phi + math.atan2(wy, speed + wx)))
 
 
-@jit
-def _nearest(r, phi, gamma, lower, inverse_step, sizes, strides, field):
+@jit_inline
+def _nearest(r, phi, gamma, geometry, inverse_step, field):
     """``TableWindLaw._nearest``: r clamped to the solved rings, angles wrapped."""
-    i = min(max(np.int64(np.rint((r - lower[0]) * inverse_step[0])), 1), sizes[0] - 1)
-    flat = i * strides[0]
-    flat += (np.int64(np.rint((phi - lower[1]) * inverse_step[1])) % sizes[1]) * strides[1]
-    if lower.shape[0] == 3:
-        flat += (np.int64(np.rint((gamma - lower[2]) * inverse_step[2])) % sizes[2]) \
-            * strides[2]
+    (ndim, l0, h0, n0, p0, c0, l1, h1, n1, p1, c1, l2, h2, n2, p2, c2) = geometry
+    v0, v1, v2 = inverse_step
+    flat = min(max(np.int64(np.rint((r - l0) * v0)), 1), n0 - 1) * c0
+    flat += _imod(np.int64(np.rint((phi - l1) * v1)), n1) * c1
+    if ndim == 3:
+        flat += _imod(np.int64(np.rint((gamma - l2) * v2)), n2) * c2
     return field[flat]
 
 
-@jit
-def _command(kind, r, phi, gamma, law, lower, spacing, inverse_step, sizes, periodic,
-             strides, field):
+@jit_inline
+def _command(kind, r, phi, gamma, law, geometry, inverse_step, field):
     """u of the law at one state; ``law`` = (r_first, r_max, target_radius, speed,
-    wind_speed) of a table law (speed and wind_speed also for GPN)."""
+    wind_speed) of a table law (speed and wind_speed also for GPN); ``geometry`` and
+    ``inverse_step`` are scalar tuples (see :func:`table_geometry`)."""
+    r_first, r_max, target_radius, speed, wind_speed = law
     if kind == GPP:
         return _gpp(phi)
     if kind == GPN:
-        return _gpn(phi, gamma, law[3], law[4])
+        return _gpn(phi, gamma, speed, wind_speed)
     if kind == TABLE_NEAREST:
-        u = _nearest(r, phi, gamma, lower, inverse_step, sizes, strides, field)
+        u = _nearest(r, phi, gamma, geometry, inverse_step, field)
     else:
-        u = _table(min(max(r, law[0]), law[1]), phi, gamma, lower, spacing, sizes, periodic,
-                   strides, field, 1)
-    if r > law[1]:
-        u = _gpn(phi, gamma, law[3], law[4]) if lower.shape[0] == 3 else _gpp(phi)
-    if r <= law[2]:
+        u = _table(min(max(r, r_first), r_max), phi, gamma, geometry, field, 1)
+    if r > r_max:
+        u = _gpn(phi, gamma, speed, wind_speed) if geometry[0] == 3 else _gpp(phi)
+    if r <= target_radius:
         return 0.0
     return u
 
 
 @jit
-def wind_step(k, m, w2, bridge, p, kind, law, lower, spacing, inverse_step, sizes, periodic,
-              strides, field, runs, flags, ids, bearing, normals, uniforms, hitting_time,
+def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, runs, flags, ids, bearing, normals, uniforms, hitting_time,
               first_pass, rec_x, rec_y):
     """Advance the first ``m`` (flying) runs by step ``k``, in place; returns the runs still
     flying and how many of them start the next step within reach of the disc.
@@ -135,8 +134,7 @@ def wind_step(k, m, w2, bridge, p, kind, law, lower, spacing, inverse_step, size
         phi = _wrap(h0 - bearing[i] + math.pi)
         abeam = flags[i] or abs(phi) >= 0.5 * math.pi
         gamma = _wrap(h0 - wd) if w2 else 0.0
-        u = _clip(_command(kind, r, phi, gamma, law, lower, spacing, inverse_step, sizes,
-                           periodic, strides, field), 1.0)
+        u = _clip(_command(kind, r, phi, gamma, law, geometry, inverse_step, field), 1.0)
         # _arc: chord / arc length = sin(half) / half
         turn = u * turn_step
         half = 0.5 * turn
@@ -199,26 +197,24 @@ def wind_step(k, m, w2, bridge, p, kind, law, lower, spacing, inverse_step, size
 
 # ------------------------------------------------------------------------- Python interface
 def _law_args(law):
-    """(kind, law parameters, table arrays) of a supported law."""
+    """(kind, law parameters, geometry, inverse steps, control) of a supported law, in the
+    argument types the kernel is compiled for."""
+    from sdc_guidance.mca.grid import Axis, Grid
     from sdc_guidance.policy.wind_law import AnalyticWindLaw
-    empty_f, empty_i = np.zeros(0), np.zeros(0, dtype=np.int64)
     if isinstance(law, AnalyticWindLaw):
         kind = GPP if law.name == 'gpp' else GPN
-        params = np.array([0.0, 0.0, 0.0, law.speed, law.wind_speed])
-        return kind, params, (empty_f, empty_f, empty_f, empty_i, np.zeros(0, dtype=bool),
-                              empty_i, empty_f)
-    axes = law.table.grid.axes
-    params = np.array([law.r_first, law.r_max, law.target_radius, law.speed, law.wind_speed])
+        dummy = Grid([Axis('r', 0.0, 1.0, 3), Axis.periodic_angle('phi', 4),
+                      Axis.periodic_angle('gamma', 4)])
+        return (kind, (0.0, 0.0, 0.0, float(law.speed), float(law.wind_speed)),
+                table_geometry(dummy), (1.0, 1.0, 1.0), np.zeros(1))
+    params = (float(law.r_first), float(law.r_max), float(law.target_radius),
+              float(law.speed), float(law.wind_speed))
+    inverse = tuple(float(v) for v in law._inverse_step) + (1.0,) * (3 - law.ndim)
     if law.interpolation == 'nearest':
         kind, field = TABLE_NEAREST, np.ascontiguousarray(law._flat_control, dtype=np.float64)
     else:
         kind, field = TABLE_LINEAR, np.ascontiguousarray(law._control, dtype=np.float64).ravel()
-    return kind, params, (np.array(law._lower, dtype=np.float64),
-                          np.array([a.spacing for a in axes]),
-                          np.array(law._inverse_step, dtype=np.float64),
-                          np.array(law._sizes, dtype=np.int64),
-                          np.array([a.periodic for a in axes]),
-                          np.array(law._strides, dtype=np.int64), field)
+    return kind, params, table_geometry(law.table.grid), inverse, field
 
 
 def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, step_args,
@@ -226,7 +222,7 @@ def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, s
     """Fly the runs (arrays of the runs not already inside the disc) with the kernel; fills
     ``hitting_time``, ``first_pass``, ``rec_x``, ``rec_y``; returns the vehicle-steps done.
     ``rng`` is drawn from exactly as the NumPy loop of :func:`simulate_wind` draws."""
-    kind, law_params, table = _law_args(law)
+    kind, law_params, geometry, inverse, field = _law_args(law)
     m = ids.size
     runs = np.empty((5, m))
     runs[0], runs[1], runs[2] = x, y, heading
@@ -247,9 +243,9 @@ def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, s
         normals = rng.standard_normal(m)[None] if w2 else rng.standard_normal((2, m))
         uniforms = rng.random(within) if bridge and not w2 and within else no_uniforms
         vehicle_steps += m
-        m, within = wind_step(k, m, w2, bridge, p, kind, law_params, *table, runs, flags,
-                              slots, bearing, normals, uniforms, hitting_time, first_pass,
-                              rec_x, rec_y)
+        m, within = wind_step(k, m, w2, bridge, p, kind, law_params, geometry, inverse, field,
+                              runs, flags, slots, bearing, normals, uniforms, hitting_time,
+                              first_pass, rec_x, rec_y)
     n_rec = rec_x.shape[1]
     if n_rec and m:
         shown = slots[:m] < n_rec
