@@ -177,7 +177,8 @@ def table_geometry(grid):
 def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                    state, seen, law, geometry, field, method,
                    target_kind, target_scale, normals, shared_step,
-                   observe_kind, probabilities, uniforms, shared_seen, records, seen_record):
+                   observe_kind, probabilities, uniforms, shared_seen, records, seen_record,
+                   offsets):
     """Advance every run over steps k0 <= k < k1 (of ``steps``), in place.
 
     Parameters
@@ -203,12 +204,13 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
         OBSERVE_SHARED: whether the target is seen after each step.
     records, seen_record : ndarray (8, n_samples, n_runs), (n_samples, n_runs)
         Filled at the recorded steps (rows as :data:`RECORDED`).
+    offsets : ndarray (3, n_runs)
+        Scratch: dx, dy to the last-seen position and their arctan2.  Allocated by the caller,
+        so that handing it to NumPy every step reuses its Python object.
     """
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
     length = speed * dt
-    # dx, dy to the last-seen position and the bearing: one array, boxed once per step
-    offsets = np.empty((3, n_runs))
     dx, dy, bearing = offsets[0], offsets[1], offsets[2]
     # sinc of the last command of each run: a saturated or table-cell command repeats for
     # many steps, and sin is the dearest call of the step
@@ -316,6 +318,7 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
     # a block of steps per call: its noise a few MB, so that it stays in cache
     block = max(16, (1 << 19) // max(n, 1))
     empty2, empty3 = np.zeros((0, 2)), np.zeros((0, 2, n))
+    offsets = np.empty((3, n))
     for k0 in range(0, steps + 1, block):
         k1 = min(k0 + block, steps + 1)
         moves = min(k1, steps) - k0            # steps of the block that advance the state
@@ -347,7 +350,7 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
         tracking_block(k0, k1, steps, float(dt), int(record_every), float(speed),
                        float(max_turn_rate), state, seen, law_args, *table, target_kind,
                        float(scale), normals, shared_step, MARKOV_OR_SHARED[markov],
-                       probabilities, uniforms, shared_seen, records, seen_record)
+                       probabilities, uniforms, shared_seen, records, seen_record, offsets)
     return records, seen_record
 
 
