@@ -151,7 +151,8 @@ def main(argv=None) -> int:
         a, b = results['numpy'][0], results['compiled'][0]
         difference = tracking_difference(a, b) if unit == 'run-steps' else wind_difference(a, b)
         ratio = rates['compiled'][0] / rates['numpy'][0]
-        tqdm.write(f'{name}: numpy {rates["numpy"][0]:.3g} {unit}/s (CPU {rates["numpy"][1]:.3g}), '
+        tqdm.write(f'{name}: numpy {rates["numpy"][0]:.3g} {unit}/s '
+                   f'(CPU {rates["numpy"][1]:.3g}), '
                    f'compiled {rates["compiled"][0]:.3g} {unit}/s (CPU {rates["compiled"][1]:.3g})'
                    f', ratio {ratio:.1f}x; largest difference {difference:.2g}')
         record['cases'].append({'case': name, 'unit': unit, 'numpy_per_s': rates['numpy'][0],

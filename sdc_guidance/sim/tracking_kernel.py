@@ -1,4 +1,5 @@
-"""Compiled step kernel of the tracking Monte Carlo (:func:`~sdc_guidance.sim.tracking_run.simulate_tracking`).
+"""Compiled step kernel of the tracking Monte Carlo
+(:func:`~sdc_guidance.sim.tracking_run.simulate_tracking`).
 
 One call advances every run over a block of steps: last-seen bookkeeping, the relative state
 (r, phi) to the last-seen position, the policy-table lookup (nearest or multilinear, as

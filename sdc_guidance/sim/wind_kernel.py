@@ -90,8 +90,8 @@ def _command(kind, r, phi, gamma, law, geometry, inverse_step, field):
 
 
 @jit
-def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, runs, flags, ids, bearing, normals, uniforms, hitting_time,
-              first_pass, rec_x, rec_y):
+def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, runs, flags, ids,
+              bearing, normals, uniforms, hitting_time, first_pass, rec_x, rec_y):
     """Advance the first ``m`` (flying) runs by step ``k``, in place; returns the runs still
     flying and how many of them start the next step within reach of the disc.
 
@@ -99,6 +99,10 @@ def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, run
     ----------
     w2, bridge : bool
         Wind model W2 (else W1); Brownian-bridge hit test (W1).
+    kind, law, geometry, inverse_step, field
+        The law (TABLE_NEAREST, TABLE_LINEAR, GPP, GPN) and, for a table, its parameters,
+        grid (:func:`~sdc_guidance.sim.tracking_kernel.table_geometry`), inverse steps and
+        flattened control, as :func:`_law_args` makes them.
     p : ndarray (10,)
         time_step, v dt, turn rate x dt, delta, reach, W1 gust scale, W2 direction-noise scale,
         half the W2 wind displacement, the bridge scale 2 / (sigma_W^2 dt), unused.
