@@ -19,11 +19,12 @@ separately.  Fails if a compiled figure at 200 runs is below ``--min-rate`` (10 
 
 Usage::
 
-    python bench/monte_carlo_kernels.py [--repeat N] [--min-rate R] [--json PATH]
+    python bench/monte_carlo_kernels.py [--repeat N] [--min-rate R] [--json PATH] [--plot PNG]
 """
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -50,7 +51,39 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--min-rate', type=float, default=10e6,
                         help='least compiled run-steps/s at 200 runs')
     parser.add_argument('--json', metavar='PATH')
+    parser.add_argument('--plot', metavar='PATH', help='bar chart of the rates (PNG)')
     return parser.parse_args(argv)
+
+
+def plot(record: dict, path: str) -> None:
+    """Both backends' rates per case, wall time and CPU time, on a log axis."""
+    cases = record['cases']
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    names = [c['case'].replace(', ', '\n', 1) for c in cases]
+    y = np.arange(len(cases))
+    fig, ax = plt.subplots(figsize=(10, 0.9 * len(cases) + 1.5))
+    for offset, key, label in ((-0.3, 'numpy_per_s', 'NumPy, wall'),
+                               (-0.1, 'numpy_per_cpu_s', 'NumPy, CPU'),
+                               (0.1, 'compiled_per_s', 'compiled, wall'),
+                               (0.3, 'compiled_per_cpu_s', 'compiled, CPU')):
+        ax.barh(y + offset, [c[key] for c in cases], height=0.2, label=label)
+    for k, c in enumerate(cases):
+        ax.text(c['compiled_per_s'], k + 0.1, f" {c['ratio']:.1f}x", va='center', fontsize=8)
+    ax.axvline(10e6, color='k', linestyle=':', label='10 M/s')
+    ax.set_xscale('log')
+    ax.set_yticks(y, names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel('run-steps (tracking) or vehicle-steps (wind) per second')
+    load = record['uptime_after'].rpartition('load average:')[2].strip()
+    ax.set_title(f'Monte Carlo kernels on {os.cpu_count()} CPUs, load average {load}',
+                 fontsize=10)
+    ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f'wrote {path}')
 
 
 def loss_table() -> PolicyTable:
@@ -168,6 +201,8 @@ def main(argv=None) -> int:
     record['uptime_after'] = subprocess.run(['uptime'], capture_output=True,
                                             text=True).stdout.strip()
     print(record['uptime_after'])
+    if args.plot:
+        plot(record, args.plot)
     return finish(record, failures, args.json)
 
 
