@@ -41,12 +41,12 @@ DEFAULT = _default()
 CACHED = True
 
 
-def jit(fn, nogil: bool = True, **extra):
+def jit(fn, **extra):
     """``numba.njit`` with NumPy float semantics (x/0 = inf, not an exception), no fast-math
     (the kernels must round as NumPy does), no GIL, and disk caching where possible."""
     import numba
     global CACHED
-    options = {'error_model': 'numpy', 'nogil': nogil, **extra}
+    options = {'error_model': 'numpy', 'nogil': True, **extra}
     try:
         return numba.njit(cache=True, **options)(fn)
     except RuntimeError as exc:            # numba: "no locator available" (no writable dir)
@@ -56,11 +56,6 @@ def jit(fn, nogil: bool = True, **extra):
                           RuntimeWarning, stacklevel=2)
         CACHED = False
         return numba.njit(**options)(fn)
-
-
-def jit_gil(fn):
-    """:func:`jit` keeping the GIL: for kernels that call back into NumPy (``numba.objmode``)."""
-    return jit(fn, nogil=False)
 
 
 def jit_inline(fn):
