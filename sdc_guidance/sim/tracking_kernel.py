@@ -323,7 +323,7 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
     probabilities = np.array([-np.expm1(-observation.loss_rate * dt),
                               -np.expm1(-observation.recovery_rate * dt)]) if markov \
         else np.zeros(2)
-    # a block of steps per call: its noise a few MB, so that it stays in cache
+    # the noise is drawn a block of steps at a time: a few MB, few NumPy calls
     block = max(16, (1 << 19) // max(n, 1))
     empty2, empty3 = np.zeros((0, 2)), np.zeros((0, 2, n))
     scratch = np.empty((5, n))
@@ -360,15 +360,16 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
             one = np.ones(1, dtype=bool)
             for j in range(moves):
                 shared_seen[j] = observation.step(one, (k0 + j) * dt, dt, rng)[0]
-        noise = (target_kind, float(scale), normals, shared_step, MARKOV_OR_SHARED[markov],
-                 probabilities, uniforms, shared_seen, records, seen_record, scratch)
+        step_args = arguments + (target_kind, float(scale), normals, shared_step,
+                                 MARKOV_OR_SHARED[markov], probabilities, uniforms,
+                                 shared_seen, records, seen_record, scratch)
         for k in range(k0, k1):
             # NumPy's arctan2 is not libm's on every CPU (AVX-512 builds use their own SIMD
             # routine, 1 ulp apart in ~8 % of the cases, which the closed loop amplifies): the
             # bearing comes from NumPy itself, one call per step for all runs, between kernel
             # calls (numba.objmode inside the kernel costs three times as much)
             np.arctan2(dy, dx, out=bearing)
-            tracking_step(k, k - k0, *arguments, *noise)
+            tracking_step(k, k - k0, *step_args)
     return records, seen_record
 
 
