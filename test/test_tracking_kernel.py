@@ -137,3 +137,23 @@ def test_environment_default_is_checked(monkeypatch):
         mc_backend._default()
     monkeypatch.setenv(mc_backend.BACKEND_ENV, 'NumPy ')
     assert mc_backend._default() == 'numpy'
+
+
+def test_without_numba_auto_falls_back(tables, monkeypatch):
+    """Where the kernel cannot be imported, 'auto' runs the NumPy path and 'compiled' says why."""
+    from sdc_guidance.sim import tracking_run
+
+    def missing():
+        raise ImportError('No module named numba')
+    monkeypatch.setattr(tracking_run, '_kernel', missing)
+    law = TrackingLaw(tables['shipped'])
+    args = (table_controller(law), BrownianTarget(5.0), 10, 2.0, 10.0, 1.0)
+    _assert_equal(simulate_tracking(*args, seed=4, backend='numpy'),
+                  simulate_tracking(*args, seed=4))
+    with pytest.raises(ImportError, match='needs numba'):
+        simulate_tracking(*args, backend='compiled')
+    # SDC_GUIDANCE_MONTE_CARLO=numpy: 'auto' never asks for the kernel
+    monkeypatch.setattr(mc_backend, 'DEFAULT', 'numpy')
+    monkeypatch.setattr(tracking_run, '_kernel', lambda: pytest.fail('kernel imported'))
+    _assert_equal(simulate_tracking(*args, seed=4, backend='numpy'),
+                  simulate_tracking(*args, seed=4))
