@@ -240,6 +240,15 @@ def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
     t_next = (k + 1) * dt
     record = k % record_every == 0
     row = k // record_every
+    # the table lookups in a loop of their own: without libm calls in between, the processor
+    # overlaps the lookups of successive runs (scratch rows 0, 1 become r and phi)
+    for i in range(n_runs):
+        r = math.hypot(scratch[0, i], scratch[1, i])
+        scratch[0, i] = r
+        scratch[1, i] = _wrap(scratch[2, i] - state[2, i])
+    for i in range(n_runs):
+        scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry, field,
+                               method)
     for i in range(n_runs):
         xa = state[0, i]
         ya = state[1, i]
@@ -247,9 +256,9 @@ def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
         xt = state[3, i]
         yt = state[4, i]
         s = seen[i]
-        r = math.hypot(scratch[0, i], scratch[1, i])
-        phi = _wrap(scratch[2, i] - theta)
-        u = _table(r, phi, t - state[7, i], geometry, field, method)
+        r = scratch[0, i]
+        phi = scratch[1, i]
+        u = scratch[2, i]
         if r > r_max:
             u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
         elif r < r_min:
