@@ -230,8 +230,9 @@ def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
     records, seen_record : ndarray (8, n_samples, n_runs), (n_samples, n_runs)
         Filled at the recorded steps (rows as :data:`RECORDED`).
     scratch : ndarray (5, n_runs)
-        dx, dy to the last-seen position, their arctan2 (NumPy's), and the last command and
-        its sinc ratio of each run (NaN: none yet).
+        In: dx, dy to the last-seen position and their arctan2 (NumPy's); out: the same for
+        step k + 1.  Rows 3, 4 hold each run's last command and its sinc ratio (NaN: none
+        yet) across calls.
     """
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
