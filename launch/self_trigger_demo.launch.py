@@ -21,8 +21,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
-                                   SELF_TRIGGER_TOPICS)
+from sdc_guidance.contract import (LOCKSTEP_QOS, RECORDED_SELF_TRIGGER,
+                                   RECORDED_SELF_TRIGGER_PLANT, SELF_TRIGGER_TOPICS)
 
 PACKAGE = 'sdc_guidance'
 
@@ -73,7 +73,7 @@ def generate_launch_description():
         # recording: the plant waits until the recorder is matched with every publisher, so
         # the bag starts at t = 0 (see sdc_guidance.contract)
         plant(IfCondition(record), RECORDED_SELF_TRIGGER_PLANT),
-        plant(UnlessCondition(record), {}),
+        plant(UnlessCondition(record), LOCKSTEP_QOS),
         Node(
             package=PACKAGE,
             executable='self_trigger',

@@ -19,7 +19,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from sdc_guidance.contract import RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER, TRACKING_TOPICS
+from sdc_guidance.contract import (LOCKSTEP_QOS, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
+                                   TRACKING_TOPICS)
 
 PACKAGE = 'sdc_guidance'
 
@@ -65,7 +66,7 @@ def generate_launch_description():
         # recording: the simulator waits until the recorder is matched with every publisher,
         # so the bag starts at t = 0 (see sdc_guidance.contract)
         simulator(IfCondition(record), RECORDED_RUN_SIMULATOR),
-        simulator(UnlessCondition(record), {}),
+        simulator(UnlessCondition(record), LOCKSTEP_QOS),
         Node(
             package=PACKAGE,
             executable='tracker',

@@ -12,6 +12,11 @@ DIAGNOSTICS = '/diagnostics'                # diagnostic_msgs/DiagnosticArray
 RECORDER_READY = 'recorder/ready'           # std_msgs/Bool, latched: recorder matched all
 TRACKER_READY = 'tracker/ready'             # std_msgs/Bool, latched: tracker hears its inputs
 
+#: Input QoS of every node in a lockstep run through our own simulators: reliable, so no
+#: sample is lost and the run equals its off-line twin (a node's default, 'auto', is best
+#: effort, which matches the sensor-data publishers of other stacks; sdc_guidance.nodes.qos).
+LOCKSTEP_QOS = {'qos': 'reliable'}
+
 # self-triggered sampling (ch. 7): the self_trigger node and the sampled_plant simulator
 STATE = 'state'                             # sensor_msgs/JointState: position = sampled state
 CONTROL = 'control'                         # sensor_msgs/JointState: effort = held input
@@ -30,9 +35,10 @@ RECORDED_SELF_TRIGGER_PLANT = {
     'required_subscribers': [f'{CLOCK}=2', f'{STATE}=2'],
     'start_triggers': [RECORDER_READY, SELF_TRIGGER_READY],
     'transient_local': True,
+    **LOCKSTEP_QOS,
 }
 #: self_trigger parameters for the same run.
-RECORDED_SELF_TRIGGER = {'transient_local': True}
+RECORDED_SELF_TRIGGER = {'transient_local': True, **LOCKSTEP_QOS}
 
 # wind guidance (ch. 5): the wind_guidance node and the simulator's wind scenario
 GOAL = 'goal'                               # geometry_msgs/PointStamped, latched
@@ -48,7 +54,10 @@ RECORDED_WIND_SIMULATOR = {
     'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{CMD_VEL}=2'],
     'start_triggers': [RECORDER_READY, WIND_GUIDANCE_READY],
     'transient_local': True,
+    **LOCKSTEP_QOS,
 }
+#: wind_guidance parameters for the same run.
+RECORDED_WIND_GUIDANCE = {'transient_local': True, **LOCKSTEP_QOS}
 
 #: What a tracking run records.
 TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS,
@@ -64,14 +73,19 @@ RECORDED_RUN_SIMULATOR = {
                              f'{GROUND_TRUTH}=1', f'{CMD_VEL}=2'],
     'start_triggers': [RECORDER_READY, TRACKER_READY],
     'transient_local': True,
+    **LOCKSTEP_QOS,
 }
 #: Tracker parameters for the same run: the observation of a step may arrive after its odometry
 #: (DDS orders per topic), so the tracker waits for it (0.5 s < the simulator's lockstep_timeout).
-RECORDED_RUN_TRACKER = {'transient_local': True, 'observation_wait': 0.5}
+RECORDED_RUN_TRACKER = {'transient_local': True, 'observation_wait': 0.5, **LOCKSTEP_QOS}
 
 # formation control (ch. 6): formation_agent nodes in namespaces agent<i>, one team_simulator
 FORMATION_AGENT_READY = 'formation_agent/ready'  # std_msgs/Bool, latched: it hears every odom
 PREDICTED_PATH = 'predicted_path'                 # visualization_msgs/MarkerArray, per agent
+
+
+#: formation_agent parameters for a recorded formation run.
+RECORDED_FORMATION_AGENT = {'transient_local': True, **LOCKSTEP_QOS}
 
 
 def formation_topics(names, predicted_path=False):
@@ -98,4 +112,5 @@ def recorded_formation_simulator(agents):
     says it is matched with every publisher; the agents' formation_agent/ready the team
     simulator always waits for.  cmd_vel is transient-local on both sides by default.
     """
-    return {'odom_subscribers': int(agents) + 1, 'start_triggers': [RECORDER_READY]}
+    return {'odom_subscribers': int(agents) + 1, 'start_triggers': [RECORDER_READY],
+            **LOCKSTEP_QOS}

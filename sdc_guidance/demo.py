@@ -16,8 +16,8 @@ import yaml
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.contract import (CMD_VEL, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
-                                   TRACKING_TOPICS, formation_topics,
+from sdc_guidance.contract import (CMD_VEL, RECORDED_FORMATION_AGENT, RECORDED_RUN_SIMULATOR,
+                                   RECORDED_RUN_TRACKER, TRACKING_TOPICS, formation_topics,
                                    recorded_formation_simulator)
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.plots import plot_tracking_run
@@ -180,7 +180,7 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
             group.start('formation_agent', ros_args(
                 {'mode': mode, 'neighbours': [names[j] for j in others],
                  'nominal_distances': [float(D[i, j]) for j in others], 'use_sim_time': True,
-                 'transient_local': True, 'publish_path': False}, namespace=a), name=a)
+                 **RECORDED_FORMATION_AGENT, 'publish_path': False}, namespace=a), name=a)
         sim = group.start('team_simulator', ros_args(
             {'agents': agents, 'duration': float(duration), 'seed': seed,
              **recorded_formation_simulator(agents)}))

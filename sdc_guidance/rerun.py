@@ -31,7 +31,7 @@ import yaml
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
-from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, OBSERVATION, ODOM,
+from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
 from sdc_guidance.launcher import ProcessGroup, ros_args
 
@@ -281,7 +281,9 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     from sdc_guidance.demo import isolated_environment, write_node_parameters
 
     bag, params = find_recorded_run(path, tracker_parameters)
-    params = {**params, **(tracker_overrides or {}), 'use_sim_time': True}
+    # reliable inputs: every replayed step is answered (a run recorded before the qos
+    # parameter existed has none in its file)
+    params = {**LOCKSTEP_QOS, **params, **(tracker_overrides or {}), 'use_sim_time': True}
     if not params.get('stamped_cmd_vel', True):
         raise RerunError('the tracker publishes plain Twist (stamped_cmd_vel false): its '
                          'commands carry no stamp to match them by')

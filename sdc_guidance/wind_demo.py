@@ -11,7 +11,8 @@ from typing import Optional
 import numpy as np
 
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.contract import CMD_VEL, ODOM, RECORDED_WIND_SIMULATOR, WIND_TOPICS
+from sdc_guidance.contract import (CMD_VEL, ODOM, RECORDED_WIND_GUIDANCE, RECORDED_WIND_SIMULATOR,
+                                   WIND_TOPICS)
 from sdc_guidance.demo import isolated_environment, write_node_parameters
 from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
 from sdc_guidance.resources import config_file
@@ -40,7 +41,7 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
     sim_params = {'duration': float(duration), **RECORDED_WIND_SIMULATOR, **sim}
     guidance_file = write_node_parameters(
         os.path.join(run_dir, 'wind_guidance_parameters.yaml'),
-        {'use_sim_time': True, 'transient_local': True, **guidance})
+        {'use_sim_time': True, **RECORDED_WIND_GUIDANCE, **guidance})
     group = ProcessGroup(os.path.join(run_dir, 'logs'), isolated_environment(domain_id))
     with group:
         group.start('recorder', ros_args({'output': bag, 'topics': WIND_TOPICS,

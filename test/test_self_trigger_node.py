@@ -114,13 +114,16 @@ def test_bad_samples_are_dropped_counted_reported_and_asked_again(ros_context):
         h.send_state(t, (1.0, 2.0), frame='plant')
         assert spin_until(h.executor, lambda: len(h.controls) == 1)
         requests = len(h.requests)
-        h.send_state(t + 1, (math.nan, 2.0), frame='plant')           # not finite
-        h.send_state(t + 2, (1.0, 2.0, 3.0), frame='plant')           # wrong size
-        h.send_state(t + 3, (1.0, 2.0), names=('a', 'b'), frame='plant')   # other names
-        h.send_state(t + 4, (1.0, 2.0), frame='odom')                 # wrong frame
-        h.send_state(t - 1, (1.0, 2.0), frame='plant')                # out of order
-        h.send_state(t - 5 * NS, (1.0, 2.0), frame='plant')           # stale
-        assert spin_until(h.executor, lambda: len(h.requests) == requests + 6)
+        # one at a time: the node keeps the newest state only (a burst is overwritten)
+        for i, (stamp, values, names, frame) in enumerate([
+                (t + 1, (math.nan, 2.0), (), 'plant'),            # not finite
+                (t + 2, (1.0, 2.0, 3.0), (), 'plant'),            # wrong size
+                (t + 3, (1.0, 2.0), ('a', 'b'), 'plant'),         # other names
+                (t + 4, (1.0, 2.0), (), 'odom'),                  # wrong frame
+                (t - 1, (1.0, 2.0), (), 'plant'),                 # out of order
+                (t - 5 * NS, (1.0, 2.0), (), 'plant')]):          # stale
+            h.send_state(stamp, values, names=names or ('x1', 'x2'), frame=frame)
+            assert spin_until(h.executor, lambda: len(h.requests) == requests + i + 1)
         assert len(h.controls) == 1 and len(h.schedules) == 1          # none of them actuated
         gate = h.node.gate.report()
         # stale: 5 s older than the node's sim clock (10 s, from /clock); max_sample_age 1 s

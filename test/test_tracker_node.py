@@ -98,14 +98,17 @@ def test_bad_inputs_are_dropped_counted_and_never_commanded(ros_context):
         gate = h.tracker.observation_gate
         assert spin_until(h.executor, lambda: sum(gate.rejected.values()) == 4)
         assert h.tracker.controller.target == (0.0, 0.0)
-        # odometry: NaN position, inf yaw via NaN quaternion, stale, wrong frame -> no command
-        h.send_odom(math.nan, 0.0, 0.0)
+        # odometry: NaN position, inf yaw via NaN quaternion, stale, wrong frame -> no command;
+        # one at a time: the tracker keeps the newest odometry only (a burst is overwritten)
         bad = make_odometry(seconds_to_stamp(h.now()), 'map', 'base_link', 0.0, 0.0, 0.0, 10.0, 0.0)
         bad.pose.pose.orientation.w = math.inf
-        h.odom.publish(bad)
-        h.send_odom(-50.0, 0.0, 0.0, stamp=h.now() - 30.0)
-        h.send_odom(-50.0, 0.0, 0.0, frame='odom')
-        assert spin_until(h.executor, lambda: sum(h.tracker.odom_gate.rejected.values()) == 4)
+        for i, send in enumerate([lambda: h.send_odom(math.nan, 0.0, 0.0),
+                                  lambda: h.odom.publish(bad),
+                                  lambda: h.send_odom(-50.0, 0.0, 0.0, stamp=h.now() - 30.0),
+                                  lambda: h.send_odom(-50.0, 0.0, 0.0, frame='odom')]):
+            send()
+            assert spin_until(h.executor,
+                              lambda: sum(h.tracker.odom_gate.rejected.values()) == i + 1)
         assert h.commands == []
         # then a good message is served normally
         h.send_odom(-50.0, 0.0, 0.0)

@@ -39,6 +39,7 @@ from sdc_guidance.models.team import FormationParameters, drift, in_formation, m
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_velocity_command,
                                          odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.smoothing import path_integral
@@ -78,6 +79,7 @@ PARAMETERS = (
     Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)'),
     Spec('publish_path', True, 'publish the predicted smoothed trajectory as markers'),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+    qos_spec(),
 )
 
 READY_TOPIC = 'formation_agent/ready'
@@ -132,7 +134,7 @@ class FormationAgentNode(Node):
             self.get_logger().info(f'smoother: {path_integral.BACKEND}, ready in {seconds:.2f} s')
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
-        qos = contract_qos()
+        qos = input_qos(p['qos'])
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
                                              contract_qos(p['transient_local']))
@@ -141,7 +143,8 @@ class FormationAgentNode(Node):
         frame = p['frame_id']
         self.own_gate = InputGate('odom', p['max_odom_age'], frame)
         self.gates = {n: InputGate(f'{n}_odom', p['max_odom_age'], frame) for n in self.neighbours}
-        self.inputs = [self.create_subscription(Odometry, contract.ODOM, self.on_own_odom, qos)]
+        self.inputs = [self.create_subscription(Odometry, contract.ODOM, self.on_own_odom,
+                                                input_qos(p['qos'], newest=True))]
         self.inputs += [self.create_subscription(Odometry, f'/{n}/{contract.ODOM}',
                                                  partial(self.on_neighbour_odom, n), qos)
                         for n in self.neighbours]

@@ -28,6 +28,7 @@ class Spec:
     high: Optional[float] = None
     low_open: bool = False
     choices: Optional[Sequence[str]] = None
+    read_only: bool = False
 
     def descriptor(self) -> ParameterDescriptor:
         text = self.description

@@ -41,6 +41,7 @@ from std_msgs.msg import Empty
 from sdc_guidance import contract
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
@@ -77,6 +78,7 @@ PARAMETERS = (
          'controller must publish them transient-local)'),
     Spec('frame_id', '', 'header.frame_id of the published state'),
     Spec('seed', 1, 'random seed (initial direction, Wiener increments)', low=0),
+    qos_spec(),
 )
 
 
@@ -101,7 +103,7 @@ class SampledPlantNode(Node):
         self._end_ns = int(round(p['duration'] * 1e9))
 
         qos = contract_qos()
-        in_qos = contract_qos(p['transient_local'])
+        in_qos = input_qos(p['qos'], p['transient_local'])
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.state_pub = self.create_publisher(JointState, contract.STATE, qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
@@ -110,7 +112,7 @@ class SampledPlantNode(Node):
         self.schedule_sub = self.create_subscription(Time, 'self_trigger/next_update',
                                                      self.on_schedule, in_qos)
         self.request_sub = self.create_subscription(Empty, contract.SAMPLE_REQUEST,
-                                                    self.on_request, qos)
+                                                    self.on_request, input_qos(p['qos']))
         self.start_gate = StartGate(
             self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
             {contract.CLOCK: self.clock_pub, contract.STATE: self.state_pub},

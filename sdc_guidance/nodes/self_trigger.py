@@ -40,6 +40,7 @@ from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, stamp_to_seconds
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.trigger.analytic import TriggerParams
@@ -77,6 +78,7 @@ PARAMETERS = (
          'transient-local, so a recorder matched late still gets them'),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s (node clock)', low=0.0,
          low_open=True),
+    qos_spec(),
 )
 
 
@@ -118,7 +120,7 @@ class SelfTriggerNode(Node):
         self.rule = InterExecutionRule(self.rule_params, 'ab' if p['rule'] == 'ab' else 'cd')
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
 
-        qos = contract_qos()
+        qos = input_qos(p['qos'])
         out_qos = contract_qos(p['transient_local'])
         self.control_pub = self.create_publisher(JointState, contract.CONTROL, out_qos)
         self.schedule_pub = self.create_publisher(Time, contract.NEXT_UPDATE, out_qos)
@@ -126,7 +128,8 @@ class SelfTriggerNode(Node):
         # local and so also gets the first request, sent before it was matched
         self.request_pub = self.create_publisher(Empty, contract.SAMPLE_REQUEST, out_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state, qos)
+        self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state,
+                                                  input_qos(p['qos'], newest=True))
         if self.sim_time:
             # request on sim time: compare the schedule with /clock itself, in one callback
             self.create_subscription(ClockMsg, contract.CLOCK, self.on_clock, qos)

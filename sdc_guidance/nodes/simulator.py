@@ -27,6 +27,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
                                          ready_signal_qos, seconds_to_stamp,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
@@ -84,6 +85,7 @@ PARAMETERS = (
     Spec('direction_intensity', 0.1, 'W2: sigma_theta, rad/sqrt(s)', low=0.0),
     Spec('wind_direction', 0.0, 'W2: initial direction the wind blows toward, rad'),
     Spec('stop_at_goal', True, 'wind scenario: end the run when the vehicle enters the disc'),
+    qos_spec(),
 )
 
 
@@ -139,7 +141,7 @@ class SimulatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
-                                                contract_qos(p['transient_local']))
+                                                input_qos(p['qos'], p['transient_local']))
         own = {contract.CLOCK: self.clock_pub, contract.ODOM: self.odom_pub,
                contract.GROUND_TRUTH: self.truth_pub, contract.OBSERVATION: self.obs_pub}
         if self.wind_scenario:

@@ -31,6 +31,7 @@ from sdc_guidance.models.team import team_distances
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
                                          seconds_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
@@ -58,6 +59,7 @@ PARAMETERS = (
     Spec('start_timeout', 60.0, 'wall time to wait for them, s', low=0.0, low_open=True),
     Spec('transient_local', True, 'subscribe cmd_vel transient-local (agents publish so)'),
     Spec('frame_id', 'map', 'world frame'),
+    qos_spec(),
 )
 
 
@@ -84,7 +86,7 @@ class TeamSimulatorNode(Node):
                           for a in self.names]
         self.cmd_subs = [self.create_subscription(TwistStamped, f'/{a}/{contract.CMD_VEL}',
                                                   partial(self.on_command, i),
-                                                  contract_qos(p['transient_local']))
+                                                  input_qos(p['qos'], p['transient_local']))
                          for i, a in enumerate(self.names)]
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         need = p['odom_subscribers'] or n

@@ -55,6 +55,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.defaults import load_table
@@ -104,6 +105,7 @@ PARAMETERS = (
          'observation of the same stamp when the target was seen at the previous odometry '
          "stamp (lockstep simulation: DDS orders messages per topic only); keep it below the "
          "simulator's lockstep_timeout; 0 = answer at once (real vehicles)", low=0.0),
+    qos_spec(),
 )
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
@@ -124,7 +126,7 @@ class TrackerNode(Node):
             waiting_turn_rate=min(p['speed'] / p['nominal_distance'], p['max_turn_rate']),
             max_update_interval=p['max_update_interval'])
 
-        qos = contract_qos()
+        qos = input_qos(self.params['qos'])
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
                                              contract_qos(self.params['transient_local']))
@@ -133,7 +135,8 @@ class TrackerNode(Node):
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [
             self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
-            self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
+            self.create_subscription(Odometry, contract.ODOM, self.on_odom,
+                                     input_qos(self.params['qos'], newest=True))]
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
         # one-shot: started when an odometry message is held, cancelled when it is answered
         self.wait_timer = None

@@ -33,8 +33,9 @@ from sdc_guidance.models.wind import relative_state
 from sdc_guidance.nodes.markers import SEEN, circle_marker, point_marker
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
-                                         ready_signal_qos, stamp_to_seconds)
+                                         stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
@@ -68,6 +69,7 @@ PARAMETERS = (
          low_open=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics and ~/markers, s', low=0.0,
          low_open=True),
+    qos_spec(),
 )
 
 TABLE_MODEL = {'w1': 'wind_w1', 'w2': 'wind_w2'}
@@ -115,19 +117,22 @@ class WindGuidanceNode(Node):
         self.law = build_law(p)
         self.needs_wind = getattr(self.law, 'ndim', 2) == 3
 
-        qos = contract_qos()
+        qos = input_qos(p['qos'])
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_publisher(cmd_type, contract.CMD_VEL,
                                              contract_qos(p['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
-        self.inputs = [self.create_subscription(PointStamped, contract.GOAL, self.on_goal,
-                                                ready_signal_qos())]
+        # the goal is latched (transient-local), unless best effort, which gets no history
+        self.inputs = [self.create_subscription(
+            PointStamped, contract.GOAL, self.on_goal,
+            input_qos(p['qos'], transient_local=p['qos'] != 'best_effort'))]
         if self.needs_wind:
             self.inputs.append(self.create_subscription(Vector3Stamped, contract.WIND,
                                                         self.on_wind, qos))
         # odometry last: when inputs are ready together the older subscriptions go first
-        self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos))
+        self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom,
+                                                    input_qos(p['qos'], newest=True)))
         self.ready = ReadySignal(self, contract.WIND_GUIDANCE_READY,
                                  inputs_matched(self.inputs))
         self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
