@@ -42,6 +42,7 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
 
@@ -161,6 +162,8 @@ class FormationAgentNode(Node):
         self.solve_ms = []
         self.last = {'formation_error': math.nan, 'in_formation': False, 'horizon': math.nan,
                      'omega': 0.0, 'a': 0.0}
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
         self.get_logger().info(f'{p["mode"]} formation agent observing {self.neighbours} at '
                                f'{self.delta.tolist()} m')
 
@@ -192,9 +195,28 @@ class FormationAgentNode(Node):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def on_clock_jump(self, now: float) -> None:
+        if any(g.ahead_of(now) for g in (self.own_gate, *self.gates.values())):
+            self.reset_run(f'clock jumped back to {now:.3f} s')
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a team simulator restarted): forget the run so far -- input gates,
+        own and neighbour states (the neighbour buffers), the pending step."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        for gate in (self.own_gate, *self.gates.values()):
+            gate.reset()
+        self.own = self.pending_since = None
+        self.answered = -math.inf
+        self.states = {}
+        self.dropped = set()
+
     def _accept(self, gate: InputGate, msg: Odometry):
         x, y, yaw, v = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
+        if gate.jumped_back(stamp):      # any input's: a neighbour's may come first
+            self.reset_run(f'{gate.name} stamps jumped back to {stamp:.3f} s')
         if gate.check(stamp, (x, y, yaw, v), self.now_seconds(), msg.header.frame_id) is None:
             return stamp, x, y, yaw, v
         return None
@@ -321,7 +343,7 @@ class FormationAgentNode(Node):
         if self.solve_ms:
             values.update(solve_ms_p50=float(np.median(self.solve_ms)),
                           solve_ms_max=float(np.max(self.solve_ms)))
-        values.update(self.own_gate.report())
+        values.update(self.own_gate.report(), time_resets=self.time_resets)
         for gate in self.gates.values():
             values.update(gate.report())
         message = 'in formation' if self.last['in_formation'] else 'forming'
@@ -333,7 +355,8 @@ class FormationAgentNode(Node):
 
     def shutdown_report(self) -> str:
         dropped = sum(sum(g.rejected.values()) for g in [self.own_gate, *self.gates.values()])
-        return f'published {self.commands_sent} commands, dropped {dropped} inputs'
+        return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
+                f'time_resets={self.time_resets}')
 
 
 def main(args=None) -> int:

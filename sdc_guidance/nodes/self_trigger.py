@@ -43,6 +43,7 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.trigger.analytic import TriggerParams
 from sdc_guidance.trigger.examples import EXAMPLES, example
 from sdc_guidance.trigger.solver import InterExecutionRule
@@ -146,6 +147,8 @@ class SelfTriggerNode(Node):
         self.requests = 0
         self.taus = []                 # every scheduled tau_i, s
         self.first_stamp = self.last_stamp = math.nan
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
         self.get_logger().info(
             f"{p['system']} system, rule {p['rule']} ({p['placement']}): K = "
             f'{self.rule_params.K:g}, L_m = {self.rule_params.L_m:g}, theta = '
@@ -159,11 +162,31 @@ class SelfTriggerNode(Node):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def on_clock_jump(self, now: float) -> None:
+        if self.gate.ahead_of(now):
+            self.reset_run(f'clock jumped back to {now:.3f} s')
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a plant restarted): forget the run so far -- the input gate and
+        the scheduled request (it would fire only at the old run's time)."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        self.gate.reset()
+        self.request_at_ns = None
+        if self.request_timer is not None:
+            self.request_timer.cancel()
+            self.destroy_timer(self.request_timer)
+            self.request_timer = None
+        self.first_stamp = self.last_stamp = math.nan
+
     # ---- samples ---------------------------------------------------------------------------------
     def on_state(self, msg: JointState) -> None:
         names = tuple(msg.name)
         values = tuple(msg.position)
         stamp = stamp_to_seconds(msg.header.stamp)
+        if self.gate.jumped_back(stamp):
+            self.reset_run(f'state stamps jumped back to {stamp:.3f} s')
         if len(values) != len(self.example.state_names) or \
                 (names and names != self.example.state_names):
             self.dropped_shape += 1
@@ -239,7 +262,7 @@ class SelfTriggerNode(Node):
         level = DiagnosticStatus.OK if dropped == 0 else DiagnosticStatus.WARN
         values = {'system': self.params['system'], 'rule': self.params['rule'],
                   'placement': self.params['placement'], **self.tau_summary(),
-                  'state_dropped_bad_shape': self.dropped_shape}
+                  'state_dropped_bad_shape': self.dropped_shape, 'time_resets': self.time_resets}
         values.update(self.gate.report())
         self.diag_pub.publish(make_diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: self-trigger',
@@ -249,7 +272,8 @@ class SelfTriggerNode(Node):
     def shutdown_report(self) -> str:
         s = self.tau_summary()
         dropped = sum(self.gate.rejected.values()) + self.dropped_shape
-        text = f"{s['updates']} updates, {s['requests']} requests, dropped {dropped} samples"
+        text = (f"{s['updates']} updates, {s['requests']} requests, dropped {dropped} samples, "
+                f'time_resets={self.time_resets}')
         if 'tau_mean' in s:
             text += f", tau mean {s['tau_mean']:.6g} s, min {s['tau_min']:.6g} s"
         return text

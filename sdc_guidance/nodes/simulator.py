@@ -156,7 +156,7 @@ class SimulatorNode(Node):
         self.fresh_command = False
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'commands_dropped_not_finite': 0, 'commands_dropped_out_of_order': 0,
-                       'commands_dropped_wrong_frame': 0,
+                       'commands_dropped_wrong_frame': 0, 'commands_dropped_future': 0,
                        'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
@@ -171,6 +171,11 @@ class SimulatorNode(Node):
             self.counts['commands_dropped_wrong_frame'] += 1
             return
         stamp = stamp_to_seconds(msg.header.stamp) if stamped else self.world.time
+        if stamped and stamp > self.world.time + 1e-9:
+            # answers no state of this run: a transient-local writer's history from an earlier
+            # run (the controller outlived a simulator restarted from t = 0)
+            self.counts['commands_dropped_future'] += 1
+            return
         if stamped and stamp < self.command_stamp:
             self.counts['commands_dropped_out_of_order'] += 1
             return

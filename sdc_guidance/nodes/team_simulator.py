@@ -99,7 +99,7 @@ class TeamSimulatorNode(Node):
                                      for a in self.names)])
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'missing_commands': 0, 'commands_dropped_not_finite': 0,
-                       'commands_dropped_stale': 0}
+                       'commands_dropped_stale': 0, 'commands_dropped_future': 0}
         self.min_distance = math.inf
 
     def on_command(self, i: int, msg: TwistStamped) -> None:
@@ -107,8 +107,14 @@ class TeamSimulatorNode(Node):
         if not (math.isfinite(w) and math.isfinite(v)):
             self.counts['commands_dropped_not_finite'] += 1
             return
-        if stamp_to_seconds(msg.header.stamp) < self.time - 1e-9:
+        stamp = stamp_to_seconds(msg.header.stamp)
+        if stamp < self.time - 1e-9:
             self.counts['commands_dropped_stale'] += 1
+            return
+        if stamp > self.time + 1e-9:
+            # answers no state of this run: a transient-local writer's history from an earlier
+            # run (the controller outlived a simulator restarted from t = 0)
+            self.counts['commands_dropped_future'] += 1
             return
         self.turn[i], self.speed_cmd[i] = w, v
         self.fresh[i] = True

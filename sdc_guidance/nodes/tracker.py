@@ -58,6 +58,7 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_controller import TrackingController
@@ -156,6 +157,8 @@ class TrackerNode(Node):
         self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
                       'observations_late': 0}
         self.latency = deque(maxlen=2000)
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
         loss = (f'anticipating observation loss up to tau = {self.law.tau_max:g} s'
                 if self.law.anticipates_loss else 'holding the last observation when lost')
         self.get_logger().info(
@@ -201,9 +204,29 @@ class TrackerNode(Node):
         return stamp_to_seconds(stamp) if self.params['tau_clock'] == 'stamps' else \
             self.now_seconds()
 
+    def on_clock_jump(self, now: float) -> None:
+        if self.odom_gate.ahead_of(now) or self.observation_gate.ahead_of(now):
+            self.reset_run(f'clock jumped back to {now:.3f} s')
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a simulator reset, a looped bag): forget the run so far -- input
+        gates, last sighting and tau, schedule, held command and held odometry."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        self.odom_gate.reset()
+        self.observation_gate.reset()
+        self.controller.reset()
+        if self.wait_timer is not None:
+            self.wait_timer.cancel()
+        self.pending = None
+        self.answered = -math.inf
+
     def on_observation(self, msg: PointStamped) -> None:
         p = msg.point
         stamp = stamp_to_seconds(msg.header.stamp)
+        if self.observation_gate.jumped_back(stamp):
+            self.reset_run(f'observation stamps jumped back to {stamp:.3f} s')
         if self.observation_gate.check(stamp, (p.x, p.y, p.z), self.now_seconds(),
                                        msg.header.frame_id) is not None:
             return
@@ -217,6 +240,8 @@ class TrackerNode(Node):
         start = time.perf_counter()
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
+        if self.odom_gate.jumped_back(stamp):
+            self.reset_run(f'odometry stamps jumped back to {stamp:.3f} s')
         previous = self.odom_gate.last_stamp   # before this message
         if self.odom_gate.check(stamp, (x, y, yaw),
                                 self.now_seconds(), msg.header.frame_id) is not None:
@@ -281,7 +306,8 @@ class TrackerNode(Node):
         values = {'regime': regime, 'r': r, 'phi': phi, 'tau': tau,
                   'target': observation_state(tau, self.params['lost_after'],
                                               self.law.anticipates_loss),
-                  'commands_sent': self.commands_sent, 'policy_table': self.table_path,
+                  'commands_sent': self.commands_sent, 'time_resets': self.time_resets,
+                  'policy_table': self.table_path,
                   'interpolation': self.params['interpolation'],
                   'update_rule': self.params['update_rule'],
                   'command_updates': schedule.updates,
@@ -310,6 +336,7 @@ class TrackerNode(Node):
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
                 f'{schedule.updates} command updates '
                 f'({schedule.updates_per_second:.3f} per second), '
+                f'time_resets={self.time_resets}, '
                 + ', '.join(f'{k}={v}' for k, v in self.waits.items()))
 
 

@@ -38,6 +38,7 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
 
@@ -151,12 +152,30 @@ class WindGuidanceNode(Node):
         self.commands_sent = 0
         self.arrived_at = None
         self.last_solve_ms = math.nan
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
         self.get_logger().info(f"wind guidance with law {p['law']}"
                                + (f" ({p['wind_model']} table)" if p['law'] == 'table' else ''))
 
     # ---- inputs -------------------------------------------------------------------------------
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_clock_jump(self, now: float) -> None:
+        if self.odom_gate.ahead_of(now) or self.wind_gate.ahead_of(now):
+            self.reset_run(f'clock jumped back to {now:.3f} s')
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a simulator reset, a looped bag): forget the run so far -- input
+        gates, pose, wind estimate and arrival; the goal (latched) stays."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
+            gate.reset()
+        self.wind_direction, self.wind_stamp = None, -math.inf
+        self.pose = self.state = None
+        self.arrived_at = None
 
     def on_goal(self, msg: PointStamped) -> None:
         g = msg.point
@@ -170,6 +189,8 @@ class WindGuidanceNode(Node):
     def on_wind(self, msg: Vector3Stamped) -> None:
         v = msg.vector
         stamp = stamp_to_seconds(msg.header.stamp)
+        if self.wind_gate.jumped_back(stamp):
+            self.reset_run(f'wind stamps jumped back to {stamp:.3f} s')
         if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.now_seconds(),
                                 msg.header.frame_id) is None and (v.x or v.y):
             self.wind_direction, self.wind_stamp = math.atan2(v.y, v.x), stamp
@@ -177,6 +198,8 @@ class WindGuidanceNode(Node):
     def on_odom(self, msg: Odometry) -> None:
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
+        if self.odom_gate.jumped_back(stamp):
+            self.reset_run(f'odometry stamps jumped back to {stamp:.3f} s')
         if self.odom_gate.check(stamp, (x, y, yaw), self.now_seconds(),
                                 msg.header.frame_id) is not None:
             return
@@ -238,7 +261,7 @@ class WindGuidanceNode(Node):
         stamp = self.get_clock().now().to_msg()
         arrived = self.arrived_at is not None
         distance = self.state[0] if self.state is not None else math.nan
-        values = {'law': self.params['law'], 'regime': self.regime,
+        values = {'law': self.params['law'], 'regime': self.regime, 'time_resets': self.time_resets,
                   'distance_to_goal': distance, 'arrived': arrived,
                   'arrival_time': self.arrived_at if arrived else math.nan,
                   'time_to_go_estimate': self.time_to_go(),
@@ -263,7 +286,7 @@ class WindGuidanceNode(Node):
                       (self.odom_gate, self.goal_gate, self.wind_gate))
         arrival = f'{self.arrived_at:.3f}' if self.arrived_at is not None else 'none'
         return f'published {self.commands_sent} commands, dropped {dropped} inputs, ' \
-               f'arrival_time={arrival}'
+               f'arrival_time={arrival}, time_resets={self.time_resets}'
 
 
 def main(args=None) -> int:

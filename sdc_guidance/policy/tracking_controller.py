@@ -53,6 +53,11 @@ class TrackingController:
         self.law, self.trigger = law, trigger
         self.waiting_turn_rate = float(waiting_turn_rate)
         self.max_update_interval = float(max_update_interval)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new run (time went back): no sighting, no command held, a fresh schedule
+        (its counts are per run), as a newly built controller."""
         self.schedule = UpdateSchedule()
         self.target = None
         self.seen_at = math.nan

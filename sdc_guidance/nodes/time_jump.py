@@ -1,0 +1,41 @@
+"""Backward jumps of a node's ROS clock: a simulator reset, a looped bag, a second scenario.
+
+With ``use_sim_time`` the clock follows /clock, and a /clock that starts again from t = 0
+would leave every input gate waiting for stamps later than the old run's: nothing would be
+admitted (out of order) for the whole second run.  Nodes register :func:`watch_backward_jumps`
+and reset their run state; they also reset when the stamps of an input jump back
+(:meth:`sdc_guidance.input_gate.InputGate.jumped_back`), which covers nodes on wall time and
+the case where a new run's first sample arrives before its /clock.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
+from rclpy.node import Node
+
+from sdc_guidance.input_gate import BACKWARD_JUMP
+
+
+def watch_backward_jumps(node: Node, callback: Callable[[float], None]) -> JumpHandle:
+    """Call ``callback(now_s)`` after the node clock jumped back by more than
+    :data:`~sdc_guidance.input_gate.BACKWARD_JUMP` s; ``now_s`` is the clock after the jump.
+
+    The callback runs in the executor thread that serves /clock (rclpy's time source), so it
+    needs no lock against the node's other callbacks in a single-threaded executor.  Keep the
+    returned handle: the callback lives as long as it does.
+
+    See Also
+    --------
+    rclpy.clock.Clock.create_jump_callback
+    """
+    clock = node.get_clock()
+
+    def after(jump: TimeJump) -> None:
+        callback(clock.now().nanoseconds * 1e-9)
+
+    return clock.create_jump_callback(
+        JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-int(BACKWARD_JUMP * 1e9)),
+                      on_clock_change=False),
+        post_callback=after)
