@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 from functools import partial
 
+import pytest
 import rclpy
 from geometry_msgs.msg import TwistStamped
 from rclpy.executors import SingleThreadedExecutor
@@ -129,3 +130,70 @@ def test_replay_loop_into_a_tracker_is_answered_on_every_loop(tmp_path, ros_doma
     tracker_log = (tmp_path / 'logs' / 'tracker.log').read_text()
     assert len(re.findall(r'WARN.*new run, run state reset', tracker_log)) >= loops - 1, \
         tracker_log
+
+
+# the other commanding nodes: one controller process, its lockstep source run twice from t = 0
+_FORMATION_AGENT = {'mode': 'reference', 'use_sim_time': True, 'transient_local': True,
+                    'nominal_distances': [5.0], **LOCKSTEP_QOS}
+SCENARIOS = {
+    'wind_guidance': (
+        [('wind_guidance', {'use_sim_time': True, 'wind_model': 'w2', 'transient_local': True,
+                            **LOCKSTEP_QOS}, '')],
+        'simulator', {'wind_model': 'w2', 'speed': 1.0, 'step': 0.02, 'duration': 2.0,
+                      'vehicle_x': -3.0, 'vehicle_y': 1.0, 'vehicle_heading': 0.0,
+                      'required_subscribers': ['odom=1', 'wind=1', 'cmd_vel=1'],
+                      'start_triggers': ['wind_guidance/ready'], 'transient_local': True,
+                      **LOCKSTEP_QOS}),
+    # transient-local, as recorded: the plant must not take the earlier run's schedules
+    # from the self_trigger's writer history
+    'self_trigger': (
+        [('self_trigger', {'use_sim_time': True, 'transient_local': True, **LOCKSTEP_QOS}, '')],
+        'sampled_plant', {'duration': 2.0, 'transient_local': True, **LOCKSTEP_QOS}),
+    'formation_agent': (
+        [('formation_agent', {**_FORMATION_AGENT, 'neighbours': ['agent1']}, 'agent0'),
+         ('formation_agent', {**_FORMATION_AGENT, 'neighbours': ['agent0']}, 'agent1')],
+        'team_simulator', {'agents': 2, 'duration': 2.0, 'odom_subscribers': 2,
+                           'start_triggers': ['/agent0/formation_agent/ready',
+                                              '/agent1/formation_agent/ready'],
+                           **LOCKSTEP_QOS}),
+}
+
+
+def _report(log: str, name: str) -> str:
+    """The source's shutdown report without the count of an earlier run's commands."""
+    lines = [line for line in log.splitlines() if line.startswith(f'[{name}]')]
+    assert lines, log
+    return re.sub(r'(commands|inputs)_dropped_earlier_run=\d+(, )?', '', lines[-1])
+
+
+@pytest.mark.parametrize('scenario', sorted(SCENARIOS))
+def test_a_source_restarted_from_zero_is_answered_at_every_step(scenario, tmp_path,
+                                                                ros_domain_env):
+    controllers, source, source_params = SCENARIOS[scenario]
+    listener = Listener()
+    group = ProcessGroup(str(tmp_path / 'logs'), ros_domain_env)
+    names = [ns or node for node, _, ns in controllers]
+    try:
+        with group:
+            procs = [group.start(node, ros_args(params, namespace=ns), name=ns or node)
+                     for node, params, ns in controllers]
+            for run in range(2):
+                sim = group.start(source, ros_args({'seed': 3, **source_params}),
+                                  name=f'{source}{run}')
+                assert spin_until(listener.executor, lambda: sim.poll() is not None), \
+                    (tmp_path / 'logs' / f'{source}{run}.log').read_text()
+                assert sim.returncode == 0
+                assert all(p.poll() is None for p in procs)
+            codes = group.stop()
+    finally:
+        listener.close()
+    logs = tmp_path / 'logs'
+    reports = [_report((logs / f'{source}{run}.log').read_text(), source) for run in range(2)]
+    assert 'lockstep_timeouts=0' in reports[0], reports
+    # the second run is answered at every step, as the first: the same report, word by word
+    assert reports[1] == reports[0]
+    for name in names:
+        log = (logs / f'{name}.log').read_text()
+        assert codes[name] == 0, log
+        assert 'time_resets=1' in log, log
+        assert len(re.findall(r'WARN.*new run, run state reset', log)) == 1, log

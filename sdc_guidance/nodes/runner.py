@@ -51,6 +51,18 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     return code
 
 
+def earlier_run(info: Optional[dict], run_start_ns: Optional[int]) -> bool:
+    """Whether a message a lockstep source receives (its ``MessageInfo``, as rclpy passes to a
+    two-argument callback) was written before the source's run started at ``run_start_ns``
+    (system clock, ns; ``None``: not started): the transient-local history of a controller
+    that outlived an earlier run, which answers no state of this one.  A message without a
+    source timestamp (an rmw that gives none) counts as this run's."""
+    if run_start_ns is None:
+        return True
+    source = (info or {}).get('source_timestamp', 0)
+    return 0 < source < run_start_ns
+
+
 def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,
                         loop: str = 'run') -> int:
     """:func:`run_node` for a node that drives its own loop (``node.<loop>()``) and is the

@@ -42,7 +42,7 @@ from sdc_guidance import contract
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
-from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
@@ -124,10 +124,14 @@ class SampledPlantNode(Node):
         self.requested = False
         self.counts = {'samples': 0, 'controls': 0, 'requests': 0, 'lockstep_timeouts': 0,
                        'controls_dropped_not_finite': 0, 'controls_dropped_bad_shape': 0,
-                       'controls_dropped_stale': 0}
+                       'controls_dropped_stale': 0, 'inputs_dropped_earlier_run': 0}
+        self.run_start_ns = None      # wall time the run started (system clock), ns
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_control(self, msg: JointState) -> None:
+    def on_control(self, msg: JointState, info) -> None:
+        if earlier_run(info, self.run_start_ns):
+            self.counts['inputs_dropped_earlier_run'] += 1
+            return
         values = tuple(msg.effort)
         if len(values) != len(self.example.input_names):
             self.counts['controls_dropped_bad_shape'] += 1
@@ -144,7 +148,12 @@ class SampledPlantNode(Node):
         self.answered = True
         self.counts['controls'] += 1
 
-    def on_schedule(self, msg: Time) -> None:
+    def on_schedule(self, msg: Time, info) -> None:
+        # a schedule carries no stamp: one from a transient-local history of an earlier run
+        # is told apart by when it was written
+        if earlier_run(info, self.run_start_ns):
+            self.counts['inputs_dropped_earlier_run'] += 1
+            return
         t = msg.sec * _NS + msg.nanosec
         if self.sample_ns is not None and t > self.sample_ns:
             self.schedule_ns = t
@@ -197,6 +206,7 @@ class SampledPlantNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
+        self.run_start_ns = time.time_ns()
         self.get_logger().info(f'{p["system"]} plant, |x(0)| = '
                                f'{np.linalg.norm(self.plant.state):.4g}, {p["duration"]:g} s, '
                                f'step {p["step"]:g} s')

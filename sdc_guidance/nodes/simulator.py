@@ -28,7 +28,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
-from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
@@ -151,16 +151,20 @@ class SimulatorNode(Node):
             self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
             own, {'cmd_vel': self.cmd_sub} if p['lockstep'] else {}, p['start_triggers'])
 
+        self.run_start_ns = None          # wall time the run started (system clock), ns
         self.turn_rate = 0.0              # held command, rad/s
         self.command_stamp = -math.inf    # stamp of the last accepted command, s
         self.fresh_command = False
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'commands_dropped_not_finite': 0, 'commands_dropped_out_of_order': 0,
-                       'commands_dropped_wrong_frame': 0, 'commands_dropped_future': 0,
+                       'commands_dropped_wrong_frame': 0, 'commands_dropped_earlier_run': 0,
                        'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_command(self, msg) -> None:
+    def on_command(self, msg, info) -> None:
+        if earlier_run(info, self.run_start_ns):
+            self.counts['commands_dropped_earlier_run'] += 1
+            return
         stamped = isinstance(msg, TwistStamped)
         twist = msg.twist if stamped else msg
         u = twist.angular.z
@@ -172,9 +176,7 @@ class SimulatorNode(Node):
             return
         stamp = stamp_to_seconds(msg.header.stamp) if stamped else self.world.time
         if stamped and stamp > self.world.time + 1e-9:
-            # answers no state of this run: a transient-local writer's history from an earlier
-            # run (the controller outlived a simulator restarted from t = 0)
-            self.counts['commands_dropped_future'] += 1
+            self.counts['commands_dropped_earlier_run'] += 1   # answers no state of this run
             return
         if stamped and stamp < self.command_stamp:
             self.counts['commands_dropped_out_of_order'] += 1
@@ -240,6 +242,7 @@ class SimulatorNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
+        self.run_start_ns = time.time_ns()
         scenario = (f'wind {p["wind_model"]}, goal ({p["goal_x"]:g}, {p["goal_y"]:g})'
                     if self.wind_scenario else
                     f'target {p["target_model"]}, observation {p["observation"]}')

@@ -32,7 +32,7 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
                                          seconds_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
-from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
 
@@ -99,10 +99,14 @@ class TeamSimulatorNode(Node):
                                      for a in self.names)])
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'missing_commands': 0, 'commands_dropped_not_finite': 0,
-                       'commands_dropped_stale': 0, 'commands_dropped_future': 0}
+                       'commands_dropped_stale': 0, 'commands_dropped_earlier_run': 0}
         self.min_distance = math.inf
+        self.run_start_ns = None          # wall time the run started (system clock), ns
 
-    def on_command(self, i: int, msg: TwistStamped) -> None:
+    def on_command(self, i: int, msg: TwistStamped, info) -> None:
+        if earlier_run(info, self.run_start_ns):
+            self.counts['commands_dropped_earlier_run'] += 1
+            return
         w, v = msg.twist.angular.z, msg.twist.linear.x
         if not (math.isfinite(w) and math.isfinite(v)):
             self.counts['commands_dropped_not_finite'] += 1
@@ -112,9 +116,7 @@ class TeamSimulatorNode(Node):
             self.counts['commands_dropped_stale'] += 1
             return
         if stamp > self.time + 1e-9:
-            # answers no state of this run: a transient-local writer's history from an earlier
-            # run (the controller outlived a simulator restarted from t = 0)
-            self.counts['commands_dropped_future'] += 1
+            self.counts['commands_dropped_earlier_run'] += 1   # answers no state of this run
             return
         self.turn[i], self.speed_cmd[i] = w, v
         self.fresh[i] = True
@@ -166,6 +168,7 @@ class TeamSimulatorNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
+        self.run_start_ns = time.time_ns()
         self.get_logger().info(f'simulating {len(self.names)} unicycles for {p["duration"]:g} s')
         total = int(round(p['duration'] / p['step']))
         diag_every = max(1, int(round(1.0 / p['step'])))
