@@ -11,9 +11,10 @@ from enum import Enum
 from typing import Iterable, Optional
 
 
-#: A sample stamped more than this many s before the last accepted one is a backward jump of
-#: time (a simulator reset, a looped bag, a second scenario), which starts a new run; a sample
-#: less late is merely out of order.
+#: A clock this many s behind the last accepted sample of an input went back: a simulator
+#: reset, a looped bag, a second scenario, which starts a new run.  Samples cannot be stamped
+#: more than ``max_future`` (1 s) ahead of the clock, so a run never looks like this by itself;
+#: a single late sample is out of order or stale and never resets anything.
 BACKWARD_JUMP = 1.0
 
 
@@ -48,14 +49,6 @@ class InputGate:
     last_stamp: Optional[float] = None
     accepted: int = 0
     rejected: Counter = field(default_factory=Counter)
-    #: the next sample opens a new run: its age is not judged (the clock may follow the jump
-    #: of the stamps only a moment later)
-    new_run: bool = False
-
-    def jumped_back(self, stamp: float) -> bool:
-        """Whether ``stamp`` (s) is a backward jump of time: more than :data:`BACKWARD_JUMP`
-        before the last accepted sample."""
-        return self.last_stamp is not None and stamp < self.last_stamp - BACKWARD_JUMP
 
     def ahead_of(self, now: float) -> bool:
         """Whether the last accepted sample is stamped more than :data:`BACKWARD_JUMP` after
@@ -65,7 +58,6 @@ class InputGate:
     def reset(self) -> None:
         """Start a new run: forget the last stamp (the counts stay, they are the node's)."""
         self.last_stamp = None
-        self.new_run = True
 
     def check(self, stamp: float, values: Iterable[float], now: float,
               frame_id: Optional[str] = None) -> Optional[Rejection]:
@@ -75,7 +67,7 @@ class InputGate:
             reason = Rejection.NOT_FINITE
         elif self.frame_id is not None and frame_id != self.frame_id:
             reason = Rejection.WRONG_FRAME
-        elif now - stamp > self.max_age and not self.new_run:
+        elif now - stamp > self.max_age:
             reason = Rejection.STALE
         elif self.last_stamp is not None and stamp <= self.last_stamp:
             reason = Rejection.OUT_OF_ORDER
@@ -84,7 +76,6 @@ class InputGate:
         if reason is None:
             self.last_stamp = stamp
             self.accepted += 1
-            self.new_run = False
         else:
             self.rejected[reason] += 1
         return reason

@@ -12,19 +12,18 @@ from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import TrackingLaw
 
 
-def test_a_small_step_back_is_out_of_order_a_large_one_a_new_run():
+def test_a_clock_behind_the_last_sample_is_a_new_run_a_late_sample_is_not():
     gate = InputGate('odom', max_age=0.5)
     assert gate.check(100.0, (0.0,), now=100.0) is None
-    assert not gate.jumped_back(100.0 - BACKWARD_JUMP / 2)
-    assert gate.check(100.0 - BACKWARD_JUMP / 2, (0.0,), now=100.0) == Rejection.OUT_OF_ORDER
-    assert gate.jumped_back(0.0)
-    assert gate.ahead_of(0.0) and not gate.ahead_of(100.0)
+    # late samples are dropped, whatever their lag; the clock has not gone back
+    assert gate.check(100.0 - 0.1, (0.0,), now=100.0) == Rejection.OUT_OF_ORDER
+    assert gate.check(50.0, (0.0,), now=100.0) == Rejection.STALE
+    assert not gate.ahead_of(100.0) and not gate.ahead_of(100.0 - BACKWARD_JUMP)
+    # the clock went back (a simulator restarted from t = 0)
+    assert gate.ahead_of(0.0)
     gate.reset()
-    assert gate.last_stamp is None
-    # the first sample of the new run is admitted although the clock still reads the old run
-    assert gate.check(0.0, (0.0,), now=100.0) is None
-    # then ages are judged again
-    assert gate.check(0.05, (0.0,), now=100.0) == Rejection.STALE
+    assert gate.last_stamp is None and not gate.ahead_of(0.0)
+    assert gate.check(0.0, (0.0,), now=0.0) is None
     assert gate.accepted == 2 and gate.rejected[Rejection.OUT_OF_ORDER] == 1
 
 

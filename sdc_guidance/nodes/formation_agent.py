@@ -163,7 +163,7 @@ class FormationAgentNode(Node):
         self.last = {'formation_error': math.nan, 'in_formation': False, 'horizon': math.nan,
                      'omega': 0.0, 'a': 0.0}
         self.time_resets = 0
-        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         self.get_logger().info(f'{p["mode"]} formation agent observing {self.neighbours} at '
                                f'{self.delta.tolist()} m')
 
@@ -195,9 +195,13 @@ class FormationAgentNode(Node):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def on_clock_jump(self, now: float) -> None:
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind any input, own
+        or a neighbour's (called by the clock's jump callback and before each input)."""
+        now = self.now_seconds() if now is None else now
         if any(g.ahead_of(now) for g in (self.own_gate, *self.gates.values())):
-            self.reset_run(f'clock jumped back to {now:.3f} s')
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
 
     def reset_run(self, reason: str) -> None:
         """Time went back (a team simulator restarted): forget the run so far -- input gates,
@@ -215,9 +219,7 @@ class FormationAgentNode(Node):
     def _accept(self, gate: InputGate, msg: Odometry):
         x, y, yaw, v = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
-        if gate.jumped_back(stamp):      # any input's: a neighbour's may come first
-            self.reset_run(f'{gate.name} stamps jumped back to {stamp:.3f} s')
-        if gate.check(stamp, (x, y, yaw, v), self.now_seconds(), msg.header.frame_id) is None:
+        if gate.check(stamp, (x, y, yaw, v), self.follow_clock(), msg.header.frame_id) is None:
             return stamp, x, y, yaw, v
         return None
 

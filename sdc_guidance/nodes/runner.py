@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from typing import Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
 from sdc_guidance.nodes.parameters import ParameterError
 
@@ -21,18 +23,33 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     A :class:`ParameterError` at construction stops the process with a message naming the
     parameter and exit code 2.  ``spin`` replaces ``rclpy.spin`` for nodes that drive their own
     loop (the lockstep simulator); returning from it ends the process normally.
+
+    Signals: rclpy's handlers shut the context down from a thread of their own, at any moment.
+    Arriving while the node is being built (creating its DDS participant, loading a table,
+    compiling kernels: seconds under load) that raced the construction, and a node could hang
+    in a futex ignoring SIGINT.  So while the node is built a SIGINT or SIGTERM raises
+    :class:`KeyboardInterrupt` in this thread, between two Python steps, and stops start-up
+    cleanly; rclpy's handlers, which wake a waiting executor, are installed only once the node
+    exists.
     """
-    rclpy.init(args=args)
+    for s in _STOP_SIGNALS:
+        signal.signal(s, _interrupt_start_up)
     node = None
     code = 0
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
+        # rclpy's handlers chain to these, so a signal also raises KeyboardInterrupt later,
+        # as SIGINT always did
+        install_signal_handlers(SignalHandlerOptions.ALL)
         (spin or rclpy.spin)(node)
     except ParameterError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
         code = EXIT_BAD_PARAMETER
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if node is None:
+            print(f'[{getattr(factory, "__name__", "node")}] stopped during start-up',
+                  flush=True)
     except Exception:
         # SIGINT/SIGTERM shut the context down while the executor was building its wait set:
         # rclpy then raises RCLError ('context is not valid'), not ExternalShutdownException.
@@ -61,6 +78,14 @@ def earlier_run(info: Optional[dict], run_start_ns: Optional[int]) -> bool:
         return True
     source = (info or {}).get('source_timestamp', 0)
     return 0 < source < run_start_ns
+
+
+#: The signals that stop a node.
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _interrupt_start_up(signum, frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,

@@ -148,7 +148,7 @@ class SelfTriggerNode(Node):
         self.taus = []                 # every scheduled tau_i, s
         self.first_stamp = self.last_stamp = math.nan
         self.time_resets = 0
-        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         self.get_logger().info(
             f"{p['system']} system, rule {p['rule']} ({p['placement']}): K = "
             f'{self.rule_params.K:g}, L_m = {self.rule_params.L_m:g}, theta = '
@@ -162,9 +162,13 @@ class SelfTriggerNode(Node):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def on_clock_jump(self, now: float) -> None:
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind the samples
+        (called by the clock's jump callback and before each sample is admitted)."""
+        now = self.now_seconds() if now is None else now
         if self.gate.ahead_of(now):
-            self.reset_run(f'clock jumped back to {now:.3f} s')
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
 
     def reset_run(self, reason: str) -> None:
         """Time went back (a plant restarted): forget the run so far -- the input gate and
@@ -185,14 +189,12 @@ class SelfTriggerNode(Node):
         names = tuple(msg.name)
         values = tuple(msg.position)
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.gate.jumped_back(stamp):
-            self.reset_run(f'state stamps jumped back to {stamp:.3f} s')
         if len(values) != len(self.example.state_names) or \
                 (names and names != self.example.state_names):
             self.dropped_shape += 1
             self.request_sample()      # ask again rather than stall the loop
             return
-        if self.gate.check(stamp, values, self.now_seconds(), msg.header.frame_id) is not None:
+        if self.gate.check(stamp, values, self.follow_clock(), msg.header.frame_id) is not None:
             self.request_sample()
             return
         x = np.asarray(values, dtype=float)

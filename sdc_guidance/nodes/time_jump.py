@@ -3,9 +3,10 @@
 With ``use_sim_time`` the clock follows /clock, and a /clock that starts again from t = 0
 would leave every input gate waiting for stamps later than the old run's: nothing would be
 admitted (out of order) for the whole second run.  Nodes register :func:`watch_backward_jumps`
-and reset their run state; they also reset when the stamps of an input jump back
-(:meth:`sdc_guidance.input_gate.InputGate.jumped_back`), which covers nodes on wall time and
-the case where a new run's first sample arrives before its /clock.
+and reset their run state when the clock went back behind their inputs
+(:meth:`sdc_guidance.input_gate.InputGate.ahead_of`); they check the same before admitting
+each input, which catches a jump the callback did not report.  Stamps alone never reset a run:
+one late sample is out of order or stale, not a new run.
 """
 from __future__ import annotations
 

@@ -158,7 +158,7 @@ class TrackerNode(Node):
                       'observations_late': 0}
         self.latency = deque(maxlen=2000)
         self.time_resets = 0
-        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         loss = (f'anticipating observation loss up to tau = {self.law.tau_max:g} s'
                 if self.law.anticipates_loss else 'holding the last observation when lost')
         self.get_logger().info(
@@ -204,9 +204,14 @@ class TrackerNode(Node):
         return stamp_to_seconds(stamp) if self.params['tau_clock'] == 'stamps' else \
             self.now_seconds()
 
-    def on_clock_jump(self, now: float) -> None:
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind the inputs
+        (called by the clock's jump callback and before each input is admitted, so a jump
+        the callback did not report is caught at the next input)."""
+        now = self.now_seconds() if now is None else now
         if self.odom_gate.ahead_of(now) or self.observation_gate.ahead_of(now):
-            self.reset_run(f'clock jumped back to {now:.3f} s')
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
 
     def reset_run(self, reason: str) -> None:
         """Time went back (a simulator reset, a looped bag): forget the run so far -- input
@@ -225,9 +230,8 @@ class TrackerNode(Node):
     def on_observation(self, msg: PointStamped) -> None:
         p = msg.point
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.observation_gate.jumped_back(stamp):
-            self.reset_run(f'observation stamps jumped back to {stamp:.3f} s')
-        if self.observation_gate.check(stamp, (p.x, p.y, p.z), self.now_seconds(),
+        now = self.follow_clock()
+        if self.observation_gate.check(stamp, (p.x, p.y, p.z), now,
                                        msg.header.frame_id) is not None:
             return
         self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
@@ -240,11 +244,9 @@ class TrackerNode(Node):
         start = time.perf_counter()
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.odom_gate.jumped_back(stamp):
-            self.reset_run(f'odometry stamps jumped back to {stamp:.3f} s')
+        clock = self.follow_clock()            # first: it may start a new run
         previous = self.odom_gate.last_stamp   # before this message
-        if self.odom_gate.check(stamp, (x, y, yaw),
-                                self.now_seconds(), msg.header.frame_id) is not None:
+        if self.odom_gate.check(stamp, (x, y, yaw), clock, msg.header.frame_id) is not None:
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
             self.release()

@@ -153,7 +153,7 @@ class WindGuidanceNode(Node):
         self.arrived_at = None
         self.last_solve_ms = math.nan
         self.time_resets = 0
-        self.clock_jumps = watch_backward_jumps(self, self.on_clock_jump)
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         self.get_logger().info(f"wind guidance with law {p['law']}"
                                + (f" ({p['wind_model']} table)" if p['law'] == 'table' else ''))
 
@@ -161,9 +161,13 @@ class WindGuidanceNode(Node):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def on_clock_jump(self, now: float) -> None:
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind the inputs
+        (called by the clock's jump callback and before each input is admitted)."""
+        now = self.now_seconds() if now is None else now
         if self.odom_gate.ahead_of(now) or self.wind_gate.ahead_of(now):
-            self.reset_run(f'clock jumped back to {now:.3f} s')
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
 
     def reset_run(self, reason: str) -> None:
         """Time went back (a simulator reset, a looped bag): forget the run so far -- input
@@ -189,18 +193,14 @@ class WindGuidanceNode(Node):
     def on_wind(self, msg: Vector3Stamped) -> None:
         v = msg.vector
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.wind_gate.jumped_back(stamp):
-            self.reset_run(f'wind stamps jumped back to {stamp:.3f} s')
-        if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.now_seconds(),
+        if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.follow_clock(),
                                 msg.header.frame_id) is None and (v.x or v.y):
             self.wind_direction, self.wind_stamp = math.atan2(v.y, v.x), stamp
 
     def on_odom(self, msg: Odometry) -> None:
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.odom_gate.jumped_back(stamp):
-            self.reset_run(f'odometry stamps jumped back to {stamp:.3f} s')
-        if self.odom_gate.check(stamp, (x, y, yaw), self.now_seconds(),
+        if self.odom_gate.check(stamp, (x, y, yaw), self.follow_clock(),
                                 msg.header.frame_id) is not None:
             return
         self.pose = (msg.header.stamp, x, y, yaw, msg.child_frame_id)
