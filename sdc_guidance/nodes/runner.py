@@ -31,9 +31,13 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     :class:`KeyboardInterrupt` in this thread, between two Python steps, and stops start-up
     cleanly; rclpy's handlers, which wake a waiting executor, are installed only once the node
     exists.
+
+    With ``args`` None the command line is this process's, so the process is the node's: once
+    the report is printed and the DDS participant destroyed, it ends at once
+    (:func:`os._exit`) rather than tearing the interpreter down, which took 0.5-1 s (over 2 s
+    with several nodes stopping together on a loaded machine) and does nothing a node needs.
     """
-    for s in _STOP_SIGNALS:
-        signal.signal(s, _interrupt_start_up)
+    previous = {s: signal.signal(s, _interrupt_start_up) for s in _STOP_SIGNALS}
     node = None
     code = 0
     try:
@@ -65,6 +69,14 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if args is None:
+        # the participant leaves the graph now, not at the interpreter's teardown
+        rclpy.get_default_context().destroy()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
 
 

@@ -1,0 +1,173 @@
+"""SIGINT and SIGTERM stop every node promptly with its shutdown report, under load.
+
+All nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
+tracker, wind_guidance and formation_agent answer it) and ``state`` at 100 Hz; then each gets
+the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed.  The
+slow variant repeats the round; the default runs one SIGINT and one SIGTERM round.
+"""
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+
+from ros_helpers import spin_until
+from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.nodes.messages import contract_qos, make_odometry
+
+EXIT_BUDGET_S = 2.0
+SETTLE_S = 1.0          # flood time once every node is on the graph, before the signal
+
+#: label -> (node, parameters, namespace); the node name on the graph is the node
+NODES = {
+    'tracker': ('tracker', {'observation_wait': 0.5}, ''),
+    'wind_guidance': ('wind_guidance', {'law': 'gpp'}, ''),
+    'formation_agent': ('formation_agent', {'mode': 'reference', 'neighbours': ['other'],
+                                            'nominal_distances': [5.0]}, ''),
+    'self_trigger': ('self_trigger', {}, ''),
+    'simulator': ('simulator', {'required_subscribers': ['odom=9']}, 'sim'),
+    'sampled_plant': ('sampled_plant', {}, 'plant'),
+    'team_simulator': ('team_simulator', {'agents': 2}, 'team'),
+}
+
+
+class Flood:
+    """Publishes odom at 1 kHz, an observation at 20 Hz and state at 100 Hz from a thread."""
+
+    def __init__(self):
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('shutdown_flood', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.odom = self.node.create_publisher(Odometry, 'odom', contract_qos())
+        self.obs = self.node.create_publisher(PointStamped, 'target/observation', contract_qos())
+        self.state = self.node.create_publisher(JointState, 'state', contract_qos())
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        k, start = 0, time.perf_counter()
+        while not self.stop.is_set():
+            stamp = self.node.get_clock().now().to_msg()
+            self.odom.publish(make_odometry(stamp, 'map', 'base_link', -60.0, 5.0, 1.2, 10.0, 0.0))
+            if k % 50 == 0:
+                p = PointStamped()
+                p.header.stamp, p.header.frame_id = stamp, 'map'
+                self.obs.publish(p)
+            if k % 10 == 0:
+                s = JointState()
+                s.header.stamp = stamp
+                s.position = [1.0, 2.0]
+                self.state.publish(s)
+            k += 1
+            pause = start + k * 1e-3 - time.perf_counter()
+            if pause > 0:
+                time.sleep(pause)
+
+    def names(self) -> set[str]:
+        return {name for name, _ in self.node.get_node_names_and_namespaces()}
+
+    def close(self):
+        self.stop.set()
+        self.thread.join()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _round(tmp_path, env, sig: signal.Signals, k: int) -> dict:
+    """Start every node, flood, signal them all; returns label -> (exit code, seconds, log)."""
+    flood = Flood()
+    group = ProcessGroup(str(tmp_path / f'logs{k}'), env)
+    results = {}
+    try:
+        procs = {label: group.start(node, ros_args({'use_sim_time': False, **params},
+                                                   namespace=ns), name=label)
+                 for label, (node, params, ns) in NODES.items()}
+        wanted = {node for node, _, _ in NODES.values()}
+        assert spin_until(flood.executor, lambda: wanted <= flood.names()
+                          or any(p.poll() is not None for p in procs.values()), timeout=60.0), \
+            f'not on the graph: {wanted - flood.names()}'
+        spin_until(flood.executor, lambda: False, timeout=SETTLE_S)
+        assert all(p.poll() is None for p in procs.values()), \
+            {label: p.returncode for label, p in procs.items()}
+        sent = {}
+        for label, proc in procs.items():
+            proc.send_signal(sig)
+            sent[label] = time.monotonic()
+        for label, proc in procs.items():
+            try:
+                proc.wait(timeout=max(0.0, sent[label] + 10.0 - time.monotonic()))
+            except Exception:
+                proc.kill()
+                proc.wait()
+            results[label] = [proc.returncode, time.monotonic() - sent[label]]
+    finally:
+        group.stop(grace=1.0)
+        flood.close()
+    for label in results:
+        results[label].append((tmp_path / f'logs{k}' / f'{label}.log').read_text())
+    return results
+
+
+def _check(results: dict, sig: signal.Signals) -> None:
+    print(f'{sig.name}: ' + ', '.join(f'{label} {r[1]:.2f} s' for label, r in results.items()))
+    for label, (code, seconds, log) in results.items():
+        node = NODES[label][0]
+        assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
+        # the wait above polls every process in turn, so a time measured late is an upper bound
+        assert seconds <= EXIT_BUDGET_S, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
+        assert any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
+                   for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_every_node_stops_promptly_with_its_report_under_load(sig, tmp_path, ros_domain_env):
+    _check(_round(tmp_path, ros_domain_env, sig, 0), sig)
+
+
+@pytest.mark.slow
+def test_every_node_stops_promptly_with_its_report_under_load_repeatedly(tmp_path,
+                                                                         ros_domain_env):
+    for k in range(6):
+        sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
+        _check(_round(tmp_path, ros_domain_env, sig, k), sig)
+
+
+def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_env):
+    """A signal while the node is being built (here: solving a built-in table, in an empty
+    cache) ends start-up at once, saying so, with exit code 0 and no traceback."""
+    env = {**ros_domain_env, 'XDG_CACHE_HOME': str(tmp_path / 'empty_cache')}
+    group = ProcessGroup(str(tmp_path / 'logs'), env)
+    with group:
+        proc = group.start('tracker', ros_args({'policy_table': 'builtin:observation_loss_0.01_0.1'}))
+        log = tmp_path / 'logs' / 'tracker.log'
+        # the built-in loss table is solved on first use (a minute), inside the constructor
+        assert spin_until_text(log, 'solving built-in table', proc), log.read_text()
+        proc.send_signal(signal.SIGINT)
+        start = time.monotonic()
+        proc.wait(timeout=10.0)
+        seconds = time.monotonic() - start
+    text = log.read_text()
+    assert proc.returncode == 0, text
+    assert seconds <= EXIT_BUDGET_S, f'{seconds:.2f} s\n{text}'
+    assert '[TrackerNode] stopped during start-up' in text, text
+    assert 'Traceback' not in text, text
+
+
+def spin_until_text(path, text: str, proc, timeout: float = 60.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if path.exists() and text in path.read_text():
+            return True
+        time.sleep(0.01)
+    return False
