@@ -5,13 +5,16 @@ the group stops them in reverse start order with SIGINT, then SIGKILL after a gr
 """
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
+
+import yaml
 
 
 def ros_args(params: dict | None = None, params_file: Optional[str] = None,
@@ -21,18 +24,30 @@ def ros_args(params: dict | None = None, params_file: Optional[str] = None,
     if params_file:
         args += ['--params-file', params_file]
     for name, value in (params or {}).items():
-        if isinstance(value, bool):
-            value = 'true' if value else 'false'
-        elif value == '':
-            value = "''"  # rcl rejects an empty value; quoted it is the empty string
-        elif isinstance(value, (list, tuple)):
-            value = '[' + ','.join(f"'{v}'" if isinstance(v, str) else str(v) for v in value) + ']'
-        args += ['-p', f'{name}:={value}']
+        args += ['-p', f'{name}:={parameter_value(value)}']
     for old, new in (remap or {}).items():
         args += ['-r', f'{old}:={new}']
     if namespace:
         args += ['-r', f'__ns:=/{namespace.strip("/")}']
     return args
+
+
+def parameter_value(value: Any) -> str:
+    """``value`` as the YAML that rcl parses a ``-p name:=value`` value as, so it arrives with
+    its type: the string '1' stays a string, 'true' is not a bool, 'a: b' not a map, quotes
+    and lists survive.
+
+    Examples
+    --------
+    >>> parameter_value('1'), parameter_value(True), parameter_value(["it's", 'b'])
+    ("'1'", 'true', '["it\'s", b]')
+    """
+    if isinstance(value, tuple):
+        value = list(value)
+    text = yaml.safe_dump(value, default_flow_style=True, width=math.inf, allow_unicode=True)
+    if text.endswith('\n...\n'):       # the document end marker after a plain scalar
+        text = text[:-len('\n...\n')]
+    return text.strip()
 
 
 @dataclass
