@@ -6,7 +6,7 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from sdc_guidance.input_gate import BACKWARD_JUMP, InputGate, Rejection
 from sdc_guidance.nodes.parameters import ParameterError
-from sdc_guidance.nodes.qos import input_qos
+from sdc_guidance.nodes.qos import INPUT_DEPTH, NEWEST_DEPTH, input_qos
 from sdc_guidance.policy.defaults import load_default_tracking_table
 from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import TrackingLaw
@@ -50,7 +50,7 @@ def test_input_qos_choice(choice, transient_local, reliable):
     qos = input_qos(choice, transient_local)
     assert (qos.reliability == ReliabilityPolicy.RELIABLE) == reliable
     assert (qos.durability == DurabilityPolicy.TRANSIENT_LOCAL) == transient_local
-    assert input_qos(choice, transient_local, newest=True).depth == 1
+    assert input_qos(choice, transient_local, newest=True).depth == NEWEST_DEPTH < INPUT_DEPTH
 
 
 def test_best_effort_cannot_be_transient_local():

@@ -7,11 +7,13 @@ reliable reader never matches.  A reliable reader is the explicit choice where e
 must arrive: lockstep runs through our own simulator, whose results must equal their
 off-line twin (``sdc_guidance.contract`` and the launch files choose it).
 
-The stream a node answers (odometry; self_trigger's state) keeps the newest sample only
-(keep-last, depth 1): in real time a node answers the newest odometry rather than working
-through a queue of old ones, and in lockstep the source publishes a step only after the
-previous one was answered, so at most one sample per topic is ever in flight and nothing is
-overwritten unread.  Other inputs (observations, wind, neighbours' odometry, commands) keep
+The stream a node answers (odometry; self_trigger's state) keeps only the newest few samples
+(keep-last, depth 5): in real time a node answers recent odometry rather than working through
+a queue of old ones (the old 200-deep queue made a 1-kHz flood answered 200-430 ms late), yet
+a 20-Hz stream survives a 250-ms stall of the node without losing a message (depth 1 lost
+2-6 % on this loaded machine); in lockstep the source publishes a step only after the
+previous one was answered, so at most one sample per topic is in flight and nothing is
+overwritten unread.  bench/tracker_flood.py measures it.  Other inputs (observations, wind, neighbours' odometry, commands) keep
 a few samples, so a burst is still admitted and counted sample by sample.
 """
 from __future__ import annotations
@@ -23,8 +25,8 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec
 #: Values of every node's ``qos`` parameter.
 QOS_CHOICES = ('auto', 'best_effort', 'reliable')
 
-#: Keep-last depth of the answered stream: the newest sample only (see the module docstring).
-NEWEST_DEPTH = 1
+#: Keep-last depth of the answered stream (see the module docstring).
+NEWEST_DEPTH = 5
 #: Keep-last depth of the other inputs.
 INPUT_DEPTH = 10
 
@@ -52,7 +54,7 @@ def input_qos(choice: str, transient_local: bool = False, newest: bool = False) 
         The input is transient-local (it also receives what the writer sent before matching):
         that history is delivered to reliable readers only, so 'auto' is reliable then.
     newest : bool
-        The stream the node answers: keep the newest sample only.
+        The stream the node answers: keep the newest :data:`NEWEST_DEPTH` samples only.
 
     Raises
     ------
