@@ -31,7 +31,9 @@ def tracking_series_from_bag(bag_path: str, namespace: str = '') -> TrackingSeri
         elif kind == 'truth':
             truth[_stamp(msg)] = (msg.point.x, msg.point.y)
         elif kind == 'observation':
-            observation[_stamp(msg)] = (msg.point.x, msg.point.y)
+            seen = _observed_position(msg)
+            if seen is not None:
+                observation[_stamp(msg)] = seen
         elif hasattr(msg, 'header'):  # TwistStamped; plain Twist has no stamp to match
             command[_stamp(msg)] = msg.twist.angular.z
     stamps = sorted(s for s in odom if s in truth)
@@ -53,3 +55,12 @@ def tracking_series_from_bag(bag_path: str, namespace: str = '') -> TrackingSeri
         last_seen_x=seen[:, 0], last_seen_y=seen[:, 1],
         turn_rate=np.array([command.get(s, np.nan) for s in stamps]),
         seen=np.array([s in observation for s in stamps], dtype=bool))
+
+
+def _observed_position(msg):
+    """(x, y) of a target/observation message: PointStamped, PoseStamped, or PoseArray (its
+    first pose; ``None`` for an empty one, "not seen at this stamp")."""
+    if hasattr(msg, 'poses'):
+        return (msg.poses[0].position.x, msg.poses[0].position.y) if msg.poses else None
+    point = msg.point if hasattr(msg, 'point') else msg.pose.position
+    return point.x, point.y

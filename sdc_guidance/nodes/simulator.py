@@ -1,7 +1,8 @@
 """`simulator` node: a Dubins vehicle and a moving target, for closing the loop over ROS.
 
 Publishes   /clock, odom (nav_msgs/Odometry), target/ground_truth (PointStamped, always),
-            target/observation (PointStamped, only while the target is seen), /diagnostics
+            target/observation (PointStamped, only while the target is seen; or PoseStamped,
+            or a PoseArray at every step, empty while unseen: ``observation_type``), /diagnostics
 Subscribes  cmd_vel (geometry_msgs/TwistStamped, or Twist)
 
 Lockstep mode (default): after publishing the state at t_k it waits (wall-time bounded) for the
@@ -17,7 +18,8 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (Pose, PointStamped, PoseArray, PoseStamped, Twist, TwistStamped,
+                               Vector3Stamped)
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -30,8 +32,7 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
-from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
-                                          ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.observation import OBSERVATION_PROCESSES, observation_process
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.wind_world import WindWorld
 from sdc_guidance.sim.world import TrackingWorld
@@ -66,7 +67,7 @@ PARAMETERS = (
     Spec('target_noise', 5.0, 'Brownian target noise sigma, m/sqrt(s)', low=0.0),
     Spec('target_speed', 4.0, 'sinusoidal target speed, m/s', low=0.0),
     Spec('observation', 'always', "observation process; 'once' = seen at t = 0 only",
-         choices=('always', 'exponential', 'alternating', 'once')),
+         choices=OBSERVATION_PROCESSES),
     Spec('loss_rate', 0.01, 'lambda_12: rate of losing the target, 1/s', low=0.0),
     Spec('recovery_rate', 0.1, 'lambda_21: rate of finding it again, 1/s', low=0.0,
          low_open=True),
@@ -85,6 +86,11 @@ PARAMETERS = (
     Spec('direction_intensity', 0.1, 'W2: sigma_theta, rad/sqrt(s)', low=0.0),
     Spec('wind_direction', 0.0, 'W2: initial direction the wind blows toward, rad'),
     Spec('stop_at_goal', True, 'wind scenario: end the run when the vehicle enters the disc'),
+    Spec('observation_type', 'point', "message type of target/observation: 'point' "
+         "(PointStamped) or 'pose' (PoseStamped), published while the target is seen; "
+         "'pose_array' (PoseArray) at every step, empty while it is not (a lockstep tracker "
+         'then knows at every step whether to wait)', choices=('point', 'pose', 'pose_array'),
+         read_only=True),
     qos_spec(),
 )
 
@@ -103,15 +109,11 @@ def build_world(p: dict) -> TrackingWorld | WindWorld:
     targets = {'brownian': lambda: BrownianTarget(p['target_noise']),
                'sinusoidal': lambda: SinusoidalTarget(speed=p['target_speed']),
                'stationary': StationaryTarget}
-    observations = {'always': AlwaysObserved,
-                    'exponential': lambda: ExponentialObservation(p['loss_rate'],
-                                                                  p['recovery_rate']),
-                    'alternating': lambda: AlternatingObservation(p['seen_duration'],
-                                                                  p['unseen_duration']),
-                    'once': ObservedOnlyAtStart}
     return TrackingWorld(speed=p['speed'], max_turn_rate=p['max_turn_rate'],
                          target_model=targets[p['target_model']](),
-                         observation=observations[p['observation']](), seed=p['seed'],
+                         observation=observation_process(
+                             p['observation'], p['loss_rate'], p['recovery_rate'],
+                             p['seen_duration'], p['unseen_duration']), seed=p['seed'],
                          vehicle_x=p['vehicle_x'], vehicle_y=p['vehicle_y'],
                          heading=p['vehicle_heading'])
 
@@ -131,7 +133,9 @@ class SimulatorNode(Node):
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.odom_pub = self.create_publisher(Odometry, contract.ODOM, qos)
         self.truth_pub = self.create_publisher(PointStamped, contract.GROUND_TRUTH, qos)
-        self.obs_pub = self.create_publisher(PointStamped, contract.OBSERVATION, qos)
+        self.obs_pub = self.create_publisher(
+            {'point': PointStamped, 'pose': PoseStamped, 'pose_array': PoseArray}[
+                p['observation_type']], contract.OBSERVATION, qos)
         self.wind_scenario = isinstance(self.world, WindWorld)
         if self.wind_scenario:
             # the goal is latched: a controller started later still learns it
@@ -201,8 +205,15 @@ class SimulatorNode(Node):
         truth.header.stamp, truth.header.frame_id = stamp, p['frame_id']
         truth.point.x, truth.point.y = w.target_x, w.target_y
         self.truth_pub.publish(truth)
-        if w.seen:
-            self.obs_pub.publish(truth)
+        kind = p['observation_type']
+        if kind == 'pose_array':
+            seen = PoseArray(header=truth.header)
+            if w.seen:
+                seen.poses = [_pose(truth)]
+            self.obs_pub.publish(seen)
+        elif w.seen:
+            self.obs_pub.publish(truth if kind == 'point' else
+                                 PoseStamped(header=truth.header, pose=_pose(truth)))
         # odometry last: the tracker answers each odometry message
         self.odom_pub.publish(make_odometry(stamp, p['frame_id'], p['child_frame_id'],
                                             w.vehicle_x, w.vehicle_y, w.heading, p['speed'],
@@ -294,6 +305,13 @@ class SimulatorNode(Node):
             report += f', arrival_time={arrival:.3f}' if arrival is not None else \
                 ', arrival_time=none'
         return report
+
+
+def _pose(point: PointStamped) -> Pose:
+    """The target's pose: its position, identity orientation (a point target has none)."""
+    pose = Pose()
+    pose.position.x, pose.position.y = point.point.x, point.point.y
+    return pose
 
 
 def main(args=None) -> int:

@@ -41,7 +41,7 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -64,6 +64,11 @@ from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
 from sdc_guidance.trigger.schedule import UPDATE_RULES
+
+#: target/observation message types (the ``observation_type`` parameter of tracker and
+#: simulator).
+OBSERVATION_TYPES = ('point', 'pose', 'pose_array')
+_OBSERVATION_MSGS = {'point': PointStamped, 'pose': PoseStamped, 'pose_array': PoseArray}
 
 PARAMETERS = (
     Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
@@ -106,6 +111,11 @@ PARAMETERS = (
          'observation of the same stamp when the target was seen at the previous odometry '
          "stamp (lockstep simulation: DDS orders messages per topic only); keep it below the "
          "simulator's lockstep_timeout; 0 = answer at once (real vehicles)", low=0.0),
+    Spec('observation_type', 'point', "message type of target/observation: 'point' "
+         "(geometry_msgs/PointStamped, sent only when the target is seen), 'pose' "
+         "(geometry_msgs/PoseStamped, likewise) or 'pose_array' (geometry_msgs/PoseArray, a "
+         "detector's output: sent at every step, no pose = not seen at that stamp, several = "
+         'the first is taken)', choices=OBSERVATION_TYPES, read_only=True),
     qos_spec(),
 )
 
@@ -135,7 +145,8 @@ class TrackerNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [
-            self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
+            self.create_subscription(_OBSERVATION_MSGS[self.params['observation_type']],
+                                     contract.OBSERVATION, self.on_observation, qos),
             self.create_subscription(Odometry, contract.ODOM, self.on_odom,
                                      input_qos(self.params['qos'], newest=True))]
         self.create_timer(self.params['diagnostics_period'], self.publish_diagnostics)
@@ -153,6 +164,7 @@ class TrackerNode(Node):
         self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
         self.commands_sent = 0
         self.pending = None           # held odometry: (message, stamp, pose, tau-clock time)
+        self.announced = None         # stamp of the last admitted pose_array (seen or not), s
         self.answered = -math.inf     # stamp of the last odometry answered, s
         self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
                       'observations_late': 0}
@@ -225,16 +237,25 @@ class TrackerNode(Node):
         if self.wait_timer is not None:
             self.wait_timer.cancel()
         self.pending = None
+        self.announced = None
         self.answered = -math.inf
 
-    def on_observation(self, msg: PointStamped) -> None:
-        p = msg.point
+    def on_observation(self, msg) -> None:
+        """A sighting (PointStamped, PoseStamped) or a detector's report (PoseArray: no pose =
+        not seen at its stamp; the first of several)."""
         stamp = stamp_to_seconds(msg.header.stamp)
         now = self.follow_clock()
-        if self.observation_gate.check(stamp, (p.x, p.y, p.z), now,
+        if isinstance(msg, PoseArray):
+            p = msg.poses[0].position if msg.poses else None
+        else:
+            p = msg.point if isinstance(msg, PointStamped) else msg.pose.position
+        if self.observation_gate.check(stamp, (p.x, p.y, p.z) if p is not None else (), now,
                                        msg.header.frame_id) is not None:
             return
-        self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
+        if isinstance(msg, PoseArray):
+            self.announced = stamp
+        if p is not None:
+            self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
         if self.params['observation_wait'] > 0 and stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
@@ -263,9 +284,13 @@ class TrackerNode(Node):
         """Whether to hold the odometry stamped ``stamp`` for its observation: waiting is on
         and the target was seen at the previous odometry's stamp ``previous`` but not yet at
         this one."""
+        if self.params['observation_wait'] <= 0:
+            return False
+        if self.params['observation_type'] == 'pose_array':
+            # every stamp is announced, seen or not: wait for this one's, first sighting too
+            return self.announced is None or self.announced < stamp
         seen = self.observation_gate.last_stamp
-        return (self.params['observation_wait'] > 0 and previous is not None
-                and seen is not None and previous <= seen < stamp)
+        return previous is not None and seen is not None and previous <= seen < stamp
 
     def on_wait_timer(self) -> None:
         self.wait_timer.cancel()

@@ -58,3 +58,25 @@ class ObservedOnlyAtStart:
 
     def step(self, seen, t: float, dt: float, rng: np.random.Generator):
         return np.zeros(np.shape(seen), dtype=bool)
+
+
+#: Names of the observation processes (the simulator's ``observation`` parameter).
+OBSERVATION_PROCESSES = ('always', 'exponential', 'alternating', 'once')
+
+
+def observation_process(name: str, loss_rate: float = 0.01, recovery_rate: float = 0.1,
+                        seen_duration: float = 10.0, unseen_duration: float = 5.0):
+    """The observation process called ``name`` (one of :data:`OBSERVATION_PROCESSES`).
+
+    Parameters
+    ----------
+    loss_rate, recovery_rate : float
+        ``exponential``: lambda_12 and lambda_21, 1/s.
+    seen_duration, unseen_duration : float
+        ``alternating``: the periods, s.
+    """
+    if name == 'exponential':
+        return ExponentialObservation(loss_rate, recovery_rate)
+    if name == 'alternating':
+        return AlternatingObservation(seen_duration, unseen_duration)
+    return {'always': AlwaysObserved, 'once': ObservedOnlyAtStart}[name]()

@@ -25,6 +25,7 @@ import numpy as np
 
 from sdc_guidance.models.geometry import quaternion_from_yaw, yaw_from_quaternion
 from sdc_guidance.policy.tracking_controller import TrackingController
+from sdc_guidance.sim.observation import AlwaysObserved, observation_process
 from sdc_guidance.sim.targets import BrownianTarget
 from sdc_guidance.sim.world import TrackingWorld
 from sdc_guidance.trigger.schedule import UPDATE_RULES
@@ -82,8 +83,8 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
                       target_noise: float = 5.0,
                       vehicle_x: float = -80.0, vehicle_y: float = 0.0,
                       vehicle_heading: float = 1.5707963,
-                      max_update_interval: float = 1.0) -> TwinRun:
-    """The demo's lockstep run (Brownian target, always observed) without ROS.
+                      max_update_interval: float = 1.0, observation=None) -> TwinRun:
+    """The demo's lockstep run (Brownian target) without ROS.
 
     Parameters
     ----------
@@ -103,6 +104,10 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
         heading is pi/2 rounded to 1.5707963, which a bit-exact twin must use too).
     max_update_interval : float
         The tracker's longest hold, s.
+    observation : observation process, optional
+        When the target is seen (:mod:`sdc_guidance.sim.observation`); default always.  A
+        DDS run with losses equals this only with ``observation_type: pose_array`` on both
+        nodes (the tracker then learns at every step whether the target was seen).
 
     Returns
     -------
@@ -110,7 +115,9 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
     """
     world = TrackingWorld(speed=speed, max_turn_rate=max_turn_rate,
                           target_model=BrownianTarget(target_noise), seed=seed,
-                          vehicle_x=vehicle_x, vehicle_y=vehicle_y, heading=vehicle_heading)
+                          vehicle_x=vehicle_x, vehicle_y=vehicle_y, heading=vehicle_heading,
+                          observation=observation if observation is not None
+                          else AlwaysObserved())
     tracker = TrackingController(law, trigger, max_update_interval=max_update_interval)
     steps = round(duration / step)
     time, turn_rate, positions = np.empty(steps + 1), np.empty(steps + 1), np.empty((steps + 1, 4))
@@ -118,7 +125,8 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
     for k in range(steps + 1):
         stamp = _stamp_seconds(world.time)
         # the observation precedes the odometry of its stamp (the node waits for it)
-        tracker.observe(world.target_x, world.target_y, stamp)
+        if world.seen:
+            tracker.observe(world.target_x, world.target_y, stamp)
         yaw = yaw_from_quaternion(*quaternion_from_yaw(world.heading))
         updated[k] = tracker.sample(stamp)
         u = tracker.command(stamp, world.vehicle_x, world.vehicle_y, yaw, stamp, updated[k])
@@ -148,9 +156,13 @@ def twin_of_demo(summary: dict, update_rule: str | None = None) -> TwinRun:
     from sdc_guidance.trigger.table_rule import TableTrigger, problem_for_table
 
     sim, trk = summary['simulator_parameters'], summary['tracker_parameters']
-    if sim.get('target_model') != 'brownian' or sim.get('observation') != 'always' or \
-            sim.get('wind_model', 'none') != 'none':
-        raise ValueError('the twin covers the Brownian, always-observed tracking scenario')
+    if sim.get('target_model') != 'brownian' or sim.get('wind_model', 'none') != 'none':
+        raise ValueError('the twin covers the Brownian-target tracking scenario')
+    observation = sim.get('observation', 'always')
+    if observation != 'always' and (sim.get('observation_type') != 'pose_array' or
+                                    trk.get('observation_type') != 'pose_array'):
+        raise ValueError("a run with observation losses has a twin only with "
+                         "observation_type 'pose_array' on simulator and tracker")
     rule = update_rule or trk.get('update_rule', UPDATE_RULES[0])
     if rule not in UPDATE_RULES:
         raise ValueError(f'update_rule must be one of {UPDATE_RULES}, got {rule!r}')
@@ -164,4 +176,8 @@ def twin_of_demo(summary: dict, update_rule: str | None = None) -> TwinRun:
     return tracking_twin_run(law, trigger, sim['duration'], sim['seed'], sim['step'],
                              sim['speed'], sim['max_turn_rate'], sim['target_noise'],
                              sim['vehicle_x'], sim['vehicle_y'], sim['vehicle_heading'],
-                             trk['max_update_interval'])
+                             trk['max_update_interval'],
+                             observation_process(observation, sim.get('loss_rate', 0.01),
+                                                 sim.get('recovery_rate', 0.1),
+                                                 sim.get('seen_duration', 10.0),
+                                                 sim.get('unseen_duration', 5.0)))
