@@ -1,6 +1,7 @@
 """`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (seed ch. 4).
 
-Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped)
+Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped, or
+            PoseStamped, or a detector's PoseArray: ``observation_type``); QoS: ``qos``
 Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
             tracker/ready (std_msgs/Bool, latched: True once odom and target/observation are
             matched with a publisher), ~/markers (visualization_msgs/MarkerArray: last-seen
@@ -11,7 +12,11 @@ lockstep waits for exactly that stamp).  DDS orders messages per topic only, so 
 observation can reach us after that step's odometry.  With ``observation_wait`` > 0 an
 odometry message is held (bounded, wall time) for the observation of its own stamp whenever
 the target was seen at the previous odometry's stamp, so a lockstep run no longer depends on
-delivery timing, except at a first sighting after a loss, which nothing announces.
+delivery timing, except at a first sighting after a loss, which nothing announces -- unless
+the observations are PoseArray reports at every step (``observation_type: pose_array``), an
+empty one saying "not seen": then every odometry is held for its step's report.  When the
+clock goes back (a simulator restarted, a looped bag) the run state is reset
+(:mod:`sdc_guidance.nodes.time_jump`).
 Diagnostics count the waits, those that timed out (the target was lost at that step) and,
 while waiting is on, the observations stamped no later than an odometry message already
 answered (``observations_late``; in real time that is mere sensor latency).  The decisions
