@@ -13,7 +13,8 @@ Two trackers are measured one after the other in the same run:
   tracker works through a queue of old odometry (the module constants patched in that
   process only).
 
-Usage: ``python bench/tracker_flood.py [--duration 10] [--rate 1000] [--json out.json]``.
+Usage: ``python bench/tracker_flood.py [--duration 10] [--rate 1000] [--json out.json]
+[--plot out.png]``.
 Exits non-zero if the newest tracker's p99 exceeds 50 ms or its memory grew by > 20 MB.
 """
 from __future__ import annotations
@@ -148,7 +149,32 @@ def flood(kind: str, duration: float, rate: float, env: dict, log_dir: str,
             'p50_ms': float(np.percentile(latency, 50)) if latency.size else float('nan'),
             'p99_ms': float(np.percentile(latency, 99)) if latency.size else float('nan'),
             'max_ms': float(latency.max()) if latency.size else float('nan'),
-            'rss_start_mb': rss[0], 'rss_end_mb': rss[-1], 'rss_max_mb': max(rss)}
+            'rss_start_mb': rss[0], 'rss_end_mb': rss[-1], 'rss_max_mb': max(rss),
+            'latency_ms': latency, 'rss_mb': rss}
+
+
+def plot(record: dict, path: str) -> None:
+    """Latency distribution (CDF) of both trackers and their memory over the flood."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, (ax, mem) = plt.subplots(1, 2, figsize=(10, 4))
+    for kind, label in (('newest', 'newest (qos auto, depth 5)'),
+                        ('queue', 'old: reliable, 200 deep')):
+        lat = np.sort(record[kind]['latency_ms'])
+        if lat.size:
+            ax.plot(lat, np.arange(1, lat.size + 1) / lat.size, label=label)
+        mem.plot(record[kind]['rss_mb'], marker='o', label=label)
+    ax.axvline(P99_BUDGET_MS, color='k', ls=':', label=f'{P99_BUDGET_MS:g} ms')
+    ax.set_xscale('log')
+    ax.set(xlabel='odometry to command, ms', ylabel='fraction of answered odometry',
+           title=f"{record['rate_hz']:g}-Hz odometry for {record['duration_s']:g} s")
+    mem.set(xlabel='s', ylabel='tracker RSS, MB', title='memory')
+    ax.legend()
+    mem.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def main() -> int:
@@ -156,6 +182,7 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=10.0, help='flood time, s')
     parser.add_argument('--rate', type=float, default=1000.0, help='odometry rate, Hz')
     parser.add_argument('--json', help='write the numbers here')
+    parser.add_argument('--plot', help='write the latency distribution and memory here (png)')
     args = parser.parse_args()
     env = dict(os.environ)
     env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
@@ -173,6 +200,11 @@ def main() -> int:
     record['p99_ratio_to_queue'] = new['p99_ms'] / old['p99_ms']
     print(f"p99: newest {new['p99_ms']:.1f} ms = {record['p99_ratio_to_queue']:.3f} x the "
           f"200-deep queue's {old['p99_ms']:.1f} ms (load average {record['host']['load_average_1min']:.1f})")
+    if args.plot:
+        plot(record, args.plot)
+        print(f'wrote {args.plot}')
+    for kind in ('newest', 'queue'):
+        del record[kind]['latency_ms']
     failures = []
     if not new['p99_ms'] <= P99_BUDGET_MS:
         failures.append(f"p99 {new['p99_ms']:.1f} ms > {P99_BUDGET_MS} ms")
