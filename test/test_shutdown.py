@@ -3,7 +3,8 @@
 All nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
 tracker, wind_guidance and formation_agent answer it) and ``state`` at 100 Hz; then each gets
 the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed.  The
-slow variant repeats the round; the default runs one SIGINT and one SIGTERM round.
+slow variant repeats the round eight times; the default runs one, half the nodes getting
+SIGINT, half SIGTERM.
 """
 from __future__ import annotations
 
@@ -84,8 +85,9 @@ class Flood:
         rclpy.shutdown(context=self.context)
 
 
-def _round(tmp_path, env, sig: signal.Signals, k: int) -> dict:
-    """Start every node, flood, signal them all; returns label -> (exit code, seconds, log)."""
+def _round(tmp_path, env, k: int) -> dict:
+    """Start every node, flood, signal them all (SIGINT and SIGTERM alternately, shifted by
+    ``k``); returns label -> (signal, exit code, seconds, log)."""
     flood = Flood()
     group = ProcessGroup(str(tmp_path / f'logs{k}'), env)
     results = {}
@@ -100,9 +102,10 @@ def _round(tmp_path, env, sig: signal.Signals, k: int) -> dict:
         spin_until(flood.executor, lambda: False, timeout=SETTLE_S)
         assert all(p.poll() is None for p in procs.values()), \
             {label: p.returncode for label, p in procs.items()}
-        sent = {}
-        for label, proc in procs.items():
-            proc.send_signal(sig)
+        sent, signals = {}, {}
+        for i, (label, proc) in enumerate(procs.items()):
+            signals[label] = (signal.SIGINT, signal.SIGTERM)[(i + k) % 2]
+            proc.send_signal(signals[label])
             sent[label] = time.monotonic()
         for label, proc in procs.items():
             try:
@@ -110,7 +113,7 @@ def _round(tmp_path, env, sig: signal.Signals, k: int) -> dict:
             except Exception:
                 proc.kill()
                 proc.wait()
-            results[label] = [proc.returncode, time.monotonic() - sent[label]]
+            results[label] = [signals[label], proc.returncode, time.monotonic() - sent[label]]
     finally:
         group.stop(grace=1.0)
         flood.close()
@@ -119,9 +122,9 @@ def _round(tmp_path, env, sig: signal.Signals, k: int) -> dict:
     return results
 
 
-def _check(results: dict, sig: signal.Signals) -> None:
-    print(f'{sig.name}: ' + ', '.join(f'{label} {r[1]:.2f} s' for label, r in results.items()))
-    for label, (code, seconds, log) in results.items():
+def _check(results: dict) -> None:
+    print(', '.join(f'{label} {r[0].name} {r[2]:.2f} s' for label, r in results.items()))
+    for label, (sig, code, seconds, log) in results.items():
         node = NODES[label][0]
         assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
         # the wait above polls every process in turn, so a time measured late is an upper bound
@@ -130,17 +133,15 @@ def _check(results: dict, sig: signal.Signals) -> None:
                    for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_every_node_stops_promptly_with_its_report_under_load(sig, tmp_path, ros_domain_env):
-    _check(_round(tmp_path, ros_domain_env, sig, 0), sig)
+def test_every_node_stops_promptly_with_its_report_under_load(tmp_path, ros_domain_env):
+    _check(_round(tmp_path, ros_domain_env, 0))
 
 
 @pytest.mark.slow
 def test_every_node_stops_promptly_with_its_report_under_load_repeatedly(tmp_path,
                                                                          ros_domain_env):
-    for k in range(6):
-        sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
-        _check(_round(tmp_path, ros_domain_env, sig, k), sig)
+    for k in range(8):     # each node gets SIGINT four times and SIGTERM four times
+        _check(_round(tmp_path, ros_domain_env, k))
 
 
 def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_env):
