@@ -16,7 +16,7 @@ from ros_helpers import spin_until
 from sdc_guidance.launcher import ProcessGroup, ros_args
 from sdc_guidance.models.geometry import quaternion_from_yaw
 
-RATE_HZ, DURATION_S = 20, 10.0
+RATE_HZ, DURATION_S = 20, 6.0
 
 #: The tracker's command line in the example (docs/robot.md, "A worked example").
 TRACKER_ARGS = ros_args({'stamped_cmd_vel': False}, namespace='guidance', remap={
