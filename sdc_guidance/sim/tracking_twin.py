@@ -7,7 +7,9 @@ order and through the same message round trips (stamps in integer ns, heading th
 quaternion):
 
 * the world: :class:`sdc_guidance.sim.world.TrackingWorld`, built by the simulator's own
-  :func:`sdc_guidance.nodes.simulator.build_world` parameters (here: always observed);
+  :func:`sdc_guidance.nodes.simulator.build_world` parameters (always observed, or an
+  observation process of :mod:`sdc_guidance.sim.observation` when the tracker takes the
+  simulator's per-step PoseArray reports: ``test/test_dds_observation_loss_twin.py``);
 * the tracker: the node's own
   :class:`~sdc_guidance.policy.tracking_controller.TrackingController` (law, update schedule
   and, for ``self_triggered``, the §3.4 rule
