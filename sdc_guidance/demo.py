@@ -16,7 +16,8 @@ from sdc_guidance import strict_json
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, ODOM, RECORDED_RUN_SIMULATOR,
+from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, ODOM, RECORDED_FORMATION_AGENT,
+                                   RECORDED_RUN_SIMULATOR,
                                    RECORDED_RUN_TRACKER, TRACKING_TOPICS, formation_topics,
                                    recorded_formation_simulator)
 from sdc_guidance.domain import RunWatch
@@ -223,7 +224,7 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
             group.start('formation_agent', ros_args(
                 {'mode': mode, 'neighbours': [names[j] for j in others],
                  'nominal_distances': [float(D[i, j]) for j in others], 'use_sim_time': True,
-                 'transient_local': True, 'publish_path': False}, namespace=a), name=a)
+                 **RECORDED_FORMATION_AGENT, 'publish_path': False}, namespace=a), name=a)
         sim = group.start('team_simulator', ros_args(
             {'agents': agents, 'duration': float(duration), 'seed': seed,
              **recorded_formation_simulator(agents)}))

@@ -11,6 +11,13 @@ from enum import Enum
 from typing import Iterable, Optional
 
 
+#: A clock this many s behind the last accepted sample of an input went back: a simulator
+#: reset, a looped bag, a second scenario, which starts a new run.  Samples cannot be stamped
+#: more than ``max_future`` (1 s) ahead of the clock, so a run never looks like this by itself;
+#: a single late sample is out of order or stale and never resets anything.
+BACKWARD_JUMP = 1.0
+
+
 class Rejection(str, Enum):
     NOT_FINITE = 'not_finite'
     STALE = 'stale'
@@ -42,6 +49,15 @@ class InputGate:
     last_stamp: Optional[float] = None
     accepted: int = 0
     rejected: Counter = field(default_factory=Counter)
+
+    def ahead_of(self, now: float) -> bool:
+        """Whether the last accepted sample is stamped more than :data:`BACKWARD_JUMP` after
+        ``now`` (s): the clock jumped back behind this input's run."""
+        return self.last_stamp is not None and self.last_stamp > now + BACKWARD_JUMP
+
+    def reset(self) -> None:
+        """Start a new run: forget the last stamp (the counts stay, they are the node's)."""
+        self.last_stamp = None
 
     def check(self, stamp: float, values: Iterable[float], now: float,
               frame_id: Optional[str] = None) -> Optional[Rejection]:

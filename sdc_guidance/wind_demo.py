@@ -11,7 +11,8 @@ import numpy as np
 
 from sdc_guidance import strict_json
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.contract import CMD_VEL, ODOM, RECORDED_WIND_SIMULATOR, WIND_TOPICS
+from sdc_guidance.contract import (CMD_VEL, ODOM, RECORDED_WIND_GUIDANCE, RECORDED_WIND_SIMULATOR,
+                                   WIND_TOPICS)
 from sdc_guidance.demo import isolated_environment, published_counts, write_node_parameters
 from sdc_guidance.domain import RunWatch
 from sdc_guidance.launcher import ProcessGroup, finish_recorded_run, ros_args, wait_for_file
@@ -41,7 +42,7 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
     sim_params = {'duration': float(duration), **RECORDED_WIND_SIMULATOR, **sim}
     guidance_file = write_node_parameters(
         os.path.join(run_dir, 'wind_guidance_parameters.yaml'),
-        {'use_sim_time': True, 'transient_local': True, **guidance})
+        {'use_sim_time': True, **RECORDED_WIND_GUIDANCE, **guidance})
     env = isolated_environment(domain_id)
     group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
     with group, RunWatch(env, WIND_TOPICS, duration, 'wind demo') as watch:

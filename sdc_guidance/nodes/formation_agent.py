@@ -41,8 +41,10 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_ve
                                          odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
 
@@ -85,6 +87,7 @@ PARAMETERS = (
          read_only=True),
     Spec('publish_path', True, 'publish the predicted smoothed trajectory as markers'),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+    qos_spec(),
 )
 
 READY_TOPIC = 'formation_agent/ready'
@@ -139,7 +142,7 @@ class FormationAgentNode(ManagedNode):
             # now, before any subscription or the ready signal, so no command is late for it
             self.warm_up()
 
-        qos = contract_qos()
+        qos = input_qos(p['qos'])
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
                                                        contract_qos(p['transient_local']))
@@ -148,7 +151,8 @@ class FormationAgentNode(ManagedNode):
         frame = p['frame_id']
         self.own_gate = InputGate('odom', p['max_odom_age'], frame)
         self.gates = {n: InputGate(f'{n}_odom', p['max_odom_age'], frame) for n in self.neighbours}
-        self.inputs = [self.create_subscription(Odometry, contract.ODOM, self.on_own_odom, qos)]
+        self.inputs = [self.create_subscription(Odometry, contract.ODOM, self.on_own_odom,
+                                                input_qos(p['qos'], newest=True))]
         self.inputs += [self.create_subscription(Odometry, f'/{n}/{contract.ODOM}',
                                                  partial(self.on_neighbour_odom, n), qos)
                         for n in self.neighbours]
@@ -165,6 +169,8 @@ class FormationAgentNode(ManagedNode):
         self.solve_ms = []
         self.last = {'formation_error': math.nan, 'in_formation': False, 'horizon': math.nan,
                      'omega': 0.0, 'a': 0.0}
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         self.get_logger().info(f'{p["mode"]} formation agent observing {self.neighbours} at '
                                f'{self.delta.tolist()} m')
 
@@ -197,10 +203,31 @@ class FormationAgentNode(ManagedNode):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind any input, own
+        or a neighbour's (called by the clock's jump callback and before each input)."""
+        now = self.now_seconds() if now is None else now
+        if any(g.ahead_of(now) for g in (self.own_gate, *self.gates.values())):
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a team simulator restarted): forget the run so far -- input gates,
+        own and neighbour states (the neighbour buffers), the pending step."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        for gate in (self.own_gate, *self.gates.values()):
+            gate.reset()
+        self.own = self.pending_since = None
+        self.answered = -math.inf
+        self.states = {}
+        self.dropped = set()
+
     def _accept(self, gate: InputGate, msg: Odometry):
         x, y, yaw, v = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
-        if gate.check(stamp, (x, y, yaw, v), self.now_seconds(), msg.header.frame_id) is None:
+        if gate.check(stamp, (x, y, yaw, v), self.follow_clock(), msg.header.frame_id) is None:
             return stamp, x, y, yaw, v
         return None
 
@@ -329,7 +356,7 @@ class FormationAgentNode(ManagedNode):
         if self.solve_ms:
             values.update(solve_ms_p50=float(np.median(self.solve_ms)),
                           solve_ms_max=float(np.max(self.solve_ms)))
-        values.update(self.own_gate.report())
+        values.update(self.own_gate.report(), time_resets=self.time_resets)
         for gate in self.gates.values():
             values.update(gate.report())
         message = 'in formation' if self.last['in_formation'] else 'forming'
@@ -343,7 +370,8 @@ class FormationAgentNode(ManagedNode):
         if not hasattr(self, 'own_gate'):
             return 'never configured'
         dropped = sum(sum(g.rejected.values()) for g in [self.own_gate, *self.gates.values()])
-        return f'published {self.commands_sent} commands, dropped {dropped} inputs'
+        return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
+                f'time_resets={self.time_resets}')
 
 
 def main(args=None) -> int:

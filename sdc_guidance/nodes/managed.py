@@ -141,6 +141,11 @@ class ManagedNode(LifecycleNode):
                 else:
                     self.destroy_guard_condition(entity)
         self._owned = None
+        # the clock's jump callback (nodes.time_jump) is not an entity of the node
+        jumps = getattr(self, 'clock_jumps', None)
+        if jumps is not None:
+            jumps.unregister()
+            self.clock_jumps = None
         self.active = self.configured = False
         self.release_resources()
 

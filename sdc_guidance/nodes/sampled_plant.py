@@ -42,7 +42,8 @@ from sdc_guidance import contract
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
-from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.qos import input_qos, qos_spec
+from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
@@ -82,6 +83,7 @@ PARAMETERS = (
          'controller must publish them transient-local)', read_only=True),
     Spec('frame_id', '', 'header.frame_id of the published state', read_only=True),
     Spec('seed', 1, 'random seed (initial direction, Wiener increments)', low=0, read_only=True),
+    qos_spec(),
 )
 
 
@@ -108,7 +110,7 @@ class SampledPlantNode(Node):
         self._end_ns = int(round(p['duration'] * 1e9))
 
         qos = contract_qos()
-        in_qos = contract_qos(p['transient_local'])
+        in_qos = input_qos(p['qos'], p['transient_local'])
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.state_pub = self.create_publisher(JointState, contract.STATE, qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
@@ -117,7 +119,7 @@ class SampledPlantNode(Node):
         self.schedule_sub = self.create_subscription(Time, 'self_trigger/next_update',
                                                      self.on_schedule, in_qos)
         self.request_sub = self.create_subscription(Empty, contract.SAMPLE_REQUEST,
-                                                    self.on_request, qos)
+                                                    self.on_request, input_qos(p['qos']))
         self.start_gate = StartGate(
             self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
             {contract.CLOCK: self.clock_pub, contract.STATE: self.state_pub},
@@ -129,10 +131,14 @@ class SampledPlantNode(Node):
         self.requested = False
         self.counts = {'samples': 0, 'controls': 0, 'requests': 0, 'lockstep_timeouts': 0,
                        'controls_dropped_not_finite': 0, 'controls_dropped_bad_shape': 0,
-                       'controls_dropped_stale': 0}
+                       'controls_dropped_stale': 0, 'inputs_dropped_earlier_run': 0}
+        self.run_start_ns = None      # wall time the run started (system clock), ns
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_control(self, msg: JointState) -> None:
+    def on_control(self, msg: JointState, info) -> None:
+        if earlier_run(info, self.run_start_ns):
+            self.counts['inputs_dropped_earlier_run'] += 1
+            return
         values = tuple(msg.effort)
         if len(values) != len(self.example.input_names):
             self.counts['controls_dropped_bad_shape'] += 1
@@ -149,7 +155,12 @@ class SampledPlantNode(Node):
         self.answered = True
         self.counts['controls'] += 1
 
-    def on_schedule(self, msg: Time) -> None:
+    def on_schedule(self, msg: Time, info) -> None:
+        # a schedule carries no stamp: one from a transient-local history of an earlier run
+        # is told apart by when it was written
+        if earlier_run(info, self.run_start_ns):
+            self.counts['inputs_dropped_earlier_run'] += 1
+            return
         t = msg.sec * _NS + msg.nanosec
         if self.sample_ns is not None and t > self.sample_ns:
             self.schedule_ns = t
@@ -202,6 +213,7 @@ class SampledPlantNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
+        self.run_start_ns = time.time_ns()
         self.get_logger().info(f'{p["system"]} plant, |x(0)| = '
                                f'{np.linalg.norm(self.plant.state):.4g}, {p["duration"]:g} s, '
                                f'step {p["step"]:g} s')

@@ -45,8 +45,10 @@ from sdc_guidance.input_gate import InputGate
 from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, stamp_to_seconds
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec, use_sim_time_read_only
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.trigger.analytic import TriggerParams
 from sdc_guidance.trigger.examples import EXAMPLES, example
 from sdc_guidance.trigger.solver import InterExecutionRule
@@ -83,6 +85,7 @@ PARAMETERS = (
          'transient-local, so a recorder matched late still gets them', read_only=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s (node clock)', low=0.0,
          low_open=True),
+    qos_spec(),
 )
 
 
@@ -138,7 +141,7 @@ class SelfTriggerNode(ManagedNode):
         self.example, self.rule_params, self.rule = build_rule(p)
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
 
-        qos = contract_qos()
+        qos = input_qos(p['qos'])
         out_qos = contract_qos(p['transient_local'])
         self.control_pub = self.create_lifecycle_publisher(JointState, contract.CONTROL, out_qos)
         self.schedule_pub = self.create_lifecycle_publisher(Time, contract.NEXT_UPDATE, out_qos)
@@ -147,7 +150,8 @@ class SelfTriggerNode(ManagedNode):
         self.request_pub = self.create_lifecycle_publisher(Empty, contract.SAMPLE_REQUEST,
                                                            out_qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state, qos)
+        self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state,
+                                                  input_qos(p['qos'], newest=True))
         if self.sim_time:
             # request on sim time: compare the schedule with /clock itself, in one callback
             self.create_subscription(ClockMsg, contract.CLOCK, self.on_clock, qos)
@@ -164,6 +168,8 @@ class SelfTriggerNode(ManagedNode):
         self.requests = 0
         self.taus = []                 # every scheduled tau_i, s
         self.first_stamp = self.last_stamp = math.nan
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         self.get_logger().info(
             f"{p['system']} system, rule {p['rule']} ({p['placement']}): K = "
             f'{self.rule_params.K:g}, L_m = {self.rule_params.L_m:g}, theta = '
@@ -203,6 +209,28 @@ class SelfTriggerNode(ManagedNode):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind the samples
+        (called by the clock's jump callback and before each sample is admitted)."""
+        now = self.now_seconds() if now is None else now
+        if self.gate.ahead_of(now):
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a plant restarted): forget the run so far -- the input gate and
+        the scheduled request (it would fire only at the old run's time)."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        self.gate.reset()
+        self.request_at_ns = None
+        if self.request_timer is not None:
+            self.request_timer.cancel()
+            self.destroy_timer(self.request_timer)
+            self.request_timer = None
+        self.first_stamp = self.last_stamp = math.nan
+
     # ---- samples ---------------------------------------------------------------------------------
     def on_state(self, msg: JointState) -> None:
         if self.withhold():
@@ -215,7 +243,7 @@ class SelfTriggerNode(ManagedNode):
             self.dropped_shape += 1
             self.request_sample()      # ask again rather than stall the loop
             return
-        if self.gate.check(stamp, values, self.now_seconds(), msg.header.frame_id) is not None:
+        if self.gate.check(stamp, values, self.follow_clock(), msg.header.frame_id) is not None:
             self.request_sample()
             return
         x = np.asarray(values, dtype=float)
@@ -289,7 +317,7 @@ class SelfTriggerNode(ManagedNode):
         level = DiagnosticStatus.OK if dropped == 0 else DiagnosticStatus.WARN
         values = {'system': self.params['system'], 'rule': self.params['rule'],
                   'placement': self.params['placement'], **self.tau_summary(),
-                  'state_dropped_bad_shape': self.dropped_shape}
+                  'state_dropped_bad_shape': self.dropped_shape, 'time_resets': self.time_resets}
         values.update(self.gate.report())
         self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: self-trigger',
@@ -301,7 +329,8 @@ class SelfTriggerNode(ManagedNode):
             return 'never configured'
         s = self.tau_summary()
         dropped = sum(self.gate.rejected.values()) + self.dropped_shape
-        text = f"{s['updates']} updates, {s['requests']} requests, dropped {dropped} samples"
+        text = (f"{s['updates']} updates, {s['requests']} requests, dropped {dropped} samples, "
+                f'time_resets={self.time_resets}')
         if 'tau_mean' in s:
             text += f", tau mean {s['tau_mean']:.6g} s, min {s['tau_min']:.6g} s"
         return text

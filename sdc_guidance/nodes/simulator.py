@@ -1,7 +1,8 @@
 """`simulator` node: a Dubins vehicle and a moving target, for closing the loop over ROS.
 
 Publishes   /clock, odom (nav_msgs/Odometry), target/ground_truth (PointStamped, always),
-            target/observation (PointStamped, only while the target is seen), /diagnostics
+            target/observation (PointStamped, only while the target is seen; or PoseStamped,
+            or a PoseArray at every step, empty while unseen: ``observation_type``), /diagnostics
 Subscribes  cmd_vel (geometry_msgs/TwistStamped, or Twist)
 
 Lockstep mode (default): after publishing the state at t_k it waits (wall-time bounded) for the
@@ -17,7 +18,8 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (Pose, PointStamped, PoseArray, PoseStamped, Twist, TwistStamped,
+                               Vector3Stamped)
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -28,10 +30,10 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_od
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
-from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.qos import input_qos, qos_spec
+from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
-from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
-                                          ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.observation import OBSERVATION_PROCESSES, observation_process
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.wind_world import WindWorld
 from sdc_guidance.sim.world import TrackingWorld
@@ -73,7 +75,7 @@ PARAMETERS = (
     Spec('target_noise', 5.0, 'Brownian target noise sigma, m/sqrt(s)', low=0.0, read_only=True),
     Spec('target_speed', 4.0, 'sinusoidal target speed, m/s', low=0.0, read_only=True),
     Spec('observation', 'always', "observation process; 'once' = seen at t = 0 only",
-         choices=('always', 'exponential', 'alternating', 'once'), read_only=True),
+         choices=OBSERVATION_PROCESSES, read_only=True),
     Spec('loss_rate', 0.01, 'lambda_12: rate of losing the target, 1/s', low=0.0, read_only=True),
     Spec('recovery_rate', 0.1, 'lambda_21: rate of finding it again, 1/s', low=0.0,
          low_open=True, read_only=True),
@@ -96,6 +98,12 @@ PARAMETERS = (
          read_only=True),
     Spec('stop_at_goal', True, 'wind scenario: end the run when the vehicle enters the disc',
          read_only=True),
+    Spec('observation_type', 'point', "message type of target/observation: 'point' "
+         "(PointStamped) or 'pose' (PoseStamped), published while the target is seen; "
+         "'pose_array' (PoseArray) at every step, empty while it is not (a lockstep tracker "
+         'then knows at every step whether to wait)', choices=('point', 'pose', 'pose_array'),
+         read_only=True),
+    qos_spec(),
 )
 
 
@@ -113,15 +121,11 @@ def build_world(p: dict) -> TrackingWorld | WindWorld:
     targets = {'brownian': lambda: BrownianTarget(p['target_noise']),
                'sinusoidal': lambda: SinusoidalTarget(speed=p['target_speed']),
                'stationary': StationaryTarget}
-    observations = {'always': AlwaysObserved,
-                    'exponential': lambda: ExponentialObservation(p['loss_rate'],
-                                                                  p['recovery_rate']),
-                    'alternating': lambda: AlternatingObservation(p['seen_duration'],
-                                                                  p['unseen_duration']),
-                    'once': ObservedOnlyAtStart}
     return TrackingWorld(speed=p['speed'], max_turn_rate=p['max_turn_rate'],
                          target_model=targets[p['target_model']](),
-                         observation=observations[p['observation']](), seed=p['seed'],
+                         observation=observation_process(
+                             p['observation'], p['loss_rate'], p['recovery_rate'],
+                             p['seen_duration'], p['unseen_duration']), seed=p['seed'],
                          vehicle_x=p['vehicle_x'], vehicle_y=p['vehicle_y'],
                          heading=p['vehicle_heading'])
 
@@ -143,7 +147,9 @@ class SimulatorNode(Node):
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.odom_pub = self.create_publisher(Odometry, contract.ODOM, qos)
         self.truth_pub = self.create_publisher(PointStamped, contract.GROUND_TRUTH, qos)
-        self.obs_pub = self.create_publisher(PointStamped, contract.OBSERVATION, qos)
+        self.obs_pub = self.create_publisher(
+            {'point': PointStamped, 'pose': PoseStamped, 'pose_array': PoseArray}[
+                p['observation_type']], contract.OBSERVATION, qos)
         self.wind_scenario = isinstance(self.world, WindWorld)
         if self.wind_scenario:
             # the goal is latched: a controller started later still learns it
@@ -153,7 +159,7 @@ class SimulatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
-                                                contract_qos(p['transient_local']))
+                                                input_qos(p['qos'], p['transient_local']))
         own = {contract.CLOCK: self.clock_pub, contract.ODOM: self.odom_pub,
                contract.GROUND_TRUTH: self.truth_pub, contract.OBSERVATION: self.obs_pub}
         if self.wind_scenario:
@@ -163,16 +169,20 @@ class SimulatorNode(Node):
             self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
             own, {'cmd_vel': self.cmd_sub} if p['lockstep'] else {}, p['start_triggers'])
 
+        self.run_start_ns = None          # wall time the run started (system clock), ns
         self.turn_rate = 0.0              # held command, rad/s
         self.command_stamp = -math.inf    # stamp of the last accepted command, s
         self.fresh_command = False
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'commands_dropped_not_finite': 0, 'commands_dropped_out_of_order': 0,
-                       'commands_dropped_wrong_frame': 0,
+                       'commands_dropped_wrong_frame': 0, 'commands_dropped_earlier_run': 0,
                        'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
-    def on_command(self, msg) -> None:
+    def on_command(self, msg, info) -> None:
+        if earlier_run(info, self.run_start_ns):
+            self.counts['commands_dropped_earlier_run'] += 1
+            return
         stamped = isinstance(msg, TwistStamped)
         twist = msg.twist if stamped else msg
         u = twist.angular.z
@@ -183,6 +193,9 @@ class SimulatorNode(Node):
             self.counts['commands_dropped_wrong_frame'] += 1
             return
         stamp = stamp_to_seconds(msg.header.stamp) if stamped else self.world.time
+        if stamped and stamp > self.world.time + 1e-9:
+            self.counts['commands_dropped_earlier_run'] += 1   # answers no state of this run
+            return
         if stamped and stamp < self.command_stamp:
             self.counts['commands_dropped_out_of_order'] += 1
             return
@@ -206,8 +219,15 @@ class SimulatorNode(Node):
         truth.header.stamp, truth.header.frame_id = stamp, p['frame_id']
         truth.point.x, truth.point.y = w.target_x, w.target_y
         self.truth_pub.publish(truth)
-        if w.seen:
-            self.obs_pub.publish(truth)
+        kind = p['observation_type']
+        if kind == 'pose_array':
+            seen = PoseArray(header=truth.header)
+            if w.seen:
+                seen.poses = [_pose(truth)]
+            self.obs_pub.publish(seen)
+        elif w.seen:
+            self.obs_pub.publish(truth if kind == 'point' else
+                                 PoseStamped(header=truth.header, pose=_pose(truth)))
         # odometry last: the tracker answers each odometry message
         self.odom_pub.publish(make_odometry(stamp, p['frame_id'], p['child_frame_id'],
                                             w.vehicle_x, w.vehicle_y, w.heading, p['speed'],
@@ -247,6 +267,7 @@ class SimulatorNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
+        self.run_start_ns = time.time_ns()
         scenario = (f'wind {p["wind_model"]}, goal ({p["goal_x"]:g}, {p["goal_y"]:g})'
                     if self.wind_scenario else
                     f'target {p["target_model"]}, observation {p["observation"]}')
@@ -298,6 +319,13 @@ class SimulatorNode(Node):
             report += f', arrival_time={arrival:.3f}' if arrival is not None else \
                 ', arrival_time=none'
         return report
+
+
+def _pose(point: PointStamped) -> Pose:
+    """The target's pose: its position, identity orientation (a point target has none)."""
+    pose = Pose()
+    pose.position.x, pose.position.y = point.point.x, point.point.y
+    return pose
 
 
 def main(args=None) -> int:

@@ -1,6 +1,7 @@
 """`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (seed ch. 4).
 
-Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped)
+Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped, or
+            PoseStamped, or a detector's PoseArray: ``observation_type``); QoS: ``qos``
 Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
             tracker/ready (std_msgs/Bool, latched: True once odom and target/observation are
             matched with a publisher), ~/markers (visualization_msgs/MarkerArray: last-seen
@@ -11,7 +12,11 @@ lockstep waits for exactly that stamp).  DDS orders messages per topic only, so 
 observation can reach us after that step's odometry.  With ``observation_wait`` > 0 an
 odometry message is held (bounded, wall time) for the observation of its own stamp whenever
 the target was seen at the previous odometry's stamp, so a lockstep run no longer depends on
-delivery timing, except at a first sighting after a loss, which nothing announces.
+delivery timing, except at a first sighting after a loss, which nothing announces -- unless
+the observations are PoseArray reports at every step (``observation_type: pose_array``), an
+empty one saying "not seen": then every odometry is held for its step's report.  When the
+clock goes back (a simulator restarted, a looped bag) the run state is reset
+(:mod:`sdc_guidance.nodes.time_jump`).
 Diagnostics count the waits, those that timed out (the target was lost at that step) and,
 while waiting is on, the observations stamped no later than an odometry message already
 answered (``observations_late``; in real time that is mere sensor latency).  The decisions
@@ -48,7 +53,7 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from visualization_msgs.msg import MarkerArray
@@ -62,13 +67,20 @@ from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
 from sdc_guidance.trigger.schedule import UPDATE_RULES
+
+#: target/observation message types (the ``observation_type`` parameter of tracker and
+#: simulator).
+OBSERVATION_TYPES = ('point', 'pose', 'pose_array')
+_OBSERVATION_MSGS = {'point': PointStamped, 'pose': PoseStamped, 'pose_array': PoseArray}
 
 PARAMETERS = (
     Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
@@ -115,6 +127,12 @@ PARAMETERS = (
          'observation of the same stamp when the target was seen at the previous odometry '
          "stamp (lockstep simulation: DDS orders messages per topic only); keep it below the "
          "simulator's lockstep_timeout; 0 = answer at once (real vehicles)", low=0.0),
+    Spec('observation_type', 'point', "message type of target/observation: 'point' "
+         "(geometry_msgs/PointStamped, sent only when the target is seen), 'pose' "
+         "(geometry_msgs/PoseStamped, likewise) or 'pose_array' (geometry_msgs/PoseArray, a "
+         "detector's output: sent at every step, no pose = not seen at that stamp, several = "
+         'the first is taken)', choices=OBSERVATION_TYPES, read_only=True),
+    qos_spec(),
 )
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
@@ -149,7 +167,7 @@ class TrackerNode(ManagedNode):
             waiting_turn_rate=min(p['speed'] / p['nominal_distance'], p['max_turn_rate']),
             max_update_interval=p['max_update_interval'])
 
-        qos = contract_qos()
+        qos = input_qos(self.params['qos'])
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_lifecycle_publisher(
             cmd_type, contract.CMD_VEL, contract_qos(self.params['transient_local']))
@@ -157,8 +175,10 @@ class TrackerNode(ManagedNode):
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [
-            self.create_subscription(PointStamped, contract.OBSERVATION, self.on_observation, qos),
-            self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos)]
+            self.create_subscription(_OBSERVATION_MSGS[self.params['observation_type']],
+                                     contract.OBSERVATION, self.on_observation, qos),
+            self.create_subscription(Odometry, contract.ODOM, self.on_odom,
+                                     input_qos(self.params['qos'], newest=True))]
         self.diag_timer = self.create_timer(self.params['diagnostics_period'],
                                             self.publish_diagnostics)
         # one-shot: started when an odometry message is held, cancelled when it is answered;
@@ -174,10 +194,13 @@ class TrackerNode(ManagedNode):
         self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
         self.commands_sent = 0
         self.pending = None           # held odometry: (message, stamp, pose, tau-clock time)
+        self.announced = None         # stamp of the last admitted pose_array (seen or not), s
         self.answered = -math.inf     # stamp of the last odometry answered, s
         self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
                       'observations_late': 0}
         self.latency = deque(maxlen=2000)
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         loss = (f'anticipating observation loss up to tau = {self.law.tau_max:g} s'
                 if self.law.anticipates_loss else 'holding the last observation when lost')
         self.get_logger().info(
@@ -278,13 +301,46 @@ class TrackerNode(ManagedNode):
         return stamp_to_seconds(stamp) if self.params['tau_clock'] == 'stamps' else \
             self.now_seconds()
 
-    def on_observation(self, msg: PointStamped) -> None:
-        p = msg.point
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind the inputs
+        (called by the clock's jump callback and before each input is admitted, so a jump
+        the callback did not report is caught at the next input)."""
+        now = self.now_seconds() if now is None else now
+        if self.odom_gate.ahead_of(now) or self.observation_gate.ahead_of(now):
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a simulator reset, a looped bag): forget the run so far -- input
+        gates, last sighting and tau, schedule, held command and held odometry."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        self.odom_gate.reset()
+        self.observation_gate.reset()
+        self.controller.reset()
+        if self.wait_timer is not None:
+            self.wait_timer.cancel()
+        self.pending = None
+        self.announced = None
+        self.answered = -math.inf
+
+    def on_observation(self, msg) -> None:
+        """A sighting (PointStamped, PoseStamped) or a detector's report (PoseArray: no pose =
+        not seen at its stamp; the first of several)."""
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.observation_gate.check(stamp, (p.x, p.y, p.z), self.now_seconds(),
+        now = self.follow_clock()
+        if isinstance(msg, PoseArray):
+            p = msg.poses[0].position if msg.poses else None
+        else:
+            p = msg.point if isinstance(msg, PointStamped) else msg.pose.position
+        if self.observation_gate.check(stamp, (p.x, p.y, p.z) if p is not None else (), now,
                                        msg.header.frame_id) is not None:
             return
-        self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
+        if isinstance(msg, PoseArray):
+            self.announced = stamp
+        if p is not None:
+            self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
         if self.params['observation_wait'] > 0 and stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
@@ -294,9 +350,9 @@ class TrackerNode(ManagedNode):
         start = time.perf_counter()
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
+        clock = self.follow_clock()            # first: it may start a new run
         previous = self.odom_gate.last_stamp   # before this message
-        if self.odom_gate.check(stamp, (x, y, yaw),
-                                self.now_seconds(), msg.header.frame_id) is not None:
+        if self.odom_gate.check(stamp, (x, y, yaw), clock, msg.header.frame_id) is not None:
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
             self.release()
@@ -313,9 +369,13 @@ class TrackerNode(ManagedNode):
         """Whether to hold the odometry stamped ``stamp`` for its observation: waiting is on
         and the target was seen at the previous odometry's stamp ``previous`` but not yet at
         this one."""
+        if self.params['observation_wait'] <= 0:
+            return False
+        if self.params['observation_type'] == 'pose_array':
+            # every stamp is announced, seen or not: wait for this one's, first sighting too
+            return self.announced is None or self.announced < stamp
         seen = self.observation_gate.last_stamp
-        return (self.params['observation_wait'] > 0 and previous is not None
-                and seen is not None and previous <= seen < stamp)
+        return previous is not None and seen is not None and previous <= seen < stamp
 
     def on_wait_timer(self) -> None:
         self.wait_timer.cancel()
@@ -360,7 +420,8 @@ class TrackerNode(ManagedNode):
         values = {'regime': regime, 'r': r, 'phi': phi, 'tau': tau,
                   'target': observation_state(tau, self.params['lost_after'],
                                               self.law.anticipates_loss),
-                  'commands_sent': self.commands_sent, 'policy_table': self.table_path,
+                  'commands_sent': self.commands_sent, 'time_resets': self.time_resets,
+                  'policy_table': self.table_path,
                   'interpolation': self.params['interpolation'],
                   'update_rule': self.params['update_rule'],
                   'command_updates': schedule.updates,
@@ -391,6 +452,7 @@ class TrackerNode(ManagedNode):
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
                 f'{schedule.updates} command updates '
                 f'({schedule.updates_per_second:.3f} per second), '
+                f'time_resets={self.time_resets}, '
                 + ', '.join(f'{k}={v}' for k, v in self.waits.items()))
 
 

@@ -36,11 +36,13 @@ from sdc_guidance.models.wind import relative_state
 from sdc_guidance.nodes.markers import SEEN, circle_marker, point_marker
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
-                                         ready_signal_qos, stamp_to_seconds)
+                                         stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
+from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
 
@@ -75,6 +77,7 @@ PARAMETERS = (
          low_open=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics and ~/markers, s', low=0.0,
          low_open=True),
+    qos_spec(),
 )
 
 TABLE_MODEL = {'w1': 'wind_w1', 'w2': 'wind_w2'}
@@ -144,19 +147,21 @@ class WindGuidanceNode(ManagedNode):
         self.law = build_law(p)
         self.needs_wind = getattr(self.law, 'ndim', 2) == 3
 
-        qos = contract_qos()
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
                                                        contract_qos(p['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
-        self.inputs = [self.create_subscription(PointStamped, contract.GOAL, self.on_goal,
-                                                ready_signal_qos())]
+        # the goal is latched (transient-local), unless best effort, which gets no history
+        self.inputs = [self.create_subscription(
+            PointStamped, contract.GOAL, self.on_goal,
+            input_qos(p['qos'], transient_local=p['qos'] != 'best_effort'))]
         self.wind_sub = None
         if self.needs_wind:
             self.inputs.append(self.subscribe_wind())
         # odometry last: when inputs are ready together the older subscriptions go first
-        self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom, qos))
+        self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom,
+                                                    input_qos(p['qos'], newest=True)))
         self.ready = ReadySignal(self, contract.WIND_GUIDANCE_READY,
                                  inputs_matched(self.inputs))
         self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
@@ -175,12 +180,14 @@ class WindGuidanceNode(ManagedNode):
         self.commands_sent = 0
         self.arrived_at = None
         self.last_solve_ms = math.nan
+        self.time_resets = 0
+        self.clock_jumps = watch_backward_jumps(self, self.follow_clock)
         self.get_logger().info(f"wind guidance with law {p['law']}"
                                + (f" ({p['wind_model']} table)" if p['law'] == 'table' else ''))
 
     def subscribe_wind(self):
         self.wind_sub = self.create_subscription(Vector3Stamped, contract.WIND, self.on_wind,
-                                                 contract_qos())
+                                                 input_qos(self.params['qos']))
         return self.wind_sub
 
     def start_command_timer(self) -> None:
@@ -246,6 +253,26 @@ class WindGuidanceNode(ManagedNode):
     def now_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def follow_clock(self, now: float | None = None) -> float:
+        """Now on the node clock, s; a new run if the clock went back behind the inputs
+        (called by the clock's jump callback and before each input is admitted)."""
+        now = self.now_seconds() if now is None else now
+        if self.odom_gate.ahead_of(now) or self.wind_gate.ahead_of(now):
+            self.reset_run(f'clock went back to {now:.3f} s')
+        return now
+
+    def reset_run(self, reason: str) -> None:
+        """Time went back (a simulator reset, a looped bag): forget the run so far -- input
+        gates, pose, wind estimate and arrival; the goal (latched) stays."""
+        self.time_resets += 1
+        self.get_logger().warn(f'{reason}: new run, run state reset '
+                               f'({self.time_resets} time resets)')
+        for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
+            gate.reset()
+        self.wind_direction, self.wind_stamp = None, -math.inf
+        self.pose = self.state = None
+        self.arrived_at = None
+
     def on_goal(self, msg: PointStamped) -> None:
         g = msg.point
         # a goal may be re-sent with an old stamp (latched): only values and frame are checked
@@ -258,14 +285,14 @@ class WindGuidanceNode(ManagedNode):
     def on_wind(self, msg: Vector3Stamped) -> None:
         v = msg.vector
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.now_seconds(),
+        if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.follow_clock(),
                                 msg.header.frame_id) is None and (v.x or v.y):
             self.wind_direction, self.wind_stamp = math.atan2(v.y, v.x), stamp
 
     def on_odom(self, msg: Odometry) -> None:
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
-        if self.odom_gate.check(stamp, (x, y, yaw), self.now_seconds(),
+        if self.odom_gate.check(stamp, (x, y, yaw), self.follow_clock(),
                                 msg.header.frame_id) is not None:
             return
         self.pose = (msg.header.stamp, x, y, yaw, msg.child_frame_id)
@@ -328,7 +355,7 @@ class WindGuidanceNode(ManagedNode):
         stamp = self.get_clock().now().to_msg()
         arrived = self.arrived_at is not None
         distance = self.state[0] if self.state is not None else math.nan
-        values = {'law': self.params['law'], 'regime': self.regime,
+        values = {'law': self.params['law'], 'regime': self.regime, 'time_resets': self.time_resets,
                   'distance_to_goal': distance, 'arrived': arrived,
                   'arrival_time': self.arrived_at if arrived else math.nan,
                   'time_to_go_estimate': self.time_to_go(),
@@ -355,7 +382,7 @@ class WindGuidanceNode(ManagedNode):
                       (self.odom_gate, self.goal_gate, self.wind_gate))
         arrival = f'{self.arrived_at:.3f}' if self.arrived_at is not None else 'none'
         return f'published {self.commands_sent} commands, dropped {dropped} inputs, ' \
-               f'arrival_time={arrival}'
+               f'arrival_time={arrival}, time_resets={self.time_resets}'
 
 
 def main(args=None) -> int:
