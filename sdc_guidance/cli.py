@@ -334,11 +334,8 @@ def _replay(args: argparse.Namespace) -> int:
                         ('clock_frequency', args.clock),
                         ('playback_until_sec', args.playback_until_sec),
                         ('playback_until_nsec', args.playback_until_nsec)):
-        if value is None:
-            continue
-        # a regex or path could read as YAML (e.g. '[ab].*' as a list): pass it quoted
-        params[name] = "'" + value.replace("'", "''") + "'" \
-            if isinstance(value, str) and value else value
+        if value is not None:
+            params[name] = value     # ros_args quotes a regex or path that reads as YAML
     return replay_main(ros_args(params) + list(args.ros_args or []))
 
 

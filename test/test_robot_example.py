@@ -9,11 +9,13 @@ import pytest
 import rclpy
 from geometry_msgs.msg import PointStamped, Twist
 from nav_msgs.msg import Odometry
+from std_msgs.msg import Bool
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from ros_helpers import spin_until
 from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.models.geometry import quaternion_from_yaw
 
 RATE_HZ, DURATION_S = 20, 6.0
@@ -39,6 +41,12 @@ def test_a_foreign_stack_gets_a_command_for_its_odometry(qos, tmp_path, ros_doma
     target = robot.create_publisher(PointStamped, '/perception/target', QOS[qos])
     commands = []
     cmd = robot.create_subscription(Twist, 'cmd_vel', commands.append, QOS[qos])
+    # the tracker's latched ready: True once it has matched our publishers.  Matching is
+    # seen on each side separately; samples of a writer the reader does not know yet are
+    # lost (2 of the first odometry messages in one run that waited on our side only)
+    ready = []
+    robot.create_subscription(Bool, '/guidance/tracker/ready', lambda m: ready.append(m.data),
+                              ready_signal_qos())
     group = ProcessGroup(str(tmp_path / 'logs'), ros_domain_env)
     try:
         with group:
@@ -46,7 +54,8 @@ def test_a_foreign_stack_gets_a_command_for_its_odometry(qos, tmp_path, ros_doma
             assert spin_until(executor, lambda: tracker.poll() is None and
                               odom.get_subscription_count() >= 1 and
                               target.get_subscription_count() >= 1 and
-                              cmd.get_publisher_count() >= 1, timeout=60.0), \
+                              cmd.get_publisher_count() >= 1 and ready[-1:] == [True],
+                              timeout=60.0), \
                 (tmp_path / 'logs' / 'tracker.log').read_text()
             steps = int(DURATION_S * RATE_HZ)
             start = time.monotonic()
