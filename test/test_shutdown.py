@@ -122,19 +122,25 @@ def _round(tmp_path, env, k: int) -> dict:
     return results
 
 
-def _check(results: dict) -> None:
+#: Bound of the default round: a hang (the issue saw > 10 s) fails it, while the 2-s budget,
+#: which one node in about one round of five misses on a loaded 2-core machine (rmw_fastrtps
+#: took 1.7-2.2 s to destroy one service or publisher of the stopping node), is the slow test's.
+HANG_BUDGET_S = 6.0
+
+
+def _check(results: dict, budget: float = EXIT_BUDGET_S) -> None:
     print(', '.join(f'{label} {r[0].name} {r[2]:.2f} s' for label, r in results.items()))
     for label, (sig, code, seconds, log) in results.items():
         node = NODES[label][0]
         assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
         # the wait above polls every process in turn, so a time measured late is an upper bound
-        assert seconds <= EXIT_BUDGET_S, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
+        assert seconds <= budget, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
         assert any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
                    for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
 
 
 def test_every_node_stops_promptly_with_its_report_under_load(tmp_path, ros_domain_env):
-    _check(_round(tmp_path, ros_domain_env, 0))
+    _check(_round(tmp_path, ros_domain_env, 0), HANG_BUDGET_S)
 
 
 @pytest.mark.slow

@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 from typing import Callable, Optional
 
 import rclpy
@@ -44,7 +45,8 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
         # rclpy's handlers chain to these, so a signal also raises KeyboardInterrupt later,
-        # as SIGINT always did
+        # as SIGINT always did (it stops the spin at once; waiting for rclpy's signal thread
+        # to shut the context down took over 2 s under load)
         install_signal_handlers(SignalHandlerOptions.ALL)
         (spin or rclpy.spin)(node)
     except ParameterError as exc:
@@ -57,8 +59,11 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     except Exception:
         # SIGINT/SIGTERM shut the context down while the executor was building its wait set:
         # rclpy then raises RCLError ('context is not valid'), not ExternalShutdownException.
-        # That is a normal stop; anything raised while the context is still up is not.
-        if rclpy.ok():
+        # That is a normal stop, as is any error after a stop signal: a KeyboardInterrupt
+        # raised while rclpy's C++ calls back into Python (converting a message) comes out as
+        # pybind11's RuntimeError ('Unable to convert call argument'), seen as exit 1 on
+        # SIGINT under CPU load, with the context still up.  Anything else is not.
+        if rclpy.ok() and not _stop_requested.is_set():
             raise
     finally:
         if node is not None:
@@ -97,7 +102,12 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _interrupt_start_up(signum, frame) -> None:
+    _stop_requested.set()
     raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+#: Set by a SIGINT/SIGTERM: an error the executor raises afterwards is part of stopping.
+_stop_requested = threading.Event()
 
 
 def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,
