@@ -1,4 +1,4 @@
-# Seed Fig. 5.5: P(hit the target within 10 s) from (r, phi) = (1, 0) against the wind
+# The dissertation's Fig. 5.5: P(hit the target within 10 s) from (r, phi) = (1, 0) against the wind
 # intensity sigma_W, each sigma_W flown with its own optimal (stochastic) policy table, pure
 # pursuit (GPP) beside it on the same noise.  The README's values (2000 runs each) are at
 # these sigma_W.  A probability from 2000 runs has a binomial SE <= 0.011.
