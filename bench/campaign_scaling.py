@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Scaling of a campaign: the same tracking campaign inline, on 1 and on 2 Dask workers.
 
-One grid point, the shipped tracking table, ``--runs`` (2000) runs of ``--duration`` (200) s
+One grid point, the shipped tracking table, ``--runs`` (8000) runs of ``--duration`` (200) s
 in chunks of ``--chunk-runs`` (200), run three ways into fresh folders (the table is shipped,
 so no solve is timed):
 
@@ -27,7 +27,7 @@ the 2-worker figure measures the share of the second core this process got.
 
 Usage::
 
-    python bench/campaign_scaling.py [--runs 2000] [--chunk-runs 200] [--duration 100]
+    python bench/campaign_scaling.py [--runs 8000] [--chunk-runs 200] [--duration 100]
                                      [--json out.json]
 """
 from __future__ import annotations
@@ -57,7 +57,9 @@ SCHEDULER_SHARE = 0.05
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--runs', type=int, default=2000)
+    parser.add_argument('--runs', type=int, default=8000,
+                        help='tracking runs (>= 2000; the compiled kernel does 2000 in about '
+                        '1 s, too little work to time an engine by)')
     parser.add_argument('--chunk-runs', type=int, default=200)
     parser.add_argument('--duration', type=float, default=200.0, help='simulated s per run')
     parser.add_argument('--repeat', type=int, default=3, help='interleaved repetitions (best)')

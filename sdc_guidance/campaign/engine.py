@@ -59,6 +59,26 @@ def _import_on_worker(names: tuple) -> None:
     import importlib
     for name in names:
         importlib.import_module(name)
+    _load_kernels()
+
+
+def _load_kernels() -> None:
+    """Load the compiled Monte Carlo kernels (numba's disk cache; a compile on a new machine)
+    with two-run simulations on the shipped tables: 0.5 s per process here, start-up cost
+    that would otherwise fall on each worker's first chunk."""
+    from sdc_guidance.models.wind import WindW1Parameters
+    from sdc_guidance.policy.defaults import load_table
+    from sdc_guidance.policy.tracking_law import TrackingLaw
+    from sdc_guidance.policy.wind_law import TableWindLaw, load_default_wind_table
+    from sdc_guidance.sim.targets import BrownianTarget
+    from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
+    from sdc_guidance.sim.wind_run import simulate_wind
+    table, _ = load_table('')
+    law = TrackingLaw(table, 'linear', table.parameters['max_turn_rate'])
+    simulate_tracking(table_controller(law), BrownianTarget(), 2, 0.1,
+                      table.parameters['speed'], table.parameters['max_turn_rate'])
+    simulate_wind(TableWindLaw(load_default_wind_table('wind_w1')[0]), WindW1Parameters(),
+                  (1.0, 0.0), 2, horizon=0.05)
 
 
 @contextlib.contextmanager
