@@ -262,7 +262,7 @@ def _wind_per_run(raw, point, duration):
 
 
 WIND_METRICS = (
-    Metric('hit_within', 'proportion', '1', 'P(hit within "within" s)'),
+    Metric('hit_within', 'proportion', '1', 'P(hitting time <= within), within in s'),
     Metric('hitting_time', 'mean', 's', 'hitting time of the runs that hit'),
     Metric('hitting_time_std', 'spread', 's', 'std of the hitting time of the runs that hit',
            'hitting_time'),
