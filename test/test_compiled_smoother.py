@@ -235,7 +235,7 @@ _COMPILE_ONE = '''
     import numpy as np
     from sdc_guidance.smoothing import compiled
     x = np.array([[0.1, 2.0, 4.0, 1.0, 0.2, 2.0]])
-    print(compiled.CACHED, compiled.cache_dir())
+    print(compiled.disk_cached(), compiled.cache_dir())
     print(compiled.measurement_batch(x)[0, 0])
 '''
 

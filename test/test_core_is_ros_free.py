@@ -20,7 +20,7 @@ CORE = ['sdc_guidance.trigger.analytic', 'sdc_guidance.trigger.solver',
         'sdc_guidance.sim.team_run', 'sdc_guidance.analysis.formation',
         'sdc_guidance.models.wind', 'sdc_guidance.laws.dubins', 'sdc_guidance.mca.first_exit',
         'sdc_guidance.policy.wind_law', 'sdc_guidance.sim.wind_run', 'sdc_guidance.plots_wind',
-        'sdc_guidance.strict_json', 'sdc_guidance.bag_checks']
+        'sdc_guidance.strict_json', 'sdc_guidance.bag_checks', 'sdc_guidance.jit']
 
 
 def test_core_imports_without_rclpy():

@@ -21,7 +21,8 @@ the first use on a machine compiles them (about 10 s per kernel), later processe
 from __future__ import annotations
 
 import os
-import warnings
+
+from sdc_guidance.jit import CachedJit
 
 BACKENDS = ('compiled', 'numpy')
 BACKEND_ENV = 'SDC_GUIDANCE_MONTE_CARLO'
@@ -37,25 +38,9 @@ def _default() -> str:
 #: What ``backend='auto'`` means in this process: 'auto', 'compiled' or 'numpy'.
 DEFAULT = _default()
 
-#: Whether the kernels are cached on disk (false if no cache location is writable).
-CACHED = True
-
-
-def jit(fn, **extra):
-    """``numba.njit`` with NumPy float semantics (x/0 = inf, not an exception), no fast-math
-    (the kernels must round as NumPy does), no GIL, and disk caching where possible."""
-    import numba
-    global CACHED
-    options = {'error_model': 'numpy', 'nogil': True, **extra}
-    try:
-        return numba.njit(cache=True, **options)(fn)
-    except RuntimeError as exc:            # numba: "no locator available" (no writable dir)
-        if CACHED:
-            warnings.warn(f'numba cannot cache the Monte Carlo kernels ({exc}); they compile '
-                          'once per process. Set NUMBA_CACHE_DIR to a writable directory.',
-                          RuntimeWarning, stacklevel=2)
-        CACHED = False
-        return numba.njit(**options)(fn)
+#: ``numba.njit`` for the step kernels (:class:`sdc_guidance.jit.CachedJit`); ``jit.cached``
+#: says whether they are cached on disk.
+jit = CachedJit('the Monte Carlo kernels')
 
 
 def jit_inline(fn):

@@ -34,30 +34,21 @@ import contextlib
 import math
 import os
 import time
-import warnings
 
-import numba
+# without numba this import fails, and smoothing.path_integral takes the NumPy path
+import numba  # noqa: F401
 import numpy as np
 
+from sdc_guidance.jit import CachedJit
 from sdc_guidance.smoothing.urts import DEFINITE_TOL, ForwardPass, SigmaWeights
 
-#: Whether the kernels are cached on disk (false if no cache location is writable).
-CACHED = True
+#: ``numba.njit`` for the smoother's kernels (:class:`sdc_guidance.jit.CachedJit`).
+_jit = CachedJit('the compiled smoother')
 
 
-def _jit(fn):
-    """``njit`` with NumPy float semantics (x/0 = inf, not an exception) and disk caching."""
-    global CACHED
-    options = {'error_model': 'numpy', 'nogil': True}
-    try:
-        return numba.njit(cache=True, **options)(fn)
-    except RuntimeError as exc:            # numba: "no locator available" (no writable dir)
-        if CACHED:
-            warnings.warn(f'numba cannot cache the compiled smoother ({exc}); it compiles once '
-                          'per process. Set NUMBA_CACHE_DIR to a writable directory.',
-                          RuntimeWarning, stacklevel=2)
-        CACHED = False
-        return numba.njit(**options)(fn)
+def disk_cached() -> bool:
+    """Whether the kernels are cached on disk (False if no cache location is writable)."""
+    return _jit.cached
 
 
 # ---------------------------------------------------------------------------------- the model
@@ -630,7 +621,7 @@ def smooth_all_horizons(fp: ForwardPass, steps, trajectories: bool = False):
 
 def cache_dir():
     """Directory numba caches the kernels in, or None (not cached)."""
-    return getattr(getattr(forward_pass, '_cache', None), '_cache_path', None) if CACHED else None
+    return getattr(getattr(forward_pass, '_cache', None), '_cache_path', None) if _jit.cached else None
 
 
 @contextlib.contextmanager
