@@ -138,14 +138,20 @@ def _tracking_table(law: str, point: Mapping) -> Optional[TableSpec]:
     return ('shipped-tracking', {})
 
 
-def _tracking_simulate(law, point, n_runs, duration, seed, table_path):
+def _simulate_table_tracking(point, n_runs, duration, seed, table_path, observation=None):
+    """The tracking Monte Carlo of the point under the table at ``table_path``."""
     from sdc_guidance.policy.tracking_law import TrackingLaw
     from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
     tracking_law = TrackingLaw(_policy_table(table_path), interpolation=point['interpolation'])
-    runs = simulate_tracking(table_controller(tracking_law), _target(point), n_runs, duration,
+    return simulate_tracking(table_controller(tracking_law), _target(point), n_runs, duration,
                              point['speed'], tracking_law.max_turn_rate,
                              control_period=point['control_period'],
-                             initial_distance=point['initial_distance'], seed=seed)
+                             initial_distance=point['initial_distance'],
+                             observation=observation, seed=seed)
+
+
+def _tracking_simulate(law, point, n_runs, duration, seed, table_path):
+    runs = _simulate_table_tracking(point, n_runs, duration, seed, table_path)
     mean, std = _tracking_per_run_distance(runs, point['steady_start'])
     return {'mean_distance': mean, 'std_distance': std}
 
@@ -183,17 +189,10 @@ def _loss_table(law: str, point: Mapping) -> Optional[TableSpec]:
 
 def _loss_simulate(law, point, n_runs, duration, seed, table_path):
     from sdc_guidance.analysis.observation_loss import loss_period_distance
-    from sdc_guidance.policy.tracking_law import TrackingLaw
     from sdc_guidance.sim.observation import ExponentialObservation
-    from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
-    tracking_law = TrackingLaw(_policy_table(table_path), interpolation=point['interpolation'])
-    runs = simulate_tracking(table_controller(tracking_law), _target(point), n_runs, duration,
-                             point['speed'], tracking_law.max_turn_rate,
-                             control_period=point['control_period'],
-                             initial_distance=point['initial_distance'],
-                             observation=ExponentialObservation(point['loss_rate'],
-                                                                point['recovery_rate']),
-                             seed=seed)
+    runs = _simulate_table_tracking(
+        point, n_runs, duration, seed, table_path,
+        ExponentialObservation(point['loss_rate'], point['recovery_rate']))
     lost = loss_period_distance(runs.time, runs.distance, runs.seen, point['steady_start'])
     steady = runs.time >= point['steady_start']
     mean, _ = _tracking_per_run_distance(runs, point['steady_start'])
