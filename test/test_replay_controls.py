@@ -429,8 +429,8 @@ def test_services_play_next_burst_seek_set_rate_from_a_client(bag, ros_context):
 
 
 def test_live_rate_and_delay_are_read_at_use(bag, ros_context):
-    """The accepted value of a live parameter lands in ``node.params`` (nodes/parameters.py);
-    playback follows it from the next message on."""
+    """A live parameter set at run time (nodes/parameters.py) applies from the next message
+    on."""
     path, _ = bag
     replay = ReplayNode(context=ros_context, parameter_overrides=[
         Parameter('bag', value=str(path)), Parameter('topics', value=['/points']),
@@ -443,7 +443,7 @@ def test_live_rate_and_delay_are_read_at_use(bag, ros_context):
     def publish(message, again=False):
         published.append((time.monotonic(), message))
         if len(published) == 5:
-            replay.params['rate'] = 10.0     # as an accepted `ros2 param set rate 10`
+            replay.set_parameters([Parameter('rate', value=10.0)])   # as `ros2 param set`
         return real_publish(message, again)
 
     replay._publish = publish

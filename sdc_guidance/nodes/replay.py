@@ -14,10 +14,10 @@ keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``dur
 ``playback_until_sec``/``_nsec``, ``topics``, ``regex``, ``exclude_regex``, ``remap`` (or ROS
 ``-r`` rules), ``loop``, ``delay``, ``qos_profile_overrides_path``, ``adapt`` (convert a type,
 e.g. a ``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``; the
-semantics of ``ros2 bag play``, compared side by side in docs/replay.md.  Live parameters,
-read at use: ``rate``, ``clock_frequency``, ``delay``, ``lockstep_timeout``,
-``lockstep_retries`` (from ``self.params``) and the three service arguments (from the
-parameter itself, at the call); every other one is read-only.
+semantics of ``ros2 bag play``, compared side by side in docs/replay.md.  Live parameters:
+``rate`` (applied when set, from the playback time reached), ``clock_frequency``, ``delay``,
+``lockstep_timeout``, ``lockstep_retries`` (read at use from ``self.params``) and the three
+service arguments (from the parameter itself, at the call); every other one is read-only.
 
 ``/clock`` carries the recorded log time of each message just before the message, and
 ``clock_frequency`` times a second in between, so nodes with ``use_sim_time`` see the
@@ -442,11 +442,10 @@ class ReplayNode(Node):
             response.success, response.message = False, f'rate {rate!r} refused: must be > 0'
             self.get_logger().warning(response.message)
             return response
+        # applied by the live-parameter callback (on_parameters_changed), as ros2 param set is
         result = self.set_parameters([Parameter('rate', value=float(rate))])[0]
         response.success = result.successful
         if result.successful:
-            self.params['rate'] = float(rate)
-            self._apply_rate()
             response.message = f'rate {rate:g}'
             self.get_logger().info(f'set rate to {rate:g}')
         else:
@@ -465,7 +464,8 @@ class ReplayNode(Node):
         return response
 
     def _apply_rate(self) -> None:
-        """Follow the live ``rate`` parameter (``ros2 param set`` or ``~/set_rate``)."""
+        """Follow the live ``rate`` parameter (``ros2 param set`` or ``~/set_rate``), from the
+        playback time reached."""
         if self.clock is not None and self.params['rate'] != self.clock.rate:
             self.clock.set_rate(self.params['rate'], time.monotonic())
 
@@ -599,7 +599,6 @@ class ReplayNode(Node):
                     self.counts['loops'] = loop
                     self._last_clock_ns = None  # the bag clock starts over
                     self.clock.postpone(self.params['delay'])
-                self._apply_rate()
                 now = time.monotonic()
                 wait = math.inf if message is None else \
                     0.0 if lockstep and not self.clock.paused else \
