@@ -319,8 +319,7 @@ class TrackerNode(ManagedNode):
         self.odom_gate.reset()
         self.observation_gate.reset()
         self.controller.reset()
-        if self.wait_timer is not None:
-            self.wait_timer.cancel()
+        self.wait_timer.cancel()
         self.pending = None
         self.announced = None
         self.answered = -math.inf
