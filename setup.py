@@ -35,7 +35,7 @@ setup(
             'formation_agent = sdc_guidance.nodes.formation_agent:main',
             'team_simulator = sdc_guidance.nodes.team_simulator:main',
             'wind_guidance = sdc_guidance.nodes.wind_guidance:main',
-            'sdc-guidance = sdc_guidance.cli:main',
+            'sdc-guidance = sdc_guidance.app.cli:main',
         ],
     },
 )

@@ -44,8 +44,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from _report import finish, host  # noqa: E402
 
-from sdc_guidance.campaign.config import parse_campaign  # noqa: E402
-from sdc_guidance.campaign.engine import cluster_client, run_campaign  # noqa: E402
+from sdc_guidance.app.campaign.config import parse_campaign  # noqa: E402
+from sdc_guidance.app.campaign.engine import cluster_client, run_campaign  # noqa: E402
 
 TARGET_SPEEDUP = 1.7
 TARGET_OVERHEAD = 0.10

@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from _report import finish, host
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.demo import run_demo
+from sdc_guidance.app.demo import run_demo
 from sdc_guidance.sim.tracking_twin import twin_of_demo
 
 COUNTS = ('observation_waits', 'observation_wait_timeouts', 'observations_late',

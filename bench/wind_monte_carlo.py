@@ -39,7 +39,7 @@ from _report import finish, host
 from sdc_guidance.mca.first_exit import hitting_time_moments, snap_to_controls
 from sdc_guidance.mca.transitions import build_chain
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, wind_problem
-from sdc_guidance.plots_wind import (plot_difference_maps, plot_hit_probability,
+from sdc_guidance.app.plots_wind import (plot_difference_maps, plot_hit_probability,
                                      plot_min_time, plot_trajectories)
 from sdc_guidance.policy.wind_law import (AnalyticWindLaw, TableWindLaw, compute_wind_table,
                                           load_default_wind_table)

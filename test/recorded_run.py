@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from sdc_guidance.demo import run_demo
+from sdc_guidance.app.demo import run_demo
 
 DURATION_S = 12.0
 SEEN_S, UNSEEN_S = 4.0, 2.0

@@ -11,9 +11,9 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 
 from recorded_run import DURATION_S, SEEN_S, UNSEEN_S, recorded_run
-from sdc_guidance import cli
-from sdc_guidance.analysis import bag_metrics
-from sdc_guidance.analysis.bag_metrics import (METRICS, Metric, analyze_bag, loss_intervals,
+from sdc_guidance.app import cli
+from sdc_guidance.app import bag_metrics
+from sdc_guidance.app.bag_metrics import (METRICS, Metric, analyze_bag, loss_intervals,
                                                loss_mask, register_metric)
 from sdc_guidance.bag import McapBagWriter
 

@@ -17,10 +17,11 @@ import pytest
 
 import small_bags
 from recorded_run import recorded_run
-from sdc_guidance import cli, strict_json
+from sdc_guidance.app import cli
+from sdc_guidance.app import strict_json
 from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, REFERENCE_OBSERVATION,
                                             TrackingSeries, tracking_summary)
-from sdc_guidance.bag_checks import BagInputError, bag_scenario, check_bag
+from sdc_guidance.bag.checks import BagInputError, bag_scenario, check_bag
 
 
 def strict_loads(text: str):
@@ -112,7 +113,7 @@ def test_check_bag_accepts_a_run_folder_and_a_single_file(tmp_path):
 
 def test_analyze_of_a_zero_byte_file_does_not_exit_0_in_a_real_process(tmp_path):
     (tmp_path / 'zero.mcap').write_bytes(b'')
-    result = subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', 'analyze',
+    result = subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', 'analyze',
                              str(tmp_path / 'zero.mcap')], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 2

@@ -29,7 +29,7 @@ from sdc_guidance.bag.reader import topic_info
 from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import DEFAULT_FLUSH_INTERVAL_S
-from sdc_guidance.cli import main as cli_main
+from sdc_guidance.app.cli import main as cli_main
 from test_bag import (child_env, make_point, ros_context, ros_domain,  # noqa: F401 - fixtures
                       start_recorder, wait_until, write_sample_bag, write_script)
 

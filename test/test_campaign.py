@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import yaml
 
-from sdc_guidance import cli
-from sdc_guidance.campaign.config import CampaignConfigError, parse_campaign
-from sdc_guidance.campaign.engine import cluster_client, run_campaign
-from sdc_guidance.campaign.store import ChunkStore
-from sdc_guidance.campaign.tasks import chunk_seed, expand
+from sdc_guidance.app import cli
+from sdc_guidance.app.campaign.config import CampaignConfigError, parse_campaign
+from sdc_guidance.app.campaign.engine import cluster_client, run_campaign
+from sdc_guidance.app.campaign.store import ChunkStore
+from sdc_guidance.app.campaign.tasks import chunk_seed, expand
 
 
 def _tracking_config(cache, **changes) -> dict:
@@ -211,7 +211,7 @@ def test_ctrl_c_on_the_command_leaves_a_resumable_folder(inline, tmp_path):
     run_campaign(campaign, str(tmp_path / 'reference'), None, progress=False)
     reference = _files(tmp_path / 'reference')
     folder = tmp_path / 'out'
-    command = [sys.executable, '-m', 'sdc_guidance.cli', 'campaign', str(path), '--workers',
+    command = [sys.executable, '-m', 'sdc_guidance.app.cli', 'campaign', str(path), '--workers',
                '2', '--output', str(folder)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
@@ -241,7 +241,7 @@ def test_shipped_campaign_configs_are_valid():
     names = sorted(os.listdir(folder))
     assert names == ['fig5_5.yaml', 'formation_reach.yaml', 'observation_loss_gain.yaml',
                      'tracking_standoff_sigma.yaml']
-    from sdc_guidance.campaign.config import load_campaign
+    from sdc_guidance.app.campaign.config import load_campaign
     swept = {name: load_campaign(os.path.join(folder, name)).swept for name in names}
     assert swept['fig5_5.yaml'] == ('wind_intensity',)
     assert swept['observation_loss_gain.yaml'] == ('recovery_rate',)
@@ -249,7 +249,7 @@ def test_shipped_campaign_configs_are_valid():
 
 
 def test_estimates_and_intervals():
-    from sdc_guidance.campaign.results import estimate
+    from sdc_guidance.app.campaign.results import estimate
     # Wilson interval of 0 hits in 20: [0, z^2 / (n + z^2)] = [0, 0.161]
     e = estimate(np.zeros(20), 'proportion')
     assert e['value'] == 0.0 and e['ci_low'] == pytest.approx(0.0, abs=1e-15)

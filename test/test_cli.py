@@ -11,11 +11,11 @@ from sdc_guidance.policy.defaults import (DEFAULT_TRACKING, default_tracking_tab
                                           load_default_tracking_table)
 from sdc_guidance.policy.solve import compute_table
 from sdc_guidance.policy.table import PolicyTable
-from sdc_guidance.resources import config_file
+from sdc_guidance.app.resources import config_file
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', *args], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args], capture_output=True,
                           text=True, timeout=300)
 
 

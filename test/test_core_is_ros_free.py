@@ -1,33 +1,39 @@
-"""The numerical core must run without ROS: import it with rclpy made unimportable."""
+"""Everything outside ``nodes/`` runs without ROS: every such module, found by glob, imports with
+rclpy (and the ROS message packages) made unimportable."""
 import subprocess
 import sys
+from pathlib import Path
 
-CORE = ['sdc_guidance.trigger.analytic', 'sdc_guidance.trigger.solver',
-        'sdc_guidance.trigger.simulation', 'sdc_guidance.trigger.table_rule',
-        'sdc_guidance.trigger.schedule', 'sdc_guidance.trigger.examples',
-        'sdc_guidance.trigger.figures', 'sdc_guidance.trigger.run',
-        'sdc_guidance.mca.solver', 'sdc_guidance.models.tracking', 'sdc_guidance.policy.table',
-        'sdc_guidance.policy.tracking_law', 'sdc_guidance.policy.defaults',
-        'sdc_guidance.laws.fallback', 'sdc_guidance.mca.exits', 'sdc_guidance.mca.hybrid',
-        'sdc_guidance.mca.jumps', 'sdc_guidance.models.observation_loss',
-        'sdc_guidance.analysis.observation_loss', 'sdc_guidance.policy.solve',
-        'sdc_guidance.sim.tracking_run', 'sdc_guidance.sim.world', 'sdc_guidance.analysis.tracking',
-        'sdc_guidance.analysis.bag_series', 'sdc_guidance.bag.writer', 'sdc_guidance.bag.reader',
-        'sdc_guidance.input_gate', 'sdc_guidance.contract', 'sdc_guidance.plots',
-        'sdc_guidance.bag.player', 'sdc_guidance.analysis.bag_metrics', 'sdc_guidance.rerun',
-        'sdc_guidance.models.team', 'sdc_guidance.laws.flocking', 'sdc_guidance.smoothing.urts',
-        'sdc_guidance.smoothing.reference', 'sdc_guidance.smoothing.path_integral',
-        'sdc_guidance.sim.team_run', 'sdc_guidance.analysis.formation',
-        'sdc_guidance.models.wind', 'sdc_guidance.laws.dubins', 'sdc_guidance.mca.first_exit',
-        'sdc_guidance.policy.wind_law', 'sdc_guidance.sim.wind_run', 'sdc_guidance.plots_wind',
-        'sdc_guidance.strict_json', 'sdc_guidance.bag_checks', 'sdc_guidance.jit']
+PACKAGE = Path(__file__).resolve().parents[1] / 'sdc_guidance'
+ROS_MODULES = ('rclpy', 'rclpy.node', 'rosidl_runtime_py', 'std_msgs', 'nav_msgs',
+               'geometry_msgs', 'diagnostic_msgs', 'lifecycle_msgs', 'std_srvs')
 
 
-def test_core_imports_without_rclpy():
+def ros_free_modules() -> list[str]:
+    """Dotted names of every module of the package outside ``nodes/``."""
+    names = []
+    for path in sorted(PACKAGE.rglob('*.py')):
+        relative = path.relative_to(PACKAGE.parent).with_suffix('')
+        if 'nodes' in relative.parts:
+            continue
+        parts = relative.parts[:-1] if relative.name == '__init__' else relative.parts
+        names.append('.'.join(parts))
+    return names
+
+
+def test_the_glob_finds_the_core_and_the_application_layer():
+    modules = ros_free_modules()
+    for expected in ('sdc_guidance.mca.solver', 'sdc_guidance.bag.checks',
+                     'sdc_guidance.app.cli', 'sdc_guidance.app.campaign.engine'):
+        assert expected in modules
+    assert not any('.nodes' in m for m in modules)
+
+
+def test_every_module_outside_nodes_imports_without_ros():
     code = ('import sys\n'
-            "for name in ('rclpy', 'rclpy.node'):\n"
+            f'for name in {ROS_MODULES!r}:\n'
             '    sys.modules[name] = None  # any import of it now raises ImportError\n'
-            + ''.join(f'import {m}\n' for m in CORE))
+            + ''.join(f'import {m}\n' for m in ros_free_modules()))
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=120)
+                            timeout=180)
     assert result.returncode == 0, result.stderr

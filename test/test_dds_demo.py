@@ -14,7 +14,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.demo import run_demo
+from sdc_guidance.app.demo import run_demo
 from sdc_guidance.sim.tracking_twin import twin_of_demo
 
 

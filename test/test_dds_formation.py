@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.demo import run_formation_demo
+from sdc_guidance.app.demo import run_formation_demo
 
 
 @pytest.fixture(scope='module')
@@ -40,7 +40,7 @@ def test_bag_holds_every_agents_commands_stamped_like_its_odometry(formation_run
 
 
 def test_analyze_finds_the_team_and_agrees_with_the_run(formation_run, tmp_path):
-    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    from sdc_guidance.app.bag_metrics import analyze_bag
     result = analyze_bag(formation_run['bag'], tmp_path, plots=False)
     formation = result['metrics']['formation']
     assert formation['agents'] == [f'agent{i}' for i in range(5)]

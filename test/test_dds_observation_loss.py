@@ -14,7 +14,7 @@ from sdc_guidance.models.geometry import relative_state
 from sdc_guidance.nodes.messages import odometry_pose
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.tracking_law import TrackingLaw
-from sdc_guidance.resources import config_file
+from sdc_guidance.app.resources import config_file
 
 DURATION = 100.0
 
@@ -23,7 +23,7 @@ DURATION = 100.0
 def loss_run(tmp_path_factory, loss_tables):
     root = tmp_path_factory.mktemp('runs')
     done = subprocess.run(
-        [sys.executable, '-m', 'sdc_guidance.cli', 'demo', '--scenario',
+        [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', '--scenario',
          config_file('demo_observation_loss.yaml'), '--duration', str(DURATION),
          '--output', str(root), '--domain-id', os.environ['ROS_DOMAIN_ID']],
         capture_output=True, text=True, timeout=600)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.demo import run_demo
+from sdc_guidance.app.demo import run_demo
 from sdc_guidance.sim.tracking_twin import twin_of_demo
 
 DURATION_S = 20.0

@@ -16,8 +16,8 @@ from rosbags.highlevel import AnyReader
 
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.bag.repair import bag_needs_repair
-from sdc_guidance.demo import run_demo
-from sdc_guidance.launcher import RunFailedError, bag_message_counts
+from sdc_guidance.app.demo import run_demo
+from sdc_guidance.app.launcher import RunFailedError, bag_message_counts
 
 STEP_S = 0.05  # RECORDED_RUN_SIMULATOR's step (config/simulator.yaml)
 
@@ -110,13 +110,13 @@ def test_demo_repairs_the_bag_of_a_killed_recorder_and_fails(tmp_path, capsys):
 
 
 def test_cli_demo_failed_run_is_one_line_and_exit_1(monkeypatch, capsys):
-    import sdc_guidance.demo
-    from sdc_guidance.cli import main
+    import sdc_guidance.app.demo
+    from sdc_guidance.app.cli import main
 
     def failing(*args, **kwargs):
         raise RunFailedError('the bag misses published messages (/cmd_vel: 398 of 401)')
 
-    monkeypatch.setattr(sdc_guidance.demo, 'run_demo', failing)
+    monkeypatch.setattr(sdc_guidance.app.demo, 'run_demo', failing)
     assert main(['demo', '--duration', '1']) == 1
     err = capsys.readouterr().err
     assert err == 'error: run failed: the bag misses published messages (/cmd_vel: 398 of ' \

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.demo import run_demo
+from sdc_guidance.app.demo import run_demo
 from sdc_guidance.sim.tracking_twin import twin_of_demo
 from sdc_guidance.trigger.examples import example
-from sdc_guidance.trigger.run import replay_run, run_self_trigger_demo, sampled_run_from_bag
+from sdc_guidance.app.self_trigger_demo import replay_run, run_self_trigger_demo, sampled_run_from_bag
 from sdc_guidance.trigger.solver import InterExecutionRule
 
 DURATION = 10.0
@@ -65,7 +65,7 @@ def test_cart_samples_follow_the_schedule_and_the_rule(cart_run):
 
 
 def test_analyze_reports_the_update_intervals(cart_run, tmp_path):
-    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    from sdc_guidance.app.bag_metrics import analyze_bag
     run = sampled_run_from_bag(cart_run['bag'], DURATION)
     result = analyze_bag(cart_run['bag'], tmp_path, plots=False)
     metric = result['metrics']['self_trigger']

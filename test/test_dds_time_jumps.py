@@ -17,7 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ros_helpers import spin_until as _spin_until
 from sdc_guidance.contract import LOCKSTEP_QOS, TRACKER_READY
-from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from test_interop import write_foreign_bag
 
 TIMEOUT_S = 60.0

@@ -21,10 +21,10 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
 from sdc_guidance.bag import McapBagWriter
-from sdc_guidance.bag_checks import stamp_reversals
-from sdc_guidance import cli
-from sdc_guidance.demo import isolated_environment
-from sdc_guidance.domain import (DomainError, ForeignPublisherError, RunWatch,
+from sdc_guidance.bag.checks import stamp_reversals
+from sdc_guidance.app import cli
+from sdc_guidance.app.demo import isolated_environment
+from sdc_guidance.app.domain import (DomainError, ForeignPublisherError, RunWatch,
                                  choose_domain_id, domain_nodes)
 
 # a per-session pick from 220-231 (BASE + 4 at most 231: ids above 232 have no valid port),
@@ -93,7 +93,7 @@ def test_isolated_environment_keeps_a_domain_the_user_chose(monkeypatch):
     assert isolated_environment()['ROS_DOMAIN_ID'] == '57'
     assert isolated_environment(58)['ROS_DOMAIN_ID'] == '58'
     monkeypatch.delenv('ROS_DOMAIN_ID')
-    import sdc_guidance.domain as domain
+    import sdc_guidance.app.domain as domain
     monkeypatch.setattr(domain, 'choose_domain_id', lambda env: 99)
     env = isolated_environment()
     assert env['ROS_DOMAIN_ID'] == '99' and env['ROS_AUTOMATIC_DISCOVERY_RANGE']

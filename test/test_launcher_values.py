@@ -2,7 +2,7 @@
 import pytest
 import rclpy
 
-from sdc_guidance.launcher import parameter_value, ros_args
+from sdc_guidance.app.launcher import parameter_value, ros_args
 
 VALUES = {
     'digit_string': '1', 'bool_word': 'true', 'map_like': 'a: b', 'empty': '',

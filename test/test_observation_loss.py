@@ -172,7 +172,7 @@ def test_parameters_are_validated():
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', *args], cwd=cwd,
+    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args], cwd=cwd,
                           capture_output=True, text=True, timeout=300)
 
 

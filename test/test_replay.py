@@ -35,7 +35,7 @@ from sdc_guidance.bag.player import (ADAPTERS, BagPlayer, PlaybackClock, Playbac
                                      PlaybackOptions, cdr_stamp_ns, parse_adapt_entries,
                                      parse_count_entries, parse_remap_entries, replay_qos)
 from sdc_guidance.bag.reader import read_raw_messages
-from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.nodes.recorder import qos_profiles_to_yaml
 from sdc_guidance.nodes.replay import ReplayNode

@@ -478,7 +478,7 @@ def test_cli_replay_with_rosbag2_play_options(bag, tmp_path, ros_context, ros_do
     peer.create_subscription(PointStamped, '/points', received.append,
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     until = T0 + 5 * STEP
-    command = [sys.executable, '-m', 'sdc_guidance.cli', 'replay', str(path), '--rate', '2',
+    command = [sys.executable, '-m', 'sdc_guidance.app.cli', 'replay', str(path), '--rate', '2',
                '-e', '/[p]oints|/odom', '-x', '/od.*', '--playback-until-nsec', str(until),
                '--delay', '0.2', '--clock', '50', '--qos-profile-overrides-path',
                str(overrides), '--ros-args', '-p', "required_subscribers:=['/points=1']"]
@@ -496,7 +496,7 @@ def test_cli_replay_with_rosbag2_play_options(bag, tmp_path, ros_context, ros_do
     finally:
         executor.shutdown()
         peer.destroy_node()
-    bad = subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', 'replay', str(path),
+    bad = subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', 'replay', str(path),
                           '--delay', '-1'], env=ros_domain_env, capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2

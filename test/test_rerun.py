@@ -21,12 +21,13 @@ from rosgraph_msgs.msg import Clock
 
 import small_bags
 from recorded_run import recorded_run
-from sdc_guidance import cli, demo
+from sdc_guidance.app import cli
+from sdc_guidance.app import demo
 from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag.reader import read_raw_messages
 from sdc_guidance.contract import RECORDED_RUN_TRACKER
-from sdc_guidance.resources import config_file
-from sdc_guidance.rerun import (TRACKER_PARAMETERS_FILE, RerunError, command_series,
+from sdc_guidance.app.resources import config_file
+from sdc_guidance.app.rerun import (TRACKER_PARAMETERS_FILE, RerunError, command_series,
                                 compare_commands, find_recorded_run, prepare_inputs, run_rerun)
 
 

@@ -14,7 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from ros_helpers import spin_until
-from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.models.geometry import quaternion_from_yaw
 

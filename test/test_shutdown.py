@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from ros_helpers import spin_until
-from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import contract_qos, make_odometry
 
 EXIT_BUDGET_S = 2.0

@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from sdc_guidance import cli
+from sdc_guidance.app import cli
 from sdc_guidance.trigger.analytic import tau_ab
 from sdc_guidance.trigger.examples import example
-from sdc_guidance.trigger.figures import SEED_NUMBERS, figure_runs, statistics
+from sdc_guidance.app.trigger_figures import SEED_NUMBERS, figure_runs, statistics
 
 TABUADA_RANGE = (0.0058, 0.0237)   # deterministic inter-execution times of [248], s
 

@@ -16,7 +16,7 @@ import pytest
 
 from sdc_guidance.laws import dubins
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
-from sdc_guidance.plots_wind import plot_hit_probability, plot_trajectories
+from sdc_guidance.app.plots_wind import plot_hit_probability, plot_trajectories
 from sdc_guidance.policy.wind_law import (AnalyticWindLaw, TableWindLaw, compute_wind_table,
                                           load_default_wind_table)
 from sdc_guidance.sim.wind_run import simulate_wind

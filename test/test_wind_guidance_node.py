@@ -16,7 +16,7 @@ from ros_helpers import spin_until
 from sdc_guidance.models.wind import relative_state
 from sdc_guidance.nodes.messages import make_odometry, ready_signal_qos, seconds_to_stamp
 from sdc_guidance.nodes.wind_guidance import WindGuidanceNode, build_law
-from sdc_guidance.resources import config_file
+from sdc_guidance.app.resources import config_file
 
 
 @pytest.mark.parametrize('override, name', [
@@ -108,7 +108,7 @@ def test_w2_scenario_over_dds_reaches_the_goal(tmp_path):
     """Simulator (W2 wind), wind_guidance and recorder as three processes, from the shipped
     scenario file; the run ends when the vehicle enters the target disc."""
     done = subprocess.run(
-        [sys.executable, '-m', 'sdc_guidance.cli', 'demo', '--scenario',
+        [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', '--scenario',
          config_file('demo_wind_w2.yaml'), '--output', str(tmp_path),
          '--domain-id', os.environ['ROS_DOMAIN_ID']],
         capture_output=True, text=True, timeout=300)
@@ -130,7 +130,7 @@ def test_w2_scenario_over_dds_reaches_the_goal(tmp_path):
     markers = [m for _, _, m in read_messages(bag, ['/wind_guidance/markers'])]
     assert markers and {k.ns for k in markers[0].markers} == {'goal', 'target_set'}
     # `analyze` finds the goal metric in the bag and agrees with the run's summary
-    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    from sdc_guidance.app.bag_metrics import analyze_bag
     result = analyze_bag(bag, tmp_path / 'analysis', plots=False)
     goal = result['metrics']['goal']
     assert goal['reached'] and goal['time_to_goal_s'] == pytest.approx(summary['time_to_goal'])

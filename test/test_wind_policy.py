@@ -25,7 +25,7 @@ from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import (AnalyticWindLaw, TableWindLaw, compute_wind_table,
                                           default_wind_parameters, load_default_wind_table,
                                           load_wind_law)
-from sdc_guidance.resources import config_file
+from sdc_guidance.app.resources import config_file
 
 
 @pytest.fixture(scope='module')
@@ -262,7 +262,7 @@ def test_shipped_w2_table_is_a_fresh_solve(w2_table):
 
 # ---- command line -------------------------------------------------------------------------------
 def cli(*args):
-    return subprocess.run([sys.executable, '-m', 'sdc_guidance.cli', *args], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args], capture_output=True,
                           text=True, timeout=300)
 
 

@@ -20,7 +20,7 @@ A request that arrives while it waits for a control is answered at once (the con
 a sample and asks again).  Without an answer within ``lockstep_timeout`` it counts a timeout,
 keeps the held input and samples again ``timeout_hold`` s later.  The run ends at ``duration``.
 The physics is :class:`sdc_guidance.trigger.examples.SampledPlant`, built by
-:func:`~sdc_guidance.trigger.examples.make_plant`; :func:`sdc_guidance.trigger.run.replay_run`
+:func:`~sdc_guidance.trigger.examples.make_plant`; :func:`sdc_guidance.app.self_trigger_demo.replay_run`
 repeats a run off-line with the same steps, so a recorded run can be checked sample by sample.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The lockstep tracking run of the DDS demo, computed off-line (ROS-free).
 
-Over DDS (:func:`sdc_guidance.demo.run_demo`) the simulator publishes the state at t_k, the
+Over DDS (:func:`sdc_guidance.app.demo.run_demo`) the simulator publishes the state at t_k, the
 tracker answers with the command stamped t_k and the simulator steps.  Lockstep makes that run
 a function of the seed alone, so it can be computed here with the same pieces, in the same
 order and through the same message round trips (stamps in integer ns, heading through a
@@ -143,7 +143,7 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
 
 
 def twin_of_demo(summary: dict, update_rule: str | None = None) -> TwinRun:
-    """The twin of a demo run from its summary (:func:`sdc_guidance.demo.run_demo`): the same
+    """The twin of a demo run from its summary (:func:`sdc_guidance.app.demo.run_demo`): the same
     table, interpolation, seed, pose, step and self-trigger parameters.
 
     Parameters

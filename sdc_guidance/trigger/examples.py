@@ -143,7 +143,7 @@ def make_plant(ex: Example, step: float, seed: int, initial_norm: float = 5.0,
                initial_state=None) -> SampledPlant:
     """The plant of one seeded run: x(0) = ``initial_state`` or, if None, a random direction of
     norm ``initial_norm`` drawn from ``seed``; the Wiener increments from a seed drawn next.
-    The ``sampled_plant`` node and :func:`sdc_guidance.trigger.run.replay_run` both build
+    The ``sampled_plant`` node and :func:`sdc_guidance.app.self_trigger_demo.replay_run` both build
     their plant here, so a recorded run can be replayed exactly."""
     from .simulation import initial_states
 

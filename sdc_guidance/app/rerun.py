@@ -13,7 +13,7 @@
    (:func:`compare_commands`): the tracker stamps each command with its odometry's stamp.
 
 For the deterministic tracker on lockstep sim time the difference is zero.  This module
-never imports rclpy: the nodes run as processes (:class:`sdc_guidance.launcher.ProcessGroup`).
+never imports rclpy: the nodes run as processes (:class:`sdc_guidance.app.launcher.ProcessGroup`).
 """
 from __future__ import annotations
 
@@ -28,14 +28,14 @@ from typing import Any, Optional
 import numpy as np
 import yaml
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
-from sdc_guidance.bag_checks import BagInputError, check_bag, require_scenario
+from sdc_guidance.bag.checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
-from sdc_guidance.launcher import ProcessGroup, ros_args
+from sdc_guidance.app.launcher import ProcessGroup, ros_args
 
 __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
            'find_recorded_run', 'prepare_inputs', 'run_rerun']
@@ -307,8 +307,8 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     RerunError
         If the run cannot be found or a node fails.
     """
-    from sdc_guidance.demo import isolated_environment, write_node_parameters
-    from sdc_guidance.domain import ForeignPublisherError, RunWatch
+    from sdc_guidance.app.demo import isolated_environment, write_node_parameters
+    from sdc_guidance.app.domain import ForeignPublisherError, RunWatch
 
     bag, params = find_recorded_run(path, tracker_parameters)
     # reliable inputs: every replayed step is answered (a run recorded before the qos

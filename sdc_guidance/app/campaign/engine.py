@@ -25,9 +25,9 @@ from typing import Callable, Iterator, Optional
 
 from tqdm import tqdm
 
-from sdc_guidance.campaign.config import Campaign
-from sdc_guidance.campaign.store import ChunkStore
-from sdc_guidance.campaign.tasks import ChunkTask, expand, run_chunk, solve_table
+from sdc_guidance.app.campaign.config import Campaign
+from sdc_guidance.app.campaign.store import ChunkStore
+from sdc_guidance.app.campaign.tasks import ChunkTask, expand, run_chunk, solve_table
 
 #: How long to try to reach a given scheduler, s.
 SCHEDULER_TIMEOUT_S = 10.0
@@ -49,7 +49,7 @@ def default_workers() -> int:
 
 #: Imported on every worker when the client connects, so the first chunk on a worker does not
 #: pay for them (about a second per process here): start-up cost, not per-task cost.
-WORKER_IMPORTS = ('sdc_guidance.campaign.tasks', 'sdc_guidance.campaign.scenarios',
+WORKER_IMPORTS = ('sdc_guidance.app.campaign.tasks', 'sdc_guidance.app.campaign.scenarios',
                   'sdc_guidance.sim.tracking_run', 'sdc_guidance.sim.wind_run',
                   'sdc_guidance.policy.tracking_law', 'sdc_guidance.policy.wind_law',
                   'sdc_guidance.analysis.tracking', 'sdc_guidance.analysis.observation_loss')
@@ -153,7 +153,7 @@ def run_campaign(campaign: Campaign, output: str, client=None, progress: bool = 
     Returns
     -------
     dict
-        The aggregate of :func:`sdc_guidance.campaign.results.aggregate`, also written to
+        The aggregate of :func:`sdc_guidance.app.campaign.results.aggregate`, also written to
         the folder.
 
     Raises
@@ -162,8 +162,8 @@ def run_campaign(campaign: Campaign, output: str, client=None, progress: bool = 
         Passed on after cancelling the submitted tasks; every chunk stored so far stays, and
         running again resumes.
     """
-    from sdc_guidance.campaign.plots import plot_campaign
-    from sdc_guidance.campaign.results import aggregate, write_results
+    from sdc_guidance.app.campaign.plots import plot_campaign
+    from sdc_guidance.app.campaign.results import aggregate, write_results
     os.makedirs(output, exist_ok=True)
     with open(os.path.join(output, 'campaign.json'), 'w') as f:
         json.dump(campaign.describe(), f, indent=1, sort_keys=True)

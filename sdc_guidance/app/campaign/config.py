@@ -34,7 +34,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from sdc_guidance.campaign.scenarios import SCENARIOS, Scenario
+from sdc_guidance.app.campaign.scenarios import SCENARIOS, Scenario
 
 KEYS = ('scenario', 'laws', 'runs', 'chunk_runs', 'duration', 'seed', 'parameters', 'zip',
         'table_cache', 'title')
@@ -281,7 +281,7 @@ def _expand(scenario: Scenario, parameters: Any, zipped: Any) -> tuple[list, lis
 
 
 def _check_table(scenario: Scenario, law: str, point: Mapping) -> None:
-    from sdc_guidance.campaign.tasks import table_grid
+    from sdc_guidance.app.campaign.tasks import table_grid
     spec = scenario.table(law, point)
     if spec is None:
         return

@@ -1,7 +1,7 @@
 """A self-triggered run over DDS (sampled_plant + self_trigger + recorder) and its off-line twin.
 
 :func:`run_self_trigger_demo` starts the three nodes as separate processes (like
-:func:`sdc_guidance.demo.run_demo`), waits for the plant to finish and summarises the bag.
+:func:`sdc_guidance.app.demo.run_demo`), waits for the plant to finish and summarises the bag.
 :func:`replay_run` computes the same run without ROS: the same plant, steps, feedback and
 rule, so every sample of a lockstep run can be compared with it exactly.
 No rclpy here: the nodes are other processes.
@@ -16,12 +16,12 @@ from typing import Optional
 
 import numpy as np
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
                                    SELF_TRIGGER_TOPICS)
 
-from .examples import example, make_plant
-from .solver import InterExecutionRule
+from sdc_guidance.trigger.examples import example, make_plant
+from sdc_guidance.trigger.solver import InterExecutionRule
 
 __all__ = ['SampledRun', 'replay_run', 'run_self_trigger_demo', 'sampled_run_from_bag']
 
@@ -133,10 +133,10 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
                           domain_id: Optional[int] = None, timeout: float = 300.0) -> dict:
     """sampled_plant + self_trigger + recorder over DDS; writes
     ``<output_root>/<stamp>-self-trigger/{bag,summary.json,logs}`` and returns the summary."""
-    from sdc_guidance.demo import _count_from_log, isolated_environment
-    from sdc_guidance.domain import RunWatch
-    from sdc_guidance.launcher import ProcessGroup, ros_args, wait_for_file
-    from sdc_guidance.resources import config_file
+    from sdc_guidance.app.demo import _count_from_log, isolated_environment
+    from sdc_guidance.app.domain import RunWatch
+    from sdc_guidance.app.launcher import ProcessGroup, ros_args, wait_for_file
+    from sdc_guidance.app.resources import config_file
 
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S-%f-self-trigger')
     run_dir = os.path.abspath(os.path.join(output_root, stamp))

@@ -22,7 +22,7 @@ from typing import Optional
 
 import numpy as np
 
-from sdc_guidance.campaign.tasks import ChunkTask
+from sdc_guidance.app.campaign.tasks import ChunkTask
 
 
 class ChunkStore:

@@ -30,11 +30,11 @@ import os
 
 import numpy as np
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 from sdc_guidance.analysis.observation_loss import paired_difference
-from sdc_guidance.campaign.config import Campaign
-from sdc_guidance.campaign.store import ChunkStore
-from sdc_guidance.campaign.tasks import expand
+from sdc_guidance.app.campaign.config import Campaign
+from sdc_guidance.app.campaign.store import ChunkStore
+from sdc_guidance.app.campaign.tasks import expand
 
 Z95 = 1.959963984540054
 

@@ -26,7 +26,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from sdc_guidance.campaign.config import Campaign, point_key
+from sdc_guidance.app.campaign.config import Campaign, point_key
 
 #: Bump when a chunk's content would change for the same description (invalidates stores).
 CHUNK_FORMAT = 1
@@ -215,7 +215,7 @@ def run_chunk(task: ChunkTask, table_path: Optional[str] = None) -> dict:
     ``table_path`` is the result of the chunk's :func:`solve_table` (Dask passes it in once
     the table task has finished); the table is read once per worker process.
     """
-    from sdc_guidance.campaign.scenarios import SCENARIOS
+    from sdc_guidance.app.campaign.scenarios import SCENARIOS
     scenario = SCENARIOS[task.scenario]
     point = task.point_dict
     raw = scenario.simulate(task.law, point, task.n_runs, task.duration,

@@ -17,10 +17,10 @@ import os
 
 import numpy as np
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 
-from .examples import example
-from .simulation import (initial_states, rule_ab, rule_cd, rule_periodic,
+from sdc_guidance.trigger.examples import example
+from sdc_guidance.trigger.simulation import (initial_states, rule_ab, rule_cd, rule_periodic,
                          simulate_self_triggered, switched_rule)
 
 __all__ = ['SEED_NUMBERS', 'figure_runs', 'plot_figure', 'reproduce', 'statistics']

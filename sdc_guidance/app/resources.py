@@ -14,7 +14,7 @@ def share_directory() -> Path:
         candidates.append(Path(get_package_share_directory('sdc_guidance')))
     except Exception:  # not on an ament prefix path: pip install or source checkout
         pass
-    candidates += [Path(__file__).resolve().parents[1],            # source checkout / editable
+    candidates += [Path(__file__).resolve().parents[2],            # source checkout / editable
                    Path(sys.prefix) / 'share' / 'sdc_guidance']     # pip data_files
     for path in candidates:
         if (path / 'config').is_dir():

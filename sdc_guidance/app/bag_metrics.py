@@ -40,13 +40,15 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sdc_guidance import contract, strict_json
+from sdc_guidance import contract
+
+from sdc_guidance.app import strict_json
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.observation_loss import loss_intervals, loss_mask, observation_gap
 from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, TrackingSeries,
                                             distance_statistics, tracking_summary)
 from sdc_guidance.bag.reader import read_messages, topic_types
-from sdc_guidance.bag_checks import BagInputError, check_bag
+from sdc_guidance.bag.checks import BagInputError, check_bag
 
 __all__ = ['AnalysisContext', 'METRICS', 'Metric', 'analyze_bag', 'loss_intervals',
            'loss_mask', 'register_metric']
@@ -188,7 +190,7 @@ def _bins(values: np.ndarray, bins: int = 40) -> int:
 def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: float,
                 path: str) -> str:
     """Histograms of r (whole run) and, if the target was lost, of both distances then."""
-    from sdc_guidance import plots  # sets the file-only backend
+    from sdc_guidance.app import plots  # sets the file-only backend
     import matplotlib.pyplot as plt
 
     d = series.distance
@@ -218,7 +220,7 @@ def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: floa
 
 
 def _plot_tracking(context: AnalysisContext, values: dict) -> list[str]:
-    from sdc_guidance.plots import plot_tracking_run
+    from sdc_guidance.app.plots import plot_tracking_run
 
     series = context.tracking_series
     out = context.output_dir
@@ -413,7 +415,7 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
 
     Raises
     ------
-    sdc_guidance.bag_checks.BagInputError
+    sdc_guidance.bag.checks.BagInputError
         If there is no bag at ``bag``, it is empty or not MCAP, or no metric applies to it.
     ValueError
         If a metric name is unknown.

@@ -10,7 +10,7 @@ session, a robot stack) would put its messages into the run's bag.  So the runne
    a recorded topic must belong to a node the run started;
 3. check after the run (:meth:`RunWatch.check`) that the graph showed no other publisher and
    that the bag's clock and odometry stamps only move forward, as one simulator's do
-   (:func:`sdc_guidance.bag_checks.stamp_reversals`); otherwise the run fails with a
+   (:func:`sdc_guidance.bag.checks.stamp_reversals`); otherwise the run fails with a
    :class:`ForeignPublisherError` that says so.
 
 rclpy is imported only inside the functions: the runners that import this module stay
@@ -291,7 +291,7 @@ class RunWatch:
         ----------
         process : subprocess.Popen
             The node that ends the run (the simulator).
-        group : sdc_guidance.launcher.ProcessGroup
+        group : sdc_guidance.app.launcher.ProcessGroup
             The run's processes: the nodes they run are the expected publishers.
         timeout : float
             Wall seconds.
@@ -343,7 +343,7 @@ class RunWatch:
             or the bag's clock or odometry goes back in time (two sources interleaved).
             Called before a failed node is reported: a stranger is the likelier cause.
         """
-        from sdc_guidance.bag_checks import stamp_reversals
+        from sdc_guidance.bag.checks import stamp_reversals
 
         problems = [f"{topic} published by {', '.join(sorted(nodes))}"
                     for topic, nodes in sorted(self.foreign.items())]
@@ -367,7 +367,7 @@ def _topic_name(entry: str) -> str:
 
 
 def _node_of(process: subprocess.Popen) -> str:
-    """Node base name of a :class:`~sdc_guidance.launcher.ProcessGroup` process
+    """Node base name of a :class:`~sdc_guidance.app.launcher.ProcessGroup` process
     (``python -u -m sdc_guidance.nodes.<node> ...``: each node module names its node so)."""
     args = list(process.args)
     module = args[args.index('-m') + 1] if '-m' in args else ''

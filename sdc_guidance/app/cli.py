@@ -8,7 +8,7 @@ import sys
 
 import yaml
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 
 
 def _solve_config(args: argparse.Namespace, make_parameters):
@@ -153,7 +153,7 @@ def _solve_wind(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from sdc_guidance.plots import plot_policy, plot_tau_slices
+    from sdc_guidance.app.plots import plot_policy, plot_tau_slices
     from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 
     try:
@@ -164,7 +164,7 @@ def _plot(args: argparse.Namespace) -> int:
     wind = [t for t in tables if t.problem in ('wind_w1', 'wind_w2')]
     if wind:
         # Figs. 5.4 and 5.9, with the OPP / OPN switching curves over the stochastic policy
-        from sdc_guidance.plots_wind import DEFAULT_GAMMAS, plot_wind_policy
+        from sdc_guidance.app.plots_wind import DEFAULT_GAMMAS, plot_wind_policy
         if len(wind) != len(tables):
             print('error: wind tables cannot share a figure with other tables', file=sys.stderr)
             return 2
@@ -185,7 +185,7 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from sdc_guidance.domain import DomainError, ForeignPublisherError
+    from sdc_guidance.app.domain import DomainError, ForeignPublisherError
 
     try:
         return _demo_scenario(args)
@@ -196,7 +196,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _demo_scenario(args: argparse.Namespace) -> int:
-    from sdc_guidance.demo import run_demo
+    from sdc_guidance.app.demo import run_demo
 
     scenario = {}
     if args.scenario:
@@ -237,7 +237,7 @@ def _demo_scenario(args: argparse.Namespace) -> int:
 
 def _formation_demo(args: argparse.Namespace, scenario: dict) -> int:
     """Five formation_agent processes + team_simulator + recorder (config/formation_demo.yaml)."""
-    from sdc_guidance.demo import run_formation_demo
+    from sdc_guidance.app.demo import run_formation_demo
 
     sim = dict(scenario.get('simulator') or {})
     guidance = dict(scenario.get('guidance') or {})
@@ -251,7 +251,7 @@ def _formation_demo(args: argparse.Namespace, scenario: dict) -> int:
 
 
 def _wind_demo(args: argparse.Namespace, scenario: dict) -> int:
-    from sdc_guidance.wind_demo import run_wind_demo
+    from sdc_guidance.app.wind_demo import run_wind_demo
 
     overrides = dict(scenario.get('simulator') or {})
     for item in args.set or []:
@@ -284,7 +284,7 @@ def _print_reference(reference: str) -> None:
 def _summarize(args: argparse.Namespace) -> int:
     from sdc_guidance.analysis.bag_series import tracking_series_from_bag
     from sdc_guidance.analysis.tracking import tracking_summary
-    from sdc_guidance.bag_checks import check_bag, require_scenario
+    from sdc_guidance.bag.checks import check_bag, require_scenario
 
     try:
         bag = check_bag(args.bag)
@@ -314,8 +314,8 @@ def _bag_repair(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from sdc_guidance.bag_checks import BagInputError, check_bag
-    from sdc_guidance.launcher import ros_args
+    from sdc_guidance.bag.checks import BagInputError, check_bag
+    from sdc_guidance.app.launcher import ros_args
     from sdc_guidance.nodes.replay import main as replay_main
 
     try:
@@ -340,7 +340,7 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _rerun(args: argparse.Namespace) -> int:
-    from sdc_guidance.rerun import RerunError, run_rerun
+    from sdc_guidance.app.rerun import RerunError, run_rerun
 
     overrides = {}
     for item in args.set or []:
@@ -358,7 +358,7 @@ def _rerun(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from sdc_guidance.analysis.bag_metrics import analyze_bag
+    from sdc_guidance.app.bag_metrics import analyze_bag
 
     try:
         result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
@@ -373,7 +373,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _trigger_figures(args: argparse.Namespace) -> int:
-    from sdc_guidance.trigger.figures import reproduce
+    from sdc_guidance.app.trigger_figures import reproduce
 
     numbers = reproduce(args.output, args.runs, args.seed, args.horizon, args.figures)
     for key, entry in numbers.items():
@@ -387,8 +387,8 @@ def _trigger_figures(args: argparse.Namespace) -> int:
 
 
 def _campaign(args: argparse.Namespace) -> int:
-    from sdc_guidance.campaign.config import CampaignConfigError, load_campaign
-    from sdc_guidance.campaign.engine import (SchedulerConnectionError, cluster_client,
+    from sdc_guidance.app.campaign.config import CampaignConfigError, load_campaign
+    from sdc_guidance.app.campaign.engine import (SchedulerConnectionError, cluster_client,
                                               run_campaign)
 
     try:
@@ -580,7 +580,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from sdc_guidance.launcher import RunFailedError
+    from sdc_guidance.app.launcher import RunFailedError
 
     args = build_parser().parse_args(argv)
     try:

@@ -30,7 +30,7 @@ from typing import Callable, Mapping, Optional
 
 import numpy as np
 
-#: A table a law needs: (solver kind, parameters) -- see :mod:`sdc_guidance.campaign.tasks`.
+#: A table a law needs: (solver kind, parameters) -- see :mod:`sdc_guidance.app.campaign.tasks`.
 TableSpec = tuple
 
 

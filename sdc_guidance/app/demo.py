@@ -12,7 +12,7 @@ from typing import Optional
 
 import yaml
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 from sdc_guidance.analysis.bag_series import tracking_series_from_bag
 from sdc_guidance.analysis.tracking import tracking_summary
 from sdc_guidance.bag.reader import read_messages
@@ -20,12 +20,12 @@ from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, ODOM, RECORDED_FORMATI
                                    RECORDED_RUN_SIMULATOR,
                                    RECORDED_RUN_TRACKER, TRACKING_TOPICS, formation_topics,
                                    recorded_formation_simulator)
-from sdc_guidance.domain import RunWatch
-from sdc_guidance.launcher import (ProcessGroup, RunFailedError, finish_recorded_run, ros_args,
+from sdc_guidance.app.domain import RunWatch
+from sdc_guidance.app.launcher import (ProcessGroup, RunFailedError, finish_recorded_run, ros_args,
                                    wait_for_file)
-from sdc_guidance.plots import plot_tracking_run
+from sdc_guidance.app.plots import plot_tracking_run
 from sdc_guidance.policy.defaults import BUILTIN_PREFIX, load_table
-from sdc_guidance.resources import config_file
+from sdc_guidance.app.resources import config_file
 
 
 
@@ -53,14 +53,14 @@ def isolated_environment(domain_id: Optional[int] = None) -> dict:
     """Environment for a run's processes: a ROS domain of its own, discovery on this machine.
 
     The domain is ``domain_id``, else the user's ``ROS_DOMAIN_ID``, else one on which no
-    other ROS node is present (:func:`sdc_guidance.domain.choose_domain_id`, which looks
+    other ROS node is present (:func:`sdc_guidance.app.domain.choose_domain_id`, which looks
     before the run starts); discovery stays on this machine unless the user chose otherwise.
     Every runner (demos, wind, formation, self-trigger, rerun) takes its domain from here.
     """
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('PYTHONUNBUFFERED', '1')
-    from sdc_guidance.domain import check_domain_id, choose_domain_id
+    from sdc_guidance.app.domain import check_domain_id, choose_domain_id
 
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(check_domain_id(domain_id))

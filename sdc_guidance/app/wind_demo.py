@@ -9,14 +9,14 @@ from typing import Optional
 
 import numpy as np
 
-from sdc_guidance import strict_json
+from sdc_guidance.app import strict_json
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import (CMD_VEL, ODOM, RECORDED_WIND_GUIDANCE, RECORDED_WIND_SIMULATOR,
                                    WIND_TOPICS)
-from sdc_guidance.demo import isolated_environment, published_counts, write_node_parameters
-from sdc_guidance.domain import RunWatch
-from sdc_guidance.launcher import ProcessGroup, finish_recorded_run, ros_args, wait_for_file
-from sdc_guidance.resources import config_file
+from sdc_guidance.app.demo import isolated_environment, published_counts, write_node_parameters
+from sdc_guidance.app.domain import RunWatch
+from sdc_guidance.app.launcher import ProcessGroup, finish_recorded_run, ros_args, wait_for_file
+from sdc_guidance.app.resources import config_file
 
 #: The wind scenario's simulator: vehicle and goal of the seed's scale (v = 1 m/s,
 #: rho_min = 1 m, delta = 0.1 m), a finer step than the tracker's (0.02 s = 2 cm of flight).
@@ -100,7 +100,7 @@ def _arrival(log: str) -> Optional[float]:
 
 
 def _plot(bag: str, sim: dict, path: str, summary: dict) -> str:
-    from sdc_guidance.plots import _save, plt
+    from sdc_guidance.app.plots import _save, plt
     t, x, y = _trajectory(bag)
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(x, y, 'r-', lw=1.0, label='vehicle')
