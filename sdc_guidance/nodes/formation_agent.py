@@ -1,4 +1,4 @@
-"""`formation_agent` node: one unicycle of a formation (seed ch. 6), one process per agent.
+"""`formation_agent` node: one unicycle of a formation (dissertation ch. 6), one process per agent.
 
 Subscribes  odom (own, nav_msgs/Odometry), /<ns>/odom of every listed neighbour
 Publishes   cmd_vel (TwistStamped: angular.z = ω_R + ω, linear.x = speed integrated from

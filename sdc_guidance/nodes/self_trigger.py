@@ -1,4 +1,4 @@
-"""`self_trigger` node: sample-and-hold feedback with self-triggered sampling (seed ch. 7).
+"""`self_trigger` node: sample-and-hold feedback with self-triggered sampling (dissertation ch. 7).
 
 Subscribes  state (sensor_msgs/JointState: header.stamp = sample time, name = state names,
             position = state values), /clock (with use_sim_time: to request on sim time)

@@ -1,4 +1,4 @@
-"""`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (seed ch. 4).
+"""`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (dissertation ch. 4).
 
 Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped, or
             PoseStamped, or a detector's PoseArray: ``observation_type``); QoS: ``qos``

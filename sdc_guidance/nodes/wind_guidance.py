@@ -6,7 +6,7 @@ Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics, ~/mark
             (visualization_msgs/MarkerArray: goal and target disc), wind_guidance/ready
             (std_msgs/Bool, latched: True once odom and goal are matched with a publisher)
 
-``law`` selects the feedback (seed ch. 5): ``table`` (a W1 or W2 stochastic policy table,
+``law`` selects the feedback (dissertation ch. 5): ``table`` (a W1 or W2 stochastic policy table,
 :class:`~sdc_guidance.policy.wind_law.TableWindLaw`) or the analytic ``gpp``, ``opp`` (W1
 state) and ``gpn``, ``opn`` (W2 state) laws.  Commands: ``command_rate`` 0 (default) answers
 every accepted odometry with a command stamped with its stamp, which a lockstep simulator
