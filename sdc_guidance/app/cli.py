@@ -444,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument('--output', help='table file (.npz); default: the config\'s output')
     solve.set_defaults(func=_solve)
 
-    plot = sub.add_parser('plot', help='render policy tables as PNG (seed Fig. 4.3)')
+    plot = sub.add_parser('plot', help="render policy tables as PNG (the dissertation's Fig. 4.3)")
     plot.add_argument('tables', nargs='+')
     plot.add_argument('--output', default='policy.png')
     plot.add_argument('--gamma', type=float, nargs='+', metavar='RAD',
@@ -554,11 +554,12 @@ def build_parser() -> argparse.ArgumentParser:
                          help='nominal formation of a team bag: pentagon:SIDE or line:SPACING')
     analyze.add_argument('--no-plots', action='store_true')
     analyze.set_defaults(func=_analyze)
-    figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of seed Figs. '
-                                                     '7.1, 7.2, 7.4: PNGs and numbers.json')
+    figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of the '
+                                                     "dissertation's Figs. 7.1, 7.2, 7.4: PNGs "
+                                                     'and numbers.json')
     figures.add_argument('--output', default='runs/trigger_figures')
     figures.add_argument('--runs', type=int, default=1000)
-    figures.add_argument('--seed', type=int, default=1)
+    figures.add_argument('--seed', type=int, default=1, help='random seed of the runs')
     figures.add_argument('--horizon', type=float, default=10.0, help='simulated s per run')
     figures.add_argument('--figures', nargs='+', default=['fig7_1', 'fig7_2', 'fig7_4'],
                          choices=['fig7_1', 'fig7_2', 'fig7_4'])
