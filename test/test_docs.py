@@ -7,7 +7,7 @@ README_MAX_LINES = 160
 
 #: [text](target) and ![alt](target); the target ends at whitespace or ')'
 _LINK = re.compile(r'!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+"[^"]*")?\s*\)')
-_FENCE = re.compile(r'^(```|~~~).*?^\1', re.S | re.M)
+_FENCE = re.compile(r'^(```|~~~).*?^\1', re.DOTALL | re.MULTILINE)
 
 
 def _documents():

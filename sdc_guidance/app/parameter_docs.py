@@ -19,9 +19,10 @@ import importlib
 import inspect
 import pkgutil
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any
 
 #: The command that rewrites the generated file (named in every "out of date" message).
 COMMAND = 'python -m sdc_guidance.app.parameter_docs'
@@ -63,9 +64,9 @@ class NodeParameters:
 
     name: str
     summary: str
-    specs: Optional[tuple]
+    specs: tuple | None
     managed: bool
-    sim_time_read_only: Optional[str]
+    sim_time_read_only: str | None
 
 
 def node_parameters() -> list[NodeParameters]:
@@ -98,7 +99,7 @@ def node_parameters() -> list[NodeParameters]:
     return found
 
 
-def _sim_time_reason(source: str) -> Optional[str]:
+def _sim_time_reason(source: str) -> str | None:
     """The reason passed to ``use_sim_time_read_only(node, why)`` in ``source``, if any."""
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == \
@@ -193,7 +194,7 @@ def render(nodes: Sequence[NodeParameters]) -> str:
     return '\n'.join(out).rstrip('\n') + '\n'
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Write docs/parameters.md, or with ``--check`` compare it; returns the exit code."""
     parser = argparse.ArgumentParser(
         prog=COMMAND, description='Generate docs/parameters.md from the nodes\' PARAMETERS.')
