@@ -27,6 +27,8 @@ from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Optional
 
+from sdc_guidance.errors import DomainError, ForeignPublisherError  # noqa: F401 (re-exported)
+
 __all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
            'check_domain_id', 'choose_domain_id', 'domain_nodes']
 
@@ -47,14 +49,6 @@ _UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 #: Environment variables that decide whom a participant discovers.
 _DISCOVERY_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
                         'ROS_LOCALHOST_ONLY', 'RMW_IMPLEMENTATION')
-
-
-class DomainError(RuntimeError):
-    """No free ROS domain was found."""
-
-
-class ForeignPublisherError(RuntimeError):
-    """Another process published on the run's topics: the bag is not the run's own."""
 
 
 @contextlib.contextmanager

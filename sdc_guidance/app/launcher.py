@@ -16,6 +16,8 @@ from typing import Any, Callable, Optional, Sequence
 
 import yaml
 
+from sdc_guidance.errors import RunFailedError  # noqa: F401 (re-exported)
+
 
 def ros_args(params: dict | None = None, params_file: Optional[str] = None,
              remap: dict | None = None, namespace: str = '') -> list[str]:
@@ -48,9 +50,6 @@ def parameter_value(value: Any) -> str:
     if text.endswith('\n...\n'):       # the document end marker after a plain scalar
         text = text[:-len('\n...\n')]
     return text.strip()
-class RunFailedError(RuntimeError):
-    """A recorded run failed: a node exited with an error, or the bag misses messages that
-    were published (the message says which and where the logs are)."""
 
 
 @dataclass

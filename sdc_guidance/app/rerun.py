@@ -36,6 +36,7 @@ from sdc_guidance.bag.checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
+from sdc_guidance.errors import RerunError  # noqa: F401 (re-exported)
 
 __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
            'find_recorded_run', 'prepare_inputs', 'run_rerun']
@@ -44,10 +45,6 @@ __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
 INPUT_TOPICS = (CLOCK, GROUND_TRUTH, OBSERVATION, ODOM)
 TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
 NS_PER_S = 1_000_000_000
-
-
-class RerunError(RuntimeError):
-    """The run cannot be re-run (missing bag or parameters) or a node failed."""
 
 
 def _absolute(topic: str) -> str:

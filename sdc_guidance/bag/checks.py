@@ -19,15 +19,12 @@ from typing import Optional
 from sdc_guidance import contract
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_raw_messages, topic_info
+from sdc_guidance.errors import BagInputError  # noqa: F401 (re-exported)
 
 __all__ = ['BagInputError', 'SCENARIOS', 'bag_scenario', 'check_bag', 'require_scenario',
            'stamp_reversals']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
-
-
-class BagInputError(ValueError):
-    """A path given as a bag is not a readable bag, or not one of the scenario asked for."""
 
 
 #: Scenarios told apart by their topics: name -> (what it is, the command that reads it;

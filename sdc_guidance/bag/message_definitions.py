@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Callable, Iterator
 
+from sdc_guidance.errors import MessageDefinitionNotFoundError  # noqa: F401 (re-exported)
+
 __all__ = [
     'DELIMITER',
     'MessageDefinitionNotFoundError',
@@ -44,10 +46,6 @@ _TYPE_NAME_RE = re.compile(rf'^({_ROS_NAME})/(?:({_ROS_NAME})/)?({_ROS_NAME})$')
 
 # rosbag2 bounds the recursion the same way; a deeper chain means a cyclic definition.
 _MAX_RECURSION_DEPTH = 50
-
-
-class MessageDefinitionNotFoundError(LookupError):
-    """No ``.msg`` file could be found for a message type."""
 
 
 def normalize_type_name(type_name: str) -> tuple[str, str, str]:

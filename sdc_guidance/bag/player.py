@@ -31,6 +31,7 @@ import yaml
 
 from sdc_guidance.bag.reader import (RawBagMessage, TopicInfo, TruncatedBagWarning,
                                      read_raw_messages, topic_info)
+from sdc_guidance.errors import PlaybackError  # noqa: F401 (re-exported)
 
 __all__ = [
     'ADAPTERS',
@@ -54,10 +55,6 @@ __all__ = [
 ]
 
 NS_PER_S = 1_000_000_000
-
-
-class PlaybackError(ValueError):
-    """A playback option is invalid; the message names the option (parameter)."""
 
 
 # ----------------------------------------------------------------------------------- QoS

@@ -39,16 +39,13 @@ from sdc_guidance.mca.problem import ControlledDiffusion
 from sdc_guidance.mca.solver import (ConvergenceError, ProgressFn, Solution, policy_improvement,
                                      solution_from)
 from sdc_guidance.mca.transitions import MarkovChain, build_chain
+from sdc_guidance.errors import ImproperProblemError  # noqa: F401 (re-exported)
 
 #: ``initial_control(states) -> u``: an analytic law on (ndim, n) states, values in the
 #: control range (snapped to the nearest control of the set).
 InitialControlFn = Callable[[np.ndarray], np.ndarray]
 
 EVALUATIONS = ('auto', 'direct', 'iterative')
-
-
-class ImproperProblemError(ConvergenceError):
-    """Some cells cannot reach the absorbing set under any control: V is infinite there."""
 
 
 def _reverse_graph(chain: MarkovChain, edge_mask: np.ndarray) -> sp.csr_matrix:

@@ -23,12 +23,9 @@ import scipy.sparse.linalg as spla
 from sdc_guidance.mca.interpolation import interpolate
 from sdc_guidance.mca.problem import ControlledDiffusion
 from sdc_guidance.mca.transitions import MarkovChain, build_chain
+from sdc_guidance.errors import ConvergenceError  # noqa: F401 (re-exported)
 
 ProgressFn = Callable[[int, float], None]
-
-
-class ConvergenceError(RuntimeError):
-    """The solver did not reach its tolerance; the result must not be used."""
 
 
 @dataclass

@@ -3,78 +3,45 @@
 Every parameter either applies live or is read-only (``Spec.read_only``): rclpy then refuses
 ``ros2 param set`` with the reason, so no value is ever accepted and ignored.  Live sets go
 through :func:`apply_live`: the whole request is validated before any of it is used.
+
+:class:`Spec` and its checks live in the ROS-free :mod:`sdc_guidance.parameter_spec` (the
+command line checks ``--set`` values with them before any node starts); this module
+re-exports it and turns specs into ROS declarations.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any, Iterable, Optional, Sequence
+from typing import Any, Iterable
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from sdc_guidance.errors import ParameterError  # noqa: F401 (re-exported)
+from sdc_guidance.parameter_spec import Spec, as_declared  # Spec re-exported
 
-class ParameterError(ValueError):
-    """A node parameter has an invalid value."""
 
-
-@dataclass(frozen=True)
-class Spec:
-    """One parameter: name, default, description and the values it admits.
-
-    ``low``/``high`` bound numbers (inclusive unless ``low_open``); ``choices`` lists the admitted
-    strings.  Integers and floats get ROS ranges in their descriptor so tools can show them.
-    ``read_only`` parameters are fixed at start-up: rclpy refuses to set them at run time.
-    """
-
-    name: str
-    default: Any
-    description: str
-    low: Optional[float] = None
-    high: Optional[float] = None
-    low_open: bool = False
-    choices: Optional[Sequence[str]] = None
-    read_only: bool = False
-
-    def descriptor(self) -> ParameterDescriptor:
-        text = self.description
-        if self.choices:
-            text += f" (one of: {', '.join(self.choices)})"
-        if self.read_only:
-            text += ' [read-only: fixed at start-up]'
-        d = ParameterDescriptor(description=text, read_only=self.read_only)
-        big = 1e300
-        if isinstance(self.default, bool) or self.low is None and self.high is None:
-            return d
-        if isinstance(self.default, int):
-            d.integer_range = [IntegerRange(from_value=int(self.low if self.low is not None else -2**62),
-                                            to_value=int(self.high if self.high is not None else 2**62),
-                                            step=0)]
-        elif isinstance(self.default, float):
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low if self.low is not None else -big),
-                to_value=float(self.high if self.high is not None else big), step=0.0)]
+def descriptor(spec: Spec) -> ParameterDescriptor:
+    """The ROS descriptor of ``spec``: its description, choices, read-only flag and
+    number range (so tools such as ``ros2 param describe`` show them)."""
+    text = spec.description
+    if spec.choices:
+        text += f" (one of: {', '.join(spec.choices)})"
+    if spec.read_only:
+        text += ' [read-only: fixed at start-up]'
+    d = ParameterDescriptor(description=text, read_only=spec.read_only)
+    big = 1e300
+    if isinstance(spec.default, bool) or spec.low is None and spec.high is None:
         return d
-
-    def check(self, value: Any) -> Any:
-        if self.choices is not None and value not in self.choices:
-            raise ParameterError(f"parameter '{self.name}' must be one of {list(self.choices)}, "
-                                 f'got {value!r}')
-        if isinstance(self.default, (int, float)) and not isinstance(self.default, bool):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value):
-                raise ParameterError(f"parameter '{self.name}' must be a finite number, "
-                                     f'got {value!r}')
-            if self.low is not None and (value <= self.low if self.low_open else value < self.low):
-                op = '>' if self.low_open else '>='
-                raise ParameterError(f"parameter '{self.name}' must be {op} {self.low}, "
-                                     f'got {value!r}')
-            if self.high is not None and value > self.high:
-                raise ParameterError(f"parameter '{self.name}' must be <= {self.high}, "
-                                     f'got {value!r}')
-        return value
+    if isinstance(spec.default, int):
+        low = int(spec.low) if spec.low is not None else -2**62
+        high = int(spec.high) if spec.high is not None else 2**62
+        d.integer_range = [IntegerRange(from_value=low, to_value=high, step=0)]
+    elif isinstance(spec.default, float):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low if spec.low is not None else -big),
+            to_value=float(spec.high if spec.high is not None else big), step=0.0)]
+    return d
 
 
 def declare(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
@@ -88,17 +55,11 @@ def declare(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
     values = {}
     for spec in specs:
         try:
-            param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
         except Exception as exc:  # rclpy raises several types: wrong type, out of range
             raise ParameterError(f"parameter '{spec.name}': {exc}") from exc
-        values[spec.name] = spec.check(_as_declared(spec, param.value))
+        values[spec.name] = spec.check(as_declared(spec, param.value))
     return values
-
-
-def _as_declared(spec: Spec, value: Any) -> Any:
-    if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
 
 
 def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> None:
@@ -128,7 +89,7 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
             for param in parameters:
                 spec = by_name.get(param.name)
                 if spec is not None:
-                    changed[spec.name] = spec.check(_as_declared(spec, param.value))
+                    changed[spec.name] = spec.check(as_declared(spec, param.value))
             # a managed node that is not configured only stores the values: configure
             # validates them together and builds from them
             built = getattr(node, 'configured', True)
@@ -163,7 +124,7 @@ def apply_live(node: Node, specs: Iterable[Spec], params: dict[str, Any]) -> Non
             extra = complete(request) if getattr(node, 'configured', True) else {}
         except Exception:  # noqa: BLE001 - raised here it would end the node's executor
             extra = {}                  # on_set refuses the request, naming the parameter
-        return [*parameters, *(Parameter(name, value=_as_declared(by_name[name], value))
+        return [*parameters, *(Parameter(name, value=as_declared(by_name[name], value))
                                for name, value in extra.items() if name not in request)]
 
     node.add_pre_set_parameters_callback(pre_set)

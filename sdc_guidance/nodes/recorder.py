@@ -84,6 +84,7 @@ from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.nodes.messages import ready_signal_qos
+from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
 
 __all__ = [
     'CONVENTIONAL_TYPES',
@@ -130,10 +131,6 @@ _MAX_REORDER_NS = 1_000_000_000
 _DRAIN_QUIET_S = 0.2
 _DRAIN_LIMIT_S = 10.0
 _INT32_MAX = 2**31 - 1
-
-
-class RecorderConfigError(ValueError):
-    """A parameter is missing or invalid; the message names it."""
 
 
 @dataclass(frozen=True)

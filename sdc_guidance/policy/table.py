@@ -25,13 +25,10 @@ import numpy as np
 
 from sdc_guidance.mca.grid import Grid
 from sdc_guidance.mca.interpolation import METHODS, inside_domain, interpolate
+from sdc_guidance.errors import PolicyTableError  # noqa: F401 (re-exported)
 
 FORMAT_VERSION = 1
 _ARRAYS = ('control', 'value', 'control_set')
-
-
-class PolicyTableError(ValueError):
-    """A policy-table file is malformed, corrupted, or does not fit its user."""
 
 
 @dataclass

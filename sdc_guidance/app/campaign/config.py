@@ -35,13 +35,10 @@ from typing import Any, Mapping
 import yaml
 
 from sdc_guidance.app.campaign.scenarios import SCENARIOS, Scenario
+from sdc_guidance.errors import CampaignConfigError  # noqa: F401 (re-exported)
 
 KEYS = ('scenario', 'laws', 'runs', 'chunk_runs', 'duration', 'seed', 'parameters', 'zip',
         'table_cache', 'title')
-
-
-class CampaignConfigError(ValueError):
-    """A campaign config that cannot run; the message names the bad entry."""
 
 
 @dataclass(frozen=True)

@@ -28,15 +28,12 @@ from tqdm import tqdm
 from sdc_guidance.app.campaign.config import Campaign
 from sdc_guidance.app.campaign.store import ChunkStore
 from sdc_guidance.app.campaign.tasks import ChunkTask, expand, run_chunk, solve_table
+from sdc_guidance.errors import SchedulerConnectionError  # noqa: F401 (re-exported)
 
 #: How long to try to reach a given scheduler, s.
 SCHEDULER_TIMEOUT_S = 10.0
 #: Retries of a task that raised (a lost worker is retried by the scheduler regardless).
 TASK_RETRIES = 2
-
-
-class SchedulerConnectionError(ConnectionError):
-    """The scheduler given by address cannot be reached."""
 
 
 def default_workers() -> int:

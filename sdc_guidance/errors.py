@@ -1,0 +1,96 @@
+"""Every exception the package raises on purpose, in one place (as python-control's
+``control.exception``).
+
+All derive from :class:`SdcGuidanceError`.  Those that mean *the user gave a bad input* (a
+parameter, an argument, a file) also derive from :class:`UsageError`: the command line prints
+their one-line message and exits with code 2, without a traceback.  Each class also keeps the
+builtin base it had before this module existed, so ``except ValueError`` and the like still
+catch it.  The modules that raise them re-export them under their old names (e.g.
+``sdc_guidance.bag.checks.BagInputError``).
+
+This module imports nothing of the package and nothing of ROS.
+
+See Also
+--------
+sdc_guidance.app.cli.main : maps :class:`UsageError` to exit code 2.
+"""
+from __future__ import annotations
+
+__all__ = [
+    'SdcGuidanceError', 'UsageError',
+    'ParameterError', 'BagInputError', 'PlaybackError', 'CampaignConfigError',
+    'PolicyTableError', 'RecorderConfigError',
+    'MessageDefinitionNotFoundError', 'SchedulerConnectionError', 'RunFailedError',
+    'DomainError', 'ForeignPublisherError', 'RerunError', 'ConvergenceError',
+    'ImproperProblemError',
+]
+
+
+class SdcGuidanceError(Exception):
+    """Base of every exception the package raises on purpose."""
+
+
+class UsageError(SdcGuidanceError):
+    """A bad input from the user: the message is one line naming the parameter, argument or
+    file; the command line prints it and exits with code 2."""
+
+
+# ------------------------------------------------------------------ bad input (exit code 2)
+
+class ParameterError(UsageError, ValueError):
+    """A node parameter has an invalid value."""
+
+
+class BagInputError(UsageError, ValueError):
+    """A path given as a bag is not a readable bag, or not one of the scenario asked for."""
+
+
+class PlaybackError(UsageError, ValueError):
+    """A playback option is invalid; the message names the option (parameter)."""
+
+
+class CampaignConfigError(UsageError, ValueError):
+    """A campaign config that cannot run; the message names the bad entry."""
+
+
+class PolicyTableError(UsageError, ValueError):
+    """A policy-table file is malformed, corrupted, or does not fit its user."""
+
+
+class RecorderConfigError(UsageError, ValueError):
+    """A recorder parameter is missing or invalid; the message names it."""
+
+
+# ------------------------------------------------- failures that are not the user's input
+
+class MessageDefinitionNotFoundError(SdcGuidanceError, LookupError):
+    """No ``.msg`` file could be found for a message type."""
+
+
+class SchedulerConnectionError(SdcGuidanceError, ConnectionError):
+    """The Dask scheduler given by address cannot be reached."""
+
+
+class RunFailedError(SdcGuidanceError, RuntimeError):
+    """A recorded run failed: a node exited with an error, or the bag misses messages that
+    were published (the message says which and where the logs are)."""
+
+
+class DomainError(SdcGuidanceError, RuntimeError):
+    """No free ROS domain was found, or a domain id has no valid DDS ports."""
+
+
+class ForeignPublisherError(SdcGuidanceError, RuntimeError):
+    """Another process published on the run's topics: the bag is not the run's own."""
+
+
+class RerunError(SdcGuidanceError, RuntimeError):
+    """The run cannot be re-run (missing bag or parameters) or a node failed."""
+
+
+class ConvergenceError(SdcGuidanceError, RuntimeError):
+    """The solver did not reach its tolerance; the result must not be used."""
+
+
+class ImproperProblemError(ConvergenceError):
+    """Some cells cannot reach the absorbing set under any control: V is infinite there."""
