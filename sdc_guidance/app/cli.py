@@ -8,7 +8,7 @@ import sys
 
 import yaml
 
-from sdc_guidance.app import strict_json
+from sdc_guidance.app import arguments, strict_json
 
 
 def _solve_config(args: argparse.Namespace, make_parameters):
@@ -435,34 +435,36 @@ def _campaign(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='sdc-guidance', description=__doc__)
+    parser = arguments.ArgumentParser(prog='sdc-guidance', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
 
     solve = sub.add_parser('solve', help='compute a policy table from a YAML problem file')
     solve.add_argument('problem', choices=['tracking', 'tracking-loss', 'wind-w1', 'wind-w2'])
-    solve.add_argument('--config', required=True, help='YAML file, e.g. config/tracking_solve.yaml')
+    solve.add_argument('--config', required=True, type=arguments.existing_file,
+                       help='YAML file, e.g. config/tracking_solve.yaml')
     solve.add_argument('--output', help='table file (.npz); default: the config\'s output')
     solve.set_defaults(func=_solve)
 
     plot = sub.add_parser('plot', help='render policy tables as PNG (seed Fig. 4.3)')
-    plot.add_argument('tables', nargs='+')
+    plot.add_argument('tables', nargs='+', type=arguments.existing_file)
     plot.add_argument('--output', default='policy.png')
-    plot.add_argument('--gamma', type=float, nargs='+', metavar='RAD',
+    plot.add_argument('--gamma', type=arguments.finite_number, nargs='+', metavar='RAD',
                       help='W2 tables: gamma slices to draw (default 0 and pi, Fig. 5.9)')
-    plot.add_argument('--r-limit', type=float, default=3.0, metavar='M',
+    plot.add_argument('--r-limit', type=arguments.positive_number, default=3.0, metavar='M',
                       help='wind tables: largest r drawn (default 3 m)')
     plot.set_defaults(func=_plot)
 
     demo = sub.add_parser('demo', help='simulator + tracker + recorder over DDS, with summary')
-    demo.add_argument('--scenario', help='YAML scenario: duration, simulator and tracker '
-                                         'parameters (e.g. config/demo_observation_loss.yaml)')
-    demo.add_argument('--duration', type=float, default=None,
+    demo.add_argument('--scenario', type=arguments.existing_file,
+                      help='YAML scenario: duration, simulator and tracker parameters '
+                           '(e.g. config/demo_observation_loss.yaml)')
+    demo.add_argument('--duration', type=arguments.positive_seconds, default=None,
                       help="simulated seconds (default: the scenario's, else 200)")
     demo.add_argument('--output', default='runs', help='runs directory (latest -> newest run)')
-    demo.add_argument('--policy-table', default='',
+    demo.add_argument('--policy-table', default='', type=arguments.policy_table,
                       help="table file or builtin:<name>; default: the scenario's, else the "
                            'shipped continuous-observation table')
-    demo.add_argument('--domain-id', type=int, default=None)
+    demo.add_argument('--domain-id', type=arguments.domain_id, default=None)
     demo.add_argument('--set', action='append', metavar='NAME=VALUE',
                       help='override a simulator parameter, e.g. --set target_model=sinusoidal')
     demo.set_defaults(func=_demo)
@@ -471,9 +473,10 @@ def build_parser() -> argparse.ArgumentParser:
                                             '(against the ground truth, else the observations)')
     summ.add_argument('bag')
     summ.add_argument('--namespace', default='')
-    summ.add_argument('--nominal-distance', type=float, default=50.0)
-    summ.add_argument('--steady-start', type=float, default=30.0)
-    summ.add_argument('--observation-gap', type=float, default=None, metavar='S',
+    summ.add_argument('--nominal-distance', type=arguments.positive_number, default=50.0)
+    summ.add_argument('--steady-start', type=arguments.non_negative_seconds, default=30.0)
+    summ.add_argument('--observation-gap', type=arguments.positive_seconds, default=None,
+                      metavar='S',
                       help='a bag without ground truth: observations further apart mark a '
                            'loss of the target; default 1.5 x their median interval')
     summ.set_defaults(func=_summarize)
@@ -491,10 +494,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     replay = sub.add_parser('replay', help='play a bag onto its topics (like ros2 bag play)')
     replay.add_argument('bag', help='bag directory or .mcap file')
-    replay.add_argument('--rate', type=float, default=1.0, help='bag seconds per wall second')
-    replay.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+    replay.add_argument('--rate', type=arguments.positive_number, default=1.0,
+                        help='bag seconds per wall second')
+    replay.add_argument('--start-offset', type=arguments.non_negative_seconds, default=0.0,
+                        metavar='S',
                         help="start S seconds after the bag's first message")
-    replay.add_argument('--duration', type=float, default=0.0, metavar='S',
+    replay.add_argument('--duration', type=arguments.non_negative_seconds, default=0.0, metavar='S',
                         help='play S seconds of bag time (0: to the end)')
     replay.add_argument('--topics', nargs='+', metavar='TOPIC', help='recorded topics to play')
     replay.add_argument('--remap', action='append', metavar='FROM:=TO',
@@ -508,16 +513,19 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument('-x', '--exclude-regex', metavar='REGEX',
                         help='do not play the topics whose whole name matches REGEX')
     replay.add_argument('--qos-profile-overrides-path', metavar='YAML',
+                        type=arguments.existing_file,
                         help='QoS profiles by recorded topic (rosbag2\'s override file)')
-    replay.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
+    replay.add_argument('-d', '--delay', type=arguments.non_negative_seconds, default=0.0,
+                        metavar='S',
                         help='wall seconds to wait before playing (and before each loop pass)')
     until = replay.add_mutually_exclusive_group()
-    until.add_argument('--playback-until-sec', type=float, metavar='T',
+    until.add_argument('--playback-until-sec', type=arguments.finite_number, metavar='T',
                        help='stop after the messages recorded up to bag time T (s)')
     until.add_argument('--playback-until-nsec', type=int, metavar='T',
                        help='the same in nanoseconds')
     clock = replay.add_mutually_exclusive_group()
-    clock.add_argument('--clock', type=float, nargs='?', const=40.0, metavar='HZ',
+    clock.add_argument('--clock', type=arguments.positive_number, nargs='?', const=40.0,
+                       metavar='HZ',
                        help='/clock messages per wall second between bag messages (default 100; '
                             '--clock alone: 40, as ros2 bag play)')
     clock.add_argument('--no-clock', action='store_true', help='do not publish /clock')
@@ -529,13 +537,14 @@ def build_parser() -> argparse.ArgumentParser:
                                          'and compare its commands')
     rerun.add_argument('run', help='run directory (runs/latest) or its bag')
     rerun.add_argument('--output', help='directory to create; default <run>/rerun-<time>')
-    rerun.add_argument('--tracker-params', help='parameter file of the recorded tracker, if '
-                                                'the run directory has none')
+    rerun.add_argument('--tracker-params', type=arguments.existing_file,
+                       help='parameter file of the recorded tracker, if the run directory '
+                            'has none')
     rerun.add_argument('--set', action='append', metavar='NAME=VALUE',
                        help='change a tracker parameter (expect a divergence)')
-    rerun.add_argument('--tolerance', type=float, default=1e-9,
+    rerun.add_argument('--tolerance', type=arguments.non_negative_number, default=1e-9,
                        help='largest difference counted as equal (exit 1 above it)')
-    rerun.add_argument('--domain-id', type=int, default=None)
+    rerun.add_argument('--domain-id', type=arguments.domain_id, default=None)
     rerun.set_defaults(func=_rerun)
 
     analyze = sub.add_parser('analyze', help='metrics (JSON) and figures (PNG) of a bag that '
@@ -543,12 +552,14 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('bag')
     analyze.add_argument('--output', help='directory; default: analysis/ beside the bag')
     analyze.add_argument('--namespace', default='')
-    analyze.add_argument('--nominal-distance', type=float, default=50.0)
-    analyze.add_argument('--steady-start', type=float, default=30.0)
-    analyze.add_argument('--observation-gap', type=float, default=None, metavar='S',
+    analyze.add_argument('--nominal-distance', type=arguments.positive_number, default=50.0)
+    analyze.add_argument('--steady-start', type=arguments.non_negative_seconds, default=30.0)
+    analyze.add_argument('--observation-gap', type=arguments.positive_seconds, default=None,
+                         metavar='S',
                          help='observations further apart mark a loss of the target; '
                               'default 1.5 x their median interval')
-    analyze.add_argument('--target-radius', type=float, default=0.1, metavar='M',
+    analyze.add_argument('--target-radius', type=arguments.positive_number, default=0.1,
+                         metavar='M',
                          help='radius of a goal\'s target disc (wind guidance bags)')
     analyze.add_argument('--formation', default='pentagon:5', metavar='SHAPE:SIZE',
                          help='nominal formation of a team bag: pentagon:SIDE or line:SPACING')
@@ -557,19 +568,21 @@ def build_parser() -> argparse.ArgumentParser:
     figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of seed Figs. '
                                                      '7.1, 7.2, 7.4: PNGs and numbers.json')
     figures.add_argument('--output', default='runs/trigger_figures')
-    figures.add_argument('--runs', type=int, default=1000)
-    figures.add_argument('--seed', type=int, default=1)
-    figures.add_argument('--horizon', type=float, default=10.0, help='simulated s per run')
+    figures.add_argument('--runs', type=arguments.count, default=1000)
+    figures.add_argument('--seed', type=arguments.seed, default=1)
+    figures.add_argument('--horizon', type=arguments.positive_seconds, default=10.0,
+                         help='simulated s per run')
     figures.add_argument('--figures', nargs='+', default=['fig7_1', 'fig7_2', 'fig7_4'],
                          choices=['fig7_1', 'fig7_2', 'fig7_4'])
     figures.set_defaults(func=_trigger_figures)
 
     campaign = sub.add_parser('campaign', help='Monte Carlo evaluation / parameter sweep from a '
                                                'YAML config, inline or on Dask (docs/campaigns.md)')
-    campaign.add_argument('config', help='campaign YAML, e.g. config/campaigns/fig5_5.yaml')
+    campaign.add_argument('config', type=arguments.existing_file,
+                          help='campaign YAML, e.g. config/campaigns/fig5_5.yaml')
     campaign.add_argument('--scheduler', metavar='ADDRESS',
                           help='attach to a running Dask scheduler, e.g. tcp://host:8786')
-    campaign.add_argument('--workers', type=int, default=None, metavar='N',
+    campaign.add_argument('--workers', type=arguments.workers, default=None, metavar='N',
                           help='worker processes of the embedded LocalCluster (default: the '
                                'cores); 0 runs inline without a cluster')
     campaign.add_argument('--output', metavar='DIR',
@@ -579,12 +592,96 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    from sdc_guidance.app.launcher import RunFailedError
+#: The nodes whose parameters each demo kind takes from its scenario file: block -> node
+#: module.  ``--set`` reaches the simulator only (the demo functions above route it there);
+#: the formation demo takes no ``--set``.  The scenario runner's specs replace this table.
+_DEMO_NODES = {
+    'tracking': {'simulator': 'simulator', 'tracker': 'tracker'},
+    'wind': {'simulator': 'simulator', 'guidance': 'wind_guidance'},
+    'formation': {'simulator': 'team_simulator', 'guidance': 'formation_agent'},
+}
 
-    args = build_parser().parse_args(argv)
+
+def _read_scenario(path: str) -> dict:
+    """The scenario file ``path``, its keys, kind, duration and node-parameter blocks checked
+    (:class:`UsageError` naming the file and the entry)."""
+    from sdc_guidance.app.overrides import check_parameter_block
+    from sdc_guidance.errors import UsageError
+
     try:
+        with open(path) as f:
+            scenario = yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        raise UsageError(f'{path}: not a YAML file ({" ".join(str(exc).split())})') from None
+    scenario = {} if scenario is None else scenario
+    if not isinstance(scenario, dict):
+        raise UsageError(f'{path}: a scenario maps kind, duration and node blocks to values, '
+                         f'got {type(scenario).__name__}')
+    kind = scenario.get('kind', 'tracking')
+    if kind not in _DEMO_NODES:
+        raise UsageError(f"{path}: kind: must be one of {', '.join(_DEMO_NODES)}, got {kind!r}")
+    nodes = _DEMO_NODES[kind]
+    unknown = set(scenario) - {'kind', 'duration', *nodes}
+    if unknown:
+        raise UsageError(f"{path}: unknown key(s) {', '.join(sorted(map(str, unknown)))}; a "
+                         f"{kind} scenario has kind, duration, {', '.join(nodes)}")
+    if 'duration' in scenario:
+        try:
+            arguments.positive_seconds(str(scenario['duration']))
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f'{path}: duration: {exc}') from None
+    for label in nodes:
+        check_parameter_block(label, scenario.get(label), nodes, path)
+    return scenario
+
+
+def _checked_set(items: list, nodes: dict, default: str) -> list:
+    """``--set`` items checked against the parameters of ``nodes``, rewritten with their
+    values converted (``speed=12`` -> ``speed=12.0``, a float as the node declares it)."""
+    from sdc_guidance.app.launcher import parameter_value
+    from sdc_guidance.app.overrides import check_overrides
+
+    checked = check_overrides(items, nodes, default)
+    return [f'{name}={parameter_value(value)}' for values in checked.values()
+            for name, value in values.items()]
+
+
+def _check_before_start(args: argparse.Namespace) -> None:
+    """Check what ``demo`` and ``rerun`` pass to their nodes before any run folder or node
+    exists: the scenario file and the ``--set`` items (:class:`UsageError`)."""
+    from sdc_guidance.errors import UsageError
+
+    if args.command == 'demo':
+        kind = _read_scenario(args.scenario).get('kind', 'tracking') if args.scenario else \
+            'tracking'
+        if args.set and kind == 'formation':
+            raise UsageError('--set: the formation demo takes its parameters from the scenario '
+                             'file only')
+        if args.set:
+            args.set = _checked_set(args.set, {'simulator': _DEMO_NODES[kind]['simulator']},
+                                    'simulator')
+    elif args.command == 'rerun' and args.set:
+        args.set = _checked_set(args.set, {'tracker': 'tracker'}, 'tracker')
+
+
+def main(argv=None) -> int:
+    """``sdc-guidance`` with ``argv`` (default: the command line); returns the exit code.
+
+    A bad input (:class:`~sdc_guidance.errors.UsageError`: an argument, a ``--set`` value, a
+    scenario entry, a bag or table file) is one line on stderr and exit code 2, checked before
+    anything starts where it can be; a failed run is one line and exit code 1.  Any other
+    exception is a bug and keeps its traceback.
+    """
+    from sdc_guidance.app.launcher import RunFailedError
+    from sdc_guidance.errors import UsageError
+
+    try:
+        args = build_parser().parse_args(argv)
+        _check_before_start(args)
         return args.func(args)
+    except UsageError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
     except RunFailedError as err:
         # a failed recorded run is said in one line, never a traceback and never exit 0
         print(f'error: run failed: {err}', file=sys.stderr)

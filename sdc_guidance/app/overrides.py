@@ -106,10 +106,16 @@ def parse_value(text: str) -> Any:
     return value
 
 
+def _alternatives(names: Sequence[str]) -> str:
+    """'a', 'b' or 'c'"""
+    quoted = [repr(n) for n in names]
+    return quoted[0] if len(quoted) == 1 else ', '.join(quoted[:-1]) + ' or ' + quoted[-1]
+
+
 def _unknown(name: str, label: str, module: str, specs: Mapping[str, Spec]) -> str:
     close = difflib.get_close_matches(name, list(specs), n=3, cutoff=0.6)
     shown = label if label == module else f'{label} ({module})'
-    hint = ('; did you mean ' + ' or '.join(repr(c) for c in close) + '?') if close else \
+    hint = f'; did you mean {_alternatives(close)}?' if close else \
         f'; its parameters are in sdc_guidance/nodes/{module}.py'
     return f'no parameter {name!r} on {shown}' + hint
 
@@ -117,7 +123,7 @@ def _unknown(name: str, label: str, module: str, specs: Mapping[str, Spec]) -> s
 def _specs_of(label: str, nodes: Mapping[str, str]) -> dict[str, Spec]:
     if label not in nodes:
         close = difflib.get_close_matches(label, list(nodes), n=3, cutoff=0.6)
-        hint = ('did you mean ' + ' or '.join(repr(c) for c in close) + '?') if close else \
+        hint = f'did you mean {_alternatives(close)}?' if close else \
             'its nodes are ' + ', '.join(nodes)
         raise UsageError(f'no node {label!r} in this run; {hint}')
     return node_parameters(nodes[label])
