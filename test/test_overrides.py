@@ -35,6 +35,11 @@ def test_the_specs_are_the_nodes_own():
     assert 'autostart' not in node_parameters('simulator')
     assert set(node_parameters('formation_agent')) == \
         {s.name for s in formation_agent.PARAMETERS} | {'autostart', 'use_sim_time'}
+    # one Spec class: the nodes declare with the ROS-free one the checks use
+    from sdc_guidance import parameter_spec
+    from sdc_guidance.nodes import parameters
+
+    assert parameters.Spec is parameter_spec.Spec
 
 
 def test_unknown_name_is_refused_with_the_closest_match():
