@@ -500,4 +500,6 @@ def test_cli_replay_with_rosbag2_play_options(bag, tmp_path, ros_context, ros_do
                           '--delay', '-1'], env=ros_domain_env, capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2
-    assert "parameter 'delay'" in bad.stderr and 'Traceback' not in bad.stderr
+    # refused by the command line before the node starts, naming the option as typed
+    assert '--delay' in bad.stderr and 'Traceback' not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
