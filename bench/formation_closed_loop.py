@@ -27,8 +27,9 @@ import numpy as np
 from scipy import stats
 
 from sdc_guidance.laws.flocking import FlockingGains
+from sdc_guidance.models.geometry import wrap_to_pi
 from sdc_guidance.models.team import (FormationParameters, line_distances, pentagon_distances,
-                                      team_distances, wrap_angle)
+                                      team_distances)
 from sdc_guidance.models.team_linear import distance_error_std, regular_polygon, union_bound
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.sim.team_run import (label_around_centroid, random_starts, settled_start,
@@ -62,7 +63,7 @@ def binding(run, p) -> dict:
     off = ~np.eye(n, dtype=bool)
     r_err = np.where(off, np.abs(team_distances(st) - run.distances), 0).max((-1, -2))
     th = st[..., 2]
-    th_err = np.abs(wrap_angle(th[..., :, None] - th[..., None, :])).max((-1, -2))
+    th_err = np.abs(wrap_to_pi(th[..., :, None] - th[..., None, :])).max((-1, -2))
     v = st[..., 3]
     v_err = np.abs(v[..., :, None] - v[..., None, :]).max((-1, -2))
     return {'r_within_eps': float(np.mean(r_err <= p.eps_r)),

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from sdc_guidance.laws import dubins
+from sdc_guidance.models.geometry import wrap_to_pi_inclusive
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
 from sdc_guidance.policy.wind_law import AnalyticWindLaw
 from sdc_guidance.sim.wind_run import simulate_wind
@@ -99,8 +100,8 @@ def test_inertial_los_angle():
     # vehicle frame: heading +x, LOS at -phi, wind toward -gamma
     velocity = np.stack([v + vw * np.cos(-gamma), vw * np.sin(-gamma)])
     los = -phi
-    psi = dubins._wrap(np.arctan2(velocity[1], velocity[0]) - los)
-    np.testing.assert_allclose(dubins._wrap(dubins.inertial_los_angle(phi, gamma, v, vw) - psi),
+    psi = wrap_to_pi_inclusive(np.arctan2(velocity[1], velocity[0]) - los)
+    np.testing.assert_allclose(wrap_to_pi_inclusive(dubins.inertial_los_angle(phi, gamma, v, vw) - psi),
                                0.0, atol=1e-12)
     np.testing.assert_array_equal(dubins.gpn_control(phi, gamma, v, 0.0), dubins.gpp_control(phi))
     np.testing.assert_array_equal(dubins.gpn_control(phi, 0.0, v, vw), dubins.gpp_control(phi))

@@ -14,6 +14,7 @@ from sdc_guidance.mca.problem import ControlledDiffusion
 from sdc_guidance.mca.solver import (ConvergenceError, policy_iteration, solve, solve_problem,
                                      value_iteration)
 from sdc_guidance.mca.transitions import build_chain, local_moments
+from sdc_guidance.models.geometry import wrap_to_pi
 from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
 
 R, A = Boundary.REFLECTIVE, Boundary.ABSORBING
@@ -397,7 +398,7 @@ def test_nearest_picks_nearest_cell(mixed_grid):
     for axis, x in zip(mixed_grid.axes, q):
         d = x[:, None] - axis.points[None, :]
         if axis.periodic:
-            d = np.mod(d + np.pi, 2 * np.pi) - np.pi
+            d = wrap_to_pi(d)
         index.append(np.argmin(np.abs(d), axis=1))
     np.testing.assert_array_equal(got, field[tuple(index)])
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sdc_guidance.input_gate import InputGate, Rejection
-from sdc_guidance.models.geometry import (quaternion_from_yaw, relative_state, wrap_angle,
+from sdc_guidance.models.geometry import (quaternion_from_yaw, relative_state, wrap_to_pi,
                                           yaw_from_quaternion)
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation)
@@ -27,7 +27,7 @@ def test_viewing_angle_follows_seed_convention():
 
 def test_wrap_and_quaternion_round_trip():
     angles = np.linspace(-10, 10, 101)
-    wrapped = wrap_angle(angles)
+    wrapped = wrap_to_pi(angles)
     assert np.all((wrapped >= -math.pi) & (wrapped < math.pi))
     np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)
     for yaw in (-3.0, -1.0, 0.0, 0.5, 3.1):
@@ -43,7 +43,7 @@ def test_dubins_step_is_exact_for_any_step(u):
         xs, ys, hs = xs + 10.0 * np.cos(hs) * 1e-5, ys + 10.0 * np.sin(hs) * 1e-5, hs + u * 1e-5
     np.testing.assert_allclose(big[0], xs, atol=1e-3)
     np.testing.assert_allclose(big[1], ys, atol=1e-3)
-    assert wrap_angle(big[2] - hs)[0] == pytest.approx(0.0, abs=1e-9)
+    assert wrap_to_pi(big[2] - hs)[0] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_brownian_target_increments_have_sigma_squared_variance():
@@ -95,7 +95,7 @@ def test_world_time_counts_steps_and_clips_turn_rate():
     for _ in range(1000):
         world.step(5.0, 0.05)   # clipped to 1 rad/s: 50 s at 1 rad/s = 50 rad of heading
     assert world.time == 50.0
-    assert wrap_angle(world.heading - 50.0) == pytest.approx(0.0, abs=1e-9)
+    assert wrap_to_pi(world.heading - 50.0) == pytest.approx(0.0, abs=1e-9)
     # a circle of radius v / u_max = 10 m about (0, 10)
     assert math.hypot(world.vehicle_x, world.vehicle_y - 10.0) == pytest.approx(10.0)
     with pytest.raises(ValueError):

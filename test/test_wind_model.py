@@ -13,9 +13,10 @@ import pytest
 
 from sdc_guidance.mca.grid import Boundary
 from sdc_guidance.mca.transitions import build_chain, local_moments
+from sdc_guidance.models.geometry import wrap_to_pi_inclusive
 from sdc_guidance.models.wind import (WindW1Parameters, WindW2Parameters, cartesian_state,
                                       relative_state, w1_drift, w1_problem, w2_drift,
-                                      w2_problem, wrap_to_pi)
+                                      w2_problem)
 
 
 # ---- parameters and grids ------------------------------------------------------------------------
@@ -72,13 +73,13 @@ def test_relative_state_convention():
     assert phi == pytest.approx(0.3)
     _, phi = relative_state(-2.0, 0.0, np.pi)        # facing away: +pi, never -pi
     assert phi == pytest.approx(np.pi)
-    assert wrap_to_pi(-np.pi) == np.pi
+    assert wrap_to_pi_inclusive(-np.pi) == np.pi
     rng = np.random.default_rng(0)
     r0, phi0, heading = rng.uniform(0.1, 5, 50), rng.uniform(-3, 3, 50), rng.uniform(-3, 3, 50)
     x, y = cartesian_state(r0, phi0, heading)
     r1, phi1 = relative_state(x, y, heading)
     np.testing.assert_allclose(r1, r0)
-    np.testing.assert_allclose(wrap_to_pi(phi1 - phi0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(wrap_to_pi_inclusive(phi1 - phi0), 0.0, atol=1e-12)
     _, _, gamma = relative_state(x, y, heading, heading - 0.7)
     np.testing.assert_allclose(gamma, 0.7)
 
@@ -102,7 +103,7 @@ def test_w2_drift_is_the_cartesian_model():
                                        th, theta_w))
 
     rate = (state(h) - state(-h)) / (2 * h)       # central difference, error O(h^2)
-    rate[1:] = wrap_to_pi(rate[1:] * 2 * h) / (2 * h)
+    rate[1:] = wrap_to_pi_inclusive(rate[1:] * 2 * h) / (2 * h)
     s0 = state(0.0)
     model = np.stack([w2_drift(s0[:, i:i + 1], u[i:i + 1, None], v, 1.0, vw)[:, 0, 0]
                       for i in range(n)], axis=1)
@@ -132,7 +133,7 @@ def test_w1_moments_match_the_cartesian_sde():
     gust = sigma * np.sqrt(dt) * rng.standard_normal((2, n))
     r1, phi1 = relative_state(x0 + chord * np.cos(turn / 2) + gust[0],
                               y0 + chord * np.sin(turn / 2) + gust[1], turn)
-    dr, dphi = r1 - r0, wrap_to_pi(phi1 - phi0)
+    dr, dphi = r1 - r0, wrap_to_pi_inclusive(phi1 - phi0)
     drift = w1_drift(np.array([[r0], [phi0]]), np.array([[u]]), v, 1.0, sigma)[:, 0, 0]
     standard_error = sigma * np.sqrt(dt / n) * np.array([1.0, 1.0 / r0])
     remainder = (v ** 2 / r0 + sigma ** 4 / r0 ** 3) * dt ** 2 * np.array([1.0, 1.0 / r0])

@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sdc_guidance.laws import dubins  # noqa: E402
+from sdc_guidance.models.geometry import wrap_to_pi_inclusive  # noqa: E402
 from sdc_guidance.policy.table import PolicyTable  # noqa: E402
 
 #: gamma slices drawn for a W2 table: tailwind and headwind (Fig. 5.9 a, b)
@@ -82,7 +83,7 @@ def plot_wind_policy(tables: Sequence[PolicyTable], path: str, r_limit: float = 
         elif table.problem == 'wind_w2':
             gamma_axis = table.grid.axes[2].points
             for gamma in gammas:
-                k = int(np.argmin(np.abs(dubins._wrap(gamma_axis - gamma))))
+                k = int(np.argmin(np.abs(wrap_to_pi_inclusive(gamma_axis - gamma))))
                 curves = dubins.opn_switching_curves(gamma_axis[k], v, rho,
                                                      float(p['wind_speed'])) if overlay else {}
                 panels.append((r, phi, table.control[:, :, k],

@@ -17,12 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-TWO_PI = 2.0 * np.pi
+from sdc_guidance.models.geometry import TWO_PI, wrap_to_2pi, wrap_to_pi_inclusive
 
-
-def _wrap(angle):
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), TWO_PI)
 
 
 # ---- still air: GPP and OPP ----------------------------------------------------------------------
@@ -39,20 +35,20 @@ def gpp_control(phi: np.ndarray) -> np.ndarray:
     ndarray
         u = -1 for phi in (0, pi], 0 for phi = 0, +1 for phi in (-pi, 0).
     """
-    phi = _wrap(phi)
+    phi = wrap_to_pi_inclusive(phi)
     return np.where(phi > 0.0, -1.0, np.where(phi < 0.0, 1.0, 0.0))
 
 
 def in_c_plus(r: np.ndarray, phi: np.ndarray, min_turn_radius: float = 1.0) -> np.ndarray:
     """Interior of C_+ (eq. 5.7): r < 2 rho_min sin(phi), phi > 0 -- the target is inside the
     right turning circle, unreachable by turning toward it."""
-    phi = _wrap(phi)
+    phi = wrap_to_pi_inclusive(phi)
     return (phi > 0.0) & (np.asarray(r) < 2.0 * min_turn_radius * np.sin(phi))
 
 
 def in_c_minus(r: np.ndarray, phi: np.ndarray, min_turn_radius: float = 1.0) -> np.ndarray:
     """Interior of C_- (eq. 5.6): r < 2 rho_min sin(-phi), phi < 0."""
-    phi = _wrap(phi)
+    phi = wrap_to_pi_inclusive(phi)
     return (phi < 0.0) & (np.asarray(r) < 2.0 * min_turn_radius * np.sin(-phi))
 
 
@@ -90,7 +86,7 @@ def _rs_length(qx, qy, rho):
     tangent_sq = dx * dx + dy * dy - rho * rho
     with np.errstate(invalid='ignore'):
         tangent = np.sqrt(tangent_sq)
-        alpha = np.mod(np.arctan2(rho, tangent) - np.arctan2(dy, dx), TWO_PI)
+        alpha = wrap_to_2pi(np.arctan2(rho, tangent) - np.arctan2(dy, dx))
     # alpha within rounding of a full turn is the straight-ahead case alpha = 0
     alpha = np.where(TWO_PI - alpha < 1e-12, 0.0, alpha)
     length = rho * alpha + tangent
@@ -113,12 +109,12 @@ def _lr_length(qx, qy, rho):
         zeta = np.arctan2(dy, dx)
         best = np.full(np.shape(dist), np.inf)
         for root in (a, np.pi - a):
-            beta = np.mod(zeta + root, TWO_PI)
+            beta = wrap_to_2pi(zeta + root)
             cx = 2.0 * rho * np.sin(beta)          # right centre C_2
             cy = rho - 2.0 * rho * np.cos(beta)
             start = np.arctan2(np.cos(beta), -np.sin(beta))    # arg(P_1 - C_2)
             end = np.arctan2(qy - cy, qx - cx)                 # arg(q - C_2)
-            second = np.mod(start - end, TWO_PI)                # clockwise arc P_1 -> q
+            second = wrap_to_2pi(start - end)                # clockwise arc P_1 -> q
             best = np.minimum(best, rho * (beta + second))
     return np.where(feasible, best, np.inf)
 
@@ -149,7 +145,7 @@ def markov_dubins(r: np.ndarray, phi: np.ndarray, speed: float = 1.0,
         u of the first arc of the fastest family: -1 (right), +1 (left), 0 when the target is
         straight ahead.
     """
-    r, phi = np.broadcast_arrays(np.asarray(r, dtype=float), _wrap(phi))
+    r, phi = np.broadcast_arrays(np.asarray(r, dtype=float), wrap_to_pi_inclusive(phi))
     rho = float(min_turn_radius)
     qx, qy = _target_in_vehicle_frame(r, phi)
     rs, alpha_r = _rs_length(qx, qy, rho)
@@ -180,7 +176,7 @@ def inertial_los_angle(phi, gamma, speed: float = 1.0, wind_speed: float = 0.5) 
     """psi of eq. 5.13: angle of the inertial velocity minus the line-of-sight angle, rad,
     in (-pi, pi].  psi = phi + atan2(-v_w sin gamma, v + v_w cos gamma)."""
     wx, wy = wind_in_vehicle_frame(gamma, wind_speed)
-    return _wrap(np.asarray(phi, dtype=float) + np.arctan2(wy, speed + wx))
+    return wrap_to_pi_inclusive(np.asarray(phi, dtype=float) + np.arctan2(wy, speed + wx))
 
 
 def gpn_control(phi, gamma, speed: float = 1.0, wind_speed: float = 0.5) -> np.ndarray:
@@ -250,7 +246,7 @@ def opn_control(r, phi, gamma, speed: float = 1.0, min_turn_radius: float = 1.0,
     ndarray
         u in {-1, 0, +1}.
     """
-    r, phi, gamma = np.broadcast_arrays(np.asarray(r, dtype=float), _wrap(phi),
+    r, phi, gamma = np.broadcast_arrays(np.asarray(r, dtype=float), wrap_to_pi_inclusive(phi),
                                         np.asarray(gamma, dtype=float))
     shape = r.shape
     r, phi, gamma = r.ravel(), phi.ravel(), gamma.ravel()
@@ -283,7 +279,7 @@ def opn_switching_curves(gamma: float, speed: float = 1.0, min_turn_radius: floa
     for name, sign in (('S_-', -1.0), ('S_+', 1.0)):
         xy = _image_of_circle_boundary(sign, wx, wy, speed, min_turn_radius, n)
         qx, qy = xy[..., 0], xy[..., 1]
-        curves[name] = (np.hypot(qx, qy), _wrap(-np.arctan2(qy, qx)))
+        curves[name] = (np.hypot(qx, qy), wrap_to_pi_inclusive(-np.arctan2(qy, qx)))
     chi = np.arctan2(wy, speed + wx)              # inertial course relative to the heading
-    curves['S_0'] = (np.array([0.0, np.inf]), np.full(2, float(_wrap(-chi))))
+    curves['S_0'] = (np.array([0.0, np.inf]), np.full(2, float(wrap_to_pi_inclusive(-chi))))
     return curves

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdc_guidance.models.geometry import wrap_angle
+from sdc_guidance.models.geometry import wrap_to_pi
 
 #: Angular error (rad) at which the fallback laws saturate at u_max.
 SATURATION_BAND = 0.2
@@ -17,7 +17,7 @@ SATURATION_BAND = 0.2
 def bearing_law(phi: np.ndarray, phi_ref: float, max_turn_rate: float,
                 band: float = SATURATION_BAND) -> np.ndarray:
     """Turn rate (rad/s) steering the viewing angle ``phi`` (rad) to ``phi_ref``."""
-    error = wrap_angle(np.asarray(phi, dtype=float) - phi_ref)
+    error = wrap_to_pi(np.asarray(phi, dtype=float) - phi_ref)
     return max_turn_rate * np.clip(error / band, -1.0, 1.0)
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sdc_guidance.laws.flocking import FlockingGains, pair_acceleration, unicycle_inputs
+from sdc_guidance.models.geometry import wrap_to_pi
 
 #: Golden ratio: a regular pentagon of side s has diagonal φ s.
 PHI = (1.0 + math.sqrt(5.0)) / 2.0
@@ -34,11 +35,6 @@ def state_size(m: int) -> int:
 def controlled_indices(m: int) -> np.ndarray:
     """Indices of the noisy, controlled components (θ, v, θ_1, v_1, ...), shape (2 + 2 m,)."""
     return np.concatenate([[0, 1], (2 + 4 * np.arange(m)[:, None] + [2, 3]).ravel()])
-
-
-def wrap_angle(a):
-    """Wrap angles to [−π, π) (rad)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -169,7 +165,7 @@ def in_formation(x: np.ndarray, delta: np.ndarray, p: FormationParameters) -> np
     m = (x.shape[-1] - 2) // 4
     h = measurement(x)
     return (np.all(np.abs(h[..., :m] - delta) <= p.eps_r, -1)
-            & np.all(np.abs(wrap_angle(h[..., m:2 * m])) <= p.eps_theta, -1)
+            & np.all(np.abs(wrap_to_pi(h[..., m:2 * m])) <= p.eps_theta, -1)
             & np.all(np.abs(h[..., 2 * m:]) <= p.eps_v, -1))
 
 
@@ -190,11 +186,11 @@ def agent_views(team: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
     """
     nb = team[..., neighbours, :]                          # (..., N, M, 4)
     own = team[..., :, None, :]
-    theta = wrap_angle(team[..., 2])
+    theta = wrap_to_pi(team[..., 2])
     block = np.empty(nb.shape)
     block[..., 0] = own[..., 0] - nb[..., 0]
     block[..., 1] = own[..., 1] - nb[..., 1]
-    block[..., 2] = theta[..., None] + wrap_angle(nb[..., 2] - theta[..., None])
+    block[..., 2] = theta[..., None] + wrap_to_pi(nb[..., 2] - theta[..., None])
     block[..., 3] = nb[..., 3]
     out = np.empty(team.shape[:-1] + (2 + 4 * neighbours.shape[1],))
     out[..., 0] = theta
@@ -266,7 +262,7 @@ def team_in_formation(team: np.ndarray, distances: np.ndarray, p: FormationParam
     off = ~np.eye(n, dtype=bool)
     r_ok = np.abs(team_distances(team) - distances) <= p.eps_r
     th = team[..., 2]
-    th_ok = np.abs(wrap_angle(th[..., :, None] - th[..., None, :])) <= p.eps_theta
+    th_ok = np.abs(wrap_to_pi(th[..., :, None] - th[..., None, :])) <= p.eps_theta
     v = team[..., 3]
     v_ok = np.abs(v[..., :, None] - v[..., None, :]) <= p.eps_v
     ok = (r_ok & th_ok & v_ok) | ~off

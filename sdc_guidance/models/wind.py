@@ -46,6 +46,7 @@ import numpy as np
 
 from sdc_guidance.mca.grid import Axis, Boundary, Grid
 from sdc_guidance.mca.problem import ControlledDiffusion
+from sdc_guidance.models.geometry import wrap_to_pi_inclusive
 
 #: Why r_max = 5 m (with rho_min = 1 m).  Every difference between the laws lies within
 #: r <= 2 rho_min (C+-) and the seed plots r <= 3 m.  An optimal still-air path from r <= 2 rho
@@ -305,11 +306,6 @@ def w2_problem(p: WindW2Parameters = WindW2Parameters()) -> ControlledDiffusion:
 
 
 # ---- Cartesian <-> relative state ----------------------------------------------------------------
-def wrap_to_pi(angle: np.ndarray) -> np.ndarray:
-    """Wrap to (-pi, pi], the seed's range for phi (``-pi`` maps to ``pi``)."""
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
-
-
 def relative_state(x: np.ndarray, y: np.ndarray, heading: np.ndarray,
                    wind_direction: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """(r, phi) or (r, phi, gamma) of a vehicle at (x, y) (m) with heading theta (rad), the
@@ -319,10 +315,10 @@ def relative_state(x: np.ndarray, y: np.ndarray, heading: np.ndarray,
     """
     x, y, heading = (np.asarray(a, dtype=float) for a in (x, y, heading))
     r = np.hypot(x, y)
-    phi = wrap_to_pi(heading - np.arctan2(y, x) + np.pi)
+    phi = wrap_to_pi_inclusive(heading - np.arctan2(y, x) + np.pi)
     if wind_direction is None:
         return r, phi
-    return r, phi, wrap_to_pi(heading - np.asarray(wind_direction, dtype=float))
+    return r, phi, wrap_to_pi_inclusive(heading - np.asarray(wind_direction, dtype=float))
 
 
 def cartesian_state(r: np.ndarray, phi: np.ndarray, heading: np.ndarray | float = 0.0):

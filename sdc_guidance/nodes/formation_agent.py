@@ -36,7 +36,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.laws.flocking import FlockingGains
-from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement, wrap_angle
+from sdc_guidance.models.geometry import wrap_to_pi
+from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_velocity_command,
                                          odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
@@ -316,11 +317,11 @@ class FormationAgentNode(ManagedNode):
     def view(self, live: list[int]):
         """This agent's state (2 + 4M,) and δ over the live neighbours."""
         _, x, y, theta, v = self.own[:5]
-        th = float(wrap_angle(theta))
+        th = float(wrap_to_pi(theta))
         out = [th, v]
         for i in live:
             _, xm, ym, thm, vm = self.states[self.neighbours[i]]
-            out += [x - xm, y - ym, th + float(wrap_angle(thm - th)), vm]
+            out += [x - xm, y - ym, th + float(wrap_to_pi(thm - th)), vm]
         return np.array(out), self.delta[live]
 
     def publish_path(self, stamp, x: float, y: float, traj: np.ndarray, names: list[str]) -> None:

@@ -13,10 +13,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from sdc_guidance.models.geometry import wrap_to_pi
 from sdc_guidance.models.team import (FormationParameters, agent_views, complete_neighbours,
                                       in_formation, state_cost, team_distances,
-                                      team_in_formation, team_reference, formation_error,
-                                      wrap_angle)
+                                      team_in_formation, team_reference, formation_error)
 from sdc_guidance.smoothing.path_integral import control
 
 
@@ -142,7 +142,7 @@ class TeamRun:
         n = st.shape[-2]
         iu = np.triu_indices(n, 1)
         dr = team_distances(st)[..., iu[0], iu[1]] - self.nominal[:, iu[0], iu[1]]
-        dth = wrap_angle(st[..., iu[0], 2] - st[..., iu[1], 2])
+        dth = wrap_to_pi(st[..., iu[0], 2] - st[..., iu[1], 2])
         dv = st[..., iu[0], 3] - st[..., iu[1], 3]
         k = p.q * np.sum(dr * dr + dth * dth + dv * dv, -1)
         uu = np.sum(p.control_weights(0) * self.corrections ** 2, axis=(-1, -2))

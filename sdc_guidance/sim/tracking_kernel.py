@@ -25,12 +25,12 @@ import math
 import numpy as np
 
 from sdc_guidance.laws.fallback import SATURATION_BAND
+from sdc_guidance.models.geometry import TWO_PI
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 
-TWO_PI = 2.0 * np.pi
 # target kinds of the kernel: no motion, Brownian (normals per run), a common displacement
 TARGET_STILL, TARGET_BROWNIAN, TARGET_SHARED = 0, 1, 2
 # observation kinds: the same for every run (given per step), two-state Markov (uniforms)
@@ -65,10 +65,18 @@ def _imod(i, n):
     return i % n
 
 
+# The compiled twins of the package's angle wraps (:mod:`sdc_guidance.models.geometry`), the
+# same operations in the same order on one float (np.mod as _mod), so bit for bit equal.
 @jit_inline
-def _wrap(angle):
-    """:func:`sdc_guidance.models.geometry.wrap_angle`."""
+def _wrap_to_pi(angle):
+    """:func:`sdc_guidance.models.geometry.wrap_to_pi`, to [-pi, pi)."""
     return _mod(angle + math.pi, TWO_PI) - math.pi
+
+
+@jit_inline
+def _wrap_to_pi_inclusive(angle):
+    """:func:`sdc_guidance.models.geometry.wrap_to_pi_inclusive`, to (-pi, pi]."""
+    return math.pi - _mod(math.pi - angle, TWO_PI)
 
 
 @jit_inline
@@ -246,7 +254,7 @@ def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
     for i in range(n_runs):
         r = math.hypot(scratch[0, i], scratch[1, i])
         scratch[0, i] = r
-        scratch[1, i] = _wrap(scratch[2, i] - state[2, i])
+        scratch[1, i] = _wrap_to_pi(scratch[2, i] - state[2, i])
     for i in range(n_runs):
         scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry, field,
                                method)
@@ -261,9 +269,9 @@ def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
         phi = scratch[1, i]
         u = scratch[2, i]
         if r > r_max:
-            u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
+            u = law_bound * _clip(_wrap_to_pi(phi - 0.0) / band, 1.0)
         elif r < r_min:
-            u = law_bound * _clip(_wrap(phi - math.pi) / band, 1.0)
+            u = law_bound * _clip(_wrap_to_pi(phi - math.pi) / band, 1.0)
         u = _clip(_clip(u, law_bound), max_turn_rate)
         if record:
             records[0, row, i] = xa
@@ -291,7 +299,7 @@ def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
         mid = theta + 0.5 * dtheta
         state[0, i] = xa + chord * math.cos(mid)
         state[1, i] = ya + chord * math.sin(mid)
-        state[2, i] = _wrap(theta + dtheta)
+        state[2, i] = _wrap_to_pi(theta + dtheta)
         if target_kind == TARGET_BROWNIAN:
             state[3, i] = xt + target_scale * normals[j, 0, i]
             state[4, i] = yt + target_scale * normals[j, 1, i]

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdc_guidance.models.geometry import wrap_angle
+from sdc_guidance.models.geometry import wrap_to_pi
 
 
 def step_dubins(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: float,
@@ -18,4 +18,4 @@ def step_dubins(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: float,
     # sin(a + b) - sin(a) = 2 cos(a + b/2) sin(b/2); sinc form keeps the u -> 0 limit exact
     chord = speed * dt * np.sinc(dtheta / (2.0 * np.pi))
     mid = heading + 0.5 * dtheta
-    return x + chord * np.cos(mid), y + chord * np.sin(mid), wrap_angle(heading + dtheta)
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), wrap_to_pi(heading + dtheta)

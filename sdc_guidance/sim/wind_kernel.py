@@ -24,23 +24,17 @@ import math
 import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
-from sdc_guidance.sim.tracking_kernel import TWO_PI, _clip, _imod, _mod, _table, table_geometry
+from sdc_guidance.sim.tracking_kernel import (_clip, _imod, _table, _wrap_to_pi_inclusive,
+                                              table_geometry)
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
 
 
 @jit_inline
-def _wrap(angle):
-    """Wrap to (-pi, pi]: the ``_wrap`` of :mod:`sdc_guidance.sim.wind_run` and
-    :mod:`sdc_guidance.laws.dubins`."""
-    return math.pi - _mod(math.pi - angle, TWO_PI)
-
-
-@jit_inline
 def _gpp(phi):
     """:func:`sdc_guidance.laws.dubins.gpp_control`."""
-    phi = _wrap(phi)
+    phi = _wrap_to_pi_inclusive(phi)
     if phi > 0.0:
         return -1.0
     if phi < 0.0:
@@ -53,7 +47,7 @@ def _gpn(phi, gamma, speed, wind_speed):
     """:func:`sdc_guidance.laws.dubins.gpn_control`."""
     wx = wind_speed * math.cos(gamma)
     wy = -wind_speed * math.sin(gamma)
-    return _gpp(_wrap(phi + math.atan2(wy, speed + wx)))
+    return _gpp(_wrap_to_pi_inclusive(phi + math.atan2(wy, speed + wx)))
 
 
 @jit_inline
@@ -135,9 +129,9 @@ def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, run
         if run < n_rec:
             rec_x[k, run] = x0
             rec_y[k, run] = y0
-        phi = _wrap(h0 - bearing[i] + math.pi)
+        phi = _wrap_to_pi_inclusive(h0 - bearing[i] + math.pi)
         abeam = flags[i] or abs(phi) >= 0.5 * math.pi
-        gamma = _wrap(h0 - wd) if w2 else 0.0
+        gamma = _wrap_to_pi_inclusive(h0 - wd) if w2 else 0.0
         u = _clip(_command(kind, r, phi, gamma, law, geometry, inverse_step, field), 1.0)
         # _arc: chord / arc length = sin(half) / half
         turn = u * turn_step

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sdc_guidance.models.geometry import wrap_to_pi_inclusive
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, cartesian_state
 from sdc_guidance.sim.backend import resolve
 
@@ -83,11 +84,6 @@ class WindRuns:
     @property
     def steps_per_second(self) -> float:
         return self.vehicle_steps / max(self.elapsed_s, 1e-12)
-
-
-def _wrap(angle):
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
 
 
 def _arc(x, y, heading, length, turn):
@@ -227,9 +223,9 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
             rec_x[k, ids[shown]] = x[shown]
             rec_y[k, ids[shown]] = y[shown]
         r = np.hypot(x, y)
-        phi = _wrap(heading - np.arctan2(y, x) + np.pi)
+        phi = wrap_to_pi_inclusive(heading - np.arctan2(y, x) + np.pi)
         abeam |= np.abs(phi) >= 0.5 * np.pi
-        rel = (r, phi, _wrap(heading - wind_dir)) if w2 else (r, phi)
+        rel = (r, phi, wrap_to_pi_inclusive(heading - wind_dir)) if w2 else (r, phi)
         u = np.minimum(np.maximum(law.command(np.stack(rel)), -1.0), 1.0)
         x1, y1, heading1 = _arc(x, y, heading, v * time_step, u * (rate * time_step))
         if w2:
