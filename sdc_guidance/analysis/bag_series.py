@@ -10,10 +10,11 @@ from sdc_guidance.analysis.observation_loss import loss_mask, observation_gap
 from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, REFERENCE_OBSERVATION,
                                             TrackingSeries)
 from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.stamps import ns_to_seconds, stamp_to_ns
 
 
 def _stamp(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 def tracking_series_from_bag(bag_path: str, namespace: str = '',
@@ -82,11 +83,11 @@ def tracking_series_from_bag(bag_path: str, namespace: str = '',
         observed = np.array([s in observation for s in stamps], dtype=bool)
     else:
         target = seen
-        sample_s = np.array(stamps, dtype=float) * 1e-9
-        seen_s = np.array(seen_stamps, dtype=float) * 1e-9
+        sample_s = ns_to_seconds(np.array(stamps, dtype=float))
+        seen_s = ns_to_seconds(np.array(seen_stamps, dtype=float))
         observed = ~loss_mask(sample_s, seen_s, observation_gap(seen_s, gap))
     return TrackingSeries(
-        time=(np.array(stamps) - stamps[0]) * 1e-9,
+        time=ns_to_seconds(np.array(stamps) - stamps[0]),
         vehicle_x=vehicle[:, 0], vehicle_y=vehicle[:, 1],
         target_x=target[:, 0], target_y=target[:, 1],
         last_seen_x=seen[:, 0], last_seen_y=seen[:, 1],

@@ -7,6 +7,7 @@ from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.models.geometry import yaw_from_quaternion
 from sdc_guidance.models.team import (FormationParameters, formation_error, team_distances,
                                       team_in_formation)
+from sdc_guidance.stamps import stamp_to_seconds
 
 
 def team_states_from_bag(bag: str, names: list[str]):
@@ -16,7 +17,7 @@ def team_states_from_bag(bag: str, names: list[str]):
         n = msg.topic.strip('/').split('/')[0]
         m = msg.msg
         q = m.pose.pose.orientation
-        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        t = stamp_to_seconds(m.header.stamp)
         series[n][round(t, 6)] = (m.pose.pose.position.x, m.pose.pose.position.y,
                                   yaw_from_quaternion(q.x, q.y, q.z, q.w), m.twist.twist.linear.x)
     common = sorted(set.intersection(*(set(s) for s in series.values())))

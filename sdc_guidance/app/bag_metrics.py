@@ -48,6 +48,7 @@ from sdc_guidance.analysis.observation_loss import loss_intervals, loss_mask, ob
 from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, TrackingSeries,
                                             distance_statistics, tracking_summary)
 from sdc_guidance.bag.reader import read_messages, topic_types
+from sdc_guidance.stamps import ns_to_seconds, stamp_to_ns
 from sdc_guidance.bag.checks import BagInputError, check_bag
 
 __all__ = ['AnalysisContext', 'METRICS', 'Metric', 'analyze_bag', 'loss_intervals',
@@ -113,13 +114,13 @@ class AnalysisContext:
         if self.topic(contract.GROUND_TRUTH) in self.topics:
             odom &= {_stamp_ns(m) for _, _, m in read_messages(self.bag, [self.topic(
                 contract.GROUND_TRUTH)])}
-        return np.array(sorted(odom), dtype=float) * 1e-9
+        return ns_to_seconds(np.array(sorted(odom), dtype=float))
 
     @functools.cached_property
     def observation_stamps_s(self) -> np.ndarray:
         """Stamps of every observation, s, sorted, shape (m,)."""
-        return np.array(sorted(_stamp_ns(m) for _, _, m in read_messages(
-            self.bag, [self.topic(contract.OBSERVATION)])), dtype=float) * 1e-9
+        return ns_to_seconds(np.array(sorted(_stamp_ns(m) for _, _, m in read_messages(
+            self.bag, [self.topic(contract.OBSERVATION)])), dtype=float))
 
     def count(self, name: str) -> int:
         """Messages recorded on a contract topic."""
@@ -127,7 +128,7 @@ class AnalysisContext:
 
 
 def _stamp_ns(msg: Any) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 @dataclass(frozen=True)
@@ -298,7 +299,7 @@ def _goal_track(context: AnalysisContext) -> tuple[np.ndarray, np.ndarray, tuple
     goal = (goals[0].point.x, goals[0].point.y)
     stamps, xy = [], []
     for _, _, m in read_messages(context.bag, [context.topic(contract.ODOM)]):
-        stamps.append(_stamp_ns(m) * 1e-9)
+        stamps.append(ns_to_seconds(_stamp_ns(m)))
         xy.append((m.pose.pose.position.x, m.pose.pose.position.y))
     xy = np.array(xy, dtype=float).reshape(-1, 2)
     return np.array(stamps), np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1]), goal
@@ -360,8 +361,8 @@ register_metric(FormationMetric('formation', (), _formation))
 # ------------------------------------------------------------- self-triggering (ch. 7)
 
 def _self_trigger(context: AnalysisContext) -> dict:
-    stamps = np.array(sorted(_stamp_ns(m) for _, _, m in read_messages(
-        context.bag, [context.topic(contract.STATE)])), dtype=float) * 1e-9
+    stamps = ns_to_seconds(np.array(sorted(_stamp_ns(m) for _, _, m in read_messages(
+        context.bag, [context.topic(contract.STATE)])), dtype=float))
     intervals = np.diff(stamps)
     duration = float(stamps[-1] - stamps[0]) if stamps.size else 0.0
     return {'samples': int(stamps.size), 'duration_s': duration,

@@ -27,6 +27,8 @@ from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Optional
 
+from sdc_guidance.stamps import stamp_to_seconds
+
 __all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
            'check_domain_id', 'choose_domain_id', 'domain_nodes']
 
@@ -260,7 +262,7 @@ class RunWatch:
                                    '[{elapsed}<{remaining}]')
 
     def _on_diagnostics(self, msg) -> None:
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        stamp = stamp_to_seconds(msg.header.stamp)
         if stamp > self.sim_time:
             if self.sim_time == 0.0:
                 self.bar.set_description_str(self.label, refresh=False)

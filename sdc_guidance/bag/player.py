@@ -31,6 +31,7 @@ import yaml
 
 from sdc_guidance.bag.reader import (RawBagMessage, TopicInfo, TruncatedBagWarning,
                                      read_raw_messages, topic_info)
+from sdc_guidance.stamps import NS_PER_S, seconds_to_ns
 
 __all__ = [
     'ADAPTERS',
@@ -52,9 +53,6 @@ __all__ = [
     'replay_qos',
     'topics_summary',
 ]
-
-NS_PER_S = 1_000_000_000
-
 
 class PlaybackError(ValueError):
     """A playback option is invalid; the message names the option (parameter)."""
@@ -615,10 +613,10 @@ class BagPlayer:
         when both are set (as ``ros2 bag play --playback-duration --playback-until-*``).
         """
         o = self.options
-        start = self.start_ns + int(round(o.start_offset * NS_PER_S))
+        start = self.start_ns + seconds_to_ns(o.start_offset)
         ends = []
         if o.duration > 0:
-            ends.append(start + int(round(o.duration * NS_PER_S)))
+            ends.append(start + seconds_to_ns(o.duration))
         if o.playback_until_ns is not None:
             ends.append(o.playback_until_ns)
         return start, max(ends) if ends else None

@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections import deque
 from typing import NamedTuple
 
+from sdc_guidance.stamps import seconds_to_ns
+
 __all__ = ['BufferedMessage', 'SnapshotBuffer']
 
 
@@ -40,7 +42,7 @@ class SnapshotBuffer:
     def __init__(self, duration: float) -> None:
         if not duration > 0:
             raise ValueError(f'snapshot duration must be > 0 s, got {duration}')
-        self._window_ns = int(round(duration * 1e9))
+        self._window_ns = seconds_to_ns(duration)
         self._messages: deque[BufferedMessage] = deque()
         #: Messages dropped from the window since the start, for reporting.
         self.dropped = 0

@@ -27,6 +27,7 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from sdc_guidance.bag.message_definitions import get_message_definition, normalize_type_name
+from sdc_guidance.stamps import seconds_to_ns
 
 __all__ = ['COMPRESSIONS', 'DEFAULT_FLUSH_INTERVAL_S', 'McapBagWriter',
            'ROSBAG2_METADATA_VERSION', 'bag_file_name', 'dump_metadata', 'rosbag2_metadata',
@@ -275,7 +276,7 @@ class McapBagWriter:
         self._compression = _COMPRESSIONS[compression]
         self._flush_interval = float(flush_interval)
         self._max_bag_size = int(max_bag_size)
-        self._max_bag_duration_ns = int(round(max_bag_duration * 1e9))
+        self._max_bag_duration_ns = seconds_to_ns(max_bag_duration)
         self._prepare_directory()
 
         self._topics: dict[str, _Topic] = {}

@@ -48,6 +48,7 @@ from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
 
 PARAMETERS = (
     Spec('mode', 'cuf', "correction added to the reference law: 'reference' = none, 'cuf' = "
@@ -198,11 +199,11 @@ class FormationAgentNode(ManagedNode):
         self.core, self.delta = self._staged
         for gate in (self.own_gate, *self.gates.values()):
             gate.max_age, gate.frame_id = p['max_odom_age'], p['frame_id']
-        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        self.diag_timer.timer_period_ns = seconds_to_ns(p['diagnostics_period'])
 
     # ---- inputs ----------------------------------------------------------------------------
     def now_seconds(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return ns_to_seconds(self.get_clock().now().nanoseconds)
 
     def follow_clock(self, now: float | None = None) -> float:
         """Now on the node clock, s; a new run if the clock went back behind any input, own

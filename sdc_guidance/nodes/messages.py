@@ -10,15 +10,19 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from sdc_guidance.models.geometry import quaternion_from_yaw, yaw_from_quaternion
-
-
-def stamp_to_seconds(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+# stamp_to_seconds is imported from here by the nodes, as the other message conversions
+from sdc_guidance.stamps import ns_to_sec_nanosec, seconds_to_ns, stamp_to_seconds  # noqa: F401
 
 
 def seconds_to_stamp(seconds: float) -> Time:
-    nanoseconds = int(round(seconds * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+    """A ``Time`` of ``seconds`` (s), rounded to the nanosecond (:mod:`sdc_guidance.stamps`)."""
+    return ns_to_stamp(seconds_to_ns(seconds))
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """A ``Time`` of integer nanoseconds (negative times: negative ``sec``)."""
+    sec, nanosec = ns_to_sec_nanosec(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def odometry_pose(msg: Odometry) -> tuple[float, float, float, float]:

@@ -84,6 +84,7 @@ from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.nodes.messages import ready_signal_qos
+from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
 
 __all__ = [
     'CONVENTIONAL_TYPES',
@@ -124,7 +125,7 @@ _PENDING_SCAN_PERIOD_S = 0.1
 _SPIN_PERIOD_S = 0.1
 # A receive clock that steps back by less than this is jitter (or a sim clock that
 # updated between two callbacks): keep receive order. Larger steps are clock resets.
-_MAX_REORDER_NS = 1_000_000_000
+_MAX_REORDER_NS = NS_PER_S
 # Stopping: done once no callback became ready for this long (the wait set stayed empty, so
 # DDS holds nothing more for us), or at the limit should publishers never fall silent.
 _DRAIN_QUIET_S = 0.2
@@ -163,7 +164,7 @@ def conventional_type(resolved_name: str) -> str | None:
 
 
 def _duration_dict(duration: Duration) -> dict[str, int]:
-    sec, nsec = divmod(duration.nanoseconds, 1_000_000_000)
+    sec, nsec = ns_to_sec_nanosec(duration.nanoseconds)
     return {'sec': sec, 'nsec': nsec}
 
 
@@ -650,7 +651,7 @@ class Recorder(Node):
                 now = self._last_log_ns
             else:
                 self.get_logger().warning(
-                    f'clock jumped back by {step / 1e9:.3f} s; log times follow it'
+                    f'clock jumped back by {ns_to_seconds(step):.3f} s; log times follow it'
                 )
         self._last_log_ns = now
         return now
@@ -663,7 +664,7 @@ class Recorder(Node):
             self._writer.write(message.topic, message.data, message.log_time_ns)
         self._writer.flush()
         response.success = True
-        span = (taken[-1].log_time_ns - taken[0].log_time_ns) / 1e9 if taken else 0.0
+        span = ns_to_seconds(taken[-1].log_time_ns - taken[0].log_time_ns) if taken else 0.0
         response.message = f'wrote {len(taken)} messages ({span:.3f} s) into ' \
                            f'{self._writer.mcap_path.name}'
         self.get_logger().info(f'snapshot: {response.message}')

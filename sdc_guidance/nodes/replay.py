@@ -51,20 +51,20 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 from rclpy.serialization import deserialize_message
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
-from builtin_interfaces.msg import Time
 from std_srvs.srv import Trigger
 
-from sdc_guidance.bag.player import (NS_PER_S, BagPlayer, PlaybackClock, PlaybackCursor,
+from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackCursor,
                                      PlaybackError, PlaybackOptions, QosSpec, ScheduledMessage,
                                      parse_adapt_entries, parse_count_entries,
                                      parse_remap_entries, read_qos_override_file,
                                      topics_summary)
-from sdc_guidance.nodes.messages import contract_qos
+from sdc_guidance.nodes.messages import contract_qos, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.runner import run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
 
@@ -169,7 +169,7 @@ def _stamp_ns(msg: Any) -> Optional[int]:
     header = getattr(msg, 'header', None)
     if header is None:
         return None
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+    return stamp_to_ns(header.stamp)
 
 
 def _playback_until_ns(p: dict) -> Optional[int]:
@@ -179,12 +179,8 @@ def _playback_until_ns(p: dict) -> Optional[int]:
         raise ParameterError("parameter 'playback_until_sec': set it or "
                              "'playback_until_nsec', not both")
     if sec >= 0:
-        return int(round(sec * NS_PER_S))
+        return seconds_to_ns(sec)
     return nsec if nsec >= 0 else None
-
-
-def _time_msg(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class ReplayNode(Node):
@@ -391,7 +387,7 @@ class ReplayNode(Node):
         self._play_step(taken)
         response.success = bool(taken)
         response.message = refused or ('played the message at '
-                                       f'{taken[0].bag_time_ns * 1e-9:.9f} s' if taken else
+                                       f'{ns_to_seconds(taken[0].bag_time_ns):.9f} s' if taken else
                                        'nothing left to play')
         if not taken:
             self.get_logger().warning(response.message)
@@ -422,7 +418,7 @@ class ReplayNode(Node):
             response.success, response.message = False, f"seek.time {seconds!r} is not finite"
             self.get_logger().warning(response.message)
             return response
-        target_ns = int(round(seconds * NS_PER_S))
+        target_ns = seconds_to_ns(seconds)
         play_ns = self.cursor.seek(target_ns)
         self.clock.hold(play_ns, time.monotonic())
         self.counts['seeks'] += 1
@@ -431,9 +427,9 @@ class ReplayNode(Node):
         self._publish_clock(max(target_ns, self.cursor.start_ns), again=True)
         nxt = self.cursor.peek()
         response.success = nxt is not None
-        response.message = (f'next message at {nxt.bag_time_ns * 1e-9:.9f} s' if nxt else
-                            f'nothing recorded at or after {target_ns * 1e-9:.9f} s')
-        self.get_logger().info(f'seek to {target_ns * 1e-9:.9f} s: {response.message}')
+        response.message = (f'next message at {ns_to_seconds(nxt.bag_time_ns):.9f} s' if nxt else
+                            f'nothing recorded at or after {ns_to_seconds(target_ns):.9f} s')
+        self.get_logger().info(f'seek to {ns_to_seconds(target_ns):.9f} s: {response.message}')
         return response
 
     def _on_set_rate(self, request: Trigger.Request, response: Trigger.Response) -> Any:
@@ -491,7 +487,7 @@ class ReplayNode(Node):
         last = self._last_clock_ns
         if last is not None and (bag_ns < last or bag_ns == last and not again):
             return
-        self.clock_pub.publish(Clock(clock=_time_msg(bag_ns)))
+        self.clock_pub.publish(Clock(clock=ns_to_stamp(bag_ns)))
         self._last_clock_ns = bag_ns
 
     def _publish(self, message: ScheduledMessage, again: bool = False
@@ -553,7 +549,7 @@ class ReplayNode(Node):
             if not rclpy.ok(context=self.context):
                 return
         self.counts['lockstep_timeouts'] += 1
-        what = 'a message' if stamp is None else f'stamp {stamp * 1e-9:.9f} s'
+        what = 'a message' if stamp is None else f'stamp {ns_to_seconds(stamp):.9f} s'
         self.get_logger().warning(
             f'no {self.params["lockstep_output"]} answer to {what} within '
             f'{self.params["lockstep_timeout"]:g} s, {self.params["lockstep_retries"]} '

@@ -39,17 +39,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 
 from sdc_guidance import contract
-from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
+from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
+from sdc_guidance.stamps import NS_PER_S, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
 #: -1 in these parameters means "the seed's value for `system`".
 EXAMPLE_VALUE = -1.0
-_NS = 1_000_000_000
 
 # A run's scenario is fixed at start-up (read-only); the lockstep wait and the hold after a
 # timeout apply live.
@@ -106,8 +106,8 @@ class SampledPlantNode(Node):
                                  f"random direction), got {len(p['initial_state'])}")
         self.plant = make_plant(ex, p['step'], p['seed'], p['initial_norm'],
                                 p['initial_state'] if len(p['initial_state']) == n else None)
-        self._clock_ns = max(1, int(round(p['clock_period'] * 1e9)))
-        self._end_ns = int(round(p['duration'] * 1e9))
+        self._clock_ns = max(1, seconds_to_ns(p['clock_period']))
+        self._end_ns = seconds_to_ns(p['duration'])
 
         qos = contract_qos()
         in_qos = input_qos(p['qos'], p['transient_local'])
@@ -146,7 +146,7 @@ class SampledPlantNode(Node):
         if not all(math.isfinite(v) for v in values):
             self.counts['controls_dropped_not_finite'] += 1
             return
-        stamp = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+        stamp = stamp_to_ns(msg.header.stamp)
         if self.sample_ns is None or stamp != self.sample_ns:
             # an answer to another sample (e.g. replayed by a transient-local writer)
             self.counts['controls_dropped_stale'] += 1
@@ -161,7 +161,7 @@ class SampledPlantNode(Node):
         if earlier_run(info, self.run_start_ns):
             self.counts['inputs_dropped_earlier_run'] += 1
             return
-        t = msg.sec * _NS + msg.nanosec
+        t = stamp_to_ns(msg)
         if self.sample_ns is not None and t > self.sample_ns:
             self.schedule_ns = t
 
@@ -172,12 +172,12 @@ class SampledPlantNode(Node):
     # ---- outputs ------------------------------------------------------------------------------
     def publish_clock(self) -> None:
         t = self.plant.time_ns
-        self.clock_pub.publish(Clock(clock=Time(sec=t // _NS, nanosec=t % _NS)))
+        self.clock_pub.publish(Clock(clock=ns_to_stamp(t)))
 
     def publish_sample(self) -> None:
         t = self.plant.time_ns
         msg = JointState()
-        msg.header.stamp = Time(sec=t // _NS, nanosec=t % _NS)
+        msg.header.stamp = ns_to_stamp(t)
         msg.header.frame_id = self.params['frame_id']
         msg.name = list(self.example.state_names)
         msg.position = [float(v) for v in self.plant.state]
@@ -197,7 +197,7 @@ class SampledPlantNode(Node):
 
     def clock_msg_stamp(self) -> Time:
         t = self.plant.time_ns
-        return Time(sec=t // _NS, nanosec=t % _NS)
+        return ns_to_stamp(t)
 
     # ---- main loop ----------------------------------------------------------------------------
     def spin_until(self, predicate) -> bool:
@@ -232,7 +232,7 @@ class SampledPlantNode(Node):
                 continue
             if not ok:
                 self.counts['lockstep_timeouts'] += 1
-                target = self.plant.time_ns + int(round(p['timeout_hold'] * 1e9))
+                target = self.plant.time_ns + seconds_to_ns(p['timeout_hold'])
             else:
                 target = self.schedule_ns
             target = min(target, self._end_ns)
@@ -248,7 +248,7 @@ class SampledPlantNode(Node):
                     self.publish_clock()
                 if self.plant.time_ns >= next_diag:
                     self.publish_diagnostics()
-                    next_diag = self.plant.time_ns + _NS
+                    next_diag = self.plant.time_ns + NS_PER_S
             if self.plant.time_ns >= self._end_ns:
                 break
             if ok and not self.spin_until(lambda: self.requested):

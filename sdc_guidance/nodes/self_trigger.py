@@ -42,13 +42,14 @@ from std_msgs.msg import Empty
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
-from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, stamp_to_seconds
+from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ns_to_stamp, stamp_to_seconds
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec, use_sim_time_read_only
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.analytic import TriggerParams
 from sdc_guidance.trigger.examples import EXAMPLES, example
 from sdc_guidance.trigger.solver import InterExecutionRule
@@ -199,7 +200,7 @@ class SelfTriggerNode(ManagedNode):
         if self._staged is not None:
             self.example, self.rule_params, self.rule = self._staged
         self.gate.max_age, self.gate.frame_id = p['max_sample_age'], p['frame_id'] or None
-        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        self.diag_timer.timer_period_ns = seconds_to_ns(p['diagnostics_period'])
 
     def peers_matched(self) -> bool:
         return (self.state_sub.get_publisher_count() > 0 and
@@ -207,7 +208,7 @@ class SelfTriggerNode(ManagedNode):
                 self.request_pub.get_subscription_count() > 0)
 
     def now_seconds(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return ns_to_seconds(self.get_clock().now().nanoseconds)
 
     def follow_clock(self, now: float | None = None) -> float:
         """Now on the node clock, s; a new run if the clock went back behind the samples
@@ -253,16 +254,15 @@ class SelfTriggerNode(ManagedNode):
             return
         tau = self.rule.tau_scalar(math.hypot(*values))
         tau = min(tau, self.params['max_interval'])
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        next_ns = stamp_ns + max(1, int(round(tau * 1e9)))
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        next_ns = stamp_ns + max(1, seconds_to_ns(tau))
         out = JointState()
         out.header.stamp = msg.header.stamp
         out.header.frame_id = msg.header.frame_id
         out.name = list(self.example.input_names)
         out.effort = [float(v) for v in u]
         self.control_pub.publish(out)
-        self.schedule_pub.publish(Time(sec=next_ns // 1_000_000_000,
-                                       nanosec=next_ns % 1_000_000_000))
+        self.schedule_pub.publish(ns_to_stamp(next_ns))
         self.updates += 1
         self.taus.append(tau)
         if not math.isfinite(self.first_stamp):
@@ -283,7 +283,7 @@ class SelfTriggerNode(ManagedNode):
         if self.sim_time:
             self.request_at_ns = next_ns      # on_clock publishes the request
             return
-        delay = max(1e-9, (next_ns - self.get_clock().now().nanoseconds) * 1e-9)
+        delay = max(1e-9, ns_to_seconds(next_ns - self.get_clock().now().nanoseconds))
         self.request_timer = self.create_timer(delay, partial(self.fire_request, next_ns))
 
     def fire_request(self, due_ns: int) -> None:
@@ -292,7 +292,7 @@ class SelfTriggerNode(ManagedNode):
         self.request_sample()
 
     def on_clock(self, msg: ClockMsg) -> None:
-        now = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        now = stamp_to_ns(msg.clock)
         if self.request_at_ns is not None and now >= self.request_at_ns:
             self.request_at_ns = None
             self.request_sample()

@@ -17,6 +17,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from sdc_guidance.input_gate import BACKWARD_JUMP
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
 
 
 def watch_backward_jumps(node: Node, callback: Callable[[float], None]) -> JumpHandle:
@@ -34,9 +35,10 @@ def watch_backward_jumps(node: Node, callback: Callable[[float], None]) -> JumpH
     clock = node.get_clock()
 
     def after(jump: TimeJump) -> None:
-        callback(clock.now().nanoseconds * 1e-9)
+        callback(ns_to_seconds(clock.now().nanoseconds))
 
     return clock.create_jump_callback(
-        JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-int(BACKWARD_JUMP * 1e9)),
+        JumpThreshold(min_forward=None,
+                      min_backward=Duration(nanoseconds=-seconds_to_ns(BACKWARD_JUMP)),
                       on_clock_change=False),
         post_callback=after)

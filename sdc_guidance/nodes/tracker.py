@@ -75,6 +75,7 @@ from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
 from sdc_guidance.trigger.schedule import UPDATE_RULES
 
 #: target/observation message types (the ``observation_type`` parameter of tracker and
@@ -286,15 +287,15 @@ class TrackerNode(ManagedNode):
         self.odom_gate.max_age, self.observation_gate.max_age = (p['max_odom_age'],
                                                                  p['max_observation_age'])
         self.odom_gate.frame_id = self.observation_gate.frame_id = p['frame_id']
-        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        self.diag_timer.timer_period_ns = seconds_to_ns(p['diagnostics_period'])
         if 'observation_wait' in changed:
             if self.pending is not None:
                 self.release()           # answered now; a new wait starts with the next one
-            self.wait_timer.timer_period_ns = int(round((p['observation_wait'] or 1.0) * 1e9))
+            self.wait_timer.timer_period_ns = seconds_to_ns(p['observation_wait'] or 1.0)
             self.wait_timer.cancel()
 
     def now_seconds(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return ns_to_seconds(self.get_clock().now().nanoseconds)
 
     def clock_time(self, stamp) -> float:
         """Now on the tau clock: the message stamp, or the node clock at its arrival."""

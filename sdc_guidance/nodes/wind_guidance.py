@@ -45,6 +45,7 @@ from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
 
 PARAMETERS = (
     Spec('law', 'table', 'feedback law: the stochastic policy table or an analytic law',
@@ -245,13 +246,13 @@ class WindGuidanceNode(ManagedNode):
         self.odom_gate.max_age, self.wind_gate.max_age = p['max_odom_age'], p['max_wind_age']
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             gate.frame_id = p['frame_id']
-        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        self.diag_timer.timer_period_ns = seconds_to_ns(p['diagnostics_period'])
         if 'command_rate' in changed:
             self.start_command_timer()
 
     # ---- inputs -------------------------------------------------------------------------------
     def now_seconds(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return ns_to_seconds(self.get_clock().now().nanoseconds)
 
     def follow_clock(self, now: float | None = None) -> float:
         """Now on the node clock, s; a new run if the clock went back behind the inputs

@@ -30,18 +30,10 @@ from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.sim.observation import AlwaysObserved, observation_process
 from sdc_guidance.sim.targets import BrownianTarget
 from sdc_guidance.sim.world import TrackingWorld
+from sdc_guidance.stamps import seconds_on_stamp
 from sdc_guidance.trigger.schedule import UPDATE_RULES
 
 __all__ = ['TwinRun', 'tracking_twin_run', 'twin_of_demo']
-
-_NS = 1_000_000_000
-
-
-def _stamp_seconds(seconds: float) -> float:
-    """``stamp_to_seconds(seconds_to_stamp(seconds))`` of nodes/messages.py, without ROS."""
-    ns = round(seconds * 1e9)
-    return ns // _NS + (ns % _NS) * 1e-9
-
 
 @dataclass
 class TwinRun:
@@ -125,7 +117,7 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
     time, turn_rate, positions = np.empty(steps + 1), np.empty(steps + 1), np.empty((steps + 1, 4))
     updated = np.zeros(steps + 1, dtype=bool)
     for k in range(steps + 1):
-        stamp = _stamp_seconds(world.time)
+        stamp = seconds_on_stamp(world.time)
         # the observation precedes the odometry of its stamp (the node waits for it)
         if world.seen:
             tracker.observe(world.target_x, world.target_y, stamp)

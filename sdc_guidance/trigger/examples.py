@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
+
 from .analytic import TriggerParams
 from .simulation import CartSystem, LinearSystem
 
@@ -94,7 +96,7 @@ class SampledPlant:
             raise ValueError(f'step must be > 0, got {self.step}')
         self.x = np.array(self.x0, dtype=float).reshape(1, -1)
         self._rng = np.random.default_rng(self.seed)
-        self._step_ns = max(1, int(round(self.step * 1e9)))
+        self._step_ns = max(1, seconds_to_ns(self.step))
         if self.u is None:
             self.u = self.system.control(self.x)   # u(0) = k(x0): as if sampled at t = 0
         else:
@@ -108,7 +110,7 @@ class SampledPlant:
     @property
     def time(self) -> float:
         """Simulated time, s."""
-        return self.time_ns * 1e-9
+        return ns_to_seconds(self.time_ns)
 
     @property
     def state(self) -> np.ndarray:
@@ -132,7 +134,7 @@ class SampledPlant:
     def advance_step(self, step_ns: int | None = None) -> None:
         """One Euler-Maruyama step of ``step_ns`` (default: the plant's step)."""
         step_ns = self._step_ns if step_ns is None else int(step_ns)
-        dt = step_ns * 1e-9
+        dt = ns_to_seconds(step_ns)
         dw = math.sqrt(dt) * self._rng.standard_normal(self.x.shape)
         self.x = self.x + self.system.drift(self.x, self.u) * dt + self.system.diffusion(self.x, dw)
         self.time_ns += step_ns
