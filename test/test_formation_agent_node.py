@@ -15,13 +15,11 @@ from std_msgs.msg import Bool  # noqa: E402
 
 from sdc_guidance.nodes.messages import (contract_qos, make_odometry, ready_signal_qos,  # noqa: E402
                                          seconds_to_stamp)
+from sdc_guidance.nodes.spin import spin_until  # noqa: E402
 
 
 def _spin_until(node, predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, 'timed out'
-        rclpy.spin_once(node, timeout_sec=0.05)
+    assert spin_until(node, predicate, timeout, poll=0.05), 'timed out'
 
 
 def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):

@@ -26,6 +26,7 @@ from std_msgs.msg import Bool, Empty
 
 from sdc_guidance.nodes.messages import (contract_qos, make_odometry, ready_signal_qos,
                                          seconds_to_stamp)
+from sdc_guidance.nodes.spin import spin_until as _spin_until
 
 FEED_PERIOD = 0.05      # s between fed inputs
 QUIET_WINDOW = 0.6      # s of inputs fed while the node must stay silent
@@ -115,12 +116,17 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
-    def spin_until(predicate, timeout, what):
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            assert time.monotonic() < deadline, f'{name}: timed out waiting for {what}'
+    def alive_until(predicate):
+        def check():
+            if predicate():
+                return True
             assert proc.poll() is None, f'{name} exited: {proc.stdout.read()}'
-            executor.spin_once(timeout_sec=0.02)
+            return False
+        return check
+
+    def spin_until(predicate, timeout, what):
+        assert _spin_until(executor, alive_until(predicate), timeout, poll=0.02), \
+            f'{name}: timed out waiting for {what}'
 
     try:
         feeder = Feeder(node, name)
@@ -142,10 +148,7 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
             """The response, or None: a service is "ready" once its request topic matched,
             and a response sent before its own topic matched us is lost."""
             future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                assert proc.poll() is None, f'{name} exited: {proc.stdout.read()}'
-                executor.spin_once(timeout_sec=0.02)
+            _spin_until(executor, alive_until(future.done), timeout, poll=0.02)
             return future.result() if future.done() else None
 
         def state() -> str:
@@ -234,9 +237,7 @@ def test_lifecycle_sequence_commands_only_while_active(ros_domain_env, name):
 
 
 def _spin_for(executor, seconds):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=max(0.0, end - time.monotonic()))
+    _spin_until(executor, None, seconds)
 
 
 def test_autostart_is_active_at_once(ros_context):

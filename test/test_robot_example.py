@@ -75,8 +75,7 @@ def test_a_foreign_stack_gets_a_command_for_its_odometry(qos, tmp_path, ros_doma
                 odom.publish(msg)
                 # serve our subscription until the next step is due (real time, 20 Hz)
                 due = start + (k + 1) / RATE_HZ
-                while time.monotonic() < due:
-                    executor.spin_once(timeout_sec=max(0.0, due - time.monotonic()))
+                spin_until(executor, None, due - time.monotonic(), poll=None)
             spin_until(executor, lambda: len(commands) >= steps, timeout=2.0)
             codes = group.stop()
     finally:

@@ -2,7 +2,6 @@
 import math
 import subprocess
 import sys
-import time
 
 import pytest
 import rclpy
@@ -10,6 +9,8 @@ from geometry_msgs.msg import PointStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
+
+from ros_helpers import spin_until
 
 
 @pytest.fixture
@@ -62,9 +63,7 @@ def test_lockstep_with_bad_commands_and_observation_loss(node, ros_domain_env):
                            'observation:=alternating', 'seen_duration:=2.0',
                            'unseen_duration:=1.0', 'target_model:=stationary')
     try:
-        deadline = time.monotonic() + 60
-        while proc.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        spin_until(executor, lambda: proc.poll() is not None, 60)
         output = proc.communicate(timeout=30)[0]
     finally:
         if proc.poll() is None:

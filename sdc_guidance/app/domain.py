@@ -22,11 +22,11 @@ import contextlib
 import os
 import subprocess
 import sys
-import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Optional
 
+from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.stamps import stamp_to_seconds
 
 __all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
@@ -107,12 +107,7 @@ class _GraphNode:
 
     def spin(self, seconds: float) -> None:
         """Handle callbacks for up to ``seconds`` of wall time."""
-        deadline = time.monotonic() + seconds
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            self.executor.spin_once(timeout_sec=min(left, 0.05))
+        spin_until(self.executor, None, seconds, poll=0.05)
 
     def nodes(self) -> list[str]:
         """Fully qualified names of the other ROS nodes on the domain."""
@@ -156,12 +151,14 @@ def domain_nodes(domain_id: int, wait: float = DISCOVERY_WAIT_S,
     """
     probe = _GraphNode(domain_id, env)
     try:
-        deadline = time.monotonic() + wait
-        while True:
-            found = probe.nodes()
-            if found or time.monotonic() >= deadline:
-                return found
-            probe.spin(0.05)
+        found: list[str] = []
+
+        def seen() -> bool:
+            found[:] = probe.nodes()
+            return bool(found)
+
+        spin_until(probe.spin, seen, wait, poll=0.05)
+        return found
     finally:
         probe.close()
 
@@ -304,12 +301,15 @@ class RunWatch:
             As ``Popen.wait``.
         """
         ours = Counter(_node_of(proc) for _, proc, _ in group.processes)
-        deadline = time.monotonic() + timeout
-        while process.poll() is None:
-            if time.monotonic() > deadline:
-                raise subprocess.TimeoutExpired(process.args, timeout)
-            self._graph.spin(0.25)
+
+        def ended() -> bool:
+            if process.poll() is not None:
+                return True
             self.sample(ours)
+            return False
+
+        if not spin_until(self._graph.spin, ended, timeout, poll=0.25):
+            raise subprocess.TimeoutExpired(process.args, timeout)
         self.sample(ours)
         return process.returncode
 

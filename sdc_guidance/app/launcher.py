@@ -16,6 +16,8 @@ from typing import Any, Callable, Optional, Sequence
 
 import yaml
 
+from sdc_guidance.nodes.spin import spin_until
+
 
 def ros_args(params: dict | None = None, params_file: Optional[str] = None,
              remap: dict | None = None, namespace: str = '') -> list[str]:
@@ -109,13 +111,16 @@ class ProcessGroup:
 
 def wait_for_file(path: str, timeout: float, group: Optional[ProcessGroup] = None) -> None:
     """Wait (bounded) until ``path`` exists, failing early if a group process dies."""
-    deadline = time.monotonic() + timeout
-    while not os.path.exists(path):
+
+    def appeared() -> bool:
+        if os.path.exists(path):
+            return True
         if group is not None:
             group.check_alive()
-        if time.monotonic() > deadline:
-            raise TimeoutError(f'{path} did not appear within {timeout} s')
-        time.sleep(0.05)
+        return False
+
+    if not spin_until(time.sleep, appeared, timeout, poll=0.05):
+        raise TimeoutError(f'{path} did not appear within {timeout} s')
 
 
 def bag_message_counts(bag: str) -> dict[str, int]:
@@ -164,11 +169,9 @@ def finish_recorded_run(group: ProcessGroup, bag: str,
     codes = group.stop(keep=(recorder,))
     logs = group.log_dir
     expected = published()
-    deadline = time.monotonic() + timeout
     alive = [proc for label, proc, _ in group.processes if label == recorder]
-    while alive and alive[0].poll() is None and time.monotonic() < deadline and \
-            _shortfall(bag_message_counts(bag), expected):
-        time.sleep(0.05)
+    spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
+               not _shortfall(bag_message_counts(bag), expected), timeout, poll=0.05)
     codes.update(group.stop())
     problems = [f'{label} exited with code {code}' for label, code in codes.items() if code != 0]
     if os.path.isdir(bag) and bag_needs_repair(bag):

@@ -53,6 +53,7 @@ DDS has already delivered (until no callback is ready for a moment), closes the 
 from __future__ import annotations
 
 import importlib
+import math
 import signal
 import sys
 import threading
@@ -84,6 +85,7 @@ from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.nodes.messages import ready_signal_qos
+from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
 
 __all__ = [
@@ -762,8 +764,7 @@ def main(args: list[str] | None = None) -> int:
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
+        spin_until(executor, stop.is_set, math.inf, poll=_SPIN_PERIOD_S)
         node.drain(executor)
         node.close()
         return 0

@@ -63,6 +63,7 @@ from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, dec
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.runner import run_lockstep_source
+from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 
@@ -526,15 +527,9 @@ class ReplayNode(Node):
 
     def _wait_answer(self, stamp: Optional[int], answers_before: int, spin_once) -> bool:
         """Spin until the answer arrives (True) or ``lockstep_timeout`` passes (False)."""
-        deadline = time.monotonic() + self.params['lockstep_timeout']
-        while rclpy.ok(context=self.context):
-            if self._answered_yet(stamp, answers_before):
-                return True
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return False
-            spin_once(min(remaining, _MAX_SPIN_S))
-        return False
+        return spin_until(spin_once, lambda: self._answered_yet(stamp, answers_before),
+                          self.params['lockstep_timeout'], poll=_MAX_SPIN_S,
+                          context=self.context)
 
     def _lockstep(self, step: list[ScheduledMessage], stamp: Optional[int],
                   answers_before: int, spin_once) -> None:

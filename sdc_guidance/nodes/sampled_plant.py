@@ -44,6 +44,7 @@ from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, dec
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
+from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.stamps import NS_PER_S, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
@@ -202,13 +203,7 @@ class SampledPlantNode(Node):
     # ---- main loop ----------------------------------------------------------------------------
     def spin_until(self, predicate) -> bool:
         """Spin until ``predicate()``; False after ``lockstep_timeout`` of wall time."""
-        deadline = time.monotonic() + self.params['lockstep_timeout']
-        while rclpy.ok() and not predicate():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return False
-            rclpy.spin_once(self, timeout_sec=remaining)
-        return rclpy.ok()
+        return spin_until(self, predicate, self.params['lockstep_timeout'])
 
     def run(self) -> None:
         p = self.params

@@ -32,6 +32,7 @@ from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, dec
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
+from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.sim.observation import OBSERVATION_PROCESSES, observation_process
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
@@ -288,8 +289,7 @@ class SimulatorNode(Node):
             else:
                 next_step = (self.counts['steps'] + 1) * p['step'] / p['real_time_factor']
                 target_wall = wall_start + next_step
-                while rclpy.ok() and time.monotonic() < target_wall:
-                    rclpy.spin_once(self, timeout_sec=max(0.0, target_wall - time.monotonic()))
+                spin_until(self, None, target_wall - time.monotonic())
             self.world.step(self.turn_rate, p['step'])
             self.counts['steps'] += 1
         if not rclpy.ok():  # stopped (SIGINT/SIGTERM): no final state to publish
@@ -303,13 +303,9 @@ class SimulatorNode(Node):
             self.wait_for_command()
 
     def wait_for_command(self) -> None:
-        deadline = time.monotonic() + self.params['lockstep_timeout']
-        while rclpy.ok() and not self.fresh_command:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                self.counts['lockstep_timeouts'] += 1
-                return
-            rclpy.spin_once(self, timeout_sec=remaining)
+        if not spin_until(self, lambda: self.fresh_command, self.params['lockstep_timeout']) \
+                and rclpy.ok():
+            self.counts['lockstep_timeouts'] += 1
 
     def shutdown_report(self) -> str:
         report = ', '.join(f'{k}={v}' for k, v in self.counts.items()) + \

@@ -12,7 +12,6 @@ all bounded by ``start_timeout`` of wall time: discovery is waited for, never sl
 """
 from __future__ import annotations
 
-import time
 from functools import partial
 from typing import Callable, Iterable, Mapping, Optional
 
@@ -22,6 +21,7 @@ from std_msgs.msg import Bool
 
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.nodes.parameters import ParameterError
+from sdc_guidance.nodes.spin import spin_until
 
 __all__ = ['StartGate', 'parse_required_subscribers']
 
@@ -107,14 +107,14 @@ class StartGate:
         if spin_once is None:
             def spin_once(timeout_sec):
                 rclpy.spin_once(self.node, timeout_sec=timeout_sec)
-        deadline = time.monotonic() + self.timeout
-        while rclpy.ok(context=self.node.context):
+
+        def started() -> bool:
             if while_waiting is not None:
                 while_waiting()
-            missing = self.missing()
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'after {self.timeout:g} s still waiting for ' + ', '.join(
-                    f'{label}: {have} of {need}' for label, (have, need) in missing.items()))
-            spin_once(0.05)
+            return not self.missing()
+
+        if spin_until(spin_once, started, self.timeout, poll=0.05, context=self.node.context) \
+                or not rclpy.ok(context=self.node.context):
+            return
+        raise TimeoutError(f'after {self.timeout:g} s still waiting for ' + ', '.join(
+            f'{label}: {have} of {need}' for label, (have, need) in self.missing().items()))

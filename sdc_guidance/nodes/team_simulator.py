@@ -34,6 +34,7 @@ from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, dec
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
+from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
 
@@ -152,14 +153,10 @@ class TeamSimulatorNode(Node):
             dict(self.counts, sim_time=self.time, min_distance=self.min_distance)))
 
     def wait_for_commands(self) -> None:
-        deadline = time.monotonic() + self.params['lockstep_timeout']
-        while rclpy.ok() and not self.fresh.all():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                self.counts['lockstep_timeouts'] += 1
-                self.counts['missing_commands'] += int((~self.fresh).sum())
-                return
-            rclpy.spin_once(self, timeout_sec=remaining)
+        if not spin_until(self, lambda: self.fresh.all(), self.params['lockstep_timeout']) \
+                and rclpy.ok():
+            self.counts['lockstep_timeouts'] += 1
+            self.counts['missing_commands'] += int((~self.fresh).sum())
 
     def step(self) -> None:
         p = self.params
