@@ -491,6 +491,20 @@ def test_recorder_requires_output(tmp_path: Path, ros_domain: str) -> None:
     assert "'output'" in log.read_text()
 
 
+@pytest.mark.parametrize('setting, named', [('compression:=zip', "'compression' must be one of"),
+                                            ('qos_depth:=0', "'qos_depth'"),
+                                            ('flush_interval:=-1.0', "'flush_interval'")])
+def test_recorder_refuses_a_bad_parameter_naming_it(tmp_path: Path, ros_domain: str,
+                                                    setting: str, named: str) -> None:
+    """The recorder's parameters are Specs like every node's: a bad value stops it with
+    exit code 2 and a line naming the parameter."""
+    proc, log = start_recorder(tmp_path, '-p', f'output:={tmp_path / "bag"}', '-p', setting)
+    assert proc.wait(timeout=20) == 2
+    text = log.read_text()
+    assert named in text and 'Traceback' not in text, text
+    assert not (tmp_path / 'bag').exists()
+
+
 def test_recorder_all_topics_stops_cleanly_on_sigterm(tmp_path: Path, ros_domain: str) -> None:
     bag_dir = tmp_path / 'everything'
     proc, log = start_recorder(tmp_path, '-p', f'output:={bag_dir}')

@@ -10,6 +10,7 @@ time).  A parameter added to a node without either fails this test.
 """
 import dataclasses
 import math
+import sys
 
 import pytest
 import rclpy
@@ -20,9 +21,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from ros_helpers import spin_until
+from sdc_guidance.nodes.managed import AUTOSTART, ManagedNode
 from sdc_guidance.policy.defaults import load_default_tracking_table
 
 MS = 1_000_000
+#: Parameters rclpy declares on every node itself.
+RCLPY_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
 
 
 def _period_s(timer) -> float:
@@ -324,6 +328,14 @@ def test_every_parameter_is_live_or_read_only(ros_context, tmp_path, name):
     try:
         names = client.names()
         assert names, 'no parameters listed'
+        # what the node lists is its module's PARAMETERS (the Specs the CLI, the docs and
+        # this test read), a managed node's autostart, and rclpy's own: nothing declared
+        # outside a Spec
+        specs = {spec.name for spec in sys.modules[type(node).__module__].PARAMETERS}
+        if isinstance(node, ManagedNode):
+            specs.add(AUTOSTART.name)
+        assert sorted(set(names) - RCLPY_PARAMETERS) == sorted(specs), \
+            f'{name}: listed {sorted(names)}, PARAMETERS has {sorted(specs)}'
         descriptors = dict(zip(names, client.describe(names)))
         read_only = sorted(n for n, d in descriptors.items() if d.read_only)
         unclassified = sorted(set(names) - set(read_only) - set(live))

@@ -67,9 +67,7 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock, ClockType
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -85,6 +83,7 @@ from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.nodes.messages import ready_signal_qos
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
 
@@ -135,8 +134,35 @@ _DRAIN_LIMIT_S = 10.0
 _INT32_MAX = 2**31 - 1
 
 
-class RecorderConfigError(ValueError):
-    """A parameter is missing or invalid; the message names it."""
+class RecorderConfigError(ParameterError):
+    """A parameter is missing or invalid, or the bag cannot be created; the message names
+    the parameter."""
+
+
+# Every parameter is read-only: the subscriptions, the bag file and its splitting are set up
+# from them at start-up (a live change would need a new bag; start a new recorder instead).
+RO = {'read_only': True}
+
+PARAMETERS = (
+    Spec('output', '', 'Bag directory to create (required), e.g. /tmp/run1.', **RO),
+    Spec('topics', Parameter.Type.STRING_ARRAY,
+         'Topics to record; relative names resolve in the node namespace; an entry may give '
+         'its type as name:pkg/msg/Type. Empty: every topic on the graph, re-scanned each '
+         'second.', **RO),
+    Spec('qos_depth', 1000, 'Keep-last depth of each subscription.', low=1, high=_INT32_MAX,
+         **RO),
+    Spec('flush_interval', DEFAULT_FLUSH_INTERVAL_S,
+         'Seconds after which received messages reach the file and metadata.yaml is rewritten '
+         '(bounds the loss of a SIGKILL); 0: only at full chunks.', low=0.0, **RO),
+    Spec('compression', 'none', 'MCAP chunk compression.', choices=COMPRESSIONS, **RO),
+    Spec('max_bag_size', 0, 'Split into a new file at this many bytes (0: never).', low=0,
+         high=2**62, **RO),
+    Spec('max_bag_duration', 0.0, 'Split into a new file at this many seconds (0: never).',
+         low=0.0, **RO),
+    Spec('snapshot_duration', 0.0,
+         'Snapshot mode when > 0: keep the last this-many seconds in memory and write them at '
+         'each ~/snapshot service call.', low=0.0, **RO),
+)
 
 
 @dataclass(frozen=True)
@@ -302,62 +328,19 @@ class Recorder(Node):
 
     # -- configuration -------------------------------------------------------------
 
-    def _declare(self, name: str, default: Any, description: str, **constraints: Any) -> Any:
-        """Declare one read-only parameter; type and range errors name the parameter."""
-        descriptor = ParameterDescriptor(description=description, read_only=True, **constraints)
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except ParameterException as err:
-            raise RecorderConfigError(f'invalid parameter {name!r}: {err}') from err
-
     def _read_config(self) -> RecorderConfig:
-        output = self._declare(
-            'output', '', 'Bag directory to create (required), e.g. /tmp/run1.'
-        )
-        topics = self._declare(
-            'topics',
-            Parameter.Type.STRING_ARRAY,
-            'Topics to record; relative names resolve in the node namespace; an entry may '
-            'give its type as name:pkg/msg/Type. Empty: every topic on the graph, '
-            're-scanned each second.',
-        )
-        depth = self._declare(
-            'qos_depth',
-            1000,
-            'Keep-last depth of each subscription.',
-            integer_range=[IntegerRange(from_value=1, to_value=_INT32_MAX, step=1)],
-        )
-        flush_interval = self._declare(
-            'flush_interval', DEFAULT_FLUSH_INTERVAL_S,
-            'Seconds after which received messages reach the file and metadata.yaml is '
-            'rewritten (bounds the loss of a SIGKILL); 0: only at full chunks.',
-            floating_point_range=[_non_negative()])
-        compression = self._declare(
-            'compression', 'none', 'MCAP chunk compression: ' + ', '.join(COMPRESSIONS) + '.')
-        max_bag_size = self._declare(
-            'max_bag_size', 0, 'Split into a new file at this many bytes (0: never).',
-            integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])
-        max_bag_duration = self._declare(
-            'max_bag_duration', 0.0, 'Split into a new file at this many seconds (0: never).',
-            floating_point_range=[_non_negative()])
-        snapshot_duration = self._declare(
-            'snapshot_duration', 0.0,
-            'Snapshot mode when > 0: keep the last this-many seconds in memory and write '
-            'them at each ~/snapshot service call.', floating_point_range=[_non_negative()])
-        if compression not in COMPRESSIONS:
-            raise RecorderConfigError(
-                f"parameter 'compression' must be one of {list(COMPRESSIONS)}, got "
-                f'{compression!r}')
-        if not isinstance(output, str) or not output.strip():
+        try:
+            p = declare(self, PARAMETERS)
+        except ParameterError as err:
+            raise RecorderConfigError(str(err)) from err
+        if not p['output'].strip():
             raise RecorderConfigError(
                 "parameter 'output' is required: pass --ros-args -p output:=<bag directory>"
             )
-        if not isinstance(depth, int) or depth < 1:
-            raise RecorderConfigError(f"parameter 'qos_depth' must be >= 1, got {depth!r}")
-        names, hints = self._parse_topics(topics or [])
-        return RecorderConfig(Path(output), names, depth, hints, float(flush_interval),
-                              compression, int(max_bag_size), float(max_bag_duration),
-                              float(snapshot_duration))
+        names, hints = self._parse_topics(p['topics'] or [])
+        return RecorderConfig(Path(p['output']), names, p['qos_depth'], hints,
+                              p['flush_interval'], p['compression'], p['max_bag_size'],
+                              p['max_bag_duration'], p['snapshot_duration'])
 
     def _parse_topics(self, entries: Sequence[str]) -> tuple[tuple[str, ...], dict[str, str]]:
         """Resolve ``name`` / ``name:pkg/msg/Type`` entries; errors name the parameter."""
@@ -724,8 +707,6 @@ class Recorder(Node):
                 'not written')
 
 
-def _non_negative() -> FloatingPointRange:
-    return FloatingPointRange(from_value=0.0, to_value=1e300, step=0.0)
 
 
 def _install_stop_handlers(stop: threading.Event) -> dict[int, Any]:
