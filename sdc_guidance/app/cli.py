@@ -30,125 +30,123 @@ def _solve_config(args: argparse.Namespace, make_parameters):
             args.output or config.get('output', f'{args.problem}.npz'))
 
 
-def _solve(args: argparse.Namespace) -> int:
-    if args.problem == 'tracking-loss':
-        return _solve_tracking_loss(args)
-    if args.problem in ('wind-w1', 'wind-w2'):
-        return _solve_wind(args)
-    from tqdm import tqdm
+class _SolveProgress:
+    """The tqdm bar of one ``solve`` and the callbacks the solvers report through."""
 
-    from sdc_guidance.mca.solver import ConvergenceError
+    def __init__(self, problem: str, label: str, unit: str, tolerance: float) -> None:
+        from tqdm import tqdm
+        self.problem, self.tolerance = problem, tolerance
+        self.bar = tqdm(desc=f'solving {problem}{label}', unit=unit)
+        #: Residual (or V0 change) after each improvement (or sweep).
+        self.history: list[float] = []
+
+    def improvement(self, iteration: int, residual: float) -> None:
+        """One policy improvement, with its Bellman residual."""
+        self.history.append(residual)
+        self.bar.update(1)
+        self.bar.set_postfix(residual=f'{residual:.2e}', target=f'{self.tolerance:.0e}')
+
+    def sweep(self, sweep: int, change: float) -> None:
+        """One sweep of the observation-loss planes, with the change of V_0."""
+        self.history.append(change)
+        self.bar.set_postfix(sweep=sweep, change_V0=f'{change:.2e}',
+                             target=f'{self.tolerance:.0e}')
+
+    def step(self, *_: object) -> None:
+        self.bar.update(1)
+
+    def level(self, k: int, n_levels: int, shape: tuple) -> None:
+        """The multigrid level being solved."""
+        self.bar.set_description(f"solving {self.problem}: grid {'x'.join(map(str, shape))} "
+                                 f'(level {k + 1}/{n_levels})')
+
+
+class _SolveKind:
+    """What differs between the problems of ``sdc-guidance solve``: how the config's
+    ``parameters`` become the problem's, the progress bar's label and unit, the solver call
+    ``solve(params, solver_section, tolerance, progress) -> PolicyTable`` and the text after
+    ``wrote PATH:``; ``history`` names the residuals printed before it (None: not printed)."""
+
+    def __init__(self, parameters, label, unit, solve, report, history=None) -> None:
+        self.parameters, self.label, self.unit = parameters, label, unit
+        self.solve, self.report, self.history = solve, report, history
+
+
+def _tracking_kind(problem: str) -> _SolveKind:
     from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
     from sdc_guidance.policy.solve import compute_table
 
-    loaded = _solve_config(args, lambda values: TrackingParameters(**values))
-    if loaded is None:
-        return 2
-    params, solver, tolerance, output = loaded
-    bar = tqdm(desc=f'solving {args.problem} ({params.n_r}x{params.n_phi}, '
-                    f'{params.n_controls} controls)', unit='iter')
-
-    def progress(iteration: int, residual: float) -> None:
-        bar.update(1)
-        bar.set_postfix(residual=f'{residual:.2e}', target=f'{tolerance:.0e}')
-
-    try:
-        table = compute_table(tracking_problem(params), tolerance=tolerance,
-                              method=solver.get('method', 'policy_iteration'),
-                              coarse_levels=int(solver.get('coarse_levels', 2)),
-                              progress=progress)
-    except ConvergenceError as exc:
-        bar.close()
-        print(f'error: not converged, no table written: {exc}', file=sys.stderr)
-        return 1
-    bar.close()
-    path = table.save(output)
-    report = table.solver
-    print(f"wrote {path}: {report['method']}, {report['iterations']} iterations, residual "
-          f"{report['residual']:.3g} (tolerance {tolerance:.0e}), {report['elapsed_s']:.2f} s")
-    return 0
+    return _SolveKind(
+        lambda values: TrackingParameters(**values),
+        lambda p: f' ({p.n_r}x{p.n_phi}, {p.n_controls} controls)', 'iter',
+        lambda p, solver, tolerance, progress: compute_table(
+            tracking_problem(p), tolerance=tolerance,
+            method=solver.get('method', 'policy_iteration'),
+            coarse_levels=int(solver.get('coarse_levels', 2)), progress=progress.improvement),
+        lambda table, r, tolerance: f"{r['method']}, {r['iterations']} iterations, residual "
+        f"{r['residual']:.3g} (tolerance {tolerance:.0e}), {r['elapsed_s']:.2f} s")
 
 
-def _solve_tracking_loss(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from sdc_guidance.mca.solver import ConvergenceError
+def _tracking_loss_kind(problem: str) -> _SolveKind:
     from sdc_guidance.models.observation_loss import ObservationLossParameters
     from sdc_guidance.policy.solve import compute_observation_loss_table
 
-    loaded = _solve_config(args, ObservationLossParameters.from_flat)
-    if loaded is None:
-        return 2
-    params, solver, tolerance, output = loaded
-    t = params.tracking
-    bar = tqdm(desc=f'solving {args.problem} ({t.n_r}x{t.n_phi}x{params.n_tau}, '
-                    f'lambda_12={params.loss_rate:g}, lambda_21={params.recovery_rate:g})',
-               unit='plane')
-    sweeps = []
-
-    def on_sweep(sweep: int, change: float) -> None:
-        sweeps.append(change)
-        bar.set_postfix(sweep=sweep, change_V0=f'{change:.2e}', target=f'{tolerance:.0e}')
-
-    try:
-        table = compute_observation_loss_table(
-            params, tolerance=tolerance, max_sweeps=int(solver.get('max_sweeps', 50)),
+    return _SolveKind(
+        ObservationLossParameters.from_flat,
+        lambda p: f' ({p.tracking.n_r}x{p.tracking.n_phi}x{p.n_tau}, '
+                  f'lambda_12={p.loss_rate:g}, lambda_21={p.recovery_rate:g})', 'plane',
+        lambda p, solver, tolerance, progress: compute_observation_loss_table(
+            p, tolerance=tolerance, max_sweeps=int(solver.get('max_sweeps', 50)),
             max_plane_iterations=int(solver.get('max_plane_iterations', 100)),
-            progress=on_sweep, plane_progress=lambda k: bar.update(1))
-    except ConvergenceError as exc:
-        bar.close()
-        print(f'error: not converged, no table written: {exc}', file=sys.stderr)
-        return 1
-    bar.close()
-    path = table.save(output)
-    report = table.solver
-    print(f"wrote {path}: {report['iterations']} sweeps, {report['plane_iterations']} plane "
-          f"policy improvements, residual {report['residual']:.3g} (tolerance "
-          f"{tolerance:.0e}), {report['elapsed_s']:.1f} s")
-    return 0
+            progress=progress.sweep, plane_progress=progress.step),
+        lambda table, r, tolerance: f"{r['iterations']} sweeps, {r['plane_iterations']} plane "
+        f"policy improvements, residual {r['residual']:.3g} (tolerance {tolerance:.0e}), "
+        f"{r['elapsed_s']:.1f} s")
 
 
-def _solve_wind(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from sdc_guidance.mca.solver import ConvergenceError
+def _wind_kind(problem: str) -> _SolveKind:
     from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
     from sdc_guidance.policy.wind_law import compute_wind_table
 
-    kind = WindW1Parameters if args.problem == 'wind-w1' else WindW2Parameters
-    loaded = _solve_config(args, lambda values: kind(**values))
+    kind = WindW1Parameters if problem == 'wind-w1' else WindW2Parameters
+    return _SolveKind(
+        lambda values: kind(**values), lambda p: '', 'improvement',
+        lambda p, solver, tolerance, progress: compute_wind_table(
+            p, tolerance=tolerance, coarse_levels=int(solver.get('coarse_levels', 2)),
+            evaluation=str(solver.get('evaluation', 'auto')), progress=progress.improvement,
+            level_progress=progress.level),
+        lambda table, r, tolerance: f"grid {'x'.join(map(str, table.grid.shape))}, "
+        f"{r['method']}, {r['iterations']} improvements, residual {r['residual']:.3g} "
+        f"(tolerance {tolerance:.0e}), {r['elapsed_s']:.2f} s",
+        history='convergence (Bellman residual max|TV - V| per policy improvement, fine grid)')
+
+
+#: ``sdc-guidance solve PROBLEM``: how each problem differs (see :class:`_SolveKind`).
+_SOLVE_KINDS = {'tracking': _tracking_kind, 'tracking-loss': _tracking_loss_kind,
+                'wind-w1': _wind_kind, 'wind-w2': _wind_kind}
+
+
+def _solve(args: argparse.Namespace) -> int:
+    """``sdc-guidance solve``: config -> problem -> solve with a progress bar -> table file."""
+    from sdc_guidance.mca.solver import ConvergenceError
+
+    kind = _SOLVE_KINDS[args.problem](args.problem)
+    loaded = _solve_config(args, kind.parameters)
     if loaded is None:
         return 2
     params, solver, tolerance, output = loaded
-    bar = tqdm(desc=f'solving {args.problem}', unit='improvement')
-    history = []
-
-    def level(k: int, n_levels: int, shape: tuple) -> None:
-        bar.set_description(f"solving {args.problem}: grid {'x'.join(map(str, shape))} "
-                            f'(level {k + 1}/{n_levels})')
-
-    def progress(iteration: int, residual: float) -> None:
-        history.append(residual)
-        bar.update(1)
-        bar.set_postfix(residual=f'{residual:.2e}', target=f'{tolerance:.0e}')
-
+    progress = _SolveProgress(args.problem, kind.label(params), kind.unit, tolerance)
     try:
-        table = compute_wind_table(params, tolerance=tolerance,
-                                   coarse_levels=int(solver.get('coarse_levels', 2)),
-                                   evaluation=str(solver.get('evaluation', 'auto')),
-                                   progress=progress, level_progress=level)
+        table = kind.solve(params, solver, tolerance, progress)
     except ConvergenceError as exc:
-        bar.close()
+        progress.bar.close()
         print(f'error: not converged, no table written: {exc}', file=sys.stderr)
         return 1
-    bar.close()
+    progress.bar.close()
     path = table.save(output)
-    report = table.solver
-    print('convergence (Bellman residual max|TV - V| per policy improvement, fine grid): '
-          + ', '.join(f'{r:.2e}' for r in history))
-    print(f"wrote {path}: grid {'x'.join(map(str, table.grid.shape))}, {report['method']}, "
-          f"{report['iterations']} improvements, residual {report['residual']:.3g} "
-          f"(tolerance {tolerance:.0e}), {report['elapsed_s']:.2f} s")
+    if kind.history is not None:
+        print(f'{kind.history}: ' + ', '.join(f'{r:.2e}' for r in progress.history))
+    print(f'wrote {path}: {kind.report(table, table.solver, tolerance)}')
     return 0
 
 
