@@ -7,6 +7,9 @@ import tempfile
 
 import pytest
 
+# one colcon build per session, shared by the packaging test files
+from packaging_helpers import colcon_install  # noqa: F401
+
 # Set before any test imports rclpy: rmw reads these when a context is created.
 os.environ['ROS_DOMAIN_ID'] = str(120 + os.getpid() % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

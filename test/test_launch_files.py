@@ -1,256 +1,20 @@
-"""Packaging checks: the colcon/ament_python install layout that `ros2 run` / `ros2 launch` use.
-
-(a) builds the package with colcon into a temporary directory and checks the installed layout;
-(b) validates package.xml (format 3, ament_python, exec_depends cover the ROS imports);
-(c) checks the launch files: they compile, use only declared executables and existing config
-    files, and (run against stand-ins of `launch`/`launch_ros` with the real Jazzy signatures,
-    since launch is not installable from PyPI) build the intended launch description.
-
-Nothing is written into the source tree: colcon's build/install/log bases live in tmp.
+"""Launch files: installed, they compile, import only exec_depends, use only declared
+executables and existing config files, and (run against stand-ins of `launch`/`launch_ros`
+with the real Jazzy signatures, since launch is not installable from PyPI) build the
+intended launch description.
 """
 import ast
-import configparser
-import os
 import py_compile
 import re
-import subprocess
 import sys
-import time
 import types
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-PACKAGE = 'sdc_guidance'
-SRC_PACKAGE = REPO / PACKAGE
-DEFAULT_TABLE = Path('data') / 'tracking_default.npz'  # relative to the python package
-
-# executables `ros2 run sdc_guidance X` must find -> module of their entry point
-NODE_EXECUTABLES = {
-    'simulator': 'sdc_guidance.nodes.simulator',
-    'tracker': 'sdc_guidance.nodes.tracker',
-    'recorder': 'sdc_guidance.nodes.recorder',
-    'self_trigger': 'sdc_guidance.nodes.self_trigger',
-    'sampled_plant': 'sdc_guidance.nodes.sampled_plant',
-    'formation_agent': 'sdc_guidance.nodes.formation_agent',
-    'team_simulator': 'sdc_guidance.nodes.team_simulator',
-    'replay': 'sdc_guidance.nodes.replay',
-    'wind_guidance': 'sdc_guidance.nodes.wind_guidance',
-}
-CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml', 'wind_guidance.yaml',
-                'tracking_loss_0.01_0.1.yaml', 'demo_observation_loss.yaml', 'demo_wind_w2.yaml',
-                'self_trigger.yaml', 'sampled_plant.yaml')
-LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.launch.py',
-                'self_trigger_demo.launch.py')
-
-# ROS packages whose import must be matched by an <exec_depend> in package.xml
-KNOWN_ROS_PACKAGES = frozenset({
-    'rclpy', 'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
-    'visualization_msgs', 'rosgraph_msgs', 'builtin_interfaces', 'rcl_interfaces', 'std_srvs',
-    'ament_index_python', 'lifecycle_msgs',
-})
-# launch files may also import these; ros2launch (the `ros2 launch` command) exec_depends on both
-LAUNCH_PACKAGES = frozenset({'launch', 'launch_ros'})
-
-ARTIFACT_DIRS = ('build', 'install', 'log')
-
-
-# --------------------------------------------------------------------------- helpers
-
-def _colcon_command():
-    script = Path(sys.executable).with_name('colcon')
-    if script.is_file() and os.access(script, os.X_OK):
-        return [str(script)]
-    return [sys.executable, '-m', 'colcon']
-
-
-def _repo_artifacts():
-    """Build products that a build could leave in the source tree."""
-    found = {name for name in ARTIFACT_DIRS if (REPO / name).exists()}
-    found |= {str(p.relative_to(REPO)) for p in REPO.rglob('*.egg-info')
-              if '.venv' not in p.relative_to(REPO).parts}
-    return found
-
-
-def _source_files(pattern, base):
-    return sorted(str(p.relative_to(base)) for p in base.glob(pattern)
-                  if '__pycache__' not in p.parts)
-
-
-def _parse_setup_py():
-    """Return (name, version, {script name: 'module:func'}) from setup.py, without running it."""
-    tree = ast.parse((REPO / 'setup.py').read_text(), filename='setup.py')
-    constants = {}
-    for node in tree.body:
-        if (isinstance(node, ast.Assign) and len(node.targets) == 1
-                and isinstance(node.targets[0], ast.Name)
-                and isinstance(node.value, ast.Constant)):
-            constants[node.targets[0].id] = node.value.value
-
-    def value(expr):
-        if isinstance(expr, ast.Name):
-            return constants[expr.id]
-        return ast.literal_eval(expr)
-
-    for node in ast.walk(tree):
-        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
-                and node.func.id == 'setup'):
-            kwargs = {kw.arg: kw.value for kw in node.keywords if kw.arg}
-            entry_points = value(kwargs['entry_points'])
-            scripts = {}
-            for spec in entry_points.get('console_scripts', []):
-                name, _, target = spec.partition('=')
-                scripts[name.strip()] = target.strip()
-            return value(kwargs['name']), value(kwargs['version']), scripts
-    raise AssertionError('no setup() call in setup.py')
-
-
-def _ros_imports(source, filename='<string>'):
-    """Top-level names of absolute imports in `source` that are known ROS packages."""
-    found = set()
-    for node in ast.walk(ast.parse(source, filename=filename)):
-        if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names = [node.module]
-        else:
-            continue
-        found |= {n.split('.')[0] for n in names}
-    return found
-
-
-def _exec_depends():
-    from catkin_pkg.package import parse_package
-    pkg = parse_package(str(REPO / 'package.xml'))
-    pkg.evaluate_conditions(os.environ)
-    return {d.name for d in pkg.exec_depends if d.evaluated_condition is not False}
-
-
-def _source_snapshot():
-    return {
-        'modules': set(_source_files('**/*.py', SRC_PACKAGE)),
-        'npz': set(_source_files('data/*.npz', SRC_PACKAGE)),
-        'config': set(_source_files('*.yaml', REPO / 'config')),
-        'launch': set(_source_files('*.launch.py', REPO / 'launch')),
-    }
-
-
-def _assert_installed_matches_sources(colcon_install, kind, installed):
-    """Installed files == source files at build time; others may edit the tree concurrently,
-    so a file that appeared (or vanished) while colcon ran may go either way."""
-    installed = set(installed)
-    before = colcon_install.sources_before[kind]
-    after = colcon_install.sources_after[kind]
-    missing = sorted((before & after) - installed)
-    extra = sorted(installed - (before | after))
-    assert not missing, f'{kind}: in the source tree but not installed: {missing}'
-    assert not extra, f'{kind}: installed but not in the source tree: {extra}'
-
-
-# --------------------------------------------------------------------------- (a) colcon build
-
-@pytest.fixture(scope='module')
-def colcon_install(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp('colcon')
-    before = _repo_artifacts()
-    sources_before = _source_snapshot()
-    env = dict(os.environ)
-    env.pop('COLCON_DEFAULTS_FILE', None)
-    env.update({
-        'COLCON_HOME': str(tmp / 'colcon_home'),  # no user defaults (e.g. symlink-install)
-        'COLCON_LOG_PATH': str(tmp / 'log'),
-        'PYTHONDONTWRITEBYTECODE': '1',
-    })
-    cmd = _colcon_command() + [
-        '--log-base', str(tmp / 'log'),
-        'build',
-        '--base-paths', str(REPO),
-        '--packages-select', PACKAGE,
-        '--build-base', str(tmp / 'build'),
-        '--install-base', str(tmp / 'install'),
-    ]
-    start = time.monotonic()
-    proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
-    elapsed = time.monotonic() - start
-    sources_after = _source_snapshot()
-    print(f'colcon build took {elapsed:.1f} s')
-    assert proc.returncode == 0, (
-        f'colcon build failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}')
-    assert 'Finished <<< ' + PACKAGE in proc.stdout + proc.stderr, proc.stdout
-    prefix = tmp / 'install' / PACKAGE
-    site = sorted(prefix.glob('lib/python3.*/site-packages'))
-    assert len(site) == 1, f'expected one site-packages under {prefix}/lib, got {site}'
-    return types.SimpleNamespace(
-        tmp=tmp, prefix=prefix, site=site[0],
-        sources_before=sources_before, sources_after=sources_after,
-        artifacts_before=before, artifacts_after=_repo_artifacts(), elapsed=elapsed,
-    )
-
-
-def test_build_writes_nothing_into_the_source_tree(colcon_install):
-    created = colcon_install.artifacts_after - colcon_install.artifacts_before
-    assert not created, f'colcon build wrote {sorted(created)} into {REPO}'
-
-
-def test_colcon_built_it_as_ros_ament_python(colcon_install):
-    share = colcon_install.prefix / 'share'
-    assert (share / 'colcon-core' / 'packages' / PACKAGE).is_file()
-    # the AMENT_PREFIX_PATH hook is only generated for ROS (ament_python) packages
-    assert (share / PACKAGE / 'hook' / 'ament_prefix_path.dsv').is_file()
-
-
-def test_ament_index_marker_and_package_xml_installed(colcon_install):
-    share = colcon_install.prefix / 'share'
-    assert (share / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file()
-    installed = share / PACKAGE / 'package.xml'
-    assert installed.is_file()
-    assert ET.parse(installed).getroot().findtext('name') == PACKAGE
-
-
-@pytest.mark.parametrize('name', sorted(NODE_EXECUTABLES))
-def test_node_executable_installed_for_ros2_run(colcon_install, name):
-    exe = colcon_install.prefix / 'lib' / PACKAGE / name
-    assert exe.is_file(), f'{exe} missing: `ros2 run {PACKAGE} {name}` would fail'
-    assert os.access(exe, os.X_OK), f'{exe} is not executable'
-    text = exe.read_text()
-    shebang = text.splitlines()[0]
-    assert re.fullmatch(r'#!(\S*/)?(env\s+)?python[0-9.]*\s*', shebang), shebang
-    interpreter = shebang[2:].split()[0]
-    assert os.access(interpreter, os.X_OK), f'shebang interpreter {interpreter} not executable'
-
-    module = NODE_EXECUTABLES[name]
-    direct = re.search(r'from\s+' + re.escape(module) + r'\s+import\s+main\b', text)
-    # setuptools' easy-install wrapper resolves the entry point through the installed metadata
-    by_entry_point = re.search(
-        r"load_entry_point\(\s*'[^']+'\s*,\s*'console_scripts'\s*,\s*'" + re.escape(name) + "'",
-        text)
-    assert direct or by_entry_point, f'{exe} does not launch {module}:\n{text}'
-    if by_entry_point:
-        assert _installed_entry_points(colcon_install).get(name) == module + ':main'
-
-
-def _installed_entry_points(colcon_install):
-    files = (sorted(colcon_install.site.glob('*.egg-info/entry_points.txt'))
-             + sorted(colcon_install.site.glob('*.dist-info/entry_points.txt')))
-    assert len(files) == 1, f'expected one entry_points.txt in {colcon_install.site}: {files}'
-    parser = configparser.ConfigParser(delimiters=('=',))
-    parser.optionxform = str
-    parser.read(files[0])
-    return dict(parser['console_scripts'])
-
-
-def test_installed_entry_points_match_setup_py(colcon_install):
-    _, _, scripts = _parse_setup_py()
-    assert _installed_entry_points(colcon_install) == scripts
-    for name, module in NODE_EXECUTABLES.items():
-        assert scripts.get(name) == module + ':main', f'setup.py console_scripts: {scripts}'
-
-
-@pytest.mark.parametrize('name', CONFIG_FILES)
-def test_config_installed(colcon_install, name):
-    assert (colcon_install.prefix / 'share' / PACKAGE / 'config' / name).is_file()
+from packaging_helpers import (KNOWN_ROS_PACKAGES, LAUNCH_FILES, LAUNCH_PACKAGES, PACKAGE, REPO,
+                               _assert_installed_matches_sources, _exec_depends, _parse_setup_py,
+                               _ros_imports, _source_files)
 
 
 @pytest.mark.parametrize('name', LAUNCH_FILES)
@@ -258,83 +22,10 @@ def test_launch_file_installed(colcon_install, name):
     assert (colcon_install.prefix / 'share' / PACKAGE / 'launch' / name).is_file()
 
 
-def test_every_source_config_and_launch_file_installed(colcon_install):
+def test_every_source_launch_file_installed(colcon_install):
     share = colcon_install.prefix / 'share' / PACKAGE
     _assert_installed_matches_sources(
-        colcon_install, 'config', _source_files('*.yaml', share / 'config'))
-    _assert_installed_matches_sources(
         colcon_install, 'launch', _source_files('*.launch.py', share / 'launch'))
-
-
-def test_python_package_importable_from_install(colcon_install):
-    env = dict(os.environ, PYTHONPATH=str(colcon_install.site), PYTHONDONTWRITEBYTECODE='1')
-    proc = subprocess.run(
-        [sys.executable, '-c', 'import sdc_guidance; print(sdc_guidance.__file__)'],
-        cwd=colcon_install.tmp, env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    imported = Path(proc.stdout.strip().splitlines()[-1]).resolve()
-    assert imported == (colcon_install.site / PACKAGE / '__init__.py').resolve()
-
-
-def test_every_source_module_installed(colcon_install):
-    # a module missing here is typically in a sub-package without __init__.py
-    _assert_installed_matches_sources(
-        colcon_install, 'modules', _source_files('**/*.py', colcon_install.site / PACKAGE))
-
-
-def test_default_policy_table_installed_iff_shipped(colcon_install):
-    table = str(DEFAULT_TABLE)
-    installed = (colcon_install.site / PACKAGE / DEFAULT_TABLE).is_file()
-    if table in colcon_install.sources_before['npz'] & colcon_install.sources_after['npz']:
-        assert installed, f'{table} is in the source tree but not installed (package_data?)'
-    if table not in colcon_install.sources_before['npz'] | colcon_install.sources_after['npz']:
-        assert not installed, f'{table} is installed but not in the source tree'
-    _assert_installed_matches_sources(
-        colcon_install, 'npz', _source_files('data/*.npz', colcon_install.site / PACKAGE))
-
-
-# --------------------------------------------------------------------------- (b) package.xml
-
-def test_package_xml_format_name_build_type():
-    root = ET.parse(REPO / 'package.xml').getroot()
-    assert root.tag == 'package' and root.get('format') == '3'
-    assert root.findtext('name') == PACKAGE
-    assert root.findtext('export/build_type') == 'ament_python'
-
-    from catkin_pkg.package import parse_package
-    warnings = []
-    pkg = parse_package(str(REPO / 'package.xml'), warnings=warnings)
-    assert not warnings, warnings
-    assert pkg.package_format == 3
-    assert pkg.name == PACKAGE
-    assert pkg.get_build_type() == 'ament_python'
-
-
-def test_package_xml_agrees_with_setup_py():
-    from catkin_pkg.package import parse_package
-    pkg = parse_package(str(REPO / 'package.xml'))
-    name, version, _ = _parse_setup_py()
-    assert (name, version) == (pkg.name, pkg.version)
-
-
-def test_ros_import_scanner():
-    source = (
-        'import rclpy\nimport rclpy.node\nfrom nav_msgs.msg import Odometry\n'
-        'import numpy as np, geometry_msgs.msg\nfrom . import std_msgs\n'
-        'from .sensor_msgs import x\nimport rclpyx\n'
-        'def f():\n    from diagnostic_msgs.msg import DiagnosticArray\n')
-    assert _ros_imports(source) & KNOWN_ROS_PACKAGES == {
-        'rclpy', 'nav_msgs', 'geometry_msgs', 'diagnostic_msgs'}
-
-
-def test_ros_imports_are_exec_depends():
-    exec_depends = _exec_depends()
-    missing = {}
-    for path in sorted(SRC_PACKAGE.rglob('*.py')):
-        used = _ros_imports(path.read_text(), str(path)) & KNOWN_ROS_PACKAGES
-        for dep in sorted(used - exec_depends):
-            missing.setdefault(dep, []).append(str(path.relative_to(REPO)))
-    assert not missing, f'imported but not <exec_depend> in package.xml: {missing}'
 
 
 @pytest.mark.parametrize('name', LAUNCH_FILES)
@@ -347,8 +38,6 @@ def test_launch_file_imports_are_exec_depends(name):
                if not (dep in LAUNCH_PACKAGES and 'ros2launch' in exec_depends)}
     assert not missing, f'{name} imports {sorted(missing)}, not <exec_depend> in package.xml'
 
-
-# --------------------------------------------------------------------------- (c) launch files
 
 @pytest.mark.parametrize('name', LAUNCH_FILES)
 def test_launch_file_compiles(name, tmp_path):
