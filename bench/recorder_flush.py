@@ -82,16 +82,15 @@ class _Publisher:
         from std_msgs.msg import Bool
 
         from sdc_guidance.nodes.messages import ready_signal_qos
+        from sdc_guidance.nodes.spin import spin_until
 
         ready = []
         sub = self.node.create_subscription(Bool, f'/{name}/ready', ready.append,
                                             ready_signal_qos())
         try:
-            deadline = time.monotonic() + timeout
-            while not ready:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError(f'recorder {name} did not match the publishers')
-                self.executor.spin_once(timeout_sec=0.05)
+            if not spin_until(self.executor, lambda: ready or proc.poll() is not None, timeout,
+                              poll=0.05) or not ready:
+                raise RuntimeError(f'recorder {name} did not match the publishers')
         finally:
             self.node.destroy_subscription(sub)
 

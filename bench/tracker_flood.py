@@ -68,6 +68,7 @@ def flood(kind: str, duration: float, rate: float, env: dict, log_dir: str,
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from sdc_guidance.nodes.messages import contract_qos, make_odometry
+    from sdc_guidance.nodes.spin import spin_until
 
     code = TRACKERS[kind]
     log = open(os.path.join(log_dir, f'tracker_{kind}.log'), 'w')
@@ -91,12 +92,13 @@ def flood(kind: str, duration: float, rate: float, env: dict, log_dir: str,
                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     rss = []
     try:
-        deadline = time.monotonic() + 60.0
-        while not (odom.get_subscription_count() and obs.get_subscription_count()
-                   and sub.get_publisher_count()):
-            if time.monotonic() > deadline or proc.poll() is not None:
-                raise RuntimeError(f'tracker {kind} did not match; see {log.name}')
-            executor.spin_once(timeout_sec=0.05)
+        def matched():
+            return bool(odom.get_subscription_count() and obs.get_subscription_count()
+                        and sub.get_publisher_count())
+
+        if not spin_until(executor, lambda: matched() or proc.poll() is not None, 60.0,
+                          poll=0.05) or not matched():
+            raise RuntimeError(f'tracker {kind} did not match; see {log.name}')
         stop = threading.Event()
 
         def publish():
@@ -131,9 +133,7 @@ def flood(kind: str, duration: float, rate: float, env: dict, log_dir: str,
         stop.set()
         thread.join()
         rss.append(_rss_mb(proc.pid))
-        quiet = time.monotonic() + 1.0       # the last answers in flight
-        while time.monotonic() < quiet:
-            executor.spin_once(timeout_sec=0.01)
+        spin_until(executor, None, 1.0, poll=0.01)     # the last answers in flight
     finally:
         executor.shutdown()
         node.destroy_node()

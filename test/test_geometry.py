@@ -77,6 +77,8 @@ def test_the_two_pi_intervals_differ_only_at_the_boundary():
     is why each caller keeps its own)."""
     angles = _random_angles()
     np.testing.assert_allclose(wrap_to_pi(angles), wrap_to_pi_inclusive(angles), atol=1e-13)
+    # ... and they do differ in the last bit (about 2 in 3 angles of this range)
+    assert np.mean(wrap_to_pi(angles) != wrap_to_pi_inclusive(angles)) > 0.3
 
 
 def test_compiled_twins_are_bit_equal():
