@@ -83,3 +83,14 @@ def test_executor_with_its_own_context():
         node.destroy_node()
         if context.ok():
             rclpy.shutdown(context=context)
+
+
+def test_importing_it_does_not_import_rclpy():
+    """app/ imports it at module level, and app/ must import without ROS."""
+    import subprocess
+    import sys
+    code = ('import sys, sdc_guidance.nodes.spin, sdc_guidance.app.launcher, '
+            'sdc_guidance.app.domain; print("rclpy" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    assert out.strip() == 'False'
