@@ -57,7 +57,7 @@ class PolicyTableError(UsageError, ValueError):
     """A policy-table file is malformed, corrupted, or does not fit its user."""
 
 
-class RecorderConfigError(UsageError, ValueError):
+class RecorderConfigError(ParameterError):
     """A recorder parameter is missing or invalid; the message names it."""
 
 

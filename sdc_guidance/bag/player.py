@@ -32,6 +32,7 @@ import yaml
 from sdc_guidance.bag.reader import (RawBagMessage, TopicInfo, TruncatedBagWarning,
                                      read_raw_messages, topic_info)
 from sdc_guidance.errors import PlaybackError  # noqa: F401 (re-exported)
+from sdc_guidance.stamps import NS_PER_S, seconds_to_ns
 
 __all__ = [
     'ADAPTERS',
@@ -54,7 +55,6 @@ __all__ = [
     'topics_summary',
 ]
 
-NS_PER_S = 1_000_000_000
 
 
 # ----------------------------------------------------------------------------------- QoS
@@ -612,10 +612,10 @@ class BagPlayer:
         when both are set (as ``ros2 bag play --playback-duration --playback-until-*``).
         """
         o = self.options
-        start = self.start_ns + int(round(o.start_offset * NS_PER_S))
+        start = self.start_ns + seconds_to_ns(o.start_offset)
         ends = []
         if o.duration > 0:
-            ends.append(start + int(round(o.duration * NS_PER_S)))
+            ends.append(start + seconds_to_ns(o.duration))
         if o.playback_until_ns is not None:
             ends.append(o.playback_until_ns)
         return start, max(ends) if ends else None

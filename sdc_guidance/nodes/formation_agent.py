@@ -36,7 +36,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.laws.flocking import FlockingGains
-from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement, wrap_angle
+from sdc_guidance.models.geometry import wrap_to_pi
+from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement
 from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_velocity_command,
                                          odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
@@ -47,6 +48,7 @@ from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
 
 PARAMETERS = (
     Spec('mode', 'cuf', "correction added to the reference law: 'reference' = none, 'cuf' = "
@@ -197,11 +199,11 @@ class FormationAgentNode(ManagedNode):
         self.core, self.delta = self._staged
         for gate in (self.own_gate, *self.gates.values()):
             gate.max_age, gate.frame_id = p['max_odom_age'], p['frame_id']
-        self.diag_timer.timer_period_ns = int(round(p['diagnostics_period'] * 1e9))
+        self.diag_timer.timer_period_ns = seconds_to_ns(p['diagnostics_period'])
 
     # ---- inputs ----------------------------------------------------------------------------
     def now_seconds(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return ns_to_seconds(self.get_clock().now().nanoseconds)
 
     def follow_clock(self, now: float | None = None) -> float:
         """Now on the node clock, s; a new run if the clock went back behind any input, own
@@ -316,11 +318,11 @@ class FormationAgentNode(ManagedNode):
     def view(self, live: list[int]):
         """This agent's state (2 + 4M,) and δ over the live neighbours."""
         _, x, y, theta, v = self.own[:5]
-        th = float(wrap_angle(theta))
+        th = float(wrap_to_pi(theta))
         out = [th, v]
         for i in live:
             _, xm, ym, thm, vm = self.states[self.neighbours[i]]
-            out += [x - xm, y - ym, th + float(wrap_angle(thm - th)), vm]
+            out += [x - xm, y - ym, th + float(wrap_to_pi(thm - th)), vm]
         return np.array(out), self.delta[live]
 
     def publish_path(self, stamp, x: float, y: float, traj: np.ndarray, names: list[str]) -> None:

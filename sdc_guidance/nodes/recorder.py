@@ -53,6 +53,7 @@ DDS has already delivered (until no callback is ready for a moment), closes the 
 from __future__ import annotations
 
 import importlib
+import math
 import signal
 import sys
 import threading
@@ -66,9 +67,7 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock, ClockType
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -85,6 +84,9 @@ from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
+from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
+from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
 
 __all__ = [
     'CONVENTIONAL_TYPES',
@@ -125,12 +127,38 @@ _PENDING_SCAN_PERIOD_S = 0.1
 _SPIN_PERIOD_S = 0.1
 # A receive clock that steps back by less than this is jitter (or a sim clock that
 # updated between two callbacks): keep receive order. Larger steps are clock resets.
-_MAX_REORDER_NS = 1_000_000_000
+_MAX_REORDER_NS = NS_PER_S
 # Stopping: done once no callback became ready for this long (the wait set stayed empty, so
 # DDS holds nothing more for us), or at the limit should publishers never fall silent.
 _DRAIN_QUIET_S = 0.2
 _DRAIN_LIMIT_S = 10.0
 _INT32_MAX = 2**31 - 1
+
+
+# Every parameter is read-only: the subscriptions, the bag file and its splitting are set up
+# from them at start-up (a live change would need a new bag; start a new recorder instead).
+RO = {'read_only': True}
+
+PARAMETERS = (
+    Spec('output', '', 'Bag directory to create (required), e.g. /tmp/run1.', **RO),
+    Spec('topics', Parameter.Type.STRING_ARRAY,
+         'Topics to record; relative names resolve in the node namespace; an entry may give '
+         'its type as name:pkg/msg/Type. Empty: every topic on the graph, re-scanned each '
+         'second.', **RO),
+    Spec('qos_depth', 1000, 'Keep-last depth of each subscription.', low=1, high=_INT32_MAX,
+         **RO),
+    Spec('flush_interval', DEFAULT_FLUSH_INTERVAL_S,
+         'Seconds after which received messages reach the file and metadata.yaml is rewritten '
+         '(bounds the loss of a SIGKILL); 0: only at full chunks.', low=0.0, **RO),
+    Spec('compression', 'none', 'MCAP chunk compression.', choices=COMPRESSIONS, **RO),
+    Spec('max_bag_size', 0, 'Split into a new file at this many bytes (0: never).', low=0,
+         high=2**62, **RO),
+    Spec('max_bag_duration', 0.0, 'Split into a new file at this many seconds (0: never).',
+         low=0.0, **RO),
+    Spec('snapshot_duration', 0.0,
+         'Snapshot mode when > 0: keep the last this-many seconds in memory and write them at '
+         'each ~/snapshot service call.', low=0.0, **RO),
+)
 
 
 @dataclass(frozen=True)
@@ -160,7 +188,7 @@ def conventional_type(resolved_name: str) -> str | None:
 
 
 def _duration_dict(duration: Duration) -> dict[str, int]:
-    sec, nsec = divmod(duration.nanoseconds, 1_000_000_000)
+    sec, nsec = ns_to_sec_nanosec(duration.nanoseconds)
     return {'sec': sec, 'nsec': nsec}
 
 
@@ -296,62 +324,19 @@ class Recorder(Node):
 
     # -- configuration -------------------------------------------------------------
 
-    def _declare(self, name: str, default: Any, description: str, **constraints: Any) -> Any:
-        """Declare one read-only parameter; type and range errors name the parameter."""
-        descriptor = ParameterDescriptor(description=description, read_only=True, **constraints)
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except ParameterException as err:
-            raise RecorderConfigError(f'invalid parameter {name!r}: {err}') from err
-
     def _read_config(self) -> RecorderConfig:
-        output = self._declare(
-            'output', '', 'Bag directory to create (required), e.g. /tmp/run1.'
-        )
-        topics = self._declare(
-            'topics',
-            Parameter.Type.STRING_ARRAY,
-            'Topics to record; relative names resolve in the node namespace; an entry may '
-            'give its type as name:pkg/msg/Type. Empty: every topic on the graph, '
-            're-scanned each second.',
-        )
-        depth = self._declare(
-            'qos_depth',
-            1000,
-            'Keep-last depth of each subscription.',
-            integer_range=[IntegerRange(from_value=1, to_value=_INT32_MAX, step=1)],
-        )
-        flush_interval = self._declare(
-            'flush_interval', DEFAULT_FLUSH_INTERVAL_S,
-            'Seconds after which received messages reach the file and metadata.yaml is '
-            'rewritten (bounds the loss of a SIGKILL); 0: only at full chunks.',
-            floating_point_range=[_non_negative()])
-        compression = self._declare(
-            'compression', 'none', 'MCAP chunk compression: ' + ', '.join(COMPRESSIONS) + '.')
-        max_bag_size = self._declare(
-            'max_bag_size', 0, 'Split into a new file at this many bytes (0: never).',
-            integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])
-        max_bag_duration = self._declare(
-            'max_bag_duration', 0.0, 'Split into a new file at this many seconds (0: never).',
-            floating_point_range=[_non_negative()])
-        snapshot_duration = self._declare(
-            'snapshot_duration', 0.0,
-            'Snapshot mode when > 0: keep the last this-many seconds in memory and write '
-            'them at each ~/snapshot service call.', floating_point_range=[_non_negative()])
-        if compression not in COMPRESSIONS:
-            raise RecorderConfigError(
-                f"parameter 'compression' must be one of {list(COMPRESSIONS)}, got "
-                f'{compression!r}')
-        if not isinstance(output, str) or not output.strip():
+        try:
+            p = declare(self, PARAMETERS)
+        except ParameterError as err:
+            raise RecorderConfigError(str(err)) from err
+        if not p['output'].strip():
             raise RecorderConfigError(
                 "parameter 'output' is required: pass --ros-args -p output:=<bag directory>"
             )
-        if not isinstance(depth, int) or depth < 1:
-            raise RecorderConfigError(f"parameter 'qos_depth' must be >= 1, got {depth!r}")
-        names, hints = self._parse_topics(topics or [])
-        return RecorderConfig(Path(output), names, depth, hints, float(flush_interval),
-                              compression, int(max_bag_size), float(max_bag_duration),
-                              float(snapshot_duration))
+        names, hints = self._parse_topics(p['topics'] or [])
+        return RecorderConfig(Path(p['output']), names, p['qos_depth'], hints,
+                              p['flush_interval'], p['compression'], p['max_bag_size'],
+                              p['max_bag_duration'], p['snapshot_duration'])
 
     def _parse_topics(self, entries: Sequence[str]) -> tuple[tuple[str, ...], dict[str, str]]:
         """Resolve ``name`` / ``name:pkg/msg/Type`` entries; errors name the parameter."""
@@ -647,7 +632,7 @@ class Recorder(Node):
                 now = self._last_log_ns
             else:
                 self.get_logger().warning(
-                    f'clock jumped back by {step / 1e9:.3f} s; log times follow it'
+                    f'clock jumped back by {ns_to_seconds(step):.3f} s; log times follow it'
                 )
         self._last_log_ns = now
         return now
@@ -660,7 +645,7 @@ class Recorder(Node):
             self._writer.write(message.topic, message.data, message.log_time_ns)
         self._writer.flush()
         response.success = True
-        span = (taken[-1].log_time_ns - taken[0].log_time_ns) / 1e9 if taken else 0.0
+        span = ns_to_seconds(taken[-1].log_time_ns - taken[0].log_time_ns) if taken else 0.0
         response.message = f'wrote {len(taken)} messages ({span:.3f} s) into ' \
                            f'{self._writer.mcap_path.name}'
         self.get_logger().info(f'snapshot: {response.message}')
@@ -718,8 +703,6 @@ class Recorder(Node):
                 'not written')
 
 
-def _non_negative() -> FloatingPointRange:
-    return FloatingPointRange(from_value=0.0, to_value=1e300, step=0.0)
 
 
 def _install_stop_handlers(stop: threading.Event) -> dict[int, Any]:
@@ -758,8 +741,7 @@ def main(args: list[str] | None = None) -> int:
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
+        spin_until(executor, stop.is_set, math.inf, poll=_SPIN_PERIOD_S)
         node.drain(executor)
         node.close()
         return 0
