@@ -171,6 +171,8 @@ def test_the_shipped_scenarios_pass():
                           'demo_wind_w2.yaml')
 
 
-def test_the_recorder_is_not_a_target():
-    with pytest.raises(UsageError, match='parameters of recorder cannot be set'):
-        check_overrides(['recorder.output=x'], {'recorder': 'recorder'}, 'recorder')
+def test_the_recorder_is_checked_like_every_node():
+    assert check_overrides(['recorder.compression=zstd'], {'recorder': 'recorder'},
+                           'recorder') == {'recorder': {'compression': 'zstd'}}
+    with pytest.raises(UsageError, match="parameter 'compression' must be one of"):
+        check_overrides(['recorder.compression=gzip'], {'recorder': 'recorder'}, 'recorder')

@@ -56,23 +56,18 @@ def node_parameters(module: str) -> dict[str, Spec]:
     Raises
     ------
     UsageError
-        The module is not a node with declared parameters (the recorder declares its own).
+        The module is not a node with declared parameters.
     """
     try:
         node_module = importlib.import_module(f'sdc_guidance.nodes.{module}')
     except ModuleNotFoundError:
         raise UsageError(f'no node {module!r} in sdc_guidance') from None
-    specs = getattr(node_module, 'PARAMETERS', None)
+    from sdc_guidance.nodes.managed import declared_parameters
+
+    specs = declared_parameters(node_module)
     if specs is None:
         raise UsageError(f'the parameters of {module} cannot be set here')
-    from sdc_guidance.nodes.managed import AUTOSTART, ManagedNode
-
-    managed = any(isinstance(obj, type) and issubclass(obj, ManagedNode) and
-                  obj is not ManagedNode and obj.__module__ == node_module.__name__
-                  for obj in vars(node_module).values())
-    # ManagedNode adds autostart to the specs it is given
-    return {spec.name: spec for spec in (*specs, *([AUTOSTART] if managed else []),
-                                         _USE_SIM_TIME)}
+    return {spec.name: spec for spec in (*specs, _USE_SIM_TIME)}
 
 
 def parse_value(text: str) -> Any:

@@ -79,19 +79,15 @@ def node_parameters() -> list[NodeParameters]:
     list of NodeParameters
     """
     import sdc_guidance.nodes as nodes_pkg
-    from sdc_guidance.nodes.managed import AUTOSTART, ManagedNode
+    from sdc_guidance.nodes.managed import declared_parameters, is_lifecycle_module
 
     found = []
     for info in sorted(pkgutil.iter_modules(nodes_pkg.__path__), key=lambda m: m.name):
         module = importlib.import_module(f'{nodes_pkg.__name__}.{info.name}')
         if not callable(getattr(module, 'main', None)):
             continue                        # a shared helper, not an executable
-        managed = any(inspect.isclass(obj) and issubclass(obj, ManagedNode)
-                      and obj is not ManagedNode and obj.__module__ == module.__name__
-                      for obj in vars(module).values())
-        specs = getattr(module, 'PARAMETERS', None)
-        if specs is not None:
-            specs = tuple(specs) + ((AUTOSTART,) if managed else ())
+        managed = is_lifecycle_module(module)
+        specs = declared_parameters(module)
         # the docstrings are reST: its ``literal`` is Markdown's `literal`
         summary = (inspect.getdoc(module) or '').split('\n', 1)[0].strip().replace('``', '`')
         found.append(NodeParameters(info.name, summary, specs, managed,

@@ -22,6 +22,7 @@ so a manager can set them while the node is unconfigured; configure then validat
 """
 from __future__ import annotations
 
+from types import ModuleType
 from typing import Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -201,3 +202,34 @@ class ManagedNode(LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release_all()
         return _SUCCESS
+
+
+def declared_parameters(node_module: ModuleType) -> Optional[tuple[Spec, ...]]:
+    """The parameters the node of ``node_module`` declares from specs.
+
+    Parameters
+    ----------
+    node_module : module
+        A module of ``sdc_guidance.nodes`` with a node class and its ``PARAMETERS``.
+
+    Returns
+    -------
+    tuple of Spec, or None
+        ``PARAMETERS``, plus :data:`AUTOSTART` when the module's node is a
+        :class:`ManagedNode` (which declares it); None without ``PARAMETERS``.  rclpy's own
+        ``use_sim_time`` is not among them.
+
+    See Also
+    --------
+    sdc_guidance.app.overrides.node_parameters, sdc_guidance.app.parameter_docs.node_parameters
+    """
+    specs = getattr(node_module, 'PARAMETERS', None)
+    if specs is None:
+        return None
+    return tuple(specs) + ((AUTOSTART,) if is_lifecycle_module(node_module) else ())
+
+
+def is_lifecycle_module(node_module: ModuleType) -> bool:
+    """Whether ``node_module`` defines a :class:`ManagedNode` (a lifecycle node)."""
+    return any(isinstance(obj, type) and issubclass(obj, ManagedNode) and obj is not ManagedNode
+               and obj.__module__ == node_module.__name__ for obj in vars(node_module).values())
