@@ -1,17 +1,17 @@
-"""Compiled step kernel of the tracking Monte Carlo
+"""Compiled kernel of the tracking Monte Carlo
 (:func:`~sdc_guidance.sim.tracking_run.simulate_tracking`).
 
-One call advances every run by one step: the relative state (r, phi) to the last-seen
-position, the policy-table lookup (nearest or multilinear, as
+One call advances every run over a block of steps: the relative state (r, phi) to the
+last-seen position, the policy-table lookup (nearest or multilinear, as
 :func:`sdc_guidance.mca.interpolation.interpolate`, periodic axes wrapping, others clamping),
 the approach / evade laws outside the table's r range (:mod:`sdc_guidance.laws.fallback`), the
 command bounds, the record, the exact Dubins arc (:func:`sdc_guidance.sim.vehicle.step_dubins`),
 the target's step, the observation's step and the last-seen bookkeeping of the next step.
 Every formula is the NumPy path's, operation for operation and in the same order (no
-fast-math, no fused multiply-add).  The one function taken from NumPy rather than libm is the
-bearing's arctan2: NumPy's AVX-512 build has its own SIMD routine, 1 ulp away from libm's in
-~8 % of the cases, and over 200 s the closed loop amplified that to 1e-9 m.  So each step is
-NumPy's arctan2 on all runs, then one kernel call; a few microseconds of Python per step.
+fast-math, no fused multiply-add).  The bearing, distance and arc take arctan2, hypot, sin and
+cos from :mod:`sdc_guidance.sim.elementary`, as the NumPy path does: built from IEEE
+operations, they give the same bits in both, where NumPy's own arctan2 and libm's differ in
+the last bit on some CPUs.
 
 The random numbers are not drawn here: :func:`simulate` draws them with the caller's NumPy
 generator in the order the NumPy path does (per step: the target's two normals, then the
@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from sdc_guidance.laws.fallback import SATURATION_BAND
+from sdc_guidance.sim import elementary
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
@@ -39,6 +40,24 @@ NEAREST, LINEAR = 0, 1
 #: Rows of the float record array, in :class:`~sdc_guidance.sim.tracking_run.TrackingRuns` order.
 RECORDED = ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distance',
             'distance_to_last_seen', 'turn_rate')
+
+
+def _register_select():
+    """In compiled code :func:`sdc_guidance.sim.elementary._select` is the scalar choice (in
+    NumPy it is np.where), so the functions of that module compile as they stand."""
+    from numba.extending import overload
+
+    @overload(elementary._select)
+    def _select_scalar(condition, a, b):
+        def choose(condition, a, b):
+            return a if condition else b
+        return choose
+
+
+_register_select()
+_atan2 = jit_inline(elementary.arctan2)
+_sincos = jit_inline(elementary.sincos)
+_hypot = jit_inline(elementary.hypot)
 
 
 @jit_inline
@@ -176,134 +195,118 @@ def table_geometry(grid):
 
 
 @jit
-def _offsets(i, t, state, seen, scratch):
-    """Start of a step at time ``t`` for run i: a seen target becomes the last-seen position;
-    dx, dy to that position go to ``scratch`` for NumPy's arctan2."""
-    if seen[i]:
-        state[5, i] = state[3, i]
-        state[6, i] = state[4, i]
-        state[7, i] = t
-    scratch[0, i] = state[5, i] - state[0, i]
-    scratch[1, i] = state[6, i] - state[1, i]
-
-
-@jit
-def tracking_prepare(k, dt, state, seen, scratch):
-    """The start of step k for every run (see :func:`_offsets`)."""
-    t = k * dt
-    for i in range(state.shape[1]):
-        _offsets(i, t, state, seen, scratch)
-
-
-@jit
-def tracking_step(k, j, steps, dt, record_every, speed, max_turn_rate,
-                  state, seen, law, geometry, field, method,
-                  target_kind, target_scale, normals, shared_step,
-                  observe_kind, probabilities, uniforms, shared_seen, records, seen_record,
-                  scratch):
-    """Step k (of ``steps``) of every run, in place, from the start :func:`tracking_prepare`
-    or the previous call left and NumPy's arctan2 of it; ends with the start of step k + 1.
+def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
+                   state, seen, law, geometry, field, method,
+                   target_kind, target_scale, normals, shared_step,
+                   observe_kind, probabilities, uniforms, shared_seen, records, seen_record,
+                   scratch):
+    """Steps k0 .. k1 - 1 (of ``steps``) of every run, in place.
 
     Parameters
     ----------
-    j : int
-        Row of step k in the block's noise arrays.
+    k0, k1 : int
+        The block of steps; row j of the noise arrays is step k0 + j.
     state : ndarray (8, n_runs)
         Vehicle x, y, heading; target x, y; last-seen x, y and time (m, rad, s).
     seen : ndarray of bool (n_runs,)
+        Whether each run sees its target at the start of step k0.
     law : ndarray (4,)
         r_min, r_max (m), the law's turn-rate bound (rad/s), the fallback saturation band
         (rad).
     geometry, field, method
         The table: :func:`table_geometry` of its grid ((r, phi) or (r, phi, tau)), the
         flattened control, NEAREST or LINEAR.
-    normals : ndarray (block, 2, n_runs)
+    normals : ndarray (k1 - k0, 2, n_runs)
         TARGET_BROWNIAN: the standard normals of the target's x and y steps.
-    shared_step : ndarray (block, 2)
+    shared_step : ndarray (k1 - k0, 2)
         TARGET_SHARED: the target displacement of each step, the same for every run, m.
     probabilities : ndarray (2,)
         OBSERVE_MARKOV: the probabilities of losing and of regaining the target in a step.
-    uniforms : ndarray (block, n_runs)
+    uniforms : ndarray (k1 - k0, n_runs)
         OBSERVE_MARKOV: the uniform draws of the switch.
-    shared_seen : ndarray of bool (block,)
+    shared_seen : ndarray of bool (k1 - k0,)
         OBSERVE_SHARED: whether the target is seen after each step.
     records, seen_record : ndarray (8, n_samples, n_runs), (n_samples, n_runs)
         Filled at the recorded steps (rows as :data:`RECORDED`).
     scratch : ndarray (5, n_runs)
-        In: dx, dy to the last-seen position and their arctan2 (NumPy's); out: the same for
-        step k + 1.  Rows 3, 4 hold each run's last command and its sinc ratio (NaN: none
-        yet) across calls.
+        Rows 0-2: r, phi and the command of the current step; rows 3, 4 hold each run's last
+        command and its chord ratio (NaN: none yet) across steps and blocks.
     """
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
     length = speed * dt
-    t = k * dt
-    t_next = (k + 1) * dt
-    record = k % record_every == 0
-    row = k // record_every
-    # the table lookups in a loop of their own: without libm calls in between, the processor
-    # overlaps the lookups of successive runs (scratch rows 0, 1 become r and phi)
-    for i in range(n_runs):
-        r = math.hypot(scratch[0, i], scratch[1, i])
-        scratch[0, i] = r
-        scratch[1, i] = _wrap(scratch[2, i] - state[2, i])
-    for i in range(n_runs):
-        scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry, field,
-                               method)
-    for i in range(n_runs):
-        xa = state[0, i]
-        ya = state[1, i]
-        theta = state[2, i]
-        xt = state[3, i]
-        yt = state[4, i]
-        s = seen[i]
-        r = scratch[0, i]
-        phi = scratch[1, i]
-        u = scratch[2, i]
-        if r > r_max:
-            u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
-        elif r < r_min:
-            u = law_bound * _clip(_wrap(phi - math.pi) / band, 1.0)
-        u = _clip(_clip(u, law_bound), max_turn_rate)
-        if record:
-            records[0, row, i] = xa
-            records[1, row, i] = ya
-            records[2, row, i] = theta
-            records[3, row, i] = xt
-            records[4, row, i] = yt
-            # seen: the last-seen position is the target's, the same differences
-            records[5, row, i] = r if s else math.hypot(xt - xa, yt - ya)
-            records[6, row, i] = r
-            records[7, row, i] = u
-            seen_record[row, i] = s
-        if k == steps:
-            continue
-        # step_dubins: chord = v dt sinc(dtheta / 2 pi), np.sinc's zero guard included; the
-        # sinc of a repeated command (saturated, or one table cell) is not recomputed
-        dtheta = u * dt
-        if u != scratch[3, i]:
-            y = math.pi * (dtheta / TWO_PI)
-            if y == 0.0:
-                y = 2.220446049250313e-16
-            scratch[3, i] = u
-            scratch[4, i] = math.sin(y) / y
-        chord = length * scratch[4, i]
-        mid = theta + 0.5 * dtheta
-        state[0, i] = xa + chord * math.cos(mid)
-        state[1, i] = ya + chord * math.sin(mid)
-        state[2, i] = _wrap(theta + dtheta)
-        if target_kind == TARGET_BROWNIAN:
-            state[3, i] = xt + target_scale * normals[j, 0, i]
-            state[4, i] = yt + target_scale * normals[j, 1, i]
-        elif target_kind == TARGET_SHARED:
-            state[3, i] = xt + shared_step[j, 0]
-            state[4, i] = yt + shared_step[j, 1]
-        if observe_kind == OBSERVE_MARKOV:
-            p = probabilities[0] if s else probabilities[1]
-            seen[i] = s ^ (uniforms[j, i] < p)
-        else:
-            seen[i] = shared_seen[j]
-        _offsets(i, t_next, state, seen, scratch)
+    for k in range(k0, k1):
+        j = k - k0
+        t = k * dt
+        record = k % record_every == 0
+        row = k // record_every
+        # relative state to the last-seen position (relative_state): arithmetic only, in a
+        # loop of its own that the compiler can vectorise
+        for i in range(n_runs):
+            if seen[i]:
+                state[5, i] = state[3, i]
+                state[6, i] = state[4, i]
+                state[7, i] = t
+            dx = state[5, i] - state[0, i]
+            dy = state[6, i] - state[1, i]
+            scratch[0, i] = _hypot(dx, dy)
+            scratch[1, i] = _wrap(_atan2(dy, dx) - state[2, i])
+        # the table lookups in a loop of their own: the processor overlaps the lookups of
+        # successive runs
+        for i in range(n_runs):
+            scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
+                                   field, method)
+        for i in range(n_runs):
+            xa = state[0, i]
+            ya = state[1, i]
+            theta = state[2, i]
+            xt = state[3, i]
+            yt = state[4, i]
+            s = seen[i]
+            r = scratch[0, i]
+            phi = scratch[1, i]
+            u = scratch[2, i]
+            if r > r_max:
+                u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
+            elif r < r_min:
+                u = law_bound * _clip(_wrap(phi - math.pi) / band, 1.0)
+            u = _clip(_clip(u, law_bound), max_turn_rate)
+            if record:
+                records[0, row, i] = xa
+                records[1, row, i] = ya
+                records[2, row, i] = theta
+                records[3, row, i] = xt
+                records[4, row, i] = yt
+                # seen: the last-seen position is the target's, the same differences
+                records[5, row, i] = r if s else _hypot(xt - xa, yt - ya)
+                records[6, row, i] = r
+                records[7, row, i] = u
+                seen_record[row, i] = s
+            if k == steps:
+                continue
+            # step_dubins: chord = v dt sin(dtheta / 2) / (dtheta / 2); the ratio of a
+            # repeated command (saturated, or one table cell) is not recomputed
+            dtheta = u * dt
+            half = 0.5 * dtheta
+            if u != scratch[3, i]:
+                scratch[3, i] = u
+                scratch[4, i] = _sincos(half)[0] / half if half != 0.0 else 1.0
+            chord = length * scratch[4, i]
+            sine, cosine = _sincos(theta + half)
+            state[0, i] = xa + chord * cosine
+            state[1, i] = ya + chord * sine
+            state[2, i] = _wrap(theta + dtheta)
+            if target_kind == TARGET_BROWNIAN:
+                state[3, i] = xt + target_scale * normals[j, 0, i]
+                state[4, i] = yt + target_scale * normals[j, 1, i]
+            elif target_kind == TARGET_SHARED:
+                state[3, i] = xt + shared_step[j, 0]
+                state[4, i] = yt + shared_step[j, 1]
+            if observe_kind == OBSERVE_MARKOV:
+                p = probabilities[0] if s else probabilities[1]
+                seen[i] = s ^ (uniforms[j, i] < p)
+            else:
+                seen[i] = shared_seen[j]
 
 
 # ------------------------------------------------------------------------- Python interface
@@ -338,10 +341,8 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
     empty2, empty3 = np.zeros((0, 2)), np.zeros((0, 2, n))
     scratch = np.empty((5, n))
     scratch[3] = np.nan
-    dx, dy, bearing = scratch[0], scratch[1], scratch[2]
     arguments = (steps, float(dt), int(record_every), float(speed), float(max_turn_rate), state,
                  seen, law_args) + table
-    tracking_prepare(0, float(dt), state, seen, scratch)
     for k0 in range(0, steps + 1, block):
         k1 = min(k0 + block, steps + 1)
         moves = min(k1, steps) - k0            # steps of the block that advance the state
@@ -370,16 +371,9 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
             one = np.ones(1, dtype=bool)
             for j in range(moves):
                 shared_seen[j] = observation.step(one, (k0 + j) * dt, dt, rng)[0]
-        step_args = arguments + (target_kind, float(scale), normals, shared_step,
-                                 MARKOV_OR_SHARED[markov], probabilities, uniforms,
-                                 shared_seen, records, seen_record, scratch)
-        for k in range(k0, k1):
-            # NumPy's arctan2 is not libm's on every CPU (AVX-512 builds use their own SIMD
-            # routine, 1 ulp apart in ~8 % of the cases, which the closed loop amplifies): the
-            # bearing comes from NumPy itself, one call per step for all runs, between kernel
-            # calls (numba.objmode inside the kernel costs three times as much)
-            np.arctan2(dy, dx, out=bearing)
-            tracking_step(k, k - k0, *step_args)
+        tracking_block(k0, k1, *arguments, target_kind, float(scale), normals, shared_step,
+                       MARKOV_OR_SHARED[markov], probabilities, uniforms, shared_seen, records,
+                       seen_record, scratch)
     return records, seen_record
 
 

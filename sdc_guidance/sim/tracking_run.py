@@ -10,8 +10,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from sdc_guidance.models.geometry import relative_state
+from sdc_guidance.models.geometry import wrap_angle
 from sdc_guidance.sim.backend import resolve
+from sdc_guidance.sim.elementary import arctan2, hypot
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
@@ -118,13 +119,15 @@ def simulate_tracking(controller: Controller, target_model, n_runs: int, duratio
         last_x = np.where(seen, xt, last_x)
         last_y = np.where(seen, yt, last_y)
         last_seen_time = np.where(seen, t, last_seen_time)
-        r_seen, phi_seen = relative_state(xa, ya, theta, last_x, last_y)
+        # relative_state with the arctan2 and hypot that the compiled kernel rounds alike
+        dx, dy = last_x - xa, last_y - ya
+        r_seen, phi_seen = hypot(dx, dy), wrap_angle(arctan2(dy, dx) - theta)
         u = np.clip(controller(r_seen, phi_seen, t - last_seen_time), -max_turn_rate,
                     max_turn_rate)
         if k % record_every == 0:
             for name, value in (('time', t), ('vehicle_x', xa), ('vehicle_y', ya),
                                 ('heading', theta), ('target_x', xt), ('target_y', yt),
-                                ('distance', np.hypot(xt - xa, yt - ya)),
+                                ('distance', hypot(xt - xa, yt - ya)),
                                 ('distance_to_last_seen', r_seen), ('seen', seen),
                                 ('turn_rate', u)):
                 records[name].append(np.copy(value))
