@@ -1,21 +1,20 @@
-"""Compiled step kernel of the wind Monte Carlo (:func:`~sdc_guidance.sim.wind_run.simulate_wind`).
+"""Compiled kernel of the wind Monte Carlo (:func:`~sdc_guidance.sim.wind_run.simulate_wind`).
 
-One call advances every run still flying by one step: the relative state, the law (a
-``wind_w1`` / ``wind_w2`` :class:`~sdc_guidance.policy.wind_law.TableWindLaw`, nearest or
+One call advances every run still flying over a block of steps: the relative state, the law
+(a ``wind_w1`` / ``wind_w2`` :class:`~sdc_guidance.policy.wind_law.TableWindLaw`, nearest or
 multilinear, with its far law and its zero command inside the disc, or the analytic GPP /
 GPN), the exact arc, the W1 gust or the W2 wind-direction step, the chord and Brownian-bridge
 hit tests, and the removal of the runs that hit.  Every formula is the NumPy path's, operation
-for operation and in the same order.
+for operation and in the same order; arctan2, hypot, sin and cos are
+:mod:`sdc_guidance.sim.elementary`'s in both paths, so they round alike.
 
-The random numbers are drawn by NumPy, in the NumPy path's order, between the kernel calls:
-how many a step needs (the runs still flying, and for the bridge those within reach of the
-disc) depends on the step before, so the loop over steps stays in Python and each step is one
-kernel call; the Python cost per step is a few microseconds against the NumPy path's
-hundreds.  The line-of-sight angle comes from NumPy's arctan2 too (NumPy's AVX-512 arctan2 is
-not libm's, see :mod:`sdc_guidance.sim.tracking_kernel`).  Two libm calls remain where NumPy
-may round differently in the last bit: ``exp`` of the bridge probability and GPN's
-``arctan2``; both only feed a comparison (a uniform draw against the probability, the sign of
-an angle), which a 1-ulp difference flips with probability ~1e-16 per evaluation.
+The random numbers are drawn by NumPy, in the NumPy path's order, one block of steps at a time
+(:data:`~sdc_guidance.sim.wind_run.NOISE_BLOCK`: each run flying at the start of a block gets a
+column of normals, and of bridge uniforms, for every step of the block).  Two functions remain
+where NumPy and libm may round differently in the last bit: ``exp`` of the bridge probability
+and GPN's ``arctan2``, ``cos`` and ``sin`` (the law's own, :func:`sdc_guidance.laws.dubins.gpn_control`);
+both only feed a comparison (a uniform draw against the probability, the sign of an angle),
+which a 1-ulp difference flips with probability ~1e-16 per evaluation.
 """
 from __future__ import annotations
 
@@ -24,7 +23,9 @@ import math
 import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
-from sdc_guidance.sim.tracking_kernel import TWO_PI, _clip, _imod, _mod, _table, table_geometry
+from sdc_guidance.sim.elementary import hypot as _hypot_numpy
+from sdc_guidance.sim.tracking_kernel import (TWO_PI, _atan2, _clip, _hypot, _imod, _mod,
+                                             _sincos, _table, table_geometry)
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
@@ -90,10 +91,10 @@ def _command(kind, r, phi, gamma, law, geometry, inverse_step, field):
 
 
 @jit
-def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, runs, flags, ids,
-              bearing, normals, uniforms, hitting_time, first_pass, rec_x, rec_y):
-    """Advance the first ``m`` (flying) runs by step ``k``, in place; returns the runs still
-    flying and how many of them start the next step within reach of the disc.
+def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, field, runs, flags,
+               ids, columns, normals, uniforms, hitting_time, first_pass, rec_x, rec_y):
+    """Advance the first ``m`` (flying) runs over steps k0 .. k1 - 1, in place; returns the
+    runs still flying and the vehicle-steps done.
 
     Parameters
     ----------
@@ -110,93 +111,98 @@ def wind_step(k, m, w2, bridge, p, kind, law, geometry, inverse_step, field, run
         x, y, heading, W2 wind direction, r = hypot(x, y) of every flying run (first m).
     flags : ndarray of bool (n,)
         Abeam yet (the target first came abeam).
-    ids : ndarray of int64 (n,)
-        Run number of each slot.
-    bearing : ndarray (n,)
-        arctan2(y, x) of the flying runs (NumPy's).
-    normals : ndarray (2, m) for W1, (1, m) for W2
-    uniforms : ndarray (q,)
-        The bridge draws, one per run within reach, in slot order.
+    ids, columns : ndarray of int64 (n,)
+        Run number of each slot, and its column in the block's noise (its slot at k0).
+    normals : ndarray (k1 - k0, 2, m) for W1, (k1 - k0, 1, m) for W2
+    uniforms : ndarray (k1 - k0, m)
+        The bridge draws (W1 with the bridge; else empty).
     """
     dt, length, turn_step, delta, reach = p[0], p[1], p[2], p[3], p[4]
     noise, direction_noise, half_wind, bridge_scale = p[5], p[6], p[7], p[8]
     n_rec = rec_x.shape[1]
-    t = k * dt
-    kept = 0
-    within = 0
-    q = 0
+    vehicle_steps = 0
     for i in range(m):
-        x0 = runs[0, i]
-        y0 = runs[1, i]
-        h0 = runs[2, i]
-        wd = runs[3, i]
-        r = runs[4, i]
-        run = ids[i]
-        if run < n_rec:
-            rec_x[k, run] = x0
-            rec_y[k, run] = y0
-        phi = _wrap(h0 - bearing[i] + math.pi)
-        abeam = flags[i] or abs(phi) >= 0.5 * math.pi
-        gamma = _wrap(h0 - wd) if w2 else 0.0
-        u = _clip(_command(kind, r, phi, gamma, law, geometry, inverse_step, field), 1.0)
-        # _arc: chord / arc length = sin(half) / half
-        turn = u * turn_step
-        half = 0.5 * turn
-        ratio = math.sin(half) / half if half != 0.0 else 1.0
-        chord = length * ratio
-        mid = h0 + half
-        x1 = x0 + chord * math.cos(mid)
-        y1 = y0 + chord * math.sin(mid)
-        h1 = h0 + turn
-        w1 = wd
-        if w2:
-            w1 = wd + direction_noise * normals[0, i]
-            x1 = x1 + half_wind * (math.cos(wd) + math.cos(w1))
-            y1 = y1 + half_wind * (math.sin(wd) + math.sin(w1))
-        else:
-            x1 = x1 + noise * normals[0, i]
-            y1 = y1 + noise * normals[1, i]
-        hit = False
-        when = 0.0
-        if r < reach:
-            # _chord_hit
-            dx = x1 - x0
-            dy = y1 - y0
-            a = dx * dx + dy * dy
-            b = x0 * dx + y0 * dy
-            c = x0 * x0 + y0 * y0 - delta * delta
-            disc = b * b - a * c
-            s = (-b - math.sqrt(max(disc, 0.0))) / a if a > 0 else 0.0
-            inside0 = c <= 0.0
-            hit = inside0 or (disc >= 0.0 and s >= 0.0 and s <= 1.0)
-            when = t + (0.0 if inside0 else min(max(s, 0.0), 1.0)) * dt
-            if bridge and not w2:
-                d0 = r - delta
-                d1 = math.hypot(x1, y1) - delta
-                draw = uniforms[q]
-                q += 1
-                if not hit and draw < math.exp(-bridge_scale * d0 * d1):
-                    hit = True
-                    when = t + 0.5 * dt
-        if hit:
-            hitting_time[run] = when
-            first_pass[run] = not abeam
+        columns[i] = i
+    for k in range(k0, k1):
+        if m == 0:
+            break
+        j = k - k0
+        t = k * dt
+        vehicle_steps += m
+        kept = 0
+        for i in range(m):
+            x0 = runs[0, i]
+            y0 = runs[1, i]
+            h0 = runs[2, i]
+            wd = runs[3, i]
+            r = runs[4, i]
+            run = ids[i]
+            column = columns[i]
             if run < n_rec:
-                rec_x[k + 1, run] = x1
-                rec_y[k + 1, run] = y1
-            continue
-        # compact the survivors in place (kept <= i: slot i is read before it is written)
-        runs[0, kept] = x1
-        runs[1, kept] = y1
-        runs[2, kept] = h1
-        runs[3, kept] = w1
-        r1 = math.hypot(x1, y1)
-        runs[4, kept] = r1
-        flags[kept] = abeam
-        ids[kept] = run
-        within += r1 < reach
-        kept += 1
-    return kept, within
+                rec_x[k, run] = x0
+                rec_y[k, run] = y0
+            phi = _wrap(h0 - _atan2(y0, x0) + math.pi)
+            abeam = flags[i] or abs(phi) >= 0.5 * math.pi
+            gamma = _wrap(h0 - wd) if w2 else 0.0
+            u = _clip(_command(kind, r, phi, gamma, law, geometry, inverse_step, field), 1.0)
+            # _arc: chord / arc length = sin(half) / half
+            turn = u * turn_step
+            half = 0.5 * turn
+            ratio = _sincos(half)[0] / half if half != 0.0 else 1.0
+            chord = length * ratio
+            sine, cosine = _sincos(h0 + half)
+            x1 = x0 + chord * cosine
+            y1 = y0 + chord * sine
+            h1 = h0 + turn
+            w1 = wd
+            if w2:
+                w1 = wd + direction_noise * normals[j, 0, column]
+                sine0, cosine0 = _sincos(wd)
+                sine1, cosine1 = _sincos(w1)
+                x1 = x1 + half_wind * (cosine0 + cosine1)
+                y1 = y1 + half_wind * (sine0 + sine1)
+            else:
+                x1 = x1 + noise * normals[j, 0, column]
+                y1 = y1 + noise * normals[j, 1, column]
+            hit = False
+            when = 0.0
+            if r < reach:
+                # _chord_hit
+                dx = x1 - x0
+                dy = y1 - y0
+                a = dx * dx + dy * dy
+                b = x0 * dx + y0 * dy
+                c = x0 * x0 + y0 * y0 - delta * delta
+                disc = b * b - a * c
+                s = (-b - math.sqrt(max(disc, 0.0))) / a if a > 0 else 0.0
+                inside0 = c <= 0.0
+                hit = inside0 or (disc >= 0.0 and s >= 0.0 and s <= 1.0)
+                when = t + (0.0 if inside0 else min(max(s, 0.0), 1.0)) * dt
+                if bridge and not w2:
+                    d0 = r - delta
+                    d1 = _hypot(x1, y1) - delta
+                    if not hit and uniforms[j, column] < math.exp(-bridge_scale * d0 * d1):
+                        hit = True
+                        when = t + 0.5 * dt
+            if hit:
+                hitting_time[run] = when
+                first_pass[run] = not abeam
+                if run < n_rec:
+                    rec_x[k + 1, run] = x1
+                    rec_y[k + 1, run] = y1
+                continue
+            # compact the survivors in place (kept <= i: slot i is read before it is written)
+            runs[0, kept] = x1
+            runs[1, kept] = y1
+            runs[2, kept] = h1
+            runs[3, kept] = w1
+            runs[4, kept] = _hypot(x1, y1)
+            flags[kept] = abeam
+            ids[kept] = run
+            columns[kept] = column
+            kept += 1
+        m = kept
+    return m, vehicle_steps
 
 
 # ------------------------------------------------------------------------- Python interface
@@ -222,34 +228,33 @@ def _law_args(law):
 
 
 def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, step_args,
-             hitting_time, first_pass, rec_x, rec_y):
+             hitting_time, first_pass, rec_x, rec_y, noise_block):
     """Fly the runs (arrays of the runs not already inside the disc) with the kernel; fills
     ``hitting_time``, ``first_pass``, ``rec_x``, ``rec_y``; returns the vehicle-steps done.
-    ``rng`` is drawn from exactly as the NumPy loop of :func:`simulate_wind` draws."""
+    ``rng`` is drawn from exactly as the NumPy loop of :func:`simulate_wind` draws, a block of
+    ``noise_block`` steps at a time."""
     kind, law_params, geometry, inverse, field = _law_args(law)
     m = ids.size
     runs = np.empty((5, m))
     runs[0], runs[1], runs[2] = x, y, heading
     runs[3] = wind_dir if w2 else 0.0
-    runs[4] = np.hypot(x, y)
+    runs[4] = _hypot_numpy(x, y)
     flags = np.array(abeam, dtype=bool)
     slots = np.array(ids, dtype=np.int64)
-    bearing = np.empty(m)
+    columns = np.empty(m, dtype=np.int64)
     p = np.asarray(step_args, dtype=np.float64)
-    reach = p[4]
-    within = int(np.count_nonzero(runs[4] < reach))
-    no_uniforms = np.zeros(0)
+    no_uniforms = np.zeros((0, 0))
     vehicle_steps = 0
-    for k in range(steps):
+    for k0 in range(0, steps, noise_block):
         if m == 0:
             break
-        np.arctan2(runs[1, :m], runs[0, :m], out=bearing[:m])
-        normals = rng.standard_normal(m)[None] if w2 else rng.standard_normal((2, m))
-        uniforms = rng.random(within) if bridge and not w2 and within else no_uniforms
-        vehicle_steps += m
-        m, within = wind_step(k, m, w2, bridge, p, kind, law_params, geometry, inverse, field,
-                              runs, flags, slots, bearing, normals, uniforms, hitting_time,
-                              first_pass, rec_x, rec_y)
+        k1 = min(k0 + noise_block, steps)
+        normals = rng.standard_normal((k1 - k0, 1 if w2 else 2, m))
+        uniforms = rng.random((k1 - k0, m)) if bridge and not w2 else no_uniforms
+        m, done = wind_block(k0, k1, m, w2, bridge, p, kind, law_params, geometry, inverse,
+                             field, runs, flags, slots, columns, normals, uniforms,
+                             hitting_time, first_pass, rec_x, rec_y)
+        vehicle_steps += done
     n_rec = rec_x.shape[1]
     if n_rec and m:
         shown = slots[:m] < n_rec

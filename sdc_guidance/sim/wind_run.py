@@ -17,6 +17,14 @@ probability exp(-2 d_0 d_1 / (sigma_W^2 dt)) that the path between two outside e
 crossed the circle (d = r - delta; exact for a straight boundary, which the circle is on the
 scale sigma_W sqrt(dt) << delta).  Without it a coarse step would miss grazing hits.
 
+Noise order: the steps are taken in blocks of :data:`NOISE_BLOCK`.  At the start of a block
+the runs still flying, in run order, get the normals of every step of the block (W1: the
+block's x then y gusts, shape (block, 2, runs); W2: (block, 1, runs)) and, for W1 with the
+bridge, one uniform per run and step (block, runs) drawn after them; a run that hits within
+the block leaves its later draws unused.  How many numbers are drawn thus does not depend on
+the state within a block, so the compiled kernel gets a block's noise in two NumPy calls and
+runs the block's steps without returning to Python.
+
 First pass (seed Fig. 5.11): a hit counts as first-pass if it happens before the target is
 first abeam, |phi| >= pi / 2; after that the vehicle has flown past and must come round again.
 """
@@ -29,6 +37,11 @@ import numpy as np
 
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, cartesian_state
 from sdc_guidance.sim.backend import resolve
+from sdc_guidance.sim.elementary import arctan2, hypot, sincos
+
+#: Steps per noise block (see the module docstring): a few % of the draws are left unused by
+#: runs that hit within a block, and the kernel returns to Python once per block.
+NOISE_BLOCK = 64
 
 
 @dataclass
@@ -94,11 +107,12 @@ def _arc(x, y, heading, length, turn):
     """Exact constant-turn-rate step (as :func:`sdc_guidance.sim.vehicle.step_dubins`, inlined
     for the hot loop): ``length`` = v dt, ``turn`` = heading change over the step."""
     half = 0.5 * turn
-    # chord / arc length = sin(half) / half, 1 for a straight step (np.sinc is slower)
-    ratio = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+    # chord / arc length = sin(half) / half, 1 for a straight step; the sines are
+    # sdc_guidance.sim.elementary's, which the compiled kernel rounds alike
+    ratio = np.divide(sincos(half)[0], half, out=np.ones_like(half), where=half != 0.0)
     chord = length * ratio
-    mid = heading + half
-    return x + chord * np.cos(mid), y + chord * np.sin(mid), heading + turn
+    sine, cosine = sincos(heading + half)
+    return x + chord * cosine, y + chord * sine, heading + turn
 
 
 def _chord_hit(x0, y0, x1, y1, radius):
@@ -203,7 +217,7 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
     reach = delta + v * time_step + (parameters.wind_speed * time_step if w2 else 8.0 * noise)
     vehicle_steps = 0
     # already inside the disc at t = 0
-    inside = np.hypot(x, y) <= delta
+    inside = hypot(x, y) <= delta
     hitting_time[inside] = 0.0
     first_pass[inside] = True
     keep = ~inside
@@ -216,30 +230,38 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
                      bridge_scale, 0.0)
         vehicle_steps = kernel.simulate(law, w2, bool(bridge), rng, x, y, heading, wind_dir,
                                         abeam, ids, steps, step_args, hitting_time,
-                                        first_pass, rec_x, rec_y)
+                                        first_pass, rec_x, rec_y, NOISE_BLOCK)
         ids = ids[:0]                       # every run is done: skip the NumPy loop
     for k in range(steps):
         if ids.size == 0:
             break
         t = k * time_step
+        if k % NOISE_BLOCK == 0:
+            block = min(NOISE_BLOCK, steps - k)
+            normals = rng.standard_normal((block, 1 if w2 else 2, ids.size))
+            uniforms = rng.random((block, ids.size)) if bridge and not w2 else None
+            column = np.arange(ids.size)         # each run's column in the block's noise
+        j = k % NOISE_BLOCK
         if n_rec:
             shown = ids < n_rec
             rec_x[k, ids[shown]] = x[shown]
             rec_y[k, ids[shown]] = y[shown]
-        r = np.hypot(x, y)
-        phi = _wrap(heading - np.arctan2(y, x) + np.pi)
+        r = hypot(x, y)
+        phi = _wrap(heading - arctan2(y, x) + np.pi)
         abeam |= np.abs(phi) >= 0.5 * np.pi
         rel = (r, phi, _wrap(heading - wind_dir)) if w2 else (r, phi)
         u = np.minimum(np.maximum(law.command(np.stack(rel)), -1.0), 1.0)
         x1, y1, heading1 = _arc(x, y, heading, v * time_step, u * (rate * time_step))
         if w2:
-            wind1 = wind_dir + direction_noise * rng.standard_normal(ids.size)
+            wind1 = wind_dir + direction_noise * normals[j, 0, column]
             half = 0.5 * parameters.wind_speed * time_step
-            x1 = x1 + half * (np.cos(wind_dir) + np.cos(wind1))
-            y1 = y1 + half * (np.sin(wind_dir) + np.sin(wind1))
+            sine0, cosine0 = sincos(wind_dir)
+            sine1, cosine1 = sincos(wind1)
+            x1 = x1 + half * (cosine0 + cosine1)
+            y1 = y1 + half * (sine0 + sine1)
         else:
-            gust = noise * rng.standard_normal((2, ids.size))
-            x1, y1 = x1 + gust[0], y1 + gust[1]
+            x1 = x1 + noise * normals[j, 0, column]
+            y1 = y1 + noise * normals[j, 1, column]
         # only runs that start the step within reach of the disc can hit (or cross by the
         # bridge, whose probability is below 1e-30 beyond it): test just those
         near = np.flatnonzero(r < reach)
@@ -250,8 +272,9 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
             near_when = t + fraction * time_step
             if bridge and not w2:
                 d0 = r[near] - delta
-                d1 = np.hypot(x1[near], y1[near]) - delta
-                crossed = ~near_hit & (rng.random(near.size) < np.exp(-bridge_scale * d0 * d1))
+                d1 = hypot(x1[near], y1[near]) - delta
+                crossed = ~near_hit & (uniforms[j, column[near]] <
+                                       np.exp(-bridge_scale * d0 * d1))
                 near_hit |= crossed
                 near_when = np.where(crossed, t + 0.5 * time_step, near_when)
             hit[near] = near_hit
@@ -265,8 +288,8 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
                 rec_x[k + 1, ids[shown]] = x1[shown]
                 rec_y[k + 1, ids[shown]] = y1[shown]
             keep = ~hit
-            ids, x1, y1, heading1, abeam = ids[keep], x1[keep], y1[keep], heading1[keep], \
-                abeam[keep]
+            ids, x1, y1, heading1, abeam, column = ids[keep], x1[keep], y1[keep], \
+                heading1[keep], abeam[keep], column[keep]
             if w2:
                 wind1 = wind1[keep]
         x, y, heading = x1, y1, heading1
