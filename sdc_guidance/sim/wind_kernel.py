@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
-from sdc_guidance.sim.elementary import hypot as _hypot_numpy
+from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
 from sdc_guidance.sim.tracking_kernel import (TWO_PI, _atan2, _clip, _hypot, _imod, _mod,
                                              _sincos, _table, table_geometry)
 
@@ -107,8 +107,11 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
     p : ndarray (10,)
         time_step, v dt, turn rate x dt, delta, reach, W1 gust scale, W2 direction-noise scale,
         half the W2 wind displacement, the bridge scale 2 / (sigma_W^2 dt), unused.
-    runs : ndarray (5, n)
-        x, y, heading, W2 wind direction, r = hypot(x, y) of every flying run (first m).
+    runs : ndarray (9, n)
+        x, y, heading, W2 wind direction, r = hypot(x, y) of every flying run (first m); then
+        what a run carries from step to step to skip work that would give the same bits: its
+        last turn and chord ratio (NaN: none yet), and the sine and cosine of its W2 wind
+        direction.
     flags : ndarray of bool (n,)
         Abeam yet (the target first came abeam).
     ids, columns : ndarray of int64 (n,)
@@ -148,16 +151,20 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
             # _arc: chord / arc length = sin(half) / half
             turn = u * turn_step
             half = 0.5 * turn
-            ratio = _sincos(half)[0] / half if half != 0.0 else 1.0
-            chord = length * ratio
+            # a repeated command (saturated, or one table cell) repeats the ratio
+            if turn != runs[5, i]:
+                runs[5, i] = turn
+                runs[6, i] = _sincos(half)[0] / half if half != 0.0 else 1.0
+            chord = length * runs[6, i]
             sine, cosine = _sincos(h0 + half)
             x1 = x0 + chord * cosine
             y1 = y0 + chord * sine
             h1 = h0 + turn
             w1 = wd
+            sine1 = cosine1 = 0.0
             if w2:
                 w1 = wd + direction_noise * normals[j, 0, column]
-                sine0, cosine0 = _sincos(wd)
+                sine0, cosine0 = runs[7, i], runs[8, i]
                 sine1, cosine1 = _sincos(w1)
                 x1 = x1 + half_wind * (cosine0 + cosine1)
                 y1 = y1 + half_wind * (sine0 + sine1)
@@ -197,6 +204,10 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
             runs[2, kept] = h1
             runs[3, kept] = w1
             runs[4, kept] = _hypot(x1, y1)
+            runs[5, kept] = runs[5, i]
+            runs[6, kept] = runs[6, i]
+            runs[7, kept] = sine1
+            runs[8, kept] = cosine1
             flags[kept] = abeam
             ids[kept] = run
             columns[kept] = column
@@ -235,10 +246,12 @@ def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, s
     ``noise_block`` steps at a time."""
     kind, law_params, geometry, inverse, field = _law_args(law)
     m = ids.size
-    runs = np.empty((5, m))
+    runs = np.empty((9, m))
     runs[0], runs[1], runs[2] = x, y, heading
     runs[3] = wind_dir if w2 else 0.0
     runs[4] = _hypot_numpy(x, y)
+    runs[5] = np.nan
+    runs[7], runs[8] = _sincos_numpy(runs[3])
     flags = np.array(abeam, dtype=bool)
     slots = np.array(ids, dtype=np.int64)
     columns = np.empty(m, dtype=np.int64)
