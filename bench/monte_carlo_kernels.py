@@ -1,14 +1,16 @@
 #!/usr/bin/env python3
 """Speed of the compiled Monte Carlo kernels against the NumPy reference, in one run.
 
+Every case at 200 and at 2000 runs:
+
 * tracking: :func:`simulate_tracking` with the shipped table (linear), a Brownian target
-  (sigma = 5 m/sqrt(s)), 200 s at 20 Hz, continuous observation, at 200 and 2000 runs; and
-  the observation-loss variant (a synthetic (r, phi, tau) table, loss 0.05/s, recovery 0.5/s)
-  at 200 runs.  Figure: run-steps per second (runs x steps / wall time).
-* wind: :func:`simulate_wind` with the shipped W1 table (nearest) from random states in
-  r in [0.5, 3] m, every run flown to the target (the ``throughput`` case of
-  ``bench/wind_monte_carlo.py``), at 200 and 1000 runs, and the shipped W2 table at 200
-  runs.  Figure: vehicle-steps per second (steps of the runs still flying / wall time).
+  (sigma = 5 m/sqrt(s)), 200 s at 20 Hz, continuous observation; and the observation-loss
+  variant (a synthetic (r, phi, tau) table, loss 0.05/s, recovery 0.5/s).  Figure: run-steps
+  per second (runs x steps / wall time).
+* wind: :func:`simulate_wind` with the shipped W1 table and the shipped W2 table (nearest)
+  from random states in r in [0.5, 3] m, every run flown to the target or to 60 s (the
+  ``throughput`` case of ``bench/wind_monte_carlo.py``).  Figure: vehicle-steps per second
+  (steps of the runs still flying / wall time).
 
 Each case runs both backends on the same seed, checks that they agree (the largest difference
 is printed), and prints both figures and their ratio.  Wall time is the best of ``--repeat``
@@ -152,19 +154,19 @@ def main(argv=None) -> int:
         return np.stack(rows + ([rng.uniform(-np.pi, np.pi, n)] if ndim == 3 else []))
 
     steps = int(round(200.0 / 0.05))
-    cases = [  # name, unit, work per run or None (wind: counted by the run), factory, runs
-        ('tracking, 200 runs', 'run-steps', lambda b: tracking_case(tracking, 200, None, b), 200),
-        ('tracking, 2000 runs', 'run-steps', lambda b: tracking_case(tracking, 2000, None, b),
-         2000),
-        ('tracking with observation loss (r, phi, tau), 200 runs', 'run-steps',
-         lambda b: tracking_case(lossy, 200, loss, b), 200),
-        ('wind W1 table, 200 runs', 'vehicle-steps',
-         (lambda s: lambda b: wind_case(w1, WindW1Parameters(), s, b))(starts(200, 2)), 200),
-        ('wind W1 table, 1000 runs', 'vehicle-steps',
-         (lambda s: lambda b: wind_case(w1, WindW1Parameters(), s, b))(starts(1000, 2)), 1000),
-        ('wind W2 table, 200 runs', 'vehicle-steps',
-         (lambda s: lambda b: wind_case(w2, WindW2Parameters(), s, b))(starts(200, 3)), 200),
-    ]
+    w1_wind, w2_wind = WindW1Parameters(), WindW2Parameters()
+    cases = []  # name, unit, factory of the closure of a backend, runs
+    for n in (200, 2000):
+        cases += [
+            (f'tracking, {n} runs', 'run-steps',
+             (lambda n: lambda b: tracking_case(tracking, n, None, b))(n), n),
+            (f'tracking with observation loss (r, phi, tau), {n} runs', 'run-steps',
+             (lambda n: lambda b: tracking_case(lossy, n, loss, b))(n), n),
+            (f'wind W1 table, {n} runs', 'vehicle-steps',
+             (lambda s: lambda b: wind_case(w1, w1_wind, s, b))(starts(n, 2)), n),
+            (f'wind W2 table, {n} runs', 'vehicle-steps',
+             (lambda s: lambda b: wind_case(w2, w2_wind, s, b))(starts(n, 3)), n),
+        ]
     start = time.perf_counter()
     tracking_case(lossy, 2, loss, 'compiled')()        # compile or load every kernel
     wind_case(w1, WindW1Parameters(), starts(2, 2), 'compiled')()
@@ -175,6 +177,7 @@ def main(argv=None) -> int:
     for name, unit, factory, n_runs in tqdm(cases, desc='cases', leave=False):
         results = {}
         for backend in ('numpy', 'compiled'):
+            # the NumPy path once at 2000 runs: it takes seconds
             repeat = 1 if backend == 'numpy' and n_runs >= 2000 else args.repeat
             results[backend] = timed(factory(backend), repeat)
         rates = {}

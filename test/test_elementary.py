@@ -1,0 +1,85 @@
+"""sdc_guidance.sim.elementary: accurate, and the same bits under NumPy and compiled.
+
+The Monte Carlo kernels equal their NumPy reference paths bit for bit only if these functions
+round identically in both: any fused multiply-add or reassociation by the compiler, or a libm
+call slipped in, shows as a differing bit on some of the million arguments below.  Accuracy is
+checked against NumPy's functions (themselves within 1 ulp of the true value).
+"""
+import numpy as np
+import pytest
+
+from sdc_guidance.sim import elementary
+
+numba = pytest.importorskip('numba')
+
+
+def _arguments(n=400_000, seed=0):
+    rng = np.random.default_rng(seed)
+    # bearings of relative positions at every scale the loops meet, and the edge cases: axes,
+    # diagonals, the 0.66 switch of the reduction, equal magnitudes, zero
+    x = np.concatenate([rng.uniform(-200.0, 200.0, n), rng.normal(0.0, 1.0, n),
+                        [0.0, 1.0, -1.0, 0.0, 0.0, 1.0, -1.0, 1.0, -1.0, 1.0, 3.0, -2.0]])
+    y = np.concatenate([rng.uniform(-200.0, 200.0, n),
+                        rng.normal(0.0, 1.0, n) * rng.choice([1e-9, 1.0, 1e9], n),
+                        [0.0, 0.0, 0.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 0.66, 1.98, 2.0]])
+    return x, y
+
+
+@pytest.fixture(scope='module')
+def compiled():
+    """The kernels' compiled versions of the three functions (the registration of the scalar
+    _select comes with the kernel module), applied in a compiled loop."""
+    from sdc_guidance.sim import tracking_kernel as kernel
+    atan2, sincos, hypot = kernel._atan2, kernel._sincos, kernel._hypot
+
+    @numba.njit(error_model='numpy')
+    def apply(y, x, out):
+        for i in range(x.size):
+            out[0, i] = atan2(y[i], x[i])
+            out[1, i], out[2, i] = sincos(x[i])
+            out[3, i] = hypot(x[i], y[i])
+    return apply
+
+
+def test_compiled_gives_the_same_bits_as_numpy(compiled):
+    x, y = _arguments()
+    out = np.empty((4, x.size))
+    compiled(y, x, out)
+    sine, cosine = elementary.sincos(x)
+    for row, numpy_value in zip(out, (elementary.arctan2(y, x), sine, cosine,
+                                      elementary.hypot(x, y))):
+        np.testing.assert_array_equal(row.view(np.int64), numpy_value.view(np.int64))
+
+
+def _ulp(value, reference):
+    return np.abs(value - reference) / np.spacing(np.abs(reference))
+
+
+def test_arctan2_within_2_ulp_of_numpy():
+    x, y = _arguments(seed=1)
+    reference = np.arctan2(y, x)
+    value = elementary.arctan2(y, x)
+    nonzero = reference != 0.0
+    assert np.max(_ulp(value[nonzero], reference[nonzero])) <= 2.0
+    assert np.all(value[~nonzero] == 0.0)
+    # quadrants and the axes exactly where NumPy has them
+    np.testing.assert_array_equal(elementary.arctan2(np.array([1.0, -1.0, 0.0, 0.0]),
+                                                     np.array([0.0, 0.0, 1.0, -1.0])),
+                                  [np.pi / 2, -np.pi / 2, 0.0, np.pi])
+
+
+@pytest.mark.parametrize('bound', [4.0, 200.0, 1e5])
+def test_sincos_within_2_ulp_of_numpy(bound):
+    x = np.random.default_rng(2).uniform(-bound, bound, 400_000)
+    sine, cosine = elementary.sincos(x)
+    # 2 ulp of the result, or of 1 near the zeros (an absolute error of 2.2e-16)
+    assert np.max(np.abs(sine - np.sin(x)) / np.maximum(np.spacing(np.abs(np.sin(x))),
+                                                        np.spacing(0.5))) <= 2.0
+    assert np.max(np.abs(cosine - np.cos(x)) / np.maximum(np.spacing(np.abs(np.cos(x))),
+                                                          np.spacing(0.5))) <= 2.0
+    assert elementary.sincos(0.0) == (0.0, 1.0)
+
+
+def test_hypot_within_1_ulp_of_numpy():
+    x, y = _arguments(seed=3)
+    assert np.max(_ulp(elementary.hypot(x, y), np.hypot(x, y))) <= 1.0
