@@ -6,7 +6,8 @@ sample of every run, and the seen flags are identical.  Covered: the shipped con
 and synthetic tables with rough random controls (every cell a different command, so a wrong
 cell, weight or wrap shows at once), both interpolations, (r, phi) and (r, phi, tau) tables
 (tau beyond the table's tau_max included), the approach and evade regimes, Brownian,
-sinusoidal and stationary targets, and the four observation processes.
+sinusoidal and stationary targets, and the four observation processes; and, over the full
+200-s horizon, equality bit for bit.
 """
 import numpy as np
 import pytest
@@ -157,3 +158,18 @@ def test_without_numba_auto_falls_back(tables, monkeypatch):
     monkeypatch.setattr(tracking_run, '_kernel', lambda: pytest.fail('kernel imported'))
     _assert_equal(simulate_tracking(*args, seed=4, backend='numpy'),
                   simulate_tracking(*args, seed=4))
+
+
+@pytest.mark.parametrize('table, observation', [
+    ('shipped', None), ('random_3d', ExponentialObservation(0.05, 0.5))])
+def test_full_horizon_bit_for_bit(tables, table, observation):
+    """200 s at 20 Hz, the horizon of the campaigns: a 1-ulp difference in one bearing grows to
+    ~1e-9 m over it through the closed loop, so here the paths must agree in every bit (both
+    take arctan2, sin, cos and hypot from sdc_guidance.sim.elementary)."""
+    law = TrackingLaw(tables[table], 'linear')
+    reference, compiled = _both(law, BrownianTarget(5.0), observation, n_runs=40,
+                                duration=200.0, seed=21)
+    assert compiled.time[-1] == pytest.approx(200.0)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(reference, name), getattr(compiled, name), name)
+    np.testing.assert_array_equal(reference.seen, compiled.seen)
