@@ -350,9 +350,10 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
         shared_seen = np.ones(max(moves, 0), dtype=bool)
         if brownian and markov:
             normals, uniforms = np.empty((moves, 2, n)), np.empty((moves, n))
-            for j in range(moves):                # target's x, y normals, then the switch
-                rng.standard_normal(out=normals[j, 0])
-                rng.standard_normal(out=normals[j, 1])
+            # per step the target's x, y normals (one call: a generator fills in order, so
+            # 2n normals are the n of x then the n of y), then the switch's uniforms
+            for j in range(moves):
+                rng.standard_normal(out=normals[j])
                 rng.random(out=uniforms[j])
         elif brownian:
             normals = rng.standard_normal((moves, 2, n))
