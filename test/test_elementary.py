@@ -83,3 +83,19 @@ def test_sincos_within_2_ulp_of_numpy(bound):
 def test_hypot_within_1_ulp_of_numpy():
     x, y = _arguments(seed=3)
     assert np.max(_ulp(elementary.hypot(x, y), np.hypot(x, y))) <= 1.0
+
+
+def test_editing_an_inlined_helper_invalidates_the_cached_kernels(tmp_path):
+    """numba revalidates a cached kernel against the kernel's own file only; the kernels
+    inline this module, so its content hash is part of their cache stamp."""
+    from sdc_guidance.jit import CachedJit
+    from sdc_guidance.sim import backend, tracking_kernel
+    assert backend.jit.depends and elementary.__file__ in [
+        __import__('os').path.abspath(p) for p in backend.jit.depends]
+    stamp = tracking_kernel.tracking_block._cache._cache_file._source_stamp
+    assert stamp[1] == backend.jit.fingerprint()
+    helper = tmp_path / 'helper.py'
+    helper.write_text('x = 1\n')
+    before = CachedJit('test kernels', depends=[str(helper)]).fingerprint()
+    helper.write_text('x = 2\n')
+    assert CachedJit('test kernels', depends=[str(helper)]).fingerprint() != before

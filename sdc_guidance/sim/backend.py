@@ -39,8 +39,11 @@ def _default() -> str:
 DEFAULT = _default()
 
 #: ``numba.njit`` for the step kernels (:class:`sdc_guidance.jit.CachedJit`); ``jit.cached``
-#: says whether they are cached on disk.
-jit = CachedJit('the Monte Carlo kernels')
+#: says whether they are cached on disk.  The kernels inline each other's helpers and
+#: :mod:`sdc_guidance.sim.elementary`: a change to any of these files recompiles them all.
+jit = CachedJit('the Monte Carlo kernels', depends=[
+    os.path.join(os.path.dirname(__file__), name)
+    for name in ('elementary.py', 'tracking_kernel.py', 'wind_kernel.py')])
 
 
 def jit_inline(fn):

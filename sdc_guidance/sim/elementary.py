@@ -88,10 +88,10 @@ def arctan2(y, x):
     den = _select(swap, ay, ax)
     # atan2(0, 0) = 0: any positive denominator
     den = _select(den > 0.0, den, 1.0)
-    t = num / den
-    # t in [0, 1]; above 0.66, atan(t) = pi/4 + atan((t - 1) / (t + 1)), argument in (-0.21, 0]
-    far = t > 0.66
-    s = _select(far, (num - den) / (num + den), t)
+    # t = num / den in [0, 1]; above 0.66, atan(t) = pi/4 + atan((t - 1) / (t + 1)), whose
+    # argument (num - den) / (num + den) is in (-0.21, 0]: one division either way
+    far = num > 0.66 * den
+    s = _select(far, num - den, num) / _select(far, num + den, den)
     z = s * s
     p = (((P0 * z + P1) * z + P2) * z + P3) * z + P4
     q = ((((z + Q0) * z + Q1) * z + Q2) * z + Q3) * z + Q4
