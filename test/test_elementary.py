@@ -31,6 +31,7 @@ def compiled():
     _select comes with the kernel module), applied in a compiled loop."""
     from sdc_guidance.sim import tracking_kernel as kernel
     atan2, sincos, hypot = kernel._atan2, kernel._sincos, kernel._hypot
+    chord_ratio = kernel._chord_ratio
 
     @numba.njit(error_model='numpy')
     def apply(y, x, out):
@@ -38,16 +39,19 @@ def compiled():
             out[0, i] = atan2(y[i], x[i])
             out[1, i], out[2, i] = sincos(x[i])
             out[3, i] = hypot(x[i], y[i])
+            out[4, i] = chord_ratio(x[i])
     return apply
 
 
 def test_compiled_gives_the_same_bits_as_numpy(compiled):
     x, y = _arguments()
-    out = np.empty((4, x.size))
+    x = np.concatenate([x, np.linspace(-1.0, 1.0, 10001), [np.pi / 4, -np.pi / 4]])
+    y = np.concatenate([y, np.ones(10003)])
+    out = np.empty((5, x.size))
     compiled(y, x, out)
     sine, cosine = elementary.sincos(x)
     for row, numpy_value in zip(out, (elementary.arctan2(y, x), sine, cosine,
-                                      elementary.hypot(x, y))):
+                                      elementary.hypot(x, y), elementary.chord_ratio(x))):
         np.testing.assert_array_equal(row.view(np.int64), numpy_value.view(np.int64))
 
 
@@ -78,6 +82,15 @@ def test_sincos_within_2_ulp_of_numpy(bound):
     assert np.max(np.abs(cosine - np.cos(x)) / np.maximum(np.spacing(np.abs(np.cos(x))),
                                                           np.spacing(0.5))) <= 2.0
     assert elementary.sincos(0.0) == (0.0, 1.0)
+
+
+def test_chord_ratio_within_3_ulp_of_sin_over_half():
+    half = np.concatenate([np.random.default_rng(4).uniform(-3.0, 3.0, 400_000),
+                           np.linspace(-0.8, 0.8, 100_001)])
+    reference = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+    assert np.max(np.abs(elementary.chord_ratio(half) - reference)
+                  / np.maximum(np.spacing(np.abs(reference)), np.spacing(0.5))) <= 3.0
+    assert elementary.chord_ratio(0.0) == 1.0
 
 
 def test_hypot_within_1_ulp_of_numpy():

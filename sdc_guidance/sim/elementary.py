@@ -10,9 +10,9 @@ lane or scalar register) and comparisons, so the same formula gives the same bit
 (array operations) and inside a kernel (scalar), on any machine.
 
 Each function is written once: NumPy runs it on arrays as it stands; the kernels compile the
-same function with numba, where :func:`_select` becomes a scalar choice (registered by
-:mod:`sdc_guidance.sim.tracking_kernel`).  A function here therefore calls no other function of
-this module; numba compiles them without fast-math, so no multiply-add is fused.
+same function with numba, where :func:`_select` becomes a scalar choice and the functions here
+calling each other become compiled calls (registered by :mod:`sdc_guidance.sim.tracking_kernel`).
+numba compiles them without fast-math, so no multiply-add is fused.
 
 The approximations are those of the Cephes library (S. L. Moshier), as in Go's ``math``
 package: a rational approximation of atan on [0, 0.66] and polynomials of sin and cos on
@@ -133,6 +133,42 @@ def sincos(x):
     sine = _select(quadrant >= 2.0, -sine, sine)
     cosine = _select((quadrant == 1.0) | (quadrant == 2.0), -cosine, cosine)
     return sine, cosine
+
+
+def chord_series(half):
+    """sin(half) / half for |half| <= pi/4 without a division: 1 + z^2 S(z^2), the series of
+    :func:`sincos`'s sine divided by its argument.
+
+    See Also
+    --------
+    chord_ratio
+    """
+    zz = half * half
+    return 1.0 + zz * (((((S0 * zz + S1) * zz + S2) * zz + S3) * zz + S4) * zz + S5)
+
+
+def chord_ratio(half):
+    """sin(half) / half, 1 at 0: the chord of a constant-turn arc over its length, for a
+    heading change of 2 half.
+
+    Parameters
+    ----------
+    half : float or ndarray
+        Half the heading change over the step, rad.
+
+    Returns
+    -------
+    float or ndarray
+        :func:`chord_series` for |half| <= pi/4, else sin(half) / half (:func:`sincos`).  A
+        kernel takes the branch instead of computing both
+        (:func:`sdc_guidance.sim.tracking_kernel._chord_ratio`).
+
+    See Also
+    --------
+    sincos, numpy.sinc
+    """
+    small = abs(half) <= PI_4
+    return _select(small, chord_series(half), sincos(half)[0] / _select(small, 1.0, half))
 
 
 def hypot(x, y):

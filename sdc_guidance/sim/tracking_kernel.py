@@ -42,9 +42,9 @@ RECORDED = ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distan
             'distance_to_last_seen', 'turn_rate')
 
 
-def _register_select():
-    """In compiled code :func:`sdc_guidance.sim.elementary._select` is the scalar choice (in
-    NumPy it is np.where), so the functions of that module compile as they stand."""
+def _register_elementary():
+    """Compile :mod:`sdc_guidance.sim.elementary` as it stands: there ``_select`` is np.where,
+    here the scalar choice, and its functions calling each other are compiled calls."""
     from numba.extending import overload
 
     @overload(elementary._select)
@@ -53,11 +53,29 @@ def _register_select():
             return a if condition else b
         return choose
 
+    # each typing function has its function's signature, as numba requires
+    overload(elementary.arctan2)(lambda y, x: elementary.arctan2)
+    overload(elementary.sincos)(lambda x: elementary.sincos)
+    overload(elementary.chord_series)(lambda half: elementary.chord_series)
+    overload(elementary.chord_ratio)(lambda half: elementary.chord_ratio)
+    overload(elementary.hypot)(lambda x, y: elementary.hypot)
 
-_register_select()
+
+_register_elementary()
 _atan2 = jit_inline(elementary.arctan2)
 _sincos = jit_inline(elementary.sincos)
 _hypot = jit_inline(elementary.hypot)
+_chord_series = jit_inline(elementary.chord_series)
+_chord_ratio_both = jit_inline(elementary.chord_ratio)
+
+
+@jit_inline
+def _chord_ratio(half):
+    """:func:`sdc_guidance.sim.elementary.chord_ratio`, taking its branch: the series alone in
+    a step of at most pi/2 rad, as every closed-loop step is."""
+    if abs(half) <= elementary.PI_4:
+        return _chord_series(half)
+    return _chord_ratio_both(half)
 
 
 @jit_inline
@@ -290,7 +308,7 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
             half = 0.5 * dtheta
             if u != scratch[3, i]:
                 scratch[3, i] = u
-                scratch[4, i] = _sincos(half)[0] / half if half != 0.0 else 1.0
+                scratch[4, i] = _chord_ratio(half)
             chord = length * scratch[4, i]
             sine, cosine = _sincos(theta + half)
             state[0, i] = xa + chord * cosine

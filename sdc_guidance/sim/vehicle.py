@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from sdc_guidance.models.geometry import wrap_angle
-from sdc_guidance.sim.elementary import sincos
+from sdc_guidance.sim.elementary import chord_ratio, sincos
 
 
 def step_dubins(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: float,
@@ -22,7 +22,6 @@ def step_dubins(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: float,
     half = 0.5 * dtheta
     # sin(a + b) - sin(a) = 2 cos(a + b/2) sin(b/2): the chord is v dt sin(half) / half, the
     # arc length for a straight step
-    ratio = np.divide(sincos(half)[0], half, out=np.ones_like(half), where=half != 0.0)
-    chord = speed * dt * ratio
+    chord = speed * dt * chord_ratio(half)
     sine, cosine = sincos(heading + half)
     return x + chord * cosine, y + chord * sine, wrap_angle(heading + dtheta)

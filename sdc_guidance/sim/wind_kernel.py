@@ -24,8 +24,8 @@ import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
-from sdc_guidance.sim.tracking_kernel import (TWO_PI, _atan2, _clip, _hypot, _imod, _mod,
-                                             _sincos, _table, table_geometry)
+from sdc_guidance.sim.tracking_kernel import (TWO_PI, _atan2, _chord_ratio, _clip, _hypot,
+                                             _imod, _mod, _sincos, _table, table_geometry)
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
@@ -154,7 +154,7 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
             # a repeated command (saturated, or one table cell) repeats the ratio
             if turn != runs[5, i]:
                 runs[5, i] = turn
-                runs[6, i] = _sincos(half)[0] / half if half != 0.0 else 1.0
+                runs[6, i] = _chord_ratio(half)
             chord = length * runs[6, i]
             sine, cosine = _sincos(h0 + half)
             x1 = x0 + chord * cosine

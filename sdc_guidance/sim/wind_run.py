@@ -37,7 +37,7 @@ import numpy as np
 
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, cartesian_state
 from sdc_guidance.sim.backend import resolve
-from sdc_guidance.sim.elementary import arctan2, hypot, sincos
+from sdc_guidance.sim.elementary import arctan2, chord_ratio, hypot, sincos
 
 #: Steps per noise block (see the module docstring): a few % of the draws are left unused by
 #: runs that hit within a block, and the kernel returns to Python once per block.
@@ -109,8 +109,7 @@ def _arc(x, y, heading, length, turn):
     half = 0.5 * turn
     # chord / arc length = sin(half) / half, 1 for a straight step; the sines are
     # sdc_guidance.sim.elementary's, which the compiled kernel rounds alike
-    ratio = np.divide(sincos(half)[0], half, out=np.ones_like(half), where=half != 0.0)
-    chord = length * ratio
+    chord = length * chord_ratio(half)
     sine, cosine = sincos(heading + half)
     return x + chord * cosine, y + chord * sine, heading + turn
 
