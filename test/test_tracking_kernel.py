@@ -173,3 +173,12 @@ def test_full_horizon_bit_for_bit(tables, table, observation):
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(reference, name), getattr(compiled, name), name)
     np.testing.assert_array_equal(reference.seen, compiled.seen)
+
+
+def test_more_runs_than_a_tile(tables):
+    """The kernel advances the runs a tile at a time; a second, partial tile changes nothing."""
+    from sdc_guidance.sim.tracking_kernel import TILE
+    law = TrackingLaw(tables['random_3d'], 'linear')
+    reference, compiled = _both(law, BrownianTarget(5.0), ExponentialObservation(0.2, 0.3),
+                                n_runs=TILE + 37, duration=10.0, seed=31)
+    _assert_equal(reference, compiled)

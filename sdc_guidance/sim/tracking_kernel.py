@@ -37,6 +37,8 @@ TARGET_STILL, TARGET_BROWNIAN, TARGET_SHARED = 0, 1, 2
 # observation kinds: the same for every run (given per step), two-state Markov (uniforms)
 OBSERVE_SHARED, OBSERVE_MARKOV = 0, 1
 NEAREST, LINEAR = 0, 1
+#: Runs advanced together through a block of steps (see :func:`tracking_block`).
+TILE = 256
 #: Rows of the float record array, in :class:`~sdc_guidance.sim.tracking_run.TrackingRuns` order.
 RECORDED = ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distance',
             'distance_to_last_seen', 'turn_rate')
@@ -253,78 +255,83 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
     length = speed * dt
-    for k in range(k0, k1):
-        j = k - k0
-        t = k * dt
-        record = k % record_every == 0
-        row = k // record_every
-        # relative state to the last-seen position (relative_state): arithmetic only, in a
-        # loop of its own that the compiler can vectorise
-        for i in range(n_runs):
-            if seen[i]:
-                state[5, i] = state[3, i]
-                state[6, i] = state[4, i]
-                state[7, i] = t
-            dx = state[5, i] - state[0, i]
-            dy = state[6, i] - state[1, i]
-            scratch[0, i] = _hypot(dx, dy)
-            scratch[1, i] = _wrap(_atan2(dy, dx) - state[2, i])
-        # the table lookups in a loop of their own: the processor overlaps the lookups of
-        # successive runs
-        for i in range(n_runs):
-            scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
-                                   field, method)
-        for i in range(n_runs):
-            xa = state[0, i]
-            ya = state[1, i]
-            theta = state[2, i]
-            xt = state[3, i]
-            yt = state[4, i]
-            s = seen[i]
-            r = scratch[0, i]
-            phi = scratch[1, i]
-            u = scratch[2, i]
-            if r > r_max:
-                u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
-            elif r < r_min:
-                u = law_bound * _clip(_wrap(phi - math.pi) / band, 1.0)
-            u = _clip(_clip(u, law_bound), max_turn_rate)
-            if record:
-                records[0, row, i] = xa
-                records[1, row, i] = ya
-                records[2, row, i] = theta
-                records[3, row, i] = xt
-                records[4, row, i] = yt
-                # seen: the last-seen position is the target's, the same differences
-                records[5, row, i] = r if s else _hypot(xt - xa, yt - ya)
-                records[6, row, i] = r
-                records[7, row, i] = u
-                seen_record[row, i] = s
-            if k == steps:
-                continue
-            # step_dubins: chord = v dt sin(dtheta / 2) / (dtheta / 2); the ratio of a
-            # repeated command (saturated, or one table cell) is not recomputed
-            dtheta = u * dt
-            half = 0.5 * dtheta
-            if u != scratch[3, i]:
-                scratch[3, i] = u
-                scratch[4, i] = _chord_ratio(half)
-            chord = length * scratch[4, i]
-            sine, cosine = _sincos(theta + half)
-            state[0, i] = xa + chord * cosine
-            state[1, i] = ya + chord * sine
-            state[2, i] = _wrap(theta + dtheta)
-            if target_kind == TARGET_BROWNIAN:
-                state[3, i] = xt + target_scale * normals[j, 0, i]
-                state[4, i] = yt + target_scale * normals[j, 1, i]
-            elif target_kind == TARGET_SHARED:
-                state[3, i] = xt + shared_step[j, 0]
-                state[4, i] = yt + shared_step[j, 1]
-            if observe_kind == OBSERVE_MARKOV:
-                p = probabilities[0] if s else probabilities[1]
-                seen[i] = s ^ (uniforms[j, i] < p)
-            else:
-                seen[i] = shared_seen[j]
+    # the runs a tile at a time, all steps of the block each: the table cells and the noise a
+    # tile's runs touch stay in the caches (2000 runs' lookups of an (r, phi, tau) table in
+    # one step do not); the runs are independent, so the order changes no result
+    for lo in range(0, n_runs, TILE):
+        hi = min(lo + TILE, n_runs)
+        for k in range(k0, k1):
+            j = k - k0
+            t = k * dt
+            record = k % record_every == 0
+            row = k // record_every
+            # relative state to the last-seen position (relative_state): arithmetic only, in a
+            # loop of its own that the compiler can vectorise
+            for i in range(lo, hi):
+                if seen[i]:
+                    state[5, i] = state[3, i]
+                    state[6, i] = state[4, i]
+                    state[7, i] = t
+                dx = state[5, i] - state[0, i]
+                dy = state[6, i] - state[1, i]
+                scratch[0, i] = _hypot(dx, dy)
+                scratch[1, i] = _wrap(_atan2(dy, dx) - state[2, i])
+            # the table lookups in a loop of their own: the processor overlaps the lookups of
+            # successive runs
+            for i in range(lo, hi):
+                scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
+                                       field, method)
+            for i in range(lo, hi):
+                xa = state[0, i]
+                ya = state[1, i]
+                theta = state[2, i]
+                xt = state[3, i]
+                yt = state[4, i]
+                s = seen[i]
+                r = scratch[0, i]
+                phi = scratch[1, i]
+                u = scratch[2, i]
+                if r > r_max:
+                    u = law_bound * _clip(_wrap(phi - 0.0) / band, 1.0)
+                elif r < r_min:
+                    u = law_bound * _clip(_wrap(phi - math.pi) / band, 1.0)
+                u = _clip(_clip(u, law_bound), max_turn_rate)
+                if record:
+                    records[0, row, i] = xa
+                    records[1, row, i] = ya
+                    records[2, row, i] = theta
+                    records[3, row, i] = xt
+                    records[4, row, i] = yt
+                    # seen: the last-seen position is the target's, the same differences
+                    records[5, row, i] = r if s else _hypot(xt - xa, yt - ya)
+                    records[6, row, i] = r
+                    records[7, row, i] = u
+                    seen_record[row, i] = s
+                if k == steps:
+                    continue
+                # step_dubins: chord = v dt sin(dtheta / 2) / (dtheta / 2); the ratio of a
+                # repeated command (saturated, or one table cell) is not recomputed
+                dtheta = u * dt
+                half = 0.5 * dtheta
+                if u != scratch[3, i]:
+                    scratch[3, i] = u
+                    scratch[4, i] = _chord_ratio(half)
+                chord = length * scratch[4, i]
+                sine, cosine = _sincos(theta + half)
+                state[0, i] = xa + chord * cosine
+                state[1, i] = ya + chord * sine
+                state[2, i] = _wrap(theta + dtheta)
+                if target_kind == TARGET_BROWNIAN:
+                    state[3, i] = xt + target_scale * normals[j, 0, i]
+                    state[4, i] = yt + target_scale * normals[j, 1, i]
+                elif target_kind == TARGET_SHARED:
+                    state[3, i] = xt + shared_step[j, 0]
+                    state[4, i] = yt + shared_step[j, 1]
+                if observe_kind == OBSERVE_MARKOV:
+                    p = probabilities[0] if s else probabilities[1]
+                    seen[i] = s ^ (uniforms[j, i] < p)
+                else:
+                    seen[i] = shared_seen[j]
 
 
 # ------------------------------------------------------------------------- Python interface
