@@ -1,7 +1,9 @@
 """The compiled wind Monte Carlo equals the NumPy reference on the same noise.
 
-Both backends of :func:`simulate_wind` draw the same random numbers from the same seed, so
-hitting times (s) and recorded positions (m) must agree to 1e-12, with the same runs hitting,
+Both backends of :func:`simulate_wind` draw the same random numbers from the same seed (a
+block of ``NOISE_BLOCK`` steps at a time; the cases run over many blocks, with runs hitting
+within them and a last, partial block), so hitting times (s) and recorded positions (m) must
+agree to 1e-12, with the same runs hitting,
 the same first-pass flags and the same work (vehicle-steps).  Covered: the shipped W1 and W2
 tables (nearest and multilinear, r beyond r_max where the far law steers, starts inside the
 disc), a synthetic W1 table with random controls (a wrong cell or weight shows at once), GPP

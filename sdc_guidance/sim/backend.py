@@ -6,8 +6,10 @@ closed loop (:data:`BACKENDS`):
 
 * ``'compiled'``: one numba kernel advances every run (:mod:`sdc_guidance.sim.tracking_kernel`,
   :mod:`sdc_guidance.sim.wind_kernel`), the policy-table lookup inside.  The random numbers
-  are still drawn by NumPy, in the NumPy path's order, and handed to the kernel, so both paths
-  consume the same stream and agree to round-off (the tests bound it by 1e-12);
+  are still drawn by NumPy, in the NumPy path's order, and handed to the kernel, a block of
+  steps at a time, so both paths consume the same stream; both take arctan2, sin, cos and hypot
+  from :mod:`sdc_guidance.sim.elementary`, so they agree bit for bit (the tests bound every
+  difference by 1e-12, and check bit equality over a 200-s tracking horizon);
 * ``'numpy'``: the vectorised reference, one NumPy call per operation and step.
 
 ``backend='auto'`` (the default of both functions) takes the compiled kernel when numba

@@ -87,7 +87,7 @@ def simulate_tracking(controller: Controller, target_model, n_runs: int, duratio
         a target and an observation process of :mod:`sdc_guidance.sim.targets` and
         :mod:`sdc_guidance.sim.observation`); 'numpy': the vectorised reference loop; 'auto':
         the kernel where it applies (see :mod:`sdc_guidance.sim.backend`).  Both draw the same
-        random numbers and agree to round-off.
+        random numbers and give the same bits.
 
     Returns
     -------

@@ -175,8 +175,8 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
         'compiled': the step kernel of :mod:`sdc_guidance.sim.wind_kernel` (needs numba and a
         :class:`~sdc_guidance.policy.wind_law.TableWindLaw` or the analytic GPP / GPN);
         'numpy': the vectorised reference loop; 'auto': the kernel where it applies (see
-        :mod:`sdc_guidance.sim.backend`).  Both draw the same random numbers and agree to
-        round-off.
+        :mod:`sdc_guidance.sim.backend`).  Both draw the same random numbers (the block order
+        of the module docstring) and give the same results.
 
     See Also
     --------
