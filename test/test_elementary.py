@@ -72,7 +72,7 @@ def test_arctan2_within_2_ulp_of_numpy():
                                   [np.pi / 2, -np.pi / 2, 0.0, np.pi])
 
 
-@pytest.mark.parametrize('bound', [4.0, 200.0, 1e5])
+@pytest.mark.parametrize('bound', [4.0, 200.0, 2.0 ** 20])
 def test_sincos_within_2_ulp_of_numpy(bound):
     x = np.random.default_rng(2).uniform(-bound, bound, 400_000)
     sine, cosine = elementary.sincos(x)

@@ -16,9 +16,10 @@ numba compiles them without fast-math, so no multiply-add is fused.
 
 The approximations are those of the Cephes library (S. L. Moshier), as in Go's ``math``
 package: a rational approximation of atan on [0, 0.66] and polynomials of sin and cos on
-[-pi/4, pi/4] after a three-part Cody-Waite reduction.  Within 2 ulp of the correctly rounded
-result for the arguments a closed loop produces (``test/test_elementary.py``); the reduction is
-exact for |x| < 2^20 rad.
+[-pi/4, pi/4] after a three-part Cody-Waite reduction.  Within 2 ulp of NumPy's functions
+(3 for :func:`chord_ratio` beyond pi/4, 1 for :func:`hypot`), tested on the arguments a closed
+loop produces and beyond (``test/test_elementary.py``); the reduction keeps that accuracy for
+|x| < 2^20 rad.
 """
 from __future__ import annotations
 
