@@ -334,6 +334,32 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     seen[i] = shared_seen[j]
 
 
+@jit
+def draw_target_and_switch(rng, normals, uniforms):
+    """The noise of a block of steps with a Brownian target and exponential observation, in
+    the NumPy path's order: per step the target's x normals of every run, its y normals, then
+    the switch's uniforms (``BrownianTarget.step``, then ``ExponentialObservation.step``).
+
+    numba's ``np.random.Generator`` methods draw NumPy's numbers from the caller's generator
+    (the same algorithms on the same bit generator, bit for bit; the kernel tests compare
+    both paths), and here without two Python calls per step.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    normals : ndarray (block, 2, n_runs)
+        Filled with standard normals.
+    uniforms : ndarray (block, n_runs)
+        Filled with uniforms on [0, 1).
+    """
+    for j in range(normals.shape[0]):
+        for axis in range(2):
+            for i in range(normals.shape[2]):
+                normals[j, axis, i] = rng.standard_normal()
+        for i in range(uniforms.shape[1]):
+            uniforms[j, i] = rng.random()
+
+
 # ------------------------------------------------------------------------- Python interface
 def _table_args(law):
     return (table_geometry(law.table.grid),
@@ -375,11 +401,7 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
         shared_seen = np.ones(max(moves, 0), dtype=bool)
         if brownian and markov:
             normals, uniforms = np.empty((moves, 2, n)), np.empty((moves, n))
-            # per step the target's x, y normals (one call: a generator fills in order, so
-            # 2n normals are the n of x then the n of y), then the switch's uniforms
-            for j in range(moves):
-                rng.standard_normal(out=normals[j])
-                rng.random(out=uniforms[j])
+            draw_target_and_switch(rng, normals, uniforms)
         elif brownian:
             normals = rng.standard_normal((moves, 2, n))
         elif markov:
