@@ -6,8 +6,10 @@ closed loop (:data:`BACKENDS`):
 
 * ``'compiled'``: one numba kernel advances every run (:mod:`sdc_guidance.sim.tracking_kernel`,
   :mod:`sdc_guidance.sim.wind_kernel`), the policy-table lookup inside.  The random numbers
-  are still drawn by NumPy, in the NumPy path's order, and handed to the kernel, so both paths
-  consume the same stream and agree to round-off (the tests bound it by 1e-12);
+  are still drawn by NumPy, in the NumPy path's order, and handed to the kernel, a block of
+  steps at a time, so both paths consume the same stream; both take arctan2, sin, cos and hypot
+  from :mod:`sdc_guidance.sim.elementary`, so they agree bit for bit (the tests bound every
+  difference by 1e-12, and check bit equality over a 200-s tracking horizon);
 * ``'numpy'``: the vectorised reference, one NumPy call per operation and step.
 
 ``backend='auto'`` (the default of both functions) takes the compiled kernel when numba
@@ -39,8 +41,11 @@ def _default() -> str:
 DEFAULT = _default()
 
 #: ``numba.njit`` for the step kernels (:class:`sdc_guidance.jit.CachedJit`); ``jit.cached``
-#: says whether they are cached on disk.
-jit = CachedJit('the Monte Carlo kernels')
+#: says whether they are cached on disk.  The kernels inline each other's helpers and
+#: :mod:`sdc_guidance.sim.elementary`: a change to any of these files recompiles them all.
+jit = CachedJit('the Monte Carlo kernels', depends=[
+    os.path.join(os.path.dirname(__file__), name)
+    for name in ('elementary.py', 'tracking_kernel.py', 'wind_kernel.py')])
 
 
 def jit_inline(fn):
