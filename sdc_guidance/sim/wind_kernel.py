@@ -24,7 +24,7 @@ import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
-from sdc_guidance.sim.tracking_kernel import (TWO_PI, _atan2, _chord_ratio, _clip, _hypot,
+from sdc_guidance.sim.tracking_kernel import (_atan2, _chord_ratio, _clip, _hypot,
                                              _imod, _sincos, _table, _wrap_to_pi_inclusive,
                                              table_geometry)
 
