@@ -28,6 +28,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
+from rclpy.event_handler import SubscriptionEventCallbacks
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -152,18 +153,32 @@ class WindGuidanceNode(ManagedNode):
                                                        contract_qos(p['transient_local']))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
-        # the goal is latched (transient-local), unless best effort, which gets no history
-        self.inputs = [self.create_subscription(
+        # the goal is latched (transient-local), unless best effort, which gets no history.
+        # A transient-local reader matches only transient-local writers: a goal from RViz,
+        # a planner or a sensor-data bridge (volatile, often best effort) would never
+        # arrive; with 'auto' a second, volatile best-effort reader matches any writer, so
+        # the first one's incompatible-QoS warning would only mislead
+        auto = p['qos'] == 'auto'
+        goal_readers = [self.create_subscription(
             PointStamped, contract.GOAL, self.on_goal,
-            input_qos(p['qos'], transient_local=p['qos'] != 'best_effort'))]
+            input_qos(p['qos'], transient_local=p['qos'] != 'best_effort'),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda status: None)
+            if auto else None)]
+        if auto:
+            goal_readers.append(self.create_subscription(
+                PointStamped, contract.GOAL, self.on_goal, input_qos('best_effort')))
+        self.last_goal_message = None
+        self.inputs = list(goal_readers)
         self.wind_sub = None
         if self.needs_wind:
             self.inputs.append(self.subscribe_wind())
         # odometry last: when inputs are ready together the older subscriptions go first
         self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom,
                                                     input_qos(p['qos'], newest=True)))
+        streams = inputs_matched(self.inputs[len(goal_readers):])
         self.ready = ReadySignal(self, contract.WIND_GUIDANCE_READY,
-                                 inputs_matched(self.inputs))
+                                 lambda: streams() and any(sub.get_publisher_count() > 0
+                                                           for sub in goal_readers))
         self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
         self.command_timer = None
         self.start_command_timer()
@@ -275,6 +290,11 @@ class WindGuidanceNode(ManagedNode):
 
     def on_goal(self, msg: PointStamped) -> None:
         g = msg.point
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+               g.x, g.y, g.z)
+        if key == self.last_goal_message:
+            return          # the same message through the other goal reader (qos auto)
+        self.last_goal_message = key
         # a goal may be re-sent with an old stamp (latched): only values and frame are checked
         if self.goal_gate.check(stamp_to_seconds(msg.header.stamp), (g.x, g.y, g.z),
                                 stamp_to_seconds(msg.header.stamp), msg.header.frame_id) is None:
