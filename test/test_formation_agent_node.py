@@ -106,3 +106,42 @@ def test_morph_and_retune_at_run_time_atomically(ros_context):
         assert result.successful and node.params['mode'] == 'ih'
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('lag, expected', [(0.0, 40), (0.03, 6)])
+def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, expected,
+                                                                       ros_context,
+                                                                       monkeypatch):
+    """On wall time a neighbour's odometry never carries the agent's own stamp: with stamps
+    30 ms behind the own (another localisation's latency), every new own odometry used to
+    restart ``neighbour_wait``, so at 20 Hz the wait never ended (1 command for 100 messages
+    from an outside driver).  The wait now runs from the oldest unanswered odometry: at most
+    ``neighbour_wait`` after it, the newest is answered.  Equal stamps (lockstep) are
+    answered at once, every one.  Wall time is a fake clock here, so the count is exact:
+    neighbour_wait 0.22 s, 20 Hz -> answered at steps 5, 11, ..., 35 of 40."""
+    import types
+
+    from rclpy.parameter import Parameter
+
+    import sdc_guidance.nodes.formation_agent as module
+
+    wall = [0.0]
+    monkeypatch.setattr(module, 'time', types.SimpleNamespace(
+        monotonic=lambda: wall[0], perf_counter=time.perf_counter))
+    node = module.FormationAgentNode(context=ros_context, parameter_overrides=[
+        Parameter('neighbours', value=['a1']), Parameter('nominal_distances', value=[2.0]),
+        Parameter('neighbour_wait', value=0.22), Parameter('max_odom_age', value=10.0),
+        Parameter('neighbour_timeout', value=10.0), Parameter('publish_path', value=False)])
+    try:
+        base = node.get_clock().now().nanoseconds * 1e-9 - 5.0
+        for k in range(40):
+            wall[0] = 0.05 * k
+            stamp = base + 0.05 * k
+            node.on_own_odom(make_odometry(seconds_to_stamp(stamp), 'map', 'base_link',
+                                           0.0, 0.0, 0.0, 1.0, 0.0))
+            node.on_neighbour_odom('a1', make_odometry(seconds_to_stamp(stamp - lag), 'map',
+                                                       'base_link', 0.0, 2.0, 0.0, 1.0, 0.0))
+            node.on_wait_timer()
+        assert node.commands_sent == expected
+    finally:
+        node.destroy_node()

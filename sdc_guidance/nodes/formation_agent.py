@@ -161,7 +161,7 @@ class FormationAgentNode(ManagedNode):
         self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
 
         self.own = None               # (stamp, x, y, θ, v, child_frame)
-        self.pending_since = None     # wall time the current own odometry started waiting
+        self.pending_since = None     # wall time the oldest unanswered own odometry came
         self.answered = -math.inf     # stamp of the last command
         self.states = {}              # neighbour -> (stamp, x, y, θ, v)
         self.dropped = set()
@@ -235,7 +235,10 @@ class FormationAgentNode(ManagedNode):
         state = self._accept(self.own_gate, msg)
         if state is not None:
             self.own = (*state, msg.header.stamp, msg.child_frame_id)
-            self.pending_since = time.monotonic()
+            # the wait runs from the oldest unanswered odometry: restarted by every new one, it
+            # never ended on wall time when a neighbour's stamps lag the own (1 of 100 answered)
+            if self.pending_since is None:
+                self.pending_since = time.monotonic()
             self.try_command(force=False)
 
     def on_neighbour_odom(self, name: str, msg: Odometry) -> None:
