@@ -7,6 +7,7 @@ order, so no tolerance is needed -- any difference is a bug.  The campaigns are 
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 
@@ -278,3 +279,37 @@ def test_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys):
                      str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err
     assert err.startswith('error: --scheduler:') and len(err.strip().splitlines()) == 1
+
+
+#: docs/wind.md's Fig. 5.5 row: P(hit <= 10 s) at sigma_W = 0.1 ... 2.0 from
+#: ``bench/wind_monte_carlo.py --sections fig55 --runs 10000`` (its own random seeds).
+FIG5_5_DOCUMENTED = {0.1: 1.000, 0.3: 0.944, 0.5: 0.885, 0.8: 0.860, 1.2: 0.799, 2.0: 0.701}
+FIG5_5_DOCUMENTED_RUNS = 10000
+
+
+def test_the_shipped_fig5_5_campaign_reproduces_the_documented_values(client, tmp_path):
+    """The shipped config, unchanged but for the table cache, on a 2-worker LocalCluster and
+    inline: bit-identical, and each point within 3 SE of the documented value.
+
+    SE is that of the difference of two independent binomial estimates (the campaign's runs and
+    the bench's, the documented value rounded to 3 decimals adds at most 5e-4); |z| < 3 at all
+    six points fails by chance with probability 1 - 0.9973^6 = 1.6 %."""
+    docs = open(os.path.join(os.path.dirname(__file__), '..', 'docs', 'wind.md')).read()
+    assert '/'.join(f'{p:.3f}' for p in FIG5_5_DOCUMENTED.values()) in docs
+    path = os.path.join(os.path.dirname(__file__), '..', 'config', 'campaigns', 'fig5_5.yaml')
+    config = yaml.safe_load(open(path))
+    config['table_cache'] = str(tmp_path / 'tables')
+    campaign = parse_campaign(config)
+    run_campaign(campaign, str(tmp_path / 'cluster'), client, progress=False)
+    run_campaign(campaign, str(tmp_path / 'inline'), None, progress=False)
+    assert _files(tmp_path / 'cluster') == _files(tmp_path / 'inline')
+    results = json.load(open(tmp_path / 'inline' / 'results.json'))['results']
+    found = {row['parameters']['wind_intensity']: (row['metrics']['hit_within']['value'],
+                                                   row['metrics']['hit_within']['runs'])
+             for row in results if row['law'] == 'table'}
+    assert sorted(found) == sorted(FIG5_5_DOCUMENTED)
+    for sigma, documented in FIG5_5_DOCUMENTED.items():
+        p, runs = found[sigma]
+        assert runs == config['runs']
+        se = np.sqrt(p * (1 - p) / runs + documented * (1 - documented) / FIG5_5_DOCUMENTED_RUNS)
+        assert abs(p - documented) <= 3 * se + 5e-4, (sigma, p, documented, se)
