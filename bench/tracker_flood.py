@@ -158,8 +158,10 @@ def plot(record: dict, path: str) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
+    from sdc_guidance.nodes.qos import NEWEST_DEPTH
     fig, (ax, mem) = plt.subplots(1, 2, figsize=(10, 4))
-    for kind, label in (('newest', 'newest (qos auto, depth 5)'),
+    for kind, label in (('newest', f'newest (qos auto, depth {NEWEST_DEPTH})'),
                         ('queue', 'old: reliable, 200 deep')):
         lat = np.sort(record[kind]['latency_ms'])
         if lat.size:

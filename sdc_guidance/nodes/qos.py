@@ -8,10 +8,12 @@ must arrive: lockstep runs through our own simulator, whose results must equal t
 off-line twin (``sdc_guidance.contract`` and the launch files choose it).
 
 The stream a node answers (odometry; self_trigger's state) keeps only the newest few samples
-(keep-last, depth 5): in real time a node answers recent odometry rather than working through
-a queue of old ones (the old 200-deep queue made a 1-kHz flood answered 200-430 ms late), yet
-a 20-Hz stream survives a 250-ms stall of the node without losing a message (depth 1 lost
-2-6 % on this loaded machine); in lockstep the source publishes a step only after the
+(keep-last, depth 10): in real time a node answers recent odometry rather than working through
+a queue of old ones (the old 200-deep queue made a 1-kHz flood answered 200-430 ms late; depth
+10 answers it with a p99 of 15 ms at load average 12), yet a 20-Hz stream survives a 0.5-s
+stall of the publisher or the node without losing a message (depth 1 lost 2-6 % on this
+loaded machine; depth 5 lost 1-6.5 % of a sensor-data stream whose publisher stalled 0.35 s
+and then sent its backlog at once); in lockstep the source publishes a step only after the
 previous one was answered, so at most one sample per topic is in flight and nothing is
 overwritten unread.  bench/tracker_flood.py measures it.  Other inputs (observations, wind, neighbours' odometry, commands) keep
 a few samples, so a burst is still admitted and counted sample by sample.
@@ -26,9 +28,9 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec
 QOS_CHOICES = ('auto', 'best_effort', 'reliable')
 
 #: Keep-last depth of the answered stream (see the module docstring).
-NEWEST_DEPTH = 5
+NEWEST_DEPTH = 10
 #: Keep-last depth of the other inputs.
-INPUT_DEPTH = 10
+INPUT_DEPTH = 20
 
 
 def qos_spec() -> Spec:
