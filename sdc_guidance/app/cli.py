@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import Optional
 
 import yaml
 
@@ -195,77 +196,108 @@ def _demo(args: argparse.Namespace) -> int:
         return 1
 
 
+#: What a scenario file may hold besides its node sections.
+_SCENARIO_KEYS = {'kind', 'duration'}
+#: Kinds as a scenario file may spell them.
+_KIND_ALIASES = {'self-trigger': 'self_trigger', 'observation_loss': 'tracking'}
+
+
+def _load_scenario_file(path: str) -> dict:
+    """A ``--scenario`` file's content; ValueError naming what is wrong with it."""
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+    except OSError as exc:
+        raise ValueError(f'--scenario {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f'--scenario {path}: not YAML ({exc})') from None
+    if not isinstance(data, dict):
+        raise ValueError(f'--scenario {path}: expected a mapping (kind, duration, sections)')
+    return data
+
+
+def _overrides(args: argparse.Namespace, spec, nodes: Optional[dict] = None
+               ) -> dict[str, dict[str, object]]:
+    """``--set [label.]name=value`` as parameters by node label of the run (``spec``: a
+    :class:`sdc_guidance.app.runner.Scenario`); a name without ``label.`` is the
+    scenario's default node's (the simulator).  The one place --set is read.
+
+    Raises
+    ------
+    ValueError
+        An item without ``=`` or naming a node the run does not have.
+    """
+    nodes = spec.nodes({}) if nodes is None else nodes
+    out: dict[str, dict[str, object]] = {}
+    for item in args.set or []:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            raise ValueError(f'--set {item!r}: expected [node.]name=value')
+        label, dot, param = name.rpartition('.')
+        label = label if dot else spec.default_node
+        if label not in nodes:
+            raise ValueError(f"--set {item!r}: the {spec.kind} run has no node {label!r} "
+                             f"(nodes: {', '.join(nodes)})")
+        out.setdefault(label, {})[param] = yaml.safe_load(value)
+    return out
+
+
 def _demo_scenario(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.demo import run_demo
+    from sdc_guidance.app.runner import SCENARIOS, run_scenario, scenario_overrides
 
-    scenario = {}
-    if args.scenario:
-        with open(args.scenario) as f:
-            scenario = yaml.safe_load(f) or {}
-        unknown = set(scenario) - {'kind', 'duration', 'simulator', 'tracker', 'guidance'}
+    try:
+        scenario = _load_scenario_file(args.scenario) if args.scenario else {}
+        kind = _KIND_ALIASES.get(scenario.get('kind', 'tracking'),
+                                 scenario.get('kind', 'tracking'))
+        if kind not in SCENARIOS:
+            raise ValueError(f"--scenario {args.scenario}: kind {scenario['kind']!r} is not one "
+                             f"of {', '.join(sorted(SCENARIOS))}")
+        spec = SCENARIOS[kind]
+        unknown = set(scenario) - _SCENARIO_KEYS - set(spec.sections)
         if unknown:
-            print(f"error: {args.scenario}: unknown key(s) {', '.join(sorted(unknown))}; "
-                  "expected kind, duration, simulator, tracker (or guidance)", file=sys.stderr)
-            return 2
-        if scenario.get('kind', 'tracking') == 'wind':
-            return _wind_demo(args, scenario)
-        if scenario.get('kind') == 'formation':
-            return _formation_demo(args, scenario)
-    overrides = dict(scenario.get('simulator') or {})
-    for item in args.set or []:
-        name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
-    tracker = dict(scenario.get('tracker') or {})
-    if args.policy_table:
-        tracker['policy_table'] = args.policy_table
-    duration = args.duration if args.duration is not None else \
-        float(scenario.get('duration', 200.0))
-    summary = run_demo(args.output, duration, overrides, '', args.domain_id,
-                       tracker_overrides=tracker)
-    shown = {k: summary[k] for k in ('duration_s', 'mean_distance', 'std_distance',
-                                     'min_distance', 'max_distance', 'commands_published',
-                                     'commands_recorded', 'lockstep_timeouts', 'bag')}
-    shown.update({k: summary[k] for k in ('command_updates', 'updates_per_second')
-                  if k in summary})
-    shown['steady'] = summary['steady']
-    if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
-        shown['observation_loss'] = summary['observation_loss']
-    print(strict_json.dumps(shown))
-    print(f"summary: {args.output}/latest/summary.json, picture: {args.output}/latest/summary.png")
+            raise ValueError(f"--scenario {args.scenario}: unknown key(s) "
+                             f"{', '.join(sorted(unknown))}; a {kind} scenario has "
+                             f"{', '.join(sorted(_SCENARIO_KEYS | set(spec.sections)))}")
+        sections = {k: v for k, v in scenario.items() if k in spec.sections}
+        # the nodes of the run (how many formation agents) follow from the file's simulator
+        nodes = spec.nodes({spec.default_node: dict(sections.get('simulator') or {})})
+        overrides = scenario_overrides(spec, sections, nodes)
+        for label, values in _overrides(args, spec, nodes).items():
+            overrides.setdefault(label, {}).update(values)
+        if args.policy_table:
+            if kind != 'tracking':
+                raise ValueError(f'--policy-table: a {kind} run has no tracker')
+            overrides.setdefault('tracker', {})['policy_table'] = args.policy_table
+        duration = args.duration if args.duration is not None else \
+            float(scenario.get('duration', spec.default_duration))
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    summary = run_scenario(kind, args.output, duration, overrides, args.domain_id)
+    print(strict_json.dumps(_shown(summary)))
+    run_dir = summary['run_dir']
+    print(f"summary: {os.path.join(run_dir, 'summary.json')}, picture: "
+          f"{os.path.join(run_dir, 'summary.png')}")
+    if kind == 'wind' and not summary['reached_goal']:
+        return 1
     return 0
 
 
-def _formation_demo(args: argparse.Namespace, scenario: dict) -> int:
-    """Five formation_agent processes + team_simulator + recorder (config/formation_demo.yaml)."""
-    from sdc_guidance.app.demo import run_formation_demo
-
-    sim = dict(scenario.get('simulator') or {})
-    guidance = dict(scenario.get('guidance') or {})
-    duration = args.duration if args.duration is not None else \
-        float(scenario.get('duration', 20.0))
-    summary = run_formation_demo(args.output, duration, int(sim.get('agents', 5)),
-                                 guidance.get('mode', 'cuf'), int(sim.get('seed', 1)),
-                                 args.domain_id)
-    print(strict_json.dumps(summary))
-    return 0
-
-
-def _wind_demo(args: argparse.Namespace, scenario: dict) -> int:
-    from sdc_guidance.app.wind_demo import run_wind_demo
-
-    overrides = dict(scenario.get('simulator') or {})
-    for item in args.set or []:
-        name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
-    duration = args.duration if args.duration is not None else \
-        float(scenario.get('duration', 30.0))
-    summary = run_wind_demo(args.output, duration, overrides, scenario.get('guidance'),
-                            args.domain_id)
-    print(strict_json.dumps({k: v for k, v in summary.items()
-                            if k not in ('simulator_parameters', 'guidance_parameters')}))
-    print(f'summary: {args.output}/latest/summary.json, picture: '
-          f'{args.output}/latest/trajectory.png')
-    return 0 if summary['reached_goal'] else 1
+def _shown(summary: dict) -> dict:
+    """What the terminal shows of a run's summary: its numbers, not the parameter blocks."""
+    if summary['kind'] == 'tracking':
+        shown = {k: summary[k] for k in ('duration_s', 'mean_distance', 'std_distance',
+                                         'min_distance', 'max_distance', 'commands_published',
+                                         'commands_recorded', 'lockstep_timeouts', 'bag')}
+        shown.update({k: summary[k] for k in ('command_updates', 'updates_per_second')
+                      if k in summary})
+        shown['steady'] = summary['steady']
+        if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
+            shown['observation_loss'] = summary['observation_loss']
+        return shown
+    return {k: v for k, v in summary.items()
+            if k not in ('parameters', 'units', 'diagnostics', 'run_dir', 'status', 'kind')
+            and not k.endswith('_parameters')}
 
 
 def _bad_bag(exc: Exception) -> int:
@@ -453,9 +485,12 @@ def build_parser() -> argparse.ArgumentParser:
                       help='wind tables: largest r drawn (default 3 m)')
     plot.set_defaults(func=_plot)
 
-    demo = sub.add_parser('demo', help='simulator + tracker + recorder over DDS, with summary')
-    demo.add_argument('--scenario', help='YAML scenario: duration, simulator and tracker '
-                                         'parameters (e.g. config/demo_observation_loss.yaml)')
+    demo = sub.add_parser('demo', help='a recorded run over DDS (tracking by default; wind, '
+                                       'formation, self-trigger by --scenario), with summary '
+                                       'and picture')
+    demo.add_argument('--scenario', help='YAML scenario: kind, duration and node sections '
+                                         '(e.g. config/demo_observation_loss.yaml, '
+                                         'config/self_trigger_demo.yaml)')
     demo.add_argument('--duration', type=float, default=None,
                       help="simulated seconds (default: the scenario's, else 200)")
     demo.add_argument('--output', default='runs', help='runs directory (latest -> newest run)')
@@ -463,8 +498,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="table file or builtin:<name>; default: the scenario's, else the "
                            'shipped continuous-observation table')
     demo.add_argument('--domain-id', type=int, default=None)
-    demo.add_argument('--set', action='append', metavar='NAME=VALUE',
-                      help='override a simulator parameter, e.g. --set target_model=sinusoidal')
+    demo.add_argument('--set', action='append', metavar='[NODE.]NAME=VALUE',
+                      help='set a parameter of a node of the run (default the simulator), '
+                           'e.g. --set target_model=sinusoidal or --set tracker.interpolation='
+                           'nearest')
     demo.set_defaults(func=_demo)
 
     summ = sub.add_parser('summarize', help='standoff-distance statistics of a tracking bag '
@@ -580,11 +617,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from sdc_guidance.app.launcher import RunFailedError
+    from sdc_guidance.app.launcher import NodeStartError, RunFailedError
 
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except NodeStartError as err:
+        # a node refused its parameters: what it said, as a bad argument (exit 2)
+        for line in err.fatal:
+            print(line, file=sys.stderr)
+        print(f'error: {err}', file=sys.stderr)
+        return 2
     except RunFailedError as err:
         # a failed recorded run is said in one line, never a traceback and never exit 0
         print(f'error: run failed: {err}', file=sys.stderr)

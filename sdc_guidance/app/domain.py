@@ -249,6 +249,10 @@ class RunWatch:
         self.duration = float(duration)
         self.foreign: dict[str, set[str]] = {}
         self.sim_time = 0.0
+        #: the last /diagnostics values seen of each node (hardware_id) and how many arrays
+        #: were seen: what the recorder must hold at least before it is stopped
+        self.reports: dict[str, dict] = {}
+        self.diagnostics_seen = 0
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
         self._graph.node.create_subscription(DiagnosticArray, '/diagnostics',
                                              self._on_diagnostics, qos_profile_sensor_data)
@@ -260,6 +264,11 @@ class RunWatch:
                                    '[{elapsed}<{remaining}]')
 
     def _on_diagnostics(self, msg) -> None:
+        from sdc_guidance.bag.diagnostics import status_values
+
+        self.diagnostics_seen += 1
+        for status in msg.status:
+            self.reports[status.hardware_id] = status_values(status)
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if stamp > self.sim_time:
             if self.sim_time == 0.0:
@@ -306,10 +315,53 @@ class RunWatch:
         while process.poll() is None:
             if time.monotonic() > deadline:
                 raise subprocess.TimeoutExpired(process.args, timeout)
+            # a node that failed (at start-up: a bad parameter) ends the run now, not when
+            # the simulator gives up waiting for it
+            group.check_alive()
             self._graph.spin(0.25)
             self.sample(ours)
         self.sample(ours)
         return process.returncode
+
+    def deactivate(self, nodes: Sequence[str], timeout: float = 10.0) -> list[str]:
+        """Deactivate the lifecycle nodes ``nodes`` (fully qualified names), as
+        ``ros2 lifecycle set NODE deactivate`` does, and wait for their answers.
+
+        A managed sdc_guidance node publishes its /diagnostics on deactivation, so its final
+        counters (commands sent, updates, inputs dropped) reach the bag after its last
+        command, which its periodic report on the stopped sim time would not.
+
+        Returns
+        -------
+        list of str
+            The nodes that did not confirm within ``timeout`` wall seconds.
+        """
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        deadline = time.monotonic() + timeout
+        pending = {}
+        for name in nodes:
+            client = self._graph.node.create_client(ChangeState, f'{name}/change_state')
+            while not client.service_is_ready() and time.monotonic() < deadline:
+                self._graph.spin(0.05)
+            if client.service_is_ready():
+                pending[name] = client.call_async(ChangeState.Request(
+                    transition=Transition(id=Transition.TRANSITION_DEACTIVATE)))
+        while any(not f.done() for f in pending.values()) and time.monotonic() < deadline:
+            self._graph.spin(0.05)
+        return [name for name in nodes
+                if name not in pending or not pending[name].done()
+                or not pending[name].result().success]
+
+    def drain(self, quiet: float = 0.3, timeout: float = 5.0) -> None:
+        """Handle the /diagnostics still in flight: spin until none came for ``quiet``
+        wall seconds (at most ``timeout``)."""
+        deadline = time.monotonic() + timeout
+        seen = -1
+        while seen != self.diagnostics_seen and time.monotonic() < deadline:
+            seen = self.diagnostics_seen
+            self._graph.spin(quiet)
 
     def close(self) -> None:
         self.bar.close()

@@ -53,6 +53,38 @@ class RunFailedError(RuntimeError):
     were published (the message says which and where the logs are)."""
 
 
+class NodeStartError(RunFailedError):
+    """A node of a run refused to start (a bad parameter: exit code 2).
+
+    Attributes
+    ----------
+    label : str
+        The node's label in the run (its log is ``logs/<label>.log``).
+    code : int
+        Its exit code.
+    fatal : list of str
+        The ``[FATAL]`` lines of its log: what it refused.
+    """
+
+    def __init__(self, label: str, code: int, log: str, fatal: list[str]) -> None:
+        self.label, self.code, self.log, self.fatal = label, code, log, fatal
+        reason = '; '.join(fatal) if fatal else f'exited with code {code}'
+        super().__init__(f'{label} did not start: {reason} (log {log})')
+
+
+#: Exit code of a node that refused its parameters (sdc_guidance.nodes.runner).
+EXIT_BAD_PARAMETER = 2
+
+
+def fatal_lines(log: str) -> list[str]:
+    """The ``[FATAL]`` lines a node printed into its log ``log`` (none if unreadable)."""
+    try:
+        with open(log, errors='replace') as f:
+            return [line.strip() for line in f if '[FATAL]' in line]
+    except OSError:
+        return []
+
+
 @dataclass
 class ProcessGroup:
     """Node processes sharing one environment (ROS domain, discovery range)."""
@@ -71,12 +103,22 @@ class ProcessGroup:
         return proc
 
     def check_alive(self) -> None:
-        """Raise if any process has already exited with an error."""
+        """Raise if any process has already exited with an error.
+
+        Raises
+        ------
+        NodeStartError
+            A node exited with code 2: it refused a parameter (its FATAL lines say which).
+        RunFailedError
+            A node exited with another error code.
+        """
         for label, proc, _ in self.processes:
             code = proc.poll()
             if code not in (None, 0):
-                raise RuntimeError(f'{label} exited with code {code}; see '
-                                   f'{os.path.join(self.log_dir, label + ".log")}')
+                log = self.log_path(label)
+                if code == EXIT_BAD_PARAMETER:
+                    raise NodeStartError(label, code, log, fatal_lines(log))
+                raise RunFailedError(f'{label} exited with code {code}; see {log}')
 
     def stop(self, grace: float = 10.0, keep: Sequence[str] = ()) -> dict[str, int]:
         """SIGINT every process (last started first) except those labelled in ``keep``,

@@ -1,14 +1,14 @@
 """A self-triggered run over DDS (sampled_plant + self_trigger + recorder) and its off-line twin.
 
-:func:`run_self_trigger_demo` starts the three nodes as separate processes (like
-:func:`sdc_guidance.app.demo.run_demo`), waits for the plant to finish and summarises the bag.
+:func:`run_self_trigger_demo` runs the three nodes as separate processes through the scenario
+runner (:mod:`sdc_guidance.app.runner`, whose summary and picture use
+:func:`sampled_run_from_bag` and :func:`plot_sampled_run`).
 :func:`replay_run` computes the same run without ROS: the same plant, steps, feedback and
 rule, so every sample of a lockstep run can be compared with it exactly.
 No rclpy here: the nodes are other processes.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import math
 import os
 from dataclasses import dataclass
@@ -16,14 +16,11 @@ from typing import Optional
 
 import numpy as np
 
-from sdc_guidance.app import strict_json
-from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
-                                   SELF_TRIGGER_TOPICS)
-
 from sdc_guidance.trigger.examples import example, make_plant
 from sdc_guidance.trigger.solver import InterExecutionRule
 
-__all__ = ['SampledRun', 'replay_run', 'run_self_trigger_demo', 'sampled_run_from_bag']
+__all__ = ['SampledRun', 'plot_sampled_run', 'replay_run', 'run_self_trigger_demo',
+           'sampled_run_from_bag']
 
 _NS = 1_000_000_000
 
@@ -131,44 +128,45 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
                           plant_overrides: Optional[dict] = None,
                           trigger_overrides: Optional[dict] = None,
                           domain_id: Optional[int] = None, timeout: float = 300.0) -> dict:
-    """sampled_plant + self_trigger + recorder over DDS; writes
-    ``<output_root>/<stamp>-self-trigger/{bag,summary.json,logs}`` and returns the summary."""
-    from sdc_guidance.app.demo import _count_from_log, isolated_environment
-    from sdc_guidance.app.domain import RunWatch
-    from sdc_guidance.app.launcher import ProcessGroup, ros_args, wait_for_file
-    from sdc_guidance.app.resources import config_file
+    """The self-trigger scenario (:data:`sdc_guidance.app.runner.SCENARIOS`
+    ``'self_trigger'``): sampled_plant + self_trigger + recorder over DDS; returns the
+    summary."""
+    from sdc_guidance.app.runner import run_scenario
 
-    stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S-%f-self-trigger')
-    run_dir = os.path.abspath(os.path.join(output_root, stamp))
-    os.makedirs(run_dir, exist_ok=True)
-    bag = os.path.join(run_dir, 'bag')
-    plant_params = {'system': system, 'duration': float(duration), 'seed': int(seed),
-                    **RECORDED_SELF_TRIGGER_PLANT, **(plant_overrides or {})}
-    trigger_params = {'system': system, 'use_sim_time': True, **RECORDED_SELF_TRIGGER,
-                      **(trigger_overrides or {})}
-    env = isolated_environment(domain_id)
-    group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
-    with group, RunWatch(env, SELF_TRIGGER_TOPICS, duration, 'self-trigger demo') as watch:
-        group.start('recorder', ros_args({'output': bag, 'topics': SELF_TRIGGER_TOPICS,
-                                          'use_sim_time': True}))
-        wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
-        group.start('self_trigger', ros_args(trigger_params,
-                                             params_file=config_file('self_trigger.yaml')))
-        plant = group.start('sampled_plant', ros_args(
-            plant_params, params_file=config_file('sampled_plant.yaml')))
-        watch.wait(plant, group, timeout)
-        codes = group.stop()
-    watch.check(bag)    # first: a stranger on the domain is the likelier cause of a failure
-    if any(code != 0 for code in codes.values()):
-        raise RuntimeError(f'a node failed: exit codes {codes}; logs in {run_dir}/logs')
-    run = sampled_run_from_bag(bag, duration)
-    summary = {'bag': bag, 'ros_domain_id': int(env['ROS_DOMAIN_ID']), 'system': system,
-               'seed': seed, **run.summary(),
-               'plant_parameters': plant_params, 'self_trigger_parameters': trigger_params,
-               'lockstep_timeouts': _count_from_log(
-                   os.path.join(run_dir, 'logs', 'sampled_plant.log'),
-                   r'lockstep_timeouts=(\d+)'),
-               'updates_reported': _count_from_log(
-                   os.path.join(run_dir, 'logs', 'self_trigger.log'), r'(\d+) updates')}
-    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
-    return summary
+    plant = {'system': system, 'seed': int(seed), **(plant_overrides or {})}
+    return run_scenario('self_trigger', output_root, duration,
+                        {'sampled_plant': plant, 'self_trigger': dict(trigger_overrides or {})},
+                        domain_id, timeout)
+
+
+def plot_sampled_run(run: SampledRun, path: str, title: str = '') -> str:
+    """|x| at the samples and the scheduled inter-execution times tau_i of a run, as PNG.
+
+    Parameters
+    ----------
+    run : SampledRun
+        The samples (e.g. :func:`sampled_run_from_bag`).
+    path : str
+        PNG file to write.
+    title : str
+        Figure title.
+
+    See Also
+    --------
+    sdc_guidance.app.trigger_figures : the dissertation's Figs. 7.1, 7.2, 7.4 (Monte Carlo).
+    """
+    from sdc_guidance.app.plots import _save, plt
+
+    t = run.stamp_ns * 1e-9
+    fig, (ax_x, ax_tau) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ax_x.plot(t, np.linalg.norm(run.state, axis=1), 'k.-', ms=3, lw=0.8)
+    ax_x.set_ylabel('|x(t_i)|')
+    ax_x.grid(True, alpha=0.3)
+    ax_tau.step(t, run.tau, where='post', color='tab:blue')
+    ax_tau.set_ylabel('tau_i [s]')
+    ax_tau.set_xlabel('t [s]')
+    ax_tau.grid(True, alpha=0.3)
+    summary = run.summary()
+    ax_x.set_title(f"{title}: {summary['samples']} samples in {run.duration:g} s, "
+                   f"mean tau {summary['tau_mean']:.3g} s")
+    return _save(fig, path)
