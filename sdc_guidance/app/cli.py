@@ -372,12 +372,13 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _rerun(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.rerun import RerunError, run_rerun
+    from sdc_guidance.app.rerun import RerunError, rerun_scenario, run_rerun
 
-    overrides = {}
-    for item in args.set or []:
-        name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
+    try:
+        overrides = _overrides(args, rerun_scenario()).get('tracker', {})
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
     try:
         report = run_rerun(args.run, args.output, args.tracker_params, overrides, args.tolerance,
                            args.domain_id)
@@ -386,6 +387,9 @@ def _rerun(args: argparse.Namespace) -> int:
         return 2
     shown = {k: v for k, v in report.items() if k != 'tracker_parameters'}
     print(strict_json.dumps(shown))
+    run_dir = os.path.dirname(report['rerun_bag'])
+    print(f"summary: {os.path.join(run_dir, 'summary.json')}, picture: "
+          f"{os.path.join(run_dir, 'summary.png')}")
     return 0 if report['within_tolerance'] else 1
 
 

@@ -1,7 +1,7 @@
 """Re-run a recorded tracking run: replay its inputs into a fresh tracker, compare commands.
 
 ``sdc-guidance rerun RUN`` takes a run directory written by the demo (``bag/`` and
-``tracker_parameters.yaml``) or a bag plus the tracker's parameter file, and
+``params/tracker.yaml``) or a bag plus the tracker's parameter file, and
 
 1. writes the recorded inputs (the simulator's topics ``/clock``, ``target/ground_truth``,
    ``target/observation``, ``odom``) into a new bag, ordered step by step by header stamp
@@ -12,8 +12,10 @@
 3. compares the new ``cmd_vel`` with the recorded one stamp by stamp
    (:func:`compare_commands`): the tracker stamps each command with its odometry's stamp.
 
-For the deterministic tracker on lockstep sim time the difference is zero.  This module
-never imports rclpy: the nodes run as processes (:class:`sdc_guidance.app.launcher.ProcessGroup`).
+For the deterministic tracker on lockstep sim time the difference is zero.  The run itself
+is the scenario runner's (:func:`sdc_guidance.app.runner.run_scenario` with
+:func:`rerun_scenario`), so the re-run folder has a demo's layout.  This module never imports
+rclpy: the nodes run as processes.
 """
 from __future__ import annotations
 
@@ -21,7 +23,6 @@ import datetime as _dt
 import json
 import math
 import os
-import re
 from pathlib import Path
 from typing import Any, Optional
 
@@ -35,14 +36,16 @@ from sdc_guidance.bag.writer import McapBagWriter
 from sdc_guidance.bag.checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
-from sdc_guidance.app.launcher import ProcessGroup, ros_args
 
 __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
            'find_recorded_run', 'prepare_inputs', 'run_rerun']
 
 #: The simulator's topics, in the order it publishes them within one step.
 INPUT_TOPICS = (CLOCK, GROUND_TRUTH, OBSERVATION, ODOM)
-TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
+#: Where a run folder keeps the parameter file its tracker read (the runner's naming).
+TRACKER_PARAMETERS_FILE = 'params/tracker.yaml'
+#: The name of that file in run folders written before the scenario runner.
+_OLD_TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
 NS_PER_S = 1_000_000_000
 
 
@@ -62,15 +65,13 @@ def _load_node_parameters(path: Path) -> dict:
     RerunError
         If the file is missing or not a ROS 2 parameter file.
     """
+    from sdc_guidance.app.runner import read_parameter_file
+
     try:
-        data = yaml.safe_load(path.read_text()) or {}
-        params: dict = {}
-        for section in data.values():
-            params.update((section or {}).get('ros__parameters', {}))
-    except (OSError, yaml.YAMLError, AttributeError) as exc:
+        return read_parameter_file(str(path))
+    except (OSError, ValueError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) else 'not a ROS 2 parameter file'
         raise RerunError(f'tracker parameters {str(path)!r}: {reason}') from None
-    return params
 
 
 def _summary_tracker_parameters(path: Path) -> Optional[dict]:
@@ -117,9 +118,10 @@ def find_recorded_run(path: str | os.PathLike[str],
     # the run folder: the one holding bag/, or the bag folder's parent for a .mcap file
     folders = [bag.parent] if bag.is_dir() else [bag.parent, bag.parent.parent]
     for run_dir in folders:
-        stored = run_dir / TRACKER_PARAMETERS_FILE
-        if stored.is_file():
-            return bag, _load_node_parameters(stored)
+        for name in (TRACKER_PARAMETERS_FILE, _OLD_TRACKER_PARAMETERS_FILE):
+            stored = run_dir / name
+            if stored.is_file():
+                return bag, _load_node_parameters(stored)
         summary = run_dir / 'summary.json'
         if summary.is_file():
             params = _summary_tracker_parameters(summary)
@@ -264,12 +266,98 @@ def compare_commands(recorded: dict[int, tuple[float, float]],
     }
 
 
-def _last_int(path: Path, pattern: str) -> Optional[int]:
-    try:
-        found = re.findall(pattern, path.read_text())
-    except OSError:
-        return None
-    return int(found[-1]) if found else None
+def _rerun_launches(duration: float, overrides: dict, prepared: dict) -> list:
+    from sdc_guidance.app.runner import NodeLaunch
+
+    params = prepared['tracker_parameters']
+    replay = {
+        'bag': prepared['inputs'], 'publish_clock': False, 'lockstep': True,
+        'lockstep_input': ODOM, 'lockstep_output': CMD_VEL,
+        'lockstep_output_type': 'geometry_msgs/msg/TwistStamped',
+        'transient_local': bool(params.get('transient_local', False)),
+        'start_triggers': [RECORDER_READY, TRACKER_READY],
+        # the tracker and the recorder on every stream (the tracker's clock subscription
+        # counts for /clock): the same handshake as the demo's simulator
+        'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
+                                 f'{GROUND_TRUTH}=1'],
+    }
+    return [NodeLaunch('tracker', 'tracker', params, managed=True),
+            NodeLaunch('replay', 'replay', replay)]
+
+
+def _rerun_published(counters: dict, prepared: dict) -> dict:
+    commands = counters.get('tracker', {}).get('commands_sent')
+    return {**prepared['inputs_replayed'],
+            **({} if commands is None else {_absolute(CMD_VEL): int(commands)})}
+
+
+def _rerun_summary(ctx) -> dict:
+    recorded = ctx.prepared['recorded']
+    rerun = command_series(ctx.bag)
+    ctx.prepared['rerun'] = rerun
+    report = compare_commands(recorded, rerun, ctx.prepared['tolerance'])
+    replay, tracker = ctx.counters['replay'], ctx.counters['tracker']
+    report.update({
+        'recorded_bag': str(ctx.prepared['recorded_bag']), 'rerun_bag': ctx.bag,
+        'inputs_bag': ctx.prepared['inputs'], 'inputs_replayed': ctx.prepared['inputs_replayed'],
+        'tracker_parameters': ctx.parameters['tracker'],
+        'lockstep_timeouts': replay.get('lockstep_timeouts'),
+        'lockstep_retries': replay.get('lockstep_retries'),
+        'rerun_commands_published': tracker.get('commands_sent'),
+    })
+    return report
+
+
+def plot_rerun(recorded: dict[int, tuple[float, float]], rerun: dict[int, tuple[float, float]],
+               path: str, title: str = 're-run') -> str:
+    """Recorded and re-run turn-rate commands over time and their difference, as PNG.
+
+    Parameters
+    ----------
+    recorded, rerun : dict of int to (float, float)
+        As :func:`command_series` returns them.
+    path : str
+        PNG file to write.
+    title : str
+        Figure title.
+    """
+    from sdc_guidance.app.plots import _save, plt
+
+    start = min(recorded) if recorded else 0
+    fig, (ax, ax_diff) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for series, style, label in ((recorded, 'k-', 'recorded'), (rerun, 'r--', 're-run')):
+        stamps = sorted(series)
+        ax.plot([(s - start) * 1e-9 for s in stamps], [series[s][1] for s in stamps], style,
+                lw=1.0, label=label)
+    matched = sorted(set(recorded) & set(rerun))
+    ax_diff.plot([(s - start) * 1e-9 for s in matched],
+                 [rerun[s][1] - recorded[s][1] for s in matched], 'b.', ms=2)
+    ax.set_ylabel('turn rate [rad/s]')
+    ax.legend(loc='best')
+    ax.set_title(title)
+    ax_diff.set_ylabel('re-run - recorded [rad/s]')
+    ax_diff.set_xlabel('t [s]')
+    for a in (ax, ax_diff):
+        a.grid(True, alpha=0.3)
+    return _save(fig, path)
+
+
+def _rerun_plot(ctx, summary: dict, path: str) -> None:
+    verdict = 'identical' if summary['identical'] else \
+        f"{summary['diverging_commands']} diverging commands"
+    plot_rerun(ctx.prepared['recorded'], ctx.prepared['rerun'], path,
+               f"re-run of {ctx.prepared['recorded_bag']}: {verdict}")
+
+
+def rerun_scenario():
+    """The re-run as a :class:`sdc_guidance.app.runner.Scenario`: recorder, a tracker with
+    the recorded parameters and the ``replay`` node in lockstep (which ends the run)."""
+    from sdc_guidance.app.runner import Scenario
+
+    return Scenario('rerun', 0.0, 'tracker', {}, lambda overrides: {'tracker': 'tracker'},
+                    lambda overrides: {}, _rerun_launches,
+                    lambda launches: list(TRACKING_TOPICS), _rerun_published, _rerun_summary,
+                    _rerun_plot)
 
 
 def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[str]] = None,
@@ -283,8 +371,9 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     path : str or os.PathLike
         Run directory or bag (see :func:`find_recorded_run`).
     output : str or os.PathLike, optional
-        Directory to create for the re-run (``inputs/`` bag, ``bag/`` recording, ``logs/``,
-        ``tracker_parameters.yaml``, ``rerun.json``); default ``<run>/rerun-<time>``.
+        Directory to create for the re-run: a run folder of the scenario runner
+        (``bag/``, ``logs/``, ``params/``, ``summary.json``, ``summary.png``) plus the
+        ``inputs/`` bag and ``rerun.json``; default ``<run>/rerun-<time>``.
     tracker_parameters : str or os.PathLike, optional
         Parameter file of the recorded tracker, if the run directory lacks one.
     tracker_overrides : dict, optional
@@ -292,7 +381,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     tolerance : float
         See :func:`compare_commands`.
     domain_id : int, optional
-        ROS domain for the processes; default: the demo's isolated choice.
+        ROS domain for the processes; default the demo's isolated choice.
     timeout : float
         Wall seconds the replay may take.
 
@@ -300,15 +389,17 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     -------
     dict
         :func:`compare_commands`'s report plus paths, the tracker parameters used and the
-        replay's lockstep timeouts; also written to ``<output>/rerun.json``.
+        replay's lockstep counters (from the /diagnostics of the re-run's bag); also written
+        to ``<output>/rerun.json`` and, with the runner's blocks, ``summary.json``.
 
     Raises
     ------
     RerunError
         If the run cannot be found or a node fails.
     """
-    from sdc_guidance.app.demo import isolated_environment, write_node_parameters
-    from sdc_guidance.app.domain import ForeignPublisherError, RunWatch
+    from sdc_guidance.app.domain import ForeignPublisherError
+    from sdc_guidance.app.launcher import NodeStartError, RunFailedError
+    from sdc_guidance.app.runner import run_scenario
 
     bag, params = find_recorded_run(path, tracker_parameters)
     # reliable inputs: every replayed step is answered (a run recorded before the qos
@@ -323,50 +414,21 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     if out.exists() and any(out.iterdir()):
         raise RerunError(f'output directory {str(out)!r} is not empty')
     out.mkdir(parents=True, exist_ok=True)
-    inputs, recording, logs = out / 'inputs', out / 'bag', out / 'logs'
+    inputs = out / 'inputs'
     counts = prepare_inputs(bag, inputs)
-    tracker_file = write_node_parameters(str(out / TRACKER_PARAMETERS_FILE), params)
-    transient = bool(params.get('transient_local', False))
-    replay_params = {
-        'bag': str(inputs), 'publish_clock': False, 'lockstep': True,
-        'lockstep_input': ODOM, 'lockstep_output': CMD_VEL,
-        'lockstep_output_type': 'geometry_msgs/msg/TwistStamped',
-        'transient_local': transient, 'start_triggers': [RECORDER_READY, TRACKER_READY],
-        # the tracker and the recorder on every stream (the tracker's clock subscription
-        # counts for /clock): the same handshake as the demo's simulator
-        'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{OBSERVATION}=2',
-                                 f'{GROUND_TRUTH}=1'],
-    }
     recorded = command_series(bag)
     duration = (max(recorded) - min(recorded)) * 1e-9 if recorded else 0.0
-    env = isolated_environment(domain_id)
-    group = ProcessGroup(str(logs), env)
-    with group, RunWatch(env, TRACKING_TOPICS, duration, 'rerun') as watch:
-        # all at once: the replay starts only when the recorder reports every publisher
-        # matched and the tracker hears its inputs (start_triggers), and both are subscribed
-        group.start('recorder', ros_args({'output': str(recording), 'topics': TRACKING_TOPICS,
-                                          'use_sim_time': True}))
-        group.start('tracker', ros_args(params_file=tracker_file))
-        replay = group.start('replay', ros_args(replay_params))
-        try:
-            watch.wait(replay, group, timeout)
-        except Exception as exc:  # subprocess.TimeoutExpired
-            raise RerunError(f'replay did not finish within {timeout} s; logs in {logs}') from exc
-        codes = group.stop()
+    context = {'tracker_parameters': params, 'inputs': str(inputs), 'inputs_replayed': counts,
+               'recorded': recorded, 'recorded_bag': bag, 'tolerance': tolerance}
     try:
-        watch.check(recording)  # first: a stranger on the domain is the likelier cause
-    except ForeignPublisherError as exc:
+        summary = run_scenario(rerun_scenario(), duration=duration, domain_id=domain_id,
+                               timeout=timeout, run_dir=str(out), context=context)
+    except NodeStartError:
+        raise
+    except (RunFailedError, ForeignPublisherError) as exc:
         raise RerunError(str(exc)) from None
-    if any(code != 0 for code in codes.values()):
-        raise RerunError(f'a node failed: exit codes {codes}; logs in {logs}')
-
-    report = compare_commands(recorded, command_series(recording), tolerance)
-    report.update({
-        'recorded_bag': str(bag), 'rerun_bag': str(recording), 'inputs_bag': str(inputs),
-        'inputs_replayed': counts, 'tracker_parameters': params,
-        'lockstep_timeouts': _last_int(logs / 'replay.log', r'lockstep_timeouts=(\d+)'),
-        'lockstep_retries': _last_int(logs / 'replay.log', r'lockstep_retries=(\d+)'),
-        'rerun_commands_published': _last_int(logs / 'tracker.log', r'published (\d+) commands'),
-    })
+    report = {k: v for k, v in summary.items()
+              if k not in ('status', 'kind', 'run_dir', 'bag', 'ros_domain_id', 'parameters',
+                           'units', 'diagnostics')}
     strict_json.dump(report, out / 'rerun.json')
     return report

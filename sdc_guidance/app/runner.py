@@ -33,6 +33,7 @@ starts.
 from __future__ import annotations
 
 import datetime as _dt
+import enum
 import importlib
 import os
 import re
@@ -134,7 +135,15 @@ def parameter_units(node: str) -> dict[str, str]:
 def effective_parameters(node: str, given: Mapping[str, Any]) -> dict[str, Any]:
     """What a node runs with: its declared defaults, overridden by what its parameter file
     gave (``use_sim_time`` and any name the node does not declare stay as given)."""
-    return {**{spec.name: spec.default for spec in _node_specs(node)}, **given}
+    return {**{spec.name: _plain(spec.default) for spec in _node_specs(node)}, **given}
+
+
+def _plain(default: Any) -> Any:
+    """A declared default as JSON: a parameter declared by its type alone (an empty list
+    whose element type rclpy must be told, ``Parameter.Type.STRING_ARRAY``) is ``[]``."""
+    if isinstance(default, enum.Enum):
+        return [] if default.name.endswith('ARRAY') else None
+    return default
 
 
 # ------------------------------------------------------------------ scenario description
@@ -226,8 +235,9 @@ class Scenario:
     topics : callable
         ``topics(launches) -> [topic]`` to record.
     published : callable
-        ``published(counters) -> {topic: messages}``: what the nodes' final counters (by
-        label) say they published on recorded topics; the bag must hold at least that.
+        ``published(counters, prepared) -> {topic: messages}``: what the nodes' final
+        counters (by label) say they published on recorded topics; the bag must hold at
+        least that.
     summarise : callable
         ``summarise(context) -> dict``: the scenario's numbers.
     plot : callable
@@ -242,7 +252,7 @@ class Scenario:
     prepare: Callable[[dict], dict]
     launches: Callable[[float, dict, dict], list]
     topics: Callable[[list], list]
-    published: Callable[[dict], dict]
+    published: Callable[[dict, dict], dict]
     summarise: Callable[[RunContext], dict]
     plot: Callable[[RunContext, dict, str], Any]
 
@@ -274,15 +284,18 @@ def scenario_overrides(scenario: Scenario, sections: Mapping[str, Any],
 
 
 # ------------------------------------------------------------------ the runner
-def run_scenario(kind: str, output_root: str = 'runs', duration: Optional[float] = None,
+def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
+                 duration: Optional[float] = None,
                  overrides: Optional[Mapping[str, Mapping[str, Any]]] = None,
-                 domain_id: Optional[int] = None, timeout: float = 900.0) -> dict:
+                 domain_id: Optional[int] = None, timeout: float = 900.0,
+                 run_dir: Optional[str] = None, context: Optional[Mapping[str, Any]] = None
+                 ) -> dict:
     """Run one demo kind and write its run folder (see the module docstring).
 
     Parameters
     ----------
-    kind : str
-        A key of :data:`SCENARIOS`.
+    kind : str or Scenario
+        A key of :data:`SCENARIOS`, or a scenario of its own (the rerun's).
     output_root : str
         Runs directory; the run goes to ``<output_root>/<stamp>-<kind>``, ``latest`` -> it.
     duration : float, optional
@@ -294,6 +307,11 @@ def run_scenario(kind: str, output_root: str = 'runs', duration: Optional[float]
         ROS domain; default one of the run's own.
     timeout : float
         Wall seconds the run may take.
+    run_dir : str, optional
+        The run folder to use instead of a new one under ``output_root`` (``latest`` is then
+        left alone: the rerun's folder lies inside the run it re-runs).
+    context : dict, optional
+        Given to the scenario's functions with what its ``prepare`` returns.
 
     Returns
     -------
@@ -310,19 +328,24 @@ def run_scenario(kind: str, output_root: str = 'runs', duration: Optional[float]
     from sdc_guidance.app.launcher import (ProcessGroup, RunFailedError, finish_recorded_run,
                                            ros_args, wait_for_file)
 
-    scenario = SCENARIOS[kind]
+    scenario = SCENARIOS[kind] if isinstance(kind, str) else kind
+    kind = scenario.kind
     overrides = {label: dict(values) for label, values in (overrides or {}).items()}
     duration = float(scenario.default_duration if duration is None else duration)
-    prepared = scenario.prepare(overrides)
+    prepared = {**(context or {}), **scenario.prepare(overrides)}
     launches = scenario.launches(duration, overrides, prepared)
     topics = scenario.topics(launches)
-    run_dir = _new_run_dir(output_root, kind)
+    if run_dir is None:
+        run_dir = _new_run_dir(output_root, kind)
+        _point_latest(output_root, run_dir)
+    else:
+        run_dir = os.path.abspath(run_dir)
+        os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
     recorder = NodeLaunch(RECORDER, 'recorder',
                           {'output': bag, 'topics': topics, 'use_sim_time': True})
     for launch in (recorder, *launches):
         write_parameter_file(parameter_file(run_dir, launch.label), launch.params)
-    _point_latest(output_root, run_dir)
     by_label = {launch.label: launch for launch in launches}
     env = None
     try:
@@ -345,9 +368,9 @@ def run_scenario(kind: str, output_root: str = 'runs', duration: Optional[float]
                 watch.deactivate([launch.name for launch in launches if launch.managed])
                 watch.drain()
                 finish_recorded_run(group, bag, lambda: scenario.published(
-                    _by_label(watch.reports, launches)))
+                    _by_label(watch.reports, launches), prepared))
         counters = _by_label(_final_diagnostics(bag, launches), launches)
-        _check_published(bag, scenario.published(counters), run_dir)
+        _check_published(bag, scenario.published(counters, prepared), run_dir)
         context = RunContext(run_dir, bag, by_label,
                              {launch.label: effective_parameters(
                                  launch.node, read_parameter_file(
@@ -464,10 +487,10 @@ def _tracking_launches(duration: float, overrides: dict, prepared: dict) -> list
             NodeLaunch('simulator', 'simulator', sim)]
 
 
-def _lockstep_published(controller: str, state_topics: tuple) -> Callable[[dict], dict]:
+def _lockstep_published(controller: str, state_topics: tuple) -> Callable[[dict, dict], dict]:
     """A lockstep simulator publishes steps + 1 states (the final one too) on each of
     ``state_topics``; the controller its ``commands_sent`` commands."""
-    def published(counters: dict) -> dict:
+    def published(counters: dict, prepared: dict) -> dict:
         steps = counters.get('simulator', {}).get('steps')
         out = {} if steps is None else {'/' + t: int(steps) + 1 for t in state_topics}
         out['/' + CMD_VEL] = _count(counters, controller, 'commands_sent')
@@ -595,7 +618,7 @@ def _formation_topics(launches: list) -> list:
     return formation_topics([launch.label for launch in launches if launch.namespace])
 
 
-def _formation_published(counters: dict) -> dict:
+def _formation_published(counters: dict, prepared: dict) -> dict:
     steps = counters.get('team_simulator', {}).get('steps')
     out = {}
     for label in counters:
@@ -654,7 +677,7 @@ def _self_trigger_launches(duration: float, overrides: dict, prepared: dict) -> 
             NodeLaunch('sampled_plant', 'sampled_plant', plant)]
 
 
-def _self_trigger_published(counters: dict) -> dict:
+def _self_trigger_published(counters: dict, prepared: dict) -> dict:
     return {'/state': _count(counters, 'sampled_plant', 'samples'),
             '/control': _count(counters, 'self_trigger', 'updates')}
 

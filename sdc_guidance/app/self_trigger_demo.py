@@ -10,7 +10,6 @@ No rclpy here: the nodes are other processes.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from typing import Optional
 

@@ -1,7 +1,7 @@
 """`replay` node: play a recorded MCAP bag onto its topics, like ``ros2 bag play``.
 
 Publishes   every played topic as recorded (serialized CDR, byte for byte), ``/clock`` from
-            bag time (``publish_clock``)
+            bag time (``publish_clock``), ``/diagnostics`` (its counters, when playback ends)
 Services    ``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/play_next``, ``~/burst``,
             ``~/seek``, ``~/set_rate``, ``~/is_paused``, ``~/get_rate`` (std_srvs/Trigger; the argument of burst, seek and
             set_rate is the live parameter ``burst.num_messages``, ``seek.time``,
@@ -52,6 +52,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
 from sdc_guidance.bag.player import (NS_PER_S, BagPlayer, PlaybackClock, PlaybackCursor,
@@ -59,7 +60,7 @@ from sdc_guidance.bag.player import (NS_PER_S, BagPlayer, PlaybackClock, Playbac
                                      parse_adapt_entries, parse_count_entries,
                                      parse_remap_entries, read_qos_override_file,
                                      topics_summary)
-from sdc_guidance.nodes.messages import contract_qos
+from sdc_guidance.nodes.messages import contract_qos, make_diagnostics
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
@@ -234,6 +235,9 @@ class ReplayNode(Node):
         self._create_publishers()
         self.clock_pub = self.create_publisher(Clock, _CLOCK, contract_qos()) \
             if p['publish_clock'] else None
+        # the playback's counters (published, lockstep retries and timeouts) once it ends:
+        # a recording of the replay holds them (sdc_guidance.app.rerun reads them there)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._last_clock_ns: Optional[int] = None
 
         self.paused_at_start = p['start_paused']
@@ -625,14 +629,24 @@ class ReplayNode(Node):
                     spin_once(0.0)
         except PlaybackError as exc:
             self.get_logger().error(str(exc))
+        self.publish_diagnostics()
         self._flush()
         for problem in self.player.problems:
             self.get_logger().warning(problem)
         self.get_logger().info(self.shutdown_report())
 
+    def publish_diagnostics(self) -> None:
+        """The counters on /diagnostics."""
+        late = self.counts['lockstep_timeouts']
+        self.diag_pub.publish(make_diagnostics(
+            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: replay', self.get_fully_qualified_name(),
+            (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
+            'played' if late == 0 else f'{late} lockstep timeouts', dict(self.counts)))
+
     def _flush(self) -> None:
         """Let reliable subscribers acknowledge what was sent before the process exits."""
-        for publisher in list(self.publishers_by_source.values()) + [self.clock_pub]:
+        for publisher in list(self.publishers_by_source.values()) + [self.clock_pub,
+                                                                     self.diag_pub]:
             if publisher is not None and publisher.get_subscription_count() > 0:
                 publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
 
