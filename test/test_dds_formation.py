@@ -5,21 +5,23 @@ error by ~40-55 % in its first 3-5 s while the reference law alone cuts it by < 
 (test_formation_control.py, bench/formation_closed_loop.py), so requiring a 25 % cut can fail
 only if the loop is broken.
 """
-import os
 import subprocess
 import sys
 
 import pytest
 
+from demo_runs import demo_run
+from sdc_guidance.app.resources import config_file
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.app.demo import run_formation_demo
 
 
 @pytest.fixture(scope='module')
 def formation_run(tmp_path_factory):
-    root = tmp_path_factory.mktemp('formation')
-    return run_formation_demo(str(root), duration=3.0, mode='cuf', seed=1,
-                              domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    # config/formation_demo.yaml: five agents, CUF, seed 1 (also test_app_runner's run)
+    done = demo_run(tmp_path_factory, '--scenario', config_file('formation_demo.yaml'),
+                    '--duration', '3')
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return done.summary
 
 
 def test_five_agent_processes_close_the_loop_in_lockstep(formation_run):

@@ -1,9 +1,5 @@
 """Observation loss over DDS: simulator and tracker in separate processes, recorded to a bag,
 started from the shipped scenario file (`sdc-guidance demo --scenario ...`)."""
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,21 +11,18 @@ from sdc_guidance.nodes.messages import odometry_pose
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.tracking_law import TrackingLaw
 from sdc_guidance.app.resources import config_file
+from demo_runs import demo_run
 
 DURATION = 100.0
 
 
 @pytest.fixture(scope='module')
 def loss_run(tmp_path_factory, loss_tables):
-    root = tmp_path_factory.mktemp('runs')
-    done = subprocess.run(
-        [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', '--scenario',
-         config_file('demo_observation_loss.yaml'), '--duration', str(DURATION),
-         '--output', str(root), '--domain-id', os.environ['ROS_DOMAIN_ID']],
-        capture_output=True, text=True, timeout=600)
+    # also test_app_runner's observation-loss run (demo_runs.py makes it once)
+    done = demo_run(tmp_path_factory, '--scenario', config_file('demo_observation_loss.yaml'),
+                    '--duration', str(DURATION))
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    latest = root / 'latest'
-    return latest, json.loads((latest / 'summary.json').read_text())
+    return done.root / 'latest', done.summary
 
 
 def test_loss_scenario_runs_and_reports_both_distances(loss_run):

@@ -59,7 +59,9 @@ def test_twenty_recorded_runs_hold_every_published_message(tmp_path):
 
 
 def _recorder_pid(bag: str) -> int | None:
-    """The pid of the recorder process writing ``bag`` (its command line names the bag)."""
+    """The pid of the recorder process writing ``bag`` (its command line names the
+    parameter file of the run folder, which names the bag)."""
+    params = os.path.join(os.path.dirname(bag), 'params', 'recorder.yaml').encode()
     for entry in os.listdir('/proc'):
         if not entry.isdigit():
             continue
@@ -68,7 +70,7 @@ def _recorder_pid(bag: str) -> int | None:
                 argv = f.read().split(b'\0')
         except OSError:
             continue
-        if b'sdc_guidance.nodes.recorder' in argv and f'output:={bag}'.encode() in argv:
+        if b'sdc_guidance.nodes.recorder' in argv and params in argv:
             return int(entry)
     return None
 
@@ -110,13 +112,13 @@ def test_demo_repairs_the_bag_of_a_killed_recorder_and_fails(tmp_path, capsys):
 
 
 def test_cli_demo_failed_run_is_one_line_and_exit_1(monkeypatch, capsys):
-    import sdc_guidance.app.demo
+    import sdc_guidance.app.runner
     from sdc_guidance.app.cli import main
 
     def failing(*args, **kwargs):
         raise RunFailedError('the bag misses published messages (/cmd_vel: 398 of 401)')
 
-    monkeypatch.setattr(sdc_guidance.app.demo, 'run_demo', failing)
+    monkeypatch.setattr(sdc_guidance.app.runner, 'run_scenario', failing)
     assert main(['demo', '--duration', '1']) == 1
     err = capsys.readouterr().err
     assert err == 'error: run failed: the bag misses published messages (/cmd_vel: 398 of ' \

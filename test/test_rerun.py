@@ -81,7 +81,10 @@ def test_rerun_cli_reports_a_changed_parameter_as_divergence(run, tmp_path, caps
     code = cli.main(['rerun', str(run_dir), '--output', str(tmp_path / 'nearest'),
                      '--set', 'interpolation=nearest',
                      '--domain-id', os.environ['ROS_DOMAIN_ID']])
-    report = json.loads(capsys.readouterr().out)
+    out = capsys.readouterr().out.rstrip('\n').split('\n')
+    # the report, then the line naming the re-run's summary and picture
+    report = json.loads('\n'.join(out[:-1]))
+    assert out[-1].startswith('summary: ') and out[-1].endswith('summary.png')
     assert code == 1
     assert report['commands_matched'] == report['commands_recorded'] == 241
     assert report['max_abs_turn_rate_difference'] > 1e-3

@@ -1,6 +1,5 @@
 """wind_guidance node: law selection, table checks, bad input, and the W2 scenario over DDS."""
 import math
-import os
 import subprocess
 import sys
 
@@ -104,17 +103,15 @@ def test_commands_follow_the_w2_table_and_bad_input_never_commands(ros_context):
         peer.destroy_node()
 
 
-def test_w2_scenario_over_dds_reaches_the_goal(tmp_path):
+def test_w2_scenario_over_dds_reaches_the_goal(tmp_path, tmp_path_factory):
     """Simulator (W2 wind), wind_guidance and recorder as three processes, from the shipped
     scenario file; the run ends when the vehicle enters the target disc."""
-    done = subprocess.run(
-        [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', '--scenario',
-         config_file('demo_wind_w2.yaml'), '--output', str(tmp_path),
-         '--domain-id', os.environ['ROS_DOMAIN_ID']],
-        capture_output=True, text=True, timeout=300)
+    from demo_runs import demo_run
+
+    # also test_app_runner's wind run (demo_runs.py makes it once)
+    done = demo_run(tmp_path_factory, '--scenario', config_file('demo_wind_w2.yaml'))
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    import json
-    summary = json.loads((tmp_path / 'latest' / 'summary.json').read_text())
+    summary = done.summary
     assert summary['reached_goal'] and summary['final_distance'] <= 0.1
     # the straight-line distance is 3.16 m; wind 0.5 m/s against 1 m/s air speed
     assert 3.16 / 1.5 < summary['time_to_goal'] < 3.16 / 0.5 + 2 * math.pi
@@ -126,7 +123,7 @@ def test_w2_scenario_over_dds_reaches_the_goal(tmp_path):
     goals = [m for _, _, m in read_messages(bag, ['/goal'])]
     assert len(winds) == summary['odometry_samples'] and len(goals) == 1
     assert all(abs(math.hypot(w.vector.x, w.vector.y) - 0.5) < 1e-12 for w in winds)
-    assert (tmp_path / 'latest' / 'trajectory.png').stat().st_size > 10_000
+    assert (done.run_dir / 'summary.png').stat().st_size > 10_000
     markers = [m for _, _, m in read_messages(bag, ['/wind_guidance/markers'])]
     assert markers and {k.ns for k in markers[0].markers} == {'goal', 'target_set'}
     # `analyze` finds the goal metric in the bag and agrees with the run's summary

@@ -630,7 +630,10 @@ def main(argv=None) -> int:
         # a node refused its parameters: what it said, as a bad argument (exit 2)
         for line in err.fatal:
             print(line, file=sys.stderr)
-        print(f'error: {err}', file=sys.stderr)
+        run_dir = os.path.dirname(os.path.dirname(err.log))
+        print(f'error: {err.label} did not start (exit code {err.code}, log {err.log}); the '
+              f"run is marked failed in {os.path.join(run_dir, 'summary.json')}",
+              file=sys.stderr)
         return 2
     except RunFailedError as err:
         # a failed recorded run is said in one line, never a traceback and never exit 0

@@ -19,11 +19,12 @@ run is summarised and drawn.  :func:`run_scenario` does the rest the same way fo
 5. ``summary.json`` -- the parameters each node ran with (its parameter file over its
    declared defaults) with their units, its final ``/diagnostics`` counters read back from
    the bag, and the scenario's own numbers -- and ``summary.png``;
-6. ``<output>/latest`` pointing at the folder, failed runs included.
+6. ``<output>/latest`` pointing at the folder once the run is complete.
 
 A run that fails leaves ``summary.json`` with ``"status": "failed"`` and the ``"reason"``
-(no picture), and raises: :class:`~sdc_guidance.app.launcher.NodeStartError` if a node
-refused its parameters (its ``[FATAL]`` lines in the message; the CLI exits 2),
+(no picture; ``latest`` keeps pointing at the last complete run), and raises:
+:class:`~sdc_guidance.app.launcher.NodeStartError` if a node refused its parameters (its
+``[FATAL]`` lines in the message; the CLI exits 2),
 :class:`~sdc_guidance.app.launcher.RunFailedError` or
 :class:`~sdc_guidance.app.domain.ForeignPublisherError` otherwise (exit 1).
 
@@ -335,9 +336,9 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
     prepared = {**(context or {}), **scenario.prepare(overrides)}
     launches = scenario.launches(duration, overrides, prepared)
     topics = scenario.topics(launches)
-    if run_dir is None:
+    own_folder = run_dir is None
+    if own_folder:
         run_dir = _new_run_dir(output_root, kind)
-        _point_latest(output_root, run_dir)
     else:
         run_dir = os.path.abspath(run_dir)
         os.makedirs(run_dir, exist_ok=True)
@@ -385,6 +386,9 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
                    'diagnostics': counters}
         strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
         scenario.plot(context, summary, os.path.join(run_dir, 'summary.png'))
+        if own_folder:
+            # only a complete run: `rerun runs/latest`, `summarize runs/latest/bag` need one
+            _point_latest(output_root, run_dir)
         return summary
     except BaseException as exc:
         _mark_failed(run_dir, kind, env, exc)

@@ -1,0 +1,204 @@
+"""The scenario runner: every demo kind leaves the same run folder, named on the last line.
+
+Each kind runs once through `sdc-guidance demo` (short: a few seconds of sim time; the
+formation, observation-loss and wind runs are the ones their own test modules check, shared
+through demo_runs.py).  For each: bag/, logs/ and params/ with one file per node, a
+non-empty summary.png, runs/latest, the last printed line, the parameters each node read and
+the counters of the bag's own /diagnostics in summary.json.  A node that refuses its
+parameters fails the run with its FATAL line and exit code 2.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import pytest
+import yaml
+
+from demo_runs import demo_run
+from sdc_guidance.app.resources import config_file
+from sdc_guidance.bag.reader import read_messages, topic_info
+
+#: kind -> the demo's arguments.  The formation, observation-loss and wind runs are those of
+#: test_dds_formation.py, test_dds_observation_loss.py and test_wind_guidance_node.py.
+RUNS = {
+    'tracking': ('--duration', '3'),
+    'alternating_observation': ('--scenario', config_file('demo_alternating_observation.yaml'),
+                                '--duration', '3'),
+    'observation_loss': ('--scenario', config_file('demo_observation_loss.yaml'),
+                         '--duration', '100.0'),
+    'wind': ('--scenario', config_file('demo_wind_w2.yaml')),
+    'formation': ('--scenario', config_file('formation_demo.yaml'), '--duration', '3'),
+    'self_trigger': ('--scenario', config_file('self_trigger_demo.yaml'), '--duration', '2'),
+}
+KINDS = {'tracking': 'tracking', 'alternating_observation': 'tracking',
+         'observation_loss': 'tracking', 'wind': 'wind', 'formation': 'formation',
+         'self_trigger': 'self_trigger'}
+
+
+@pytest.fixture(scope='module', params=sorted(RUNS))
+def run(request, tmp_path_factory):
+    if request.param == 'observation_loss':
+        request.getfixturevalue('loss_tables')      # solved once per session, not by the run
+    done = demo_run(tmp_path_factory, *RUNS[request.param])
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return request.param, done
+
+
+def _raw_final_diagnostics(bag) -> dict[str, dict[str, str]]:
+    """The last /diagnostics values of each node as recorded (strings, unconverted)."""
+    last = {}
+    for _, _, msg in read_messages(bag, ['/diagnostics']):
+        for status in msg.status:
+            last[status.hardware_id] = {kv.key: kv.value for kv in status.values}
+    return last
+
+
+def _same(value, raw: str) -> bool:
+    """A summary value equals its recorded diagnostic string (numbers as %.6g, NaN -> null)."""
+    if value is None:
+        return raw.lower() in ('nan', 'inf', '-inf')
+    if isinstance(value, bool) or isinstance(value, str):
+        return str(value) == raw
+    return math.isclose(float(raw), value, rel_tol=0, abs_tol=0)
+
+
+def test_the_run_folder_has_the_same_layout_for_every_kind(run):
+    name, done = run
+    run_dir = done.run_dir
+    summary = done.summary
+    assert summary['status'] == 'ok' and summary['kind'] == KINDS[name]
+    assert summary['run_dir'] == str(run_dir)
+    assert {'bag', 'logs', 'params', 'summary.json', 'summary.png'} <= set(os.listdir(run_dir))
+    labels = set(summary['parameters'])
+    assert set(os.listdir(run_dir / 'params')) == {f'{label}.yaml' for label in labels
+                                                   | {'recorder'}}
+    assert {f'{label}.log' for label in labels | {'recorder'}} <= \
+        set(os.listdir(run_dir / 'logs'))
+    png = (run_dir / 'summary.png').read_bytes()
+    assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10_000
+    assert os.readlink(done.root / 'latest') == run_dir.name
+    # the last line names the summary and the picture of this run
+    assert done.stdout.rstrip('\n').split('\n')[-1] == \
+        f"summary: {run_dir / 'summary.json'}, picture: {run_dir / 'summary.png'}"
+
+
+def test_summary_holds_the_parameters_each_node_read_with_units(run):
+    name, done = run
+    summary = done.summary
+    for label, params in summary['parameters'].items():
+        stored = yaml.safe_load((done.run_dir / 'params' / f'{label}.yaml').read_text())
+        given = stored['/**']['ros__parameters']
+        assert {k: params[k] for k in given} == given, label
+    assert set(summary['units']) == set(summary['parameters'])
+    if KINDS[name] == 'tracking':
+        # the issue's lie: summary.json said 0.0 / false while the tracker read 0.5 / true
+        trk = summary['tracker_parameters']
+        assert trk['observation_wait'] == 0.5 and trk['transient_local'] is True
+        assert summary['units']['simulator']['speed'] == 'm/s'
+        assert summary['units']['tracker']['observation_wait'] == 's'
+        assert summary['units']['simulator']['target_noise'] == 'm/sqrt(s)'
+        # a parameter no file gives runs at its declared default, and is listed with it
+        assert 'wind_model' not in yaml.safe_load(
+            (done.run_dir / 'params' / 'simulator.yaml').read_text())['/**']['ros__parameters']
+        assert summary['simulator_parameters']['wind_model'] == 'none'
+        assert summary['tracker_parameters']['autostart'] is True   # ManagedNode's own
+
+
+def test_counters_are_those_of_the_bags_diagnostics(run):
+    name, done = run
+    summary = done.summary
+    bag = summary['bag']
+    raw = _raw_final_diagnostics(bag)
+    counts = {t: info.message_count for t, info in topic_info(bag).items()}
+    node_names = {label: (f'/{label}/formation_agent' if label.startswith('agent')
+                          else f'/{label}') for label in summary['parameters']}
+    for label, reported in summary['diagnostics'].items():
+        recorded = raw[node_names[label]]
+        assert {k for k in reported if not k.startswith('_')} == set(recorded), label
+        for key, text in recorded.items():
+            assert _same(reported[key], text), (label, key, reported[key], text)
+    kind = KINDS[name]
+    if kind == 'tracking':
+        trk = raw['/tracker']
+        assert summary['commands_published'] == int(trk['commands_sent']) == \
+            summary['commands_recorded'] == counts['/cmd_vel']
+        assert summary['command_updates'] == int(trk['command_updates'])
+        assert summary['lockstep_timeouts'] == int(raw['/simulator']['lockstep_timeouts']) == 0
+        # the tracker's final report comes after its last command: it was deactivated
+        assert trk['lifecycle_state'] == 'inactive'
+        assert int(raw['/simulator']['steps']) + 1 == counts['/odom']
+    elif kind == 'wind':
+        assert summary['commands_published'] == int(raw['/wind_guidance']['commands_sent']) \
+            == counts['/cmd_vel']
+    elif kind == 'formation':
+        for label, n in summary['commands_published'].items():
+            assert n == int(raw[f'/{label}/formation_agent']['commands_sent']) == \
+                counts[f'/{label}/cmd_vel']
+    elif kind == 'self_trigger':
+        assert summary['updates_reported'] == int(raw['/self_trigger']['updates']) == \
+            summary['samples'] == counts['/control']
+        assert summary['lockstep_timeouts'] == int(raw['/sampled_plant']['lockstep_timeouts'])
+
+
+def test_a_node_that_refuses_its_parameters_fails_the_run(tmp_path_factory):
+    """The tracker accepts speed = 11 m/s as a number but refuses it against its table:
+    its FATAL line on the terminal, exit code 2, the folder marked failed, no traceback."""
+    done = demo_run(tmp_path_factory, '--duration', '2', '--set', 'tracker.speed=11.0')
+    assert done.returncode == 2, done.stderr[-2000:]
+    err = done.stderr.replace('\r', '\n')
+    assert 'Traceback' not in err
+    fatal = [line for line in err.splitlines() if line.startswith('[FATAL]')]
+    assert len(fatal) == 1 and "parameter 'policy_table'" in fatal[0] and '11' in fatal[0]
+    assert err.rstrip('\n').split('\n')[-1].startswith('error: tracker did not start')
+    (run_dir,) = [p for p in done.root.iterdir()]
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['status'] == 'failed' and summary['failed_node'] == 'tracker'
+    assert summary['exit_code'] == 2 and summary['fatal'] == fatal
+    assert not (run_dir / 'summary.png').exists()
+    assert not (done.root / 'latest').exists()     # latest: complete runs only
+
+
+# ------------------------------------------------------------------ without processes
+def test_scenario_sections_and_set_items_address_the_runs_nodes():
+    import argparse
+
+    from sdc_guidance.app.cli import _overrides
+    from sdc_guidance.app.runner import SCENARIOS, scenario_overrides
+
+    formation = SCENARIOS['formation']
+    nodes = formation.nodes({'team_simulator': {'agents': 3}})
+    assert nodes == {'team_simulator': 'team_simulator', 'agent0': 'formation_agent',
+                     'agent1': 'formation_agent', 'agent2': 'formation_agent'}
+    assert scenario_overrides(formation, {'guidance': {'mode': 'ih'}}, nodes) == \
+        {f'agent{i}': {'mode': 'ih'} for i in range(3)}
+    with pytest.raises(ValueError, match="section 'tracker'"):
+        scenario_overrides(formation, {'tracker': {}}, nodes)
+    args = argparse.Namespace(set=['seed=3', 'agent1.mode=reference'])
+    assert _overrides(args, formation, nodes) == {'team_simulator': {'seed': 3},
+                                                  'agent1': {'mode': 'reference'}}
+    with pytest.raises(ValueError, match="no node 'agent7'"):
+        _overrides(argparse.Namespace(set=['agent7.mode=ih']), formation, nodes)
+    with pytest.raises(ValueError, match='expected'):
+        _overrides(argparse.Namespace(set=['seed']), SCENARIOS['tracking'])
+
+
+def test_parameter_units_come_from_the_declared_descriptions():
+    from sdc_guidance.app.runner import parameter_units
+
+    units = parameter_units('simulator')
+    assert units['speed'] == 'm/s' and units['max_turn_rate'] == 'rad/s'
+    assert units['step'] == 's' and units['vehicle_heading'] == 'rad'
+    assert 'target_model' not in units and 'frame_id' not in units
+    assert parameter_units('self_trigger')['L_m'] == '1/s^2'
+
+
+def test_latest_is_replaced_not_followed(tmp_path):
+    from sdc_guidance.app.runner import _point_latest
+
+    for name in ('a', 'b'):
+        (tmp_path / name).mkdir()
+        _point_latest(str(tmp_path), str(tmp_path / name))
+        assert os.readlink(tmp_path / 'latest') == name
+    assert sorted(os.listdir(tmp_path)) == ['a', 'b', 'latest']
