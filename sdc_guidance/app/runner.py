@@ -45,7 +45,7 @@ from typing import Any, Callable, Mapping, Optional
 import yaml
 
 from sdc_guidance.app import strict_json
-from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, ODOM,
+from sdc_guidance.contract import (CMD_VEL, DIAGNOSTICS, GROUND_TRUTH, ODOM,
                                    RECORDED_FORMATION_AGENT, RECORDED_RUN_SIMULATOR,
                                    RECORDED_RUN_TRACKER, RECORDED_SELF_TRIGGER,
                                    RECORDED_SELF_TRIGGER_PLANT, RECORDED_WIND_GUIDANCE,
@@ -368,8 +368,12 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
             with watch.checking(bag):
                 watch.deactivate([launch.name for launch in launches if launch.managed])
                 watch.drain()
-                finish_recorded_run(group, bag, lambda: scenario.published(
-                    _by_label(watch.reports, launches), prepared))
+                # the recorder is stopped once it holds what the watch saw published, the
+                # /diagnostics too: its executor serves the busy streams first, so the
+                # reports can still be queued when the last command is written
+                finish_recorded_run(group, bag, lambda: {
+                    **scenario.published(_by_label(watch.reports, launches), prepared),
+                    DIAGNOSTICS: watch.diagnostics_seen})
         counters = _by_label(_final_diagnostics(bag, launches), launches)
         _check_published(bag, scenario.published(counters, prepared), run_dir)
         context = RunContext(run_dir, bag, by_label,
