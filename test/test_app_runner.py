@@ -202,3 +202,12 @@ def test_latest_is_replaced_not_followed(tmp_path):
         _point_latest(str(tmp_path), str(tmp_path / name))
         assert os.readlink(tmp_path / 'latest') == name
     assert sorted(os.listdir(tmp_path)) == ['a', 'b', 'latest']
+
+
+def test_diagnostic_values_come_back_as_what_they_were():
+    from sdc_guidance.bag.diagnostics import diagnostic_value
+
+    assert [diagnostic_value(v) for v in ('41', '0.05', '20.3333', 'True', 'False', 'nan',
+                                          'inactive', '/tmp/x.npz')] == \
+        [41, 0.05, 20.3333, True, False, None, 'inactive', '/tmp/x.npz']
+    assert isinstance(diagnostic_value('41'), int)

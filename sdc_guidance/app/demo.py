@@ -7,10 +7,13 @@ keyword interface the tests and benches call.
 """
 from __future__ import annotations
 
-import os
 from typing import Optional
 
+from sdc_guidance.app.domain import isolated_environment
 from sdc_guidance.app.runner import PARAMS_DIR, read_parameter_file, write_parameter_file
+
+__all__ = ['TRACKER_PARAMETERS_FILE', 'isolated_environment', 'run_demo', 'run_formation_demo',
+           'write_node_parameters']
 
 #: Parameters of a run's tracker, in the run directory (ROS 2 parameter file it read).
 TRACKER_PARAMETERS_FILE = f'{PARAMS_DIR}/tracker.yaml'
@@ -18,26 +21,6 @@ TRACKER_PARAMETERS_FILE = f'{PARAMS_DIR}/tracker.yaml'
 # the one parameter-file reader and writer, under the names the rerun and tests use
 _node_parameters = read_parameter_file
 write_node_parameters = write_parameter_file
-
-
-def isolated_environment(domain_id: Optional[int] = None) -> dict:
-    """Environment for a run's processes: a ROS domain of its own, discovery on this machine.
-
-    The domain is ``domain_id``, else the user's ``ROS_DOMAIN_ID``, else one on which no
-    other ROS node is present (:func:`sdc_guidance.app.domain.choose_domain_id`, which looks
-    before the run starts); discovery stays on this machine unless the user chose otherwise.
-    Every run (the scenario runner, rerun) takes its domain from here.
-    """
-    env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('PYTHONUNBUFFERED', '1')
-    from sdc_guidance.app.domain import check_domain_id, choose_domain_id
-
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(check_domain_id(domain_id))
-    elif not env.get('ROS_DOMAIN_ID', '').strip():
-        env['ROS_DOMAIN_ID'] = str(choose_domain_id(env=env))
-    return env
 
 
 def run_demo(output_root: str = 'runs', duration: float = 200.0,

@@ -28,7 +28,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from typing import Optional
 
 __all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
-           'check_domain_id', 'choose_domain_id', 'domain_nodes']
+           'check_domain_id', 'choose_domain_id', 'domain_nodes', 'isolated_environment']
 
 #: Wall time to wait for the participants already on a domain to be discovered, s.  On one
 #: host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) Fast DDS often finds a running node within
@@ -215,6 +215,24 @@ def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = D
                       'to one that no other ROS process uses')
 
 
+def isolated_environment(domain_id: Optional[int] = None) -> dict:
+    """Environment for a run's processes: a ROS domain of its own, discovery on this machine.
+
+    The domain is ``domain_id``, else the user's ``ROS_DOMAIN_ID``, else one on which no
+    other ROS node is present (:func:`sdc_guidance.app.domain.choose_domain_id`, which looks
+    before the run starts); discovery stays on this machine unless the user chose otherwise.
+    Every run (the scenario runner, rerun) takes its domain from here.
+    """
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(check_domain_id(domain_id))
+    elif not env.get('ROS_DOMAIN_ID', '').strip():
+        env['ROS_DOMAIN_ID'] = str(choose_domain_id(env=env))
+    return env
+
+
 class RunWatch:
     """Follows a run on its domain: sim-time progress bar and the recorded topics' publishers.
 
@@ -236,13 +254,15 @@ class RunWatch:
     time; the simulators publish once per simulated second), not from ``/clock``: a
     ``/clock`` subscription would count in the simulators' ``required_subscribers`` start
     handshake, which is meant for the tracker and the recorder only.  The subscription is
-    best effort, so it never slows a reliable publisher down.
+    reliable: :attr:`reports` and :attr:`diagnostics_seen` tell the scenario runner what
+    the recorder must hold before it is stopped, so none may be lost; a reliable keep-last
+    writer does not wait for it, so it never slows a node down.
     """
 
     def __init__(self, env: dict, topics: Sequence[str], duration: float,
                  label: str = 'sim time') -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from tqdm import tqdm
 
         self.topics = sorted({_topic_name(t) for t in topics})
@@ -254,8 +274,11 @@ class RunWatch:
         self.reports: dict[str, dict] = {}
         self.diagnostics_seen = 0
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
-        self._graph.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                             self._on_diagnostics, qos_profile_sensor_data)
+        # reliable: the run's counters are read from here to know when the recorder has
+        # everything; a reliable keep-last writer never blocks, so no node is slowed down
+        self._graph.node.create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.label = label
         # until the first stamp: the nodes are starting (and the simulator waits for them)
         self.bar = tqdm(total=round(self.duration, 3), desc=f'{label} (starting nodes)',
@@ -310,14 +333,16 @@ class RunWatch:
         subprocess.TimeoutExpired
             As ``Popen.wait``.
         """
+        from sdc_guidance.app.launcher import check_started
+
         ours = Counter(_node_of(proc) for _, proc, _ in group.processes)
         deadline = time.monotonic() + timeout
         while process.poll() is None:
             if time.monotonic() > deadline:
                 raise subprocess.TimeoutExpired(process.args, timeout)
-            # a node that failed (at start-up: a bad parameter) ends the run now, not when
-            # the simulator gives up waiting for it
-            group.check_alive()
+            # a node that refused its parameters ends the run now, not when the simulator
+            # gives up waiting for it
+            check_started(group)
             self._graph.spin(0.25)
             self.sample(ours)
         self.sample(ours)

@@ -112,13 +112,12 @@ class ProcessGroup:
         RunFailedError
             A node exited with another error code.
         """
+        check_started(self)
         for label, proc, _ in self.processes:
             code = proc.poll()
             if code not in (None, 0):
-                log = self.log_path(label)
-                if code == EXIT_BAD_PARAMETER:
-                    raise NodeStartError(label, code, log, fatal_lines(log))
-                raise RunFailedError(f'{label} exited with code {code}; see {log}')
+                raise RunFailedError(f'{label} exited with code {code}; see '
+                                     f'{self.log_path(label)}')
 
     def stop(self, grace: float = 10.0, keep: Sequence[str] = ()) -> dict[str, int]:
         """SIGINT every process (last started first) except those labelled in ``keep``,
@@ -147,6 +146,16 @@ class ProcessGroup:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def check_started(group: ProcessGroup) -> None:
+    """Raise :class:`NodeStartError` if a process of ``group`` refused its parameters (exit
+    code 2); other exits are left to whoever stops the run (a dead recorder's bag is
+    repaired there, :func:`finish_recorded_run`)."""
+    for label, proc, _ in group.processes:
+        if proc.poll() == EXIT_BAD_PARAMETER:
+            log = os.path.join(group.log_dir, label + '.log')
+            raise NodeStartError(label, EXIT_BAD_PARAMETER, log, fatal_lines(log))
 
 
 def wait_for_file(path: str, timeout: float, group: Optional[ProcessGroup] = None) -> None:

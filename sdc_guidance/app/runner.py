@@ -8,7 +8,7 @@ run is summarised and drawn.  :func:`run_scenario` does the rest the same way fo
 1. a run folder ``<output>/<stamp>-<kind>/`` with ``params/<label>.yaml`` -- the one
    ROS 2 parameter file each node reads (``--params-file``, nothing on the command line), so
    the folder holds exactly what every node was given;
-2. a ROS domain of the run's own (:func:`sdc_guidance.app.demo.isolated_environment`) and a
+2. a ROS domain of the run's own (:func:`sdc_guidance.app.domain.isolated_environment`) and a
    :class:`~sdc_guidance.app.domain.RunWatch` (progress bar, foreign publishers);
 3. the recorder first (``bag/``), then the nodes (``logs/<label>.log``); the last one ends
    the run;
@@ -39,6 +39,7 @@ import importlib
 import os
 import re
 import subprocess
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Optional
 
@@ -324,8 +325,7 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
     NodeStartError, RunFailedError, ForeignPublisherError, DomainError
         See the module docstring; the folder is marked failed first.
     """
-    from sdc_guidance.app.demo import isolated_environment
-    from sdc_guidance.app.domain import RunWatch
+    from sdc_guidance.app.domain import RunWatch, isolated_environment
     from sdc_guidance.app.launcher import (ProcessGroup, RunFailedError, finish_recorded_run,
                                            ros_args, wait_for_file)
 
@@ -364,9 +364,12 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
             except subprocess.TimeoutExpired:
                 raise RunFailedError(f'the run did not end within {timeout:g} wall s; logs '
                                      f"in {os.path.join(run_dir, 'logs')}") from None
-            group.check_alive()
             with watch.checking(bag):
-                watch.deactivate([launch.name for launch in launches if launch.managed])
+                for name in watch.deactivate([launch.name for launch in launches
+                                              if launch.managed]):
+                    print(f'warning: {name} did not confirm its deactivation; its counters '
+                          'in summary.json are those of its last periodic report',
+                          file=sys.stderr)
                 watch.drain()
                 # the recorder is stopped once it holds what the watch saw published, the
                 # /diagnostics too: its executor serves the busy streams first, so the
