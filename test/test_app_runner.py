@@ -39,7 +39,7 @@ KINDS = {'tracking': 'tracking', 'alternating_observation': 'tracking',
 
 @pytest.fixture(scope='module', params=sorted(RUNS))
 def run(request, tmp_path_factory):
-    if request.param == 'observation_loss':
+    if request.param in ('observation_loss', 'alternating_observation'):
         request.getfixturevalue('loss_tables')      # solved once per session, not by the run
     done = demo_run(tmp_path_factory, *RUNS[request.param])
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]

@@ -193,7 +193,8 @@ def finish_recorded_run(group: ProcessGroup, bag: str,
     """Stop a recorded run so that its bag holds everything that was published.
 
     The other processes are stopped first (last started first), so their publishing is over
-    and their logs name what they sent; ``published()`` then returns those counts by topic.
+    and their reports are final; ``published()`` then returns what they sent, by topic (the
+    scenario runner takes it from the nodes' /diagnostics).
     The recorder is stopped only once its bag lists at least as many (bounded by
     ``timeout``).  A recorder that died is reported and its bag repaired
     (:func:`sdc_guidance.bag.repair.repair_bag`).  Finally the bag is counted.
