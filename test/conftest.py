@@ -41,7 +41,7 @@ def loss_tables():
 # Test modules that start formation_agent processes.  Each agent compiles the numba smoother
 # (or loads it from numba's cache) before its ready signal; compiling it here first means the
 # agents only load it, whichever tests run and in whatever order.
-_STARTS_FORMATION_AGENTS = frozenset({'test_app_runner', 'test_dds_formation', 'test_formation_agent_node',
+_STARTS_FORMATION_AGENTS = frozenset({'test_dds_formation', 'test_formation_agent_node',
                                       'test_lifecycle', 'test_parameters_live'})
 
 

@@ -41,6 +41,10 @@ KINDS = {'tracking': 'tracking', 'alternating_observation': 'tracking',
 def run(request, tmp_path_factory):
     if request.param in ('observation_loss', 'alternating_observation'):
         request.getfixturevalue('loss_tables')      # solved once per session, not by the run
+    if request.param == 'formation':
+        # the agents then load the compiled smoother instead of compiling it (conftest.py)
+        from sdc_guidance.smoothing.path_integral import warm_up
+        warm_up()
     done = demo_run(tmp_path_factory, *RUNS[request.param])
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     return request.param, done
@@ -211,3 +215,22 @@ def test_diagnostic_values_come_back_as_what_they_were():
                                           'inactive', '/tmp/x.npz')] == \
         [41, 0.05, 20.3333, True, False, None, 'inactive', '/tmp/x.npz']
     assert isinstance(diagnostic_value('41'), int)
+
+
+@pytest.mark.parametrize('argv, says', [
+    (['--scenario', 'config/nosuch.yaml'], '--scenario config/nosuch.yaml: No such file'),
+    (['--scenario', '{scenario}', '--set', 'nosuchnode.x=1'], "no node 'nosuchnode'"),
+    (['--set', 'speed'], "--set 'speed': expected [node.]name=value"),
+    (['--scenario', '{other_kind}'], "kind 'juggling' is not one of"),
+    (['--scenario', '{scenario}', '--policy-table', 'builtin:x'], 'a formation run has no tracker'),
+])
+def test_a_bad_demo_argument_is_one_line_exit_2_and_no_run_folder(argv, says, tmp_path, capsys):
+    from sdc_guidance.app import cli
+
+    (tmp_path / 'other.yaml').write_text('kind: juggling\n')
+    argv = [a.format(scenario=config_file('formation_demo.yaml'),
+                     other_kind=str(tmp_path / 'other.yaml')) for a in argv]
+    assert cli.main(['demo', *argv, '--output', str(tmp_path / 'runs')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('error: ') and says in err, err
+    assert not (tmp_path / 'runs').exists()

@@ -194,6 +194,10 @@ def _demo(args: argparse.Namespace) -> int:
         # no domain of its own, or another process published into the run's bag
         print(f'error: {exc}', file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        # the runner stopped the nodes and marked the run folder failed ('interrupted')
+        print('error: interrupted; the run folder is marked failed', file=sys.stderr)
+        return 130
 
 
 #: What a scenario file may hold besides its node sections.
