@@ -17,8 +17,7 @@ from sdc_guidance.policy.defaults import load_default_tracking_table
 from sdc_guidance.policy.table import PolicyTable
 from sdc_guidance.policy.tracking_law import TrackingLaw
 from sdc_guidance.sim import backend as mc_backend
-from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
-                                          ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObservation, ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
 

@@ -12,7 +12,7 @@ and GPN, the Brownian bridge on and off, and several seeds.
 import numpy as np
 import pytest
 
-from sdc_guidance.mca.grid import Axis, Grid
+from sdc_guidance.mca.grid import Grid
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
 from sdc_guidance.policy.table import PolicyTable
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw, load_default_wind_table

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import Optional
 
 import yaml
 
@@ -191,79 +192,117 @@ def _demo(args: argparse.Namespace) -> int:
         # no domain of its own, or another process published into the run's bag
         print(f'error: {exc}', file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        # the runner stopped the nodes and marked the run folder failed ('interrupted')
+        print('error: interrupted; the run folder is marked failed', file=sys.stderr)
+        return 130
+
+
+#: What a scenario file may hold besides its node sections.
+_SCENARIO_KEYS = {'kind', 'duration'}
+#: Kinds as a scenario file may spell them.
+_KIND_ALIASES = {'self-trigger': 'self_trigger', 'observation_loss': 'tracking'}
+
+
+def _load_scenario_file(path: str) -> dict:
+    """A ``--scenario`` file's content; ValueError naming what is wrong with it."""
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+    except OSError as exc:
+        raise ValueError(f'--scenario {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f'--scenario {path}: not YAML ({exc})') from None
+    if not isinstance(data, dict):
+        raise ValueError(f'--scenario {path}: expected a mapping (kind, duration, sections)')
+    return data
+
+
+def _overrides(args: argparse.Namespace, spec, nodes: Optional[dict] = None
+               ) -> dict[str, dict[str, object]]:
+    """``--set [label.]name=value`` as parameters by node label of the run (``spec``: a
+    :class:`sdc_guidance.app.runner.Scenario`), each checked against the declared parameters
+    of the node it targets (:func:`sdc_guidance.app.overrides.check_overrides`); a name
+    without ``label.`` is the scenario's default node's (the simulator).  The one place --set
+    is read.
+
+    Raises
+    ------
+    sdc_guidance.errors.UsageError
+        One line naming the item: no ``=``, a node the run does not have, an unknown
+        parameter (with the closest names), a value of the wrong type or out of range.
+    """
+    from sdc_guidance.app.overrides import check_overrides
+
+    nodes = spec.nodes({}) if nodes is None else nodes
+    checked = check_overrides(args.set or [], nodes, spec.default_node)
+    return {label: values for label, values in checked.items() if values}
 
 
 def _demo_scenario(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.demo import run_demo
+    from sdc_guidance.app.overrides import check_parameter_block
+    from sdc_guidance.app.runner import SCENARIOS, run_scenario, scenario_overrides
 
-    scenario = {}
-    if args.scenario:
-        with open(args.scenario) as f:
-            scenario = yaml.safe_load(f) or {}
-        unknown = set(scenario) - {'kind', 'duration', 'simulator', 'tracker', 'guidance'}
+    try:
+        scenario = _load_scenario_file(args.scenario) if args.scenario else {}
+        kind = _KIND_ALIASES.get(scenario.get('kind', 'tracking'),
+                                 scenario.get('kind', 'tracking'))
+        if kind not in SCENARIOS:
+            raise ValueError(f"--scenario {args.scenario}: kind {scenario['kind']!r} is not one "
+                             f"of {', '.join(sorted(SCENARIOS))}")
+        spec = SCENARIOS[kind]
+        unknown = set(scenario) - _SCENARIO_KEYS - set(spec.sections)
         if unknown:
-            print(f"error: {args.scenario}: unknown key(s) {', '.join(sorted(unknown))}; "
-                  "expected kind, duration, simulator, tracker (or guidance)", file=sys.stderr)
-            return 2
-        if scenario.get('kind', 'tracking') == 'wind':
-            return _wind_demo(args, scenario)
-        if scenario.get('kind') == 'formation':
-            return _formation_demo(args, scenario)
-    overrides = dict(scenario.get('simulator') or {})
-    for item in args.set or []:
-        name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
-    tracker = dict(scenario.get('tracker') or {})
-    if args.policy_table:
-        tracker['policy_table'] = args.policy_table
-    duration = args.duration if args.duration is not None else \
-        float(scenario.get('duration', 200.0))
-    summary = run_demo(args.output, duration, overrides, '', args.domain_id,
-                       tracker_overrides=tracker)
-    shown = {k: summary[k] for k in ('duration_s', 'mean_distance', 'std_distance',
-                                     'min_distance', 'max_distance', 'commands_published',
-                                     'commands_recorded', 'lockstep_timeouts', 'bag')}
-    shown.update({k: summary[k] for k in ('command_updates', 'updates_per_second')
-                  if k in summary})
-    shown['steady'] = summary['steady']
-    if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
-        shown['observation_loss'] = summary['observation_loss']
-    print(strict_json.dumps(shown))
-    print(f"summary: {args.output}/latest/summary.json, picture: {args.output}/latest/summary.png")
+            raise ValueError(f"--scenario {args.scenario}: unknown key(s) "
+                             f"{', '.join(sorted(unknown))}; a {kind} scenario has "
+                             f"{', '.join(sorted(_SCENARIO_KEYS | set(spec.sections)))}")
+        sections = {k: v for k, v in scenario.items() if k in spec.sections}
+        # the nodes of the run (how many formation agents) follow from the file's simulator
+        nodes = spec.nodes({spec.default_node: dict(sections.get('simulator') or {})})
+        source = args.scenario or 'scenario'
+        overrides = {label: check_parameter_block(label, values, nodes, source)
+                     for label, values in scenario_overrides(spec, sections, nodes).items()}
+        for label, values in _overrides(args, spec, nodes).items():
+            overrides.setdefault(label, {}).update(values)
+        if args.policy_table:
+            if kind != 'tracking':
+                raise ValueError(f'--policy-table: a {kind} run has no tracker')
+            overrides.setdefault('tracker', {})['policy_table'] = args.policy_table
+        duration = args.duration
+        if duration is None and 'duration' in scenario:
+            try:
+                duration = arguments.positive_seconds(str(scenario['duration']))
+            except argparse.ArgumentTypeError as exc:
+                raise ValueError(f'--scenario {args.scenario}: duration: {exc}') from None
+        duration = spec.default_duration if duration is None else duration
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    summary = run_scenario(kind, args.output, duration, overrides, args.domain_id)
+    print(strict_json.dumps(_shown(summary)))
+    run_dir = summary['run_dir']
+    print(f"summary: {os.path.join(run_dir, 'summary.json')}, picture: "
+          f"{os.path.join(run_dir, 'summary.png')}")
+    if kind == 'wind' and not summary['reached_goal']:
+        return 1
     return 0
 
 
-def _formation_demo(args: argparse.Namespace, scenario: dict) -> int:
-    """Five formation_agent processes + team_simulator + recorder (config/formation_demo.yaml)."""
-    from sdc_guidance.app.demo import run_formation_demo
-
-    sim = dict(scenario.get('simulator') or {})
-    guidance = dict(scenario.get('guidance') or {})
-    duration = args.duration if args.duration is not None else \
-        float(scenario.get('duration', 20.0))
-    summary = run_formation_demo(args.output, duration, int(sim.get('agents', 5)),
-                                 guidance.get('mode', 'cuf'), int(sim.get('seed', 1)),
-                                 args.domain_id)
-    print(strict_json.dumps(summary))
-    return 0
-
-
-def _wind_demo(args: argparse.Namespace, scenario: dict) -> int:
-    from sdc_guidance.app.wind_demo import run_wind_demo
-
-    overrides = dict(scenario.get('simulator') or {})
-    for item in args.set or []:
-        name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
-    duration = args.duration if args.duration is not None else \
-        float(scenario.get('duration', 30.0))
-    summary = run_wind_demo(args.output, duration, overrides, scenario.get('guidance'),
-                            args.domain_id)
-    print(strict_json.dumps({k: v for k, v in summary.items()
-                            if k not in ('simulator_parameters', 'guidance_parameters')}))
-    print(f'summary: {args.output}/latest/summary.json, picture: '
-          f'{args.output}/latest/trajectory.png')
-    return 0 if summary['reached_goal'] else 1
+def _shown(summary: dict) -> dict:
+    """What the terminal shows of a run's summary: its numbers, not the parameter blocks."""
+    if summary['kind'] == 'tracking':
+        shown = {k: summary[k] for k in ('duration_s', 'mean_distance', 'std_distance',
+                                         'min_distance', 'max_distance', 'commands_published',
+                                         'commands_recorded', 'lockstep_timeouts', 'bag')}
+        shown.update({k: summary[k] for k in ('command_updates', 'updates_per_second')
+                      if k in summary})
+        shown['steady'] = summary['steady']
+        if 'observation_loss' in summary and summary['observation_loss']['lost_fraction'] > 0:
+            shown['observation_loss'] = summary['observation_loss']
+        return shown
+    return {k: v for k, v in summary.items()
+            if k not in ('parameters', 'units', 'diagnostics', 'run_dir', 'status', 'kind')
+            and not k.endswith('_parameters')}
 
 
 def _bad_bag(exc: Exception) -> int:
@@ -338,12 +377,9 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _rerun(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.rerun import RerunError, run_rerun
+    from sdc_guidance.app.rerun import RerunError, rerun_scenario, run_rerun
 
-    overrides = {}
-    for item in args.set or []:
-        name, _, value = item.partition('=')
-        overrides[name] = yaml.safe_load(value)
+    overrides = _overrides(args, rerun_scenario()).get('tracker', {})
     try:
         report = run_rerun(args.run, args.output, args.tracker_params, overrides, args.tolerance,
                            args.domain_id)
@@ -352,6 +388,9 @@ def _rerun(args: argparse.Namespace) -> int:
         return 2
     shown = {k: v for k, v in report.items() if k != 'tracker_parameters'}
     print(strict_json.dumps(shown))
+    run_dir = os.path.dirname(report['rerun_bag'])
+    print(f"summary: {os.path.join(run_dir, 'summary.json')}, picture: "
+          f"{os.path.join(run_dir, 'summary.png')}")
     return 0 if report['within_tolerance'] else 1
 
 
@@ -452,10 +491,13 @@ def build_parser() -> argparse.ArgumentParser:
                       help='wind tables: largest r drawn (default 3 m)')
     plot.set_defaults(func=_plot)
 
-    demo = sub.add_parser('demo', help='simulator + tracker + recorder over DDS, with summary')
+    demo = sub.add_parser('demo', help='a recorded run over DDS (tracking by default; wind, '
+                                       'formation, self-trigger by --scenario), with summary '
+                                       'and picture')
     demo.add_argument('--scenario', type=arguments.existing_file,
-                      help='YAML scenario: duration, simulator and tracker parameters '
-                           '(e.g. config/demo_observation_loss.yaml)')
+                      help='YAML scenario: kind, duration and node sections '
+                           '(e.g. config/demo_observation_loss.yaml, '
+                           'config/self_trigger_demo.yaml)')
     demo.add_argument('--duration', type=arguments.positive_seconds, default=None,
                       help="simulated seconds (default: the scenario's, else 200)")
     demo.add_argument('--output', default='runs', help='runs directory (latest -> newest run)')
@@ -463,8 +505,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="table file or builtin:<name>; default: the scenario's, else the "
                            'shipped continuous-observation table')
     demo.add_argument('--domain-id', type=arguments.domain_id, default=None)
-    demo.add_argument('--set', action='append', metavar='NAME=VALUE',
-                      help='override a simulator parameter, e.g. --set target_model=sinusoidal')
+    demo.add_argument('--set', action='append', metavar='[NODE.]NAME=VALUE',
+                      help='set a parameter of a node of the run (default the simulator), '
+                           'e.g. --set target_model=sinusoidal or --set tracker.interpolation='
+                           'nearest')
     demo.set_defaults(func=_demo)
 
     summ = sub.add_parser('summarize', help='standoff-distance statistics of a tracking bag '
@@ -591,95 +635,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: The nodes whose parameters each demo kind takes from its scenario file: block -> node
-#: module.  ``--set`` reaches the simulator only (the demo functions above route it there);
-#: the formation demo takes no ``--set``.  The scenario runner's specs replace this table.
-_DEMO_NODES = {
-    'tracking': {'simulator': 'simulator', 'tracker': 'tracker'},
-    'wind': {'simulator': 'simulator', 'guidance': 'wind_guidance'},
-    'formation': {'simulator': 'team_simulator', 'guidance': 'formation_agent'},
-}
-
-
-def _read_scenario(path: str) -> dict:
-    """The scenario file ``path``, its keys, kind, duration and node-parameter blocks checked
-    (:class:`UsageError` naming the file and the entry)."""
-    from sdc_guidance.app.overrides import check_parameter_block
-    from sdc_guidance.errors import UsageError
-
-    try:
-        with open(path) as f:
-            scenario = yaml.safe_load(f)
-    except yaml.YAMLError as exc:
-        raise UsageError(f'{path}: not a YAML file ({" ".join(str(exc).split())})') from None
-    scenario = {} if scenario is None else scenario
-    if not isinstance(scenario, dict):
-        raise UsageError(f'{path}: a scenario maps kind, duration and node blocks to values, '
-                         f'got {type(scenario).__name__}')
-    kind = scenario.get('kind', 'tracking')
-    if kind not in _DEMO_NODES:
-        raise UsageError(f"{path}: kind: must be one of {', '.join(_DEMO_NODES)}, got {kind!r}")
-    nodes = _DEMO_NODES[kind]
-    unknown = set(scenario) - {'kind', 'duration', *nodes}
-    if unknown:
-        raise UsageError(f"{path}: unknown key(s) {', '.join(sorted(map(str, unknown)))}; a "
-                         f"{kind} scenario has kind, duration, {', '.join(nodes)}")
-    if 'duration' in scenario:
-        try:
-            arguments.positive_seconds(str(scenario['duration']))
-        except argparse.ArgumentTypeError as exc:
-            raise UsageError(f'{path}: duration: {exc}') from None
-    for label in nodes:
-        check_parameter_block(label, scenario.get(label), nodes, path)
-    return scenario
-
-
-def _checked_set(items: list, nodes: dict, default: str) -> list:
-    """``--set`` items checked against the parameters of ``nodes``, rewritten with their
-    values converted (``speed=12`` -> ``speed=12.0``, a float as the node declares it)."""
-    from sdc_guidance.app.launcher import parameter_value
-    from sdc_guidance.app.overrides import check_overrides
-
-    checked = check_overrides(items, nodes, default)
-    return [f'{name}={parameter_value(value)}' for values in checked.values()
-            for name, value in values.items()]
-
-
-def _check_before_start(args: argparse.Namespace) -> None:
-    """Check what ``demo`` and ``rerun`` pass to their nodes before any run folder or node
-    exists: the scenario file and the ``--set`` items (:class:`UsageError`)."""
-    from sdc_guidance.errors import UsageError
-
-    if args.command == 'demo':
-        kind = _read_scenario(args.scenario).get('kind', 'tracking') if args.scenario else \
-            'tracking'
-        if args.set and kind == 'formation':
-            raise UsageError('--set: the formation demo takes its parameters from the scenario '
-                             'file only')
-        if args.set:
-            args.set = _checked_set(args.set, {'simulator': _DEMO_NODES[kind]['simulator']},
-                                    'simulator')
-    elif args.command == 'rerun' and args.set:
-        args.set = _checked_set(args.set, {'tracker': 'tracker'}, 'tracker')
-
-
 def main(argv=None) -> int:
     """``sdc-guidance`` with ``argv`` (default: the command line); returns the exit code.
 
     A bad input (:class:`~sdc_guidance.errors.UsageError`: an argument, a ``--set`` value, a
     scenario entry, a bag or table file) is one line on stderr and exit code 2, checked before
-    anything starts where it can be; a failed run is one line and exit code 1.  Any other
-    exception is a bug and keeps its traceback.
+    anything starts where it can be; a node refusing its parameters at start-up is its FATAL
+    line and exit code 2; a failed run is one line and exit code 1.  Any other exception is a
+    bug and keeps its traceback.
     """
-    from sdc_guidance.app.launcher import RunFailedError
+    from sdc_guidance.app.launcher import NodeStartError, RunFailedError
     from sdc_guidance.errors import UsageError
 
     try:
         args = build_parser().parse_args(argv)
-        _check_before_start(args)
         return args.func(args)
     except UsageError as err:
         print(f'error: {err}', file=sys.stderr)
+        return 2
+    except NodeStartError as err:
+        # a node refused its parameters: what it said, as a bad argument (exit 2)
+        for line in err.fatal:
+            print(line, file=sys.stderr)
+        run_dir = os.path.dirname(os.path.dirname(err.log))
+        print(f'error: {err.label} did not start (exit code {err.code}, log {err.log}); the '
+              f"run is marked failed in {os.path.join(run_dir, 'summary.json')}",
+              file=sys.stderr)
         return 2
     except RunFailedError as err:
         # a failed recorded run is said in one line, never a traceback and never exit 0

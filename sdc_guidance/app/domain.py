@@ -22,6 +22,7 @@ import contextlib
 import os
 import subprocess
 import sys
+import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Optional
@@ -31,7 +32,7 @@ from sdc_guidance.nodes.spin import spin_until
 from sdc_guidance.stamps import stamp_to_seconds
 
 __all__ = ['DISCOVERY_WAIT_S', 'DomainError', 'ForeignPublisherError', 'RunWatch',
-           'check_domain_id', 'choose_domain_id', 'domain_nodes']
+           'check_domain_id', 'choose_domain_id', 'domain_nodes', 'isolated_environment']
 
 #: Wall time to wait for the participants already on a domain to be discovered, s.  On one
 #: host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) Fast DDS often finds a running node within
@@ -207,6 +208,24 @@ def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = D
                       'to one that no other ROS process uses')
 
 
+def isolated_environment(domain_id: Optional[int] = None) -> dict:
+    """Environment for a run's processes: a ROS domain of its own, discovery on this machine.
+
+    The domain is ``domain_id``, else the user's ``ROS_DOMAIN_ID``, else one on which no
+    other ROS node is present (:func:`sdc_guidance.app.domain.choose_domain_id`, which looks
+    before the run starts); discovery stays on this machine unless the user chose otherwise.
+    Every run (the scenario runner, rerun) takes its domain from here.
+    """
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(check_domain_id(domain_id))
+    elif not env.get('ROS_DOMAIN_ID', '').strip():
+        env['ROS_DOMAIN_ID'] = str(choose_domain_id(env=env))
+    return env
+
+
 class RunWatch:
     """Follows a run on its domain: sim-time progress bar and the recorded topics' publishers.
 
@@ -228,22 +247,31 @@ class RunWatch:
     time; the simulators publish once per simulated second), not from ``/clock``: a
     ``/clock`` subscription would count in the simulators' ``required_subscribers`` start
     handshake, which is meant for the tracker and the recorder only.  The subscription is
-    best effort, so it never slows a reliable publisher down.
+    reliable: :attr:`reports` and :attr:`diagnostics_seen` tell the scenario runner what
+    the recorder must hold before it is stopped, so none may be lost; a reliable keep-last
+    writer does not wait for it, so it never slows a node down.
     """
 
     def __init__(self, env: dict, topics: Sequence[str], duration: float,
                  label: str = 'sim time') -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from tqdm import tqdm
 
         self.topics = sorted({_topic_name(t) for t in topics})
         self.duration = float(duration)
         self.foreign: dict[str, set[str]] = {}
         self.sim_time = 0.0
+        #: the last /diagnostics values seen of each node (hardware_id) and how many arrays
+        #: were seen: what the recorder must hold at least before it is stopped
+        self.reports: dict[str, dict] = {}
+        self.diagnostics_seen = 0
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
-        self._graph.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                             self._on_diagnostics, qos_profile_sensor_data)
+        # reliable: the run's counters are read from here to know when the recorder has
+        # everything; a reliable keep-last writer never blocks, so no node is slowed down
+        self._graph.node.create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.label = label
         # until the first stamp: the nodes are starting (and the simulator waits for them)
         self.bar = tqdm(total=round(self.duration, 3), desc=f'{label} (starting nodes)',
@@ -252,6 +280,11 @@ class RunWatch:
                                    '[{elapsed}<{remaining}]')
 
     def _on_diagnostics(self, msg) -> None:
+        from sdc_guidance.bag.diagnostics import status_values
+
+        self.diagnostics_seen += 1
+        for status in msg.status:
+            self.reports[status.hardware_id] = status_values(status)
         stamp = stamp_to_seconds(msg.header.stamp)
         if stamp > self.sim_time:
             if self.sim_time == 0.0:
@@ -293,11 +326,16 @@ class RunWatch:
         subprocess.TimeoutExpired
             As ``Popen.wait``.
         """
+        from sdc_guidance.app.launcher import check_started
+
         ours = Counter(_node_of(proc) for _, proc, _ in group.processes)
 
         def ended() -> bool:
             if process.poll() is not None:
                 return True
+            # a node that refused its parameters ends the run now, not when the simulator
+            # gives up waiting for it
+            check_started(group)
             self.sample(ours)
             return False
 
@@ -305,6 +343,49 @@ class RunWatch:
             raise subprocess.TimeoutExpired(process.args, timeout)
         self.sample(ours)
         return process.returncode
+
+    def deactivate(self, nodes: Sequence[str], timeout: float = 10.0) -> list[str]:
+        """Deactivate the lifecycle nodes ``nodes`` (fully qualified names), as
+        ``ros2 lifecycle set NODE deactivate`` does, and wait for their answers.
+
+        A managed sdc_guidance node publishes its /diagnostics on deactivation, so its final
+        counters (commands sent, updates, inputs dropped) reach the bag after its last
+        command, which its periodic report on the stopped sim time would not.
+
+        Returns
+        -------
+        list of str
+            The nodes that did not confirm within ``timeout`` wall seconds.
+        """
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        deadline = time.monotonic() + timeout
+        pending = {}
+        for name in nodes:
+            client = self._graph.node.create_client(ChangeState, f'{name}/change_state')
+            if spin_until(self._graph.spin, client.service_is_ready,
+                          deadline - time.monotonic(), poll=0.05):
+                pending[name] = client.call_async(ChangeState.Request(
+                    transition=Transition(id=Transition.TRANSITION_DEACTIVATE)))
+        spin_until(self._graph.spin, lambda: all(f.done() for f in pending.values()),
+                   deadline - time.monotonic(), poll=0.05)
+        return [name for name in nodes
+                if name not in pending or not pending[name].done()
+                or not pending[name].result().success]
+
+    def drain(self, quiet: float = 0.3, timeout: float = 5.0) -> None:
+        """Handle the /diagnostics still in flight: spin until none came for ``quiet``
+        wall seconds (at most ``timeout``)."""
+        seen = [-1]
+
+        def quiet_for_a_while() -> bool:
+            if seen[0] == self.diagnostics_seen:
+                return True
+            seen[0] = self.diagnostics_seen
+            return False
+
+        spin_until(self._graph.spin, quiet_for_a_while, timeout, poll=quiet)
 
     def close(self) -> None:
         self.bar.close()

@@ -53,6 +53,38 @@ def parameter_value(value: Any) -> str:
     return text.strip()
 
 
+class NodeStartError(RunFailedError):
+    """A node of a run refused to start (a bad parameter: exit code 2).
+
+    Attributes
+    ----------
+    label : str
+        The node's label in the run (its log is ``logs/<label>.log``).
+    code : int
+        Its exit code.
+    fatal : list of str
+        The ``[FATAL]`` lines of its log: what it refused.
+    """
+
+    def __init__(self, label: str, code: int, log: str, fatal: list[str]) -> None:
+        self.label, self.code, self.log, self.fatal = label, code, log, fatal
+        reason = '; '.join(fatal) if fatal else f'exited with code {code}'
+        super().__init__(f'{label} did not start: {reason} (log {log})')
+
+
+#: Exit code of a node that refused its parameters (sdc_guidance.nodes.runner).
+EXIT_BAD_PARAMETER = 2
+
+
+def fatal_lines(log: str) -> list[str]:
+    """The ``[FATAL]`` lines a node printed into its log ``log`` (none if unreadable)."""
+    try:
+        with open(log, errors='replace') as f:
+            return [line.strip() for line in f if '[FATAL]' in line]
+    except OSError:
+        return []
+
+
 @dataclass
 class ProcessGroup:
     """Node processes sharing one environment (ROS domain, discovery range)."""
@@ -71,12 +103,21 @@ class ProcessGroup:
         return proc
 
     def check_alive(self) -> None:
-        """Raise if any process has already exited with an error."""
+        """Raise if any process has already exited with an error.
+
+        Raises
+        ------
+        NodeStartError
+            A node exited with code 2: it refused a parameter (its FATAL lines say which).
+        RunFailedError
+            A node exited with another error code.
+        """
+        check_started(self)
         for label, proc, _ in self.processes:
             code = proc.poll()
             if code not in (None, 0):
-                raise RuntimeError(f'{label} exited with code {code}; see '
-                                   f'{os.path.join(self.log_dir, label + ".log")}')
+                raise RunFailedError(f'{label} exited with code {code}; see '
+                                     f'{self.log_path(label)}')
 
     def stop(self, grace: float = 10.0, keep: Sequence[str] = ()) -> dict[str, int]:
         """SIGINT every process (last started first) except those labelled in ``keep``,
@@ -105,6 +146,16 @@ class ProcessGroup:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def check_started(group: ProcessGroup) -> None:
+    """Raise :class:`NodeStartError` if a process of ``group`` refused its parameters (exit
+    code 2); other exits are left to whoever stops the run (a dead recorder's bag is
+    repaired there, :func:`finish_recorded_run`)."""
+    for label, proc, _ in group.processes:
+        if proc.poll() == EXIT_BAD_PARAMETER:
+            log = os.path.join(group.log_dir, label + '.log')
+            raise NodeStartError(label, EXIT_BAD_PARAMETER, log, fatal_lines(log))
 
 
 def wait_for_file(path: str, timeout: float, group: Optional[ProcessGroup] = None) -> None:
@@ -145,7 +196,8 @@ def finish_recorded_run(group: ProcessGroup, bag: str,
     """Stop a recorded run so that its bag holds everything that was published.
 
     The other processes are stopped first (last started first), so their publishing is over
-    and their logs name what they sent; ``published()`` then returns those counts by topic.
+    and their reports are final; ``published()`` then returns what they sent, by topic (the
+    scenario runner takes it from the nodes' /diagnostics).
     The recorder is stopped only once its bag lists at least as many (bounded by
     ``timeout``).  A recorder that died is reported and its bag repaired
     (:func:`sdc_guidance.bag.repair.repair_bag`).  Finally the bag is counted.
