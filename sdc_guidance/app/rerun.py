@@ -37,6 +37,7 @@ from sdc_guidance.bag.checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION, ODOM,
                                    RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
 from sdc_guidance.errors import RerunError  # noqa: F401 (re-exported)
+from sdc_guidance.stamps import ns_to_seconds, stamp_to_ns
 
 __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
            'find_recorded_run', 'prepare_inputs', 'run_rerun']
@@ -47,7 +48,6 @@ INPUT_TOPICS = (CLOCK, GROUND_TRUTH, OBSERVATION, ODOM)
 TRACKER_PARAMETERS_FILE = 'params/tracker.yaml'
 #: The name of that file in run folders written before the scenario runner.
 _OLD_TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
-NS_PER_S = 1_000_000_000
 
 
 def _absolute(topic: str) -> str:
@@ -198,9 +198,9 @@ def command_series(bag: str | os.PathLike[str], topic: str = CMD_VEL
     for _, _, msg in read_messages(bag, [_absolute(topic)]):
         if not hasattr(msg, 'header'):
             raise RerunError(f'{bag}: {topic} is not stamped (Twist), commands cannot be matched')
-        stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+        stamp = stamp_to_ns(msg.header.stamp)
         if stamp in commands:
-            raise RerunError(f'{bag}: two {topic} commands stamped {stamp * 1e-9:.9f} s')
+            raise RerunError(f'{bag}: two {topic} commands stamped {ns_to_seconds(stamp):.9f} s')
         commands[stamp] = (float(msg.twist.linear.x), float(msg.twist.angular.z))
     return commands
 
@@ -256,8 +256,8 @@ def compare_commands(recorded: dict[int, tuple[float, float]],
         'rms_speed_difference': rms_speed,
         'tolerance': float(tolerance),
         'diverging_commands': len(diverged),
-        'first_divergence_stamp_s': None if first is None else first * 1e-9,
-        'first_divergence_s': None if first is None else (first - start) * 1e-9,
+        'first_divergence_stamp_s': None if first is None else ns_to_seconds(first),
+        'first_divergence_s': None if first is None else ns_to_seconds(first - start),
         'identical': not missing and not extra and max_turn == 0.0 and max_speed == 0.0,
         'within_tolerance': first is None and not extra,
     }
@@ -324,10 +324,10 @@ def plot_rerun(recorded: dict[int, tuple[float, float]], rerun: dict[int, tuple[
     fig, (ax, ax_diff) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for series, style, label in ((recorded, 'k-', 'recorded'), (rerun, 'r--', 're-run')):
         stamps = sorted(series)
-        ax.plot([(s - start) * 1e-9 for s in stamps], [series[s][1] for s in stamps], style,
+        ax.plot([ns_to_seconds(s - start) for s in stamps], [series[s][1] for s in stamps], style,
                 lw=1.0, label=label)
     matched = sorted(set(recorded) & set(rerun))
-    ax_diff.plot([(s - start) * 1e-9 for s in matched],
+    ax_diff.plot([ns_to_seconds(s - start) for s in matched],
                  [rerun[s][1] - recorded[s][1] for s in matched], 'b.', ms=2)
     ax.set_ylabel('turn rate [rad/s]')
     ax.legend(loc='best')
@@ -414,7 +414,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     inputs = out / 'inputs'
     counts = prepare_inputs(bag, inputs)
     recorded = command_series(bag)
-    duration = (max(recorded) - min(recorded)) * 1e-9 if recorded else 0.0
+    duration = ns_to_seconds(max(recorded) - min(recorded)) if recorded else 0.0
     context = {'tracker_parameters': params, 'inputs': str(inputs), 'inputs_replayed': counts,
                'recorded': recorded, 'recorded_bag': bag, 'tolerance': tolerance}
     try:

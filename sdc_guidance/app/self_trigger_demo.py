@@ -16,12 +16,12 @@ from typing import Optional
 import numpy as np
 
 from sdc_guidance.trigger.examples import example, make_plant
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.solver import InterExecutionRule
 
 __all__ = ['SampledRun', 'plot_sampled_run', 'replay_run', 'run_self_trigger_demo',
            'sampled_run_from_bag']
 
-_NS = 1_000_000_000
 
 
 @dataclass
@@ -51,12 +51,12 @@ class SampledRun:
     @property
     def tau(self) -> np.ndarray:
         """Scheduled inter-execution times tau_i, s."""
-        return (self.next_ns - self.stamp_ns) * 1e-9
+        return ns_to_seconds(self.next_ns - self.stamp_ns)
 
     def summary(self) -> dict:
         """Update counts and tau statistics; ``tau_time_average`` is the seed's mean(tau_i)
         (time average of the tau in force, see SimResult.time_averaged_tau)."""
-        t = self.stamp_ns * 1e-9
+        t = ns_to_seconds(self.stamp_ns)
         hold = np.minimum(self.tau, self.duration - t)
         return {'samples': int(t.size), 'duration_s': self.duration,
                 'updates_per_second': t.size / self.duration,
@@ -82,13 +82,13 @@ def replay_run(system: str = 'cart', duration: float = 10.0, step: float = 1e-3,
     """The run the nodes produce with these parameters (their defaults), computed in-process."""
     ex, tau_rule = _rule(system, rule, placement)
     plant = make_plant(ex, step, seed, initial_norm)
-    end = int(round(duration * 1e9))
+    end = seconds_to_ns(duration)
     stamps, states, controls, nexts = [], [], [], []
     while True:
         x = plant.state
         u = ex.feedback(x)
         tau = min(tau_rule.tau_scalar(math.hypot(*[float(v) for v in x])), max_interval)
-        nxt = plant.time_ns + max(1, int(round(tau * 1e9)))
+        nxt = plant.time_ns + max(1, seconds_to_ns(tau))
         stamps.append(plant.time_ns), states.append(x), controls.append(u), nexts.append(nxt)
         plant.hold([float(v) for v in u])
         plant.advance_to(min(nxt, end))
@@ -107,9 +107,9 @@ def sampled_run_from_bag(bag: str, duration: float, namespace: str = '') -> Samp
     for topic, _, msg in read_messages(bag, [f'{ns}/state', f'{ns}/control',
                                              f'{ns}/self_trigger/next_update']):
         if topic.endswith('next_update'):
-            schedules.append(msg.sec * _NS + msg.nanosec)
+            schedules.append(stamp_to_ns(msg))
             continue
-        stamp = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+        stamp = stamp_to_ns(msg.header.stamp)
         if topic.endswith('/state'):
             states[stamp] = list(msg.position)
         else:

@@ -9,6 +9,7 @@ import numpy as np
 
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.contract import CMD_VEL, ODOM
+from sdc_guidance.stamps import stamp_to_seconds
 
 
 def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
@@ -30,7 +31,7 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
 def _trajectory(bag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t, x, y = [], [], []
     for _, _, msg in read_messages(bag, ['/' + ODOM]):
-        t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+        t.append(stamp_to_seconds(msg.header.stamp))
         x.append(msg.pose.pose.position.x)
         y.append(msg.pose.pose.position.y)
     return np.array(t), np.array(x), np.array(y)
