@@ -21,9 +21,13 @@ __all__ = [
     'ParameterError', 'BagInputError', 'PlaybackError', 'CampaignConfigError',
     'PolicyTableError', 'RecorderConfigError',
     'MessageDefinitionNotFoundError', 'SchedulerConnectionError', 'RunFailedError',
-    'DomainError', 'ForeignPublisherError', 'RerunError', 'ConvergenceError',
-    'ImproperProblemError',
+    'NodeStartError', 'DomainError', 'ForeignPublisherError', 'RerunError', 'ConvergenceError',
+    'ImproperProblemError', 'USAGE_EXIT_CODE',
 ]
+
+#: Exit code of a bad input: the ``sdc-guidance`` command on a :class:`UsageError`, and a node
+#: that refuses its parameters at start-up.
+USAGE_EXIT_CODE = 2
 
 
 class SdcGuidanceError(Exception):
@@ -74,6 +78,27 @@ class SchedulerConnectionError(SdcGuidanceError, ConnectionError):
 class RunFailedError(SdcGuidanceError, RuntimeError):
     """A recorded run failed: a node exited with an error, or the bag misses messages that
     were published (the message says which and where the logs are)."""
+
+
+class NodeStartError(RunFailedError):
+    """A node of a run refused to start (a bad parameter: :data:`USAGE_EXIT_CODE`).
+
+    Attributes
+    ----------
+    label : str
+        The node's label in the run (its log is ``logs/<label>.log``).
+    code : int
+        Its exit code.
+    log : str
+        Its log file.
+    fatal : list of str
+        The ``[FATAL]`` lines of its log: what it refused.
+    """
+
+    def __init__(self, label: str, code: int, log: str, fatal: list) -> None:
+        self.label, self.code, self.log, self.fatal = label, code, log, fatal
+        reason = '; '.join(fatal) if fatal else f'exited with code {code}'
+        super().__init__(f'{label} did not start: {reason} (log {log})')
 
 
 class DomainError(SdcGuidanceError, RuntimeError):

@@ -3,6 +3,8 @@ and its own table cache (so built-in tables are solved by the code under test)."
 import atexit
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 
 import pytest
@@ -10,9 +12,29 @@ import pytest
 # one colcon build per session, shared by the packaging test files
 from packaging_helpers import colcon_install  # noqa: F401
 
+#: Domains of test sessions, apart from the demos' own choice (1-101, app/domain.py).
+TEST_DOMAINS = range(120, 220)
+
+
+def _free_test_domain() -> int:
+    """A domain of TEST_DOMAINS on which no ROS node is seen (app/domain.choose_domain_id, in
+    a subprocess so that this process creates no DDS participant before the tests do): other
+    test sessions and ROS processes on this host may be on any domain."""
+    start = os.getpid() % len(TEST_DOMAINS)
+    candidates = [TEST_DOMAINS[(start + 7 * k) % len(TEST_DOMAINS)] for k in range(8)]
+    code = ('import sys; from sdc_guidance.app.domain import choose_domain_id; '
+            f'print(choose_domain_id({candidates!r}, log=lambda line: None))')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120, env={**os.environ,
+                                              'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    if result.returncode != 0:
+        raise RuntimeError('no free ROS domain for the test session: ' + result.stderr[-500:])
+    return int(result.stdout.split()[-1])
+
+
 # Set before any test imports rclpy: rmw reads these when a context is created.
-os.environ['ROS_DOMAIN_ID'] = str(120 + os.getpid() % 100)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['ROS_DOMAIN_ID'] = str(_free_test_domain())
 # Node subprocesses inherit it: a tracker asked for a built-in table finds the session's copy.
 os.environ['XDG_CACHE_HOME'] = tempfile.mkdtemp(prefix='sdc-test-cache-')
 atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)

@@ -19,6 +19,7 @@ import yaml
 from demo_runs import demo_run
 from sdc_guidance.app.resources import config_file
 from sdc_guidance.bag.reader import read_messages, topic_info
+from sdc_guidance.errors import UsageError
 
 #: kind -> the demo's arguments.  The formation, observation-loss and wind runs are those of
 #: test_dds_formation.py, test_dds_observation_loss.py and test_wind_guidance_node.py.
@@ -182,9 +183,9 @@ def test_scenario_sections_and_set_items_address_the_runs_nodes():
     args = argparse.Namespace(set=['seed=3', 'agent1.mode=reference'])
     assert _overrides(args, formation, nodes) == {'team_simulator': {'seed': 3},
                                                   'agent1': {'mode': 'reference'}}
-    with pytest.raises(ValueError, match="no node 'agent7'"):
+    with pytest.raises(UsageError, match="agent7"):
         _overrides(argparse.Namespace(set=['agent7.mode=ih']), formation, nodes)
-    with pytest.raises(ValueError, match='expected'):
+    with pytest.raises(UsageError, match='expected'):
         _overrides(argparse.Namespace(set=['seed']), SCENARIOS['tracking'])
 
 
@@ -218,17 +219,20 @@ def test_diagnostic_values_come_back_as_what_they_were():
 
 
 @pytest.mark.parametrize('argv, says', [
-    (['--scenario', 'config/nosuch.yaml'], '--scenario config/nosuch.yaml: No such file'),
-    (['--scenario', '{scenario}', '--set', 'nosuchnode.x=1'], "no node 'nosuchnode'"),
-    (['--set', 'speed'], "--set 'speed': expected [node.]name=value"),
+    (['--scenario', 'config/nosuch.yaml'], "--scenario: 'config/nosuch.yaml' does not exist"),
+    (['--scenario', '{scenario}', '--set', 'nosuchnode.x=1'], 'nosuchnode'),
+    (['--set', 'speed'], '--set speed: expected NODE.NAME=VALUE'),
     (['--scenario', '{other_kind}'], "kind 'juggling' is not one of"),
-    (['--scenario', '{scenario}', '--policy-table', 'builtin:x'], 'a formation run has no tracker'),
+    (['--scenario', '{scenario}', '--policy-table', '{table}'], 'a formation run has no tracker'),
 ])
 def test_a_bad_demo_argument_is_one_line_exit_2_and_no_run_folder(argv, says, tmp_path, capsys):
     from sdc_guidance.app import cli
 
     (tmp_path / 'other.yaml').write_text('kind: juggling\n')
+    from sdc_guidance.policy.defaults import default_tracking_table_path
+
     argv = [a.format(scenario=config_file('formation_demo.yaml'),
+                     table=default_tracking_table_path(),
                      other_kind=str(tmp_path / 'other.yaml')) for a in argv]
     assert cli.main(['demo', *argv, '--output', str(tmp_path / 'runs')]) == 2
     err = capsys.readouterr().err

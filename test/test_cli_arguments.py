@@ -60,7 +60,7 @@ def test_demo_arguments(capsys, runs, args, named):
 
 @pytest.mark.parametrize('content, named', [
     ({'duration': 10.0, 'simulatr': {}}, ['unknown key(s) simulatr']),
-    ({'kind': 'cart'}, ["kind: must be one of", "got 'cart'"]),
+    ({'kind': 'cart'}, ["kind 'cart' is not one of formation, self_trigger, tracking, wind"]),
     ({'duration': -1.0}, ['duration: must be a finite number of seconds > 0']),
     ({'tracker': {'sped': 12.0}}, ["tracker.sped: no parameter 'sped' on tracker; did you mean "
                                    "'speed'?"]),
@@ -71,17 +71,17 @@ def test_demo_arguments(capsys, runs, args, named):
     ({'kind': 'formation', 'guidance': {'mode': 'best'}}, ["guidance.mode: parameter 'mode'"]),
     ({'simulator': [1, 2]}, ['simulator must map parameter names to values']),
     ('duration: [1,\n', ['not a YAML file']),
-    ('- a list\n', ['a scenario maps kind']),
+    ('- a list\n', ['a scenario maps kind', 'got list']),
 ])
 def test_demo_scenario_files(capsys, runs, tmp_path, content, named):
     path = scenario(tmp_path, content)
     refused(capsys, ['demo', '--output', str(runs), '--scenario', path], path, *named)
 
 
-def test_the_formation_demo_takes_no_set(capsys, runs):
+def test_a_formation_set_reaches_the_agents_it_names(capsys, runs):
     refused(capsys, ['demo', '--output', str(runs), '--scenario',
-                     config_file('formation_demo.yaml'), '--set', 'seed=2'],
-            '--set: the formation demo takes its parameters from the scenario file')
+                     config_file('formation_demo.yaml'), '--set', 'agent1.mode=best'],
+            "--set agent1.mode=best: parameter 'mode' must be one of")
 
 
 @pytest.mark.parametrize('argv, named', [
@@ -110,19 +110,26 @@ def test_other_commands(capsys, argv, named):
     refused(capsys, argv, *named)
 
 
-def test_a_good_set_reaches_the_demo_with_its_type(monkeypatch):
+def test_a_good_set_reaches_the_demo_with_its_type():
     """An int for a float parameter passes and becomes a float (the node would refuse 12)."""
-    seen = {}
-    monkeypatch.setattr(cli, '_demo', lambda args: seen.setdefault('set', args.set) and 0)
-    assert cli.main(['demo', '--set', 'speed=12', '--set', 'target_model=sinusoidal',
-                     '--set', "frame_id='1'"]) == 0
-    assert seen['set'] == ['speed=12.0', 'target_model=sinusoidal', "frame_id='1'"]
+    args = cli.build_parser().parse_args(['demo', '--set', 'speed=12', '--set',
+                                          'target_model=sinusoidal', '--set', "frame_id='1'",
+                                          '--set', 'tracker.interpolation=nearest'])
+    kind, overrides, duration = cli._plan_demo(args)
+    assert (kind, duration) == ('tracking', 200.0)
+    assert overrides == {'simulator': {'speed': 12.0, 'target_model': 'sinusoidal',
+                                       'frame_id': '1'},
+                         'tracker': {'interpolation': 'nearest'}}
+    assert isinstance(overrides['simulator']['speed'], float)
 
 
 def test_the_shipped_scenarios_pass_the_checks():
-    for name in ('demo_observation_loss.yaml', 'demo_alternating_observation.yaml',
-                 'demo_wind_w2.yaml', 'formation_demo.yaml'):
-        assert cli._read_scenario(config_file(name))
+    for name, kind in (('demo_observation_loss.yaml', 'tracking'),
+                       ('demo_alternating_observation.yaml', 'tracking'),
+                       ('demo_wind_w2.yaml', 'wind'), ('formation_demo.yaml', 'formation'),
+                       ('self_trigger_demo.yaml', 'self_trigger')):
+        args = cli.build_parser().parse_args(['demo', '--scenario', config_file(name)])
+        assert cli._plan_demo(args)[0] == kind
 
 
 def test_a_usage_error_inside_a_command_is_one_line(capsys, monkeypatch):

@@ -49,8 +49,9 @@ def test_the_old_import_path_gives_the_class_of_errors(module, name, base):
 def test_every_class_of_the_module_is_listed_and_derives_from_the_base():
     classes = {name for name, obj in vars(errors).items()
                if inspect.isclass(obj) and issubclass(obj, BaseException)}
-    assert classes == set(errors.__all__)
-    assert classes == {name for _, name, _ in OLD} | {'SdcGuidanceError', 'UsageError'}
+    assert classes == set(errors.__all__) - {'USAGE_EXIT_CODE'}
+    assert classes == {name for _, name, _ in OLD} | {'SdcGuidanceError', 'UsageError',
+                                                      'NodeStartError'}
     for name in classes:
         assert issubclass(getattr(errors, name), errors.SdcGuidanceError)
 

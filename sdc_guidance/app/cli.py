@@ -205,16 +205,21 @@ _KIND_ALIASES = {'self-trigger': 'self_trigger', 'observation_loss': 'tracking'}
 
 
 def _load_scenario_file(path: str) -> dict:
-    """A ``--scenario`` file's content; ValueError naming what is wrong with it."""
+    """A ``--scenario`` file's content (:class:`UsageError` naming what is wrong with it)."""
+    from sdc_guidance.errors import UsageError
+
     try:
         with open(path) as f:
-            data = yaml.safe_load(f) or {}
+            data = yaml.safe_load(f)
     except OSError as exc:
-        raise ValueError(f'--scenario {path}: {exc.strerror}') from None
+        raise UsageError(f'--scenario {path}: {exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise ValueError(f'--scenario {path}: not YAML ({exc})') from None
+        raise UsageError(f'--scenario {path}: not a YAML file ({" ".join(str(exc).split())})'
+                         ) from None
+    data = {} if data is None else data
     if not isinstance(data, dict):
-        raise ValueError(f'--scenario {path}: expected a mapping (kind, duration, sections)')
+        raise UsageError(f'--scenario {path}: a scenario maps kind, duration and node sections '
+                         f'to values, got {type(data).__name__}')
     return data
 
 
@@ -239,45 +244,66 @@ def _overrides(args: argparse.Namespace, spec, nodes: Optional[dict] = None
     return {label: values for label, values in checked.items() if values}
 
 
-def _demo_scenario(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.overrides import check_parameter_block
-    from sdc_guidance.app.runner import SCENARIOS, run_scenario, scenario_overrides
+def _plan_demo(args: argparse.Namespace) -> tuple[str, dict[str, dict], float]:
+    """What ``demo`` will run, every input checked before anything starts: the kind, the
+    parameters by node label (scenario sections, then ``--set``, then ``--policy-table``, each
+    checked against the declared parameters of the node it reaches) and the duration, s.
 
+    Raises
+    ------
+    sdc_guidance.errors.UsageError
+        One line naming the file and entry or the argument.
+    """
+    from sdc_guidance.app.overrides import check_parameter_block
+    from sdc_guidance.app.runner import SCENARIOS, scenario_overrides
+    from sdc_guidance.errors import UsageError
+
+    source = args.scenario or 'scenario'
+    scenario = _load_scenario_file(args.scenario) if args.scenario else {}
+    kind = _KIND_ALIASES.get(scenario.get('kind', 'tracking'), scenario.get('kind', 'tracking'))
+    if kind not in SCENARIOS:
+        raise UsageError(f"--scenario {source}: kind {scenario['kind']!r} is not one of "
+                         f"{', '.join(sorted(SCENARIOS))}")
+    spec = SCENARIOS[kind]
+    unknown = set(scenario) - _SCENARIO_KEYS - set(spec.sections)
+    if unknown:
+        raise UsageError(f"--scenario {source}: unknown key(s) "
+                         f"{', '.join(sorted(map(str, unknown)))}; a {kind} scenario has "
+                         f"{', '.join(sorted(_SCENARIO_KEYS | set(spec.sections)))}")
+    # each section checked as the file names it (guidance.mode, not agent3.mode)
+    executables = spec.nodes({})
+    sections = {}
+    for section, values in scenario.items():
+        if section in spec.sections:
+            target = spec.sections[section]
+            executable = target[1:] if target.startswith('*') else executables[target]
+            sections[section] = check_parameter_block(section, values, {section: executable},
+                                                      source)
+    # the nodes of the run (how many formation agents) follow from the file's simulator
+    nodes = spec.nodes({spec.default_node: dict(sections.get('simulator') or {})})
     try:
-        scenario = _load_scenario_file(args.scenario) if args.scenario else {}
-        kind = _KIND_ALIASES.get(scenario.get('kind', 'tracking'),
-                                 scenario.get('kind', 'tracking'))
-        if kind not in SCENARIOS:
-            raise ValueError(f"--scenario {args.scenario}: kind {scenario['kind']!r} is not one "
-                             f"of {', '.join(sorted(SCENARIOS))}")
-        spec = SCENARIOS[kind]
-        unknown = set(scenario) - _SCENARIO_KEYS - set(spec.sections)
-        if unknown:
-            raise ValueError(f"--scenario {args.scenario}: unknown key(s) "
-                             f"{', '.join(sorted(unknown))}; a {kind} scenario has "
-                             f"{', '.join(sorted(_SCENARIO_KEYS | set(spec.sections)))}")
-        sections = {k: v for k, v in scenario.items() if k in spec.sections}
-        # the nodes of the run (how many formation agents) follow from the file's simulator
-        nodes = spec.nodes({spec.default_node: dict(sections.get('simulator') or {})})
-        source = args.scenario or 'scenario'
-        overrides = {label: check_parameter_block(label, values, nodes, source)
-                     for label, values in scenario_overrides(spec, sections, nodes).items()}
-        for label, values in _overrides(args, spec, nodes).items():
-            overrides.setdefault(label, {}).update(values)
-        if args.policy_table:
-            if kind != 'tracking':
-                raise ValueError(f'--policy-table: a {kind} run has no tracker')
-            overrides.setdefault('tracker', {})['policy_table'] = args.policy_table
-        duration = args.duration
-        if duration is None and 'duration' in scenario:
-            try:
-                duration = arguments.positive_seconds(str(scenario['duration']))
-            except argparse.ArgumentTypeError as exc:
-                raise ValueError(f'--scenario {args.scenario}: duration: {exc}') from None
-        duration = spec.default_duration if duration is None else duration
+        overrides = scenario_overrides(spec, sections, nodes)
     except ValueError as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 2
+        raise UsageError(f'--scenario {source}: {exc}') from None
+    for label, values in _overrides(args, spec, nodes).items():
+        overrides.setdefault(label, {}).update(values)
+    if args.policy_table:
+        if kind != 'tracking':
+            raise UsageError(f'--policy-table: a {kind} run has no tracker')
+        overrides.setdefault('tracker', {})['policy_table'] = args.policy_table
+    duration = args.duration
+    if duration is None and 'duration' in scenario:
+        try:
+            duration = arguments.positive_seconds(str(scenario['duration']))
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f'--scenario {source}: duration: {exc}') from None
+    return kind, overrides, spec.default_duration if duration is None else duration
+
+
+def _demo_scenario(args: argparse.Namespace) -> int:
+    from sdc_guidance.app.runner import run_scenario
+
+    kind, overrides, duration = _plan_demo(args)
     summary = run_scenario(kind, args.output, duration, overrides, args.domain_id)
     print(strict_json.dumps(_shown(summary)))
     run_dir = summary['run_dir']

@@ -16,7 +16,8 @@ from typing import Any, Callable, Optional, Sequence
 
 import yaml
 
-from sdc_guidance.errors import RunFailedError  # noqa: F401 (re-exported)
+from sdc_guidance.errors import (NodeStartError, RunFailedError,  # noqa: F401 (re-exported)
+                                 USAGE_EXIT_CODE)
 from sdc_guidance.nodes.spin import spin_until
 
 
@@ -51,29 +52,6 @@ def parameter_value(value: Any) -> str:
     if text.endswith('\n...\n'):       # the document end marker after a plain scalar
         text = text[:-len('\n...\n')]
     return text.strip()
-
-
-class NodeStartError(RunFailedError):
-    """A node of a run refused to start (a bad parameter: exit code 2).
-
-    Attributes
-    ----------
-    label : str
-        The node's label in the run (its log is ``logs/<label>.log``).
-    code : int
-        Its exit code.
-    fatal : list of str
-        The ``[FATAL]`` lines of its log: what it refused.
-    """
-
-    def __init__(self, label: str, code: int, log: str, fatal: list[str]) -> None:
-        self.label, self.code, self.log, self.fatal = label, code, log, fatal
-        reason = '; '.join(fatal) if fatal else f'exited with code {code}'
-        super().__init__(f'{label} did not start: {reason} (log {log})')
-
-
-#: Exit code of a node that refused its parameters (sdc_guidance.nodes.runner).
-EXIT_BAD_PARAMETER = 2
 
 
 def fatal_lines(log: str) -> list[str]:
@@ -153,9 +131,9 @@ def check_started(group: ProcessGroup) -> None:
     code 2); other exits are left to whoever stops the run (a dead recorder's bag is
     repaired there, :func:`finish_recorded_run`)."""
     for label, proc, _ in group.processes:
-        if proc.poll() == EXIT_BAD_PARAMETER:
+        if proc.poll() == USAGE_EXIT_CODE:
             log = os.path.join(group.log_dir, label + '.log')
-            raise NodeStartError(label, EXIT_BAD_PARAMETER, log, fatal_lines(log))
+            raise NodeStartError(label, USAGE_EXIT_CODE, log, fatal_lines(log))
 
 
 def wait_for_file(path: str, timeout: float, group: Optional[ProcessGroup] = None) -> None:

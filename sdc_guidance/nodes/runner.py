@@ -11,10 +11,11 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
+from sdc_guidance.errors import USAGE_EXIT_CODE
 from sdc_guidance.nodes.parameters import ParameterError
 
 #: Exit code of a node stopped at start-up by an invalid parameter.
-EXIT_BAD_PARAMETER = 2
+EXIT_BAD_PARAMETER = USAGE_EXIT_CODE
 
 
 def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,
