@@ -15,7 +15,8 @@ once per campaign, not per chunk.  On a shared machine one measurement varies by
 figure is the best of its repetitions -- the time the work needs when it gets its core.
 Each timing covers the whole campaign but its plots (a fixed, serial ~0.5 s of matplotlib in
 the client, the same for every engine): expansion, table lookup, every chunk, storing them,
-and the aggregate.  The three aggregates must be equal bit for bit.  Printed: wall time, runs/s in total and per
+and the aggregate.  The three aggregates must be equal bit for bit.  Printed: wall time, runs/s in
+total and per
 worker, the 2-worker speed-up over 1 worker (target >= 1.7x), the 1-worker time against
 inline (target within 10 %), and the per-task overhead two ways: (T_1 worker - T_inline) /
 chunks, and the round trip of empty tasks on the same cluster (the scheduler's own cost).

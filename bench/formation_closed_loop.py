@@ -1,4 +1,4 @@
-"""Closed-loop Monte Carlo of the five-agent pentagon (seed §6.5, Figs. 6.4–6.7, 6.9).
+"""Closed-loop Monte Carlo of the five-agent pentagon (dissertation §6.5, Figs. 6.4–6.7, 6.9).
 
     python bench/formation_closed_loop.py [--runs 20] [--out DIR]
 
@@ -11,7 +11,7 @@
   against the linearised noise-spread bound of sdc_guidance.models.team_linear).
 * Morph (Fig. 6.9): from a settled pentagon (exact vertices, aligned headings, 1 m/s as in
   Fig. 6.6) to the line δ_mn = 5|m − n| at t = 0, CUF for 60 s, with the reference control
-  dropped as the seed does (noisy and noise-free truth) and, for contrast, kept.
+  dropped as the dissertation does (noisy and noise-free truth) and, for contrast, kept.
 
 Writes formation_closed_loop.json (merged: a subset of --stages updates its keys only) and, when
 every stage ran, formation_closed_loop.png (error vs time).

@@ -3,7 +3,7 @@
 
     python bench/formation_control.py [--solves 100] [--reference-solves 5] [--out DIR]
 
-Issue 5 (seed ch. 6): one agent's control with M = 4 neighbours, IH (Algorithm 2, T = 10 s)
+Issue 5 (dissertation ch. 6): one agent's control with M = 4 neighbours, IH (Algorithm 2, T = 10 s)
 ≤ 10 ms and CUF (Algorithm 1, all ten horizons) ≤ 40 ms, median of ≥ 100 solves, ≥ 15× faster
 than the filterpy reference implementation of the same smoother measured in this run.
 

@@ -3,7 +3,7 @@ fixed-speed problem, slice θ = θ_1 = 0.
 
     python bench/formation_mca_compare.py [--out DIR]
 
-Grid and controls at the seed's steps: Δx, Δy ∈ [−10, 10] m with 20 points (step 1.05),
+Grid and controls at the dissertation's steps: Δx, Δy ∈ [−10, 10] m with 20 points (step 1.05),
 θ, θ_1 with 8 points of step 0.078 rad around 0, ω and ω_1 each on 15 values of step 0.85
 (225 pairs) — 25,600 cells.  v = v_1 = 1 m/s, δ = 5 m, cost (6.17), β = 0.5, λ = 100,
 σ_θ = 0.1, Q = 100 I.  The smoother (IH, T = 10 s) is evaluated on the same 400 slice cells.
@@ -33,7 +33,7 @@ SPEED = 1.0
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--control-step', type=float, default=0.85,
-                    help='MCA control step, rad/s (seed 0.85; at the seed\'s R = λ/σ² every '
+                    help='MCA control step, rad/s (dissertation 0.85; at the dissertation\'s R = λ/σ² every '
                          'interior optimum then rounds to 0, so also try 0.05)')
     ap.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results'))
     a = ap.parse_args()
@@ -99,7 +99,8 @@ def main():
         ok = np.isfinite(m)
         m, k = m[ok], k[ok]
         nz = np.abs(m) > 0
-        # the smoother's control rounded to the MCA's control step (the seed's centre column)
+        # the smoother's control rounded to the MCA's control step (the dissertation's centre
+        # column)
         rounded = a.control_step * np.round(k / a.control_step)
         return {'correlation': float(np.corrcoef(m, k)[0, 1]) if m.std() > 0 else None,
                 'sign_agreement_where_mca_nonzero': float(np.mean(np.sign(m[nz]) == np.sign(k[nz])))

@@ -1,4 +1,4 @@
-"""MPC baseline for the formation cost (seed §6.5, Fig. 6.8): CasADi + IPOPT vs the smoother.
+"""MPC baseline for the formation cost (dissertation §6.5, Fig. 6.8): CasADi + IPOPT vs the smoother.
 
     pip install -r requirements-bench.txt      # casadi (bench only: an ~90 MB wheel)
     python bench/formation_mpc.py [--duration 10] [--seed 1]

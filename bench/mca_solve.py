@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark the tracking MCA solve: coarse-to-fine policy iteration against value iteration.
 
-Builds the shipped-resolution tracking chain (seed §4.3.2, epsilon = 0; 161 x 128 cells,
+Builds the shipped-resolution tracking chain (dissertation §4.3.2, epsilon = 0; 161 x 128 cells,
 21 controls) and times
 
 (a) the fast solver, ``solve_problem(problem, coarse_levels=2)`` (best of ``--repeats``), and

@@ -1,7 +1,8 @@
-"""Cost of computing one inter-execution time tau_i(|x_i|) (seed Theorems 7.4.1, 7.4.2).
+"""Cost of computing one inter-execution time tau_i(|x_i|) (the dissertation's Theorems 7.4.1, 7.4.2).
 
 A self-triggered loop computes tau_i at every sample, so that must cost far less than the
-shortest tau_i it produces (the seed's Fig. 7.1 reports a minimum of 3.78e-4 s).  Measured in
+shortest tau_i it produces (the dissertation's Fig. 7.1 reports a minimum of 3.78e-4 s).  Measured
+in
 one run, on the same |x_i| (uniform in [0, 10], the range of the §7.5 runs), for the linear
 example's constants:
 
@@ -13,7 +14,7 @@ example's constants:
   non-identity alpha_v / lambda_c.
 
 Prints microseconds per sample, the ratio to the baseline, the worst relative difference and the
-cost as a fraction of the seed's shortest tau.  Exits non-zero if the scalar path exceeds
+cost as a fraction of the dissertation's shortest tau.  Exits non-zero if the scalar path exceeds
 20 us per sample or differs from the baseline by more than 1e-9.
 
 Usage: ``python bench/trigger_tau.py [--samples 20000] [--json out.json]``
@@ -128,7 +129,7 @@ def main(argv=None) -> int:
               f"us/sample; brentq baseline {t_base:.1f} us/sample (scalar is "
               f"{t_base / t_scalar:.0f}x faster, vectorised {t_base / t_vector:.0f}x); "
               f"vectorised bisection {t_bisect:.2f} us/sample; max |rel diff| {err:.1e}; "
-              f"scalar cost = {100 * t_scalar * 1e-6 / SEED_MIN_TAU:.2f} % of the seed's "
+              f"scalar cost = {100 * t_scalar * 1e-6 / SEED_MIN_TAU:.2f} % of the dissertation's "
               f"shortest tau ({SEED_MIN_TAU:g} s)")
         ok &= t_scalar <= BUDGET_US and err <= TOLERANCE
     if args.json:

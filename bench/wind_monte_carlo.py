@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Closed-loop Monte Carlo of the wind-guidance laws (seed Figs. 5.5, 5.11-5.13) and its speed.
+"""Closed-loop Monte Carlo of the wind-guidance laws (dissertation Figs. 5.5, 5.11-5.13) and its speed.
 
 Sections (each prints its numbers; pictures go to ``--output``, default ``runs/wind``):
 
@@ -7,7 +7,7 @@ Sections (each prints its numbers; pictures go to ``--output``, default ``runs/w
    r in [0.5, 3] m, every run flown to the target, vectorised over runs; vehicle-steps per
    second (best of 3).  Fails below ``--min-steps-per-second`` (1e6).
 2. ``fig55``: P(hit within 10 s) from (r, phi) = (1, 0) against sigma_W, each sigma_W with
-   its own optimal policy at the seed grid; ``--runs`` (2000) runs per value -> fig5_5.png.
+   its own optimal policy at the dissertation's grid; ``--runs`` (2000) runs per value -> fig5_5.png.
 3. ``w1``: stochastic policy against OPP (sigma_W = 0.1) from the Fig. 5.11 scenario state and
    others: mean, std and standard error of the hitting time, first-pass fraction;
    fig5_3.png (T_DV level sets), fig5_11_w1.png (trajectories) and fig5_12.png (E and std
@@ -150,7 +150,7 @@ def chain_maps(params, policies: dict, gamma_slices=None):
 
 
 def w1(args, w1_law) -> dict:
-    print(f'W1, sigma_W = 0.1: stochastic policy (seed grid) against OPP, {args.runs} runs each')
+    print(f'W1, sigma_W = 0.1: stochastic policy (dissertation grid) against OPP, {args.runs} runs each')
     wind = WindW1Parameters()
     laws = {'stochastic': w1_law, 'OPP': AnalyticWindLaw('opp')}
     rows = compare(args, laws, wind, W1_STATES)
@@ -160,7 +160,7 @@ def w1(args, w1_law) -> dict:
     first = shown['stochastic'].first_pass.mean()
     print(f'  first pass of the stochastic policy in the Fig. 5.11 scenario: '
           f"{rows[0]['stochastic']['first_pass']:.1%} of {args.runs} runs ({first:.1%} of the 500 "
-          f'drawn); the seed reports {SEED_FIRST_PASS:.1%} for its unstated initial state')
+          f'drawn); the dissertation reports {SEED_FIRST_PASS:.1%} for its unstated initial state')
     png1 = plot_trajectories(shown, os.path.join(args.output, 'fig5_11_w1.png'),
                              title=f'W1 sigma_W = 0.1 from (r, phi) = {scenario}')
     png0 = plot_min_time(os.path.join(args.output, 'fig5_3.png'))

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Benchmark the wind-guidance solves (seed ch. 5) against plain value iteration.
+"""Benchmark the wind-guidance solves (dissertation ch. 5) against plain value iteration.
 
-For W1 (sigma_W = 0.1, seed grid 246 x 252) and W2 (seed grid 50 x 78 x 52), 21 controls each,
+For W1 (sigma_W = 0.1, the dissertation's grid 246 x 252) and W2 (the dissertation's grid 50 x 78 x 52), 21 controls each,
 it times
 
 (a) the fast solver: proper policy iteration, coarse to fine
@@ -68,7 +68,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def parameters(model: str, w2_controls: int = 0):
-    """The seed's case of ``model`` at the seed grid (the shipped tables' parameters), for W2
+    """The dissertation's case of ``model`` at the dissertation's grid (the shipped tables' parameters), for W2
     optionally with another control-set size."""
     if model == 'w1':
         return WindW1Parameters()

@@ -1,4 +1,4 @@
-# `sdc-guidance demo --scenario config/demo_alternating_observation.yaml` (seed Fig. 4.10)
+# `sdc-guidance demo --scenario config/demo_alternating_observation.yaml` (dissertation Fig. 4.10)
 # Target on a sinusoidal path at 4 m/s, seen for 10 s then lost for 5 s, over and over; the
 # tracker anticipates loss with the 0.01/0.1 table, as in the seed.
 duration: 200.0

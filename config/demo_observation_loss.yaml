@@ -1,4 +1,4 @@
-# `sdc-guidance demo --scenario config/demo_observation_loss.yaml` (seed §4.4)
+# `sdc-guidance demo --scenario config/demo_observation_loss.yaml` (dissertation §4.4)
 # Brownian target lost at rate lambda_12 and found at rate lambda_21; the tracker uses the
 # built-in table that anticipates exactly this loss process (solved and cached on first use).
 duration: 300.0

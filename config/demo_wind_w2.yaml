@@ -1,4 +1,4 @@
-# `sdc-guidance demo --scenario config/demo_wind_w2.yaml` (seed ch. 5, model W2)
+# `sdc-guidance demo --scenario config/demo_wind_w2.yaml` (dissertation ch. 5, model W2)
 # A Dubins vehicle (1 m/s, rho_min = 1 m) flies to the goal disc (delta = 0.1 m) in wind of
 # speed 0.5 m/s whose direction diffuses; wind_guidance uses the shipped W2 policy table.
 kind: wind

@@ -1,4 +1,4 @@
-# formation_agent defaults (seed §6.5).  Per agent set neighbours and nominal_distances, e.g.
+# formation_agent defaults (dissertation §6.5).  Per agent set neighbours and nominal_distances, e.g.
 #   ros2 run sdc_guidance formation_agent --ros-args -r __ns:=/agent0 \
 #     -p "neighbours:=[agent1,agent2,agent3,agent4]" -p "nominal_distances:=[5.0,8.09,8.09,5.0]"
 /**:

@@ -1,4 +1,4 @@
-# team_simulator defaults: five noisy unicycles agent0 … agent4 (seed §6.5, Fig. 6.4)
+# team_simulator defaults: five noisy unicycles agent0 … agent4 (dissertation §6.5, Fig. 6.4)
 /**:
   ros__parameters:
     agents: 5

@@ -3,7 +3,7 @@
 /**:
   ros__parameters:
     system: cart                 # cart (eq. 7.52) | linear (Tabuada's system, §7.5.1)
-    sigma: -1.0                  # -1 = the seed's (linear 0.1, cart 0.4)
+    sigma: -1.0                  # -1 = the dissertation's (linear 0.1, cart 0.4)
     sigma_x: -1.0                # linear only; -1 = 0.1
     initial_state: [0.0]         # x(0); one value = random direction of norm initial_norm
     initial_norm: 5.0            # |x(0)|

@@ -1,5 +1,5 @@
 # ROS 2 parameter file for `ros2 run sdc_guidance self_trigger --ros-args --params-file ...`
-# Self-triggered sample-and-hold feedback of seed ch. 7 (see README, "Self-triggered sampling").
+# Self-triggered sample-and-hold feedback of the dissertation's ch. 7 (see README, "Self-triggered sampling").
 /**:
   ros__parameters:
     system: cart                 # cart (eq. 7.52) | linear (Tabuada's system, §7.5.1)

@@ -2,7 +2,7 @@
 /**:
   ros__parameters:
     policy_table: ''             # .npz file; '' = shipped table; builtin:observation_loss_0.01_0.1 or _0.05_0.5
-    interpolation: linear        # linear | nearest (seed §3.4)
+    interpolation: linear        # linear | nearest (dissertation §3.4)
     speed: 10.0                  # m/s, must match the table
     nominal_distance: 50.0       # m, must match the table
     max_turn_rate: 1.0           # rad/s, must match the table
@@ -14,7 +14,7 @@
     diagnostics_period: 1.0      # s
     tau_clock: stamps            # tau = odom stamp - sighting stamp; 'node' = node clock at arrival
     lost_after: 0.5              # s; diagnostics call the target lost past this age
-    update_rule: every_sample    # or self_triggered: recompute only at the seed's §3.4 times
-    trigger_tolerance: 100.0     # m^2 per s added to k in (3.21); 0 = the seed's rule as printed
+    update_rule: every_sample    # or self_triggered: recompute only at the dissertation's §3.4 times
+    trigger_tolerance: 100.0     # m^2 per s added to k in (3.21); 0 = the dissertation's rule as printed
     max_update_interval: 1.0     # s; self_triggered: longest hold
     observation_wait: 0.0        # s of wall time to hold odometry for its step's observation (lockstep sims: 0.5)

@@ -1,5 +1,5 @@
 # `sdc-guidance solve tracking-loss --config config/tracking_loss_0.05_0.5.yaml`
-# Tracking under observation loss, seed §4.3.1 / §4.3.3 (SI units).  This is the built-in table
+# Tracking under observation loss, the dissertation's §4.3.1 / §4.3.3 (SI units).  This is the built-in table
 # 'builtin:observation_loss_0.05_0.5' of the tracker node.
 problem: tracking-loss
 parameters:

@@ -1,5 +1,5 @@
 # `sdc-guidance solve tracking --config config/tracking_solve.yaml`
-# Continuous-observation tracking problem, seed §4.3.2 (SI units).
+# Continuous-observation tracking problem, the dissertation's §4.3.2 (SI units).
 problem: tracking
 parameters:
   speed: 10.0             # v, m/s
@@ -13,7 +13,7 @@ parameters:
   n_phi: 128
   n_controls: 21
 solver:
-  method: policy_iteration   # or value_iteration (the seed's method, much slower)
+  method: policy_iteration   # or value_iteration (the dissertation's method, much slower)
   tolerance: 1.0e-6          # max |T V - V|
   coarse_levels: 2
 output: tracking_eps0.npz

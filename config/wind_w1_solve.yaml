@@ -1,5 +1,5 @@
 # `sdc-guidance solve wind-w1 --config config/wind_w1_solve.yaml`
-# Dubins vehicle to a target disc in Brownian wind, model W1 (seed §5.3.2, Fig. 5.4a). SI units.
+# Dubins vehicle to a target disc in Brownian wind, model W1 (dissertation §5.3.2, Fig. 5.4a). SI units.
 problem: wind-w1
 parameters:
   speed: 1.0              # v, m/s (airspeed)

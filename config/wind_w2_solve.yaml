@@ -1,5 +1,5 @@
 # `sdc-guidance solve wind-w2 --config config/wind_w2_solve.yaml`
-# Wind of known speed whose direction diffuses, model W2 (seed §5.4.2, Fig. 5.9). SI units.
+# Wind of known speed whose direction diffuses, model W2 (dissertation §5.4.2, Fig. 5.9). SI units.
 problem: wind-w2
 parameters:
   speed: 1.0                 # v, m/s (airspeed)

@@ -1,4 +1,4 @@
-"""Formation demo (seed ch. 6): team_simulator + five formation_agent nodes (+ recorder).
+"""Formation demo (dissertation ch. 6): team_simulator + five formation_agent nodes (+ recorder).
 
     ros2 launch sdc_guidance formation_demo.launch.py
     ros2 launch sdc_guidance formation_demo.launch.py mode:=ih record:=false

@@ -1,4 +1,4 @@
-"""Self-triggered sampling demo (seed ch. 7): sampled plant + self_trigger (+ MCAP recorder).
+"""Self-triggered sampling demo (dissertation ch. 7): sampled plant + self_trigger (+ MCAP recorder).
 
     ros2 launch sdc_guidance self_trigger_demo.launch.py                 # the wheeled cart
     ros2 launch sdc_guidance self_trigger_demo.launch.py system:=linear rule:=cd record:=false
@@ -59,7 +59,7 @@ def generate_launch_description():
             description='ROS namespace of the plant, self_trigger and recorder (and topics)'),
         DeclareLaunchArgument(
             'system', default_value='cart',
-            description="the seed's §7.5 example: cart (eq. 7.52) or linear (Tabuada)"),
+            description="the dissertation's §7.5 example: cart (eq. 7.52) or linear (Tabuada)"),
         DeclareLaunchArgument(
             'rule', default_value='ab',
             description='ab (Theorem 7.4.1), cd (Theorem 7.4.2) or periodic (§7.5.1)'),

@@ -1,6 +1,6 @@
-"""Closed-loop Monte Carlo of the tracking policy against the seed's distances (Figs. 4.8-4.9).
+"""Closed-loop Monte Carlo of the tracking policy against the dissertation's distances (Figs. 4.8-4.9).
 
-The seed reports the mean and standard deviation of the distance r(t) over *one* simulated run
+The dissertation reports the mean and standard deviation of the distance r(t) over *one* simulated run
 per case.  We simulate an ensemble (200 independent runs of 200 s, fixed seeds) with the
 ROS-free :func:`simulate_tracking` and compare the ensemble's grand mean and pooled std.
 
@@ -9,11 +9,11 @@ Tolerances
 The Monte Carlo error of our grand mean is its standard error, computed from the per-run means
 (std of the per-run means / sqrt(n_runs)); every case asserts it is below 0.1 m (measured
 0.006-0.025 m).  The mean tolerances (1 m far, 1.5 m near and sinusoidal) are therefore more
-than ten times our own sampling error; what they cover is the difference between the seed's
+than ten times our own sampling error; what they cover is the difference between the dissertation's
 single run and our ensemble: a single run's mean has a spread (std of the per-run means) of
 about 0.3-0.35 m for the Brownian target, so a 1 m band is about three single-run sigmas, and
 the near case additionally contains the initial avoid phase, whose length varies from run to
-run.  The std bounds ([4, 6.5] m far, [4, 7] m near, <= 5 m sinusoidal) bracket the seed's
+run.  The std bounds ([4, 6.5] m far, [4, 7] m near, <= 5 m sinusoidal) bracket the dissertation's
 4.97 / 5.98 / 3.74 m loosely because a single run's std also varies from run to run.
 """
 from __future__ import annotations
@@ -76,7 +76,7 @@ def test_brownian_target_from_far(laws):
     s = _run(0.0, BrownianTarget(noise=5.0), initial_distance=80.0, start_time=30.0, seed=401,
              laws=laws)
     assert s.standard_error < MAX_STANDARD_ERROR
-    assert abs(s.mean - 50.0) <= 1.0, s  # the issue asks for d = 50 within 1 m (seed 50.23)
+    assert abs(s.mean - 50.0) <= 1.0, s  # the issue asks for d = 50 within 1 m (dissertation 50.23)
     assert 4.0 <= s.std <= 6.5, s
 
 
@@ -85,7 +85,7 @@ def test_brownian_target_from_far(laws):
     (1.0, 48.7, 5.94, 403),
 ])
 def test_brownian_target_from_near(laws, epsilon, seed_mean, seed_std, seed):
-    """Seed Fig. 4.8(d): starting at r = r_min the vehicle first opens the range; the seed's
+    """Seed Fig. 4.8(d): starting at r = r_min the vehicle first opens the range; the dissertation's
     numbers include that avoid phase, so the whole run (t >= 0) counts."""
     params = TrackingParameters()
     s = _run(epsilon, BrownianTarget(noise=5.0), initial_distance=params.r_min, start_time=0.0,

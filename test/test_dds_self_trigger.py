@@ -1,6 +1,6 @@
 """Self-triggered loops over DDS, every node its own process, recorded to a bag.
 
-* The wheeled cart (seed eq. 7.52): sampled_plant + self_trigger + recorder.  The plant owns
+* The wheeled cart (dissertation eq. 7.52): sampled_plant + self_trigger + recorder.  The plant owns
   sim time and runs in lockstep, so the recorded run equals, sample for sample and bit for bit,
   the same run computed off-line (trigger.run.replay_run).
 * The tracker with the §3.4 rule (update_rule: self_triggered) against the fixed 20 Hz loop on

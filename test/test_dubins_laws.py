@@ -1,4 +1,4 @@
-"""Analytic wind-guidance laws (seed §5.3.1, §5.4.1): GPP (5.5), OPP (5.8) with C+- (5.6-5.7),
+"""Analytic wind-guidance laws (dissertation §5.3.1, §5.4.1): GPP (5.5), OPP (5.8) with C+- (5.6-5.7),
 GPN (5.12-5.13), OPN through H (5.14-5.15), and the Markov-Dubins time T_DV (Fig. 5.3).
 
 Closed-loop checks fly the deterministic vehicle (sigma -> 0) with
@@ -42,7 +42,7 @@ def test_c_regions_and_opp():
 
 def test_opp_is_the_markov_dubins_synthesis():
     """The first control of the fastest of the four path families (right/left arc then a
-    straight line, or two opposite arcs) is OPP at every sampled state (seed Fig. 5.2)."""
+    straight line, or two opposite arcs) is OPP at every sampled state (dissertation Fig. 5.2)."""
     rng = np.random.default_rng(1)
     r, phi = rng.uniform(0.01, 4, 100_000), rng.uniform(-np.pi, np.pi, 100_000)
     _, first = dubins.markov_dubins(r, phi)

@@ -67,7 +67,7 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
 
 
 def test_morph_and_retune_at_run_time_atomically(ros_context):
-    """The seed's Fig. 6.9 morph as a user does it on a running agent: new nominal distances
+    """The dissertation's Fig. 6.9 morph as a user does it on a running agent: new nominal distances
     and the reference law dropped (k_p = k_v = 0) in one request; a request with one bad value
     changes nothing; read-only parameters are refused, the mode is live."""
     import numpy as np

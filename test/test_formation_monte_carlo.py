@@ -1,8 +1,8 @@
-"""The long Monte Carlo checks of issue 5 (seed §6.5): `scripts/test -m slow` (minutes each).
+"""The long Monte Carlo checks of issue 5 (dissertation §6.5): `scripts/test -m slow` (minutes each).
 
 CI runs smaller seeded cases of each in test_formation_control.py.  Each test prints what it
 measured (``scripts/test -m slow -s`` shows it).  Starts and noise seeds
-are those of bench/formation_closed_loop.py (``--seed 1``): starts from seed 1 (CUF) and 3
+are those of bench/formation_closed_loop.py (``--seed 1``): starts from the dissertation's 1 (CUF) and 3
 (IH), noise from seeds 2 and 4, so the numbers in its JSON and these tests are the same runs.
 """
 import numpy as np
@@ -117,7 +117,7 @@ def test_morph_to_a_line_with_the_reference_dropped_reaches_the_formation_set():
     # as in the seed, the reference control dropped (agents and their model: k_p = k_v = 0).
     # Noise-free the team enters (6.63) at 12.4 s (CI).  With noise, entry is a chance event:
     # with no velocity alignment left, |v_m − v_n| ≤ ε_v = 0.1 for all pairs holds only a
-    # small share of the time (bench).  The claim tested is the seed's design choice:
+    # small share of the time (bench).  The claim tested is the dissertation's design choice:
     # dropping the reference makes the line reachable, keeping it does not within 60 s
     # (Fisher's exact test, one-sided, at 5 %), with no pair closer than 0.5 m.
     from sdc_guidance.laws.flocking import FlockingGains

@@ -1,4 +1,4 @@
-"""The observation-loss solver (seed §4.3.1): exits, the tau sweep, tables, the law."""
+"""The observation-loss solver (dissertation §4.3.1): exits, the tau sweep, tables, the law."""
 import os
 import subprocess
 import sys

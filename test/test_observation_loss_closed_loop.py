@@ -1,4 +1,4 @@
-"""Closed loops under observation loss with the built-in tables (seed §4.4, Figs. 4.7, 4.10).
+"""Closed loops under observation loss with the built-in tables (dissertation §4.4, Figs. 4.7, 4.10).
 
 Monte Carlo sizes.  Every comparison between two policies is *paired*: both are simulated
 with the same seed, so target paths and loss periods are identical run by run, and the
@@ -9,14 +9,14 @@ per-run means (samples within a run are correlated over a loss period, runs are 
   x 600 s (0.05/0.5; about 25 periods of mean 2 s, but a much smaller effect), after 30 s of
   approach.  Measured standard errors: loss-period means 0.31 / 0.09 m, paired gaps
   0.28 / 0.08 m.  Measured values against the bounds: anticipating means 49.44 / 49.82 m
-  (bound 48.5-51.5), gaps 2.53 / 0.36 m (bounds 1.67 = half the seed's gap / 4 standard
+  (bound 48.5-51.5), gaps 2.53 / 0.36 m (bounds 1.67 = half the dissertation's gap / 4 standard
   errors).
 
-  Deviation from the seed, case 0.05/0.5: the seed's continuous-observation policy averages
-  51.68 m during loss, ours 50.19 m, so the gap is 0.36 m, not half the seed's 1.85 m.  Ours
+  Deviation from the seed, case 0.05/0.5: the dissertation's continuous-observation policy averages
+  51.68 m during loss, ours 50.19 m, so the gap is 0.36 m, not half the dissertation's 1.85 m.  Ours
   is what the geometry predicts: circling the last-seen point at radius a while the target
   diffuses for tau, E|distance| ~ a + sigma^2 E[tau] / (2 a), and E[tau] = 1 / lambda_21 =
-  2 s during a loss (exponential periods are memoryless), i.e. 49.5 + 0.5 m; the seed's
+  2 s during a loss (exponential periods are memoryless), i.e. 49.5 + 0.5 m; the dissertation's
   51.68 m would need E[tau] ~ 9 s.  The test checks our baseline against that prediction.
 * Fig. 4.7 is deterministic apart from the random initial bearing and heading (20 runs).
 * Fig. 4.10: the sinusoidal path is deterministic; 50 runs x 300 s with random starts; the
@@ -33,7 +33,7 @@ from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObs
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
 
-#: name: loss rate, recovery rate, seed's anticipating and continuous means (m), runs
+#: name: loss rate, recovery rate, the dissertation's anticipating and continuous means (m), runs
 CASES = {'observation_loss_0.01_0.1': (0.01, 0.1, 49.87, 53.21, 200),
          'observation_loss_0.05_0.5': (0.05, 0.5, 49.83, 51.68, 400)}
 
@@ -100,7 +100,7 @@ def test_section_4_4_distance_during_loss(name, loss_tables, continuous):
 
 def test_fig_4_10_sinusoidal_target_alternating_observation(loss_tables):
     """Sinusoidal target at 4 m/s, 10 s seen / 5 s unseen, anticipating policy (0.01/0.1):
-    mean distance to the last-seen position near the seed's 49.8 m (std 3.9 m)."""
+    mean distance to the last-seen position near the dissertation's 49.8 m (std 3.9 m)."""
     law = TrackingLaw(loss_tables['observation_loss_0.01_0.1'])
     runs = _run(law, SinusoidalTarget(speed=4.0), AlternatingObservation(10.0, 5.0), 50, 300.0,
                 seed=3)

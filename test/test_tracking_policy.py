@@ -1,4 +1,4 @@
-"""The seed's Fig. 4.3 claims about the tracking policy, at the shipped resolution.
+"""The dissertation's Fig. 4.3 claims about the tracking policy, at the shipped resolution.
 
 TrackingParameters defaults (161 x 128 cells, 21 controls, sigma = 5, v = 10, d = 50, beta = 1):
 

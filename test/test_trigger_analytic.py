@@ -1,4 +1,4 @@
-"""Tests of the self-triggered inter-execution times (seed ch. 7).
+"""Tests of the self-triggered inter-execution times (dissertation ch. 7).
 
 Parameters of section 7.5.1 (linear example): K = 7.5025, L_m = 34,
 theta = 0.0028, theta_d = 0.28, d_alpha = 1; cart (7.52): K = 0.25,

@@ -1,8 +1,8 @@
 """Seed Figs. 7.1, 7.2 and 7.4 reproduced by the vectorised Monte Carlo (seeded).
 
 mean(tau) is the time average of the curve E(tau_i)(t) (see trigger/figures.py); its standard
-error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (seed 1): Fig. 7.1 mean
-0.01014 s (seed 0.0104), std 6.9e-4 (7.54e-4), min 5.6e-4 s (3.78e-4); Fig. 7.2 A/B 0.01414
+error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (dissertation 1): Fig. 7.1 mean
+0.01014 s (dissertation 0.0104), std 6.9e-4 (7.54e-4), min 5.6e-4 s (3.78e-4); Fig. 7.2 A/B 0.01414
 (0.0143), C/D 0.0450 (0.0511); Fig. 7.4 0.2246-0.2279 (0.2375) over seeds 1-2.  The default suite
 runs fewer runs; every tolerance below is at least 5 standard errors at its size.  The 1000-run
 cases are marked slow (``scripts/test -m slow``).
@@ -36,10 +36,10 @@ def _check_fig7_1(stats, runs):
     assert abs(stats['mean'] - seed['mean']) < 0.15 * seed['mean']
     assert 5 * stats['se_mean'] < 0.15 * seed['mean']
     assert TABUADA_RANGE[0] < stats['mean'] < TABUADA_RANGE[1]
-    # spread over runs of the per-run average: within 50 % of the seed's 7.54e-4
+    # spread over runs of the per-run average: within 50 % of the dissertation's 7.54e-4
     assert 0.5 * seed['std'] < stats['std'] < 1.5 * seed['std']
-    # the shortest tau_i: the same order as the seed's (ours 5.6e-4 from |x0| = 5 exactly;
-    # a box of half-width 5 gives the seed's 3.78e-4, see test_trigger_analytic.py)
+    # the shortest tau_i: the same order as the dissertation's (ours 5.6e-4 from |x0| = 5 exactly;
+    # a box of half-width 5 gives the dissertation's 3.78e-4, see test_trigger_analytic.py)
     assert seed['min'] / 2 < stats['min'] < 2 * seed['min']
     _settles_and_stays_bounded(stats, 25.0)
 
@@ -92,7 +92,7 @@ def test_fig7_2_1000_runs_with_periodic_switch():
     rows = figure_runs('fig7_2', runs=1000, seed=1)
     periodic = rows['C/D, periodic from 0.8 T']
     late = periodic.t >= 8.0
-    assert np.allclose(periodic.tau[late], 3.5e-5, rtol=0.01)   # the seed's 3.5e-5 s
+    assert np.allclose(periodic.tau[late], 3.5e-5, rtol=0.01)   # the dissertation's 3.5e-5 s
     assert statistics(periodic)['ms_end'] < 1e-3
 
 
@@ -101,7 +101,7 @@ def test_fig7_4_wheeled_cart_1000_runs():
 
     Checked: mean(tau) within 15 % of 0.2375 s; the spread over runs within 50 % of 0.0282 s;
     E|x|^2 inside the bound under (7.54) and settled; and the minimum tau_i is the rule's own
-    tau at the largest sampled |x_i|, i.e. at most tau(|x0| = 5) = 0.023 s, not the seed's
+    tau at the largest sampled |x_i|, i.e. at most tau(|x0| = 5) = 0.023 s, not the dissertation's
     0.195 s (the reason is test_fig7_4_min_tau_is_out_of_reach_of_the_rule below).
     """
     res = figure_runs('fig7_4', runs=1000, seed=1)['A/B rule']
@@ -135,7 +135,7 @@ def test_fig7_4_wheeled_cart_1000_runs():
 
 
 def test_fig7_4_min_tau_is_out_of_reach_of_the_rule():
-    """Why min(tau_i) = 0.195 s (seed Fig. 7.4) cannot be a minimum over the tau_i of (7.54).
+    """Why min(tau_i) = 0.195 s (dissertation Fig. 7.4) cannot be a minimum over the tau_i of (7.54).
 
     Every run starts at |x0| = 5, so min(tau_i) <= tau(5).  The cart's rule is Theorem 7.4.1
     with A, B (7.28-7.29; C, D need g(0, 0) = 0, and sigma = 0.4 does not vanish), identity
@@ -145,11 +145,11 @@ def test_fig7_4_min_tau_is_out_of_reach_of_the_rule():
     large-|x| limit, but one fixed by theta alone: 2 (E^2 - 1) = theta (5/E - 2), E =
     e^{6 K tau}, i.e. tau_inf ~ 3 theta / (4 * 6 K) = 0.0044 s.  To lift tau(5) to 0.195 s
     one needs either d_alpha = 13.4 (then tau(|x| <= 2) > 0.56 s and the 10-s mean is
-    0.80 s, 3.4x the seed's 0.2375) or theta = 0.92 for the limit alone, 92x the largest
+    0.80 s, 3.4x the dissertation's 0.2375) or theta = 0.92 for the limit alone, 92x the largest
     theta < (k/kbar)^2 = 0.01 for which (7.54) proves stability.  The "inside" placement
     (7.39) only shortens tau (<= 0.009 s for every |x|).  Measured besides (300 runs,
     10 s, K = 0.25): theta = 0.9 gives min 0.197 s but mean 0.29 s; theta = 0.9, d_alpha = 0.5
-    mean 0.22 s, std 0.009 s -- no (theta, d_alpha) pair gives the seed's three numbers.
+    mean 0.22 s, std 0.009 s -- no (theta, d_alpha) pair gives the dissertation's three numbers.
     """
     from scipy.optimize import brentq
     params = example('cart').params

@@ -1,6 +1,6 @@
-"""The §3.4 self-trigger rule for policy tables (seed eq. 3.21, Fig. 3.3).
+"""The §3.4 self-trigger rule for policy tables (dissertation eq. 3.21, Fig. 3.3).
 
-Checked against a literal re-implementation of the seed's graph (explicit node †, heap-based
+Checked against a literal re-implementation of the dissertation's graph (explicit node †, heap-based
 Dijkstra over a dictionary of edges) on a small tracking table, for positivity on the shipped
 tracker table, for the terminal cells of a first-exit problem, and in closed loop: a tracker
 that updates only at the scheduled times.
@@ -39,7 +39,7 @@ def shipped():
 
 
 def reference_interval(problem, table, state, control, tolerance):
-    """The seed's construction, literally: nodes = grid cells + '†'; edges cell -> adjacent
+    """The dissertation's construction, literally: nodes = grid cells + '†'; edges cell -> adjacent
     cell of length dt(cell, control) where the chain can move; zero-length edges to '†' from
     cells meeting (3.21) (not from the start cell) and from terminal cells."""
     grid = problem.grid
@@ -131,7 +131,7 @@ def test_matches_literal_construction_of_the_seed(small, tolerance):
 
 
 def test_interval_positive_and_at_least_the_time_in_the_first_cell(shipped):
-    """The seed's argument: the path to † leaves the start cell, which takes dt(x̄, ū) > 0."""
+    """The dissertation's argument: the path to † leaves the start cell, which takes dt(x̄, ū) > 0."""
     problem, table = shipped
     trigger = TableTrigger(problem, table, tolerance=0.0, horizon=5.0)
     law = TrackingLaw(table, 'linear')
@@ -162,7 +162,7 @@ def test_larger_tolerance_never_shortens_the_interval(shipped):
         control = float(law.command(*state)[0])
         intervals = [t.interval(state, control) for t in triggers]
         assert intervals == sorted(intervals)
-    # the seed's rule (tolerance 0) at the standoff circle: the cost k = (r - d)^2 vanishes
+    # the dissertation's rule (tolerance 0) at the standoff circle: the cost k = (r - d)^2 vanishes
     # at r = d, so one cell on asks for an update (why the tracker's default is 100 m^2)
     state = np.array([50.0, 1.5])
     control = float(law.command(*state)[0])
@@ -184,7 +184,7 @@ def _first_exit_problem():
 def test_terminal_cells_are_sinks_in_a_first_exit_problem():
     """With (3.21) switched off (huge tolerance) the only sink is the target set, so the
     interval is the time the chain needs to walk straight into it: the sum of the intervals
-    of the cells it leaves (stochastic shortest path, seed §3.4)."""
+    of the cells it leaves (stochastic shortest path, the dissertation's §3.4)."""
     problem = _first_exit_problem()
     table = compute_table(problem, coarse_levels=0)
     trigger = TableTrigger(problem, table, tolerance=1e9)
@@ -297,7 +297,7 @@ def test_self_triggered_twin_paired_monte_carlo(shipped):
 
 @pytest.mark.parametrize('model', ['w1', 'w2'])
 def test_wind_tables_first_exit_rule(model):
-    """The shipped wind tables (seed ch. 5, minimum time to the target disc, beta = 0): the
+    """The shipped wind tables (dissertation ch. 5, minimum time to the target disc, beta = 0): the
     rule is rebuilt from the table alone, is positive, and the target circle is a sink: from
     the cell next to it, with (3.21) switched off, the loop closes after one interval."""
     from importlib import resources

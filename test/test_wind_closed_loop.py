@@ -1,4 +1,4 @@
-"""Closed-loop Monte Carlo in stochastic wind (seed Figs. 5.5, 5.11-5.13), seeded.
+"""Closed-loop Monte Carlo in stochastic wind (dissertation Figs. 5.5, 5.11-5.13), seeded.
 
 Monte Carlo sizes come from the standard errors they must resolve:
 
@@ -6,7 +6,7 @@ Monte Carlo sizes come from the standard errors they must resolve:
   independent estimates differ with standard error sqrt(2) times that;
 * a mean hitting time has standard error std / sqrt(n_hit), with std measured at 0.3-5 s here.
 
-Each assertion states its z-score margin.  The full-size reproductions (seed grids, more
+Each assertion states its z-score margin.  The full-size reproductions (the dissertation's grids, more
 initial states, pictures) are in ``bench/wind_monte_carlo.py``.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from sdc_guidance.policy.wind_law import (AnalyticWindLaw, TableWindLaw, compute
 from sdc_guidance.sim.wind_run import simulate_wind
 
 #: Fig. 5.11 scenario (W1): close to the target, target ahead-left, inside C_- -- OPP first turns
-#: away (right), the stochastic policy risks the left turn into the target.  The seed does not
+#: away (right), the stochastic policy risks the left turn into the target.  The dissertation does not
 #: give its initial state; this one lies in the middle of the region where the two differ.
 W1_SCENARIO = (0.5, -0.45)
 #: further W1 states where the stochastic policy and OPP differ (the first is the mirror image)
@@ -88,7 +88,7 @@ def test_table_value_is_the_expected_hitting_time(w1_law):
 def test_fig_5_5_hit_probability_decreases_with_wind(tmp_path):
     """Fig. 5.5: P(hit within 10 s) from (r, phi) = (1, 0) falls as sigma_W grows, under the
     optimal policy of each sigma_W (solved on a grid of 0.05 m x 0.05 rad to keep this fast;
-    the bench uses the seed grid).  Measured: 1.000, 0.897, 0.852, 0.772, 0.716.
+    the bench uses the dissertation's grid).  Measured: 1.000, 0.897, 0.852, 0.772, 0.716.
 
     2000 runs per value: SE(p) <= 0.011, so each step down (>= 0.045) is more than 3 standard
     errors of a difference (<= 0.0106 x 3 = 0.032); the whole drop 0.28 is > 20 of them."""
@@ -111,13 +111,13 @@ def test_fig_5_5_hit_probability_decreases_with_wind(tmp_path):
 
 def test_fig_5_11_5_12_stochastic_policy_beats_opp(w1_law, tmp_path):
     """W1, sigma_W = 0.1, where the stochastic policy and OPP differ: the stochastic policy's
-    mean hitting time is lower (the seed's Fig. 5.12 left), by far more than 5 standard errors
+    mean hitting time is lower (the dissertation's Fig. 5.12 left), by far more than 5 standard errors
     (1000 runs per law; measured e.g. 2.80 s against 9.86 s at the scenario state, SE < 0.2 s).
     The seed finds OPP's standard deviation higher 'in the majority of cases' (Fig. 5.12
     right): here at every state (3.2 s against 5.1 s at the scenario).
 
     First pass (Fig. 5.11): at the scenario state 62 % of the stochastic policy's runs hit
-    before the target comes abeam (the seed reports 75.6 % for its unstated state); OPP's
+    before the target comes abeam (the dissertation reports 75.6 % for its unstated state); OPP's
     runs first fly away, so almost none do."""
     wind = WindW1Parameters()
     opp = AnalyticWindLaw('opp')
@@ -170,7 +170,7 @@ def test_fig_5_13_stochastic_policy_beats_opn(w2_law):
 
 @pytest.mark.slow
 def test_fig_5_5_at_the_seed_grid():
-    """Fig. 5.5 with the seed's grid for every sigma_W and 4000 runs per value (~1 min)."""
+    """Fig. 5.5 with the dissertation's grid for every sigma_W and 4000 runs per value (~1 min)."""
     sigmas = [0.1, 0.3, 0.5, 0.8, 1.2, 2.0]
     p = []
     for k, sigma in enumerate(sigmas):

@@ -1,4 +1,4 @@
-"""Wind models W1 and W2 (seed §5.2-5.4, appendix B): parameters, grids, the relative SDEs
+"""Wind models W1 and W2 (dissertation §5.2-5.4, appendix B): parameters, grids, the relative SDEs
 against the Cartesian ones, and local consistency of their Markov chains.
 
 The W2 relative dynamics are derived here from the Cartesian model (W2) with
@@ -87,7 +87,7 @@ def test_relative_state_convention():
 # ---- relative SDEs against the Cartesian SDEs ----------------------------------------------------
 def test_w2_drift_is_the_cartesian_model():
     """d/dt of (r, phi, gamma) along the Cartesian (W2) motion equals w2_drift at random states;
-    the seed's printed phi + gamma form does not (except at gamma = 0, pi)."""
+    the dissertation's printed phi + gamma form does not (except at gamma = 0, pi)."""
     rng = np.random.default_rng(1)
     n, h = 400, 1e-6
     x, y = rng.uniform(-3, 3, (2, n))

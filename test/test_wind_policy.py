@@ -1,7 +1,7 @@
-"""Wind policy tables (seed Figs. 5.4, 5.9): the first-exit solver, the shipped tables, their
+"""Wind policy tables (dissertation Figs. 5.4, 5.9): the first-exit solver, the shipped tables, their
 metadata and the table-backed law, and the `sdc-guidance solve | plot` commands for them.
 
-The shipped tables are the seed's cases at the seed's grids (W1 sigma_W = 0.1: 246 x 252
+The shipped tables are the dissertation's cases at the dissertation's grids (W1 sigma_W = 0.1: 246 x 252
 cells; W2: 50 x 78 x 52 cells; 21 controls each).  The W1 sigma_W = 0.5 table is solved
 here (about 2-6 s).
 """
@@ -70,7 +70,7 @@ def test_improper_policy_is_repaired():
 
 @pytest.mark.parametrize('model', ['w1', 'w2'])
 def test_policy_iteration_matches_value_iteration(model):
-    """Coarse grids: value iteration (the seed's method) and proper policy iteration agree to
+    """Coarse grids: value iteration (the dissertation's method) and proper policy iteration agree to
     the value-iteration error bound (a stopping residual rho leaves up to rho E[steps])."""
     if model == 'w1':
         problem = w1_problem(WindW1Parameters(r_step=0.1, phi_step=0.1, n_controls=5))
@@ -186,9 +186,9 @@ def _regions(mask: np.ndarray) -> list[int]:
 
 def test_fig_5_4a_four_bang_bang_regions_near_opp(w1_table):
     """sigma_W = 0.1 (Fig. 5.4a): bang-bang with a singular arc, two regions turning left and
-    two turning right, the 'turn away' ones inside OPP's C+- but shifted, as the seed says.
+    two turning right, the 'turn away' ones inside OPP's C+- but shifted, as the dissertation says.
 
-    Measured at the seed grid, r in (delta, 3]: 99.1 % of cells at |u| = 1; regions of
+    Measured at the dissertation's grid, r in (delta, 3]: 99.1 % of cells at |u| = 1; regions of
     11 880 and 6 252 cells for each sign (plus one tie cell); 85 % of the u = +1 cells with
     phi > 0 lie in C+; agreement with OPP 83 %."""
     R, P = _mesh(w1_table)

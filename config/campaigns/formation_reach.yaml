@@ -1,4 +1,4 @@
-# Formation control (seed ch. 6): reach rate of the pentagon (formation set 6.63) within
+# Formation control (dissertation ch. 6): reach rate of the pentagon (formation set 6.63) within
 # 40 s from random starts at 2.5 m/s, CUF against the reference (flocking) law alone, on the
 # same starts and noise.  20 runs give a binomial SE <= 0.11 on each rate; the smoother makes
 # a run cost seconds, so chunks are small.

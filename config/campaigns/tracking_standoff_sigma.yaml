@@ -1,4 +1,4 @@
-# Target tracking (seed ch. 4): standoff error against the target's noise sigma, with the
+# Target tracking (dissertation ch. 4): standoff error against the target's noise sigma, with the
 # table solved for each sigma ("table") against the shipped table solved for sigma = 5
 # ("shipped"), on the same runs.  Each sigma solves one table (about a second).
 title: standoff error against the target's sigma

@@ -1,4 +1,4 @@
-"""Metrics of tracking under observation loss (seed §4.4, Figs. 4.7 and 4.10).
+"""Metrics of tracking under observation loss (dissertation §4.4, Figs. 4.7 and 4.10).
 
 ROS-free, on the arrays of :class:`~sdc_guidance.sim.tracking_run.TrackingRuns` (time along
 axis 0, runs along axis 1), and the loss periods of a recording: gaps between observation

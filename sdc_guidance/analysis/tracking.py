@@ -69,7 +69,7 @@ def tracking_summary(series: TrackingSeries, nominal_distance: float,
                      steady_start: float = 30.0) -> dict:
     """Metrics of a run: whole-run and steady-phase (``t >= steady_start``) distance statistics.
 
-    The top-level ``mean_distance``/``std_distance`` are the whole run, as the seed reports
+    The top-level ``mean_distance``/``std_distance`` are the whole run, as the dissertation reports
     them (Fig. 4.8); ``steady`` excludes the approach.  ``reference`` names what the
     distances are to (:data:`REFERENCE_MEANING`); ``observation_loss`` gives the loss
     periods (runs of samples without observation, s from the first sample).
@@ -98,7 +98,7 @@ def tracking_summary(series: TrackingSeries, nominal_distance: float,
             'longest_loss_s': max((b - a for a, b in intervals), default=0.0),
             'loss_intervals_s': [list(i) for i in intervals]}
         if series.reference == REFERENCE_GROUND_TRUTH:
-            # seed §4.4: true distance while the target is not observed, after the approach
+            # the dissertation's §4.4: true distance while the target is not observed, after the approach
             loss['true_distance_while_lost'] = distance_statistics(
                 np.where(lost, series.distance, np.nan), series.time, steady_start)
         loss['distance_to_last_seen_while_lost'] = distance_statistics(

@@ -6,7 +6,7 @@ present, writing one JSON file and the metrics' PNG figures.  Registered here:
 
 ``tracking``
     Standoff-distance statistics of the run, the same numbers (same code) as the demo's
-    ``summary.json``; figures: trajectories and r(t) (seed Fig. 4.8, as the demo draws them)
+    ``summary.json``; figures: trajectories and r(t) (dissertation Fig. 4.8, as the demo draws them)
     and histograms of r.  Needs ``odom`` and ``target/ground_truth`` or, for a bag from a
     robot stack, ``target/observation``: then the distances are to the last observation at
     or before each odometry stamp (``reference`` says which).

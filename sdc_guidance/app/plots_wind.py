@@ -1,4 +1,4 @@
-"""Figures of the wind-guidance chapter (seed ch. 5) as PNG files.
+"""Figures of the wind-guidance chapter (dissertation ch. 5) as PNG files.
 
 * :func:`plot_wind_policy` -- Figs. 5.4 and 5.9: u(r, phi) of W1 tables, or gamma slices of W2
   tables, with the deterministic laws' switching curves (OPP's for W1, OPN's for W2) in red.
@@ -65,11 +65,11 @@ def plot_wind_policy(tables: Sequence[PolicyTable], path: str, r_limit: float = 
     tables : sequence of PolicyTable
         ``wind_w1`` and/or ``wind_w2`` tables.
     r_limit : float
-        Largest r shown, m (the seed's figures show the neighbourhood of the target).
+        Largest r shown, m (the dissertation's figures show the neighbourhood of the target).
     gammas : sequence of float
         gamma slices of W2 tables (nearest grid slice), rad.
     overlay : bool
-        Draw OPP's (W1) or OPN's (W2) switching curves in red, as the seed does.
+        Draw OPP's (W1) or OPN's (W2) switching curves in red, as the dissertation does.
     """
     panels = []
     for table in tables:
@@ -136,7 +136,7 @@ def plot_trajectories(runs: dict, path: str, title: str = '', limit: float = 2.5
 
     Each law has its colour (blue for the first, red for the second, ...); runs that hit on
     the first pass (before the target came abeam) are drawn on top in a second colour
-    (green for the first law), like the seed's green realisations."""
+    (green for the first law), like the dissertation's green realisations."""
     colours = [('tab:blue', 'tab:green'), ('tab:red', 'tab:orange'), ('k', 'grey')]
     fig, ax = plt.subplots(figsize=(6.5, 6))
     items = list(runs.items())

@@ -54,7 +54,7 @@ class SampledRun:
         return ns_to_seconds(self.next_ns - self.stamp_ns)
 
     def summary(self) -> dict:
-        """Update counts and tau statistics; ``tau_time_average`` is the seed's mean(tau_i)
+        """Update counts and tau statistics; ``tau_time_average`` is the dissertation's mean(tau_i)
         (time average of the tau in force, see SimResult.time_averaged_tau)."""
         t = ns_to_seconds(self.stamp_ns)
         hold = np.minimum(self.tau, self.duration - t)

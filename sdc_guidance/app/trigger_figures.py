@@ -1,11 +1,11 @@
-"""Reproductions of seed Figs. 7.1, 7.2 and 7.4: Monte Carlo, numbers and PNG figures.
+"""Reproductions of the dissertation's Figs. 7.1, 7.2 and 7.4: Monte Carlo, numbers and PNG figures.
 
 Each figure is a set of :class:`~sdc_guidance.trigger.simulation.SimResult` (one per row):
 E|x|^2 against time with standard-deviation bands (inset: the last 10 % of the run),
 E(tau_i) against time with bands, and the histogram of all tau_i.  ``sdc-guidance
 trigger-figures`` writes them; the tests (``test/test_trigger_figures.py``) check the numbers.
 
-mean(tau_i) is reported as the seed's figures give it: the time average of the curve
+mean(tau_i) is reported as the dissertation's figures give it: the time average of the curve
 E(tau_i)(t), i.e. per run the time average of the tau in force, averaged over runs
 (:meth:`SimResult.time_averaged_stats`); ``std`` is its spread over runs and ``min`` the
 smallest tau_i of any run.
@@ -25,7 +25,7 @@ from sdc_guidance.trigger.simulation import (initial_states, rule_ab, rule_cd, r
 
 __all__ = ['SEED_NUMBERS', 'figure_runs', 'plot_figure', 'reproduce', 'statistics']
 
-#: What the seed reports (captions of Figs. 7.1, 7.2, 7.4): mean, std, min of tau_i in s.
+#: What the dissertation reports (captions of Figs. 7.1, 7.2, 7.4): mean, std, min of tau_i in s.
 SEED_NUMBERS = {
     'fig7_1': {'mean': 0.0104, 'std': 7.54e-4, 'min': 3.78e-4},
     'fig7_2_ab': {'mean': 0.0143, 'std': 6.2e-4, 'min': 0.0054},
@@ -81,7 +81,7 @@ def figure_runs(name: str, runs: int = 1000, seed: int = 1, horizon: float = 10.
 
 def plot_figure(rows: dict, path: str, title: str) -> str:
     """E|x|^2 (with std band and an inset of the end), E(tau_i) (with band) and the tau_i
-    histogram of each row, as in the seed's figures; returns ``path``."""
+    histogram of each row, as in the dissertation's figures; returns ``path``."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -133,7 +133,7 @@ _TITLES = {'fig7_1': 'Fig. 7.1: linear system, |x0| = 5, sigma = sigma_x = 0.1',
 def reproduce(output: str, runs: int = 1000, seed: int = 1, horizon: float = 10.0,
               figures=('fig7_1', 'fig7_2', 'fig7_4')) -> dict:
     """Run, plot (``<output>/<figure>.png``) and tabulate (``<output>/numbers.json``) the
-    figures; returns the numbers beside the seed's."""
+    figures; returns the numbers beside the dissertation's."""
     numbers = {}
     for name in figures:
         rows = figure_runs(name, runs, seed, horizon)

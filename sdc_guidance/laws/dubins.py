@@ -1,8 +1,8 @@
 """Analytic guidance laws of a Dubins vehicle toward a point, with and without a known wind
-(seed §5.3.1, §5.4.1), and the minimum time-to-go of the free-final-heading Markov-Dubins
+(dissertation §5.3.1, §5.4.1), and the minimum time-to-go of the free-final-heading Markov-Dubins
 problem (Fig. 5.3).
 
-Conventions (seed ch. 5): phi = theta - atan2(y, x) + pi is the heading minus the line-of-sight
+Conventions (dissertation ch. 5): phi = theta - atan2(y, x) + pi is the heading minus the line-of-sight
 angle, phi > 0 when the target is to the right; gamma = theta - theta_w; the normalised control
 u in [-1, 1] turns the heading at u v / rho_min rad/s (u > 0 is a left, counter-clockwise
 turn).  Every function is vectorised: array arguments broadcast against each other.
@@ -122,7 +122,7 @@ def _lr_length(qx, qy, rho):
 def markov_dubins(r: np.ndarray, phi: np.ndarray, speed: float = 1.0,
                   min_turn_radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Minimum time to the point target with free final heading in still air, and the first
-    control of an optimal path (seed Fig. 5.2, 5.3; Bui et al. / Boissonnat: optimal paths are
+    control of an optimal path (dissertation Fig. 5.2, 5.3; Bui et al. / Boissonnat: optimal paths are
     CS or CC).
 
     The time is the minimum over the four families right-straight, left-straight,
@@ -223,7 +223,7 @@ def _winding_inside(px, py, polygon: np.ndarray) -> np.ndarray:
 
 def opn_control(r, phi, gamma, speed: float = 1.0, min_turn_radius: float = 1.0,
                 wind_speed: float = 0.5, n_vertices: int = 73) -> np.ndarray:
-    """Optimal parallel navigation (seed §5.4.1): the time-optimal first control for a known
+    """Optimal parallel navigation (dissertation §5.4.1): the time-optimal first control for a known
     constant wind, through the transformation H of eqs. 5.14-5.15.
 
     H maps a still-air target position q to q + w T_DV(q) (the vehicle frame moves with the

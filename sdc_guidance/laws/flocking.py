@@ -1,8 +1,8 @@
-"""Collision-free reference law (ω_R, a_R) for unicycle formations (seed §6.2, ref. [252]).
+"""Collision-free reference law (ω_R, a_R) for unicycle formations (dissertation §6.2, ref. [252]).
 
-The seed omits these equations ("for brevity, we omit details [252]"); this is our design,
+The dissertation omits these equations ("for brevity, we omit details [252]"); this is our design,
 in the spirit of Tanner, Jadbabaie & Pappas, *Flocking in teams of nonholonomic agents*
-(2003), with the seed's potential V(r) = δ²/r² + 2 log r.
+(2003), with the dissertation's potential V(r) = δ²/r² + 2 log r.
 
 Derivation
 ----------
@@ -26,7 +26,7 @@ k_p V(r_min) = H(0) − Σ_{other links} k_p V(δ): no collisions (strictly posi
 By LaSalle, velocities converge to the common p̄, i.e. speeds and headings align (headings
 only when p̄ ≠ 0), and the team settles at a critical point of Σ V — r_ij = δ_ij at the
 minimum, which is what formation needs; other critical points and slow oscillation are
-possible (the seed reports oscillation), and the optimal correction addresses exactly that.
+possible (the dissertation reports oscillation), and the optimal correction addresses exactly that.
 
 The one approximation is ω at low speed: (1) is singular at v = 0, so we use the smooth
 ω = (u · e⊥) v / (v² + v₀²), whose relative error against (1) is v₀²/(v² + v₀²) — for
@@ -53,7 +53,7 @@ class FlockingGains:
     v0 : float
         Speed regularising the turn rate at v → 0, m/s.
     fixed_speed : bool
-        Zero accelerations (speeds held), as in the seed's Fig. 6.3 comparison.
+        Zero accelerations (speeds held), as in the dissertation's Fig. 6.3 comparison.
     """
 
     k_p: float = 1.0
@@ -64,7 +64,7 @@ class FlockingGains:
 
 
 def potential(r, delta):
-    """V(r) = δ²/r² + 2 log r (seed §6.2); minimum 1 + 2 log δ at r = δ."""
+    """V(r) = δ²/r² + 2 log r (dissertation §6.2); minimum 1 + 2 log δ at r = δ."""
     r = np.asarray(r, float)
     return delta ** 2 / r ** 2 + 2.0 * np.log(r)
 

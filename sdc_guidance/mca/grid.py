@@ -13,7 +13,7 @@ import numpy as np
 
 
 class Boundary(str, Enum):
-    """Boundary condition on one side of an axis (seed §3.3.3)."""
+    """Boundary condition on one side of an axis (dissertation §3.3.3)."""
 
     REFLECTIVE = 'reflective'  # V on the boundary equals V of the inward neighbour
     ABSORBING = 'absorbing'    # V on the boundary is the terminal value h(x)
@@ -27,7 +27,7 @@ class Axis:
     Parameters
     ----------
     name : str
-        State variable name in the seed's words (``'r'``, ``'phi'``, ``'tau'``, ...).
+        State variable name in the dissertation's words (``'r'``, ``'phi'``, ``'tau'``, ...).
     lower, upper : float
         Domain bounds.  For a periodic axis ``upper`` is identified with ``lower`` and is not a
         grid point; otherwise both bounds are grid points.
@@ -174,7 +174,7 @@ class Grid:
 
     def reflection_targets(self) -> np.ndarray:
         """For every cell, the flat index whose value it takes: itself, or for a reflective
-        boundary cell its inward neighbour along each reflective axis (seed §3.3.3)."""
+        boundary cell its inward neighbour along each reflective axis (dissertation §3.3.3)."""
         multi = np.indices(self.shape).reshape(self.ndim, -1)
         for i, axis in enumerate(self.axes):
             if axis.lower_boundary is Boundary.REFLECTIVE:

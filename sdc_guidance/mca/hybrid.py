@@ -1,4 +1,4 @@
-"""Hybrid Markov chain for observation loss and recovery (seed §4.3.1, Fig. 4.2).
+"""Hybrid Markov chain for observation loss and recovery (dissertation §4.3.1, Fig. 4.2).
 
 The state is (x, tau): a continuous state x on a grid and tau, the time since the last
 observation, on the clock points tau_0 = 0 < tau_1 < ... < tau_K = tau_max (step dtau).
@@ -21,7 +21,7 @@ Each plane solve is a policy iteration warm-started from the previous sweep, whi
 first sweep needs one or two sparse factorisations.
 
 Where this fails to converge (the outer sweep count or a plane's policy iteration runs out)
-:class:`~sdc_guidance.mca.solver.ConvergenceError` is raised: the seed saw value iteration
+:class:`~sdc_guidance.mca.solver.ConvergenceError` is raised: the dissertation saw value iteration
 diverge at high loss rates, and a table from an unconverged solve must not be written.
 """
 from __future__ import annotations
@@ -105,7 +105,7 @@ def solve_loss_and_recovery(observed: ControlledDiffusion, unobserved: Controlle
                             progress: Optional[HybridProgressFn] = None,
                             plane_progress: Optional[Callable[[int], None]] = None
                             ) -> HybridSolution:
-    """Solve the observation-loss problem of seed §4.3.1.
+    """Solve the observation-loss problem of the dissertation's §4.3.1.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Expected value after a target-recovery jump (seed §4.2, Appendix A, eq. A.1).
+"""Expected value after a target-recovery jump (dissertation §4.2, Appendix A, eq. A.1).
 
 While the target is unobserved the last-seen relative position is frozen, but the target keeps
 diffusing (isotropic 2-D Brownian motion, intensity sigma).  When it is found again after tau

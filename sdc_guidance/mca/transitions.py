@@ -1,4 +1,4 @@
-"""Upwind transition probabilities and interpolation intervals (seed eq. 3.19).
+"""Upwind transition probabilities and interpolation intervals (dissertation eq. 3.19).
 
 For diagonal noise on a grid with steps h_i the chain moves from x to x +- h_i e_i with
 
@@ -94,7 +94,7 @@ class MarkovChain:
 
 
 def build_chain(problem: ControlledDiffusion) -> MarkovChain:
-    """Upwind Markov chain approximation of ``problem`` (seed eq. 3.19)."""
+    """Upwind Markov chain approximation of ``problem`` (dissertation eq. 3.19)."""
     grid = problem.grid
     states = grid.states()
     reflective, absorbing = grid.boundary_masks()

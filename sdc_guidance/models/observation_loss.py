@@ -1,4 +1,4 @@
-"""Tracking under observation loss: the (r, phi, tau) problem of seed §4.2-4.3.1.
+"""Tracking under observation loss: the (r, phi, tau) problem of the dissertation's §4.2-4.3.1.
 
 tau is the time since the last observation of the target, and (r, phi) are measured to the
 last-observed target position.
@@ -10,7 +10,7 @@ last-observed target position.
   lambda_21 (``recovery_rate``) and the state jumps to tau = 0 with density (A.1) around the
   last-seen position, variance sigma^2 tau, truncated to the annulus and renormalised
   (:class:`~sdc_guidance.mca.jumps.RecoveryJump`).
-* tau_max = 60 s is reflective (seed §4.3.1: by then the jump is practically uniform).
+* tau_max = 60 s is reflective (dissertation §4.3.1: by then the jump is practically uniform).
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ PROBLEM_NAME = 'tracking_observation_loss'
 
 @dataclass(frozen=True)
 class ObservationLossParameters:
-    """Parameters of the observation-loss tracking problem (defaults: seed §4.3.3, case 1).
+    """Parameters of the observation-loss tracking problem (defaults: the dissertation's §4.3.3, case 1).
 
     Attributes
     ----------
@@ -123,5 +123,5 @@ def unobserved_problem(p: ObservationLossParameters) -> ControlledDiffusion:
 
 
 def recovery_jump(p: ObservationLossParameters) -> RecoveryJump:
-    """Jump expectation operator for tau_1 .. tau_max (seed Appendix A)."""
+    """Jump expectation operator for tau_1 .. tau_max (the dissertation's Appendix A)."""
     return RecoveryJump(tracking_grid(p.tracking), p.tracking.target_noise, p.taus[1:])

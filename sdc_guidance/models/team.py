@@ -1,6 +1,6 @@
-"""Unicycle team kinematics from one agent's point of view (seed §6.2, eqs. 6.1–6.17).
+"""Unicycle team kinematics from one agent's point of view (dissertation §6.2, eqs. 6.1–6.17).
 
-State of one agent that observes ``M`` neighbours (the seed's x of (6.12)), length
+State of one agent that observes ``M`` neighbours (the dissertation's x of (6.12)), length
 ``n = 2 + 4 M``::
 
     x = [θ, v, Δx_1, Δy_1, θ_1, v_1, ..., Δx_M, Δy_M, θ_M, v_M]
@@ -39,7 +39,7 @@ def controlled_indices(m: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FormationParameters:
-    """Parameters of the formation problem (seed §6.5 values as defaults).
+    """Parameters of the formation problem (dissertation §6.5 values as defaults).
 
     Attributes
     ----------

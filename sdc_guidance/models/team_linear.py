@@ -4,7 +4,7 @@ Why: the formation set (6.63) is a small ball, and under the noise (σ_θ, σ_v)
 no law keeps a team *exactly* in formation.  This module predicts the spread of the distance
 errors e_mn = r_mn − δ_mn that the noise produces about a rigidly translating formation
 under the reference law of :mod:`sdc_guidance.laws.flocking`, so that a formation-error bound
-(e.g. "IH keeps the pentagon", seed §6.5) is derived, not picked.
+(e.g. "IH keeps the pentagon", the dissertation's §6.5) is derived, not picked.
 
 Linearisation
 -------------

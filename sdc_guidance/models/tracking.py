@@ -1,4 +1,4 @@
-"""Dubins vehicle tracking a Brownian target, continuous observation (seed §4.2, eqs. 4.4-4.5).
+"""Dubins vehicle tracking a Brownian target, continuous observation (dissertation §4.2, eqs. 4.4-4.5).
 
 State (r, phi): distance to the target and viewing angle phi = atan2(dy, dx) - theta, with
 (dx, dy) = target - vehicle.  Control u is the turning rate (positive = counter-clockwise).
@@ -21,7 +21,7 @@ from sdc_guidance.mca.problem import ControlledDiffusion
 
 @dataclass(frozen=True)
 class TrackingParameters:
-    """Parameters of the tracking problem (defaults: seed §4.3.2).
+    """Parameters of the tracking problem (defaults: the dissertation's §4.3.2).
 
     Attributes
     ----------
@@ -67,7 +67,7 @@ class TrackingParameters:
 
     @property
     def max_turn_rate(self) -> float:
-        """u_max = v / r_min, rad/s (seed §4.2)."""
+        """u_max = v / r_min, rad/s (dissertation §4.2)."""
         return self.speed / self.r_min
 
     def to_dict(self) -> dict:
@@ -115,5 +115,5 @@ def tracking_problem(p: TrackingParameters = TrackingParameters()) -> Controlled
 
 
 def steady_viewing_angle(p: TrackingParameters) -> float:
-    """Steady viewing angle acos(sigma^2 / (2 d v)) at r = d, rad (seed Fig. 4.3 [c])."""
+    """Steady viewing angle acos(sigma^2 / (2 d v)) at r = d, rad (dissertation Fig. 4.3 [c])."""
     return float(np.arccos(p.target_noise ** 2 / (2.0 * p.nominal_distance * p.speed)))

@@ -73,7 +73,7 @@ PARAMETERS = (
     Spec('eps_theta_deg', 10.0, 'formation tolerance on headings, deg', low=0.0, low_open=True),
     Spec('eps_v', 0.1, 'formation tolerance on speeds, m/s', low=0.0, low_open=True),
     Spec('k_p', 1.0, 'reference law potential gain; k_p = k_v = 0 drops the reference law, as '
-         "the seed's morph to a line does (Fig. 6.9)", low=0.0),
+         "the dissertation's morph to a line does (Fig. 6.9)", low=0.0),
     Spec('k_v', 1.0, 'reference law velocity-alignment gain, 1/s', low=0.0),
     Spec('neighbour_timeout', 1.0, 'a neighbour silent for longer than this (odom stamps, s) '
          'is dropped from the cost', low=0.0, low_open=True),

@@ -49,7 +49,7 @@ from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.stamps import NS_PER_S, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
-#: -1 in these parameters means "the seed's value for `system`".
+#: -1 in these parameters means "the dissertation's value for `system`".
 EXAMPLE_VALUE = -1.0
 
 # A run's scenario is fixed at start-up (read-only); the lockstep wait and the hold after a
@@ -57,7 +57,7 @@ EXAMPLE_VALUE = -1.0
 PARAMETERS = (
     Spec('system', 'cart', "'linear' (Tabuada's system, §7.5.1) or 'cart' (eq. 7.52)",
          choices=EXAMPLES, read_only=True),
-    Spec('sigma', EXAMPLE_VALUE, 'constant noise intensity sigma; -1 = the seed\'s (linear '
+    Spec('sigma', EXAMPLE_VALUE, 'constant noise intensity sigma; -1 = the dissertation\'s (linear '
          '0.1, cart 0.4)', low=EXAMPLE_VALUE, read_only=True),
     Spec('sigma_x', EXAMPLE_VALUE, 'linear: state-proportional noise sigma_x; -1 = 0.1',
          low=EXAMPLE_VALUE, read_only=True),

@@ -54,7 +54,7 @@ from sdc_guidance.trigger.analytic import TriggerParams
 from sdc_guidance.trigger.examples import EXAMPLES, example
 from sdc_guidance.trigger.solver import InterExecutionRule
 
-#: -1 in these parameters means "the seed's value for `system`" (see trigger/examples.py).
+#: -1 in these parameters means "the dissertation's value for `system`" (see trigger/examples.py).
 EXAMPLE_VALUE = -1.0
 
 PARAMETERS = (
@@ -75,8 +75,8 @@ PARAMETERS = (
          low=EXAMPLE_VALUE, high=1.0),
     Spec('d_alpha', EXAMPLE_VALUE, 'offset d_alpha of the rule, state units^2, >= 0; -1 = the '
          'example\'s', low=EXAMPLE_VALUE),
-    Spec('k1', EXAMPLE_VALUE, 'cart gain k1, 1/s; -1 = the seed\'s 0.5', low=EXAMPLE_VALUE),
-    Spec('k2', EXAMPLE_VALUE, 'cart gain k2, 1/s; -1 = the seed\'s 0.5', low=EXAMPLE_VALUE),
+    Spec('k1', EXAMPLE_VALUE, 'cart gain k1, 1/s; -1 = the dissertation\'s 0.5', low=EXAMPLE_VALUE),
+    Spec('k2', EXAMPLE_VALUE, 'cart gain k2, 1/s; -1 = the dissertation\'s 0.5', low=EXAMPLE_VALUE),
     Spec('max_interval', 10.0, 'longest interval between samples, s (the C/D rule never '
          'samples again at x = 0)', low=0.0, low_open=True),
     Spec('frame_id', '', "required header.frame_id of state samples; '' = any"),

@@ -23,12 +23,12 @@ answered (``observations_late``; in real time that is mere sensor latency).  The
 are :class:`sdc_guidance.policy.tracking_controller.TrackingController` (the law:
 :class:`sdc_guidance.policy.tracking_law.TrackingLaw`); this file only wires them to ROS.
 
-Observation loss (seed §4.2): tau is the time since the last accepted observation and (r, phi)
+Observation loss (dissertation §4.2): tau is the time since the last accepted observation and (r, phi)
 are measured to that last-seen position.  An observation-loss table (axes r, phi, tau) reads
 its command at tau; a continuous-observation table acts on the last observation as if it were
-current, as the seed's baseline does.
+current, as the dissertation's baseline does.
 
-Self-triggered updates (``update_rule: self_triggered``, seed §3.4): the command is recomputed
+Self-triggered updates (``update_rule: self_triggered``, the dissertation's §3.4): the command is recomputed
 only when the §3.4 rule (:class:`sdc_guidance.trigger.table_rule.TableTrigger`) says the loop
 must close; in between the last command is held and republished, one per odometry message and
 with its stamp, so a lockstep simulator still gets an answer to every state.  The command is
@@ -87,7 +87,7 @@ PARAMETERS = (
     Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
          "observation-loss (r, phi, tau) table; '' = the continuous table shipped with the "
          "package; 'builtin:observation_loss_0.01_0.1' or 'builtin:observation_loss_0.05_0.5' "
-         "= the seed's loss tables (solved and cached on first use)"),
+         "= the dissertation's loss tables (solved and cached on first use)"),
     Spec('interpolation', 'linear', 'how controls are read from the table',
          choices=('linear', 'nearest')),
     Spec('speed', 10.0, 'vehicle speed commanded as linear.x, m/s; must match the table',
@@ -116,11 +116,11 @@ PARAMETERS = (
     Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
          'older than this, s (the law itself reads tau directly)', low=0.0),
     Spec('update_rule', 'every_sample', "when the command is recomputed: 'every_sample' (each "
-         "odometry message) or 'self_triggered' (at the times of the seed's §3.4 rule, holding "
+         "odometry message) or 'self_triggered' (at the times of the dissertation's §3.4 rule, holding "
          'the command in between; continuous-observation tables only)', choices=UPDATE_RULES),
     Spec('trigger_tolerance', 100.0, 'self_triggered: added to k in the rule (3.21), the rate '
          'at which the held command may let the cost-to-go grow, m^2 (V per s); 0 = the '
-         "seed's rule, which near the standoff circle asks for an update at every sample",
+         "the dissertation's rule, which near the standoff circle asks for an update at every sample",
          low=0.0),
     Spec('max_update_interval', 1.0, 'self_triggered: longest time between updates, s',
          low=0.0, low_open=True),

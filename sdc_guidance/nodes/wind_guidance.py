@@ -335,7 +335,7 @@ class WindGuidanceNode(ManagedNode):
         fresh_wind = (self.wind_direction is not None and
                       self.pose_stamp_s() - self.wind_stamp <= self.params['max_wind_age'])
         if self.needs_wind and not fresh_wind:
-            # no wind estimate: pure pursuit, which needs none (seed GPP)
+            # no wind estimate: pure pursuit, which needs none (the dissertation's GPP)
             r, phi = relative_state(dx, dy, yaw)
             self.state = (float(r), float(phi))
             self.regime = 'no wind estimate: gpp'

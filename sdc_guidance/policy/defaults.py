@@ -1,7 +1,7 @@
 """Tables the package provides without a user step.
 
 * The continuous-observation tracking table is shipped in the package (``data/``).
-* The seed's two observation-loss tables (§4.3.3) are *built in*: named, solved on first use
+* The dissertation's two observation-loss tables (§4.3.3) are *built in*: named, solved on first use
   (about a minute each on two cores) and cached under ``$XDG_CACHE_HOME/sdc_guidance``, so a
   3 MB file per table need not live in the source tree.  A node or the CLI names them as
   ``builtin:<name>``.
@@ -19,14 +19,14 @@ from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
 from sdc_guidance.policy.solve import compute_observation_loss_table, compute_table
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 
-#: Parameters of the shipped table: the seed's §4.3.2 case, epsilon = 0.
+#: Parameters of the shipped table: the dissertation's §4.3.2 case, epsilon = 0.
 DEFAULT_TRACKING = TrackingParameters()
 DEFAULT_TRACKING_FILE = 'tracking_default.npz'
 
 #: Grid of the observation-loss tables: dr = 1 m, 64 angles, dtau = 0.5 s.  Finer (r, phi)
 #: grids were measured to give a *worse* closed-loop policy (see README, "Observation loss").
 LOSS_TRACKING = TrackingParameters(n_r=81, n_phi=64)
-#: Built-in tables, by name: the seed's two loss/recovery cases.
+#: Built-in tables, by name: the dissertation's two loss/recovery cases.
 BUILTIN_LOSS_TABLES = {
     'observation_loss_0.01_0.1': ObservationLossParameters(LOSS_TRACKING, 0.01, 0.1,
                                                            tau_step=0.5),

@@ -39,7 +39,7 @@ def compute_observation_loss_table(params: ObservationLossParameters, tolerance:
                                    progress: Optional[HybridProgressFn] = None,
                                    plane_progress: Optional[Callable[[int], None]] = None
                                    ) -> PolicyTable:
-    """Solve the (r, phi, tau) observation-loss problem (seed §4.3.1) into a table.
+    """Solve the (r, phi, tau) observation-loss problem (dissertation §4.3.1) into a table.
 
     The continuous-observation value seeds V(., ., tau = 0).  The table's axes are
     (r, phi, tau); its solver report adds the sweep count and the plane improvements.

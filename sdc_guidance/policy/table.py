@@ -182,7 +182,7 @@ class PolicyTable:
         states : array_like (ndim, ...)
             Query states in the table's axis order and units.
         method : {'nearest', 'linear'}
-            Nearest cell (the seed's piecewise-constant law) or multilinear interpolation.
+            Nearest cell (the dissertation's piecewise-constant law) or multilinear interpolation.
             Periodic axes wrap; others clamp, see :meth:`inside`.
         """
         return interpolate(self.grid, self.control, states, method)

@@ -26,7 +26,7 @@ class TrackingController:
     law : TrackingLaw
         The feedback law (table, interpolation, turn-rate bound).
     trigger : TableTrigger or None
-        The seed's §3.4 rule (:class:`~sdc_guidance.trigger.table_rule.TableTrigger`) for a
+        The dissertation's §3.4 rule (:class:`~sdc_guidance.trigger.table_rule.TableTrigger`) for a
         self-triggered loop, or ``None`` to recompute the command at every sample.
     waiting_turn_rate : float
         Turn rate before the first sighting, rad/s: the node holds a circle of radius d

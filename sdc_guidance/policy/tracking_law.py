@@ -34,7 +34,7 @@ class TrackingLaw:
         A continuous-observation table over axes (r, phi), or an observation-loss table over
         (r, phi, tau) (:func:`~sdc_guidance.policy.solve.compute_observation_loss_table`).
     interpolation : {'nearest', 'linear'}
-        How the control is read from the table (seed §3.4).
+        How the control is read from the table (dissertation §3.4).
     max_turn_rate : float, optional
         Command bound in rad/s; defaults to the table's u_max.  Commands are clipped to it.
     """
@@ -76,7 +76,7 @@ class TrackingLaw:
             Distance (m) and viewing angle (rad) to the last-seen target position.
         tau : array_like
             Time since that sighting, s (>= 0).  Ignored by a continuous-observation table,
-            which acts on the last observation as if it were current (the seed's baseline).
+            which acts on the last observation as if it were current (the dissertation's baseline).
 
         All arguments broadcast; the outputs have their common shape.
         """

@@ -11,7 +11,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class AlwaysObserved:
-    """Continuous observation (seed §4.3.2)."""
+    """Continuous observation (dissertation §4.3.2)."""
 
     def step(self, seen, t: float, dt: float, rng: np.random.Generator):
         return np.ones(np.shape(seen), dtype=bool)
@@ -20,7 +20,7 @@ class AlwaysObserved:
 @dataclass(frozen=True)
 class ExponentialObservation:
     """Two-state Markov process: seen -> unseen at rate ``loss_rate`` (lambda_12, 1/s),
-    unseen -> seen at rate ``recovery_rate`` (lambda_21, 1/s), seed §4.2."""
+    unseen -> seen at rate ``recovery_rate`` (lambda_21, 1/s), the dissertation's §4.2."""
 
     loss_rate: float
     recovery_rate: float
@@ -38,7 +38,7 @@ class ExponentialObservation:
 
 @dataclass(frozen=True)
 class AlternatingObservation:
-    """Fixed alternation, e.g. 10 s seen then 5 s unseen (seed Fig. 4.10); starts seen."""
+    """Fixed alternation, e.g. 10 s seen then 5 s unseen (dissertation Fig. 4.10); starts seen."""
 
     seen_duration: float
     unseen_duration: float
@@ -54,7 +54,7 @@ class AlternatingObservation:
 
 @dataclass(frozen=True)
 class ObservedOnlyAtStart:
-    """Seen at t = 0 and never again (seed Fig. 4.7)."""
+    """Seen at t = 0 and never again (dissertation Fig. 4.7)."""
 
     def step(self, seen, t: float, dt: float, rng: np.random.Generator):
         return np.zeros(np.shape(seen), dtype=bool)

@@ -1,4 +1,4 @@
-"""Vectorised Monte Carlo of a unicycle team under the formation law (seed §6.5).
+"""Vectorised Monte Carlo of a unicycle team under the formation law (dissertation §6.5).
 
 All runs and all agents step together: the global state is one array (runs, N, 4) of
 (x, y, θ, v), every agent's view of it one array (runs·N, 2 + 4M), and each step solves every
@@ -28,7 +28,7 @@ def random_starts(n_runs: int, n_agents: int, rng: np.random.Generator, speed: f
     uniform within ±``heading_spread`` rad of a random common direction, common speed
     ``speed`` m/s.
 
-    The seed gives random positions and a common speed only.  Headings are not fully random
+    The dissertation gives random positions and a common speed only.  Headings are not fully random
     because velocity alignment converges to the mean velocity vector, whose length for five
     uniformly random headings is often near 0: speeds would decay and headings lose meaning.
     """
@@ -50,7 +50,7 @@ def label_around_centroid(team: np.ndarray) -> np.ndarray:
     A regular polygon's δ_mn say *who* neighbours whom; with labels drawn at random the
     nominal ring order differs from the agents' actual one in most runs and reaching it means
     agents crossing through each other — a local minimum of Σ V that neither law leaves in
-    60 s.  The seed does not say how its agents were labelled; labelling by the initial
+    60 s.  The dissertation does not say how its agents were labelled; labelling by the initial
     angular order (the same for every law compared) is the assignment a designer would make.
     """
     c = team[..., :2].mean(-2, keepdims=True)

@@ -25,7 +25,7 @@ the block leaves its later draws unused.  How many numbers are drawn thus does n
 the state within a block, so the compiled kernel gets a block's noise in two NumPy calls and
 runs the block's steps without returning to Python.
 
-First pass (seed Fig. 5.11): a hit counts as first-pass if it happens before the target is
+First pass (dissertation Fig. 5.11): a hit counts as first-pass if it happens before the target is
 first abeam, |phi| >= pi / 2; after that the vehicle has flown past and must come round again.
 """
 from __future__ import annotations

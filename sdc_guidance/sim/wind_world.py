@@ -1,6 +1,6 @@
 """One Dubins vehicle flying to a goal in stochastic wind, stepped by an external controller.
 
-The ROS simulator's wind scenario (seed ch. 5, eqs. 5.1-5.3 with W1 or W2):
+The ROS simulator's wind scenario (dissertation ch. 5, eqs. 5.1-5.3 with W1 or W2):
 
 * W1: dx = v cos(theta) dt + sigma_W dW_x,  dy = v sin(theta) dt + sigma_W dW_y;
 * W2: dx = (v cos(theta) + v_w cos(theta_w)) dt,  dy = (v sin(theta) + v_w sin(theta_w)) dt,

@@ -1,4 +1,4 @@
-"""Path-integral corrections (ω, a) from the unscented smoother (seed §6.3–6.4).
+"""Path-integral corrections (ω, a) from the unscented smoother (dissertation §6.3–6.4).
 
 The optimal correction is u(x) = (E{x̃_1} − x)/Δt − f(x) on the controlled components (6.41,
 6.42, 6.52; the matrix factor only selects them), where E{x̃_1} is the smoothed first state of

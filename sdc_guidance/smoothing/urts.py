@@ -1,4 +1,4 @@
-"""Fast unscented Rauch–Tung–Striebel smoother (URTS; Särkkä 2008, the seed's [218, 219]).
+"""Fast unscented Rauch–Tung–Striebel smoother (URTS; Särkkä 2008, the dissertation's [218, 219]).
 
 Same algorithm, step for step, as :mod:`sdc_guidance.smoothing.reference` (filterpy's
 ``UnscentedKalmanFilter`` + ``rts_smoother``), rearranged for speed:

@@ -14,7 +14,7 @@ Rules implemented
 * :func:`lower_bound_ab`, :func:`lower_bound_cd` -- the analytic lower bounds
   (7.44), (7.48), in a corrected form (see below).
 
-With the identity alpha_v and lambda_c (the default, and the seed's choice in both examples)
+With the identity alpha_v and lambda_c (the default, and the dissertation's choice in both examples)
 :func:`tau_ab` and :func:`tau_cd` use the closed form / Newton solver of
 :mod:`sdc_guidance.trigger.solver` (a few microseconds per sample); other class-K functions go
 through the vectorised bisection in log(tau) below.
@@ -330,7 +330,7 @@ def tau_periodic(params: TriggerParams):
     ``tau = ln(((1-theta) + sqrt((1-theta)^2 + 2 theta (6+5 sqrt L_m)/(1+sqrt L_m)))/2)
     / (4 sqrt L_m + 3 L_m)``.
 
-    (The seed prints ``(1-theta)^2`` as the first term, a typo: see module
+    (The dissertation prints ``(1-theta)^2`` as the first term, a typo: see module
     docstring.)  Only ``L_m`` and ``theta`` of ``params`` are used.
 
     Returns

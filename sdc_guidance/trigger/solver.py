@@ -1,8 +1,8 @@
 """Fast inter-execution times tau_i(|x_i|) for the rules of Theorems 7.4.1 and 7.4.2.
 
-The self-triggered loop must compute tau_i in far less time than tau_i itself (the seed's
+The self-triggered loop must compute tau_i in far less time than tau_i itself (the dissertation's
 shortest is 3.78e-4 s), so this module replaces the bisection of
-:func:`sdc_guidance.trigger.analytic.tau_ab` for the seed's choice of identity alpha_v and
+:func:`sdc_guidance.trigger.analytic.tau_ab` for the dissertation's choice of identity alpha_v and
 lambda_c (both examples of section 7.5) by a closed form or a few Newton steps:
 
 * a **scalar path** (:meth:`InterExecutionRule.tau_scalar`) in plain ``math``, for a node that
@@ -26,7 +26,7 @@ is clipped at 0 for ``s > ln beta``:
   (beta - 1)) = 0``, taken in its cancellation-free form;
 * for m = 2, h is convex on s >= 0 (``theta beta < 2.5 < 4``), so Newton's method started at the
   zero of the tangent at s = 0 (which lies right of the root) decreases monotonically to it,
-  quadratically; it stops once a step is below 1e-15 s (4-5 steps for the seed's numbers).
+  quadratically; it stops once a step is below 1e-15 s (4-5 steps for the dissertation's numbers).
 
 The result is rounded down by :data:`ROUND_DOWN` (1e-12 relative), so that the rule still holds
 at ``t_i + tau_i`` when evaluated in floating point; that is 1000 times below the required

@@ -1,4 +1,4 @@
-"""Self-trigger rule for a computed policy table (seed §3.4, eq. 3.21, Fig. 3.3). ROS-free.
+"""Self-trigger rule for a computed policy table (dissertation §3.4, eq. 3.21, Fig. 3.3). ROS-free.
 
 After a sample x̄ the loop holds ū (the command computed from x̄).  §3.4 builds a directed
 graph on the grid of the table and closes the loop again after the length of the shortest
@@ -27,10 +27,10 @@ Design choices (the seed leaves the rule "for future work"), each documented in 
   reflective boundary cell land on its inward neighbour, as in the chain.
 * **∇V** by central differences of the table's V (periodic axes wrap).
 * **Positivity.**  The cell of x̄ never links to †: there the control was just recomputed, and
-  the path to † must leave it, which takes Δt^h(x̄, ū) > 0 (the seed's argument).  So the
+  the path to † must leave it, which takes Δt^h(x̄, ū) > 0 (the dissertation's argument).  So the
   result is >= Δt^h(x̄, ū) > 0; it is ``inf`` when no cell of (3.21) can be reached (the caller
   caps it) or when x̄ is already in the terminal set.
-* **tolerance** (default 0, the seed's rule) adds a constant to the right of (3.21): the held
+* **tolerance** (default 0, the dissertation's rule) adds a constant to the right of (3.21): the held
   control may let the value grow at up to that rate (units of V per s) before the loop must
   close.  It plays the part of d_alpha in Theorem 7.4.1: longer intervals, a looser (practical)
   guarantee.
@@ -82,7 +82,7 @@ class TableTrigger:
     table : PolicyTable
         Value V and control u on the grid.
     tolerance : float
-        Added to k in (3.21), units of V per s, >= 0 (0 = the seed's rule).
+        Added to k in (3.21), units of V per s, >= 0 (0 = the dissertation's rule).
     horizon : float
         Dijkstra stops exploring beyond this time, s; a longer shortest path reports ``inf``.
 
