@@ -2,9 +2,10 @@
 
 All nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
 tracker, wind_guidance and formation_agent answer it) and ``state`` at 100 Hz; then each gets
-the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed.  The
-slow variant repeats the round eight times; the default runs one, half the nodes getting
-SIGINT, half SIGTERM.
+the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed, and leave the graph
+a peer (the flooding participant) sees within :data:`LEAVE_BUDGET_S`.  The slow variant
+repeats the round eight times; the default runs one, half the nodes getting SIGINT, half
+SIGTERM.
 """
 from __future__ import annotations
 
@@ -24,6 +25,10 @@ from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import contract_qos, make_odometry
 
 EXIT_BUDGET_S = 2.0
+#: Seconds from the last exit until no node is on the peer's graph.  A destroyed participant
+#: says so at once (0.0-0.1 s measured under load); one that is not leaves only when its lease
+#: runs out, 20 s later.
+LEAVE_BUDGET_S = 2.0
 SETTLE_S = 1.0          # flood time once every node is on the graph, before the signal
 
 #: label -> (node, parameters, namespace); the node name on the graph is the node
@@ -114,18 +119,20 @@ def _round(tmp_path, env, k: int) -> dict:
                 proc.kill()
                 proc.wait()
             results[label] = [signals[label], proc.returncode, time.monotonic() - sent[label]]
+        exited = time.monotonic()
+        spin_until(flood.executor, lambda: not wanted & flood.names(),
+                   timeout=LEAVE_BUDGET_S + 5.0)
+        leave = time.monotonic() - exited
+        still = wanted & flood.names()
     finally:
         group.stop(grace=1.0)
         flood.close()
     for label in results:
         results[label].append((tmp_path / f'logs{k}' / f'{label}.log').read_text())
+    print(f'graph left {leave:.2f} s after the last exit' + (f', still there: {still}'
+                                                              if still else ''))
+    assert not still and leave <= LEAVE_BUDGET_S, f'{still} on the graph {leave:.2f} s after'
     return results
-
-
-#: Bound of the default round: a hang (the issue saw > 10 s) fails it, while the 2-s budget,
-#: which one node in about one round of five misses on a loaded 2-core machine (rmw_fastrtps
-#: took 1.7-2.2 s to destroy one service or publisher of the stopping node), is the slow test's.
-HANG_BUDGET_S = 6.0
 
 
 def _check(results: dict, budget: float = EXIT_BUDGET_S) -> None:
@@ -140,7 +147,7 @@ def _check(results: dict, budget: float = EXIT_BUDGET_S) -> None:
 
 
 def test_every_node_stops_promptly_with_its_report_under_load(tmp_path, ros_domain_env):
-    _check(_round(tmp_path, ros_domain_env, 0), HANG_BUDGET_S)
+    _check(_round(tmp_path, ros_domain_env, 0))
 
 
 @pytest.mark.slow

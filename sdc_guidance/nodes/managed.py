@@ -121,6 +121,19 @@ class ManagedNode(LifecycleNode):
             response.success = False
             return response
 
+
+    def destroy_node(self) -> None:
+        """Destroy the node and its lifecycle state machine, so its DDS participant leaves.
+
+        rclpy's ``LifecycleNode.destroy_node`` destroys the lifecycle services but not the
+        state machine, which holds the node's handle: the node, and with the process's last
+        node its DDS participant, then stayed alive until the process ended.  Peers saw the
+        node on the graph until its lease ran out (20 s), and a process ended then
+        (``os._exit``) killed the participant's threads wherever they were, maybe holding the
+        shared-memory lock of a peer's port, which every peer then waited 1 s on per send.
+        """
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
     def _entities(self) -> set:
         return {*self.timers, *self.subscriptions, *self.publishers, *self.services,
                 *self.clients, *self.guards}

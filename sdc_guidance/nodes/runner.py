@@ -1,10 +1,12 @@
 """Process entry point shared by the nodes: init, build, spin, clean shutdown, exit code."""
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
 import threading
+import time
 from typing import Callable, Optional
 
 import rclpy
@@ -15,6 +17,14 @@ from sdc_guidance.nodes.parameters import ParameterError
 
 #: Exit code of a node stopped at start-up by an invalid parameter.
 EXIT_BAD_PARAMETER = 2
+
+#: Seconds from the start of a stop (the spin ended: a signal, an error, the loop's end) to
+#: the process's end at the latest.  A stop takes 0.1-0.4 s on a loaded 2-core machine; this
+#: leaves a stop signal's 2-s budget room for its delivery.
+STOP_DEADLINE_S = 1.5
+
+#: Seconds :func:`_exit_process` waits for the shared-memory watchdog to be idle.
+_WATCHDOG_IDLE_WAIT_S = 0.3
 
 
 def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,
@@ -37,6 +47,9 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     the report is printed and the DDS participant destroyed, it ends at once
     (:func:`os._exit`) rather than tearing the interpreter down, which took 0.5-1 s (over 2 s
     with several nodes stopping together on a loaded machine) and does nothing a node needs.
+    It ends at a moment Fast DDS's shared-memory watchdog holds no lock of a peer's port (see
+    :func:`_exit_process`), and at the latest :data:`STOP_DEADLINE_S` after the stop began:
+    then, stuck in the middleware, it prints where (:mod:`faulthandler`) and exits 1.
     """
     previous = {s: signal.signal(s, _interrupt_start_up) for s in _STOP_SIGNALS}
     node = None
@@ -66,6 +79,9 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         if rclpy.ok() and not _stop_requested.is_set():
             raise
     finally:
+        if args is None:
+            # a thread of ours could not act: the stuck call holds the GIL
+            faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)
         if node is not None:
             report = getattr(node, 'shutdown_report', None)
             if report is not None:
@@ -81,7 +97,7 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         rclpy.get_default_context().destroy()
         sys.stdout.flush()
         sys.stderr.flush()
-        os._exit(code)
+        _exit_process(code)
     return code
 
 
@@ -130,3 +146,58 @@ def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[l
             node.get_logger().error(str(exc))
             raise SystemExit(1) from exc
     return run_node(factory, args, spin)
+
+
+def _exit_process(code: int) -> None:
+    """End the process now (:func:`os._exit`), at a moment no thread holds a lock another
+    process needs.
+
+    Once the participant is destroyed, the one middleware thread left is Fast DDS's
+    shared-memory watchdog (``dds.shm.wdog``, a process-wide singleton that only the C++
+    static destructors stop).  Every period it locks, one after the other, the ports of the
+    peers this process sent to, which are mutexes in shared memory.  Ended while holding one,
+    it leaves that lock taken: every peer then waits 1 s (Fast DDS's lock timeout) on each
+    send to the port until it gives the port up.  Nodes stopping together then took 2-7 s to
+    destroy one entity each (every entity's destruction publishes a graph update to all
+    peers), in 6 of 24 rounds of ``test_shutdown``; waiting for the watchdog to be idle, none
+    in 60 (docs/shutdown.md).  Idle is asleep in a futex outside shared memory (its wait for
+    the next period); a port lock is in shared memory.  The watchdog could wake between the
+    look and the exit, a window of microseconds in a period of a second.
+    """
+    deadline = time.monotonic() + _WATCHDOG_IDLE_WAIT_S
+    while not _shared_memory_watchdog_idle() and time.monotonic() < deadline:
+        time.sleep(0.001)
+    os._exit(code)
+
+
+def _shared_memory_watchdog_idle() -> bool:
+    """Whether Fast DDS's shared-memory watchdog thread is absent or asleep outside shared
+    memory (Linux ``/proc``; elsewhere, or unreadable: True)."""
+    try:
+        tasks = os.listdir('/proc/self/task')
+        watchdog = [t for t in tasks
+                    if _read(f'/proc/self/task/{t}/comm').strip() == 'dds.shm.wdog']
+        if not watchdog:
+            return True
+        # "202 0x<uaddr> ...": in futex(2) on that address; "running" or another call: busy
+        syscall = _read(f'/proc/self/task/{watchdog[0]}/syscall').split()
+        if len(syscall) < 2 or syscall[0] != _SYS_FUTEX:
+            return False
+        address = int(syscall[1], 16)
+        for line in _read('/proc/self/maps').splitlines():
+            if '/dev/shm/' in line:
+                low, high = (int(a, 16) for a in line.split(None, 1)[0].split('-'))
+                if low <= address < high:
+                    return False
+        return True
+    except (OSError, ValueError):
+        return True
+
+
+#: futex(2)'s number in ``/proc/<pid>/task/<tid>/syscall`` (x86-64 and, as 98, arm64).
+_SYS_FUTEX = {'x86_64': '202', 'aarch64': '98'}.get(os.uname().machine, '202')
+
+
+def _read(path: str) -> str:
+    with open(path) as fh:
+        return fh.read()
