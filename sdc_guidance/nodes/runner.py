@@ -49,7 +49,8 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     with several nodes stopping together on a loaded machine) and does nothing a node needs.
     It ends at a moment Fast DDS's shared-memory watchdog holds no lock of a peer's port (see
     :func:`_exit_process`), and at the latest :data:`STOP_DEADLINE_S` after the stop began:
-    then, stuck in the middleware, it prints where (:mod:`faulthandler`) and exits 1.
+    then, stuck in the middleware, it prints where (:mod:`faulthandler`) and exits 1.  (A
+    Python thread could not end it: the stuck rmw call holds the GIL.)
     """
     previous = {s: signal.signal(s, _interrupt_start_up) for s in _STOP_SIGNALS}
     node = None
@@ -80,7 +81,6 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
             raise
     finally:
         if args is None:
-            # a thread of ours could not act: the stuck call holds the GIL
             faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)
         if node is not None:
             report = getattr(node, 'shutdown_report', None)
@@ -149,20 +149,19 @@ def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[l
 
 
 def _exit_process(code: int) -> None:
-    """End the process now (:func:`os._exit`), at a moment no thread holds a lock another
-    process needs.
+    """End the process now (:func:`os._exit`), at a moment no middleware thread holds a lock
+    another process needs.
 
     Once the participant is destroyed, the one middleware thread left is Fast DDS's
     shared-memory watchdog (``dds.shm.wdog``, a process-wide singleton that only the C++
     static destructors stop).  Every period it locks, one after the other, the ports of the
-    peers this process sent to, which are mutexes in shared memory.  Ended while holding one,
-    it leaves that lock taken: every peer then waits 1 s (Fast DDS's lock timeout) on each
-    send to the port until it gives the port up.  Nodes stopping together then took 2-7 s to
-    destroy one entity each (every entity's destruction publishes a graph update to all
-    peers), in 6 of 24 rounds of ``test_shutdown``; waiting for the watchdog to be idle, none
-    in 60 (docs/shutdown.md).  Idle is asleep in a futex outside shared memory (its wait for
-    the next period); a port lock is in shared memory.  The watchdog could wake between the
-    look and the exit, a window of microseconds in a period of a second.
+    peers this process sent to, which are mutexes in shared memory (seen in its backtraces).
+    Ended while holding one, it would leave that lock taken, and every peer would wait 1 s
+    (Fast DDS's lock timeout) on each send to that port until it gives the port up: the
+    stall that a participant killed alive caused (see ``ManagedNode.destroy_node``).  Idle
+    is asleep in a futex outside shared memory (its wait for the next period); a port lock
+    is in shared memory.  It could still wake between the look and the exit, a window of
+    microseconds in a period of a second.
     """
     deadline = time.monotonic() + _WATCHDOG_IDLE_WAIT_S
     while not _shared_memory_watchdog_idle() and time.monotonic() < deadline:
