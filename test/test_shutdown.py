@@ -185,3 +185,30 @@ def spin_until_text(path, text: str, proc, timeout: float = 60.0) -> bool:
             return True
         time.sleep(0.01)
     return False
+
+
+def test_a_destroyed_lifecycle_node_leaves_the_graph(ros_context):
+    """rclpy's LifecycleNode.destroy_node leaves the lifecycle state machine holding the node,
+    so the node (and its DDS participant) lived on until the process ended, and ended then
+    killed; ManagedNode.destroy_node also destroys the state machine."""
+    from sdc_guidance.nodes.tracker import TrackerNode
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    try:
+        tracker = TrackerNode(context=context)
+        observer = rclpy.create_node('shutdown_observer', context=ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(observer)
+
+        def on_graph() -> bool:
+            return any(name == 'tracker' for name, _ in observer.get_node_names_and_namespaces())
+
+        assert spin_until(executor, on_graph, timeout=20.0)
+        tracker.destroy_node()
+        assert spin_until(executor, lambda: not on_graph(), timeout=LEAVE_BUDGET_S), \
+            f'tracker still on the graph {LEAVE_BUDGET_S} s after destroy_node'
+        executor.shutdown()
+        observer.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
