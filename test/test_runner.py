@@ -1,4 +1,6 @@
 """run_node (nodes/runner.py): exit codes and clean stops."""
+import os
+
 import pytest
 import rclpy
 
@@ -50,3 +52,35 @@ def test_bad_parameter_exits_2():
         raise ParameterError("parameter 'x': bad")
 
     assert run_node(factory, []) == EXIT_BAD_PARAMETER
+
+
+def test_a_node_interrupted_while_built_leaves_the_graph(ros_context):
+    """A stop signal during construction leaves a half-built node in reference cycles; its
+    DDS participant must still be destroyed (a peer sees the node leave), not left alive to
+    be killed when the process ends."""
+    from rclpy.executors import SingleThreadedExecutor
+    from ros_helpers import spin_until
+
+    observer = rclpy.create_node('runner_observer', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(observer)
+    name = f'half_built_{os.getpid()}'
+
+    def on_graph() -> bool:
+        return any(n == name for n, _ in observer.get_node_names_and_namespaces())
+
+    class HalfBuilt(rclpy.node.Node):
+        def __init__(self):
+            super().__init__(name)
+            self.timer = self.create_timer(1.0, self.tick)   # a cycle: node -> timer -> node
+            assert spin_until(executor, on_graph, timeout=20.0)
+            raise KeyboardInterrupt('SIGINT')
+
+        def tick(self):
+            pass
+
+    assert run_node(HalfBuilt, []) == 0
+    assert spin_until(executor, lambda: not on_graph(), timeout=2.0), \
+        'the half-built node stayed on the graph'
+    executor.shutdown()
+    observer.destroy_node()

@@ -9,6 +9,7 @@ SIGTERM.
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
@@ -26,8 +27,8 @@ from sdc_guidance.nodes.messages import contract_qos, make_odometry
 
 EXIT_BUDGET_S = 2.0
 #: Seconds from the last exit until no node is on the peer's graph.  A destroyed participant
-#: says so at once (0.0-0.1 s measured under load); one that is not leaves only when its lease
-#: runs out, 20 s later.
+#: says so at once (0.00 s measured under load, docs/shutdown.md); one that is not, or whose
+#: goodbye a loaded peer missed, leaves when its lease (Fast DDS's default, 20 s) runs out.
 LEAVE_BUDGET_S = 2.0
 SETTLE_S = 1.0          # flood time once every node is on the graph, before the signal
 
@@ -43,14 +44,19 @@ NODES = {
     'team_simulator': ('team_simulator', {'agents': 2}, 'team'),
 }
 
+#: The lifecycle (commanding) nodes, which log "active: commanding" once built.
+MANAGED = ('tracker', 'wind_guidance', 'formation_agent', 'self_trigger')
+
 
 class Flood:
     """Publishes odom at 1 kHz, an observation at 20 Hz and state at 100 Hz from a thread."""
 
-    def __init__(self):
+    def __init__(self, namespace: str):
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node('shutdown_flood', context=self.context)
+        self.namespace = namespace
+        self.node = rclpy.create_node('shutdown_flood', namespace=namespace,
+                                      context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.odom = self.node.create_publisher(Odometry, 'odom', contract_qos())
@@ -79,8 +85,11 @@ class Flood:
             if pause > 0:
                 time.sleep(pause)
 
-    def names(self) -> set[str]:
-        return {name for name, _ in self.node.get_node_names_and_namespaces()}
+    def names(self) -> set[tuple[str, str]]:
+        """(namespace, name) of the nodes of this round: other sessions on the machine may
+        share the domain and run nodes of the same names."""
+        return {(ns, name) for name, ns in self.node.get_node_names_and_namespaces()
+                if ns == self.namespace or ns.startswith(self.namespace + '/')}
 
     def close(self):
         self.stop.set()
@@ -93,17 +102,28 @@ class Flood:
 def _round(tmp_path, env, k: int) -> dict:
     """Start every node, flood, signal them all (SIGINT and SIGTERM alternately, shifted by
     ``k``); returns label -> (signal, exit code, seconds, log)."""
-    flood = Flood()
+    root = f'/shutdown_{os.getpid()}_{k}'   # this round's nodes, whoever shares the domain
+    flood = Flood(root)
     group = ProcessGroup(str(tmp_path / f'logs{k}'), env)
     results = {}
     try:
         procs = {label: group.start(node, ros_args({'use_sim_time': False, **params},
-                                                   namespace=ns), name=label)
+                                                   namespace=f'{root}/{ns}'.rstrip('/')),
+                                    name=label)
                  for label, (node, params, ns) in NODES.items()}
-        wanted = {node for node, _, _ in NODES.values()}
+        wanted = {(f'{root}/{ns}'.rstrip('/'), node) for node, _, ns in NODES.values()}
         assert spin_until(flood.executor, lambda: wanted <= flood.names()
                           or any(p.poll() is not None for p in procs.values()), timeout=60.0), \
             f'not on the graph: {wanted - flood.names()}'
+        # on the graph is not built yet: a node still loading its table or compiling is
+        # stopped during start-up, without its report (the last test's case)
+        logs = {label: tmp_path / f'logs{k}' / f'{label}.log' for label in MANAGED}
+        assert spin_until(flood.executor, lambda: all(
+            path.exists() and 'active: commanding' in path.read_text()
+            for path in logs.values()) or any(p.poll() is not None for p in procs.values()),
+            timeout=60.0), 'not active: ' + ', '.join(
+                label for label, path in logs.items()
+                if not path.exists() or 'active: commanding' not in path.read_text())
         spin_until(flood.executor, lambda: False, timeout=SETTLE_S)
         assert all(p.poll() is None for p in procs.values()), \
             {label: p.returncode for label, p in procs.items()}
@@ -129,14 +149,15 @@ def _round(tmp_path, env, k: int) -> dict:
         flood.close()
     for label in results:
         results[label].append((tmp_path / f'logs{k}' / f'{label}.log').read_text())
-    print(f'graph left {leave:.2f} s after the last exit' + (f', still there: {still}'
-                                                              if still else ''))
-    assert not still and leave <= LEAVE_BUDGET_S, f'{still} on the graph {leave:.2f} s after'
+    results['graph'] = (leave, still)
     return results
 
 
 def _check(results: dict, budget: float = EXIT_BUDGET_S) -> None:
-    print(', '.join(f'{label} {r[0].name} {r[2]:.2f} s' for label, r in results.items()))
+    leave, still = results.pop('graph')
+    print(', '.join(f'{label} {r[0].name} {r[1]} {r[2]:.2f} s' for label, r in results.items())
+          + f'; graph left {leave:.2f} s after the last exit'
+          + (f', still there: {still}' if still else ''))
     for label, (sig, code, seconds, log) in results.items():
         node = NODES[label][0]
         assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
@@ -144,6 +165,7 @@ def _check(results: dict, budget: float = EXIT_BUDGET_S) -> None:
         assert seconds <= budget, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
         assert any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
                    for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
+    assert not still and leave <= LEAVE_BUDGET_S, f'{still} on the graph {leave:.2f} s after'
 
 
 def test_every_node_stops_promptly_with_its_report_under_load(tmp_path, ros_domain_env):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import faulthandler
+import gc
 import os
 import signal
 import sys
@@ -88,6 +89,10 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
                 # rosout may already be gone during shutdown: print as well
                 print(f'[{node.get_name()}] {report()}', flush=True)
             node.destroy_node()
+        else:
+            # a node interrupted while being built is garbage in reference cycles; collected
+            # now, its DDS participant is destroyed (and says goodbye), not killed at the exit
+            gc.collect()
         if rclpy.ok():
             rclpy.shutdown()
         for s, handler in previous.items():
