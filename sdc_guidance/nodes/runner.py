@@ -4,6 +4,7 @@ from __future__ import annotations
 import faulthandler
 import gc
 import os
+import platform
 import signal
 import sys
 import threading
@@ -199,7 +200,7 @@ def _shared_memory_watchdog_idle() -> bool:
 
 
 #: futex(2)'s number in ``/proc/<pid>/task/<tid>/syscall`` (x86-64 and, as 98, arm64).
-_SYS_FUTEX = {'x86_64': '202', 'aarch64': '98'}.get(os.uname().machine, '202')
+_SYS_FUTEX = {'x86_64': '202', 'aarch64': '98'}.get(platform.machine(), '202')
 
 
 def _read(path: str) -> str:
