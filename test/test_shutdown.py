@@ -27,8 +27,8 @@ from sdc_guidance.nodes.messages import contract_qos, make_odometry
 
 EXIT_BUDGET_S = 2.0
 #: Seconds from the last exit until no node is on the peer's graph.  A destroyed participant
-#: says so at once (0.00 s measured under load, docs/shutdown.md); one that is not, or whose
-#: goodbye a loaded peer missed, leaves when its lease (Fast DDS's default, 20 s) runs out.
+#: says so at once (0.00 s measured under load); one killed alive leaves only when its lease
+#: (Fast DDS's default, 20 s) runs out.
 LEAVE_BUDGET_S = 2.0
 SETTLE_S = 1.0          # flood time once every node is on the graph, before the signal
 
@@ -141,7 +141,7 @@ def _round(tmp_path, env, k: int) -> dict:
             results[label] = [signals[label], proc.returncode, time.monotonic() - sent[label]]
         exited = time.monotonic()
         spin_until(flood.executor, lambda: not wanted & flood.names(),
-                   timeout=LEAVE_BUDGET_S + 5.0)
+                   timeout=LEAVE_BUDGET_S + 1.0)
         leave = time.monotonic() - exited
         still = wanted & flood.names()
     finally:
@@ -228,8 +228,9 @@ def test_a_destroyed_lifecycle_node_leaves_the_graph(ros_context):
 
         assert spin_until(executor, on_graph, timeout=20.0)
         tracker.destroy_node()
-        assert spin_until(executor, lambda: not on_graph(), timeout=LEAVE_BUDGET_S), \
-            f'tracker still on the graph {LEAVE_BUDGET_S} s after destroy_node'
+        # a destroyed participant says so at once (its lease would take 20 s)
+        assert spin_until(executor, lambda: not on_graph(), timeout=2.0), \
+            'tracker still on the graph 2 s after destroy_node'
         executor.shutdown()
         observer.destroy_node()
     finally:

@@ -89,6 +89,12 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
             if report is not None:
                 # rosout may already be gone during shutdown: print as well
                 print(f'[{node.get_name()}] {report()}', flush=True)
+            if rclpy.ok():
+                # rclpy.spin / spin_once's executor may be stopped mid-way with its generator
+                # suspended inside a wait that holds the entities' handles; destroyed in use
+                # they are only marked, and the participant can outlive the node.  (Once the
+                # context is shut down, rclpy has shut this executor down already.)
+                rclpy.get_global_executor().shutdown(timeout_sec=0)
             node.destroy_node()
         else:
             # a node interrupted while being built is garbage in reference cycles; collected
@@ -103,7 +109,11 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         rclpy.get_default_context().destroy()
         sys.stdout.flush()
         sys.stderr.flush()
-        _exit_process(code)
+        if not _thread_names(_PARTICIPANT_THREAD):
+            _exit_process(code)
+        # A participant outlived its node (about one stop in 80, cause not found): killed by
+        # os._exit it would leave no goodbye (a ghost on the peers' graph for its 20-s lease)
+        # and maybe a peer's port lock taken.  The interpreter's teardown destroys it.
     return code
 
 
@@ -179,9 +189,7 @@ def _shared_memory_watchdog_idle() -> bool:
     """Whether Fast DDS's shared-memory watchdog thread is absent or asleep outside shared
     memory (Linux ``/proc``; elsewhere, or unreadable: True)."""
     try:
-        tasks = os.listdir('/proc/self/task')
-        watchdog = [t for t in tasks
-                    if _read(f'/proc/self/task/{t}/comm').strip() == 'dds.shm.wdog']
+        watchdog = _thread_names('dds.shm.wdog')
         if not watchdog:
             return True
         # "202 0x<uaddr> ...": in futex(2) on that address; "running" or another call: busy
@@ -201,6 +209,27 @@ def _shared_memory_watchdog_idle() -> bool:
 
 #: futex(2)'s number in ``/proc/<pid>/task/<tid>/syscall`` (x86-64 and, as 98, arm64).
 _SYS_FUTEX = {'x86_64': '202', 'aarch64': '98'}.get(platform.machine(), '202')
+
+
+#: The name of the thread every Fast DDS participant runs its timed events on.
+_PARTICIPANT_THREAD = 'dds.ev.'
+
+
+def _thread_names(prefix: str) -> list[str]:
+    """Ids of this process's threads whose name starts with ``prefix`` (Linux ``/proc``;
+    elsewhere none)."""
+    found = []
+    try:
+        tasks = os.listdir('/proc/self/task')
+    except OSError:
+        return found
+    for task in tasks:
+        try:
+            if _read(f'/proc/self/task/{task}/comm').startswith(prefix):
+                found.append(task)
+        except OSError:     # the thread ended meanwhile
+            pass
+    return found
 
 
 def _read(path: str) -> str:
