@@ -109,11 +109,12 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         rclpy.get_default_context().destroy()
         sys.stdout.flush()
         sys.stderr.flush()
-        if not _thread_names(_PARTICIPANT_THREAD):
+        if not _threads_named(_PARTICIPANT_THREAD):
             _exit_process(code)
-        # A participant outlived its node (about one stop in 80, cause not found): killed by
-        # os._exit it would leave no goodbye (a ghost on the peers' graph for its 20-s lease)
-        # and maybe a peer's port lock taken.  The interpreter's teardown destroys it.
+        # A participant outlived its node (1 of 84 node exits measured, cause not found).
+        # Killed by os._exit it would leave no goodbye (a ghost on the peers' graph for its
+        # 20-s lease) and maybe a peer's port lock taken; the interpreter's teardown
+        # destroys it.
     return code
 
 
@@ -189,7 +190,7 @@ def _shared_memory_watchdog_idle() -> bool:
     """Whether Fast DDS's shared-memory watchdog thread is absent or asleep outside shared
     memory (Linux ``/proc``; elsewhere, or unreadable: True)."""
     try:
-        watchdog = _thread_names('dds.shm.wdog')
+        watchdog = _threads_named('dds.shm.wdog')
         if not watchdog:
             return True
         # "202 0x<uaddr> ...": in futex(2) on that address; "running" or another call: busy
@@ -215,7 +216,7 @@ _SYS_FUTEX = {'x86_64': '202', 'aarch64': '98'}.get(platform.machine(), '202')
 _PARTICIPANT_THREAD = 'dds.ev.'
 
 
-def _thread_names(prefix: str) -> list[str]:
+def _threads_named(prefix: str) -> list[str]:
     """Ids of this process's threads whose name starts with ``prefix`` (Linux ``/proc``;
     elsewhere none)."""
     found = []
