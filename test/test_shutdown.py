@@ -2,12 +2,14 @@
 
 All nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
 tracker, wind_guidance and formation_agent answer it) and ``state`` at 100 Hz; then each gets
-the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed.  The
-slow variant repeats the round eight times; the default runs one, half the nodes getting
-SIGINT, half SIGTERM.
+the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed, and leave the graph
+a peer (the flooding participant) sees within :data:`LEAVE_BUDGET_S`.  The slow variant
+repeats the round eight times; the default runs one, half the nodes getting SIGINT, half
+SIGTERM.
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
@@ -24,6 +26,10 @@ from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import contract_qos, make_odometry
 
 EXIT_BUDGET_S = 2.0
+#: Seconds from the last exit until no node is on the peer's graph.  A destroyed participant
+#: says so at once (0.00 s measured under load); one killed alive leaves only when its lease
+#: (Fast DDS's default, 20 s) runs out.
+LEAVE_BUDGET_S = 2.0
 SETTLE_S = 1.0          # flood time once every node is on the graph, before the signal
 
 #: label -> (node, parameters, namespace); the node name on the graph is the node
@@ -38,14 +44,19 @@ NODES = {
     'team_simulator': ('team_simulator', {'agents': 2}, 'team'),
 }
 
+#: The lifecycle (commanding) nodes, which log "active: commanding" once built.
+MANAGED = ('tracker', 'wind_guidance', 'formation_agent', 'self_trigger')
+
 
 class Flood:
     """Publishes odom at 1 kHz, an observation at 20 Hz and state at 100 Hz from a thread."""
 
-    def __init__(self):
+    def __init__(self, namespace: str):
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node('shutdown_flood', context=self.context)
+        self.namespace = namespace
+        self.node = rclpy.create_node('shutdown_flood', namespace=namespace,
+                                      context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.odom = self.node.create_publisher(Odometry, 'odom', contract_qos())
@@ -74,8 +85,11 @@ class Flood:
             if pause > 0:
                 time.sleep(pause)
 
-    def names(self) -> set[str]:
-        return {name for name, _ in self.node.get_node_names_and_namespaces()}
+    def names(self) -> set[tuple[str, str]]:
+        """(namespace, name) of the nodes of this round: other sessions on the machine may
+        share the domain and run nodes of the same names."""
+        return {(ns, name) for name, ns in self.node.get_node_names_and_namespaces()
+                if ns == self.namespace or ns.startswith(self.namespace + '/')}
 
     def close(self):
         self.stop.set()
@@ -88,17 +102,28 @@ class Flood:
 def _round(tmp_path, env, k: int) -> dict:
     """Start every node, flood, signal them all (SIGINT and SIGTERM alternately, shifted by
     ``k``); returns label -> (signal, exit code, seconds, log)."""
-    flood = Flood()
+    root = f'/shutdown_{os.getpid()}_{k}'   # this round's nodes, whoever shares the domain
+    flood = Flood(root)
     group = ProcessGroup(str(tmp_path / f'logs{k}'), env)
     results = {}
     try:
         procs = {label: group.start(node, ros_args({'use_sim_time': False, **params},
-                                                   namespace=ns), name=label)
+                                                   namespace=f'{root}/{ns}'.rstrip('/')),
+                                    name=label)
                  for label, (node, params, ns) in NODES.items()}
-        wanted = {node for node, _, _ in NODES.values()}
+        wanted = {(f'{root}/{ns}'.rstrip('/'), node) for node, _, ns in NODES.values()}
         assert spin_until(flood.executor, lambda: wanted <= flood.names()
                           or any(p.poll() is not None for p in procs.values()), timeout=60.0), \
             f'not on the graph: {wanted - flood.names()}'
+        # on the graph is not built yet: a node still loading its table or compiling is
+        # stopped during start-up, without its report (the last test's case)
+        logs = {label: tmp_path / f'logs{k}' / f'{label}.log' for label in MANAGED}
+        assert spin_until(flood.executor, lambda: all(
+            path.exists() and 'active: commanding' in path.read_text()
+            for path in logs.values()) or any(p.poll() is not None for p in procs.values()),
+            timeout=60.0), 'not active: ' + ', '.join(
+                label for label, path in logs.items()
+                if not path.exists() or 'active: commanding' not in path.read_text())
         spin_until(flood.executor, lambda: False, timeout=SETTLE_S)
         assert all(p.poll() is None for p in procs.values()), \
             {label: p.returncode for label, p in procs.items()}
@@ -114,33 +139,52 @@ def _round(tmp_path, env, k: int) -> dict:
                 proc.kill()
                 proc.wait()
             results[label] = [signals[label], proc.returncode, time.monotonic() - sent[label]]
+        exited = time.monotonic()
+        spin_until(flood.executor, lambda: not wanted & flood.names(),
+                   timeout=LEAVE_BUDGET_S + 1.0)
+        leave = time.monotonic() - exited
+        still = wanted & flood.names()
     finally:
         group.stop(grace=1.0)
         flood.close()
     for label in results:
         results[label].append((tmp_path / f'logs{k}' / f'{label}.log').read_text())
+    results['graph'] = (leave, still)
     return results
 
 
-#: Bound of the default round: a hang (the issue saw > 10 s) fails it, while the 2-s budget,
-#: which one node in about one round of five misses on a loaded 2-core machine (rmw_fastrtps
-#: took 1.7-2.2 s to destroy one service or publisher of the stopping node), is the slow test's.
-HANG_BUDGET_S = 6.0
+def _check(results: dict, deadline_exits: bool = False) -> None:
+    """Every node exited 0 within :data:`EXIT_BUDGET_S` with its report, and left the graph.
 
-
-def _check(results: dict, budget: float = EXIT_BUDGET_S) -> None:
-    print(', '.join(f'{label} {r[0].name} {r[2]:.2f} s' for label, r in results.items()))
+    With ``deadline_exits``, a node may also have ended by the runner's stop deadline (exit
+    1, the stuck middleware call's stack in its log): a send stalled on a shared-memory port
+    that another process left locked (docs/shutdown.md), which this machine's other sessions
+    can cause.  Such a node could not say goodbye, so it is not expected off the graph.
+    """
+    leave, still = results.pop('graph')
+    print(', '.join(f'{label} {r[0].name} {r[1]} {r[2]:.2f} s' for label, r in results.items())
+          + f'; graph left {leave:.2f} s after the last exit'
+          + (f', still there: {still}' if still else ''))
+    stuck = set()
     for label, (sig, code, seconds, log) in results.items():
         node = NODES[label][0]
-        assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
+        if deadline_exits and code == 1 and 'Timeout (0:00:01.500000)!' in log:
+            stuck.add(node)
+        else:
+            assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
         # the wait above polls every process in turn, so a time measured late is an upper bound
-        assert seconds <= budget, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
+        assert seconds <= EXIT_BUDGET_S, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
         assert any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
                    for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
+    if stuck:
+        print(f'ended by the stop deadline: {sorted(stuck)}')
+    ghosts = {(ns, name) for ns, name in still if name not in stuck}
+    assert not ghosts and (leave <= LEAVE_BUDGET_S or still), \
+        f'{ghosts} on the graph {leave:.2f} s after'
 
 
 def test_every_node_stops_promptly_with_its_report_under_load(tmp_path, ros_domain_env):
-    _check(_round(tmp_path, ros_domain_env, 0), HANG_BUDGET_S)
+    _check(_round(tmp_path, ros_domain_env, 0), deadline_exits=True)
 
 
 @pytest.mark.slow
@@ -178,3 +222,31 @@ def spin_until_text(path, text: str, proc, timeout: float = 60.0) -> bool:
             return True
         time.sleep(0.01)
     return False
+
+
+def test_a_destroyed_lifecycle_node_leaves_the_graph(ros_context):
+    """rclpy's LifecycleNode.destroy_node leaves the lifecycle state machine holding the node,
+    so the node (and its DDS participant) lived on until the process ended, and ended then
+    killed; ManagedNode.destroy_node also destroys the state machine."""
+    from sdc_guidance.nodes.tracker import TrackerNode
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    try:
+        tracker = TrackerNode(context=context)
+        observer = rclpy.create_node('shutdown_observer', context=ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(observer)
+
+        def on_graph() -> bool:
+            return any(name == 'tracker' for name, _ in observer.get_node_names_and_namespaces())
+
+        assert spin_until(executor, on_graph, timeout=20.0)
+        tracker.destroy_node()
+        # a destroyed participant says so at once (its lease would take 20 s)
+        assert spin_until(executor, lambda: not on_graph(), timeout=2.0), \
+            'tracker still on the graph 2 s after destroy_node'
+        executor.shutdown()
+        observer.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
