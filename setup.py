@@ -1,4 +1,5 @@
-"""ament_python build of sdc_guidance: `colcon build` on a ROS 2 install, or `pip install` in a venv."""
+"""ament_python build of sdc_guidance: `colcon build` on a ROS 2 install, or `pip install` in a
+venv."""
 from glob import glob
 
 from setuptools import find_packages, setup

@@ -177,8 +177,10 @@ def main(argv=None) -> int:
           f'at chunks of {chunk_s:.2f} s); scheduler below {SCHEDULER_SHARE:.0%} for chunks '
           f'of >= {min_chunk_s:.1f} s, i.e. >= {min_chunk_runs:.0f} runs of {args.duration:g} s')
     print(f'aggregates inline / 1 worker / 2 workers bit-identical: {same}')
-    record.update(cpu_s=cpu, cpu_bound_speedup=2 * best_cpu[1] / best_cpu[2], cpu_overhead_per_task_s=cpu_per_task, inline_s=inline_s, workers_s=timings, inline_all_s=inline,
-                  workers_all_s=all_timings, startup_s=startup, load_average=load, speedup_2_over_1=speedup,
+    record.update(cpu_s=cpu, cpu_bound_speedup=2 * best_cpu[1] / best_cpu[2],
+                  cpu_overhead_per_task_s=cpu_per_task, inline_s=inline_s, workers_s=timings,
+                  inline_all_s=inline, workers_all_s=all_timings, startup_s=startup,
+                  load_average=load, speedup_2_over_1=speedup,
                   overhead_1_vs_inline=overhead, per_task_overhead_s=per_task,
                   empty_task_round_trip_s=round_trip, runs_per_s_per_worker={
                       w: args.runs / t / w for w, t in timings.items()},

@@ -182,8 +182,9 @@ def main() -> None:
             e = runs[key].error()
             ax.plot(runs[key].t, np.median(e, 0), label=f'{key} median')
             ax.fill_between(runs[key].t, *np.percentile(e, [10, 90], 0), alpha=0.2)
-        ax.set_yscale('log'); ax.set_xlabel('t, s'); ax.set_ylabel('max |r − δ|, m')
-        ax.set_title(title); ax.legend(); ax.grid(alpha=0.3)
+        ax.set(yscale='log', xlabel='t, s', ylabel='max |r − δ|, m', title=title)
+        ax.legend()
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, 'formation_closed_loop.png'), dpi=110)
 

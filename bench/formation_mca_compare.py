@@ -33,7 +33,7 @@ SPEED = 1.0
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--control-step', type=float, default=0.85,
-                    help='MCA control step, rad/s (dissertation 0.85; at the dissertation\'s R = λ/σ² every '
+                    help='MCA control step, rad/s (dissertation 0.85; at its R = λ/σ² every '
                          'interior optimum then rounds to 0, so also try 0.05)')
     ap.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results'))
     a = ap.parse_args()
@@ -56,7 +56,8 @@ def main():
         f = drift(view(states), np.array([DELTA]), gains)                # (cells, 6)
         idx = controls[:, 0].astype(int)
         out = np.empty((4, len(idx), states.shape[1]))
-        out[0] = f[:, 2]; out[1] = f[:, 3]
+        out[0] = f[:, 2]
+        out[1] = f[:, 3]
         out[2] = f[:, 0] + pairs[idx, 0][:, None]
         out[3] = f[:, 4] + pairs[idx, 1][:, None]
         return out

@@ -1,4 +1,5 @@
-"""MPC baseline for the formation cost (dissertation §6.5, Fig. 6.8): CasADi + IPOPT vs the smoother.
+"""MPC baseline for the formation cost (dissertation §6.5, Fig. 6.8): CasADi + IPOPT vs the
+smoother.
 
     pip install -r requirements-bench.txt      # casadi (bench only: an ~90 MB wheel)
     python bench/formation_mpc.py [--duration 10] [--seed 1]
@@ -71,7 +72,8 @@ class MpcAgent:
             xk = X[:, k + 1]
             r = [ca.sqrt(xk[2 + 4 * j] ** 2 + xk[3 + 4 * j] ** 2) for j in range(m)]
             e = [r[j] - delta[j] for j in range(m)] + \
-                [xk[0] - xk[4 + 4 * j] for j in range(m)] + [xk[1] - xk[5 + 4 * j] for j in range(m)]
+                [xk[0] - xk[4 + 4 * j] for j in range(m)] + \
+                [xk[1] - xk[5 + 4 * j] for j in range(m)]
             kx = p.q * ca.sumsqr(ca.vertcat(*e))
             cost += np.exp(-p.beta * k * dt) * 0.5 * dt * (kx + ca.dot(w, U[:, k] ** 2))
         opti.minimize(cost)

@@ -201,7 +201,8 @@ def main() -> int:
     new, old = record['newest'], record['queue']
     record['p99_ratio_to_queue'] = new['p99_ms'] / old['p99_ms']
     print(f"p99: newest {new['p99_ms']:.1f} ms = {record['p99_ratio_to_queue']:.3f} x the "
-          f"200-deep queue's {old['p99_ms']:.1f} ms (load average {record['host']['load_average_1min']:.1f})")
+          f"200-deep queue's {old['p99_ms']:.1f} ms "
+          f"(load average {record['host']['load_average_1min']:.1f})")
     if args.plot:
         plot(record, args.plot)
         print(f'wrote {args.plot}')

@@ -42,7 +42,8 @@ def _messages(n: int, rng: np.random.Generator):
 
 def _percentiles(samples) -> dict:
     a = np.asarray(samples)
-    return {'p50_ms': 1e3 * float(np.percentile(a, 50)), 'p99_ms': 1e3 * float(np.percentile(a, 99)),
+    return {'p50_ms': 1e3 * float(np.percentile(a, 50)),
+            'p99_ms': 1e3 * float(np.percentile(a, 99)),
             'max_ms': 1e3 * float(a.max())}
 
 
@@ -79,12 +80,14 @@ def main() -> int:
     rclpy.shutdown()
     result = {'samples': len(tracker), 'interpolation': args.interpolation,
               'tracker': _percentiles(tracker), 'baseline_publish_only': _percentiles(baseline)}
-    result['p99_ratio_to_baseline'] = result['tracker']['p99_ms'] / result['baseline_publish_only']['p99_ms']
+    result['p99_ratio_to_baseline'] = (result['tracker']['p99_ms']
+                                       / result['baseline_publish_only']['p99_ms'])
     result['p99_ratio_to_budget'] = result['tracker']['p99_ms'] / (1e3 * BUDGET_S)
     print(f"tracker on_odom, {len(tracker)} calls ({args.interpolation}): "
           f"p50 {result['tracker']['p50_ms']:.3f} ms, p99 {result['tracker']['p99_ms']:.3f} ms, "
           f"max {result['tracker']['max_ms']:.3f} ms")
-    print(f"baseline (convert + publish only): p50 {result['baseline_publish_only']['p50_ms']:.3f} ms, "
+    print('baseline (convert + publish only): '
+          f"p50 {result['baseline_publish_only']['p50_ms']:.3f} ms, "
           f"p99 {result['baseline_publish_only']['p99_ms']:.3f} ms")
     print(f"p99 ratio to baseline {result['p99_ratio_to_baseline']:.2f}x; "
           f"p99 is {100 * result['p99_ratio_to_budget']:.0f} % of the 1 ms budget")

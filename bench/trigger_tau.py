@@ -1,4 +1,5 @@
-"""Cost of computing one inter-execution time tau_i(|x_i|) (the dissertation's Theorems 7.4.1, 7.4.2).
+"""Cost of computing one inter-execution time tau_i(|x_i|) (the dissertation's Theorems 7.4.1,
+7.4.2).
 
 A self-triggered loop computes tau_i at every sample, so that must cost far less than the
 shortest tau_i it produces (the dissertation's Fig. 7.1 reports a minimum of 3.78e-4 s).  Measured

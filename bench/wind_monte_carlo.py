@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Closed-loop Monte Carlo of the wind-guidance laws (dissertation Figs. 5.5, 5.11-5.13) and its speed.
+"""Closed-loop Monte Carlo of the wind-guidance laws (dissertation Figs. 5.5, 5.11-5.13) and its
+speed.
 
 Sections (each prints its numbers; pictures go to ``--output``, default ``runs/wind``):
 
@@ -7,7 +8,8 @@ Sections (each prints its numbers; pictures go to ``--output``, default ``runs/w
    r in [0.5, 3] m, every run flown to the target, vectorised over runs; vehicle-steps per
    second (best of 3).  Fails below ``--min-steps-per-second`` (1e6).
 2. ``fig55``: P(hit within 10 s) from (r, phi) = (1, 0) against sigma_W, each sigma_W with
-   its own optimal policy at the dissertation's grid; ``--runs`` (2000) runs per value -> fig5_5.png.
+   its own optimal policy at the dissertation's grid; ``--runs`` (2000) runs per value ->
+   fig5_5.png.
 3. ``w1``: stochastic policy against OPP (sigma_W = 0.1) from the Fig. 5.11 scenario state and
    others: mean, std and standard error of the hitting time, first-pass fraction;
    fig5_3.png (T_DV level sets), fig5_11_w1.png (trajectories) and fig5_12.png (E and std
@@ -150,7 +152,8 @@ def chain_maps(params, policies: dict, gamma_slices=None):
 
 
 def w1(args, w1_law) -> dict:
-    print(f'W1, sigma_W = 0.1: stochastic policy (dissertation grid) against OPP, {args.runs} runs each')
+    print('W1, sigma_W = 0.1: stochastic policy (dissertation grid) against OPP, '
+          f'{args.runs} runs each')
     wind = WindW1Parameters()
     laws = {'stochastic': w1_law, 'OPP': AnalyticWindLaw('opp')}
     rows = compare(args, laws, wind, W1_STATES)

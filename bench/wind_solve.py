@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark the wind-guidance solves (dissertation ch. 5) against plain value iteration.
 
-For W1 (sigma_W = 0.1, the dissertation's grid 246 x 252) and W2 (the dissertation's grid 50 x 78 x 52), 21 controls each,
+For W1 (sigma_W = 0.1, the dissertation's grid 246 x 252) and W2 (the dissertation's grid 50 x 78 x
+52), 21 controls each,
 it times
 
 (a) the fast solver: proper policy iteration, coarse to fine
@@ -58,7 +59,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                              '(0: run it to the tolerance)')
     parser.add_argument('--min-speedup', type=float, default=10.0)
     parser.add_argument('--w2-controls', type=int, default=0,
-                        help='W2 control-set size (default: the shipped table\'s); value '
+                        help="W2 control-set size (default: the shipped table's); value "
                              'iteration costs grow with it, policy evaluations do not')
     parser.add_argument('--r-max-check', action='store_true',
                         help='also measure the effect of the reflective r_max')
@@ -68,7 +69,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def parameters(model: str, w2_controls: int = 0):
-    """The dissertation's case of ``model`` at the dissertation's grid (the shipped tables' parameters), for W2
+    """The dissertation's case of ``model`` at the dissertation's grid (the shipped tables'
+    parameters), for W2
     optionally with another control-set size."""
     if model == 'w1':
         return WindW1Parameters()

@@ -1,4 +1,5 @@
-"""Self-triggered sampling demo (dissertation ch. 7): sampled plant + self_trigger (+ MCAP recorder).
+"""Self-triggered sampling demo (dissertation ch. 7): sampled plant + self_trigger (+ MCAP
+recorder).
 
     ros2 launch sdc_guidance self_trigger_demo.launch.py                 # the wheeled cart
     ros2 launch sdc_guidance self_trigger_demo.launch.py system:=linear rule:=cd record:=false

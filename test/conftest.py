@@ -47,13 +47,22 @@ def ros_domain_env():
 
 
 @pytest.fixture
-def ros_context():
-    """A fresh rclpy context for an in-process node test, shut down afterwards."""
+def ros_domain() -> str:
+    """The session's ROS domain (free when the session started), for a test and its
+    subprocesses."""
+    return os.environ['ROS_DOMAIN_ID']
+
+
+@pytest.fixture
+def ros_context(ros_domain):
+    """A fresh rclpy context for an in-process node test, shut down afterwards; no rclpy
+    signal handlers (pytest keeps its own SIGINT handling)."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
     context = rclpy.context.Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     yield context
-    rclpy.shutdown(context=context)
+    rclpy.try_shutdown(context=context)
 
 
 @pytest.fixture(scope='session')

@@ -183,7 +183,7 @@ def test_scenario_sections_and_set_items_address_the_runs_nodes():
     args = argparse.Namespace(set=['seed=3', 'agent1.mode=reference'])
     assert _overrides(args, formation, nodes) == {'team_simulator': {'seed': 3},
                                                   'agent1': {'mode': 'reference'}}
-    with pytest.raises(UsageError, match="agent7"):
+    with pytest.raises(UsageError, match='agent7'):
         _overrides(argparse.Namespace(set=['agent7.mode=ih']), formation, nodes)
     with pytest.raises(UsageError, match='expected'):
         _overrides(argparse.Namespace(set=['seed']), SCENARIOS['tracking'])

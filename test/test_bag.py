@@ -14,7 +14,6 @@ import sys
 import textwrap
 import time
 import warnings
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +31,6 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.typesys import get_types_from_msg
@@ -352,7 +350,7 @@ def test_every_truncation_reads_a_prefix(sample_bag: tuple[Path, list], tmp_path
 
 def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
     bag_dir = tmp_path / 'killed'
-    script = write_script(tmp_path, f'''
+    script = write_script(tmp_path, f"""
         import sys
         from geometry_msgs.msg import PointStamped
         from rclpy.serialization import serialize_message
@@ -366,7 +364,7 @@ def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
             msg.point.x = float(i)
             bag.write('/points', serialize_message(msg), 1_000 + i)
             i += 1
-    ''')
+    """)
     proc = subprocess.Popen([sys.executable, str(script)], env=child_env(), stderr=subprocess.PIPE)
     mcap_file = bag_dir / 'killed_0.mcap'
     try:
@@ -395,26 +393,6 @@ def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
 
 # ----------------------------------------------------------------------------------------
 # recorder node over DDS
-
-
-@pytest.fixture
-def ros_domain(monkeypatch: pytest.MonkeyPatch) -> str:
-    """A private DDS domain, visible to this process and the recorder subprocess."""
-    domain = str(100 + os.getpid() % 100)
-    monkeypatch.setenv('ROS_DOMAIN_ID', domain)
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain
-
-
-@pytest.fixture
-def ros_context(ros_domain: str) -> Iterator[rclpy.context.Context]:
-    context = rclpy.Context()
-    # No rclpy signal handlers: pytest keeps its own SIGINT handling.
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield context
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def start_recorder(tmp_path: Path, *ros_args: str) -> tuple[subprocess.Popen, Path]:

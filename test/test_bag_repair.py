@@ -30,8 +30,8 @@ from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.app.cli import main as cli_main
-from test_bag import (child_env, make_point, ros_context, ros_domain,  # noqa: F401 - fixtures
-                      start_recorder, wait_until, write_sample_bag, write_script)
+from test_bag import (child_env, make_point, start_recorder, wait_until, write_sample_bag,
+                      write_script)
 
 #: Documented bound on what a SIGKILL loses with the default flush interval (docs/bags.md).
 LOSS_BOUND_S = 1.0
@@ -71,7 +71,7 @@ def mcap_count(bag: Path) -> int:
 
 def kill_writer_script(tmp_path: Path, bag_dir: Path, **writer_args) -> subprocess.Popen:
     """A process writing PointStamped i with log time = wall time, 1 ms apart, forever."""
-    script = write_script(tmp_path, f'''
+    script = write_script(tmp_path, f"""
         import time
         from geometry_msgs.msg import PointStamped
         from rclpy.serialization import serialize_message
@@ -86,7 +86,7 @@ def kill_writer_script(tmp_path: Path, bag_dir: Path, **writer_args) -> subproce
             bag.write('/points', serialize_message(msg), time.time_ns())
             i += 1
             time.sleep(0.001)
-    ''')
+    """)
     return subprocess.Popen([sys.executable, str(script)], env=child_env(),
                             stderr=subprocess.PIPE)
 

@@ -15,7 +15,8 @@ from sdc_guidance.app.resources import config_file
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args],
+                          capture_output=True,
                           text=True, timeout=300)
 
 
@@ -66,7 +67,8 @@ def test_plot_refuses_a_corrupted_table(tmp_path):
 def test_shipped_table_is_the_default_problem_solved_now():
     table, path = load_default_tracking_table()
     assert path == default_tracking_table_path()
-    assert {k: table.parameters[k] for k in DEFAULT_TRACKING.to_dict()} == DEFAULT_TRACKING.to_dict()
+    expected = DEFAULT_TRACKING.to_dict()
+    assert {k: table.parameters[k] for k in expected} == expected
     fresh = compute_table(tracking_problem(DEFAULT_TRACKING))
     np.testing.assert_allclose(table.value, fresh.value, rtol=0, atol=1e-6)
     assert np.mean(table.control == fresh.control) > 0.999

@@ -1,6 +1,8 @@
-"""Closed-loop Monte Carlo of the tracking policy against the dissertation's distances (Figs. 4.8-4.9).
+"""Closed-loop Monte Carlo of the tracking policy against the dissertation's distances (Figs.
+4.8-4.9).
 
-The dissertation reports the mean and standard deviation of the distance r(t) over *one* simulated run
+The dissertation reports the mean and standard deviation of the distance r(t) over *one* simulated
+run
 per case.  We simulate an ensemble (200 independent runs of 200 s, fixed seeds) with the
 ROS-free :func:`simulate_tracking` and compare the ensemble's grand mean and pooled std.
 

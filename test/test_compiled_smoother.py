@@ -197,7 +197,7 @@ def test_bad_environment_variable_is_an_error():
 
 
 def test_without_numba_the_numpy_path_runs():
-    code = '''
+    code = """
         import sys
         sys.modules['numba'] = None            # numba not importable
         import numpy as np
@@ -210,7 +210,7 @@ def test_without_numba_the_numpy_path_runs():
             pi.control('ih', x, [[5.0]], p, backend='numba')
         except ImportError:
             print('numba refused')
-    '''
+    """
     r = _python(code)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ['numpy', '0.0', 'True', 'numba', 'refused']
@@ -229,7 +229,7 @@ def _package_copy(tmp_path):
 
 
 # compiles only the model kernels: enough to see where the cache goes, in seconds
-_COMPILE_ONE = '''
+_COMPILE_ONE = """
     import warnings
     warnings.simplefilter('always')
     import numpy as np
@@ -237,7 +237,7 @@ _COMPILE_ONE = '''
     x = np.array([[0.1, 2.0, 4.0, 1.0, 0.2, 2.0]])
     print(compiled.disk_cached(), compiled.cache_dir())
     print(compiled.measurement_batch(x)[0, 0])
-'''
+"""
 
 
 def test_read_only_install_caches_in_the_user_cache(tmp_path):

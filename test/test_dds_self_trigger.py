@@ -15,7 +15,8 @@ from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.app.demo import run_demo
 from sdc_guidance.sim.tracking_twin import twin_of_demo
 from sdc_guidance.trigger.examples import example
-from sdc_guidance.app.self_trigger_demo import replay_run, run_self_trigger_demo, sampled_run_from_bag
+from sdc_guidance.app.self_trigger_demo import (replay_run, run_self_trigger_demo,
+                                                sampled_run_from_bag)
 from sdc_guidance.trigger.solver import InterExecutionRule
 
 DURATION = 10.0

@@ -116,7 +116,8 @@ def test_replay_loop_into_a_tracker_is_answered_on_every_loop(tmp_path, ros_doma
                 'required_subscribers': ['odom=1', 'target/observation=1', '/clock=1']}))
             assert spin_until(listener.executor, lambda: len(listener.commands) >= loops * steps,
                               timeout=TIMEOUT_S * 2), \
-                f'{len(listener.commands)} commands; ' + (tmp_path / 'logs' / 'replay.log').read_text()
+                f'{len(listener.commands)} commands; ' + \
+                (tmp_path / 'logs' / 'replay.log').read_text()
             group.stop()
     finally:
         listener.close()

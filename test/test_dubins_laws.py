@@ -1,4 +1,5 @@
-"""Analytic wind-guidance laws (dissertation §5.3.1, §5.4.1): GPP (5.5), OPP (5.8) with C+- (5.6-5.7),
+"""Analytic wind-guidance laws (dissertation §5.3.1, §5.4.1): GPP (5.5), OPP (5.8) with C+-
+(5.6-5.7),
 GPN (5.12-5.13), OPN through H (5.14-5.15), and the Markov-Dubins time T_DV (Fig. 5.3).
 
 Closed-loop checks fly the deterministic vehicle (sigma -> 0) with
@@ -101,7 +102,8 @@ def test_inertial_los_angle():
     velocity = np.stack([v + vw * np.cos(-gamma), vw * np.sin(-gamma)])
     los = -phi
     psi = wrap_to_pi_inclusive(np.arctan2(velocity[1], velocity[0]) - los)
-    np.testing.assert_allclose(wrap_to_pi_inclusive(dubins.inertial_los_angle(phi, gamma, v, vw) - psi),
+    inertial = dubins.inertial_los_angle(phi, gamma, v, vw)
+    np.testing.assert_allclose(wrap_to_pi_inclusive(inertial - psi),
                                0.0, atol=1e-12)
     np.testing.assert_array_equal(dubins.gpn_control(phi, gamma, v, 0.0), dubins.gpp_control(phi))
     np.testing.assert_array_equal(dubins.gpn_control(phi, 0.0, v, vw), dubins.gpp_control(phi))

@@ -1,4 +1,5 @@
-"""Tests of the recovery-jump expectation (the dissertation's Appendix A, eq. A.1) in sdc_guidance.mca.jumps.
+"""Tests of the recovery-jump expectation (the dissertation's Appendix A, eq. A.1) in
+sdc_guidance.mca.jumps.
 
 The reference for (a) is a dense midpoint quadrature of density_a1 over the annulus (test-only),
 against which the raster implementation of RecoveryJump is compared on a coarse polar grid.

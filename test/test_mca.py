@@ -1,4 +1,5 @@
-"""Unit tests of the general Markov chain approximation (dissertation §3.3.3, eq. 3.19) and its solvers.
+"""Unit tests of the general Markov chain approximation (dissertation §3.3.3, eq. 3.19) and its
+solvers.
 
 Covers local consistency of the upwind chain, the three boundary kinds, 1-D problems with
 closed-form answers, agreement of the two dynamic-programming solvers, and interpolation.

@@ -1,4 +1,5 @@
-"""Closed loops under observation loss with the built-in tables (dissertation §4.4, Figs. 4.7, 4.10).
+"""Closed loops under observation loss with the built-in tables (dissertation §4.4, Figs. 4.7,
+4.10).
 
 Monte Carlo sizes.  Every comparison between two policies is *paired*: both are simulated
 with the same seed, so target paths and loss periods are identical run by run, and the

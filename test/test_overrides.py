@@ -103,7 +103,7 @@ def test_lists_are_checked_element_by_element():
     assert checked('replay.topics=[/odom]') == {'replay': {'topics': ['/odom']}}
     assert "parameter 'neighbours' must be a list, got 'agent2'" in \
         refused('agent1.neighbours=agent2')
-    assert "must be a list of doubles" in refused('agent1.nominal_distances=[5, far]')
+    assert 'must be a list of doubles' in refused('agent1.nominal_distances=[5, far]')
 
 
 def test_read_only_parameters_are_fine_at_start_up():

@@ -2,7 +2,8 @@
 
 All nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
 tracker, wind_guidance and formation_agent answer it) and ``state`` at 100 Hz; then each gets
-the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed, and leave the graph
+the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed, and leave the
+graph
 a peer (the flooding participant) sees within :data:`LEAVE_BUDGET_S`.  The slow variant
 repeats the round eight times; the default runs one, half the nodes getting SIGINT, half
 SIGTERM.
@@ -200,7 +201,8 @@ def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_en
     env = {**ros_domain_env, 'XDG_CACHE_HOME': str(tmp_path / 'empty_cache')}
     group = ProcessGroup(str(tmp_path / 'logs'), env)
     with group:
-        proc = group.start('tracker', ros_args({'policy_table': 'builtin:observation_loss_0.01_0.1'}))
+        proc = group.start('tracker',
+                           ros_args({'policy_table': 'builtin:observation_loss_0.01_0.1'}))
         log = tmp_path / 'logs' / 'tracker.log'
         # the built-in loss table is solved on first use (a minute), inside the constructor
         assert spin_until_text(log, 'solving built-in table', proc), log.read_text()

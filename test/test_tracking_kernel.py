@@ -17,7 +17,8 @@ from sdc_guidance.policy.defaults import load_default_tracking_table
 from sdc_guidance.policy.table import PolicyTable
 from sdc_guidance.policy.tracking_law import TrackingLaw
 from sdc_guidance.sim import backend as mc_backend
-from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObservation,
+                                          ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
 
@@ -127,7 +128,7 @@ def test_auto_uses_the_kernel_only_where_it_applies(tables):
     with pytest.raises(ValueError, match='unknown target model Drifting'):
         simulate_tracking(table_controller(law), Drifting(), 20, 5.0, 10.0, 1.0,
                           backend='compiled')
-    with pytest.raises(ValueError, match="backend must be"):
+    with pytest.raises(ValueError, match='backend must be'):
         simulate_tracking(table_controller(law), *args, backend='fast')
 
 

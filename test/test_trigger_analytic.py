@@ -47,7 +47,7 @@ def _sqrt(v):
 
 def _variants(base):
     out = []
-    for pl in ("outside", "inside"):
+    for pl in ('outside', 'inside'):
         out.append(dataclasses.replace(base, placement=pl))
         out.append(dataclasses.replace(base, placement=pl, alpha_v=_square, lambda_c=_sqrt))
     return out
@@ -55,12 +55,12 @@ def _variants(base):
 
 def _gap(rule, p, x, tau):
     """lambda_c(upper) - RHS, re-implemented from eqs. 7.39/7.45/7.50."""
-    if rule == "ab":
+    if rule == 'ab':
         up, low = A_bound(x, tau, p.K), B_bound(x, tau, p.K)
     else:
         up, low = C_bound(x, tau, p.L_m), D_bound(x, tau, p.L_m)
     low = np.maximum(low, 0.0)
-    if p.placement == "outside":
+    if p.placement == 'outside':
         rhs = p.theta * p.alpha_v(low) + p.d_alpha
     else:
         rhs = p.theta * p.alpha_v(low + p.d_alpha)
@@ -70,23 +70,23 @@ def _gap(rule, p, x, tau):
 # --------------------------------------------------------------------------
 # positivity and first-crossing property
 # --------------------------------------------------------------------------
-@pytest.mark.parametrize("p", _variants(LIN) + _variants(CART))
+@pytest.mark.parametrize('p', _variants(LIN) + _variants(CART))
 def test_tau_ab_positive_finite_and_first_crossing(p):
     tau = tau_ab(X_WIDE, p)
     assert tau.shape == X_WIDE.shape
     assert np.all(np.isfinite(tau)) and np.all(tau > 0)
-    assert np.all(_gap("ab", p, X_WIDE, tau) <= 0)  # rule holds at tau
-    assert np.all(_gap("ab", p, X_WIDE, tau * (1 + 1e-8)) > 0)  # violated just after
+    assert np.all(_gap('ab', p, X_WIDE, tau) <= 0)  # rule holds at tau
+    assert np.all(_gap('ab', p, X_WIDE, tau * (1 + 1e-8)) > 0)  # violated just after
 
 
-@pytest.mark.parametrize("p", _variants(LIN))
+@pytest.mark.parametrize('p', _variants(LIN))
 def test_tau_cd_positive_and_first_crossing(p):
     tau = tau_cd(X_WIDE, p)
     assert tau[0] == np.inf  # |x_i| = 0 with d_alpha > 0: never triggers again
     t, x = tau[1:], X_WIDE[1:]
     assert np.all(np.isfinite(t)) and np.all(t > 0)
-    assert np.all(_gap("cd", p, x, t) <= 0)
-    assert np.all(_gap("cd", p, x, t * (1 + 1e-8)) > 0)
+    assert np.all(_gap('cd', p, x, t) <= 0)
+    assert np.all(_gap('cd', p, x, t * (1 + 1e-8)) > 0)
 
 
 def test_scalar_input_and_periodic_positive():
@@ -111,7 +111,7 @@ def test_invalid_parameters_rejected():
 # --------------------------------------------------------------------------
 # monotonicity and limits implied by the theorems
 # --------------------------------------------------------------------------
-@pytest.mark.parametrize("placement", ["outside", "inside"])
+@pytest.mark.parametrize('placement', ['outside', 'inside'])
 def test_tau_decreases_with_state_norm(placement):
     """Sec. 7.5: larger |x_i| -> A, C grow and B, D fall faster -> shorter tau."""
     p = dataclasses.replace(LIN, placement=placement)
@@ -132,12 +132,12 @@ def test_tau_ab_limits_closed_form():
     K, th, da = LIN.K, LIN.theta, LIN.d_alpha
     # |x| -> inf (both placements): 2(E^2 - 1) = theta (5/E - 2), E = exp(6 K tau)
     E = _root_gt1([2.0, 0.0, 2.0 * th - 2.0, -5.0 * th])
-    for pl in ("outside", "inside"):
+    for pl in ('outside', 'inside'):
         p = dataclasses.replace(LIN, placement=pl)
         np.testing.assert_allclose(tau_ab(1e6, p), np.log(E) / (6 * K), rtol=1e-8)
     # |x| = 0: B(0, tau) < 0 so max(B, 0) = 0: (E^2 - 1)/3 = d_alpha or theta d_alpha
     np.testing.assert_allclose(tau_ab(0.0, LIN), np.log1p(3 * da) / (12 * K), rtol=1e-10)
-    p_in = dataclasses.replace(LIN, placement="inside")
+    p_in = dataclasses.replace(LIN, placement='inside')
     np.testing.assert_allclose(tau_ab(0.0, p_in), np.log1p(3 * th * da) / (12 * K), rtol=1e-10)
 
 
@@ -167,8 +167,8 @@ def test_periodic_closed_form_matches_generic_solver_and_seed():
 # --------------------------------------------------------------------------
 # analytic lower bounds (7.44), (7.48), corrected
 # --------------------------------------------------------------------------
-@pytest.mark.parametrize("placement", ["outside", "inside"])
-@pytest.mark.parametrize("q", [0.05, 0.5, 0.95])
+@pytest.mark.parametrize('placement', ['outside', 'inside'])
+@pytest.mark.parametrize('q', [0.05, 0.5, 0.95])
 def test_lower_bounds_positive_and_below_tau(placement, q):
     for base in (LIN, CART):
         p = dataclasses.replace(base, placement=placement)
@@ -187,7 +187,7 @@ def test_lower_bounds_positive_and_below_tau(placement, q):
 def test_printed_7_44_is_not_a_bound_for_small_theta():
     """The printed (7.44) (same kappa on both sides) exceeds the true tau of
     rule (7.39) at |x| = 0 for theta = 0.0028: the reason for the correction."""
-    p = dataclasses.replace(LIN, placement="inside")
+    p = dataclasses.replace(LIN, placement='inside')
     kappa = 0.5  # satisfies 0 < kappa < |x|^2 + d_alpha at |x| = 0
     printed_first_term = np.log1p(3 * kappa / 1.0) / (12 * p.K)
     # the second term of the printed bound is +inf at |x| = 0 (log of a negative)
@@ -202,7 +202,7 @@ def test_placement_inside_cannot_reproduce_section_7_5():
     reported 0.0104 s (|x0| = 5) or 0.0143 s (|x0| = 1); with (7.50) the
     reported means lie between tau(|x0|) and tau(0)."""
     x = np.geomspace(1e-9, 1e6, 300)
-    inside = tau_ab(x, dataclasses.replace(LIN, placement="inside"))
+    inside = tau_ab(x, dataclasses.replace(LIN, placement='inside'))
     assert inside.max() < 1e-4
     out = tau_ab(np.array([0.0, 1.0, 5.0]), LIN)
     assert out[2] < 0.0104 < out[0] and out[1] < 0.0143 < out[0]
@@ -216,12 +216,12 @@ def _time_avg_mean(system, rule, x0_norm, runs, mode, seed, n_sub=4):
 
 
 @pytest.mark.parametrize(
-    "system,params,x0_norm,seed_mean,runs,n_sub",
+    'system,params,x0_norm,seed_mean,runs,n_sub',
     [
         (LinearSystem(sigma=0.0, sigma_x=0.1), LIN, 1.0, 0.0143, 200, 4),
         (CartSystem(k1=0.5, k2=0.5, sigma=0.4), CART, 5.0, 0.2375, 1000, 10),
     ],
-    ids=["linear_x0_1_AB", "cart_x0_5"],
+    ids=['linear_x0_1_AB', 'cart_x0_5'],
 )
 def test_monte_carlo_mean_tau_bracketed_by_initial_condition_models(
     system, params, x0_norm, seed_mean, runs, n_sub
@@ -250,9 +250,9 @@ def test_monte_carlo_mean_tau_bracketed_by_initial_condition_models(
     The bracket held for 5 other seed pairs as well.
     """
     rule = rule_ab(params)
-    lo = _time_avg_mean(system, rule, x0_norm, runs, "sphere", seed=11, n_sub=n_sub)
-    hi = _time_avg_mean(system, rule, x0_norm, runs, "box", seed=12, n_sub=n_sub)
-    assert lo["mean"] + 2 * lo["se_mean"] < seed_mean < hi["mean"] - 2 * hi["se_mean"]
+    lo = _time_avg_mean(system, rule, x0_norm, runs, 'sphere', seed=11, n_sub=n_sub)
+    hi = _time_avg_mean(system, rule, x0_norm, runs, 'box', seed=12, n_sub=n_sub)
+    assert lo['mean'] + 2 * lo['se_mean'] < seed_mean < hi['mean'] - 2 * hi['se_mean']
 
 
 def test_switch_to_periodic_uses_periodic_tau_after_switch():

@@ -1,7 +1,8 @@
 """Seed Figs. 7.1, 7.2 and 7.4 reproduced by the vectorised Monte Carlo (seeded).
 
 mean(tau) is the time average of the curve E(tau_i)(t) (see trigger/figures.py); its standard
-error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (dissertation 1): Fig. 7.1 mean
+error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (dissertation 1): Fig. 7.1
+mean
 0.01014 s (dissertation 0.0104), std 6.9e-4 (7.54e-4), min 5.6e-4 s (3.78e-4); Fig. 7.2 A/B 0.01414
 (0.0143), C/D 0.0450 (0.0511); Fig. 7.4 0.2246-0.2279 (0.2375) over seeds 1-2.  The default suite
 runs fewer runs; every tolerance below is at least 5 standard errors at its size.  The 1000-run
@@ -135,7 +136,8 @@ def test_fig7_4_wheeled_cart_1000_runs():
 
 
 def test_fig7_4_min_tau_is_out_of_reach_of_the_rule():
-    """Why min(tau_i) = 0.195 s (dissertation Fig. 7.4) cannot be a minimum over the tau_i of (7.54).
+    """Why min(tau_i) = 0.195 s (dissertation Fig. 7.4) cannot be a minimum over the tau_i of
+    (7.54).
 
     Every run starts at |x0| = 5, so min(tau_i) <= tau(5).  The cart's rule is Theorem 7.4.1
     with A, B (7.28-7.29; C, D need g(0, 0) = 0, and sigma = 0.4 does not vanish), identity

@@ -1,4 +1,5 @@
-"""The fast inter-execution-time solver against a bracketing root finder (the dissertation's Theorems 7.4.1,
+"""The fast inter-execution-time solver against a bracketing root finder (the dissertation's
+Theorems 7.4.1,
 7.4.2): exact to 1e-9 relative, the rule holds at tau and fails just after it, tau > 0 from
 |x_i| -> 0 to |x_i| -> inf, scalar and vectorised paths agree.  Speed: bench/trigger_tau.py."""
 import dataclasses
@@ -14,7 +15,8 @@ from sdc_guidance.trigger.solver import ROUND_DOWN, InterExecutionRule
 
 LIN = TriggerParams(K=7.5025, L_m=34.0, theta=0.0028, theta_d=0.28, d_alpha=1.0)
 CART = TriggerParams(K=0.25, L_m=1.0, theta=0.009, d_alpha=1.0)
-# far from the dissertation's numbers too: theta near 1 (C/D side not convex), tiny and large d_alpha
+# far from the dissertation's numbers too: theta near 1 (C/D side not convex), tiny and large
+# d_alpha
 OTHER = [TriggerParams(K=1.0, L_m=2.0, theta=0.9, d_alpha=5.0),
          TriggerParams(K=1.0, L_m=2.0, theta=0.5, d_alpha=1e-6),
          TriggerParams(K=30.0, L_m=500.0, theta=0.2, d_alpha=100.0)]
@@ -120,7 +122,8 @@ def test_cd_rate_scaling():
     the time unit is carried through (s = rate tau)."""
     p = dataclasses.replace(LIN, d_alpha=0.0)
     q = dataclasses.replace(p, L_m=4 * LIN.L_m)
-    ratio = InterExecutionRule(p, 'cd').tau_scalar(1.0) / InterExecutionRule(q, 'cd').tau_scalar(1.0)
+    ratio = (InterExecutionRule(p, 'cd').tau_scalar(1.0)
+             / InterExecutionRule(q, 'cd').tau_scalar(1.0))
     # only the rate and beta = (6 + 5 r)/(2 + 2 r) change with L_m; compare with the closed form
     assert ratio == pytest.approx(tau_periodic(p) / tau_periodic(q), rel=1e-11)
     assert cd_rate(q.L_m) > cd_rate(p.L_m)

@@ -131,7 +131,8 @@ def test_matches_literal_construction_of_the_seed(small, tolerance):
 
 
 def test_interval_positive_and_at_least_the_time_in_the_first_cell(shipped):
-    """The dissertation's argument: the path to † leaves the start cell, which takes dt(x̄, ū) > 0."""
+    """The dissertation's argument: the path to † leaves the start cell, which takes dt(x̄, ū) >
+    0."""
     problem, table = shipped
     trigger = TableTrigger(problem, table, tolerance=0.0, horizon=5.0)
     law = TrackingLaw(table, 'linear')
@@ -144,7 +145,8 @@ def test_interval_positive_and_at_least_the_time_in_the_first_cell(shipped):
         decision = trigger.decide(state, control)
         cell = np.unravel_index(decision.start_cell, problem.grid.shape)
         cell = (min(max(cell[0], 1), problem.grid.shape[0] - 2), cell[1])   # reflective r
-        x = np.array([[problem.grid.axes[0].points[cell[0]]], [problem.grid.axes[1].points[cell[1]]]])
+        axes = problem.grid.axes
+        x = np.array([[axes[0].points[cell[0]]], [axes[1].points[cell[1]]]])
         _, dt = upwind_probabilities(problem.drift(x, np.array([[control]])),
                                      problem.diffusion(x, np.array([[control]])), h)
         assert decision.first_interval == pytest.approx(float(dt[0, 0]), rel=1e-12)

@@ -6,7 +6,8 @@ Monte Carlo sizes come from the standard errors they must resolve:
   independent estimates differ with standard error sqrt(2) times that;
 * a mean hitting time has standard error std / sqrt(n_hit), with std measured at 0.3-5 s here.
 
-Each assertion states its z-score margin.  The full-size reproductions (the dissertation's grids, more
+Each assertion states its z-score margin.  The full-size reproductions (the dissertation's grids,
+more
 initial states, pictures) are in ``bench/wind_monte_carlo.py``.
 """
 from __future__ import annotations
@@ -22,7 +23,8 @@ from sdc_guidance.policy.wind_law import (AnalyticWindLaw, TableWindLaw, compute
 from sdc_guidance.sim.wind_run import simulate_wind
 
 #: Fig. 5.11 scenario (W1): close to the target, target ahead-left, inside C_- -- OPP first turns
-#: away (right), the stochastic policy risks the left turn into the target.  The dissertation does not
+# : away (right), the stochastic policy risks the left turn into the target.  The dissertation does
+# not
 #: give its initial state; this one lies in the middle of the region where the two differ.
 W1_SCENARIO = (0.5, -0.45)
 #: further W1 states where the stochastic policy and OPP differ (the first is the mirror image)
@@ -111,7 +113,8 @@ def test_fig_5_5_hit_probability_decreases_with_wind(tmp_path):
 
 def test_fig_5_11_5_12_stochastic_policy_beats_opp(w1_law, tmp_path):
     """W1, sigma_W = 0.1, where the stochastic policy and OPP differ: the stochastic policy's
-    mean hitting time is lower (the dissertation's Fig. 5.12 left), by far more than 5 standard errors
+    mean hitting time is lower (the dissertation's Fig. 5.12 left), by far more than 5 standard
+    errors
     (1000 runs per law; measured e.g. 2.80 s against 9.86 s at the scenario state, SE < 0.2 s).
     The seed finds OPP's standard deviation higher 'in the majority of cases' (Fig. 5.12
     right): here at every state (3.2 s against 5.1 s at the scenario).

@@ -1,7 +1,9 @@
-"""Wind policy tables (dissertation Figs. 5.4, 5.9): the first-exit solver, the shipped tables, their
+"""Wind policy tables (dissertation Figs. 5.4, 5.9): the first-exit solver, the shipped tables,
+their
 metadata and the table-backed law, and the `sdc-guidance solve | plot` commands for them.
 
-The shipped tables are the dissertation's cases at the dissertation's grids (W1 sigma_W = 0.1: 246 x 252
+The shipped tables are the dissertation's cases at the dissertation's grids (W1 sigma_W = 0.1: 246 x
+252
 cells; W2: 50 x 78 x 52 cells; 21 controls each).  The W1 sigma_W = 0.5 table is solved
 here (about 2-6 s).
 """
@@ -70,7 +72,8 @@ def test_improper_policy_is_repaired():
 
 @pytest.mark.parametrize('model', ['w1', 'w2'])
 def test_policy_iteration_matches_value_iteration(model):
-    """Coarse grids: value iteration (the dissertation's method) and proper policy iteration agree to
+    """Coarse grids: value iteration (the dissertation's method) and proper policy iteration agree
+    to
     the value-iteration error bound (a stopping residual rho leaves up to rho E[steps])."""
     if model == 'w1':
         problem = w1_problem(WindW1Parameters(r_step=0.1, phi_step=0.1, n_controls=5))
@@ -262,7 +265,8 @@ def test_shipped_w2_table_is_a_fresh_solve(w2_table):
 
 # ---- command line -------------------------------------------------------------------------------
 def cli(*args):
-    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'sdc_guidance.app.cli', *args],
+                          capture_output=True,
                           text=True, timeout=300)
 
 

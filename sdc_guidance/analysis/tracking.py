@@ -98,7 +98,8 @@ def tracking_summary(series: TrackingSeries, nominal_distance: float,
             'longest_loss_s': max((b - a for a, b in intervals), default=0.0),
             'loss_intervals_s': [list(i) for i in intervals]}
         if series.reference == REFERENCE_GROUND_TRUTH:
-            # the dissertation's §4.4: true distance while the target is not observed, after the approach
+            # the dissertation's §4.4: true distance while the target is not observed, after the
+            # approach
             loss['true_distance_while_lost'] = distance_statistics(
                 np.where(lost, series.distance, np.nan), series.time, steady_start)
         loss['distance_to_last_seen_while_lost'] = distance_statistics(

@@ -348,8 +348,8 @@ def _formation(context: AnalysisContext) -> dict:
     elif shape == 'line':
         distances = line_distances(len(names), side)
     else:
-        raise ValueError(f"formation {context.formation!r} does not fit {len(names)} agents: "
-                         "use pentagon:SIDE (5 agents) or line:SPACING")
+        raise ValueError(f'formation {context.formation!r} does not fit {len(names)} agents: '
+                         'use pentagon:SIDE (5 agents) or line:SPACING')
     summary = formation_summary_from_bag(context.bag, names, distances)
     summary.update(agents=names, formation=context.formation)
     return summary

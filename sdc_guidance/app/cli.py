@@ -441,7 +441,7 @@ def _trigger_figures(args: argparse.Namespace) -> int:
     numbers = reproduce(args.output, args.runs, args.seed, args.horizon, args.figures)
     for key, entry in numbers.items():
         ours, seed = entry['ours'], entry['seed']
-        shown = ', '.join(f"{k} {ours[k]:.4g} (seed {seed[k]:.4g})" for k in ('mean', 'std', 'min')
+        shown = ', '.join(f'{k} {ours[k]:.4g} (seed {seed[k]:.4g})' for k in ('mean', 'std', 'min')
                           if k in seed)
         print(f"{key} [{entry['label']}]: {shown or 'mean %.4g' % ours['mean']}; "
               f"E|x|^2 {ours['ms_start']:.3g} -> {ours['ms_end']:.3g}")
@@ -505,7 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument('problem', choices=['tracking', 'tracking-loss', 'wind-w1', 'wind-w2'])
     solve.add_argument('--config', required=True, type=arguments.existing_file,
                        help='YAML file, e.g. config/tracking_solve.yaml')
-    solve.add_argument('--output', help='table file (.npz); default: the config\'s output')
+    solve.add_argument('--output', help="table file (.npz); default: the config's output")
     solve.set_defaults(func=_solve)
 
     plot = sub.add_parser('plot', help="render policy tables as PNG (the dissertation's Fig. 4.3)")
@@ -573,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument('--remap', action='append', metavar='FROM:=TO',
                         help='publish a recorded topic under another name')
     replay.add_argument('--adapt', action='append', metavar='TOPIC=ADAPTER',
-                        help='convert a topic\'s type, e.g. /target_pose=pose_to_point')
+                        help="convert a topic's type, e.g. /target_pose=pose_to_point")
     replay.add_argument('--loop', action='store_true')
     replay.add_argument('--paused', action='store_true', help='start paused (~/resume service)')
     replay.add_argument('-e', '--regex', metavar='REGEX',
@@ -582,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='do not play the topics whose whole name matches REGEX')
     replay.add_argument('--qos-profile-overrides-path', metavar='YAML',
                         type=arguments.existing_file,
-                        help='QoS profiles by recorded topic (rosbag2\'s override file)')
+                        help="QoS profiles by recorded topic (rosbag2's override file)")
     replay.add_argument('-d', '--delay', type=arguments.non_negative_seconds, default=0.0,
                         metavar='S',
                         help='wall seconds to wait before playing (and before each loop pass)')
@@ -628,7 +628,7 @@ def build_parser() -> argparse.ArgumentParser:
                               'default 1.5 x their median interval')
     analyze.add_argument('--target-radius', type=arguments.positive_number, default=0.1,
                          metavar='M',
-                         help='radius of a goal\'s target disc (wind guidance bags)')
+                         help="radius of a goal's target disc (wind guidance bags)")
     analyze.add_argument('--formation', default='pentagon:5', metavar='SHAPE:SIZE',
                          help='nominal formation of a team bag: pentagon:SIDE or line:SPACING')
     analyze.add_argument('--no-plots', action='store_true')

@@ -71,7 +71,8 @@ class ProcessGroup:
     env: dict = field(default_factory=lambda: dict(os.environ))
     processes: list = field(default_factory=list)
 
-    def start(self, node: str, args: Sequence[str] = (), name: Optional[str] = None) -> subprocess.Popen:
+    def start(self, node: str, args: Sequence[str] = (),
+              name: Optional[str] = None) -> subprocess.Popen:
         os.makedirs(self.log_dir, exist_ok=True)
         label = name or node
         log = open(os.path.join(self.log_dir, f'{label}.log'), 'w')

@@ -193,7 +193,7 @@ def render(nodes: Sequence[NodeParameters]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Write docs/parameters.md, or with ``--check`` compare it; returns the exit code."""
     parser = argparse.ArgumentParser(
-        prog=COMMAND, description='Generate docs/parameters.md from the nodes\' PARAMETERS.')
+        prog=COMMAND, description="Generate docs/parameters.md from the nodes' PARAMETERS.")
     parser.add_argument('--output', type=Path, default=DOCS_PATH,
                         help=f'file to write or check (default: {DOCS_PATH})')
     parser.add_argument('--check', action='store_true',

@@ -1,4 +1,5 @@
-"""Figures: policy tables (dissertation Figs. 4.3, 4.5-4.6) and tracking runs (Figs. 4.7-4.8), as PNG."""
+"""Figures: policy tables (dissertation Figs. 4.3, 4.5-4.6) and tracking runs (Figs. 4.7-4.8), as
+PNG."""
 from __future__ import annotations
 
 import os
@@ -39,7 +40,8 @@ SEED_TAU_SLICES = (0.0, 2.1, 8.6, 15.0, 21.4, 27.9, 34.3, 40.7, 47.1, 53.6, 57.9
 
 def plot_tau_slices(table: PolicyTable, path: str, taus=SEED_TAU_SLICES,
                     continuous: PolicyTable | None = None) -> str:
-    """u(r, phi, tau) of an observation-loss table at several tau, as in the dissertation's Figs. 4.5-4.6.
+    """u(r, phi, tau) of an observation-loss table at several tau, as in the dissertation's Figs.
+    4.5-4.6.
 
     The nearest stored tau slice is drawn (its tau is in the panel title).  With
     ``continuous`` the continuous-observation table comes first, as panel (a) of Fig. 4.5.
@@ -93,7 +95,8 @@ def plot_distance_to_last_seen(time: np.ndarray, curves: dict, path: str,
 
 def plot_tracking_run(series: TrackingSeries, path: str, nominal_distance: float,
                       title: str = '') -> str:
-    """Trajectories (vehicle red, target blue) and r(t) against d, as in the dissertation's Fig. 4.8."""
+    """Trajectories (vehicle red, target blue) and r(t) against d, as in the dissertation's Fig.
+    4.8."""
     fig, (ax_xy, ax_r) = plt.subplots(1, 2, figsize=(12, 5))
     ax_xy.plot(series.vehicle_x, series.vehicle_y, 'r-', lw=0.8, label='vehicle')
     # a bag without ground truth is scored against the observations: say so on the plot

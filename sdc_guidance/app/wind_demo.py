@@ -65,6 +65,7 @@ def plot_wind_run(bag: str, sim: dict, path: str, summary: dict) -> str:
     ax.set_ylabel('y [m]')
     reached = summary['time_to_goal']
     ax.set_title(f"wind {sim['wind_model']}: " +
-                 (f'goal reached after {reached:.2f} s' if reached is not None else 'goal not reached'))
+                 (f'goal reached after {reached:.2f} s' if reached is not None
+                  else 'goal not reached'))
     ax.legend(loc='best')
     return _save(fig, path)

@@ -329,7 +329,7 @@ ADAPTERS: dict[str, Adapter] = {
                 'position of a PoseStamped, same header (orientation dropped)'),
         Adapter('odometry_to_point', 'nav_msgs/msg/Odometry', 'geometry_msgs/msg/PointStamped',
                 _odometry_to_point,
-                'pose.pose.position of an Odometry, same header (e.g. a target robot\'s odom)'),
+                "pose.pose.position of an Odometry, same header (e.g. a target robot's odom)"),
     )
 }
 

@@ -2,7 +2,8 @@
 (dissertation §5.3.1, §5.4.1), and the minimum time-to-go of the free-final-heading Markov-Dubins
 problem (Fig. 5.3).
 
-Conventions (dissertation ch. 5): phi = theta - atan2(y, x) + pi is the heading minus the line-of-sight
+Conventions (dissertation ch. 5): phi = theta - atan2(y, x) + pi is the heading minus the
+line-of-sight
 angle, phi > 0 when the target is to the right; gamma = theta - theta_w; the normalised control
 u in [-1, 1] turns the heading at u v / rho_min rad/s (u > 0 is a left, counter-clockwise
 turn).  Every function is vectorised: array arguments broadcast against each other.
@@ -122,7 +123,8 @@ def _lr_length(qx, qy, rho):
 def markov_dubins(r: np.ndarray, phi: np.ndarray, speed: float = 1.0,
                   min_turn_radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Minimum time to the point target with free final heading in still air, and the first
-    control of an optimal path (dissertation Fig. 5.2, 5.3; Bui et al. / Boissonnat: optimal paths are
+    control of an optimal path (dissertation Fig. 5.2, 5.3; Bui et al. / Boissonnat: optimal paths
+    are
     CS or CC).
 
     The time is the minimum over the four families right-straight, left-straight,

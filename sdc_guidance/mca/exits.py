@@ -1,6 +1,7 @@
 """Leaving a Markov chain at extra Poisson rates: how one plane of a hybrid chain sees the others.
 
-A hybrid problem (dissertation §4.3.1) is a stack of planes -- one per value of a discrete or clock-like
+A hybrid problem (dissertation §4.3.1) is a stack of planes -- one per value of a discrete or
+clock-like
 variable such as the time since the last observation tau -- each carrying an ordinary upwind
 chain in the continuous state, and linked by events that happen at rates: the target is lost
 (rate lambda_12), tau advances by one step (rate 1 / dtau, the implicit treatment of a

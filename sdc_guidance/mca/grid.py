@@ -156,7 +156,8 @@ class Grid:
     def neighbours(self) -> np.ndarray:
         """Flat index of each cell's neighbours, shape (size, 2 * ndim).
 
-        Column ``2 i`` is the neighbour at ``+h_i`` and ``2 i + 1`` at ``-h_i``.  Periodic axes wrap;
+        Column ``2 i`` is the neighbour at ``+h_i`` and ``2 i + 1`` at ``-h_i``.  Periodic axes
+        wrap;
         on other axes the index is clipped to the grid (those entries are only used from
         boundary cells, which the solver never updates).
         """

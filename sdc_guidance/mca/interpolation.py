@@ -34,7 +34,7 @@ def interpolate(grid: Grid, field: np.ndarray, states: np.ndarray,
     ----------
     grid : Grid
     field : ndarray, shape ``grid.shape``
-    states : array_like, shape (ndim, ...) 
+    states : array_like, shape (ndim, ...)
         Query points; any trailing shape.
     method : {'nearest', 'linear'}
         Nearest cell, or multilinear interpolation between the 2^ndim surrounding cells.

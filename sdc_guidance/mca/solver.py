@@ -4,7 +4,8 @@
 
 Two solvers share one Bellman operator:
 
-* :func:`value_iteration` -- plain synchronous (Jacobi) iteration as in the dissertation; the baseline.
+* :func:`value_iteration` -- plain synchronous (Jacobi) iteration as in the dissertation; the
+baseline.
 * :func:`policy_iteration` -- Howard's policy iteration: each evaluation is one sparse direct
   solve, and convergence takes a handful of improvements instead of thousands of sweeps.
 
@@ -219,7 +220,8 @@ def solve_problem(problem: ControlledDiffusion, method: str = 'policy_iteration'
     Policy iteration on the full grid needs as many sparse factorisations as policy
     improvements; solving on grids coarsened by two first and interpolating the value up gives
     the fine solve a nearly optimal first policy, so it needs only a few.  ``coarse_levels = 0``
-    solves on the given grid only.  The coarse solves use a looser tolerance: they only give the start values.
+    solves on the given grid only.  The coarse solves use a looser tolerance: they only give the
+    start values.
 
     Returns
     -------

@@ -79,9 +79,11 @@ def wrap_to_2pi(angle: np.ndarray) -> np.ndarray:
     return np.mod(angle, TWO_PI)
 
 
-def relative_state(vehicle_x, vehicle_y, heading, target_x, target_y) -> tuple[np.ndarray, np.ndarray]:
+def relative_state(vehicle_x, vehicle_y, heading, target_x,
+                   target_y) -> tuple[np.ndarray, np.ndarray]:
     """Distance r (m) and viewing angle phi = atan2(dy, dx) - theta (rad, in [-pi, pi)) of the
-    target seen from the vehicle, the dissertation's §4.2; (dx, dy) = target - vehicle.  Array-in, array-out."""
+    target seen from the vehicle, the dissertation's §4.2; (dx, dy) = target - vehicle.
+    Array-in, array-out."""
     dx = np.asarray(target_x) - vehicle_x
     dy = np.asarray(target_y) - vehicle_y
     return np.hypot(dx, dy), wrap_to_pi(np.arctan2(dy, dx) - heading)

@@ -30,7 +30,8 @@ PROBLEM_NAME = 'tracking_observation_loss'
 
 @dataclass(frozen=True)
 class ObservationLossParameters:
-    """Parameters of the observation-loss tracking problem (defaults: the dissertation's §4.3.3, case 1).
+    """Parameters of the observation-loss tracking problem (defaults: the dissertation's §4.3.3,
+    case 1).
 
     Attributes
     ----------

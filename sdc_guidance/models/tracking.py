@@ -1,4 +1,5 @@
-"""Dubins vehicle tracking a Brownian target, continuous observation (dissertation §4.2, eqs. 4.4-4.5).
+"""Dubins vehicle tracking a Brownian target, continuous observation (dissertation §4.2, eqs.
+4.4-4.5).
 
 State (r, phi): distance to the target and viewing angle phi = atan2(dy, dx) - theta, with
 (dx, dy) = target - vehicle.  Control u is the turning rate (positive = counter-clockwise).

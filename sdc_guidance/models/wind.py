@@ -1,7 +1,8 @@
 """Dubins vehicle guided to a target disc in a stochastic wind (dissertation ch. 5, appendix B).
 
 The vehicle moves at speed v relative to the air, turns at rate u v / rho_min with |u| <= 1
-(eq. 5.3; the dissertation writes u / rho_min with v = 1 m/s, which is the same number there and keeps
+(eq. 5.3; the dissertation writes u / rho_min with v = 1 m/s, which is the same number there and
+keeps
 rho_min the minimum turning radius for any v), and must reach the disc of radius delta (the
 target set) around the origin in minimum expected time: k = 1, beta = 0, V = 0 on the disc.
 
@@ -49,7 +50,8 @@ from sdc_guidance.mca.problem import ControlledDiffusion
 from sdc_guidance.models.geometry import wrap_to_pi_inclusive
 
 #: Why r_max = 5 m (with rho_min = 1 m).  Every difference between the laws lies within
-#: r <= 2 rho_min (C+-) and the dissertation plots r <= 3 m.  An optimal still-air path from r <= 2 rho
+# : r <= 2 rho_min (C+-) and the dissertation plots r <= 3 m.  An optimal still-air path from r <= 2
+# rho
 #: stays within sqrt(r^2 + rho^2) + rho <= 3.24 rho of the target, and a W2 manoeuvre drifts at
 #: most 2 pi rho v_w / v = 3.1 m more in the one turn it takes, so the reflection at 5 m is
 #: outside the region that decides the policy there.  Measured with
@@ -89,7 +91,8 @@ class _VehicleGrid:
 
 @dataclass(frozen=True)
 class WindW1Parameters(_VehicleGrid):
-    """Model W1: Brownian wind (dissertation §5.3.2).  Defaults: the dissertation's sigma_W = 0.1 case.
+    """Model W1: Brownian wind (dissertation §5.3.2).  Defaults: the dissertation's sigma_W = 0.1
+    case.
 
     Attributes
     ----------
@@ -142,7 +145,8 @@ class WindW2Parameters(_VehicleGrid):
     Attributes
     ----------
     speed, min_turn_radius, target_radius, r_max, r_step, phi_step, n_controls
-        As in :class:`WindW1Parameters` (the dissertation's grid: Delta r = 0.1, Delta phi = 0.08; 21
+        As in :class:`WindW1Parameters` (the dissertation's grid: Delta r = 0.1, Delta phi = 0.08;
+        21
         controls, Delta u = 0.1, as for W1).
     wind_speed : float
         v_w, m/s, with 0 <= v_w < v.

@@ -58,7 +58,7 @@ PARAMETERS = (
          read_only=True),   # they fix the subscriptions and the size of the smoother
     Spec('nominal_distances', [0.0], 'nominal distance δ_m to each neighbour, m (same order); '
          'settable at run time (morphing)'),
-    Spec('dt', 0.1, 'control and smoother step Δt, s (the plant\'s step)', low=0.0,
+    Spec('dt', 0.1, "control and smoother step Δt, s (the plant's step)", low=0.0,
          low_open=True, read_only=True),
     Spec('lam', 100.0, 'λ of the log transform', low=0.0, low_open=True),
     Spec('sigma_theta', 0.1, 'heading noise σ_θ (own and neighbours), rad/√s', low=0.0,
@@ -342,7 +342,8 @@ class FormationAgentNode(ManagedNode):
         for i, (label, xy) in enumerate(paths):
             mk = Marker()
             mk.header.stamp, mk.header.frame_id = stamp, self.params['frame_id']
-            mk.ns, mk.id, mk.type, mk.action = f'predicted/{label}', i, Marker.LINE_STRIP, Marker.ADD
+            mk.ns, mk.id = f'predicted/{label}', i
+            mk.type, mk.action = Marker.LINE_STRIP, Marker.ADD
             mk.scale.x = 0.1
             mk.color.r, mk.color.g, mk.color.b, mk.color.a = (0.1, 0.6, 1.0, 1.0) if i == 0 \
                 else (1.0, 0.5, 0.1, 0.6)

@@ -15,7 +15,8 @@ stall of the publisher or the node without losing a message (depth 1 lost 2-6 % 
 loaded machine; depth 5 lost 1-6.5 % of a sensor-data stream whose publisher stalled 0.35 s
 and then sent its backlog at once); in lockstep the source publishes a step only after the
 previous one was answered, so at most one sample per topic is in flight and nothing is
-overwritten unread.  bench/tracker_flood.py measures it.  Other inputs (observations, wind, neighbours' odometry, commands) keep
+overwritten unread.  bench/tracker_flood.py measures it.  Other inputs (observations, wind,
+neighbours' odometry, commands) keep
 a few samples, so a burst is still admitted and counted sample by sample.
 """
 from __future__ import annotations

@@ -3,7 +3,8 @@
 Publishes   every played topic as recorded (serialized CDR, byte for byte), ``/clock`` from
             bag time (``publish_clock``), ``/diagnostics`` (its counters, when playback ends)
 Services    ``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/play_next``, ``~/burst``,
-            ``~/seek``, ``~/set_rate``, ``~/is_paused``, ``~/get_rate`` (std_srvs/Trigger; the argument of burst, seek and
+            ``~/seek``, ``~/set_rate``, ``~/is_paused``, ``~/get_rate`` (std_srvs/Trigger; the
+            argument of burst, seek and
             set_rate is the live parameter ``burst.num_messages``, ``seek.time``,
             ``set_rate.rate``, named after rosbag2_interfaces' request field)
 
@@ -130,7 +131,7 @@ PARAMETERS = (
     Spec('lockstep_retries', 1, 'how often an unanswered step is published again (a consumer '
          'drops what it already had as out of order); live', low=0),
     Spec('transient_local', False, 'subscribe lockstep_output transient-local, so an answer '
-         "sent before its writer matched us is not lost (the writer must offer it)", **RO),
+         'sent before its writer matched us is not lost (the writer must offer it)', **RO),
 )
 
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
@@ -420,7 +421,7 @@ class ReplayNode(Node):
             return response
         seconds = self._argument('seek.time')
         if not math.isfinite(seconds):
-            response.success, response.message = False, f"seek.time {seconds!r} is not finite"
+            response.success, response.message = False, f'seek.time {seconds!r} is not finite'
             self.get_logger().warning(response.message)
             return response
         target_ns = seconds_to_ns(seconds)
@@ -630,7 +631,8 @@ class ReplayNode(Node):
         """The counters on /diagnostics."""
         late = self.counts['lockstep_timeouts']
         self.diag_pub.publish(make_diagnostics(
-            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: replay', self.get_fully_qualified_name(),
+            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: replay',
+            self.get_fully_qualified_name(),
             (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
             'played' if late == 0 else f'{late} lockstep timeouts', dict(self.counts)))
 

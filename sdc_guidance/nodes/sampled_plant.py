@@ -20,7 +20,8 @@ A request that arrives while it waits for a control is answered at once (the con
 a sample and asks again).  Without an answer within ``lockstep_timeout`` it counts a timeout,
 keeps the held input and samples again ``timeout_hold`` s later.  The run ends at ``duration``.
 The physics is :class:`sdc_guidance.trigger.examples.SampledPlant`, built by
-:func:`~sdc_guidance.trigger.examples.make_plant`; :func:`sdc_guidance.app.self_trigger_demo.replay_run`
+:func:`~sdc_guidance.trigger.examples.make_plant`;
+:func:`sdc_guidance.app.self_trigger_demo.replay_run`
 repeats a run off-line with the same steps, so a recorded run can be checked sample by sample.
 """
 from __future__ import annotations
@@ -57,7 +58,7 @@ EXAMPLE_VALUE = -1.0
 PARAMETERS = (
     Spec('system', 'cart', "'linear' (Tabuada's system, §7.5.1) or 'cart' (eq. 7.52)",
          choices=EXAMPLES, read_only=True),
-    Spec('sigma', EXAMPLE_VALUE, 'constant noise intensity sigma; -1 = the dissertation\'s (linear '
+    Spec('sigma', EXAMPLE_VALUE, "constant noise intensity sigma; -1 = the dissertation's (linear "
          '0.1, cart 0.4)', low=EXAMPLE_VALUE, read_only=True),
     Spec('sigma_x', EXAMPLE_VALUE, 'linear: state-proportional noise sigma_x; -1 = 0.1',
          low=EXAMPLE_VALUE, read_only=True),

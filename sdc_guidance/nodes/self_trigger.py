@@ -42,7 +42,8 @@ from std_msgs.msg import Empty
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
-from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ns_to_stamp, stamp_to_seconds
+from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, ns_to_stamp,
+                                         stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec, use_sim_time_read_only
 from sdc_guidance.nodes.qos import input_qos, qos_spec
@@ -67,16 +68,16 @@ PARAMETERS = (
     Spec('placement', 'outside', "where d_alpha enters: 'outside' = theta alpha_v(B) + "
          "d_alpha (eq. 7.50, reproduces §7.5), 'inside' = theta alpha_v(B + d_alpha) (7.39)",
          choices=('outside', 'inside')),
-    Spec('K', EXAMPLE_VALUE, 'monotone-growth constant of (7.10), 1/s; -1 = the example\'s',
+    Spec('K', EXAMPLE_VALUE, "monotone-growth constant of (7.10), 1/s; -1 = the example's",
          low=EXAMPLE_VALUE),
-    Spec('L_m', EXAMPLE_VALUE, 'Lipschitz constant of (7.11), 1/s^2; -1 = the example\'s',
+    Spec('L_m', EXAMPLE_VALUE, "Lipschitz constant of (7.11), 1/s^2; -1 = the example's",
          low=EXAMPLE_VALUE),
-    Spec('theta', EXAMPLE_VALUE, 'theta of (7.24), in (0, 1); -1 = the example\'s',
+    Spec('theta', EXAMPLE_VALUE, "theta of (7.24), in (0, 1); -1 = the example's",
          low=EXAMPLE_VALUE, high=1.0),
     Spec('d_alpha', EXAMPLE_VALUE, 'offset d_alpha of the rule, state units^2, >= 0; -1 = the '
-         'example\'s', low=EXAMPLE_VALUE),
-    Spec('k1', EXAMPLE_VALUE, 'cart gain k1, 1/s; -1 = the dissertation\'s 0.5', low=EXAMPLE_VALUE),
-    Spec('k2', EXAMPLE_VALUE, 'cart gain k2, 1/s; -1 = the dissertation\'s 0.5', low=EXAMPLE_VALUE),
+         "example's", low=EXAMPLE_VALUE),
+    Spec('k1', EXAMPLE_VALUE, "cart gain k1, 1/s; -1 = the dissertation's 0.5", low=EXAMPLE_VALUE),
+    Spec('k2', EXAMPLE_VALUE, "cart gain k2, 1/s; -1 = the dissertation's 0.5", low=EXAMPLE_VALUE),
     Spec('max_interval', 10.0, 'longest interval between samples, s (the C/D rule never '
          'samples again at x = 0)', low=0.0, low_open=True),
     Spec('frame_id', '', "required header.frame_id of state samples; '' = any"),

@@ -86,7 +86,8 @@ PARAMETERS = (
     Spec('seed', 1, 'random seed (target motion, observation process, wind)', low=0,
          read_only=True),
     Spec('wind_model', 'none', "'none' = the tracking scenario; 'w1' (Brownian wind) or 'w2' "
-         "(wind of known speed, diffusing direction) = fly to the goal in wind (dissertation ch. 5)",
+         "(wind of known speed, diffusing direction) = fly to the goal in wind "
+         '(dissertation ch. 5)',
          choices=('none', 'w1', 'w2'), read_only=True),
     Spec('goal_x', 0.0, 'wind scenario: goal x, m', read_only=True),
     Spec('goal_y', 0.0, 'wind scenario: goal y, m', read_only=True),

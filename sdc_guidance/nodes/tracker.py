@@ -23,12 +23,14 @@ answered (``observations_late``; in real time that is mere sensor latency).  The
 are :class:`sdc_guidance.policy.tracking_controller.TrackingController` (the law:
 :class:`sdc_guidance.policy.tracking_law.TrackingLaw`); this file only wires them to ROS.
 
-Observation loss (dissertation §4.2): tau is the time since the last accepted observation and (r, phi)
+Observation loss (dissertation §4.2): tau is the time since the last accepted observation and (r,
+phi)
 are measured to that last-seen position.  An observation-loss table (axes r, phi, tau) reads
 its command at tau; a continuous-observation table acts on the last observation as if it were
 current, as the dissertation's baseline does.
 
-Self-triggered updates (``update_rule: self_triggered``, the dissertation's §3.4): the command is recomputed
+Self-triggered updates (``update_rule: self_triggered``, the dissertation's §3.4): the command is
+recomputed
 only when the §3.4 rule (:class:`sdc_guidance.trigger.table_rule.TableTrigger`) says the loop
 must close; in between the last command is held and republished, one per odometry message and
 with its stamp, so a lockstep simulator still gets an answer to every state.  The command is
@@ -116,11 +118,13 @@ PARAMETERS = (
     Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
          'older than this, s (the law itself reads tau directly)', low=0.0),
     Spec('update_rule', 'every_sample', "when the command is recomputed: 'every_sample' (each "
-         "odometry message) or 'self_triggered' (at the times of the dissertation's §3.4 rule, holding "
-         'the command in between; continuous-observation tables only)', choices=UPDATE_RULES),
+         "odometry message) or 'self_triggered' (at the times of the dissertation's §3.4 rule, "
+         'holding the command in between; continuous-observation tables only)',
+         choices=UPDATE_RULES),
     Spec('trigger_tolerance', 100.0, 'self_triggered: added to k in the rule (3.21), the rate '
-         'at which the held command may let the cost-to-go grow, m^2 (V per s); 0 = the '
-         "the dissertation's rule, which near the standoff circle asks for an update at every sample",
+         'at which the held command may let the cost-to-go grow, m^2 (V per s); 0 = '
+         "the dissertation's rule, which near the standoff circle asks for an update at every "
+         'sample',
          low=0.0),
     Spec('max_update_interval', 1.0, 'self_triggered: longest time between updates, s',
          low=0.0, low_open=True),
@@ -447,7 +451,8 @@ class TrackerNode(ManagedNode):
     def shutdown_report(self) -> str:
         if not hasattr(self, 'controller'):
             return 'never configured'
-        dropped = sum(self.odom_gate.rejected.values()) + sum(self.observation_gate.rejected.values())
+        dropped = (sum(self.odom_gate.rejected.values())
+                   + sum(self.observation_gate.rejected.values()))
         schedule = self.controller.schedule
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
                 f'{schedule.updates} command updates '

@@ -9,7 +9,8 @@ u v / rho_min) and, where it knows one, to the time-to-go:
   :mod:`sdc_guidance.laws.dubins`; OPP's time-to-go is T_DV.
 
 States are arrays of shape (ndim, ...) in the table's axis order: r in m, angles in rad (the
-the dissertation's phi = theta - atan2(y, x) + pi, gamma = theta - theta_w; any range, they are wrapped).
+the dissertation's phi = theta - atan2(y, x) + pi, gamma = theta - theta_w; any range, they are
+wrapped).
 No ROS here: a node converts odometry with
 :func:`sdc_guidance.models.wind.relative_state` and calls :meth:`command`.
 """
@@ -256,7 +257,8 @@ def compute_wind_table(parameters, tolerance: float = 1e-6, coarse_levels: int =
 
 
 # ---- shipped tables -----------------------------------------------------------------------------
-#: Parameters of the shipped tables: the dissertation's cases (W1 sigma_W = 0.1, W2) at the dissertation's grids.
+# : Parameters of the shipped tables: the dissertation's cases (W1 sigma_W = 0.1, W2) at the
+# dissertation's grids.
 def default_wind_parameters(model: str):
     """WindW1Parameters() for ``'wind_w1'``, WindW2Parameters() for ``'wind_w2'``."""
     from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters

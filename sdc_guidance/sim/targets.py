@@ -11,7 +11,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class BrownianTarget:
-    """2-D Brownian motion dx = sigma dw_x, dy = sigma dw_y (dissertation eq. 4.2); exact increments."""
+    """2-D Brownian motion dx = sigma dw_x, dy = sigma dw_y (dissertation eq. 4.2); exact
+    increments."""
 
     noise: float = 5.0  # sigma, m/sqrt(s)
 
@@ -33,8 +34,10 @@ class StationaryTarget:
 class SinusoidalTarget:
     """Smooth weaving path at constant speed (dissertation Fig. 4.9 used 4 m/s).
 
-    The heading is a sum of two sinusoids, psi(t) = base + a1 sin(2 pi t / T1) + a2 sin(2 pi t / T2),
-    so the path meanders like the dissertation's "complex sinusoidal path"; speed is exactly constant.
+    The heading is a sum of two sinusoids, psi(t) = base + a1 sin(2 pi t / T1) + a2 sin(2 pi t /
+    T2),
+    so the path meanders like the dissertation's "complex sinusoidal path"; speed is exactly
+    constant.
     Integrated with the midpoint rule (error O(dt^3) per step).
     """
 

@@ -28,7 +28,8 @@ from sdc_guidance.laws.fallback import SATURATION_BAND
 from sdc_guidance.models.geometry import TWO_PI
 from sdc_guidance.sim import elementary
 from sdc_guidance.sim.backend import jit, jit_inline
-from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObservation, ObservedOnlyAtStart)
+from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObservation,
+                                          ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget
 
 

@@ -13,7 +13,8 @@ The random numbers are drawn by NumPy, in the NumPy path's order, one block of s
 column of normals, and of bridge uniforms, for every step of the block).  Two functions remain
 where NumPy and libm may round differently in the last bit: ``exp`` of the bridge probability
 and GPN's ``arctan2``, ``cos`` and ``sin`` (the law's own,
-:func:`sdc_guidance.laws.dubins.gpn_control`); both only feed a comparison (a uniform draw against the probability, the sign of an angle),
+:func:`sdc_guidance.laws.dubins.gpn_control`); both only feed a comparison (a uniform draw against
+the probability, the sign of an angle),
 which a 1-ulp difference flips with probability ~1e-16 per evaluation.
 """
 from __future__ import annotations

@@ -621,7 +621,9 @@ def smooth_all_horizons(fp: ForwardPass, steps, trajectories: bool = False):
 
 def cache_dir():
     """Directory numba caches the kernels in, or None (not cached)."""
-    return getattr(getattr(forward_pass, '_cache', None), '_cache_path', None) if _jit.cached else None
+    if not _jit.cached:
+        return None
+    return getattr(getattr(forward_pass, '_cache', None), '_cache_path', None)
 
 
 @contextlib.contextmanager

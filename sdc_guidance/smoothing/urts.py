@@ -222,10 +222,11 @@ def forward_pass(fx: Callable[[np.ndarray], np.ndarray], hx: Callable[[np.ndarra
     z = np.broadcast_to(np.asarray(z, float), (B, R.shape[-1]))
     p = z.shape[-1]
     wm, wc = weights.weights()
-    xf = np.empty((B, K + 1, n)); Pf = np.empty((B, K + 1, n, n))
-    xp = np.empty((B, K + 1, n)); Pp = np.empty((B, K + 1, n, n))
+    xf, Pf = np.empty((B, K + 1, n)), np.empty((B, K + 1, n, n))
+    xp, Pp = np.empty((B, K + 1, n)), np.empty((B, K + 1, n, n))
     D = np.empty((B, K, n, n))
-    zp = np.zeros((B, K + 1, p)); Sh = np.zeros((B, K + 1, p, p)); Pxz = np.zeros((B, K + 1, n, p))
+    zp, Sh = np.zeros((B, K + 1, p)), np.zeros((B, K + 1, p, p))
+    Pxz = np.zeros((B, K + 1, n, p))
     xf[:, 0] = xp[:, 0] = x0
     Pf[:, 0] = Pp[:, 0] = 0.0 if P0 is None else P0
     x, P = xf[:, 0], Pf[:, 0]

@@ -54,21 +54,21 @@ from typing import Callable
 import numpy as np
 
 __all__ = [
-    "identity",
-    "TriggerParams",
-    "A_bound",
-    "B_bound",
-    "C_bound",
-    "D_bound",
-    "cd_rate",
-    "tau_ab",
-    "tau_cd",
-    "tau_periodic",
-    "lower_bound_ab",
-    "lower_bound_cd",
+    'identity',
+    'TriggerParams',
+    'A_bound',
+    'B_bound',
+    'C_bound',
+    'D_bound',
+    'cd_rate',
+    'tau_ab',
+    'tau_cd',
+    'tau_periodic',
+    'lower_bound_ab',
+    'lower_bound_cd',
 ]
 
-_PLACEMENTS = ("outside", "inside")
+_PLACEMENTS = ('outside', 'inside')
 
 
 def identity(v):
@@ -112,19 +112,19 @@ class TriggerParams:
     d_alpha: float = 1.0
     alpha_v: Callable = field(default=identity, compare=False)
     lambda_c: Callable = field(default=identity, compare=False)
-    placement: str = "outside"
+    placement: str = 'outside'
 
     def __post_init__(self):
         if not self.K > 0:
-            raise ValueError(f"K must be > 0, got {self.K}")
+            raise ValueError(f'K must be > 0, got {self.K}')
         if not self.L_m > 0:
-            raise ValueError(f"L_m must be > 0, got {self.L_m}")
+            raise ValueError(f'L_m must be > 0, got {self.L_m}')
         if not 0 < self.theta < 1:
-            raise ValueError(f"theta must be in (0, 1), got {self.theta}")
+            raise ValueError(f'theta must be in (0, 1), got {self.theta}')
         if not self.d_alpha >= 0:
-            raise ValueError(f"d_alpha must be >= 0, got {self.d_alpha}")
+            raise ValueError(f'd_alpha must be >= 0, got {self.d_alpha}')
         if self.placement not in _PLACEMENTS:
-            raise ValueError(f"placement must be one of {_PLACEMENTS}")
+            raise ValueError(f'placement must be one of {_PLACEMENTS}')
 
     @property
     def is_identity(self) -> bool:
@@ -213,7 +213,7 @@ def _gap(x, tau, p: TriggerParams, upper, lower):
     """g(x, tau) = lambda_c(upper) - RHS(lower); increasing in tau."""
     up = p.lambda_c(upper(x, tau))
     low = np.maximum(lower(x, tau), 0.0)
-    if p.placement == "outside":
+    if p.placement == 'outside':
         rhs = p.theta * p.alpha_v(low) + p.d_alpha
     else:
         rhs = p.theta * p.alpha_v(low + p.d_alpha)
@@ -239,7 +239,7 @@ def _solve_first_crossing(x, p, upper, lower, tau_guess, rtol=1e-12, max_expand=
         lo = np.where(bad, lo * 0.5, lo)
         glo = np.where(bad, _gap(x, lo, p, upper, lower), glo)
     else:  # pragma: no cover - would need tau < 2**-2000
-        raise RuntimeError("could not bracket tau from below")
+        raise RuntimeError('could not bracket tau from below')
     hi = np.where(glo < 0, lo, lo * 2.0)
     ghi = _gap(x, hi, p, upper, lower)
     for _ in range(max_expand):  # upper end: g(hi) > 0
@@ -251,7 +251,7 @@ def _solve_first_crossing(x, p, upper, lower, tau_guess, rtol=1e-12, max_expand=
         hi = np.where(bad, hi * 2.0, hi)
         ghi = np.where(bad, _gap(x, hi, p, upper, lower), ghi)
     else:
-        raise RuntimeError("could not bracket tau from above (rule never violated)")
+        raise RuntimeError('could not bracket tau from above (rule never violated)')
     llo, lhi = np.log(lo), np.log(hi)
     n_iter = int(np.ceil(np.log2(max(float(np.max(lhi - llo)), rtol) / rtol)))
     for _ in range(n_iter):
@@ -265,7 +265,7 @@ def _solve_first_crossing(x, p, upper, lower, tau_guess, rtol=1e-12, max_expand=
 def _prepare(x):
     x = np.asarray(x, dtype=float)
     if np.any(~np.isfinite(x)) or np.any(x < 0):
-        raise ValueError("|x_i| must be finite and >= 0")
+        raise ValueError('|x_i| must be finite and >= 0')
     return x
 
 
@@ -305,7 +305,7 @@ def tau_ab(x, params: TriggerParams, rtol: float = 1e-12):
     tau_i is bounded away from 0 uniformly in |x_i|.
     """
     if not params.d_alpha > 0:
-        raise ValueError("Theorem 7.4.1 requires d_alpha > 0 (otherwise tau -> 0 as |x| -> 0)")
+        raise ValueError('Theorem 7.4.1 requires d_alpha > 0 (otherwise tau -> 0 as |x| -> 0)')
     x = _prepare(x)
     if params.is_identity:  # closed form / monotone Newton, exact to ~1e-12 (solver.py)
         from .solver import InterExecutionRule
@@ -314,7 +314,7 @@ def tau_ab(x, params: TriggerParams, rtol: float = 1e-12):
     up = lambda xx, t: A_bound(xx, t, params.K)  # noqa: E731
     low = lambda xx, t: B_bound(xx, t, params.K)  # noqa: E731
     if np.any(_gap(x, np.zeros_like(x), params, up, low) >= 0):
-        raise ValueError("rule violated at tau = 0; check alpha_v/lambda_c (class K required)")
+        raise ValueError('rule violated at tau = 0; check alpha_v/lambda_c (class K required)')
     return _solve_first_crossing(x, params, up, low, guess, rtol=rtol)
 
 
@@ -387,14 +387,14 @@ def tau_cd(x, params: TriggerParams, rtol: float = 1e-12):
         return InterExecutionRule(params, 'cd').tau(x)
     zero = x == 0
     if params.d_alpha == 0 and np.any(zero):
-        raise ValueError("Theorem 7.4.2 with d_alpha = 0 requires |x_i| > 0")
+        raise ValueError('Theorem 7.4.2 with d_alpha = 0 requires |x_i| > 0')
     out = np.full(x.shape, np.inf)
     xs = x[~zero]
     if xs.size:
         up = lambda xx, t: C_bound(xx, t, params.L_m)  # noqa: E731
         low = lambda xx, t: D_bound(xx, t, params.L_m)  # noqa: E731
         if np.any(_gap(xs, np.zeros_like(xs), params, up, low) >= 0):
-            raise ValueError("rule violated at tau = 0; check alpha_v/lambda_c")
+            raise ValueError('rule violated at tau = 0; check alpha_v/lambda_c')
         guess = np.full(xs.shape, 1.0 / cd_rate(params.L_m))
         out[~zero] = _solve_first_crossing(xs, params, up, low, guess, rtol=rtol)
     return out
@@ -405,15 +405,15 @@ def tau_cd(x, params: TriggerParams, rtol: float = 1e-12):
 # --------------------------------------------------------------------------
 def _require_identity(params):
     if not params.is_identity:
-        raise ValueError("analytic lower bounds are implemented for identity alpha_v, lambda_c")
+        raise ValueError('analytic lower bounds are implemented for identity alpha_v, lambda_c')
 
 
 def _levels(x2, params, q):
     """Level kappa on the A/C side and matching level on the B/D side."""
     if not 0 < q < 1:
-        raise ValueError("q must be in (0, 1)")
+        raise ValueError('q must be in (0, 1)')
     th, da = params.theta, params.d_alpha
-    if params.placement == "outside":
+    if params.placement == 'outside':
         kappa = q * (th * x2 + da)  # in (0, theta |x|^2 + d_alpha)
         lower_level = (kappa - da) / th  # B (or D) such that theta B + d = kappa
     else:
@@ -452,13 +452,13 @@ def lower_bound_ab(x, params: TriggerParams, q: float = 0.5):
     """
     _require_identity(params)
     if not params.d_alpha > 0:
-        raise ValueError("Theorem 7.4.1 requires d_alpha > 0")
+        raise ValueError('Theorem 7.4.1 requires d_alpha > 0')
     x = _prepare(x)
     x2 = x * x
     kappa, b = _levels(x2, params, q)
     t1 = np.log1p(3.0 * kappa / (2.0 * x2 + 1.0)) / (12.0 * params.K)
     arg = 1.0 - 3.0 * (x2 - b) / (5.0 * x2 + 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide='ignore', invalid='ignore'):
         t2 = np.where(arg > 0, -np.log(np.where(arg > 0, arg, 1.0)) / (6.0 * params.K), np.inf)
     return np.minimum(t1, t2)
 
@@ -497,7 +497,7 @@ def lower_bound_cd(x, params: TriggerParams, q: float = 0.5):
     r = np.sqrt(params.L_m)
     rate = cd_rate(params.L_m)
     kappa, b = _levels(x2, params, q)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide='ignore', invalid='ignore'):
         if params.d_alpha == 0:
             # kappa = q theta x^2 and b = q x^2 for both placements
             ratio_k = np.full(x.shape, q * params.theta)  # kappa / x^2

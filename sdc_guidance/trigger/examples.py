@@ -1,9 +1,11 @@
-"""The two examples of the dissertation's §7.5 as plants with their feedback laws and rule constants (ROS-free).
+"""The two examples of the dissertation's §7.5 as plants with their feedback laws and rule constants
+(ROS-free).
 
 * ``linear``: Tabuada's system with noise ``1/2 (sigma + sigma_x |x|) dw`` (§7.5.1),
   ``u = x_1 - 4 x_2``; K = 7.5025, L_m = 34, theta = 0.0028, theta_d = 0.28, d_alpha = 1.
 * ``cart``: the wheeled cart (7.52), ``u = [k1 x_1, k2 x_2]``, k1 = k2 = 0.5, sigma = 0.4;
-  K = 0.25, theta = 0.009, d_alpha = theta_d^2 sigma^2 = 1 (§7.5.2).  The dissertation gives no L_m for
+  K = 0.25, theta = 0.009, d_alpha = theta_d^2 sigma^2 = 1 (§7.5.2).  The dissertation gives no L_m
+  for
   the cart, whose noise does not vanish at 0 (only Theorem 7.4.1 applies); L_m = 1 is a
   placeholder that only the C/D rule would read.
 
@@ -61,7 +63,7 @@ def example(name: str, **overrides) -> Example:
         system = CartSystem(**{k: v for k, v in overrides.items() if k in ('k1', 'k2', 'sigma')})
         params = TriggerParams(K=0.25, L_m=1.0, theta=0.009, theta_d=2.5, d_alpha=1.0)
         return Example('cart', system, params, ('x1', 'x2'), ('v', 'phi_dot'))
-    raise ValueError(f"unknown example {name!r}; choose one of {EXAMPLES}")
+    raise ValueError(f'unknown example {name!r}; choose one of {EXAMPLES}')
 
 
 EXAMPLES = ('linear', 'cart')

@@ -31,15 +31,15 @@ import numpy as np
 from .analytic import TriggerParams, tau_ab, tau_cd, tau_periodic
 
 __all__ = [
-    "LinearSystem",
-    "CartSystem",
-    "SimResult",
-    "rule_ab",
-    "rule_cd",
-    "rule_periodic",
-    "switched_rule",
-    "initial_states",
-    "simulate_self_triggered",
+    'LinearSystem',
+    'CartSystem',
+    'SimResult',
+    'rule_ab',
+    'rule_cd',
+    'rule_periodic',
+    'switched_rule',
+    'initial_states',
+    'simulate_self_triggered',
 ]
 
 
@@ -153,19 +153,19 @@ def switched_rule(first: Callable, second: Callable, t_switch: float) -> Callabl
 
 
 def initial_states(rng: np.random.Generator, n_runs: int, dim: int, norm: float,
-                   mode: str = "sphere"):
+                   mode: str = 'sphere'):
     """Initial conditions, shape (n_runs, dim).
 
     ``mode="sphere"``: random direction, magnitude exactly ``norm`` (as stated
     in section 7.5).  ``mode="box"``: uniform in ``[-norm, norm]^dim`` (used
     only to diagnose the reported minimum tau, see the tests).
     """
-    if mode == "sphere":
+    if mode == 'sphere':
         v = rng.standard_normal((n_runs, dim))
         return norm * v / np.linalg.norm(v, axis=1, keepdims=True)
-    if mode == "box":
+    if mode == 'box':
         return rng.uniform(-norm, norm, size=(n_runs, dim))
-    raise ValueError(f"unknown mode {mode!r}")
+    raise ValueError(f'unknown mode {mode!r}')
 
 
 # --------------------------------------------------------------------------
@@ -234,8 +234,8 @@ class SimResult:
         n_r = np.bincount(run, minlength=self.n_runs).astype(float)
         R = self.n_runs
         se = float(np.sqrt(np.sum((s_r - mean * n_r) ** 2) * R / max(R - 1, 1)) / n)
-        return {"mean": mean, "std": float(tau.std()), "min": float(tau.min()),
-                "n": int(n), "se_mean": se}
+        return {'mean': mean, 'std': float(tau.std()), 'min': float(tau.min()),
+                'n': int(n), 'se_mean': se}
 
     def time_averaged_tau(self) -> np.ndarray:
         """Per-run time average of the tau in force, ``(1/T) int_0^T tau(t) dt``.
@@ -253,8 +253,8 @@ class SimResult:
         """Mean, std and min over runs of :meth:`time_averaged_tau`, and the
         standard error of the mean (runs are independent)."""
         a = self.time_averaged_tau()
-        return {"mean": float(a.mean()), "std": float(a.std(ddof=1)), "min": float(a.min()),
-                "se_mean": float(a.std(ddof=1) / np.sqrt(a.size))}
+        return {'mean': float(a.mean()), 'std': float(a.std(ddof=1)), 'min': float(a.min()),
+                'se_mean': float(a.std(ddof=1) / np.sqrt(a.size))}
 
 
 def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
@@ -300,10 +300,10 @@ def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
     while idx.size:
         xi = X[idx]
         ti = t[idx]
-        xn = np.sqrt(np.einsum("ij,ij->i", xi, xi))
+        xn = np.sqrt(np.einsum('ij,ij->i', xi, xi))
         tau = np.asarray(rule(xn, ti), dtype=float)
         if np.any(~(tau > 0)):
-            raise RuntimeError("rule returned a non-positive tau")
+            raise RuntimeError('rule returned a non-positive tau')
         rec_run.append(idx)
         rec_t.append(ti)
         rec_x.append(xn)
@@ -319,14 +319,14 @@ def simulate_self_triggered(system, rule: Callable, x0, horizon: float,
             x = x + system.drift(x, u) * dtc + system.diffusion(x, dw[k])
             # every run appears once per sub-step, so plain fancy-index += is exact
             b = np.minimum(((ti + (k + 0.5) * dt) / ms_bin).astype(np.int64), nb - 1)
-            ms_acc[idx, b] += np.einsum("ij,ij->i", x, x) * dt
+            ms_acc[idx, b] += np.einsum('ij,ij->i', x, x) * dt
             tau_acc[idx, b] += np.where(np.isfinite(tau), tau, horizon) * dt
             cover[idx, b] += dt
         X[idx] = x
         # exact end of the hold interval (avoid round-off drift of the sub-steps)
         t[idx] = np.where(tau >= horizon - ti, horizon, ti + tau)
         idx = idx[t[idx] < horizon]
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid='ignore'):
         ms_runs = ms_acc / cover
         tau_runs = tau_acc / cover
     return SimResult(run=np.concatenate(rec_run), t=np.concatenate(rec_t),

@@ -30,7 +30,8 @@ Design choices (the seed leaves the rule "for future work"), each documented in 
   the path to † must leave it, which takes Δt^h(x̄, ū) > 0 (the dissertation's argument).  So the
   result is >= Δt^h(x̄, ū) > 0; it is ``inf`` when no cell of (3.21) can be reached (the caller
   caps it) or when x̄ is already in the terminal set.
-* **tolerance** (default 0, the dissertation's rule) adds a constant to the right of (3.21): the held
+* **tolerance** (default 0, the dissertation's rule) adds a constant to the right of (3.21): the
+held
   control may let the value grow at up to that rate (units of V per s) before the loop must
   close.  It plays the part of d_alpha in Theorem 7.4.1: longer intervals, a looser (practical)
   guarantee.

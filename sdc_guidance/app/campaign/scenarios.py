@@ -170,7 +170,8 @@ TRACKING_METRICS = (
 )
 
 
-# ---- observation loss ------------------------------------------------------------------------------
+# ---- observation loss
+# ------------------------------------------------------------------------------
 def _loss_table_fields() -> dict:
     from sdc_guidance.models.observation_loss import ObservationLossParameters
     from sdc_guidance.policy.defaults import LOSS_TRACKING
@@ -213,7 +214,8 @@ LOSS_METRICS = (
 )
 
 
-# ---- wind ------------------------------------------------------------------------------------------
+# ---- wind
+# ------------------------------------------------------------------------------------------
 def _wind_class(w2: bool):
     from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
     return WindW2Parameters if w2 else WindW1Parameters
@@ -270,7 +272,8 @@ WIND_METRICS = (
 )
 
 
-# ---- formation -------------------------------------------------------------------------------------
+# ---- formation
+# -------------------------------------------------------------------------------------
 def _formation_simulate(law, point, n_runs, duration, seed, table_path):
     from sdc_guidance.models.team import (FormationParameters, line_distances,
                                           pentagon_distances)
@@ -312,7 +315,8 @@ FORMATION_METRICS = (
 )
 
 
-# ---- self-triggered control ------------------------------------------------------------------------
+# ---- self-triggered control
+# ------------------------------------------------------------------------
 def _trigger_simulate(law, point, n_runs, duration, seed, table_path):
     from sdc_guidance.trigger.examples import example
     from sdc_guidance.trigger.simulation import (initial_states, rule_ab, rule_cd,
@@ -362,7 +366,8 @@ def _check_wind(w2: bool):
     return check
 
 
-# ---- registry --------------------------------------------------------------------------------------
+# ---- registry
+# --------------------------------------------------------------------------------------
 def _tracking_parameters() -> dict:
     values = _tracking_table_fields()
     values.update(target='brownian', target_speed=4.0, initial_distance=80.0,

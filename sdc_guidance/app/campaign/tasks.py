@@ -187,7 +187,8 @@ def _known_table(kind: str, params):
     return None
 
 
-# ---- expansion ------------------------------------------------------------------------------------
+# ---- expansion
+# ------------------------------------------------------------------------------------
 def expand(campaign: Campaign) -> tuple[dict, list]:
     """Tables (key -> TableTask, each distinct table once) and chunks (in the canonical
     order: point, law, chunk) of ``campaign``."""
