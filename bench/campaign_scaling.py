@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Scaling of a campaign: the same tracking campaign inline, on 1 and on 2 Dask workers.
 
-One grid point, the shipped tracking table, ``--runs`` (8000) runs of ``--duration`` (200) s
-in chunks of ``--chunk-runs`` (200), run three ways into fresh folders (the table is shipped,
+One grid point, the shipped tracking table, ``--runs`` (32000) runs of ``--duration`` (200) s
+in chunks of ``--chunk-runs`` (400), run three ways into fresh folders (the table is shipped,
 so no solve is timed):
 
 1. inline, in this process, no cluster (the baseline);
@@ -58,10 +58,13 @@ SCHEDULER_SHARE = 0.05
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--runs', type=int, default=8000,
+    parser.add_argument('--runs', type=int, default=32000,
                         help='tracking runs (>= 2000; the compiled kernel does 2000 in about '
-                        '1 s, too little work to time an engine by)')
-    parser.add_argument('--chunk-runs', type=int, default=200)
+                        '1 s, too little work to time an engine by: 8000 runs, 4 s, varied '
+                        'by 10 %% between repetitions on a quiet machine)')
+    parser.add_argument('--chunk-runs', type=int, default=400,
+                        help='runs per chunk (400: 0.2 s of work, against 3 ms of scheduler '
+                        'round trip and about 20 ms of CPU per task)')
     parser.add_argument('--duration', type=float, default=200.0, help='simulated s per run')
     parser.add_argument('--repeat', type=int, default=3, help='interleaved repetitions (best)')
     parser.add_argument('--json', metavar='PATH')
