@@ -454,9 +454,10 @@ class TrackerNode(ManagedNode):
         dropped = (sum(self.odom_gate.rejected.values())
                    + sum(self.observation_gate.rejected.values()))
         schedule = self.controller.schedule
+        rate = schedule.updates_per_second   # NaN before two updates span any time
         return (f'published {self.commands_sent} commands, dropped {dropped} inputs, '
-                f'{schedule.updates} command updates '
-                f'({schedule.updates_per_second:.3f} per second), '
+                f'{schedule.updates} command updates'
+                + (f' ({rate:.3f} per second)' if math.isfinite(rate) else '') + ', '
                 f'time_resets={self.time_resets}, '
                 + ', '.join(f'{k}={v}' for k, v in self.waits.items()))
 
