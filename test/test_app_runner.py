@@ -200,11 +200,11 @@ def test_parameter_units_come_from_the_declared_descriptions():
 
 
 def test_latest_is_replaced_not_followed(tmp_path):
-    from sdc_guidance.app.runner import _point_latest
+    from sdc_guidance.app.runner import point_latest
 
     for name in ('a', 'b'):
         (tmp_path / name).mkdir()
-        _point_latest(str(tmp_path), str(tmp_path / name))
+        point_latest(str(tmp_path), str(tmp_path / name))
         assert os.readlink(tmp_path / 'latest') == name
     assert sorted(os.listdir(tmp_path)) == ['a', 'b', 'latest']
 

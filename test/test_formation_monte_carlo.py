@@ -3,9 +3,8 @@ each).
 
 CI runs smaller seeded cases of each in test_formation_control.py.  Each test prints what it
 measured (``scripts/test -m slow -s`` shows it).  Starts and noise seeds
-are those of bench/formation_closed_loop.py (``--seed 1``): starts from the dissertation's 1 (CUF)
-and 3
-(IH), noise from seeds 2 and 4, so the numbers in its JSON and these tests are the same runs.
+are those of bench/formation_closed_loop.py (``--seed 1``): starts from random seed 1 (CUF)
+and 3 (IH), noise from seeds 2 and 4, so the numbers in its JSON and these tests are the same runs.
 """
 import numpy as np
 import pytest

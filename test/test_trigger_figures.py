@@ -1,12 +1,12 @@
-"""Seed Figs. 7.1, 7.2 and 7.4 reproduced by the vectorised Monte Carlo (seeded).
+"""The dissertation's Figs. 7.1, 7.2 and 7.4 reproduced by the vectorised Monte Carlo (seeded).
 
-mean(tau) is the time average of the curve E(tau_i)(t) (see trigger/figures.py); its standard
-error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (dissertation 1): Fig. 7.1
-mean
-0.01014 s (dissertation 0.0104), std 6.9e-4 (7.54e-4), min 5.6e-4 s (3.78e-4); Fig. 7.2 A/B 0.01414
-(0.0143), C/D 0.0450 (0.0511); Fig. 7.4 0.2246-0.2279 (0.2375) over seeds 1-2.  The default suite
-runs fewer runs; every tolerance below is at least 5 standard errors at its size.  The 1000-run
-cases are marked slow (``scripts/test -m slow``).
+mean(tau) is the time average of the curve E(tau_i)(t) (see app/trigger_figures.py); its
+standard error is std/sqrt(runs) over independent runs.  Measured at 1000 runs (random seed
+1): Fig. 7.1 mean 0.01014 s (dissertation 0.0104), std 6.9e-4 (7.54e-4), min 5.6e-4 s
+(3.78e-4); Fig. 7.2 A/B 0.01414 (0.0143), C/D 0.0450 (0.0511); Fig. 7.4 0.2246-0.2279
+(0.2375) over seeds 1-2.  The default suite runs fewer runs; every tolerance below is at
+least 5 standard errors at its size.  The 1000-run cases are marked slow
+(``scripts/test -m slow``).
 """
 import dataclasses
 import json
@@ -174,14 +174,21 @@ def test_fig7_4_min_tau_is_out_of_reach_of_the_rule():
     assert np.all(tau_ab(x, inside) < 0.0095)
 
 
-def test_cli_writes_figures_and_numbers(tmp_path, capsys):
+def test_cli_writes_figures_and_numbers_into_a_run_folder(tmp_path, capsys):
     code = cli.main(['trigger-figures', '--figures', 'fig7_1', 'fig7_4', '--runs', '10',
                      '--horizon', '1', '--output', str(tmp_path)])
     assert code == 0
-    for name in ('fig7_1.png', 'fig7_4.png'):
-        assert (tmp_path / name).stat().st_size > 20_000
-    numbers = json.loads((tmp_path / 'numbers.json').read_text())
+    run = tmp_path / 'latest'
+    assert run.is_symlink() and run.resolve().name.endswith('-trigger_figures')
+    for name in ('fig7_1.png', 'fig7_4.png', 'summary.png'):
+        assert (run / name).stat().st_size > 20_000
+    numbers = json.loads((run / 'numbers.json').read_text())
     assert set(numbers) == {'fig7_1', 'fig7_4'}
-    assert numbers['fig7_4']['seed']['mean'] == 0.2375
+    assert numbers['fig7_4']['dissertation']['mean'] == 0.2375
     assert numbers['fig7_4']['ours']['runs'] == 10
-    assert 'fig7_1' in capsys.readouterr().out
+    summary = json.loads((run / 'summary.json').read_text())
+    assert (summary['status'], summary['runs'], summary['numbers']) == ('complete', 10, numbers)
+    out = capsys.readouterr().out.strip().splitlines()
+    assert 'fig7_1' in out[0] and '(dissertation ' in out[-2]
+    assert out[-1] == (f"summary: {run.resolve() / 'summary.json'}, picture: "
+                       f"{run.resolve() / 'summary.png'}")

@@ -436,16 +436,18 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _trigger_figures(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.trigger_figures import reproduce
+    from sdc_guidance.app.trigger_figures import run_trigger_figures
 
-    numbers = reproduce(args.output, args.runs, args.seed, args.horizon, args.figures)
-    for key, entry in numbers.items():
-        ours, seed = entry['ours'], entry['seed']
-        shown = ', '.join(f'{k} {ours[k]:.4g} (seed {seed[k]:.4g})' for k in ('mean', 'std', 'min')
-                          if k in seed)
+    summary = run_trigger_figures(args.output, args.runs, args.seed, args.horizon, args.figures)
+    for key, entry in summary['numbers'].items():
+        ours, theirs = entry['ours'], entry['dissertation']
+        shown = ', '.join(f'{k} {ours[k]:.4g} (dissertation {theirs[k]:.4g})'
+                          for k in ('mean', 'std', 'min') if k in theirs)
         print(f"{key} [{entry['label']}]: {shown or 'mean %.4g' % ours['mean']}; "
               f"E|x|^2 {ours['ms_start']:.3g} -> {ours['ms_end']:.3g}")
-    print(f'figures and numbers.json in {args.output}')
+    run_dir = summary['run_dir']
+    print(f"summary: {os.path.join(run_dir, 'summary.json')}, picture: "
+          f"{os.path.join(run_dir, 'summary.png')}")
     return 0
 
 
@@ -636,7 +638,8 @@ def build_parser() -> argparse.ArgumentParser:
     figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of the '
                                                      "dissertation's Figs. 7.1, 7.2, 7.4: PNGs "
                                                      'and numbers.json')
-    figures.add_argument('--output', default='runs/trigger_figures')
+    figures.add_argument('--output', default='runs',
+                         help='runs directory (latest -> newest run)')
     figures.add_argument('--runs', type=arguments.count, default=1000)
     figures.add_argument('--seed', type=arguments.seed, default=1, help='random seed of the runs')
     figures.add_argument('--horizon', type=arguments.positive_seconds, default=10.0,

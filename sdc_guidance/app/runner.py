@@ -54,8 +54,9 @@ from sdc_guidance.contract import (CMD_VEL, DIAGNOSTICS, GROUND_TRUTH, ODOM,
                                    WIND_TOPICS, formation_topics, recorded_formation_simulator)
 
 __all__ = ['NodeLaunch', 'PARAMS_DIR', 'RunContext', 'SCENARIOS', 'Scenario',
-           'parameter_file', 'parameter_units', 'read_parameter_file', 'run_scenario',
-           'scenario_overrides', 'write_parameter_file']
+           'new_run_dir', 'parameter_file', 'parameter_units', 'point_latest',
+           'read_parameter_file', 'run_scenario', 'scenario_overrides',
+           'write_parameter_file']
 
 #: Folder of a run's parameter files, one per node: ``params/<label>.yaml``.
 PARAMS_DIR = 'params'
@@ -338,7 +339,7 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
     topics = scenario.topics(launches)
     own_folder = run_dir is None
     if own_folder:
-        run_dir = _new_run_dir(output_root, kind)
+        run_dir = new_run_dir(output_root, kind)
     else:
         run_dir = os.path.abspath(run_dir)
         os.makedirs(run_dir, exist_ok=True)
@@ -395,14 +396,15 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
         scenario.plot(context, summary, os.path.join(run_dir, 'summary.png'))
         if own_folder:
             # only a complete run: `rerun runs/latest`, `summarize runs/latest/bag` need one
-            _point_latest(output_root, run_dir)
+            point_latest(output_root, run_dir)
         return summary
     except BaseException as exc:
         _mark_failed(run_dir, kind, env, exc)
         raise
 
 
-def _new_run_dir(output_root: str, kind: str) -> str:
+def new_run_dir(output_root: str, kind: str) -> str:
+    """A new run folder ``<output_root>/<stamp>-<kind>/`` (absolute path), made."""
     # microseconds: two runs started within a second (tests, scripts) get two folders
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
     run_dir = os.path.abspath(os.path.join(output_root, f'{stamp}-{kind}'))
@@ -410,7 +412,7 @@ def _new_run_dir(output_root: str, kind: str) -> str:
     return run_dir
 
 
-def _point_latest(output_root: str, run_dir: str) -> None:
+def point_latest(output_root: str, run_dir: str) -> None:
     """``<output_root>/latest`` -> ``run_dir`` (relative, replaced atomically); a real
     folder of that name is left alone."""
     latest = os.path.join(output_root, 'latest')

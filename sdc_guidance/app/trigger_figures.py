@@ -133,7 +133,8 @@ _TITLES = {'fig7_1': 'Fig. 7.1: linear system, |x0| = 5, sigma = sigma_x = 0.1',
 def reproduce(output: str, runs: int = 1000, seed: int = 1, horizon: float = 10.0,
               figures=('fig7_1', 'fig7_2', 'fig7_4')) -> dict:
     """Run, plot (``<output>/<figure>.png``) and tabulate (``<output>/numbers.json``) the
-    figures; returns the numbers beside the dissertation's."""
+    figures; returns the numbers beside the dissertation's (keys ``ours``,
+    ``dissertation``, ``label``)."""
     numbers = {}
     for name in figures:
         rows = figure_runs(name, runs, seed, horizon)
@@ -141,7 +142,54 @@ def reproduce(output: str, runs: int = 1000, seed: int = 1, horizon: float = 10.
         for label, res in rows.items():
             key = name if len(rows) == 1 else \
                 f"{name}_{['ab', 'cd', 'periodic'][list(rows).index(label)]}"
-            numbers[key] = {'ours': statistics(res), 'seed': SEED_NUMBERS.get(key, {}),
-                            'label': label}
+            numbers[key] = {'ours': statistics(res),
+                            'dissertation': SEED_NUMBERS.get(key, {}), 'label': label}
     strict_json.dump(numbers, os.path.join(output, 'numbers.json'))
     return numbers
+
+
+def plot_summary(figure_paths: list, path: str) -> str:
+    """The figures' PNGs side by side in one picture (a run folder's ``summary.png``)."""
+    from sdc_guidance.app import plots  # sets the file-only backend
+    import matplotlib.image as mpimg
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(figure_paths), figsize=(6 * len(figure_paths), 4.5),
+                             squeeze=False)
+    for ax, figure in zip(axes[0], figure_paths):
+        ax.imshow(mpimg.imread(figure))
+        ax.set_axis_off()
+    fig.tight_layout()
+    return plots._save(fig, path)
+
+
+def run_trigger_figures(output_root: str = 'runs', runs: int = 1000, seed: int = 1,
+                        horizon: float = 10.0, figures=('fig7_1', 'fig7_2', 'fig7_4')) -> dict:
+    """:func:`reproduce` into a run folder of its own, laid out as the scenario runner's.
+
+    ``<output_root>/<stamp>-trigger_figures/`` gets the figures, ``numbers.json``,
+    ``summary.json`` (what ran and the numbers) and ``summary.png`` (the figures side by
+    side); ``<output_root>/latest`` then points at it.  No nodes run, so there is no bag,
+    no logs and no parameter file.
+
+    Returns
+    -------
+    dict
+        The summary, with ``run_dir``.
+
+    See Also
+    --------
+    sdc_guidance.app.runner.run_scenario : the runs with nodes.
+    """
+    from sdc_guidance.app.runner import new_run_dir, point_latest
+
+    run_dir = new_run_dir(output_root, 'trigger_figures')
+    numbers = reproduce(run_dir, runs, seed, horizon, figures)
+    summary = {'status': 'complete', 'kind': 'trigger_figures', 'run_dir': run_dir,
+               'runs': runs, 'seed': seed, 'horizon_s': horizon, 'figures': list(figures),
+               'numbers': numbers}
+    strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
+    plot_summary([os.path.join(run_dir, f'{name}.png') for name in figures],
+                 os.path.join(run_dir, 'summary.png'))
+    point_latest(output_root, run_dir)
+    return summary
