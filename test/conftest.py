@@ -20,10 +20,9 @@ def _free_test_domain() -> int:
     """A domain of TEST_DOMAINS on which no ROS node is seen (app/domain.choose_domain_id, in
     a subprocess so that this process creates no DDS participant before the tests do): other
     test sessions and ROS processes on this host may be on any domain."""
-    start = os.getpid() % len(TEST_DOMAINS)
-    candidates = [TEST_DOMAINS[(start + 7 * k) % len(TEST_DOMAINS)] for k in range(8)]
-    code = ('import sys; from sdc_guidance.app.domain import choose_domain_id; '
-            f'print(choose_domain_id({candidates!r}, log=lambda line: None))')
+    code = ('from sdc_guidance.app.domain import candidate_domains, choose_domain_id; '
+            f'print(choose_domain_id(candidate_domains(range({TEST_DOMAINS.start}, '
+            f'{TEST_DOMAINS.stop})), log=lambda line: None))')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120, env={**os.environ,
                                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})

@@ -5,7 +5,8 @@ import pytest
 import rclpy
 
 from sdc_guidance.nodes.parameters import ParameterError
-from sdc_guidance.nodes.runner import EXIT_BAD_PARAMETER, run_node
+from sdc_guidance.errors import USAGE_EXIT_CODE
+from sdc_guidance.nodes.runner import run_node
 
 
 class _Node:
@@ -51,7 +52,7 @@ def test_bad_parameter_exits_2():
     def factory():
         raise ParameterError("parameter 'x': bad")
 
-    assert run_node(factory, []) == EXIT_BAD_PARAMETER
+    assert run_node(factory, []) == USAGE_EXIT_CODE
 
 
 def test_a_node_interrupted_while_built_leaves_the_graph(ros_context):

@@ -281,10 +281,8 @@ def _plan_demo(args: argparse.Namespace) -> tuple[str, dict[str, dict], float]:
                                                       source)
     # the nodes of the run (how many formation agents) follow from the file's simulator
     nodes = spec.nodes({spec.default_node: dict(sections.get('simulator') or {})})
-    try:
-        overrides = scenario_overrides(spec, sections, nodes)
-    except ValueError as exc:
-        raise UsageError(f'--scenario {source}: {exc}') from None
+    # unknown sections and non-mapping ones were refused above
+    overrides = scenario_overrides(spec, sections, nodes)
     for label, values in _overrides(args, spec, nodes).items():
         overrides.setdefault(label, {}).update(values)
     if args.policy_table:

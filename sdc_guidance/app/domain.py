@@ -161,6 +161,14 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr)
 
 
+def candidate_domains(domains: Sequence[int] = DOMAIN_RANGE) -> list[int]:
+    """Every domain of ``domains`` in the order a process tries them: from a place derived
+    from its process id, in steps of 7, so that processes started at the same time try
+    different domains first."""
+    start = os.getpid() % len(domains)
+    return [domains[(start + 7 * k) % len(domains)] for k in range(len(domains))]
+
+
 def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = DISCOVERY_WAIT_S,
                      attempts: int = 8, env: Optional[dict] = None, log=_stderr) -> int:
     """A ROS domain on which no other ROS node is present.
@@ -168,8 +176,7 @@ def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = D
     Parameters
     ----------
     candidates : iterable of int, optional
-        Domains to try in order; default: :data:`DOMAIN_RANGE` starting at a place derived
-        from the process id, so that runs started at the same time try different domains.
+        Domains to try in order; default: :func:`candidate_domains` of :data:`DOMAIN_RANGE`.
     wait : float
         Discovery wait per candidate, s (see :func:`domain_nodes`).
     attempts : int
@@ -190,9 +197,7 @@ def choose_domain_id(candidates: Optional[Iterable[int]] = None, wait: float = D
         If every candidate tried has other nodes on it.
     """
     if candidates is None:
-        start = os.getpid() % len(DOMAIN_RANGE)
-        candidates = [DOMAIN_RANGE[(start + 7 * k) % len(DOMAIN_RANGE)]
-                      for k in range(len(DOMAIN_RANGE))]
+        candidates = candidate_domains()
     tried = []
     log(f'looking for a free ROS domain ({wait:g} s per candidate; set ROS_DOMAIN_ID to '
         'choose one yourself)')

@@ -18,8 +18,6 @@ from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 from sdc_guidance.errors import USAGE_EXIT_CODE
 from sdc_guidance.nodes.parameters import ParameterError
 
-#: Exit code of a node stopped at start-up by an invalid parameter.
-EXIT_BAD_PARAMETER = USAGE_EXIT_CODE
 
 #: Seconds from the start of a stop (the spin ended: a signal, an error, the loop's end) to
 #: the process's end at the latest.  A stop takes 0.1-0.4 s on a loaded 2-core machine; this
@@ -68,7 +66,7 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         (spin or rclpy.spin)(node)
     except ParameterError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
-        code = EXIT_BAD_PARAMETER
+        code = USAGE_EXIT_CODE
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is None:
             print(f'[{getattr(factory, "__name__", "node")}] stopped during start-up',
