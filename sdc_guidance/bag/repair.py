@@ -6,8 +6,12 @@ tools refuse such a bag (rosbags: "File end magic is invalid", ``mcap.reader.mak
 alike).  :func:`repair_bag` rewrites every unfinished file with every complete record it
 holds -- the same messages :func:`sdc_guidance.bag.reader.read_messages` recovers -- plus
 chunk indexes, statistics, summary and footer, and rebuilds ``metadata.yaml`` (topics,
-types, offered QoS, type hashes, counts, times, files) from the files themselves, as
-``ros2 bag reindex`` and ``mcap recover`` do.
+types, serialization format, offered QoS, type hashes, counts, times, files) from the files
+themselves, as ``ros2 bag reindex`` and ``mcap recover`` do.  What the files cannot tell (a
+type hash that a writer such as rosbags keeps only in ``metadata.yaml``, the distro, custom
+data) is taken from what the bag already stated: the old ``metadata.yaml`` and the
+``rosbag2`` metadata records of its files.  A complete bag, whose ``metadata.yaml`` agrees
+with its files, is left byte for byte as it is.
 
 Original bytes are never overwritten in place: a repaired file is written beside the
 original (``<name>.mcap.repair``), synced, and then renamed over it; the original stays as
@@ -63,6 +67,8 @@ class RepairReport:
     files: tuple[FileRepair, ...]
     #: Messages per topic in the repaired bag.
     message_counts: dict[str, int]
+    #: Whether ``metadata.yaml`` was written; ``False``: the bag was complete, nothing changed.
+    metadata_rebuilt: bool = True
 
     @property
     def message_count(self) -> int:
@@ -74,8 +80,17 @@ class RepairReport:
         """Files that were rewritten."""
         return [f.path for f in self.files if f.rewritten]
 
+    @property
+    def changed(self) -> bool:
+        """Whether the repair changed anything in the bag."""
+        return self.metadata_rebuilt or bool(self.rewritten)
+
     def describe(self) -> str:
         """One line for a user: what was repaired and what the bag now holds."""
+        if not self.changed:
+            return (f'nothing to repair in bag {str(self.bag)!r}: every file is complete and '
+                    f'metadata.yaml agrees with them; {self.message_count} messages on '
+                    f'{len(self.message_counts)} topics')
         fixed = ', '.join(p.name for p in self.rewritten) or 'no file (all were complete)'
         return (f'repaired bag {str(self.bag)!r}: rewrote {fixed}; metadata.yaml rebuilt; '
                 f'{self.message_count} messages on {len(self.message_counts)} topics')
@@ -90,6 +105,80 @@ class _FileContent:
     counts: dict[int, int]
     start_ns: int | None
     end_ns: int | None
+    #: The file's ``rosbag2`` metadata record, parsed (``None`` if it has none).
+    rosbag2_info: dict[str, Any] | None = None
+
+
+def _parse_rosbag2_info(text: str) -> dict[str, Any] | None:
+    """``rosbag2_bagfile_information`` of a ``metadata.yaml`` text or of a ``rosbag2`` record's
+    ``serialized_metadata`` (rosbag2 serializes it bare, rosbags under that key)."""
+    try:
+        info = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return None
+    if isinstance(info, dict) and isinstance(info.get('rosbag2_bagfile_information'), dict):
+        info = info['rosbag2_bagfile_information']
+    return info if isinstance(info, dict) else None
+
+
+def _record_info(record: Metadata) -> dict[str, Any] | None:
+    return _parse_rosbag2_info(record.metadata.get('serialized_metadata', ''))
+
+
+def _metadata_file_info(directory: Path) -> dict[str, Any] | None:
+    try:
+        return _parse_rosbag2_info((directory / 'metadata.yaml').read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def _topic_entries(info: dict[str, Any]) -> list[dict[str, Any]]:
+    """``topic_metadata`` dicts (with ``message_count`` added) of a metadata dict, skipping
+    malformed entries."""
+    entries = info.get('topics_with_message_count')
+    if not isinstance(entries, list):
+        return []
+    return [{**e['topic_metadata'], 'message_count': e.get('message_count')} for e in entries
+            if isinstance(e, dict) and isinstance(e.get('topic_metadata'), dict)]
+
+
+@dataclass
+class _Stated:
+    """What a bag already said about itself, first source first: its ``metadata.yaml``, then
+    the ``rosbag2`` records of its files.  Consulted only for what the files' channels do
+    not carry (rosbags, for one, keeps the type hash out of the channel metadata)."""
+
+    infos: list[dict[str, Any]]
+
+    def type_hash(self, topic: str, type_name: str) -> str:
+        """The type hash stated for ``topic`` recorded as ``type_name``, or ``''``."""
+        for info in self.infos:
+            for entry in _topic_entries(info):
+                value = entry.get('type_description_hash')
+                if entry.get('name') == topic and entry.get('type') == type_name \
+                        and isinstance(value, str) and value:
+                    return value
+        return ''
+
+    def field(self, key: str, default: Any) -> Any:
+        """The first stated non-empty value of a top-level ``metadata.yaml`` key."""
+        for info in self.infos:
+            value = info.get(key)
+            if value not in (None, ''):
+                return value
+        return default
+
+    def ros_distro(self) -> str:
+        distro = self.field('ros_distro', '')
+        return distro if isinstance(distro, str) and distro else \
+            os.environ.get('ROS_DISTRO', '') or 'jazzy'
+
+    def bag_fields(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`rosbag2_metadata` for the bag-wide fields."""
+        return {'ros_distro': self.ros_distro(),
+                'custom_data': self.field('custom_data', None),
+                'compression_format': str(self.field('compression_format', '')),
+                'compression_mode': str(self.field('compression_mode', ''))}
 
 
 def _mcap_files(directory: Path) -> list[Path]:
@@ -111,8 +200,27 @@ def _complete(path: Path) -> bool:
             and summary.statistics.message_count == 0
 
 
+def _metadata_agrees(directory: Path, files: list[Path], contents: list[_FileContent]) -> bool:
+    """Whether ``metadata.yaml`` lists exactly these files and their message counts."""
+    info = _metadata_file_info(directory)
+    if info is None:
+        return False
+    try:
+        listed = sorted(Path(str(name)).name for name in info['relative_file_paths'])
+        stated: dict[str, int] = {}
+        for entry in _topic_entries(info):
+            stated[entry['name']] = stated.get(entry['name'], 0) + int(entry['message_count'])
+        total = int(info['message_count'])
+    except (KeyError, TypeError, ValueError):
+        return False
+    _, counts = _topics_of(contents, _Stated([]))
+    return listed == sorted(p.name for p in files) and total == sum(counts.values()) and \
+        all(stated.get(name, 0) == counts.get(name, 0) for name in {*stated, *counts})
+
+
 def bag_needs_repair(bag_path: str | os.PathLike[str]) -> bool:
-    """Whether a bag directory has an unfinished ``.mcap`` file or no ``metadata.yaml``.
+    """Whether a bag directory has an unfinished ``.mcap`` file, or no ``metadata.yaml`` that
+    lists its files and message counts.
 
     Raises
     ------
@@ -120,8 +228,10 @@ def bag_needs_repair(bag_path: str | os.PathLike[str]) -> bool:
         If ``bag_path`` is not a directory holding ``.mcap`` files.
     """
     directory = _bag_directory(bag_path)
-    return not (directory / 'metadata.yaml').is_file() or \
-        not all(_complete(p) for p in _mcap_files(directory))
+    files = _mcap_files(directory)
+    if not all(_complete(p) for p in files):
+        return True
+    return not _metadata_agrees(directory, files, [_content_of_complete(p) for p in files])
 
 
 def _bag_directory(bag_path: str | os.PathLike[str]) -> Path:
@@ -144,9 +254,16 @@ def _content_of_complete(path: Path) -> _FileContent:
             for _, channel, _ in reader.iter_messages():
                 counts[channel.id] = counts.get(channel.id, 0) + 1
         has = stats is not None and stats.message_count > 0
+        info = None
+        try:
+            for record in reader.iter_metadata():
+                if record.name == 'rosbag2':
+                    info = _record_info(record) or info
+        except (McapError, ValueError, OSError, EOFError):
+            pass  # a damaged metadata record only costs what it could have told
         return _FileContent(dict(summary.schemas), dict(summary.channels), counts,
                             stats.message_start_time if has else None,
-                            stats.message_end_time if has else None)
+                            stats.message_end_time if has else None, info)
 
 
 def _chunk_compression(path: Path) -> str:
@@ -161,7 +278,7 @@ def _chunk_compression(path: Path) -> str:
     return 'none'
 
 
-def _rewrite(path: Path, out: Path) -> tuple[_FileContent, str]:
+def _rewrite(path: Path, out: Path, stated: _Stated) -> tuple[_FileContent, str]:
     """Copy every readable record of ``path`` into a finished MCAP file ``out``."""
     compression = _chunk_compression(path)
     schemas: dict[int, Schema] = {}
@@ -204,25 +321,31 @@ def _rewrite(path: Path, out: Path) -> tuple[_FileContent, str]:
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
             reason = reason or '; '.join(str(w.message) for w in caught)
-        content = _FileContent(schemas, channels, counts, start, end)
-        distro = (rosbag2_record.metadata.get('ROS_DISTRO', '') if rosbag2_record else '') \
-            or 'jazzy'
-        topics, _ = _topics_of([content])
+        info = _record_info(rosbag2_record) if rosbag2_record is not None else None
+        content = _FileContent(schemas, channels, counts, start, end, info)
+        if info is not None:
+            stated = _Stated([*stated.infos, info])
+        topics, _ = _topics_of([content], stated)
+        fields = stated.bag_fields()
         add_rosbag2_metadata_record(writer, rosbag2_metadata(
             topics, [{'path': path.name, 'start_ns': start, 'end_ns': end,
-                      'message_count': sum(counts.values())}], distro), distro)
+                      'message_count': sum(counts.values())}], **fields), fields['ros_distro'])
         writer.finish()
         raw.flush()
         os.fsync(raw.fileno())
     return content, reason
 
 
-def _topics_of(contents: list[_FileContent]) -> tuple[list[dict[str, Any]], dict[str, int]]:
+def _topics_of(contents: list[_FileContent],
+               stated: _Stated) -> tuple[list[dict[str, Any]], dict[str, int]]:
     """metadata.yaml topic entries of the files, in order of first appearance.
 
     A topic may have several channels (the recorder re-declares a topic whose type or QoS
     it learnt late, before its first message): the last channel with messages describes it
-    (the last one if none has any), counts add up over all of them.
+    (the last one if none has any), counts add up over all of them.  Type, serialization
+    format (the channel's message encoding) and offered QoS come from the channel -- rosbags
+    pairs a channel with a ``metadata.yaml`` topic only if they agree -- the type hash from
+    the channel (``topic_type_hash``, as rosbag2 stores it) or else from ``stated``.
     """
     entries: dict[str, dict[str, Any]] = {}
     counts: dict[str, int] = {}
@@ -235,11 +358,14 @@ def _topics_of(contents: list[_FileContent]) -> tuple[list[dict[str, Any]], dict
             if channel.topic in described_by_messages and n == 0:
                 continue
             schema = content.schemas.get(channel.schema_id)
+            type_name = schema.name if schema is not None else ''
             entries[channel.topic] = {
                 'name': channel.topic,
-                'type': schema.name if schema is not None else '',
+                'type': type_name,
+                'serialization_format': channel.message_encoding or 'cdr',
                 'offered_qos_profiles': channel.metadata.get('offered_qos_profiles', ''),
-                'type_description_hash': channel.metadata.get('topic_type_hash', ''),
+                'type_description_hash': channel.metadata.get('topic_type_hash', '')
+                or stated.type_hash(channel.topic, type_name),
             }
             if n:
                 described_by_messages.add(channel.topic)
@@ -264,10 +390,15 @@ def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) 
     """Complete a bag directory left by a killed writer.
 
     Every ``.mcap`` file without usable summary and footer is rewritten with every complete
-    record it holds (schemas, channels, messages with their log and publish times and
-    sequence numbers, metadata records), in the compression of its first chunk, with chunk
-    indexes, statistics, summary and footer.  ``metadata.yaml`` is then rebuilt from all
-    files.  A complete bag passes through unchanged except for a rebuilt ``metadata.yaml``.
+    record it holds (schemas, channels with their metadata, messages with their log and
+    publish times and sequence numbers, metadata records), in the compression of its first
+    chunk, with chunk indexes, statistics, summary and footer.  ``metadata.yaml`` is then
+    rebuilt from all files: what their channels carry (type, serialization format, offered
+    QoS, type hash), else what the bag stated before (the old ``metadata.yaml``, the files'
+    ``rosbag2`` records: a type hash, the distro, custom data, rosbag2 compression).  A
+    complete bag -- every file finished, ``metadata.yaml`` listing them and their message
+    counts -- is not touched at all (:attr:`RepairReport.changed` is ``False``), whichever
+    tool wrote it.
 
     Parameters
     ----------
@@ -294,32 +425,46 @@ def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) 
     bag_needs_repair, sdc_guidance.bag.reader.read_messages
     """
     directory = _bag_directory(bag_path)
-    contents: list[_FileContent] = []
-    reports: list[FileRepair] = []
     files = _mcap_files(directory)
     for path in files:
         with open(path, 'rb') as stream:
             _check_magic(stream, path)
-        if _complete(path):
-            content, rewritten, reason = _content_of_complete(path), False, ''
+    finished = {path: _content_of_complete(path) for path in files if _complete(path)}
+    if len(finished) == len(files):
+        contents = [finished[path] for path in files]
+        if _metadata_agrees(directory, files, contents):
+            return RepairReport(
+                directory, tuple(FileRepair(p, False, sum(c.counts.values()))
+                                 for p, c in zip(files, contents)),
+                _topics_of(contents, _Stated([]))[1], metadata_rebuilt=False)
+    stated = _Stated([info for info in (_metadata_file_info(directory),
+                                        *(c.rosbag2_info for c in finished.values()))
+                      if info is not None])
+    contents = []
+    reports: list[FileRepair] = []
+    for path in files:
+        if path in finished:
+            content, rewritten, reason = finished[path], False, ''
         else:
             tmp = path.with_name(path.name + REPAIR_SUFFIX)
             if tmp.exists():
                 tmp.unlink()  # left by an interrupted repair; the original is intact
             try:
-                content, reason = _rewrite(path, tmp)
+                content, reason = _rewrite(path, tmp, stated)
             except BaseException:
                 tmp.unlink(missing_ok=True)
                 raise
             _swap(path, tmp, keep_original)
             rewritten = True
+            if content.rosbag2_info is not None:
+                stated.infos.append(content.rosbag2_info)
         contents.append(content)
         reports.append(FileRepair(path, rewritten, sum(content.counts.values()), reason))
-    topics, counts = _topics_of(contents)
+    topics, counts = _topics_of(contents, stated)
     file_entries = [{'path': p.name, 'start_ns': c.start_ns, 'end_ns': c.end_ns,
                      'message_count': sum(c.counts.values())} for p, c in zip(files, contents)]
     write_metadata_file(directory / 'metadata.yaml',
-                        rosbag2_metadata(topics, file_entries, _ros_distro(directory)))
+                        rosbag2_metadata(topics, file_entries, **stated.bag_fields()))
     (directory / 'metadata.yaml.tmp').unlink(missing_ok=True)
     return RepairReport(directory, tuple(reports), counts)
 
@@ -329,14 +474,3 @@ def _check_magic(stream: BinaryIO, path: Path) -> None:
     if not _MCAP_MAGIC.startswith(head):
         raise ValueError(f'{str(path)!r} is not an MCAP file')
 
-
-def _ros_distro(directory: Path) -> str:
-    """The distro an earlier metadata.yaml named, else ``ROS_DISTRO``, else jazzy."""
-    try:
-        info = yaml.safe_load((directory / 'metadata.yaml').read_text(encoding='utf-8'))
-        distro = info['rosbag2_bagfile_information']['ros_distro']
-        if isinstance(distro, str) and distro:
-            return distro
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
-        pass
-    return os.environ.get('ROS_DISTRO', '') or 'jazzy'

@@ -62,6 +62,10 @@ def rosbag2_metadata(
     topics: Sequence[dict[str, Any]],
     files: Sequence[dict[str, Any]],
     ros_distro: str = 'jazzy',
+    *,
+    custom_data: Any = None,
+    compression_format: str = '',
+    compression_mode: str = '',
 ) -> dict[str, Any]:
     """rosbag2 ``metadata.yaml`` content (version :data:`ROSBAG2_METADATA_VERSION`).
 
@@ -69,12 +73,18 @@ def rosbag2_metadata(
     ----------
     topics : sequence of dict
         One per topic: ``name``, ``type``, ``offered_qos_profiles`` (rosbag2 YAML string),
-        ``type_description_hash`` and ``message_count``.
+        ``type_description_hash``, ``message_count`` and optionally
+        ``serialization_format`` (default ``'cdr'``).
     files : sequence of dict
         One per file, in order: ``path`` (relative to the bag directory), ``start_ns`` and
         ``end_ns`` (log times of its first and last message, ``None`` if it has none) and
         ``message_count``.
     ros_distro : str, optional
+    custom_data : dict, optional
+        rosbag2's ``custom_data`` (``None``: none).
+    compression_format, compression_mode : str, optional
+        rosbag2's file- or message-level compression (``''``: none; MCAP chunk compression
+        is inside the files and not named here).
 
     Returns
     -------
@@ -109,7 +119,7 @@ def rosbag2_metadata(
                     'topic_metadata': {
                         'name': t['name'],
                         'type': t['type'],
-                        'serialization_format': 'cdr',
+                        'serialization_format': t.get('serialization_format', 'cdr'),
                         'offered_qos_profiles': t['offered_qos_profiles'],
                         'type_description_hash': t['type_description_hash'],
                     },
@@ -118,11 +128,11 @@ def rosbag2_metadata(
                 for t in topics
             ],
             # rosbag2's file-level compression; MCAP chunk compression is inside the files
-            'compression_format': '',
-            'compression_mode': '',
+            'compression_format': compression_format,
+            'compression_mode': compression_mode,
             'relative_file_paths': [f['path'] for f in files],
             'files': [file_entry(f) for f in files],
-            'custom_data': None,
+            'custom_data': custom_data,
             'ros_distro': ros_distro,
         }
     }
