@@ -395,11 +395,25 @@ def test_killed_writer_leaves_readable_prefix(tmp_path: Path) -> None:
 # recorder node over DDS
 
 
+def assert_only_rosbag2_files(bag_dir: Path) -> None:
+    """The bag directory holds what rosbag2 writes: metadata.yaml and the files it lists
+    (no readiness file, no temporary file)."""
+    info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert sorted(p.name for p in bag_dir.iterdir()) == \
+        sorted(['metadata.yaml', *info['relative_file_paths']])
+
+
+def ready_file(tmp_path: Path) -> Path:
+    """The readiness file :func:`start_recorder` asks for (outside every bag directory)."""
+    return tmp_path / 'recorder.ready'
+
+
 def start_recorder(tmp_path: Path, *ros_args: str) -> tuple[subprocess.Popen, Path]:
     log = tmp_path / 'recorder.log'
     with open(log, 'wb') as out:
         proc = subprocess.Popen(
-            [sys.executable, '-m', 'sdc_guidance.nodes.recorder', '--ros-args', *ros_args],
+            [sys.executable, '-m', 'sdc_guidance.nodes.recorder', '--ros-args',
+             '-p', f'ready_file:={ready_file(tmp_path)}', *ros_args],
             env=child_env(), cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT,
         )
     return proc, log
@@ -431,7 +445,8 @@ def test_recorder_records_published_messages(tmp_path: Path, ros_context) -> Non
         pub = node.create_publisher(PointStamped, '/bag_test/points', qos)
         wait_until(lambda: pub.get_subscription_count() >= 1, proc, log, 'subscription',
                    spin=lambda: executor.spin_once(timeout_sec=0.02))
-        wait_until((bag_dir / '.ready').exists, proc, log, 'readiness file')
+        wait_until(ready_file(tmp_path).exists, proc, log, 'readiness file')
+        assert not list(bag_dir.glob('.*'))  # the handshake is not in the bag
         for i in range(50):
             pub.publish(make_point(i))
         assert pub.wait_for_all_acked(Duration(seconds=10))
@@ -447,6 +462,8 @@ def test_recorder_records_published_messages(tmp_path: Path, ros_context) -> Non
     output = log.read_text()
     assert returncode == 0, output
     assert 'recorder ready' in output
+    assert_only_rosbag2_files(bag_dir)
+    assert not ready_file(tmp_path).exists()  # ready no more once the bag is closed
 
     got = list(read_messages(bag_dir))
     assert [m.topic for m in got] == ['/bag_test/points'] * 50
@@ -471,34 +488,48 @@ def test_recorder_requires_output(tmp_path: Path, ros_domain: str) -> None:
 
 @pytest.mark.parametrize('setting, named', [('compression:=zip', "'compression' must be one of"),
                                             ('qos_depth:=0', "'qos_depth'"),
-                                            ('flush_interval:=-1.0', "'flush_interval'")])
+                                            ('flush_interval:=-1.0', "'flush_interval'"),
+                                            ('ready_file:={bag}/.ready', "'ready_file'")])
 def test_recorder_refuses_a_bad_parameter_naming_it(tmp_path: Path, ros_domain: str,
                                                     setting: str, named: str) -> None:
     """The recorder's parameters are Specs like every node's: a bad value stops it with
-    exit code 2 and a line naming the parameter."""
-    proc, log = start_recorder(tmp_path, '-p', f'output:={tmp_path / "bag"}', '-p', setting)
+    exit code 2 and a line naming the parameter (a readiness file inside the bag too)."""
+    proc, log = start_recorder(tmp_path, '-p', f'output:={tmp_path / "bag"}',
+                               '-p', setting.format(bag=tmp_path / 'bag'))
     assert proc.wait(timeout=20) == 2
     text = log.read_text()
     assert named in text and 'Traceback' not in text, text
     assert not (tmp_path / 'bag').exists()
 
 
-def test_recorder_all_topics_stops_cleanly_on_sigterm(tmp_path: Path, ros_domain: str) -> None:
+def test_recorder_all_topics_stops_cleanly_on_sigterm(tmp_path: Path, ros_context) -> None:
     bag_dir = tmp_path / 'everything'
     proc, log = start_recorder(tmp_path, '-p', f'output:={bag_dir}')
+    node = rclpy.create_node('bag_test_all_topics', context=ros_context)
     try:
-        wait_until((bag_dir / '.ready').exists, proc, log, 'readiness file')
+        wait_until(ready_file(tmp_path).exists, proc, log, 'readiness file')
+        # a topic appearing later is picked up by a graph scan, which saw the recorder's own
+        # ~/ready as well (its publisher exists before the first scan)
+        node.create_publisher(PointStamped, '/bag_test/later', 10)
+        wait_until(lambda: 'subscribed to /bag_test/later' in log.read_text(), proc, log,
+                   'the later topic subscribed')
     finally:
         proc.send_signal(signal.SIGTERM)
         returncode = proc.wait(timeout=15)
+        node.destroy_node()
     assert returncode == 0, log.read_text()
-    assert (bag_dir / 'metadata.yaml').is_file()
+    assert_only_rosbag2_files(bag_dir)
+    assert not ready_file(tmp_path).exists()
     # The recorder hears its own /rosout; whatever it got must read back cleanly.
     with warnings.catch_warnings():
         warnings.simplefilter('error')
         types = topic_types(bag_dir)
         list(read_messages(bag_dir))
     assert types.get('/rosout') == 'rcl_interfaces/msg/Log'
+    assert types.get('/bag_test/later') == 'geometry_msgs/msg/PointStamped'
+    # but not its own ready signal, which says nothing of the system recorded
+    assert '/recorder/ready' not in types
+    assert 'subscribed to /recorder/ready' not in log.read_text()
 
 
 def test_recorder_ready_before_publishers_and_fixes_assumed_type(
@@ -517,7 +548,7 @@ def test_recorder_ready_before_publishers_and_fixes_assumed_type(
     executor.add_node(node)
     try:
         # Typed entries need no publisher: readiness comes first, as an orchestrator wants.
-        wait_until((bag_dir / '.ready').exists, proc, log, 'readiness file')
+        wait_until(ready_file(tmp_path).exists, proc, log, 'readiness file')
         pubs = [node.create_publisher(PointStamped, topic, 10) for topic in (early, retyped)]
         wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), proc, log,
                    'subscriptions', spin=lambda: executor.spin_once(timeout_sec=0.02))

@@ -30,8 +30,8 @@ from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.app.cli import main as cli_main
-from test_bag import (child_env, make_point, start_recorder, wait_until, write_sample_bag,
-                      write_script)
+from test_bag import (assert_only_rosbag2_files, child_env, make_point, ready_file,
+                      start_recorder, wait_until, write_sample_bag, write_script)
 
 #: Documented bound on what a SIGKILL loses with the default flush interval (docs/bags.md).
 LOSS_BOUND_S = 1.0
@@ -270,7 +270,7 @@ def test_sigkilled_recorder_bag_repaired_holds_what_was_published(tmp_path, ros_
     try:
         wait_until(lambda: pub.get_subscription_count() >= 1, proc, log, 'subscription',
                    spin=lambda: executor.spin_once(timeout_sec=0.02))
-        wait_until((bag_dir / '.ready').exists, proc, log, 'readiness file')
+        wait_until(ready_file(tmp_path).exists, proc, log, 'readiness file')
         start = time.monotonic()
         i = 0
         while time.monotonic() - start < 3.0:  # 200 Hz for 3 s
@@ -339,6 +339,7 @@ def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context, stop):
         repair_bag(bag_dir)
     else:
         assert returncode == 0, log.read_text()
+        assert_only_rosbag2_files(bag_dir)
     got = rosbags_messages(bag_dir)
     xs = [m.point.x for _, _, m in got]
     # the window: the newest messages, within 0.5 s of receive (log) time of the last one

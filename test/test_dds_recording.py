@@ -18,6 +18,7 @@ from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.bag.repair import bag_needs_repair
 from sdc_guidance.app.demo import run_demo
 from sdc_guidance.app.launcher import RunFailedError, bag_message_counts
+from test_bag import assert_only_rosbag2_files
 
 STEP_S = 0.05  # RECORDED_RUN_SIMULATOR's step (config/simulator.yaml)
 
@@ -36,6 +37,9 @@ def _check_complete_run(summary: dict, duration: float) -> None:
         got = _stamps_ns(bag, topic)
         assert [round(t / 1e6) for t in got] == [round(t / 1e6) for t in every_step], topic
     assert summary['commands_published'] == summary['commands_recorded'] == steps + 1
+    # the bag holds rosbag2's files only; the readiness handshake is gone with the recorder
+    assert_only_rosbag2_files(Path(bag))
+    assert not (Path(bag).parent / 'logs' / 'recorder.ready').exists()
     log = (Path(bag).parent / 'logs' / 'recorder.log').read_text()
     # the fix of the 398-of-401 race: cmd_vel is transient-local before the run may start
     assert log.index('/cmd_vel [geometry_msgs/msg/TwistStamped] (reliable, transient_local)') \

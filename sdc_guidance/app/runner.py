@@ -344,8 +344,11 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
         run_dir = os.path.abspath(run_dir)
         os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
+    # the handshake lives with the logs: the bag directory holds only what rosbag2 writes
+    ready_file = os.path.join(run_dir, 'logs', 'recorder.ready')
     recorder = NodeLaunch(RECORDER, 'recorder',
-                          {'output': bag, 'topics': topics, 'use_sim_time': True})
+                          {'output': bag, 'topics': topics, 'use_sim_time': True,
+                           'ready_file': ready_file})
     for launch in (recorder, *launches):
         write_parameter_file(parameter_file(run_dir, launch.label), launch.params)
     by_label = {launch.label: launch for launch in launches}
@@ -355,7 +358,7 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
         group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
         with group, RunWatch(env, topics, duration, f'{kind} run') as watch:
             group.start(RECORDER, ros_args(params_file=parameter_file(run_dir, RECORDER)))
-            wait_for_file(os.path.join(bag, '.ready'), 60.0, group)
+            wait_for_file(ready_file, 60.0, group)
             for launch in launches:
                 ending = group.start(launch.node, ros_args(
                     params_file=parameter_file(run_dir, launch.label),

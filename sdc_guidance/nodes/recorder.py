@@ -12,7 +12,8 @@ topics : string array
     name its type, ``odom:nav_msgs/msg/Odometry`` (quote such entries on the command
     line, where YAML reads ``:`` in ``[...]`` as a mapping:
     ``-p 'topics:=["odom:nav_msgs/msg/Odometry", cmd_vel]'``).  Empty records every
-    topic on the graph, re-scanned each second.
+    topic on the graph, re-scanned each second, except the recorder's own (``~/ready``),
+    which says nothing about the recorded system.
 qos_depth : int
     Keep-last depth of every subscription (>= 1, default 1000).
 flush_interval : float
@@ -32,6 +33,10 @@ snapshot_duration : float
     Snapshot mode when > 0: keep only the last this-many seconds in memory and write them
     to the bag at each call of the ``~/snapshot`` service (std_srvs/Trigger), as
     ``ros2 bag record --snapshot-mode``.  Default 0 (record everything).
+ready_file : str
+    File to create once the recorder is ready, for an orchestrator to wait on; removed again
+    when the bag is closed.  Must lie outside the bag directory, which holds only what
+    rosbag2 writes (``metadata.yaml`` and the ``.mcap`` files).  Default ``''``: none.
 
 All parameters are read-only: they apply at start-up.
 
@@ -41,8 +46,8 @@ subscribed at once, so an orchestrator can start the publishers after the record
 should the graph later show another type, the topic is re-subscribed with it.
 
 Readiness: once every listed topic is subscribed (or after the first graph scan
-when recording everything) the node logs ``recorder ready`` and creates
-``<output>/.ready``.  Once, in addition, every publisher of every listed topic is
+when recording everything) the node logs ``recorder ready`` and creates ``ready_file``
+if one is given.  Once, in addition, every publisher of every listed topic is
 matched with its subscription, it publishes ``True`` on the latched ``~/ready``
 (std_msgs/Bool): the simulator's ``start_triggers`` wait for it so that no message is lost
 to endpoint matching.  A topic whose publishers are all transient-local is matched only once
@@ -90,7 +95,6 @@ from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
 
 __all__ = [
     'CONVENTIONAL_TYPES',
-    'READY_FILE',
     'READY_LINE',
     'Recorder',
     'RecorderConfig',
@@ -102,10 +106,9 @@ __all__ = [
     'subscription_qos',
 ]
 
-#: Log line and file name an orchestrator waits for.
+#: Log lines an orchestrator waits for (or for ``ready_file``).
 READY_LINE = 'recorder ready'
 MATCHED_LINE = 'recorder matched every publisher'
-READY_FILE = '.ready'
 
 #: Types assumed for listed topics that are not on the graph yet.  Keys starting with
 #: '/' match a resolved name exactly, others match its last components (any namespace).
@@ -158,6 +161,8 @@ PARAMETERS = (
     Spec('snapshot_duration', 0.0,
          'Snapshot mode when > 0: keep the last this-many seconds in memory and write them at '
          'each ~/snapshot service call.', low=0.0, **RO),
+    Spec('ready_file', '', 'File to create once every listed topic is subscribed (removed when '
+         'the bag closes), outside the bag directory; empty: none.', **RO),
 )
 
 
@@ -177,6 +182,8 @@ class RecorderConfig:
     max_bag_duration: float = 0.0
     #: Snapshot window, s; 0 records everything.
     snapshot_duration: float = 0.0
+    #: Created when ready, removed at the close; ``None``: none.
+    ready_file: Path | None = None
 
 
 def conventional_type(resolved_name: str) -> str | None:
@@ -290,6 +297,9 @@ class Recorder(Node):
         try:
             self.config = self._read_config()
             self._writer = self._open_bag(self.config)
+            if self.config.ready_file is not None:
+                # one left by a killed recorder would announce this one before it is ready
+                self.config.ready_file.unlink(missing_ok=True)
         except BaseException:
             self.destroy_node()
             raise
@@ -306,6 +316,8 @@ class Recorder(Node):
         self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         # latched, so a simulator started later still hears it: "every publisher is matched"
         self._matched_pub = self.create_publisher(Bool, '~/ready', ready_signal_qos())
+        #: Topics this node publishes of its own, left out when recording every topic.
+        self._own_topics = frozenset({self._matched_pub.topic_name})
         self._snapshot: SnapshotBuffer | None = None
         if self.config.snapshot_duration > 0:
             self._snapshot = SnapshotBuffer(self.config.snapshot_duration)
@@ -334,9 +346,16 @@ class Recorder(Node):
                 "parameter 'output' is required: pass --ros-args -p output:=<bag directory>"
             )
         names, hints = self._parse_topics(p['topics'] or [])
-        return RecorderConfig(Path(p['output']), names, p['qos_depth'], hints,
+        output = Path(p['output'])
+        ready_file = Path(p['ready_file']) if p['ready_file'].strip() else None
+        if ready_file is not None and \
+                ready_file.resolve().is_relative_to(output.resolve()):
+            raise RecorderConfigError(
+                f"parameter 'ready_file': {str(ready_file)!r} lies inside the bag directory "
+                f"{str(output)!r}, which holds only the bag; put it elsewhere")
+        return RecorderConfig(output, names, p['qos_depth'], hints,
                               p['flush_interval'], p['compression'], p['max_bag_size'],
-                              p['max_bag_duration'], p['snapshot_duration'])
+                              p['max_bag_duration'], p['snapshot_duration'], ready_file)
 
     def _parse_topics(self, entries: Sequence[str]) -> tuple[tuple[str, ...], dict[str, str]]:
         """Resolve ``name`` / ``name:pkg/msg/Type`` entries; errors name the parameter."""
@@ -393,7 +412,9 @@ class Recorder(Node):
     def _wanted(self, name: str) -> bool:
         if self.config.topics:
             return name in self.config.topics
-        return not topic_or_service_is_hidden(name)
+        # our own ~/ready tells of the recording, not of the system recorded (rosbag2 leaves
+        # its own topics out too); listed by name, it is recorded like any topic
+        return not topic_or_service_is_hidden(name) and name not in self._own_topics
 
     def _scan_graph(self) -> None:
         """Subscribe to wanted topics as they appear and keep subscribed ones current."""
@@ -587,7 +608,9 @@ class Recorder(Node):
 
     def _signal_ready(self) -> None:
         self._ready = True
-        (self._writer.path / READY_FILE).touch()
+        if self.config.ready_file is not None:
+            self.config.ready_file.parent.mkdir(parents=True, exist_ok=True)
+            self.config.ready_file.touch()
         self.get_logger().info(READY_LINE)
 
     # -- recording -------------------------------------------------------------------
@@ -692,6 +715,9 @@ class Recorder(Node):
             self.destroy_subscription(subscription)
         self._subscriptions_by_topic.clear()
         self._writer.close()
+        if self.config.ready_file is not None:
+            # ready no more: an orchestrator of a next run must not take it for a new one
+            self.config.ready_file.unlink(missing_ok=True)
         counts = self._writer.message_counts
         detail = ', '.join(f'{topic}: {n}' for topic, n in counts.items()) or 'no topics'
         self.get_logger().info(
