@@ -311,52 +311,83 @@ def _param_files(node):
     return files
 
 
-def test_tracker_demo_launch_description(colcon_install, monkeypatch):
-    from sdc_guidance.contract import RECORDED_RUN_SIMULATOR, TRACKING_TOPICS
-
-    arguments, nodes = _load_launch_description('tracker_demo.launch.py', colcon_install,
-                                                monkeypatch)
-    assert arguments == {'namespace': '', 'policy_table': '', 'record': 'true',
-                         'bag': 'runs/latest/bag'}
-    assert set(nodes) == {'simulator', 'tracker', 'recorder'}
-    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
-    for exe, variants in nodes.items():
-        for node in variants:
-            assert node.package == PACKAGE
-            assert node.namespace == LaunchConfiguration('namespace'), exe
-    # one simulator per value of `record`: the recorded one waits for the recorder
-    simulators = {type(n.condition): n for n in nodes['simulator']}
-    assert set(simulators) == {IfCondition, UnlessCondition}
-    recorded, plain = simulators[IfCondition], simulators[UnlessCondition]
-    for simulator in (recorded, plain):
-        assert _param_files(simulator) == [str(config / 'simulator.yaml')]
-        assert _param_dicts(simulator)['use_sim_time'] is False
-        assert LaunchConfiguration('record') in _predicate(simulator.condition)
-    assert RECORDED_RUN_SIMULATOR.items() <= _param_dicts(recorded).items()
-    assert 'start_triggers' not in _param_dicts(plain)
-    (tracker_node,), (recorder_node,) = nodes['tracker'], nodes['recorder']
-    assert _param_files(tracker_node) == [str(config / 'tracker.yaml')]
-    for path in _param_files(recorded) + _param_files(tracker_node):
-        assert Path(path).is_file()
-
-    tracker = _param_dicts(tracker_node)
-    assert tracker['use_sim_time'] is True
-    assert tracker['transient_local'] is True
-    assert tracker['policy_table'] == LaunchConfiguration('policy_table')
-    recorder = _param_dicts(recorder_node)
-    assert recorder['use_sim_time'] is True
-    assert recorder['output'] == LaunchConfiguration('bag')
-    assert recorder['topics'] == TRACKING_TOPICS
-
-    assert tracker_node.condition is None
-    condition = recorder_node.condition
-    assert isinstance(condition, IfCondition) and not isinstance(condition, UnlessCondition)
-    assert LaunchConfiguration('record') in _predicate(condition)
-
-
 def _predicate(condition):
     predicate = condition.predicate
     return predicate if isinstance(predicate, list) else [predicate]
+
+
+def _demo_launch(name, colcon_install, monkeypatch, arguments, executables, namespaced=True):
+    """Load a demo's launch description; check its arguments, its executables, all of this
+    package, and (``namespaced``) each in the ``namespace`` argument's namespace.
+
+    Returns the nodes by executable and the installed config directory."""
+    declared, nodes = _load_launch_description(name, colcon_install, monkeypatch)
+    assert declared == arguments
+    assert set(nodes) == executables
+    for exe, variants in nodes.items():
+        for node in variants:
+            assert node.package == PACKAGE
+            if namespaced:
+                assert node.namespace == LaunchConfiguration('namespace'), exe
+    return nodes, colcon_install.prefix / 'share' / PACKAGE / 'config'
+
+
+def _recorded_and_plain(variants, config_file, recorded_waits, plain_lacks):
+    """The scenario source, launched once per value of `record`: both read ``config_file``;
+    the recorded one waits for the recorder (``recorded_waits`` among its parameters), the
+    plain one has no ``plain_lacks`` parameter.  Returns (recorded, plain)."""
+    by_condition = {type(n.condition): n for n in variants}
+    assert set(by_condition) == {IfCondition, UnlessCondition}
+    recorded, plain = by_condition[IfCondition], by_condition[UnlessCondition]
+    for node in (recorded, plain):
+        assert _param_files(node) == [str(config_file)]
+        assert LaunchConfiguration('record') in _predicate(node.condition)
+    assert recorded_waits.items() <= _param_dicts(recorded).items()
+    assert plain_lacks not in _param_dicts(plain)
+    return recorded, plain
+
+
+def _check_controller(node, config_file, recorded):
+    """The controller always runs, on sim time, reading its installed ``config_file``
+    (which exists, as does the recorded source's).  Returns its parameters."""
+    assert _param_files(node) == [str(config_file)]
+    for path in _param_files(recorded) + _param_files(node):
+        assert Path(path).is_file()
+    assert node.condition is None
+    params = _param_dicts(node)
+    assert params['use_sim_time'] is True
+    return params
+
+
+def _check_recorder(recorder_node, topics):
+    """The recorder runs only when `record` is true, on sim time, into the `bag` argument,
+    recording ``topics``."""
+    condition = recorder_node.condition
+    assert isinstance(condition, IfCondition) and not isinstance(condition, UnlessCondition)
+    assert LaunchConfiguration('record') in _predicate(condition)
+    recorder = _param_dicts(recorder_node)
+    assert recorder['use_sim_time'] is True
+    assert recorder['output'] == LaunchConfiguration('bag')
+    assert recorder['topics'] == topics
+
+
+def test_tracker_demo_launch_description(colcon_install, monkeypatch):
+    from sdc_guidance.contract import RECORDED_RUN_SIMULATOR, TRACKING_TOPICS
+
+    nodes, config = _demo_launch(
+        'tracker_demo.launch.py', colcon_install, monkeypatch,
+        {'namespace': '', 'policy_table': '', 'record': 'true', 'bag': 'runs/latest/bag'},
+        {'simulator', 'tracker', 'recorder'})
+    # one simulator per value of `record`: the recorded one waits for the recorder
+    recorded, plain = _recorded_and_plain(nodes['simulator'], config / 'simulator.yaml',
+                                          RECORDED_RUN_SIMULATOR, 'start_triggers')
+    for simulator in (recorded, plain):
+        assert _param_dicts(simulator)['use_sim_time'] is False
+    (tracker_node,), (recorder_node,) = nodes['tracker'], nodes['recorder']
+    tracker = _check_controller(tracker_node, config / 'tracker.yaml', recorded)
+    assert tracker['transient_local'] is True
+    assert tracker['policy_table'] == LaunchConfiguration('policy_table')
+    _check_recorder(recorder_node, TRACKING_TOPICS)
 
 
 def test_tracker_launch_description(colcon_install, monkeypatch):
@@ -387,42 +418,23 @@ def test_self_trigger_demo_launch_description(colcon_install, monkeypatch):
     from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
                                        SELF_TRIGGER_TOPICS)
 
-    arguments, nodes = _load_launch_description('self_trigger_demo.launch.py', colcon_install,
-                                                monkeypatch)
-    assert arguments == {'namespace': '', 'system': 'cart', 'rule': 'ab', 'record': 'true',
-                         'bag': 'runs/latest_self_trigger/bag'}
-    assert set(nodes) == {'sampled_plant', 'self_trigger', 'recorder'}
-    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
-    for exe, variants in nodes.items():
-        for node in variants:
-            assert node.package == PACKAGE
-            assert node.namespace == LaunchConfiguration('namespace'), exe
+    nodes, config = _demo_launch(
+        'self_trigger_demo.launch.py', colcon_install, monkeypatch,
+        {'namespace': '', 'system': 'cart', 'rule': 'ab', 'record': 'true',
+         'bag': 'runs/latest_self_trigger/bag'},
+        {'sampled_plant', 'self_trigger', 'recorder'})
     # one plant per value of `record`: the recorded one waits for the recorder
-    plants = {type(n.condition): n for n in nodes['sampled_plant']}
-    assert set(plants) == {IfCondition, UnlessCondition}
-    recorded, plain = plants[IfCondition], plants[UnlessCondition]
+    recorded, plain = _recorded_and_plain(nodes['sampled_plant'], config / 'sampled_plant.yaml',
+                                          RECORDED_SELF_TRIGGER_PLANT, 'required_subscribers')
     for plant in (recorded, plain):
-        assert _param_files(plant) == [str(config / 'sampled_plant.yaml')]
         params = _param_dicts(plant)
         assert params['use_sim_time'] is False and params['transient_local'] is True
         assert params['system'] == LaunchConfiguration('system')
-        assert LaunchConfiguration('record') in _predicate(plant.condition)
-    assert RECORDED_SELF_TRIGGER_PLANT.items() <= _param_dicts(recorded).items()
-    assert 'required_subscribers' not in _param_dicts(plain)
     (trigger_node,), (recorder_node,) = nodes['self_trigger'], nodes['recorder']
-    assert _param_files(trigger_node) == [str(config / 'self_trigger.yaml')]
-    for path in _param_files(recorded) + _param_files(trigger_node):
-        assert Path(path).is_file()
-    trigger = _param_dicts(trigger_node)
-    assert trigger['use_sim_time'] is True
+    trigger = _check_controller(trigger_node, config / 'self_trigger.yaml', recorded)
     assert RECORDED_SELF_TRIGGER.items() <= trigger.items()
     assert trigger['rule'] == LaunchConfiguration('rule')
-    recorder = _param_dicts(recorder_node)
-    assert recorder['use_sim_time'] is True
-    assert recorder['output'] == LaunchConfiguration('bag')
-    assert recorder['topics'] == SELF_TRIGGER_TOPICS
-    assert trigger_node.condition is None
-    assert isinstance(recorder_node.condition, IfCondition)
+    _check_recorder(recorder_node, SELF_TRIGGER_TOPICS)
 
 
 def test_formation_demo_launch_description(colcon_install, monkeypatch):
@@ -434,14 +446,10 @@ def test_formation_demo_launch_description(colcon_install, monkeypatch):
     from sdc_guidance.contract import formation_topics, recorded_formation_simulator
     from sdc_guidance.models.team import pentagon_distances
 
-    arguments, nodes = _load_launch_description('formation_demo.launch.py', colcon_install,
-                                                monkeypatch)
-    assert arguments == {'mode': 'cuf', 'record': 'true', 'bag': 'runs/formation/bag',
-                         'seed': '1'}
-    assert set(nodes) == {'team_simulator', 'formation_agent', 'recorder'}
-    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
-    for variants in nodes.values():
-        assert all(node.package == PACKAGE for node in variants)
+    nodes, config = _demo_launch(
+        'formation_demo.launch.py', colcon_install, monkeypatch,
+        {'mode': 'cuf', 'record': 'true', 'bag': 'runs/formation/bag', 'seed': '1'},
+        {'team_simulator', 'formation_agent', 'recorder'}, namespaced=False)
 
     # five agents agent0 … agent4, each seeing the four others at the pentagon's distances
     names = [f'agent{i}' for i in range(5)]
@@ -460,35 +468,24 @@ def test_formation_demo_launch_description(colcon_install, monkeypatch):
         assert params['mode'] == LaunchConfiguration('mode')
 
     # one team simulator per value of `record`
-    simulators = {type(n.condition): n for n in nodes['team_simulator']}
-    assert set(simulators) == {IfCondition, UnlessCondition}
-    recorded, plain = simulators[IfCondition], simulators[UnlessCondition]
     sim_yaml = config / 'formation_team_simulator.yaml'
+    recorded, plain = _recorded_and_plain(nodes['team_simulator'], sim_yaml,
+                                          recorded_formation_simulator(5), 'start_triggers')
     defaults = yaml.safe_load(sim_yaml.read_text())['/**']['ros__parameters']
     for simulator in (recorded, plain):
         assert simulator.namespace is None
-        assert _param_files(simulator) == [str(sim_yaml)]
         params = _param_dicts(simulator)
         assert params['use_sim_time'] is False and params['agents'] == 5
-        assert LaunchConfiguration('record') in _predicate(simulator.condition)
         # the agents' ready topics the simulator always waits for are these agents'
         prefix = params.get('namespace_prefix', defaults['namespace_prefix'])
         assert [f'{prefix}{i}' for i in range(params['agents'])] == names
-    assert 'start_triggers' not in _param_dicts(plain)
     waits = _param_dicts(recorded)
-    assert recorded_formation_simulator(5).items() <= waits.items()
     assert waits['odom_subscribers'] == 5 + 1          # agent, its 4 neighbours, recorder
 
     # ... and the trigger is this recorder's latched ~/ready (both in the root namespace)
     (recorder_node,) = nodes['recorder']
     assert recorder_node.namespace is None
     assert waits['start_triggers'] == ['recorder/ready']
-    condition = recorder_node.condition
-    assert isinstance(condition, IfCondition) and not isinstance(condition, UnlessCondition)
-    assert LaunchConfiguration('record') in _predicate(condition)
-    recorder = _param_dicts(recorder_node)
-    assert recorder['use_sim_time'] is True
-    assert recorder['output'] == LaunchConfiguration('bag')
-    assert recorder['topics'] == formation_topics(names, predicted_path=True)
+    _check_recorder(recorder_node, formation_topics(names, predicted_path=True))
     for name in names:
-        assert {f'/{name}/odom', f'/{name}/cmd_vel'} <= set(recorder['topics'])
+        assert {f'/{name}/odom', f'/{name}/cmd_vel'} <= set(_param_dicts(recorder_node)['topics'])
