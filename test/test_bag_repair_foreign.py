@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
@@ -195,3 +196,26 @@ def test_split_foreign_bag_missing_its_metadata_takes_the_hash_from_a_finished_f
     conns, xs = rosbags_read(bag)
     assert conns['/points'][0] == POINT_HASH
     assert len(xs) == len(recovered) == mcap_count(bag) == report.message_count > 300
+
+
+def test_serialization_format_comes_from_the_channel(tmp_path):
+    """A channel that is not CDR keeps its encoding in the rebuilt metadata.yaml (the old
+    repair wrote 'cdr' for every topic); mcap reads the repaired file."""
+    bag = tmp_path / 'mixed'
+    bag.mkdir()
+    stream = io.BytesIO()
+    writer = McapWriter(stream, chunk_size=1024)
+    writer.start(profile='', library='another tool')
+    schema = writer.register_schema('Note', 'jsonschema', b'{"type": "object"}')
+    channel = writer.register_channel('/notes', 'json', schema)
+    for i in range(200):
+        writer.add_message(channel, 10**9 + i, b'{"i": %d}' % i, 10**9 + i, i)
+    (bag / 'mixed_0.mcap').write_bytes(stream.getvalue())  # never finished
+    report = repair_bag(bag)
+    (topic,) = topics_of(bag).values()
+    assert topic['serialization_format'] == 'json' and topic['type'] == 'Note'
+    with open(bag / 'mixed_0.mcap', 'rb') as f:  # the indexed reader: footer and summary
+        reader = make_reader(f)
+        n = sum(1 for _ in reader.iter_messages())
+        assert reader.get_summary().statistics.message_count == n
+    assert 0 < report.message_count == n == topic['count'] < 200
