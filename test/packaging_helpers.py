@@ -19,18 +19,11 @@ PACKAGE = 'sdc_guidance'
 SRC_PACKAGE = REPO / PACKAGE
 DEFAULT_TABLE = Path('data') / 'tracking_default.npz'  # relative to the python package
 
-# executables `ros2 run sdc_guidance X` must find -> module of their entry point
-NODE_EXECUTABLES = {
-    'simulator': 'sdc_guidance.nodes.simulator',
-    'tracker': 'sdc_guidance.nodes.tracker',
-    'recorder': 'sdc_guidance.nodes.recorder',
-    'self_trigger': 'sdc_guidance.nodes.self_trigger',
-    'sampled_plant': 'sdc_guidance.nodes.sampled_plant',
-    'formation_agent': 'sdc_guidance.nodes.formation_agent',
-    'team_simulator': 'sdc_guidance.nodes.team_simulator',
-    'replay': 'sdc_guidance.nodes.replay',
-    'wind_guidance': 'sdc_guidance.nodes.wind_guidance',
-}
+# executables `ros2 run sdc_guidance X` must find -> their entry point: the light process
+# entry (sdc_guidance/nodes/entry.py), which handles stop signals before importing the node
+NODE_EXECUTABLES = {name: f'sdc_guidance.nodes.entry:{name}' for name in (
+    'simulator', 'tracker', 'recorder', 'self_trigger', 'sampled_plant', 'formation_agent',
+    'team_simulator', 'replay', 'wind_guidance')}
 CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml', 'wind_guidance.yaml',
                 'tracking_loss_0.01_0.1.yaml', 'demo_observation_loss.yaml', 'demo_wind_w2.yaml',
                 'self_trigger.yaml', 'sampled_plant.yaml')

@@ -17,7 +17,7 @@ from rosbags.highlevel import AnyReader
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.bag.repair import bag_needs_repair
 from sdc_guidance.app.demo import run_demo
-from sdc_guidance.app.launcher import RunFailedError, bag_message_counts
+from sdc_guidance.app.launcher import RunFailedError, bag_message_counts, node_of
 
 STEP_S = 0.05  # RECORDED_RUN_SIMULATOR's step (config/simulator.yaml)
 
@@ -70,7 +70,8 @@ def _recorder_pid(bag: str) -> int | None:
                 argv = f.read().split(b'\0')
         except OSError:
             continue
-        if b'sdc_guidance.nodes.recorder' in argv and params in argv:
+        if node_of([a.decode(errors='replace') for a in argv]) == 'recorder' \
+                and params in argv:
             return int(entry)
     return None
 

@@ -24,6 +24,7 @@ from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag.checks import stamp_reversals
 from sdc_guidance.app import cli
 from sdc_guidance.app.demo import isolated_environment
+from sdc_guidance.app.launcher import node_command
 from sdc_guidance.app.domain import (DomainError, ForeignPublisherError, RunWatch,
                                  choose_domain_id, domain_nodes)
 
@@ -130,7 +131,7 @@ class _Group:
 def _sleeping_node(node: str, seconds: float) -> subprocess.Popen:
     """A process launched as ProcessGroup launches ``node`` (it only sleeps)."""
     return subprocess.Popen([sys.executable, '-c', f'import time; time.sleep({seconds})',
-                             '-m', f'sdc_guidance.nodes.{node}'])
+                             *node_command(node)[1:]])
 
 
 def test_run_watch_fails_the_run_for_a_stranger_publishing_on_its_topics(stranger, tmp_path):

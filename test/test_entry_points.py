@@ -1,5 +1,6 @@
 """Entry points: every node executable `ros2 run sdc_guidance X` needs is installed, runnable
-and launches its module's main, as setup.py's console_scripts declare.
+and launches its entry function (sdc_guidance.nodes.entry), as setup.py's console_scripts
+declare.
 """
 import configparser
 import os
@@ -21,15 +22,16 @@ def test_node_executable_installed_for_ros2_run(colcon_install, name):
     interpreter = shebang[2:].split()[0]
     assert os.access(interpreter, os.X_OK), f'shebang interpreter {interpreter} not executable'
 
-    module = NODE_EXECUTABLES[name]
-    direct = re.search(r'from\s+' + re.escape(module) + r'\s+import\s+main\b', text)
+    module, _, function = NODE_EXECUTABLES[name].partition(':')
+    direct = re.search(r'from\s+' + re.escape(module) + r'\s+import\s+' + function + r'\b',
+                       text)
     # setuptools' easy-install wrapper resolves the entry point through the installed metadata
     by_entry_point = re.search(
         r"load_entry_point\(\s*'[^']+'\s*,\s*'console_scripts'\s*,\s*'" + re.escape(name) + "'",
         text)
     assert direct or by_entry_point, f'{exe} does not launch {module}:\n{text}'
     if by_entry_point:
-        assert _installed_entry_points(colcon_install).get(name) == module + ':main'
+        assert _installed_entry_points(colcon_install).get(name) == NODE_EXECUTABLES[name]
 
 
 def _installed_entry_points(colcon_install):
@@ -45,7 +47,7 @@ def _installed_entry_points(colcon_install):
 def test_installed_entry_points_match_setup_py(colcon_install):
     _, _, scripts = _parse_setup_py()
     assert _installed_entry_points(colcon_install) == scripts
-    for name, module in NODE_EXECUTABLES.items():
-        assert scripts.get(name) == module + ':main', f'setup.py console_scripts: {scripts}'
+    for name, target in NODE_EXECUTABLES.items():
+        assert scripts.get(name) == target, f'setup.py console_scripts: {scripts}'
 
 

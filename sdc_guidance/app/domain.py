@@ -449,7 +449,7 @@ def _topic_name(entry: str) -> str:
 
 def _node_of(process: subprocess.Popen) -> str:
     """Node base name of a :class:`~sdc_guidance.app.launcher.ProcessGroup` process
-    (``python -u -m sdc_guidance.nodes.<node> ...``: each node module names its node so)."""
-    args = list(process.args)
-    module = args[args.index('-m') + 1] if '-m' in args else ''
-    return module.rpartition('.')[2]
+    (``python -u -m sdc_guidance.nodes <node> ...``: each node module names its node so)."""
+    from sdc_guidance.app.launcher import node_of
+
+    return node_of(process.args)

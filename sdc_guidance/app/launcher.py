@@ -1,7 +1,9 @@
 """Start several nodes as separate processes without `ros2 launch` (pip installs have none).
 
-Each node runs as ``python -m sdc_guidance.nodes.<name> --ros-args ...`` with its own log file;
-the group stops them in reverse start order with SIGINT, then SIGKILL after a grace period.
+Each node runs as ``python -u -m sdc_guidance.nodes <name> --ros-args ...`` (what
+``ros2 run sdc_guidance <name>`` runs: :mod:`sdc_guidance.nodes.entry`, which handles a stop
+signal from the first instant) with its own log file; the group stops them in reverse start
+order with SIGINT, then SIGKILL after a grace period.
 """
 from __future__ import annotations
 
@@ -18,7 +20,41 @@ import yaml
 
 from sdc_guidance.errors import (NodeStartError, RunFailedError,  # noqa: F401 (re-exported)
                                  USAGE_EXIT_CODE)
+from sdc_guidance.nodes.entry import blocked_stop_signals
 from sdc_guidance.nodes.spin import spin_until
+
+#: The module ``python -m`` runs a node with (``sdc_guidance/nodes/__main__.py``).
+NODE_RUNNER = 'sdc_guidance.nodes'
+
+
+def node_command(node: str, args: Sequence[str] = ()) -> list[str]:
+    """The command line :meth:`ProcessGroup.start` runs the node executable ``node``
+    (e.g. ``'tracker'``) with: ``python -u -m sdc_guidance.nodes <node> <args...>``.
+
+    See Also
+    --------
+    node_of : the node of such a command line.
+    """
+    return [sys.executable, '-u', '-m', NODE_RUNNER, node, *args]
+
+
+def node_of(argv: Sequence[str]) -> str:
+    """The node executable a command line :func:`node_command` built runs (also the older
+    ``python -m sdc_guidance.nodes.<node>``); '' for another command line.
+
+    Examples
+    --------
+    >>> node_of(['python', '-u', '-m', 'sdc_guidance.nodes', 'tracker', '--ros-args'])
+    'tracker'
+    """
+    argv = list(argv)
+    if '-m' not in argv or argv.index('-m') + 1 >= len(argv):
+        return ''
+    at = argv.index('-m') + 1
+    if argv[at] == NODE_RUNNER:
+        return argv[at + 1] if at + 1 < len(argv) else ''
+    package, _, node = argv[at].rpartition('.')
+    return node if package == NODE_RUNNER else ''
 
 
 def ros_args(params: dict | None = None, params_file: Optional[str] = None,
@@ -76,8 +112,14 @@ class ProcessGroup:
         os.makedirs(self.log_dir, exist_ok=True)
         label = name or node
         log = open(os.path.join(self.log_dir, f'{label}.log'), 'w')
-        proc = subprocess.Popen([sys.executable, '-u', '-m', f'sdc_guidance.nodes.{node}', *args],
-                                stdout=log, stderr=subprocess.STDOUT, env=self.env)
+        # blocked until the node's entry has its handlers: a stop signal sent while the
+        # interpreter starts waits for them, pending, instead of killing it without a word
+        mask = blocked_stop_signals()
+        try:
+            proc = subprocess.Popen(node_command(node, args), stdout=log,
+                                    stderr=subprocess.STDOUT, env=self.env)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         self.processes.append((label, proc, log))
         return proc
 

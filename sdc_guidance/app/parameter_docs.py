@@ -17,7 +17,6 @@ import argparse
 import ast
 import importlib
 import inspect
-import pkgutil
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -78,19 +77,17 @@ def node_parameters() -> list[NodeParameters]:
     -------
     list of NodeParameters
     """
-    import sdc_guidance.nodes as nodes_pkg
+    from sdc_guidance.nodes.entry import NODES
     from sdc_guidance.nodes.managed import declared_parameters, is_lifecycle_module
 
     found = []
-    for info in sorted(pkgutil.iter_modules(nodes_pkg.__path__), key=lambda m: m.name):
-        module = importlib.import_module(f'{nodes_pkg.__name__}.{info.name}')
-        if not callable(getattr(module, 'main', None)):
-            continue                        # a shared helper, not an executable
+    for name in sorted(NODES):
+        module = importlib.import_module(f'sdc_guidance.nodes.{name}')
         managed = is_lifecycle_module(module)
         specs = declared_parameters(module)
         # the docstrings are reST: its ``literal`` is Markdown's `literal`
         summary = (inspect.getdoc(module) or '').split('\n', 1)[0].strip().replace('``', '`')
-        found.append(NodeParameters(info.name, summary, specs, managed,
+        found.append(NodeParameters(name, summary, specs, managed,
                                     _sim_time_reason(inspect.getsource(module))))
     return found
 

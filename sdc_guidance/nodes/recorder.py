@@ -82,6 +82,7 @@ from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
 from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
+from sdc_guidance.nodes import entry
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
@@ -728,10 +729,13 @@ def main(args: list[str] | None = None) -> int:
         0 after a clean stop, 2 for invalid parameters.
     """
     # rclpy's own handlers would shut the context down at once; ours let the node finish
-    # the messages already received and close the bag first.
+    # the messages already received and close the bag first.  Until they are installed,
+    # the process entry's handler stops start-up (sdc_guidance.nodes.entry).
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = _install_stop_handlers(stop)
+    if entry.stop_requested.is_set():
+        stop.set()          # an import swallowed the interrupt of an earlier signal
     node: Recorder | None = None
     try:
         try:
@@ -746,12 +750,15 @@ def main(args: list[str] | None = None) -> int:
         node.close()
         return 0
     finally:
+        entry.stop_begun()      # the entry's handler, restored now, ignores later signals
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if node is not None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+        if args is not None:
+            entry.reset()       # an in-process caller may run a node again
 
 
 if __name__ == '__main__':

@@ -7,7 +7,6 @@ import os
 import platform
 import signal
 import sys
-import threading
 import time
 from typing import Callable, Optional
 
@@ -16,6 +15,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
 from sdc_guidance.errors import USAGE_EXIT_CODE
+from sdc_guidance.nodes import entry
 from sdc_guidance.nodes.parameters import ParameterError
 
 
@@ -42,7 +42,10 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     in a futex ignoring SIGINT.  So while the node is built a SIGINT or SIGTERM raises
     :class:`KeyboardInterrupt` in this thread, between two Python steps, and stops start-up
     cleanly; rclpy's handlers, which wake a waiting executor, are installed only once the node
-    exists.
+    exists.  The handler is :func:`sdc_guidance.nodes.entry.interrupt_start_up`, which the
+    process's entry installed already, before the node module's imports: a signal before
+    this call is handled there (or, had an import swallowed its interrupt, here), and only the
+    first signal of a process counts.
 
     With ``args`` None the command line is this process's, so the process is the node's: once
     the report is printed and the DDS participant destroyed, it ends at once
@@ -53,12 +56,17 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
     then, stuck in the middleware, it prints where (:mod:`faulthandler`) and exits 1.  (A
     Python thread could not end it: the stuck rmw call holds the GIL.)
     """
-    previous = {s: signal.signal(s, _interrupt_start_up) for s in _STOP_SIGNALS}
+    previous = entry.install(process=args is None)
     node = None
     code = 0
     try:
+        if entry.stop_requested.is_set():
+            raise KeyboardInterrupt('a stop signal during the imports')
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
+        if entry.stop_requested.is_set():
+            # the signal's interrupt was swallowed inside the construction (a bare except)
+            raise KeyboardInterrupt('a stop signal during construction')
         # rclpy's handlers chain to these, so a signal also raises KeyboardInterrupt later,
         # as SIGINT always did (it stops the spin at once; waiting for rclpy's signal thread
         # to shut the context down took over 2 s under load)
@@ -69,8 +77,7 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         code = USAGE_EXIT_CODE
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is None:
-            print(f'[{getattr(factory, "__name__", "node")}] stopped during start-up',
-                  flush=True)
+            _say_stopped_during_start_up(factory)
     except Exception:
         # SIGINT/SIGTERM shut the context down while the executor was building its wait set:
         # rclpy then raises RCLError ('context is not valid'), not ExternalShutdownException.
@@ -78,9 +85,12 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         # raised while rclpy's C++ calls back into Python (converting a message) comes out as
         # pybind11's RuntimeError ('Unable to convert call argument'), seen as exit 1 on
         # SIGINT under CPU load, with the context still up.  Anything else is not.
-        if rclpy.ok() and not _stop_requested.is_set():
+        if rclpy.ok() and not entry.stop_requested.is_set():
             raise
+        if node is None:
+            _say_stopped_during_start_up(factory)
     finally:
+        entry.stop_begun()      # a signal from now on is redundant: ignored
         if args is None:
             faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)
         if node is not None:
@@ -103,6 +113,8 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
             rclpy.shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if args is not None:
+            entry.reset()       # an in-process caller may run a node again
     if args is None:
         # the participant leaves the graph now, not at the interpreter's teardown
         rclpy.get_default_context().destroy()
@@ -129,17 +141,16 @@ def earlier_run(info: Optional[dict], run_start_ns: Optional[int]) -> bool:
     return 0 < source < run_start_ns
 
 
-#: The signals that stop a node.
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-def _interrupt_start_up(signum, frame) -> None:
-    _stop_requested.set()
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
-#: Set by a SIGINT/SIGTERM: an error the executor raises afterwards is part of stopping.
-_stop_requested = threading.Event()
+def _say_stopped_during_start_up(factory: Callable) -> None:
+    """Print ``[<node>] stopped during start-up``: the executable's name for a node module
+    of this package (also run as ``python -m``, whose module is ``__main__``), else the
+    factory's name."""
+    module = sys.modules.get(getattr(factory, '__module__', ''))
+    spec = getattr(module, '__spec__', None)
+    package, _, name = (spec.name if spec else '').rpartition('.')
+    if package != __package__ or name not in entry.NODES:
+        name = getattr(factory, '__name__', 'node')
+    print(f'[{name}] stopped during start-up', flush=True)
 
 
 def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None,
