@@ -153,9 +153,9 @@ def test_a_signal_in_the_first_second_stops_the_node_cleanly(tmp_path, ros_domai
 
 def test_the_entry_imports_nothing_heavy():
     """The entry's point is to handle signals before the heavy imports."""
+    heavy = ('rclpy', 'numpy', 'yaml', 'numba', 'sdc_guidance.nodes.runner')
     code = ('import sys; import sdc_guidance.nodes.entry; '
-            "print(sorted(m for m in ('rclpy', 'numpy', 'yaml', 'numba', 'sdc_guidance.nodes.runner')"
-            ' if m in sys.modules))')
+            f'print(sorted(m for m in {heavy!r} if m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == '[]', out
@@ -165,7 +165,7 @@ def test_an_unknown_node_is_refused_with_one_line():
     result = subprocess.run([*node_command('trackerr'), '--ros-args'], capture_output=True,
                             text=True, timeout=30)
     assert result.returncode == 2, result
-    assert result.stderr.count('\n') == 1 and "NODE" in result.stderr \
+    assert result.stderr.count('\n') == 1 and 'NODE' in result.stderr \
         and "'trackerr'" in result.stderr, result.stderr
 
 

@@ -213,7 +213,7 @@ def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_en
     text = log.read_text()
     assert proc.returncode == 0, text
     assert seconds <= EXIT_BUDGET_S, f'{seconds:.2f} s\n{text}'
-    assert '[TrackerNode] stopped during start-up' in text, text
+    assert '[tracker] stopped during start-up' in text, text
     assert 'Traceback' not in text, text
 
 

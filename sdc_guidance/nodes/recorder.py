@@ -82,7 +82,7 @@ from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
 from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
-from sdc_guidance.nodes import entry
+from sdc_guidance.nodes import entry as node_entry
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
@@ -734,7 +734,7 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = _install_stop_handlers(stop)
-    if entry.stop_requested.is_set():
+    if node_entry.stop_requested.is_set():
         stop.set()          # an import swallowed the interrupt of an earlier signal
     node: Recorder | None = None
     try:
@@ -750,7 +750,7 @@ def main(args: list[str] | None = None) -> int:
         node.close()
         return 0
     finally:
-        entry.stop_begun()      # the entry's handler, restored now, ignores later signals
+        node_entry.stop_begun()     # the entry's handler, restored now, ignores later signals
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if node is not None:
@@ -758,7 +758,7 @@ def main(args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
         if args is not None:
-            entry.reset()       # an in-process caller may run a node again
+            node_entry.reset()  # an in-process caller may run a node again
 
 
 if __name__ == '__main__':
