@@ -23,7 +23,8 @@ from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from sdc_guidance.contract import (LOCKSTEP_QOS, RECORDED_FORMATION_AGENT, formation_topics,
+from sdc_guidance.contract import (LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS,
+                                   RECORDED_FORMATION_AGENT, formation_topics,
                                    recorded_formation_simulator)
 from sdc_guidance.models.team import pentagon_distances
 
@@ -42,7 +43,7 @@ def generate_launch_description():
             package=PACKAGE, executable='formation_agent', namespace=name,
             parameters=[os.path.join(config, 'formation_agent.yaml'),
                         {'mode': LaunchConfiguration('mode'), 'use_sim_time': True,
-                         **RECORDED_FORMATION_AGENT,
+                         **LOCKSTEP_FORMATION_AGENT, **RECORDED_FORMATION_AGENT,
                          'neighbours': [names[j] for j in others],
                          'nominal_distances': [float(D[i, j]) for j in others]}],
             output='screen'))

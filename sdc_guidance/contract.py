@@ -86,6 +86,11 @@ PREDICTED_PATH = 'predicted_path'                 # visualization_msgs/MarkerArr
 
 #: formation_agent parameters for a recorded formation run.
 RECORDED_FORMATION_AGENT = {'transient_local': True, **LOCKSTEP_QOS}
+#: formation_agent parameters for any lockstep run: a neighbour's odometry of a step may
+#: arrive after the own (DDS orders per topic), so the agent waits for it (0.5 s < the team
+#: simulator's lockstep_timeout).  The node's default, 0, answers at once with the latest
+#: states, as a robot on wall time needs (its neighbours never publish its own stamp).
+LOCKSTEP_FORMATION_AGENT = {'neighbour_wait': 0.5}
 
 
 def formation_topics(names, predicted_path=False):

@@ -16,7 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ros_helpers import spin_until as _spin_until
-from sdc_guidance.contract import LOCKSTEP_QOS, TRACKER_READY
+from sdc_guidance.contract import LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS, TRACKER_READY
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from test_interop import write_foreign_bag
 
@@ -135,7 +135,7 @@ def test_replay_loop_into_a_tracker_is_answered_on_every_loop(tmp_path, ros_doma
 
 # the other commanding nodes: one controller process, its lockstep source run twice from t = 0
 _FORMATION_AGENT = {'mode': 'reference', 'use_sim_time': True, 'transient_local': True,
-                    'nominal_distances': [5.0], **LOCKSTEP_QOS}
+                    'nominal_distances': [5.0], **LOCKSTEP_FORMATION_AGENT, **LOCKSTEP_QOS}
 SCENARIOS = {
     'wind_guidance': (
         [('wind_guidance', {'use_sim_time': True, 'wind_model': 'w2', 'transient_local': True,

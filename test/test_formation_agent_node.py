@@ -1,6 +1,7 @@
 """formation_agent over DDS on its own: a neighbour that goes silent is dropped and reported,
 commands keep coming.  Discovery is waited for through matched counts and the agent's latched
 ready signal, never slept for."""
+import signal
 import subprocess
 import sys
 import time
@@ -106,8 +107,9 @@ def test_morph_and_retune_at_run_time_atomically(ros_context):
         node.destroy_node()
 
 
-@pytest.mark.parametrize('lag, expected', [(0.0, 40), (0.03, 6)])
-def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, expected,
+@pytest.mark.parametrize('lag, wait, expected', [(0.0, 0.22, 40), (0.03, 0.22, 6),
+                                                 (0.03, None, 40), (0.0, None, 40)])
+def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, wait, expected,
                                                                        ros_context,
                                                                        monkeypatch):
     """On wall time a neighbour's odometry never carries the agent's own stamp: with stamps
@@ -116,7 +118,8 @@ def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, expe
     from an outside driver).  The wait now runs from the oldest unanswered odometry: at most
     ``neighbour_wait`` after it, the newest is answered.  Equal stamps (lockstep) are
     answered at once, every one.  Wall time is a fake clock here, so the count is exact:
-    neighbour_wait 0.22 s, 20 Hz -> answered at steps 5, 11, ..., 35 of 40."""
+    neighbour_wait 0.22 s, 20 Hz -> answered at steps 5, 11, ..., 35 of 40.  The default
+    (``wait`` None: 0, for a robot) answers every odometry at once with the latest states."""
     import types
 
     from rclpy.parameter import Parameter
@@ -126,10 +129,13 @@ def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, expe
     wall = [0.0]
     monkeypatch.setattr(module, 'time', types.SimpleNamespace(
         monotonic=lambda: wall[0], perf_counter=time.perf_counter))
-    node = module.FormationAgentNode(context=ros_context, parameter_overrides=[
+    overrides = [
         Parameter('neighbours', value=['a1']), Parameter('nominal_distances', value=[2.0]),
-        Parameter('neighbour_wait', value=0.22), Parameter('max_odom_age', value=10.0),
-        Parameter('neighbour_timeout', value=10.0), Parameter('publish_path', value=False)])
+        Parameter('max_odom_age', value=10.0), Parameter('neighbour_timeout', value=10.0),
+        Parameter('publish_path', value=False)]
+    if wait is not None:
+        overrides.append(Parameter('neighbour_wait', value=wait))
+    node = module.FormationAgentNode(context=ros_context, parameter_overrides=overrides)
     try:
         base = node.get_clock().now().nanoseconds * 1e-9 - 5.0
         for k in range(40):
@@ -143,3 +149,58 @@ def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, expe
         assert node.commands_sent == expected
     finally:
         node.destroy_node()
+
+
+def test_default_answers_a_20_hz_agent_on_wall_time_with_a_lagging_neighbour(ros_domain_env,
+                                                                            ros_context):
+    """A robot's case over DDS, the agent with its defaults (``neighbour_wait`` 0): own
+    odometry at 20 Hz on wall time from a sensor-data (best-effort) publisher, the
+    neighbour's 30 ms behind (another localisation's latency), so no neighbour ever carries
+    the own stamp.  With the former default (0.5 s) this test saw 8 of 100 answered (one
+    per 0.5 s); with 0, 99 and 100 of 100: >= 90 leaves room for messages lost best effort
+    or a late start of the agent's executor on this loaded machine."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+
+    from sdc_guidance.app.launcher import node_command
+
+    proc = subprocess.Popen(
+        node_command('formation_agent', ['--ros-args', '-r', '__ns:=/w0', '-p', 'mode:=ih',
+                                         '-p', 'neighbours:=[w1]',
+                                         '-p', 'nominal_distances:=[5.0]',
+                                         '-p', 'publish_path:=false']),
+        env=ros_domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    node = rclpy.create_node('formation_wall_time_test', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        pubs = {n: node.create_publisher(Odometry, f'/{n}/odom', qos_profile_sensor_data)
+                for n in ('w0', 'w1')}
+        commands, ready = [], []
+        node.create_subscription(TwistStamped, '/w0/cmd_vel', commands.append, contract_qos())
+        node.create_subscription(Bool, '/w0/formation_agent/ready',
+                                 lambda m: ready.append(m.data), ready_signal_qos())
+        assert spin_until(executor, lambda: ready and ready[-1] and all(
+            p.get_subscription_count() > 0 for p in pubs.values())
+            and node.count_publishers('/w0/cmd_vel') > 0, 60.0, poll=0.05), 'not ready'
+        sent = set()
+        start = time.monotonic()
+        for k in range(100):
+            now = time.time()
+            stamp = seconds_to_stamp(now)
+            pubs['w0'].publish(make_odometry(stamp, 'map', 'w0/base_link', 0.2 * k, 0.0, 0.0,
+                                             2.0, 0.0))
+            pubs['w1'].publish(make_odometry(seconds_to_stamp(now - 0.03), 'map', 'w1/base_link',
+                                             0.2 * k, 5.0, 0.0, 2.0, 0.0))
+            sent.add((stamp.sec, stamp.nanosec))
+            # 20 Hz on wall time, serving the subscription meanwhile
+            spin_until(executor, None, start + 0.05 * (k + 1) - time.monotonic(), poll=0.01)
+        spin_until(executor, lambda: len(commands) >= 100, 2.0, poll=0.05)
+        answered = {(c.header.stamp.sec, c.header.stamp.nanosec) for c in commands} & sent
+        print(f'{len(answered)} of 100 odometry messages answered')
+        assert len(answered) >= 90, f'{len(answered)} of 100 answered'
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)

@@ -47,7 +47,8 @@ import yaml
 
 from sdc_guidance.app import strict_json
 from sdc_guidance.contract import (CMD_VEL, DIAGNOSTICS, GROUND_TRUTH, ODOM,
-                                   RECORDED_FORMATION_AGENT, RECORDED_RUN_SIMULATOR,
+                                   LOCKSTEP_FORMATION_AGENT, RECORDED_FORMATION_AGENT,
+                                   RECORDED_RUN_SIMULATOR,
                                    RECORDED_RUN_TRACKER, RECORDED_SELF_TRIGGER,
                                    RECORDED_SELF_TRIGGER_PLANT, RECORDED_WIND_GUIDANCE,
                                    RECORDED_WIND_SIMULATOR, SELF_TRIGGER_TOPICS, TRACKING_TOPICS,
@@ -619,7 +620,8 @@ def _formation_launches(duration: float, overrides: dict, prepared: dict) -> lis
         others = [j for j in range(n) if j != i]
         params = {'mode': 'cuf', 'neighbours': [names[j] for j in others],
                   'nominal_distances': [float(D[i, j]) for j in others], 'use_sim_time': True,
-                  'publish_path': False, **overrides.get(name, {}), **RECORDED_FORMATION_AGENT}
+                  'publish_path': False, **LOCKSTEP_FORMATION_AGENT, **overrides.get(name, {}),
+                  **RECORDED_FORMATION_AGENT}
         launches.append(NodeLaunch(name, 'formation_agent', params, namespace=name,
                                    managed=True))
     sim = {'agents': n, 'duration': duration, 'seed': 1, **recorded_formation_simulator(n),

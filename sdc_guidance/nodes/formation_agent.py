@@ -10,12 +10,14 @@ Publishes   cmd_vel (TwistStamped: angular.z = ω_R + ω, linear.x = speed integ
 No communication beyond observing neighbours.  One command per accepted own odometry, stamped
 with its stamp, computed once every live neighbour's odometry of that stamp has arrived (so a
 lockstep simulator gets a deterministic run) or after ``neighbour_wait`` s of wall time with
-the latest states.  A neighbour whose last odometry is older than ``neighbour_timeout`` is
-dropped from the cost and reported, not waited for.  Setting ``nominal_distances`` at run
-time morphs the formation (Fig. 6.9); every parameter applies live or is read-only
-(``neighbours``, ``dt`` and the cmd_vel type and QoS).  A lifecycle node
-(:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure compiles the
-smoother, deactivate withholds commands.  The maths is :mod:`sdc_guidance.smoothing.path_integral`;
+the latest states; with ``neighbour_wait`` 0 (the default, for a robot on wall time, where a
+neighbour's odometry never carries the own stamp) at once with the latest states.  Lockstep
+runs set it > 0 (``contract.LOCKSTEP_FORMATION_AGENT``).  A neighbour whose last odometry is
+older than ``neighbour_timeout`` is dropped from the cost and reported, not waited for.
+Setting ``nominal_distances`` at run time morphs the formation (Fig. 6.9); every parameter
+applies live or is read-only (``neighbours``, ``dt`` and the cmd_vel type and QoS).  A
+lifecycle node (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure
+compiles the smoother, deactivate withholds commands.  The maths is :mod:`sdc_guidance.smoothing.path_integral`;
 before it subscribes to anything (so before its ready signal) the node compiles, or loads
 from numba's disk cache, the compiled smoother, so that its first command is not late.
 """
@@ -77,8 +79,10 @@ PARAMETERS = (
     Spec('k_v', 1.0, 'reference law velocity-alignment gain, 1/s', low=0.0),
     Spec('neighbour_timeout', 1.0, 'a neighbour silent for longer than this (odom stamps, s) '
          'is dropped from the cost', low=0.0, low_open=True),
-    Spec('neighbour_wait', 0.5, "wall time to wait for neighbours' odometry of the current "
-         'stamp before computing with the latest, s', low=0.0, low_open=True),
+    Spec('neighbour_wait', 0.0, "wall time to wait for neighbours' odometry of the current "
+         'stamp before computing with the latest, s; 0: answer at once with the latest (wall '
+         'time: on a robot a neighbour never publishes the own stamp); lockstep runs set '
+         '0.5', low=0.0),
     Spec('max_odom_age', 1.0, 'odometry older than this (s) on arrival is dropped', low=0.0,
          low_open=True),
     Spec('frame_id', 'map', 'world frame of every odom; other frames are dropped'),
@@ -279,7 +283,7 @@ class FormationAgentNode(ManagedNode):
         # never heard yet counts as on its way (start-up), as does one a step behind
         waiting = [n for n in self.neighbours if n not in self.states] + \
             [self.neighbours[i] for i in live if self.states[self.neighbours[i]][0] < stamp]
-        if waiting and not force:
+        if waiting and not force and self.params['neighbour_wait'] > 0:
             return                      # a neighbour's odometry of this stamp is on its way
         start = time.perf_counter()
         _, x, y, theta, v, ros_stamp, child = self.own
