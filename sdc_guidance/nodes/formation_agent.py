@@ -17,9 +17,10 @@ older than ``neighbour_timeout`` is dropped from the cost and reported, not wait
 Setting ``nominal_distances`` at run time morphs the formation (Fig. 6.9); every parameter
 applies live or is read-only (``neighbours``, ``dt`` and the cmd_vel type and QoS).  A
 lifecycle node (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure
-compiles the smoother, deactivate withholds commands.  The maths is :mod:`sdc_guidance.smoothing.path_integral`;
-before it subscribes to anything (so before its ready signal) the node compiles, or loads
-from numba's disk cache, the compiled smoother, so that its first command is not late.
+compiles the smoother, deactivate withholds commands.  The maths is
+:mod:`sdc_guidance.smoothing.path_integral`; before it subscribes to anything (so before its
+ready signal) the node compiles, or loads from numba's disk cache, the compiled smoother, so
+that its first command is not late.
 """
 from __future__ import annotations
 
