@@ -249,3 +249,51 @@ def test_autostart_is_active_at_once(ros_context):
         assert tracker.cmd_pub.is_activated
     finally:
         tracker.destroy_node()
+
+
+def test_an_invalid_transition_over_the_service_is_refused_and_the_node_runs_on(ros_context):
+    """cleanup while active is no transition of the active state: rclpy's lifecycle node
+    raises out of the executor for it; ManagedNode wraps the ``~/change_state`` service's
+    callback (public rclpy API: Node.services, Service.callback) so that it answers
+    success False, and the node, still active, takes the next valid transition."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from sdc_guidance.nodes.tracker import TrackerNode
+
+    tracker = TrackerNode(context=ros_context)
+    client_node = rclpy.create_node('lifecycle_client', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(tracker)
+    executor.add_node(client_node)
+    try:
+        change = client_node.create_client(ChangeState, '/tracker/change_state')
+        assert _spin_until(executor, change.service_is_ready, 20.0), 'no change_state service'
+
+        def call(transition_id):
+            future = change.call_async(ChangeState.Request(
+                transition=Transition(id=transition_id)))
+            assert _spin_until(executor, future.done, 10.0), 'no answer'
+            return future.result()
+
+        assert not call(Transition.TRANSITION_CLEANUP).success
+        assert tracker.active and tracker._state_machine.current_state[1] == 'active'
+        assert call(Transition.TRANSITION_DEACTIVATE).success
+        assert not tracker.active and tracker._state_machine.current_state[1] == 'inactive'
+    finally:
+        executor.shutdown()
+        client_node.destroy_node()
+        tracker.destroy_node()
+
+
+def test_a_lifecycle_node_without_the_change_state_service_is_not_built(ros_context):
+    """Were rclpy to stop providing ~/change_state as a Service of the node, the guard
+    could not be installed: that fails loudly instead of leaving invalid transitions
+    raising out of the executor."""
+    from sdc_guidance.nodes.managed import _refuse_invalid_transitions
+
+    plain = rclpy.create_node('no_lifecycle', context=ros_context)
+    try:
+        with pytest.raises(RuntimeError, match='ChangeState'):
+            _refuse_invalid_transitions(plain)
+    finally:
+        plain.destroy_node()

@@ -26,9 +26,9 @@ from types import ModuleType
 from typing import Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from lifecycle_msgs.srv import ChangeState
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.lifecycle import LifecycleNode, LifecycleNodeMixin, LifecycleState, \
-    TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from sdc_guidance.nodes.parameters import ParameterError, Spec, apply_live, declare
 
@@ -59,6 +59,8 @@ class ManagedNode(LifecycleNode):
 
     def __init__(self, name: str, specs: Iterable[Spec], **kwargs):
         super().__init__(name, **kwargs)
+        if kwargs.get('enable_communication_interface', True):
+            _refuse_invalid_transitions(self)
         specs = (*specs, AUTOSTART)
         self.configured = False
         self.active = False
@@ -110,18 +112,6 @@ class ManagedNode(LifecycleNode):
         return array
 
     # ---- the transitions ---------------------------------------------------------------------
-    def _LifecycleNodeMixin__on_change_state(self, request, response):
-        """The ``~/change_state`` service: rclpy raises out of the executor for a transition
-        the current state does not have (cleanup while active), which would end the
-        process; refuse it instead, as the C++ lifecycle node does."""
-        try:
-            return LifecycleNodeMixin._LifecycleNodeMixin__on_change_state(self, request,
-                                                                           response)
-        except _rclpy.RCLError as exc:
-            self.get_logger().warning(f'transition refused: {exc}')
-            response.success = False
-            return response
-
 
     def destroy_node(self) -> None:
         """Destroy the node and its lifecycle state machine, so its DDS participant leaves.
@@ -215,6 +205,37 @@ class ManagedNode(LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release_all()
         return _SUCCESS
+
+
+def _refuse_invalid_transitions(node: LifecycleNode) -> None:
+    """Make ``node``'s ``~/change_state`` service refuse a transition the current state does
+    not have (cleanup while active) with ``success`` False, as the C++ lifecycle node does:
+    rclpy's raises ``RCLError`` out of the executor, which ends the process.
+
+    The service is found through public rclpy API (``Node.services``, ``Service.srv_type``,
+    ``Service.callback``, which the executor calls per request) and its callback wrapped;
+    overriding rclpy's name-mangled ``_LifecycleNodeMixin__on_change_state`` would silently
+    stop working were it renamed.  Without the service (a future rclpy) the node is not
+    built: RuntimeError.
+    """
+    services = [s for s in node.services if s.srv_type is ChangeState]
+    if len(services) != 1:
+        raise RuntimeError(f'{node.get_name()}: expected one lifecycle_msgs/ChangeState '
+                           f'service from rclpy.lifecycle, found {len(services)}: cannot '
+                           'guard ~/change_state against invalid transitions')
+    service = services[0]
+    change_state = service.callback
+
+    def refusing(request, response):
+        try:
+            return change_state(request, response)
+        except _rclpy.RCLError as exc:
+            node.get_logger().warning(f'transition refused: {exc}')
+            response.success = False
+            return response
+
+    refusing.refuses_invalid_transitions = True
+    service.callback = refusing
 
 
 def declared_parameters(node_module: ModuleType) -> Optional[tuple[Spec, ...]]:
