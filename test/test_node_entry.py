@@ -30,16 +30,29 @@ DELAYS_S = (0.0, 0.05, 0.3, 0.8)
 #: its SIGTERM handler appears, which must be before rclpy is loaded.
 CONSOLE_DELAYS_S = (0.0, 0.3, 0.8)
 
-#: node -> parameters that keep it running once built (a simulator waits for its subscriber)
+#: node -> parameters that keep it running once built (a simulator waits for its subscriber,
+#: a replay plays slowly); '{tmp}' and '{k}' are filled in per start
 NODES = {
     'tracker': {},
     'recorder': {'output': '{tmp}/bag_{k}', 'topics': ['/odom']},
     'simulator': {'required_subscribers': ['odom=9']},
+    'wind_guidance': {'law': 'gpp'},
+    'formation_agent': {'mode': 'reference', 'neighbours': ['other'],
+                        'nominal_distances': [5.0]},
+    'self_trigger': {},
+    'sampled_plant': {'required_subscribers': ['state=9']},
+    'team_simulator': {'agents': 2, 'required_subscribers': ['agent0/odom=9']},
+    'replay': {'bag': '{tmp}/replay_bag', 'rate': 0.01},
 }
 
-#: What a node built before the signal prints instead of the start-up line: its report.
-REPORTS = {'tracker': '[tracker] published ', 'simulator': '[simulator] ',
-           'recorder': ': recorded '}
+
+def _report_line(node: str, log: str) -> bool:
+    """Whether ``log`` holds the report of a node built before the signal came: the
+    runner's ``[<node>] ...`` line, the recorder's log of its closed bag."""
+    if node == 'recorder':
+        return ': recorded ' in log
+    return any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
+               for line in log.splitlines())
 
 
 def _console_script(tmp_path, node: str) -> str:
@@ -73,16 +86,17 @@ def _rclpy_loaded(pid: int) -> bool:
         return False
 
 
-def _stop_early(tmp_path, env: dict, node: str, how: str) -> list[tuple]:
-    """Start ``node`` once per (signal, delay), all at once (the machine is loaded by the
-    others' imports), signal each at its delay; (signal, delay, exit, seconds, log)."""
+def _stop_early(tmp_path, env: dict, how: str, plan: list, again: float | None = None
+                ) -> list[tuple]:
+    """Start a process per (node, signal, delay) of ``plan``, all at once (the machine is
+    loaded by the others' imports), signal each at its delay (and, with ``again``, send the
+    other stop signal that many seconds later); (node, signal, delay, exit, seconds from the
+    signal to the exit, log) per start."""
     group = ProcessGroup(str(tmp_path / 'logs'), env)
     (tmp_path / 'logs').mkdir()
-    script = _console_script(tmp_path, node)
     runs = []
     try:
-        delays = DELAYS_S if how == 'launcher' else CONSOLE_DELAYS_S
-        for k, (sig, delay) in enumerate((s, d) for s in entry.STOP_SIGNALS for d in delays):
+        for k, (node, sig, delay) in enumerate(plan):
             params = {name: value.format(tmp=tmp_path, k=k) if isinstance(value, str) else value
                       for name, value in NODES[node].items()}
             args = ros_args({'use_sim_time': False, **params})
@@ -91,64 +105,109 @@ def _stop_early(tmp_path, env: dict, node: str, how: str) -> list[tuple]:
                 proc = group.start(node, args, name=label)
             else:
                 log = open(tmp_path / 'logs' / f'{label}.log', 'w')
-                proc = subprocess.Popen([sys.executable, '-u', script, *args], stdout=log,
-                                        stderr=subprocess.STDOUT, env=env)
+                proc = subprocess.Popen([sys.executable, '-u', _console_script(tmp_path, node),
+                                         *args], stdout=log, stderr=subprocess.STDOUT, env=env)
                 group.processes.append((label, proc, log))
-            # the delay's origin: Popen for the launcher, which blocks the stop signals
-            # until the entry's handler; a console script's interpreter start otherwise
             started = time.monotonic()
-            runs.append([sig, delay, proc, started if how == 'launcher' else None, None,
+            # the delay's origin: Popen for the launcher, which blocks the stop signals
+            # until the entry's handler; a console script's handler otherwise
+            runs.append([node, sig, delay, proc, started if how == 'launcher' else None, None,
                          None])
         # one loop signals each process when due and notes when each has ended
-        while any(run[5] is None for run in runs):
+        while any(run[6] is None for run in runs):
             now = time.monotonic()
             for run in runs:
-                sig, delay, proc, origin, sent, ended = run
+                _, sig, delay, proc, origin, sent, ended = run[:7]
                 if origin is None:
                     if _catches_sigterm(proc.pid):
                         assert not _rclpy_loaded(proc.pid), \
                             f'{how}: the stop handlers came only after the imports'
-                        run[3] = now
+                        run[4] = now
                     elif proc.poll() is not None or now > started + 30.0:
-                        run[3] = now     # the checks below fail
+                        run[4] = now     # the checks below fail
                 elif sent is None and now >= origin + delay:
                     proc.send_signal(sig)
-                    run[4] = time.monotonic()
+                    run[5] = time.monotonic()
                 elif sent is not None and ended is None:
+                    if again is not None and len(run) == 7 and now >= sent + again:
+                        other, = set(entry.STOP_SIGNALS) - {sig}
+                        proc.send_signal(other)
+                        run.append(other)
                     if proc.poll() is not None:
-                        run[5] = time.monotonic()
+                        run[6] = time.monotonic()
                     elif now > sent + 10.0:
                         proc.kill()
                         proc.wait()
-                        run[5] = time.monotonic()
+                        run[6] = time.monotonic()
             time.sleep(0.001)
     finally:
         group.stop(grace=1.0)
-    return [(sig, delay, proc.returncode, ended - sent,
+    return [(node, sig, delay, proc.returncode, ended - sent,
              (tmp_path / 'logs' / f'{node}_{sig.name}_{delay}.log').read_text())
-            for sig, delay, proc, _, sent, ended in runs]
+            for node, sig, delay, proc, _, sent, ended, *_ in runs]
 
 
-@pytest.mark.parametrize('how', ['launcher', 'console script'])
-@pytest.mark.parametrize('node', sorted(NODES))
-def test_a_signal_in_the_first_second_stops_the_node_cleanly(tmp_path, ros_domain_env, node,
-                                                             how):
-    start_up = 0
-    results = _stop_early(tmp_path, ros_domain_env, node, how)
-    print(', '.join(f'{sig.name} {delay} s: {code} in {seconds:.2f} s'
+def _check(how: str, results: list) -> int:
+    """Every start exited 0 within the budget, printed one start-up line or its report,
+    and no traceback; returns how many stopped during start-up."""
+    print(', '.join(f'{node} {sig.name} {delay} s: {code} in {seconds:.2f} s'
                     + (' (start-up)' if 'stopped during start-up' in log else '')
-                    for sig, delay, code, seconds, log in results))
-    for sig, delay, code, seconds, log in results:
-        what = f'{how}, {sig.name} {delay} s after start: exit {code} after {seconds:.2f} s\n{log}'
+                    for node, sig, delay, code, seconds, log in results))
+    start_up = 0
+    for node, sig, delay, code, seconds, log in results:
+        what = (f'{how}, {node}, {sig.name} {delay} s after start: exit {code} after '
+                f'{seconds:.2f} s\n{log}')
         assert code == 0, what
         assert seconds <= EXIT_BUDGET_S, what
         assert 'Traceback' not in log, what
         stopped = [line for line in log.splitlines()
                    if line == f'[{node}] stopped during start-up']
-        assert len(stopped) == 1 or (not stopped and REPORTS[node] in log), what
+        assert len(stopped) == 1 or (not stopped and _report_line(node, log)), what
         start_up += len(stopped)
+    return start_up
+
+
+@pytest.mark.parametrize('how', ['launcher', 'console script'])
+@pytest.mark.parametrize('node', ['recorder', 'simulator', 'tracker'])
+def test_a_signal_in_the_first_second_stops_the_node_cleanly(tmp_path, ros_domain_env, node,
+                                                             how):
+    delays = DELAYS_S if how == 'launcher' else CONSOLE_DELAYS_S
+    plan = [(node, sig, delay) for sig in entry.STOP_SIGNALS for delay in delays]
     # a delay of 0 is always before the node is built: the start-up path was exercised
-    assert start_up >= 2
+    assert _check(how, _stop_early(tmp_path, ros_domain_env, how, plan)) >= 2
+
+
+@pytest.mark.parametrize('how', ['launcher', 'console script'])
+def test_every_node_stops_cleanly_during_its_imports(tmp_path, ros_domain_env, how):
+    """All nine executables at once, SIGINT and SIGTERM alternately, 0.3 s after the
+    start (launcher) or their handler (console script): in their imports on this machine,
+    or, built already, with their report."""
+    _replay_bag(tmp_path / 'replay_bag')
+    plan = [(node, entry.STOP_SIGNALS[i % 2], 0.3) for i, node in enumerate(sorted(NODES))]
+    _check(how, _stop_early(tmp_path, ros_domain_env, how, plan))
+
+
+def test_a_second_signal_is_neither_doubled_nor_raised(tmp_path, ros_domain_env):
+    """Ctrl-C then SIGTERM 20 ms later, in the imports (0.05-0.3 s) and once built (1.5 s:
+    during the shutdown): only the first counts; one line, exit 0, no traceback."""
+    plan = [('tracker', sig, delay) for sig in entry.STOP_SIGNALS for delay in (0.05, 0.3, 1.5)]
+    _check('launcher', _stop_early(tmp_path, ros_domain_env, 'launcher', plan, again=0.02))
+
+
+def _replay_bag(path) -> None:
+    """A bag of 10 s of odometry for the replay node to play."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    from sdc_guidance.bag import McapBagWriter
+    from sdc_guidance.nodes.messages import seconds_to_stamp
+
+    with McapBagWriter(path) as writer:
+        writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
+        for k in range(100):
+            msg = Odometry()
+            msg.header.stamp = seconds_to_stamp(0.1 * k)
+            writer.write('/odom', serialize_message(msg), int(0.1 * k * 1e9))
 
 
 def test_the_entry_imports_nothing_heavy():
