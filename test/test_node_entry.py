@@ -94,6 +94,8 @@ def _stop_early(tmp_path, env: dict, how: str, plan: list, again: float | None =
     signal to the exit, log) per start."""
     group = ProcessGroup(str(tmp_path / 'logs'), env)
     (tmp_path / 'logs').mkdir()
+    # written before any start: rewritten while a process reads it, a script can be empty
+    scripts = {node: _console_script(tmp_path, node) for node, _, _ in plan}
     runs = []
     try:
         for k, (node, sig, delay) in enumerate(plan):
@@ -105,8 +107,8 @@ def _stop_early(tmp_path, env: dict, how: str, plan: list, again: float | None =
                 proc = group.start(node, args, name=label)
             else:
                 log = open(tmp_path / 'logs' / f'{label}.log', 'w')
-                proc = subprocess.Popen([sys.executable, '-u', _console_script(tmp_path, node),
-                                         *args], stdout=log, stderr=subprocess.STDOUT, env=env)
+                proc = subprocess.Popen([sys.executable, '-u', scripts[node], *args],
+                                        stdout=log, stderr=subprocess.STDOUT, env=env)
                 group.processes.append((label, proc, log))
             started = time.monotonic()
             # the delay's origin: Popen for the launcher, which blocks the stop signals
@@ -235,3 +237,32 @@ def test_every_executable_has_an_entry_function():
         assert node_of(node_command(node, ['--ros-args'])) == node
     assert node_of([sys.executable, '-m', 'sdc_guidance.nodes.tracker']) == 'tracker'
     assert node_of([sys.executable, '-m', 'sdc_guidance.app.cli', 'demo']) == ''
+
+
+def test_an_interrupt_python_swallows_is_delivered_again():
+    """Raised inside a weakref callback (importlib's module locks, during an import), the
+    interrupt is printed as 'Exception ignored' and swallowed; the entry delivers the signal
+    again, so it is raised in the next Python step outside the callback, quietly."""
+    code = '\n'.join([
+        'import os, signal, time, weakref',
+        'from sdc_guidance.nodes import entry',
+        'entry.install()',
+        'class Thing: pass',
+        'thing = Thing()',
+        'def callback(ref):',
+        '    os.kill(os.getpid(), signal.SIGTERM)',
+        '    time.sleep(0.05)           # the handler runs here, inside the callback',
+        'ref = weakref.ref(thing, callback)',
+        'try:',
+        '    del thing',
+        '    end = time.monotonic() + 5.0',
+        '    while time.monotonic() < end:',
+        '        pass',
+        "    print('not interrupted')",
+        'except KeyboardInterrupt:',
+        "    print('interrupted after the callback')"])
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=30)
+    assert result.stdout.strip() == 'interrupted after the callback', result
+    assert 'Exception ignored' not in result.stderr and 'Traceback' not in result.stderr, \
+        result.stderr

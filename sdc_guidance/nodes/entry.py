@@ -10,10 +10,11 @@ SIGTERM, and only then imports the node module and calls its ``main``.  A signal
 node takes over (``nodes/runner.run_node`` installs the same handler, so none falls between
 the two) ends the process with one line, ``[<node>] stopped during start-up``, exit 0.
 
-The one stop signal that counts is the first: once a stop has begun (:func:`stop_begun`:
-a signal, or the node ending for another reason), later signals are ignored, so a second
-Ctrl-C cannot raise out of the shutdown (``run_node``'s stop deadline bounds it) nor print
-the start-up line after a node has run.
+The one stop signal that counts is the first: while its interrupt is on its way, and once a
+stop has begun (:func:`stop_begun`: a signal, or the node ending for another reason), later
+signals are ignored, so a second Ctrl-C cannot raise out of the shutdown (``run_node``'s
+stop deadline bounds it) nor print the start-up line after a node has run.  An interrupt
+Python swallowed is delivered again (:func:`_quiet_interrupts`).
 
 ``python -m sdc_guidance.nodes.<node>`` still runs a node, with these handlers only from
 ``run_node`` on (after the imports).
@@ -39,18 +40,21 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: stopping, and a start-up that swallowed the interrupt still stops.
 stop_requested = threading.Event()
 
-#: Set once the process is stopping (a signal, an error, the end of a run): further stop
-#: signals are redundant.
+#: Set once the process is stopping (:func:`stop_begun`: the node's shutdown path runs):
+#: further stop signals are redundant.
 _stopping = threading.Event()
+
+#: The signal whose interrupt is on its way (raised, not yet swallowed), or None.
+_interrupting: list = [None]
 
 
 def interrupt_start_up(signum: int, frame) -> None:
-    """Stop-signal handler: the first SIGINT/SIGTERM raises :class:`KeyboardInterrupt` in the
-    main thread (between two Python steps: an import or a node's construction stops there);
-    once a stop has begun, signals are ignored."""
-    if _stopping.is_set():
+    """Stop-signal handler: a SIGINT/SIGTERM raises :class:`KeyboardInterrupt` in the main
+    thread (between two Python steps: an import or a node's construction stops there), once:
+    while that interrupt is on its way, or once a stop has begun, signals are ignored."""
+    if _stopping.is_set() or _interrupting[0] is not None:
         return
-    _stopping.set()
+    _interrupting[0] = signum
     stop_requested.set()
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
@@ -82,20 +86,34 @@ def install(process: bool = True) -> dict:
 
 
 def _quiet_interrupts(hook):
-    """``sys.unraisablehook`` that drops the stop signal's :class:`KeyboardInterrupt` and
-    passes anything else to ``hook``.
+    """``sys.unraisablehook`` that, for the stop signal's :class:`KeyboardInterrupt`, delivers
+    the signal again instead of printing it, and passes anything else to ``hook``.
 
     Raised inside a weakref callback or a ``__del__`` (seen in importlib's module-lock
     callback during a node module's import), the interrupt cannot propagate: Python prints
-    it as "Exception ignored" with a traceback and carries on.  The stop is not lost: the
-    entry after the import, ``run_node`` and the recorder look at :data:`stop_requested`.
+    it as "Exception ignored" with a traceback and carries on, maybe for a minute (a table
+    solved in the constructor).  Delivered again, it is raised in the next Python step,
+    outside that callback.  (Should that too swallow it, the entry after the import,
+    ``run_node`` and the recorder still look at :data:`stop_requested`.)
     """
     def quiet(unraisable) -> None:
-        if not (issubclass(unraisable.exc_type, KeyboardInterrupt)
-                and stop_requested.is_set()):
+        signum = _interrupting[0]
+        if not (issubclass(unraisable.exc_type, KeyboardInterrupt) and signum is not None):
             hook(unraisable)
+        elif not _stopping.is_set():
+            _interrupting[0] = None
+            # sent by another thread once this hook is done: sent from here, its handler
+            # would run (and raise) inside this hook, still in the callback
+            done = threading.Event()
+            threading.Thread(target=_send_when, args=(done, signum), daemon=True).start()
+            done.set()      # the hook's last call: no Python step after it checks signals
     quiet.quiet_interrupts = True
     return quiet
+
+
+def _send_when(done: threading.Event, signum: int) -> None:
+    done.wait()
+    os.kill(os.getpid(), signum)
 
 
 def blocked_stop_signals() -> set:
@@ -114,6 +132,7 @@ def reset() -> None:
     """Forget a stop (an in-process caller that runs a node again, e.g. a test)."""
     _stopping.clear()
     stop_requested.clear()
+    _interrupting[0] = None
 
 
 def run(node: str, args: list | None = None) -> int:
