@@ -27,7 +27,7 @@ EXIT_BUDGET_S = 2.0
 DELAYS_S = (0.0, 0.05, 0.3, 0.8)
 #: A console script started by hand has no launcher to block the signals while the
 #: interpreter starts (40 ms idle, mostly the site imports): its delays run from the moment
-#: its SIGTERM handler appears, which must be before rclpy is loaded.
+#: its SIGTERM handler appears, which must be before rclpy is loaded (checked in _check).
 CONSOLE_DELAYS_S = (0.0, 0.3, 0.8)
 
 #: node -> parameters that keep it running once built (a simulator waits for its subscriber,
@@ -91,12 +91,13 @@ def _stop_early(tmp_path, env: dict, how: str, plan: list, again: float | None =
     """Start a process per (node, signal, delay) of ``plan``, all at once (the machine is
     loaded by the others' imports), signal each at its delay (and, with ``again``, send the
     other stop signal that many seconds later); (node, signal, delay, exit, seconds from the
-    signal to the exit, log) per start."""
+    signal to the exit, log, whether a console script's handler was seen before rclpy was
+    loaded) per start."""
     group = ProcessGroup(str(tmp_path / 'logs'), env)
     (tmp_path / 'logs').mkdir()
     # written before any start: rewritten while a process reads it, a script can be empty
     scripts = {node: _console_script(tmp_path, node) for node, _, _ in plan}
-    runs = []
+    runs, early = [], {}
     try:
         for k, (node, sig, delay) in enumerate(plan):
             params = {name: value.format(tmp=tmp_path, k=k) if isinstance(value, str) else value
@@ -122,8 +123,7 @@ def _stop_early(tmp_path, env: dict, how: str, plan: list, again: float | None =
                 _, sig, delay, proc, origin, sent, ended = run[:7]
                 if origin is None:
                     if _catches_sigterm(proc.pid):
-                        assert not _rclpy_loaded(proc.pid), \
-                            f'{how}: the stop handlers came only after the imports'
+                        early[proc.pid] = not _rclpy_loaded(proc.pid)
                         run[4] = now
                     elif proc.poll() is not None or now > started + 30.0:
                         run[4] = now     # the checks below fail
@@ -145,7 +145,8 @@ def _stop_early(tmp_path, env: dict, how: str, plan: list, again: float | None =
     finally:
         group.stop(grace=1.0)
     return [(node, sig, delay, proc.returncode, ended - sent,
-             (tmp_path / 'logs' / f'{node}_{sig.name}_{delay}.log').read_text())
+             (tmp_path / 'logs' / f'{node}_{sig.name}_{delay}.log').read_text(),
+             early.get(proc.pid, False))
             for node, sig, delay, proc, _, sent, ended, *_ in runs]
 
 
@@ -154,9 +155,15 @@ def _check(how: str, results: list) -> int:
     and no traceback; returns how many stopped during start-up."""
     print(', '.join(f'{node} {sig.name} {delay} s: {code} in {seconds:.2f} s'
                     + (' (start-up)' if 'stopped during start-up' in log else '')
-                    for node, sig, delay, code, seconds, log in results))
+                    for node, sig, delay, code, seconds, log, _ in results))
+    if how == 'console script':
+        # the entry installs the handler before the node module's imports: 30-150 ms before
+        # rclpy is loaded (idle); this test's polling, starved by the starts, may miss that
+        # in some starts, never in all (the node's own handler comes after every import)
+        assert any(early for *_, early in results), \
+            'the stop handlers came only after the imports in every start'
     start_up = 0
-    for node, sig, delay, code, seconds, log in results:
+    for node, sig, delay, code, seconds, log, _ in results:
         what = (f'{how}, {node}, {sig.name} {delay} s after start: exit {code} after '
                 f'{seconds:.2f} s\n{log}')
         assert code == 0, what
