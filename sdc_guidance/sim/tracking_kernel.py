@@ -341,30 +341,78 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     seen[i] = shared_seen[j]
 
 
-@jit
-def draw_target_and_switch(rng, normals, uniforms):
-    """The noise of a block of steps with a Brownian target and exponential observation, in
-    the NumPy path's order: per step the target's x normals of every run, its y normals, then
-    the switch's uniforms (``BrownianTarget.step``, then ``ExponentialObservation.step``).
+@jit_inline
+def draw_noise(rng, brownian, markov, normals, uniforms, moves):
+    """The noise of ``moves`` steps in the NumPy path's order: per step the target's x normals
+    of every run, its y normals (``BrownianTarget.step``), then the switch's uniforms
+    (``ExponentialObservation.step``); each kind only where the target or the observation
+    draws it.
 
-    numba's ``np.random.Generator`` methods draw NumPy's numbers from the caller's generator
-    (the same algorithms on the same bit generator, bit for bit; the kernel tests compare
-    both paths), and here without two Python calls per step.
+    numba's ``np.random.Generator`` methods run NumPy's algorithms (the ziggurat of
+    ``standard_normal``, the 53-bit ``random``) on the caller's bit generator: the same numbers
+    bit for bit, and the caller's generator advances as NumPy's calls would advance it
+    (``test/test_tracking_kernel.py`` checks both).  They are also about 3x faster than
+    NumPy's array methods (3.6 against 10.8 ns per normal here), which call the bit generator
+    through a function pointer per number.
 
     Parameters
     ----------
     rng : numpy.random.Generator
-    normals : ndarray (block, 2, n_runs)
-        Filled with standard normals.
-    uniforms : ndarray (block, n_runs)
-        Filled with uniforms on [0, 1).
+    brownian, markov : bool
+        Whether the target draws normals, and the observation uniforms.
+    normals : ndarray (>= moves, 2, n_runs)
+        Rows 0 .. moves - 1 filled with standard normals (if ``brownian``).
+    uniforms : ndarray (>= moves, n_runs)
+        Rows 0 .. moves - 1 filled with uniforms on [0, 1) (if ``markov``).
     """
-    for j in range(normals.shape[0]):
-        for axis in range(2):
-            for i in range(normals.shape[2]):
-                normals[j, axis, i] = rng.standard_normal()
-        for i in range(uniforms.shape[1]):
-            uniforms[j, i] = rng.random()
+    n_runs = normals.shape[2]
+    for j in range(moves):
+        if brownian:
+            for axis in range(2):
+                for i in range(n_runs):
+                    normals[j, axis, i] = rng.standard_normal()
+        if markov:
+            for i in range(n_runs):
+                uniforms[j, i] = rng.random()
+
+
+@jit
+def tracking_horizon(rng, block, steps, dt, record_every, speed, max_turn_rate, state, seen,
+                     law, geometry, field, method, target_kind, target_scale, shared_step,
+                     observe_kind, probabilities, shared_seen, records, seen_record):
+    """Every step 0 .. ``steps`` of every run, in place: the noise of ``block`` steps at a time
+    drawn from ``rng`` (:func:`draw_noise`), then :func:`tracking_block` over them.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The run's generator, drawn from in the NumPy path's order.
+    block : int
+        Steps per noise block.  The order of the draws does not depend on it (the draws of a
+        step are made before those of the next); it sets the size of the noise buffers,
+        ``block`` x 3 x n_runs doubles, which stay in the caches.
+    shared_step : ndarray (steps, 2)
+        TARGET_SHARED: the target displacement of every step (m); else unused.
+    shared_seen : ndarray of bool (steps,)
+        OBSERVE_SHARED: whether the target is seen after every step.
+
+    The other parameters are :func:`tracking_block`'s.
+    """
+    n = state.shape[1]
+    brownian = target_kind == TARGET_BROWNIAN
+    markov = observe_kind == OBSERVE_MARKOV
+    normals = np.empty((block if brownian else 0, 2, n))
+    uniforms = np.empty((block if markov else 0, n))
+    scratch = np.empty((5, n))
+    scratch[3, :] = np.nan
+    for k0 in range(0, steps + 1, block):
+        k1 = min(k0 + block, steps + 1)
+        moves = min(k1, steps) - k0            # steps of the block that advance the state
+        draw_noise(rng, brownian, markov, normals, uniforms, moves)
+        tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate, state, seen,
+                       law, geometry, field, method, target_kind, target_scale, normals,
+                       shared_step[k0:], observe_kind, probabilities, uniforms,
+                       shared_seen[k0:], records, seen_record, scratch)
 
 
 # ------------------------------------------------------------------------- Python interface
@@ -394,42 +442,31 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
     probabilities = np.array([-np.expm1(-observation.loss_rate * dt),
                               -np.expm1(-observation.recovery_rate * dt)]) if markov \
         else np.zeros(2)
-    # the noise is drawn a block of steps at a time: a few MB, few NumPy calls
-    block = max(16, (1 << 19) // max(n, 1))
-    empty2, empty3 = np.zeros((0, 2)), np.zeros((0, 2, n))
-    scratch = np.empty((5, n))
-    scratch[3] = np.nan
-    arguments = (steps, float(dt), int(record_every), float(speed), float(max_turn_rate), state,
-                 seen, law_args) + table
-    for k0 in range(0, steps + 1, block):
-        k1 = min(k0 + block, steps + 1)
-        moves = min(k1, steps) - k0            # steps of the block that advance the state
-        normals, shared_step, uniforms = empty3, empty2, np.zeros((0, n))
-        shared_seen = np.ones(max(moves, 0), dtype=bool)
-        if brownian and markov:
-            normals, uniforms = np.empty((moves, 2, n)), np.empty((moves, n))
-            draw_target_and_switch(rng, normals, uniforms)
-        elif brownian:
-            normals = rng.standard_normal((moves, 2, n))
-        elif markov:
-            uniforms = rng.random((moves, n))
-        if target_kind == TARGET_SHARED:
-            # the model's own step from the origin is its displacement (0 + d = d exactly)
-            origin = np.zeros(1)
-            shared_step = np.empty((moves, 2))
-            for j in range(moves):
-                tx, ty = target_model.step(origin, origin, (k0 + j) * dt, dt, rng)
-                shared_step[j] = tx[0], ty[0]
-        if type(observation) is ObservedOnlyAtStart:
-            shared_seen[:] = False
-        elif type(observation) is AlternatingObservation:
-            one = np.ones(1, dtype=bool)
-            for j in range(moves):
-                shared_seen[j] = observation.step(one, (k0 + j) * dt, dt, rng)[0]
-        tracking_block(k0, k1, *arguments, target_kind, float(scale), normals, shared_step,
-                       MARKOV_OR_SHARED[markov], probabilities, uniforms, shared_seen, records,
-                       seen_record, scratch)
+    # the target displacement and the observation of every step where they are the same for
+    # every run and draw nothing: the models' own steps, computed here once
+    shared_step = np.zeros((0, 2))
+    if target_kind == TARGET_SHARED:
+        # the model's own step from the origin is its displacement (0 + d = d exactly)
+        origin = np.zeros(1)
+        shared_step = np.empty((steps, 2))
+        for k in range(steps):
+            tx, ty = target_model.step(origin, origin, k * dt, dt, rng)
+            shared_step[k] = tx[0], ty[0]
+    shared_seen = np.ones(steps, dtype=bool)
+    if type(observation) is ObservedOnlyAtStart:
+        shared_seen[:] = False
+    elif type(observation) is AlternatingObservation:
+        one = np.ones(1, dtype=bool)
+        for k in range(steps):
+            shared_seen[k] = observation.step(one, k * dt, dt, rng)[0]
+    tracking_horizon(rng, max(1, NOISE_BYTES // (24 * max(n, 1))), steps, float(dt),
+                     int(record_every), float(speed), float(max_turn_rate), state, seen,
+                     law_args, *table, target_kind, float(scale), shared_step,
+                     MARKOV_OR_SHARED[markov], probabilities, shared_seen, records,
+                     seen_record)
     return records, seen_record
 
 
+#: Bytes of the noise buffers of a block (three doubles per run and step at most).
+NOISE_BYTES = 1 << 16
 MARKOV_OR_SHARED = {True: OBSERVE_MARKOV, False: OBSERVE_SHARED}
