@@ -211,6 +211,52 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
     return m, vehicle_steps
 
 
+@jit
+def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry, inverse_step,
+                 field, runs, flags, ids, hitting_time, first_pass, rec_x, rec_y):
+    """Fly the first ``m`` runs over steps 0 .. ``steps`` - 1, in place: the noise of
+    ``noise_block`` steps at a time drawn from ``rng`` in the NumPy path's order (the block's
+    normals of the runs flying at its start, then its bridge uniforms), then
+    :func:`wind_block` over them.  Returns the runs still flying and the vehicle-steps done.
+
+    numba's ``np.random.Generator`` methods give NumPy's numbers bit for bit from the
+    caller's generator (as in :func:`sdc_guidance.sim.tracking_kernel.draw_noise`), about 3x
+    faster than NumPy's array calls, and without a return to Python per block.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    noise_block : int
+        Steps per block (:data:`~sdc_guidance.sim.wind_run.NOISE_BLOCK`).
+
+    The other parameters are :func:`wind_block`'s.
+    """
+    axes = 1 if w2 else 2
+    uniform = bridge and not w2
+    normals = np.empty((noise_block, axes, m))
+    uniforms = np.empty((noise_block if uniform else 0, m))
+    columns = np.empty(m, dtype=np.int64)
+    vehicle_steps = 0
+    for k0 in range(0, steps, noise_block):
+        if m == 0:
+            break
+        k1 = min(k0 + noise_block, steps)
+        # the order of rng.standard_normal((k1 - k0, axes, m)), then rng.random((k1 - k0, m))
+        for j in range(k1 - k0):
+            for a in range(axes):
+                for i in range(m):
+                    normals[j, a, i] = rng.standard_normal()
+        if uniform:
+            for j in range(k1 - k0):
+                for i in range(m):
+                    uniforms[j, i] = rng.random()
+        m, done = wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step,
+                             field, runs, flags, ids, columns, normals, uniforms,
+                             hitting_time, first_pass, rec_x, rec_y)
+        vehicle_steps += done
+    return m, vehicle_steps
+
+
 # ------------------------------------------------------------------------- Python interface
 def _law_args(law):
     """(kind, law parameters, geometry, inverse steps, control) of a supported law, in the
@@ -249,20 +295,10 @@ def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, s
     runs[7], runs[8] = _sincos_numpy(runs[3])
     flags = np.array(abeam, dtype=bool)
     slots = np.array(ids, dtype=np.int64)
-    columns = np.empty(m, dtype=np.int64)
-    p = np.asarray(step_args, dtype=np.float64)
-    no_uniforms = np.zeros((0, 0))
-    vehicle_steps = 0
-    for k0 in range(0, steps, noise_block):
-        if m == 0:
-            break
-        k1 = min(k0 + noise_block, steps)
-        normals = rng.standard_normal((k1 - k0, 1 if w2 else 2, m))
-        uniforms = rng.random((k1 - k0, m)) if bridge and not w2 else no_uniforms
-        m, done = wind_block(k0, k1, m, w2, bridge, p, kind, law_params, geometry, inverse,
-                             field, runs, flags, slots, columns, normals, uniforms,
-                             hitting_time, first_pass, rec_x, rec_y)
-        vehicle_steps += done
+    m, vehicle_steps = wind_horizon(rng, int(noise_block), int(steps), m, w2, bridge,
+                                    np.asarray(step_args, dtype=np.float64), kind, law_params,
+                                    geometry, inverse, field, runs, flags, slots, hitting_time,
+                                    first_pass, rec_x, rec_y)
     n_rec = rec_x.shape[1]
     if n_rec and m:
         shown = slots[:m] < n_rec
