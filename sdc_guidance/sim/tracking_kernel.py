@@ -82,14 +82,50 @@ def _chord_ratio(half):
 
 
 @jit_inline
+def _arc(x, y, heading, length, turn, last_turn, last_ratio):
+    """The exact constant-turn-rate step of :func:`sdc_guidance.sim.vehicle.step_dubins`:
+    the chord v dt sin(half) / half at the mid-step heading, half = turn / 2.  Returns the new
+    x, y, the unwrapped heading + turn and the chord ratio sin(half) / half.
+
+    ``last_ratio`` is taken as the ratio when ``turn == last_turn`` (a run repeating its
+    command, as a saturated or nearest-cell law does): the same bits without the series.
+    ``last_turn`` NaN always computes it, which is faster where commands rarely repeat
+    (a multilinear table: the branch mispredicts more than the series costs).
+    """
+    half = 0.5 * turn
+    ratio = last_ratio if turn == last_turn else _chord_ratio(half)
+    chord = length * ratio
+    sine, cosine = _sincos(heading + half)
+    return x + chord * cosine, y + chord * sine, heading + turn, ratio
+
+
+@jit_inline
 def _mod(a, b):
-    """np.mod(a, b) for b > 0, bit for bit: fmod is exact, so on [-b, b) it is a or a + b,
-    without the slow fmod call (numba's float % has np.mod's semantics for the rest)."""
+    """np.mod(a, b) for b > 0, bit for bit, without libm's fmod (a slow call, and taken by
+    every wrap of a heading more than one turn away).  fmod(|a|, b) is exact; here it is
+    |a| minus b 2^k for decreasing k, each subtraction exact (Sterbenz: |a| is then within
+    [b 2^k, b 2^(k+1))); np.mod then adds b to a negative remainder, rounded once."""
     if 0.0 <= a < b:
-        return a
+        return a + 0.0                 # -0.0 -> +0.0, as np.mod
+    if b <= a < b + b:
+        return a - b
     if -b <= a < 0.0:
         return a + b
-    return a % b
+    if -(b + b) <= a < -b:
+        return (a + b) + b
+    if not math.isfinite(a):
+        return a % b
+    x = abs(a)
+    y = b
+    while y + y <= x:
+        y = y + y
+    while y >= b:
+        if x >= y:
+            x = x - y
+        y = 0.5 * y
+    if a < 0.0 and x != 0.0:
+        return b - x
+    return x
 
 
 @jit_inline
@@ -255,9 +291,8 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
         OBSERVE_SHARED: whether the target is seen after each step.
     records, seen_record : ndarray (8, n_samples, n_runs), (n_samples, n_runs)
         Filled at the recorded steps (rows as :data:`RECORDED`).
-    scratch : ndarray (5, n_runs)
-        Rows 0-2: r, phi and the command of the current step; rows 3, 4 hold each run's last
-        command and its chord ratio (NaN: none yet) across steps and blocks.
+    scratch : ndarray (3, n_runs)
+        r, phi and the command of the current step.
     """
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
@@ -316,18 +351,10 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     seen_record[row, i] = s
                 if k == steps:
                     continue
-                # step_dubins: chord = v dt sin(dtheta / 2) / (dtheta / 2); the ratio of a
-                # repeated command (saturated, or one table cell) is not recomputed
-                dtheta = u * dt
-                half = 0.5 * dtheta
-                if u != scratch[3, i]:
-                    scratch[3, i] = u
-                    scratch[4, i] = _chord_ratio(half)
-                chord = length * scratch[4, i]
-                sine, cosine = _sincos(theta + half)
-                state[0, i] = xa + chord * cosine
-                state[1, i] = ya + chord * sine
-                state[2, i] = _wrap_to_pi(theta + dtheta)
+                x1, y1, heading, _ = _arc(xa, ya, theta, length, u * dt, math.nan, 1.0)
+                state[0, i] = x1
+                state[1, i] = y1
+                state[2, i] = _wrap_to_pi(heading)
                 if target_kind == TARGET_BROWNIAN:
                     state[3, i] = xt + target_scale * normals[j, 0, i]
                     state[4, i] = yt + target_scale * normals[j, 1, i]
@@ -403,8 +430,7 @@ def tracking_horizon(rng, block, steps, dt, record_every, speed, max_turn_rate, 
     markov = observe_kind == OBSERVE_MARKOV
     normals = np.empty((block if brownian else 0, 2, n))
     uniforms = np.empty((block if markov else 0, n))
-    scratch = np.empty((5, n))
-    scratch[3, :] = np.nan
+    scratch = np.empty((3, n))
     for k0 in range(0, steps + 1, block):
         k1 = min(k0 + block, steps + 1)
         moves = min(k1, steps) - k0            # steps of the block that advance the state

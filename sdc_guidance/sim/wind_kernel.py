@@ -25,8 +25,8 @@ import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
-from sdc_guidance.sim.tracking_kernel import (_atan2, _chord_ratio, _clip, _hypot,
-                                             _imod, _sincos, _table, _wrap_to_pi_inclusive,
+from sdc_guidance.sim.tracking_kernel import (_arc, _atan2, _clip, _hypot, _imod,
+                                             _sincos, _table, _wrap_to_pi_inclusive,
                                              table_geometry)
 
 # law kinds of the kernel
@@ -143,18 +143,11 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
             abeam = flags[i] or abs(phi) >= 0.5 * math.pi
             gamma = _wrap_to_pi_inclusive(h0 - wd) if w2 else 0.0
             u = _clip(_command(kind, r, phi, gamma, law, geometry, inverse_step, field), 1.0)
-            # _arc: chord / arc length = sin(half) / half
+            # _arc; the laws here are mostly bang-bang (GPP, GPN, the tables' +-1 cells), so
+            # a run's command repeats and so does its chord ratio
             turn = u * turn_step
-            half = 0.5 * turn
-            # a repeated command (saturated, or one table cell) repeats the ratio
-            if turn != runs[5, i]:
-                runs[5, i] = turn
-                runs[6, i] = _chord_ratio(half)
-            chord = length * runs[6, i]
-            sine, cosine = _sincos(h0 + half)
-            x1 = x0 + chord * cosine
-            y1 = y0 + chord * sine
-            h1 = h0 + turn
+            x1, y1, h1, runs[6, i] = _arc(x0, y0, h0, length, turn, runs[5, i], runs[6, i])
+            runs[5, i] = turn
             w1 = wd
             sine1 = cosine1 = 0.0
             if w2:
