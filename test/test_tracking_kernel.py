@@ -182,3 +182,54 @@ def test_more_runs_than_a_tile(tables):
     reference, compiled = _both(law, BrownianTarget(5.0), ExponentialObservation(0.2, 0.3),
                                 n_runs=TILE + 37, duration=10.0, seed=31)
     _assert_equal(reference, compiled)
+
+
+@pytest.mark.parametrize('brownian, markov', [(True, False), (False, True), (True, True)])
+def test_compiled_draws_are_numpys(brownian, markov):
+    """The kernel draws the noise itself with numba's Generator on the caller's generator: the
+    numbers of NumPy's calls in the NumPy path's order (per step the x normals of every run,
+    the y normals, then the uniforms), bit for bit, and the caller's generator left where
+    NumPy's calls leave it."""
+    from sdc_guidance.sim.tracking_kernel import draw_noise
+    n, moves = 300, 7
+    compiled, reference = np.random.default_rng(5), np.random.default_rng(5)
+    normals, uniforms = np.full((moves + 2, 2, n), np.nan), np.full((moves + 2, n), np.nan)
+    draw_noise(compiled, brownian, markov, normals, uniforms, moves)
+    for j in range(moves):
+        if brownian:
+            np.testing.assert_array_equal(normals[j, 0], reference.standard_normal(n))
+            np.testing.assert_array_equal(normals[j, 1], reference.standard_normal(n))
+        if markov:
+            np.testing.assert_array_equal(uniforms[j], reference.random(n))
+    assert compiled.bit_generator.state == reference.bit_generator.state
+    # rows past ``moves`` and the kinds not drawn stay untouched
+    assert np.isnan(normals[moves:]).all() and np.isnan(uniforms[moves:]).all()
+    assert np.isnan(normals).all() != brownian and np.isnan(uniforms).all() != markov
+
+
+def _plain_layout_table() -> PolicyTable:
+    """An (r, phi) table whose phi axis is not periodic: a layout without a kernel of its own
+    (tracking_kernel.SPECIALIZED), run by run_any_layout."""
+    grid = Grid([Axis('r', 10.0, 90.0, 41, unit='m'), Axis('phi', -np.pi, np.pi, 37)])
+    control = np.random.default_rng(8).uniform(-1.0, 1.0, grid.shape)
+    return PolicyTable(grid=grid, control=control, value=np.zeros(grid.shape),
+                       control_set=np.linspace(-1.0, 1.0, 11), problem='tracking',
+                       parameters={'max_turn_rate': 1.0}, solver={})
+
+
+@pytest.mark.parametrize('table, interpolation, n_runs', [
+    ('shipped', 'linear', 'tile + 37'), ('random_3d', 'linear', 'tile + 37'),
+    ('plain_layout', 'linear', 50), ('plain_layout', 'linear', 'tile + 37')])
+def test_specialized_and_generic_layouts(tables, table, interpolation, n_runs):
+    """The specialized kernels (the table layout a compile-time constant) and the generic one
+    equal the NumPy path, with one tile of runs and with more (the noise of a block is drawn
+    for every run before the tiles run)."""
+    from sdc_guidance.sim import tracking_kernel
+    grid_table = _plain_layout_table() if table == 'plain_layout' else tables[table]
+    law = TrackingLaw(grid_table, interpolation)
+    layout = tracking_kernel.table_layout(grid_table.grid, tracking_kernel.LINEAR)
+    assert (layout in tracking_kernel.SPECIALIZED) == (table != 'plain_layout')
+    n = tracking_kernel.TILE + 37 if n_runs == 'tile + 37' else n_runs
+    reference, compiled = _both(law, BrownianTarget(5.0), None, n_runs=n, duration=8.0,
+                                seed=41)
+    _assert_equal(reference, compiled)

@@ -198,19 +198,27 @@ def _corner(i, c, n, periodic):
 
 
 @jit_inline
-def _table(r, phi, tau, geometry, field, method):
+def _table(r, phi, tau, geometry, field, layout):
     """:func:`sdc_guidance.mca.interpolation.interpolate` at one state (r, phi[, tau]) of a
     table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table.
 
     ``geometry`` is :func:`table_geometry`'s tuple of scalars: arrays passed between compiled
     functions are reference counted at every call, which cost more than the lookup itself.
+    ``layout`` (:func:`table_layout`) is a compile-time constant in the kernels of the common
+    layouts (:data:`SPECIALIZED`): the method, the dimension and the periodic axes are then
+    known to the compiler, which drops the branches of the other layouts and keeps the rest in
+    registers (the 2-D multilinear lookup of the tracking Monte Carlo took ~27 ns per run-step
+    with them, ~12 without).
     """
-    (ndim, l0, h0, n0, p0, c0, l1, h1, n1, p1, c1, l2, h2, n2, p2, c2) = geometry
-    three = ndim == 3
+    (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
+    three = (layout & LAYOUT_3D) != 0
+    p0 = (layout & LAYOUT_PERIODIC[0]) != 0
+    p1 = (layout & LAYOUT_PERIODIC[1]) != 0
+    p2 = (layout & LAYOUT_PERIODIC[2]) != 0
     s0 = _axis_position(r, l0, h0, n0, p0)
     s1 = _axis_position(phi, l1, h1, n1, p1)
     s2 = _axis_position(tau, l2, h2, n2, p2) if three else 0.0
-    if method == NEAREST:
+    if (layout & LAYOUT_LINEAR) == 0:
         flat = _nearest_index(s0, n0, p0) * c0 + _nearest_index(s1, n1, p1) * c1
         if three:
             flat += _nearest_index(s2, n2, p2) * c2
@@ -240,26 +248,40 @@ def _table(r, phi, tau, geometry, field, method):
     return result
 
 
+#: Bits of :func:`table_layout`: multilinear (else nearest), 3-D (else 2-D), periodic axes.
+LAYOUT_LINEAR, LAYOUT_3D, LAYOUT_PERIODIC = 1, 2, (4, 8, 16)
+
+
+def table_layout(grid, method):
+    """What the kernels compile a table lookup for, as one int: ``method`` NEAREST or LINEAR,
+    the dimension (2 or 3) and which axes of ``grid`` are periodic (:data:`LAYOUT_LINEAR`,
+    :data:`LAYOUT_3D`, :data:`LAYOUT_PERIODIC`).  Each layout is a kernel of its own."""
+    layout = (LAYOUT_LINEAR if method == LINEAR else 0) | (LAYOUT_3D if grid.ndim == 3 else 0)
+    for k, axis in enumerate(grid.axes):
+        if axis.periodic:
+            layout |= LAYOUT_PERIODIC[k]
+    return layout
+
+
 def table_geometry(grid):
-    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`_table` reads: ndim, then per
-    axis lower bound, step, size, periodic and C stride (a dummy third axis for 2-D)."""
+    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`_table` reads: per axis lower
+    bound, step, size and C stride (a dummy third axis for 2-D)."""
     axes = list(grid.axes)
     sizes = [a.n for a in axes]
     strides = [int(np.prod(sizes[k + 1:])) for k in range(len(axes))]
-    values = [len(axes)]
+    values = []
     for k in range(3):
         if k < len(axes):
             a = axes[k]
-            values += [float(a.lower), float(a.spacing), int(a.n), bool(a.periodic),
-                       int(strides[k])]
+            values += [float(a.lower), float(a.spacing), int(a.n), int(strides[k])]
         else:
-            values += [0.0, 1.0, 1, False, 0]
+            values += [0.0, 1.0, 1, 0]
     return tuple(values)
 
 
-@jit
+@jit_inline
 def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
-                   state, seen, law, geometry, field, method,
+                   state, seen, law, geometry, field, layout,
                    target_kind, target_scale, normals, shared_step,
                    observe_kind, probabilities, uniforms, shared_seen, records, seen_record,
                    scratch):
@@ -276,9 +298,10 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
     law : ndarray (4,)
         r_min, r_max (m), the law's turn-rate bound (rad/s), the fallback saturation band
         (rad).
-    geometry, field, method
+    geometry, field, layout
         The table: :func:`table_geometry` of its grid ((r, phi) or (r, phi, tau)), the
-        flattened control, NEAREST or LINEAR.
+        flattened control, :func:`table_layout` (a compile-time constant: one kernel per
+        layout).
     normals : ndarray (k1 - k0, 2, n_runs)
         TARGET_BROWNIAN: the standard normals of the target's x and y steps.
     shared_step : ndarray (k1 - k0, 2)
@@ -322,7 +345,7 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
             # successive runs
             for i in range(lo, hi):
                 scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
-                                       field, method)
+                                       field, layout)
             for i in range(lo, hi):
                 xa = state[0, i]
                 ya = state[1, i]
@@ -403,15 +426,19 @@ def draw_noise(rng, brownian, markov, normals, uniforms, moves):
                 uniforms[j, i] = rng.random()
 
 
-@jit
-def tracking_horizon(rng, block, steps, dt, record_every, speed, max_turn_rate, state, seen,
-                     law, geometry, field, method, target_kind, target_scale, shared_step,
-                     observe_kind, probabilities, shared_seen, records, seen_record):
+@jit_inline
+def tracking_horizon(layout, arguments):
     """Every step 0 .. ``steps`` of every run, in place: the noise of ``block`` steps at a time
     drawn from ``rng`` (:func:`draw_noise`), then :func:`tracking_block` over them.
 
     Parameters
     ----------
+    layout : int
+        The table's :func:`table_layout` (a constant in the kernels of :data:`SPECIALIZED`).
+    arguments : tuple
+        (rng, block, steps, dt, record_every, speed, max_turn_rate, state, seen, law, geometry,
+        field, target_kind, target_scale, shared_step, observe_kind, probabilities,
+        shared_seen, records, seen_record), as below.
     rng : numpy.random.Generator
         The run's generator, drawn from in the NumPy path's order.
     block : int
@@ -425,6 +452,9 @@ def tracking_horizon(rng, block, steps, dt, record_every, speed, max_turn_rate, 
 
     The other parameters are :func:`tracking_block`'s.
     """
+    (rng, block, steps, dt, record_every, speed, max_turn_rate, state, seen, law, geometry,
+     field, target_kind, target_scale, shared_step, observe_kind, probabilities, shared_seen,
+     records, seen_record) = arguments
     n = state.shape[1]
     brownian = target_kind == TARGET_BROWNIAN
     markov = observe_kind == OBSERVE_MARKOV
@@ -436,16 +466,46 @@ def tracking_horizon(rng, block, steps, dt, record_every, speed, max_turn_rate, 
         moves = min(k1, steps) - k0            # steps of the block that advance the state
         draw_noise(rng, brownian, markov, normals, uniforms, moves)
         tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate, state, seen,
-                       law, geometry, field, method, target_kind, target_scale, normals,
+                       law, geometry, field, layout, target_kind, target_scale, normals,
                        shared_step[k0:], observe_kind, probabilities, uniforms,
                        shared_seen[k0:], records, seen_record, scratch)
 
 
+@jit
+def run_any_layout(arguments, layout):
+    """:func:`tracking_horizon` for a table of any layout (its branches taken at run time)."""
+    tracking_horizon(layout, arguments)
+
+
+@jit
+def run_linear_2d(arguments, layout):
+    """:func:`tracking_horizon` for :data:`LINEAR_2D` tables (``layout`` is not read)."""
+    tracking_horizon(LINEAR_2D, arguments)
+
+
+@jit
+def run_linear_3d(arguments, layout):
+    """:func:`tracking_horizon` for :data:`LINEAR_3D` tables (``layout`` is not read)."""
+    tracking_horizon(LINEAR_3D, arguments)
+
+
+#: The multilinear layouts of the tracking tables ((r, phi) or (r, phi, tau), phi periodic),
+#: each with a kernel compiled for it (on first use, ~10-20 s each, then cached on disk): with
+#: the layout a constant the tracking Monte Carlo ran 15.5 instead of 12.7 M run-steps/s
+#: (2-D) and 12.4 instead of 11.1 M (3-D) per CPU-second.  Other layouts, nearest-cell
+#: lookups included (cheaper, and each specialization costs a compilation), run
+#: :func:`run_any_layout`.
+LINEAR_2D = LAYOUT_LINEAR | LAYOUT_PERIODIC[1]
+LINEAR_3D = LAYOUT_LINEAR | LAYOUT_3D | LAYOUT_PERIODIC[1]
+SPECIALIZED = {LINEAR_2D: run_linear_2d, LINEAR_3D: run_linear_3d}
+
+
 # ------------------------------------------------------------------------- Python interface
 def _table_args(law):
-    return (table_geometry(law.table.grid),
+    grid = law.table.grid
+    return (table_geometry(grid),
             np.ascontiguousarray(law.table.control, dtype=np.float64).ravel(),
-            NEAREST if law.interpolation == 'nearest' else LINEAR)
+            table_layout(grid, NEAREST if law.interpolation == 'nearest' else LINEAR))
 
 
 def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
@@ -485,11 +545,12 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
         one = np.ones(1, dtype=bool)
         for k in range(steps):
             shared_seen[k] = observation.step(one, k * dt, dt, rng)[0]
-    tracking_horizon(rng, max(1, NOISE_BYTES // (24 * max(n, 1))), steps, float(dt),
-                     int(record_every), float(speed), float(max_turn_rate), state, seen,
-                     law_args, *table, target_kind, float(scale), shared_step,
-                     MARKOV_OR_SHARED[markov], probabilities, shared_seen, records,
-                     seen_record)
+    geometry, field, layout = table
+    arguments = (rng, max(1, NOISE_BYTES // (24 * max(n, 1))), steps, float(dt),
+                 int(record_every), float(speed), float(max_turn_rate), state, seen, law_args,
+                 geometry, field, target_kind, float(scale), shared_step,
+                 MARKOV_OR_SHARED[markov], probabilities, shared_seen, records, seen_record)
+    SPECIALIZED.get(layout, run_any_layout)(arguments, layout)
     return records, seen_record
 
 

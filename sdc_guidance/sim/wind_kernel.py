@@ -25,9 +25,10 @@ import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
-from sdc_guidance.sim.tracking_kernel import (_arc, _atan2, _clip, _hypot, _imod,
-                                             _sincos, _table, _wrap_to_pi_inclusive,
-                                             table_geometry)
+from sdc_guidance.sim.tracking_kernel import (LAYOUT_3D, LINEAR, NEAREST, _arc, _atan2, _clip,
+                                             _hypot, _imod, _sincos, _table,
+                                             _wrap_to_pi_inclusive, table_geometry,
+                                             table_layout)
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
@@ -53,41 +54,43 @@ def _gpn(phi, gamma, speed, wind_speed):
 
 
 @jit_inline
-def _nearest(r, phi, gamma, geometry, inverse_step, field):
+def _nearest(r, phi, gamma, geometry, inverse_step, field, three):
     """``TableWindLaw._nearest``: r clamped to the solved rings, angles wrapped."""
-    (ndim, l0, h0, n0, p0, c0, l1, h1, n1, p1, c1, l2, h2, n2, p2, c2) = geometry
+    (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
     v0, v1, v2 = inverse_step
     flat = min(max(np.int64(np.rint((r - l0) * v0)), 1), n0 - 1) * c0
     flat += _imod(np.int64(np.rint((phi - l1) * v1)), n1) * c1
-    if ndim == 3:
+    if three:
         flat += _imod(np.int64(np.rint((gamma - l2) * v2)), n2) * c2
     return field[flat]
 
 
 @jit_inline
-def _command(kind, r, phi, gamma, law, geometry, inverse_step, field):
+def _command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field):
     """u of the law at one state; ``law`` = (r_first, r_max, target_radius, speed,
     wind_speed) of a table law (speed and wind_speed also for GPN); ``geometry`` and
-    ``inverse_step`` are scalar tuples (see :func:`table_geometry`)."""
+    ``inverse_step`` are scalar tuples (see :func:`table_geometry`), ``layout``
+    :func:`~sdc_guidance.sim.tracking_kernel.table_layout`'s."""
     r_first, r_max, target_radius, speed, wind_speed = law
+    three = (layout & LAYOUT_3D) != 0
     if kind == GPP:
         return _gpp(phi)
     if kind == GPN:
         return _gpn(phi, gamma, speed, wind_speed)
     if kind == TABLE_NEAREST:
-        u = _nearest(r, phi, gamma, geometry, inverse_step, field)
+        u = _nearest(r, phi, gamma, geometry, inverse_step, field, three)
     else:
-        u = _table(min(max(r, r_first), r_max), phi, gamma, geometry, field, 1)
+        u = _table(min(max(r, r_first), r_max), phi, gamma, geometry, field, layout)
     if r > r_max:
-        u = _gpn(phi, gamma, speed, wind_speed) if geometry[0] == 3 else _gpp(phi)
+        u = _gpn(phi, gamma, speed, wind_speed) if three else _gpp(phi)
     if r <= target_radius:
         return 0.0
     return u
 
 
 @jit
-def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, field, runs, flags,
-               ids, columns, normals, uniforms, hitting_time, first_pass, rec_x, rec_y):
+def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_step, field, runs,
+               flags, ids, columns, normals, uniforms, hitting_time, first_pass, rec_x, rec_y):
     """Advance the first ``m`` (flying) runs over steps k0 .. k1 - 1, in place; returns the
     runs still flying and the vehicle-steps done.
 
@@ -95,10 +98,11 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
     ----------
     w2, bridge : bool
         Wind model W2 (else W1); Brownian-bridge hit test (W1).
-    kind, law, geometry, inverse_step, field
+    kind, law, geometry, layout, inverse_step, field
         The law (TABLE_NEAREST, TABLE_LINEAR, GPP, GPN) and, for a table, its parameters,
-        grid (:func:`~sdc_guidance.sim.tracking_kernel.table_geometry`), inverse steps and
-        flattened control, as :func:`_law_args` makes them.
+        grid (:func:`~sdc_guidance.sim.tracking_kernel.table_geometry` and
+        :func:`~sdc_guidance.sim.tracking_kernel.table_layout`), inverse steps and flattened
+        control, as :func:`_law_args` makes them.
     p : ndarray (10,)
         time_step, v dt, turn rate x dt, delta, reach, W1 gust scale, W2 direction-noise scale,
         half the W2 wind displacement, the bridge scale 2 / (sigma_W^2 dt), unused.
@@ -142,7 +146,8 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
             phi = _wrap_to_pi_inclusive(h0 - _atan2(y0, x0) + math.pi)
             abeam = flags[i] or abs(phi) >= 0.5 * math.pi
             gamma = _wrap_to_pi_inclusive(h0 - wd) if w2 else 0.0
-            u = _clip(_command(kind, r, phi, gamma, law, geometry, inverse_step, field), 1.0)
+            u = _clip(_command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field),
+                      1.0)
             # _arc; the laws here are mostly bang-bang (GPP, GPN, the tables' +-1 cells), so
             # a run's command repeats and so does its chord ratio
             turn = u * turn_step
@@ -205,8 +210,8 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step, fiel
 
 
 @jit
-def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry, inverse_step,
-                 field, runs, flags, ids, hitting_time, first_pass, rec_x, rec_y):
+def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry, layout,
+                 inverse_step, field, runs, flags, ids, hitting_time, first_pass, rec_x, rec_y):
     """Fly the first ``m`` runs over steps 0 .. ``steps`` - 1, in place: the noise of
     ``noise_block`` steps at a time drawn from ``rng`` in the NumPy path's order (the block's
     normals of the runs flying at its start, then its bridge uniforms), then
@@ -243,8 +248,8 @@ def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry,
             for j in range(k1 - k0):
                 for i in range(m):
                     uniforms[j, i] = rng.random()
-        m, done = wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, inverse_step,
-                             field, runs, flags, ids, columns, normals, uniforms,
+        m, done = wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout,
+                             inverse_step, field, runs, flags, ids, columns, normals, uniforms,
                              hitting_time, first_pass, rec_x, rec_y)
         vehicle_steps += done
     return m, vehicle_steps
@@ -252,8 +257,8 @@ def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry,
 
 # ------------------------------------------------------------------------- Python interface
 def _law_args(law):
-    """(kind, law parameters, geometry, inverse steps, control) of a supported law, in the
-    argument types the kernel is compiled for."""
+    """(kind, law parameters, geometry, layout, inverse steps, control) of a supported law, in
+    the argument types the kernel is compiled for."""
     from sdc_guidance.mca.grid import Axis, Grid
     from sdc_guidance.policy.wind_law import AnalyticWindLaw
     if isinstance(law, AnalyticWindLaw):
@@ -261,15 +266,18 @@ def _law_args(law):
         dummy = Grid([Axis('r', 0.0, 1.0, 3), Axis.periodic_angle('phi', 4),
                       Axis.periodic_angle('gamma', 4)])
         return (kind, (0.0, 0.0, 0.0, float(law.speed), float(law.wind_speed)),
-                table_geometry(dummy), (1.0, 1.0, 1.0), np.zeros(1))
+                table_geometry(dummy), 0, (1.0, 1.0, 1.0), np.zeros(1))
     params = (float(law.r_first), float(law.r_max), float(law.target_radius),
               float(law.speed), float(law.wind_speed))
     inverse = tuple(float(v) for v in law._inverse_step) + (1.0,) * (3 - law.ndim)
+    grid = law.table.grid
     if law.interpolation == 'nearest':
         kind, field = TABLE_NEAREST, np.ascontiguousarray(law._flat_control, dtype=np.float64)
+        layout = table_layout(grid, NEAREST)
     else:
         kind, field = TABLE_LINEAR, np.ascontiguousarray(law._control, dtype=np.float64).ravel()
-    return kind, params, table_geometry(law.table.grid), inverse, field
+        layout = table_layout(grid, LINEAR)
+    return kind, params, table_geometry(grid), layout, inverse, field
 
 
 def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, step_args,
@@ -278,7 +286,7 @@ def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, s
     ``hitting_time``, ``first_pass``, ``rec_x``, ``rec_y``; returns the vehicle-steps done.
     ``rng`` is drawn from exactly as the NumPy loop of :func:`simulate_wind` draws, a block of
     ``noise_block`` steps at a time."""
-    kind, law_params, geometry, inverse, field = _law_args(law)
+    kind, law_params, geometry, layout, inverse, field = _law_args(law)
     m = ids.size
     runs = np.empty((9, m))
     runs[0], runs[1], runs[2] = x, y, heading
@@ -290,8 +298,8 @@ def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, s
     slots = np.array(ids, dtype=np.int64)
     m, vehicle_steps = wind_horizon(rng, int(noise_block), int(steps), m, w2, bridge,
                                     np.asarray(step_args, dtype=np.float64), kind, law_params,
-                                    geometry, inverse, field, runs, flags, slots, hitting_time,
-                                    first_pass, rec_x, rec_y)
+                                    geometry, layout, inverse, field, runs, flags, slots,
+                                    hitting_time, first_pass, rec_x, rec_y)
     n_rec = rec_x.shape[1]
     if n_rec and m:
         shown = slots[:m] < n_rec
