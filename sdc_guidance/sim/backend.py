@@ -6,8 +6,9 @@ closed loop (:data:`BACKENDS`):
 
 * ``'compiled'``: one numba kernel advances every run (:mod:`sdc_guidance.sim.tracking_kernel`,
   :mod:`sdc_guidance.sim.wind_kernel`), the policy-table lookup inside.  The random numbers
-  are still drawn by NumPy, in the NumPy path's order, and handed to the kernel, a block of
-  steps at a time, so both paths consume the same stream; both take arctan2, sin, cos and hypot
+  are drawn from the caller's NumPy generator, in the NumPy path's order, by the kernel
+  itself (numba's ``np.random.Generator`` runs NumPy's algorithms on the same bit generator:
+  the same numbers), so both paths consume the same stream; both take arctan2, sin, cos and hypot
   from :mod:`sdc_guidance.sim.elementary`, so they agree bit for bit (the tests bound every
   difference by 1e-12, and check bit equality over a 200-s tracking horizon);
 * ``'numpy'``: the vectorised reference, one NumPy call per operation and step.

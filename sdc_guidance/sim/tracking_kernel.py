@@ -13,10 +13,11 @@ cos from :mod:`sdc_guidance.sim.elementary`, as the NumPy path does: built from 
 operations, they give the same bits in both, where NumPy's own arctan2 and libm's differ in
 the last bit on some CPUs.
 
-The random numbers are not drawn here: :func:`simulate` draws them with the caller's NumPy
-generator in the order the NumPy path does (per step: the target's two normals, then the
-observation's uniforms), for a block of steps at a time, so both paths consume the same
-stream; a block's noise is drawn in one NumPy call when only one kind of draw is made per step.
+The kernel draws the random numbers itself from the caller's NumPy generator
+(:func:`draw_noise`: numba's ``np.random.Generator`` methods, NumPy's algorithms on the same
+bit generator), a block of steps at a time and in the order the NumPy path draws them (per
+step: the target's two normals, then the observation's uniforms), so both paths consume the
+same stream.  One call (:data:`SPECIALIZED`, :func:`run_any_layout`) runs the whole horizon.
 """
 from __future__ import annotations
 
@@ -101,31 +102,16 @@ def _arc(x, y, heading, length, turn, last_turn, last_ratio):
 
 @jit_inline
 def _mod(a, b):
-    """np.mod(a, b) for b > 0, bit for bit, without libm's fmod (a slow call, and taken by
-    every wrap of a heading more than one turn away).  fmod(|a|, b) is exact; here it is
-    |a| minus b 2^k for decreasing k, each subtraction exact (Sterbenz: |a| is then within
-    [b 2^k, b 2^(k+1))); np.mod then adds b to a negative remainder, rounded once."""
+    """np.mod(a, b) for b > 0, bit for bit: fmod is exact, so on [-b, b) it is a or a + b,
+    without the slow fmod call (numba's float % has np.mod's semantics for the rest).  Each
+    further case inlined here (e.g. [b, 2 b), an exact a - b) cost ~3 s of compile time per
+    kernel, an exact reduction loop ~8 s (tried and dropped: their speed gain was not measured
+    apart from the other changes, the compile time was)."""
     if 0.0 <= a < b:
         return a + 0.0                 # -0.0 -> +0.0, as np.mod
-    if b <= a < b + b:
-        return a - b
     if -b <= a < 0.0:
         return a + b
-    if -(b + b) <= a < -b:
-        return (a + b) + b
-    if not math.isfinite(a):
-        return a % b
-    x = abs(a)
-    y = b
-    while y + y <= x:
-        y = y + y
-    while y >= b:
-        if x >= y:
-            x = x - y
-        y = 0.5 * y
-    if a < 0.0 and x != 0.0:
-        return b - x
-    return x
+    return a % b
 
 
 @jit_inline

@@ -8,7 +8,9 @@ hit tests, and the removal of the runs that hit.  Every formula is the NumPy pat
 for operation and in the same order; arctan2, hypot, sin and cos are
 :mod:`sdc_guidance.sim.elementary`'s in both paths, so they round alike.
 
-The random numbers are drawn by NumPy, in the NumPy path's order, one block of steps at a time
+The random numbers are drawn from the caller's NumPy generator by the kernel itself
+(:func:`wind_horizon`, numba's ``np.random.Generator``: NumPy's numbers bit for bit), in the
+NumPy path's order, one block of steps at a time
 (:data:`~sdc_guidance.sim.wind_run.NOISE_BLOCK`: each run flying at the start of a block gets a
 column of normals, and of bridge uniforms, for every step of the block).  Two functions remain
 where NumPy and libm may round differently in the last bit: ``exp`` of the bridge probability

@@ -22,8 +22,9 @@ the runs still flying, in run order, get the normals of every step of the block 
 block's x then y gusts, shape (block, 2, runs); W2: (block, 1, runs)) and, for W1 with the
 bridge, one uniform per run and step (block, runs) drawn after them; a run that hits within
 the block leaves its later draws unused.  How many numbers are drawn thus does not depend on
-the state within a block, so the compiled kernel gets a block's noise in two NumPy calls and
-runs the block's steps without returning to Python.
+the state within a block, so the compiled kernel draws a block's noise at its start (the same
+numbers from the same generator, numba's Generator running NumPy's algorithms) and runs every
+block without returning to Python.
 
 First pass (dissertation Fig. 5.11): a hit counts as first-pass if it happens before the target is
 first abeam, |phi| >= pi / 2; after that the vehicle has flown past and must come round again.
@@ -41,7 +42,7 @@ from sdc_guidance.sim.backend import resolve
 from sdc_guidance.sim.elementary import arctan2, chord_ratio, hypot, sincos
 
 #: Steps per noise block (see the module docstring): a few % of the draws are left unused by
-#: runs that hit within a block, and the kernel returns to Python once per block.
+#: runs that hit within a block.
 NOISE_BLOCK = 64
 
 
