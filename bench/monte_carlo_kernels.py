@@ -14,7 +14,7 @@ Every case at 200 and at 2000 runs:
 
 Each case runs both backends on the same seed, checks that they agree (the largest difference
 is printed), and prints both figures and their ratio.  Wall time is the best of ``--repeat``
-runs (the NumPy path once at 2000 runs: it takes seconds); the CPU time of the process is
+(5) runs (the NumPy path once at 2000 runs: it takes seconds); the CPU time of the process is
 printed beside it, since the machine may be shared (its load average is printed too).  The
 kernels are compiled (or loaded from numba's disk cache) before timing; that time is printed
 separately.  Fails if a compiled figure at 200 runs is below ``--min-rate`` (10 M/s).
@@ -49,7 +49,9 @@ from sdc_guidance.sim.wind_run import simulate_wind
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeat', type=int, default=3, help='timed runs per case (best kept)')
+    # a compiled 200-run case takes ~60 ms: on a shared machine 3 runs were not enough for one
+    # without another process on the other core
+    parser.add_argument('--repeat', type=int, default=5, help='timed runs per case (best kept)')
     parser.add_argument('--min-rate', type=float, default=10e6,
                         help='least compiled run-steps/s at 200 runs')
     parser.add_argument('--json', metavar='PATH')
