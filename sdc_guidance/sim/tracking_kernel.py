@@ -13,10 +13,11 @@ cos from :mod:`sdc_guidance.sim.elementary`, as the NumPy path does: built from 
 operations, they give the same bits in both, where NumPy's own arctan2 and libm's differ in
 the last bit on some CPUs.
 
-The random numbers are not drawn here: :func:`simulate` draws them with the caller's NumPy
-generator in the order the NumPy path does (per step: the target's two normals, then the
-observation's uniforms), for a block of steps at a time, so both paths consume the same
-stream; a block's noise is drawn in one NumPy call when only one kind of draw is made per step.
+The kernel draws the random numbers itself from the caller's NumPy generator
+(:func:`draw_noise`: numba's ``np.random.Generator`` methods, NumPy's algorithms on the same
+bit generator), a block of steps at a time and in the order the NumPy path draws them (per
+step: the target's two normals, then the observation's uniforms), so both paths consume the
+same stream.  One call (:data:`SPECIALIZED`, :func:`run_any_layout`) runs the whole horizon.
 """
 from __future__ import annotations
 
@@ -82,11 +83,32 @@ def _chord_ratio(half):
 
 
 @jit_inline
+def _arc(x, y, heading, length, turn, last_turn, last_ratio):
+    """The exact constant-turn-rate step of :func:`sdc_guidance.sim.vehicle.step_dubins`:
+    the chord v dt sin(half) / half at the mid-step heading, half = turn / 2.  Returns the new
+    x, y, the unwrapped heading + turn and the chord ratio sin(half) / half.
+
+    ``last_ratio`` is taken as the ratio when ``turn == last_turn`` (a run repeating its
+    command, as a saturated or nearest-cell law does): the same bits without the series.
+    ``last_turn`` NaN always computes it, which is faster where commands rarely repeat
+    (a multilinear table: the branch mispredicts more than the series costs).
+    """
+    half = 0.5 * turn
+    ratio = last_ratio if turn == last_turn else _chord_ratio(half)
+    chord = length * ratio
+    sine, cosine = _sincos(heading + half)
+    return x + chord * cosine, y + chord * sine, heading + turn, ratio
+
+
+@jit_inline
 def _mod(a, b):
     """np.mod(a, b) for b > 0, bit for bit: fmod is exact, so on [-b, b) it is a or a + b,
-    without the slow fmod call (numba's float % has np.mod's semantics for the rest)."""
+    without the slow fmod call (numba's float % has np.mod's semantics for the rest).  Each
+    further case inlined here (e.g. [b, 2 b), an exact a - b) cost ~3 s of compile time per
+    kernel, an exact reduction loop ~8 s (tried and dropped: their speed gain was not measured
+    apart from the other changes, the compile time was)."""
     if 0.0 <= a < b:
-        return a
+        return a + 0.0                 # -0.0 -> +0.0, as np.mod
     if -b <= a < 0.0:
         return a + b
     return a % b
@@ -162,19 +184,27 @@ def _corner(i, c, n, periodic):
 
 
 @jit_inline
-def _table(r, phi, tau, geometry, field, method):
+def _table(r, phi, tau, geometry, field, layout):
     """:func:`sdc_guidance.mca.interpolation.interpolate` at one state (r, phi[, tau]) of a
     table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table.
 
     ``geometry`` is :func:`table_geometry`'s tuple of scalars: arrays passed between compiled
     functions are reference counted at every call, which cost more than the lookup itself.
+    ``layout`` (:func:`table_layout`) is a compile-time constant in the kernels of the common
+    layouts (:data:`SPECIALIZED`): the method, the dimension and the periodic axes are then
+    known to the compiler, which drops the branches of the other layouts and keeps the rest in
+    registers (the 2-D multilinear lookup of the tracking Monte Carlo took ~27 ns per run-step
+    with them, ~12 without).
     """
-    (ndim, l0, h0, n0, p0, c0, l1, h1, n1, p1, c1, l2, h2, n2, p2, c2) = geometry
-    three = ndim == 3
+    (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
+    three = (layout & LAYOUT_3D) != 0
+    p0 = (layout & LAYOUT_PERIODIC[0]) != 0
+    p1 = (layout & LAYOUT_PERIODIC[1]) != 0
+    p2 = (layout & LAYOUT_PERIODIC[2]) != 0
     s0 = _axis_position(r, l0, h0, n0, p0)
     s1 = _axis_position(phi, l1, h1, n1, p1)
     s2 = _axis_position(tau, l2, h2, n2, p2) if three else 0.0
-    if method == NEAREST:
+    if (layout & LAYOUT_LINEAR) == 0:
         flat = _nearest_index(s0, n0, p0) * c0 + _nearest_index(s1, n1, p1) * c1
         if three:
             flat += _nearest_index(s2, n2, p2) * c2
@@ -204,26 +234,40 @@ def _table(r, phi, tau, geometry, field, method):
     return result
 
 
+#: Bits of :func:`table_layout`: multilinear (else nearest), 3-D (else 2-D), periodic axes.
+LAYOUT_LINEAR, LAYOUT_3D, LAYOUT_PERIODIC = 1, 2, (4, 8, 16)
+
+
+def table_layout(grid, method):
+    """What the kernels compile a table lookup for, as one int: ``method`` NEAREST or LINEAR,
+    the dimension (2 or 3) and which axes of ``grid`` are periodic (:data:`LAYOUT_LINEAR`,
+    :data:`LAYOUT_3D`, :data:`LAYOUT_PERIODIC`).  Each layout is a kernel of its own."""
+    layout = (LAYOUT_LINEAR if method == LINEAR else 0) | (LAYOUT_3D if grid.ndim == 3 else 0)
+    for k, axis in enumerate(grid.axes):
+        if axis.periodic:
+            layout |= LAYOUT_PERIODIC[k]
+    return layout
+
+
 def table_geometry(grid):
-    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`_table` reads: ndim, then per
-    axis lower bound, step, size, periodic and C stride (a dummy third axis for 2-D)."""
+    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`_table` reads: per axis lower
+    bound, step, size and C stride (a dummy third axis for 2-D)."""
     axes = list(grid.axes)
     sizes = [a.n for a in axes]
     strides = [int(np.prod(sizes[k + 1:])) for k in range(len(axes))]
-    values = [len(axes)]
+    values = []
     for k in range(3):
         if k < len(axes):
             a = axes[k]
-            values += [float(a.lower), float(a.spacing), int(a.n), bool(a.periodic),
-                       int(strides[k])]
+            values += [float(a.lower), float(a.spacing), int(a.n), int(strides[k])]
         else:
-            values += [0.0, 1.0, 1, False, 0]
+            values += [0.0, 1.0, 1, 0]
     return tuple(values)
 
 
-@jit
+@jit_inline
 def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
-                   state, seen, law, geometry, field, method,
+                   state, seen, law, geometry, field, layout,
                    target_kind, target_scale, normals, shared_step,
                    observe_kind, probabilities, uniforms, shared_seen, records, seen_record,
                    scratch):
@@ -240,9 +284,10 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
     law : ndarray (4,)
         r_min, r_max (m), the law's turn-rate bound (rad/s), the fallback saturation band
         (rad).
-    geometry, field, method
+    geometry, field, layout
         The table: :func:`table_geometry` of its grid ((r, phi) or (r, phi, tau)), the
-        flattened control, NEAREST or LINEAR.
+        flattened control, :func:`table_layout` (a compile-time constant: one kernel per
+        layout).
     normals : ndarray (k1 - k0, 2, n_runs)
         TARGET_BROWNIAN: the standard normals of the target's x and y steps.
     shared_step : ndarray (k1 - k0, 2)
@@ -255,9 +300,8 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
         OBSERVE_SHARED: whether the target is seen after each step.
     records, seen_record : ndarray (8, n_samples, n_runs), (n_samples, n_runs)
         Filled at the recorded steps (rows as :data:`RECORDED`).
-    scratch : ndarray (5, n_runs)
-        Rows 0-2: r, phi and the command of the current step; rows 3, 4 hold each run's last
-        command and its chord ratio (NaN: none yet) across steps and blocks.
+    scratch : ndarray (3, n_runs)
+        r, phi and the command of the current step.
     """
     n_runs = state.shape[1]
     r_min, r_max, law_bound, band = law[0], law[1], law[2], law[3]
@@ -287,7 +331,7 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
             # successive runs
             for i in range(lo, hi):
                 scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
-                                       field, method)
+                                       field, layout)
             for i in range(lo, hi):
                 xa = state[0, i]
                 ya = state[1, i]
@@ -316,18 +360,10 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     seen_record[row, i] = s
                 if k == steps:
                     continue
-                # step_dubins: chord = v dt sin(dtheta / 2) / (dtheta / 2); the ratio of a
-                # repeated command (saturated, or one table cell) is not recomputed
-                dtheta = u * dt
-                half = 0.5 * dtheta
-                if u != scratch[3, i]:
-                    scratch[3, i] = u
-                    scratch[4, i] = _chord_ratio(half)
-                chord = length * scratch[4, i]
-                sine, cosine = _sincos(theta + half)
-                state[0, i] = xa + chord * cosine
-                state[1, i] = ya + chord * sine
-                state[2, i] = _wrap_to_pi(theta + dtheta)
+                x1, y1, heading, _ = _arc(xa, ya, theta, length, u * dt, math.nan, 1.0)
+                state[0, i] = x1
+                state[1, i] = y1
+                state[2, i] = _wrap_to_pi(heading)
                 if target_kind == TARGET_BROWNIAN:
                     state[3, i] = xt + target_scale * normals[j, 0, i]
                     state[4, i] = yt + target_scale * normals[j, 1, i]
@@ -341,37 +377,121 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     seen[i] = shared_seen[j]
 
 
-@jit
-def draw_target_and_switch(rng, normals, uniforms):
-    """The noise of a block of steps with a Brownian target and exponential observation, in
-    the NumPy path's order: per step the target's x normals of every run, its y normals, then
-    the switch's uniforms (``BrownianTarget.step``, then ``ExponentialObservation.step``).
+@jit_inline
+def draw_noise(rng, brownian, markov, normals, uniforms, moves):
+    """The noise of ``moves`` steps in the NumPy path's order: per step the target's x normals
+    of every run, its y normals (``BrownianTarget.step``), then the switch's uniforms
+    (``ExponentialObservation.step``); each kind only where the target or the observation
+    draws it.
 
-    numba's ``np.random.Generator`` methods draw NumPy's numbers from the caller's generator
-    (the same algorithms on the same bit generator, bit for bit; the kernel tests compare
-    both paths), and here without two Python calls per step.
+    numba's ``np.random.Generator`` methods run NumPy's algorithms (the ziggurat of
+    ``standard_normal``, the 53-bit ``random``) on the caller's bit generator: the same numbers
+    bit for bit, and the caller's generator advances as NumPy's calls would advance it
+    (``test/test_tracking_kernel.py`` checks both).  They are also about 3x faster than
+    NumPy's array methods (3.6 against 10.8 ns per normal here), which call the bit generator
+    through a function pointer per number.
 
     Parameters
     ----------
     rng : numpy.random.Generator
-    normals : ndarray (block, 2, n_runs)
-        Filled with standard normals.
-    uniforms : ndarray (block, n_runs)
-        Filled with uniforms on [0, 1).
+    brownian, markov : bool
+        Whether the target draws normals, and the observation uniforms.
+    normals : ndarray (>= moves, 2, n_runs)
+        Rows 0 .. moves - 1 filled with standard normals (if ``brownian``).
+    uniforms : ndarray (>= moves, n_runs)
+        Rows 0 .. moves - 1 filled with uniforms on [0, 1) (if ``markov``).
     """
-    for j in range(normals.shape[0]):
-        for axis in range(2):
-            for i in range(normals.shape[2]):
-                normals[j, axis, i] = rng.standard_normal()
-        for i in range(uniforms.shape[1]):
-            uniforms[j, i] = rng.random()
+    n_runs = normals.shape[2]
+    for j in range(moves):
+        if brownian:
+            for axis in range(2):
+                for i in range(n_runs):
+                    normals[j, axis, i] = rng.standard_normal()
+        if markov:
+            for i in range(n_runs):
+                uniforms[j, i] = rng.random()
+
+
+@jit_inline
+def tracking_horizon(layout, arguments):
+    """Every step 0 .. ``steps`` of every run, in place: the noise of ``block`` steps at a time
+    drawn from ``rng`` (:func:`draw_noise`), then :func:`tracking_block` over them.
+
+    Parameters
+    ----------
+    layout : int
+        The table's :func:`table_layout` (a constant in the kernels of :data:`SPECIALIZED`).
+    arguments : tuple
+        (rng, block, steps, dt, record_every, speed, max_turn_rate, state, seen, law, geometry,
+        field, target_kind, target_scale, shared_step, observe_kind, probabilities,
+        shared_seen, records, seen_record), as below.
+    rng : numpy.random.Generator
+        The run's generator, drawn from in the NumPy path's order.
+    block : int
+        Steps per noise block.  The order of the draws does not depend on it (the draws of a
+        step are made before those of the next); it sets the size of the noise buffers,
+        ``block`` x 3 x n_runs doubles, which stay in the caches.
+    shared_step : ndarray (steps, 2)
+        TARGET_SHARED: the target displacement of every step (m); else unused.
+    shared_seen : ndarray of bool (steps,)
+        OBSERVE_SHARED: whether the target is seen after every step.
+
+    The other parameters are :func:`tracking_block`'s.
+    """
+    (rng, block, steps, dt, record_every, speed, max_turn_rate, state, seen, law, geometry,
+     field, target_kind, target_scale, shared_step, observe_kind, probabilities, shared_seen,
+     records, seen_record) = arguments
+    n = state.shape[1]
+    brownian = target_kind == TARGET_BROWNIAN
+    markov = observe_kind == OBSERVE_MARKOV
+    normals = np.empty((block if brownian else 0, 2, n))
+    uniforms = np.empty((block if markov else 0, n))
+    scratch = np.empty((3, n))
+    for k0 in range(0, steps + 1, block):
+        k1 = min(k0 + block, steps + 1)
+        moves = min(k1, steps) - k0            # steps of the block that advance the state
+        draw_noise(rng, brownian, markov, normals, uniforms, moves)
+        tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate, state, seen,
+                       law, geometry, field, layout, target_kind, target_scale, normals,
+                       shared_step[k0:], observe_kind, probabilities, uniforms,
+                       shared_seen[k0:], records, seen_record, scratch)
+
+
+@jit
+def run_any_layout(arguments, layout):
+    """:func:`tracking_horizon` for a table of any layout (its branches taken at run time)."""
+    tracking_horizon(layout, arguments)
+
+
+@jit
+def run_linear_2d(arguments, layout):
+    """:func:`tracking_horizon` for :data:`LINEAR_2D` tables (``layout`` is not read)."""
+    tracking_horizon(LINEAR_2D, arguments)
+
+
+@jit
+def run_linear_3d(arguments, layout):
+    """:func:`tracking_horizon` for :data:`LINEAR_3D` tables (``layout`` is not read)."""
+    tracking_horizon(LINEAR_3D, arguments)
+
+
+#: The multilinear layouts of the tracking tables ((r, phi) or (r, phi, tau), phi periodic),
+#: each with a kernel compiled for it (on first use, ~10-20 s each, then cached on disk): with
+#: the layout a constant the tracking Monte Carlo ran 15.5 instead of 12.7 M run-steps/s
+#: (2-D) and 12.4 instead of 11.1 M (3-D) per CPU-second.  Other layouts, nearest-cell
+#: lookups included (cheaper, and each specialization costs a compilation), run
+#: :func:`run_any_layout`.
+LINEAR_2D = LAYOUT_LINEAR | LAYOUT_PERIODIC[1]
+LINEAR_3D = LAYOUT_LINEAR | LAYOUT_3D | LAYOUT_PERIODIC[1]
+SPECIALIZED = {LINEAR_2D: run_linear_2d, LINEAR_3D: run_linear_3d}
 
 
 # ------------------------------------------------------------------------- Python interface
 def _table_args(law):
-    return (table_geometry(law.table.grid),
+    grid = law.table.grid
+    return (table_geometry(grid),
             np.ascontiguousarray(law.table.control, dtype=np.float64).ravel(),
-            NEAREST if law.interpolation == 'nearest' else LINEAR)
+            table_layout(grid, NEAREST if law.interpolation == 'nearest' else LINEAR))
 
 
 def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
@@ -394,42 +514,32 @@ def simulate(law, target_model, observation, rng, state, seen, steps, dt, speed,
     probabilities = np.array([-np.expm1(-observation.loss_rate * dt),
                               -np.expm1(-observation.recovery_rate * dt)]) if markov \
         else np.zeros(2)
-    # the noise is drawn a block of steps at a time: a few MB, few NumPy calls
-    block = max(16, (1 << 19) // max(n, 1))
-    empty2, empty3 = np.zeros((0, 2)), np.zeros((0, 2, n))
-    scratch = np.empty((5, n))
-    scratch[3] = np.nan
-    arguments = (steps, float(dt), int(record_every), float(speed), float(max_turn_rate), state,
-                 seen, law_args) + table
-    for k0 in range(0, steps + 1, block):
-        k1 = min(k0 + block, steps + 1)
-        moves = min(k1, steps) - k0            # steps of the block that advance the state
-        normals, shared_step, uniforms = empty3, empty2, np.zeros((0, n))
-        shared_seen = np.ones(max(moves, 0), dtype=bool)
-        if brownian and markov:
-            normals, uniforms = np.empty((moves, 2, n)), np.empty((moves, n))
-            draw_target_and_switch(rng, normals, uniforms)
-        elif brownian:
-            normals = rng.standard_normal((moves, 2, n))
-        elif markov:
-            uniforms = rng.random((moves, n))
-        if target_kind == TARGET_SHARED:
-            # the model's own step from the origin is its displacement (0 + d = d exactly)
-            origin = np.zeros(1)
-            shared_step = np.empty((moves, 2))
-            for j in range(moves):
-                tx, ty = target_model.step(origin, origin, (k0 + j) * dt, dt, rng)
-                shared_step[j] = tx[0], ty[0]
-        if type(observation) is ObservedOnlyAtStart:
-            shared_seen[:] = False
-        elif type(observation) is AlternatingObservation:
-            one = np.ones(1, dtype=bool)
-            for j in range(moves):
-                shared_seen[j] = observation.step(one, (k0 + j) * dt, dt, rng)[0]
-        tracking_block(k0, k1, *arguments, target_kind, float(scale), normals, shared_step,
-                       MARKOV_OR_SHARED[markov], probabilities, uniforms, shared_seen, records,
-                       seen_record, scratch)
+    # the target displacement and the observation of every step where they are the same for
+    # every run and draw nothing: the models' own steps, computed here once
+    shared_step = np.zeros((0, 2))
+    if target_kind == TARGET_SHARED:
+        # the model's own step from the origin is its displacement (0 + d = d exactly)
+        origin = np.zeros(1)
+        shared_step = np.empty((steps, 2))
+        for k in range(steps):
+            tx, ty = target_model.step(origin, origin, k * dt, dt, rng)
+            shared_step[k] = tx[0], ty[0]
+    shared_seen = np.ones(steps, dtype=bool)
+    if type(observation) is ObservedOnlyAtStart:
+        shared_seen[:] = False
+    elif type(observation) is AlternatingObservation:
+        one = np.ones(1, dtype=bool)
+        for k in range(steps):
+            shared_seen[k] = observation.step(one, k * dt, dt, rng)[0]
+    geometry, field, layout = table
+    arguments = (rng, max(1, NOISE_BYTES // (24 * max(n, 1))), steps, float(dt),
+                 int(record_every), float(speed), float(max_turn_rate), state, seen, law_args,
+                 geometry, field, target_kind, float(scale), shared_step,
+                 MARKOV_OR_SHARED[markov], probabilities, shared_seen, records, seen_record)
+    SPECIALIZED.get(layout, run_any_layout)(arguments, layout)
     return records, seen_record
 
 
+#: Bytes of the noise buffers of a block (three doubles per run and step at most).
+NOISE_BYTES = 1 << 16
 MARKOV_OR_SHARED = {True: OBSERVE_MARKOV, False: OBSERVE_SHARED}
