@@ -30,6 +30,7 @@ from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import DEFAULT_FLUSH_INTERVAL_S
 from sdc_guidance.app.cli import main as cli_main
+from ros_helpers import sigkill_participant
 from test_bag import (child_env, make_point, start_recorder, wait_until, write_sample_bag,
                       write_script)
 
@@ -279,8 +280,7 @@ def test_sigkilled_recorder_bag_repaired_holds_what_was_published(tmp_path, ros_
             i += 1
             time.sleep(0.005)
         killed_at = time.time_ns()
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
+        sigkill_participant(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -324,9 +324,12 @@ def test_recorder_snapshot_and_split_parameters(tmp_path, ros_context, stop):
             pub.publish(make_point(i))   # after the snapshot: buffered, never asked for
         assert pub.wait_for_all_acked(Duration(seconds=10))
     finally:
-        proc.send_signal(stop)
         try:
-            returncode = proc.wait(timeout=20)
+            if stop == signal.SIGKILL:
+                returncode = sigkill_participant(proc)
+            else:
+                proc.send_signal(stop)
+                returncode = proc.wait(timeout=20)
         finally:
             if proc.poll() is None:
                 proc.kill()

@@ -17,6 +17,7 @@ from rosbags.highlevel import AnyReader
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.bag.repair import bag_needs_repair
 from sdc_guidance.app.demo import run_demo
+from sdc_guidance.app.fastdds_shm import clean_zombies, locked_by
 from sdc_guidance.app.launcher import RunFailedError, bag_message_counts
 
 STEP_S = 0.05  # RECORDED_RUN_SIMULATOR's step (config/simulator.yaml)
@@ -95,11 +96,14 @@ def test_demo_repairs_the_bag_of_a_killed_recorder_and_fails(tmp_path, capsys):
             if bag_message_counts(str(bag)).get('/odom', 0) >= 40:
                 pid = _recorder_pid(str(bag))
                 if pid is not None:
+                    # its shared-memory files, removed once it has gone (not our child)
+                    held = locked_by(pid)
                     os.kill(pid, signal.SIGKILL)
                     killed = True
         time.sleep(0.05)
     thread.join(timeout=180)
     assert killed, result
+    clean_zombies(only=held, min_age_s=0.0)
     assert isinstance(result.get('error'), RunFailedError), result
     assert 'recorder exited with code -9' in str(result['error'])
     out = capsys.readouterr().out
