@@ -165,7 +165,6 @@ def publisher_qos(qos: QosSpec) -> QoSProfile:
     return profile
 _CLOCK = '/clock'
 _MAX_SPIN_S = 0.1
-_ACK_TIMEOUT_S = 5.0
 
 
 def _stamp_ns(msg: Any) -> Optional[int]:
@@ -622,7 +621,6 @@ class ReplayNode(Node):
         except PlaybackError as exc:
             self.get_logger().error(str(exc))
         self.publish_diagnostics()
-        self._flush()
         for problem in self.player.problems:
             self.get_logger().warning(problem)
         self.get_logger().info(self.shutdown_report())
@@ -635,13 +633,6 @@ class ReplayNode(Node):
             self.get_fully_qualified_name(),
             (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
             'played' if late == 0 else f'{late} lockstep timeouts', dict(self.counts)))
-
-    def _flush(self) -> None:
-        """Let reliable subscribers acknowledge what was sent before the process exits."""
-        for publisher in list(self.publishers_by_source.values()) + [self.clock_pub,
-                                                                     self.diag_pub]:
-            if publisher is not None and publisher.get_subscription_count() > 0:
-                publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
 
     def shutdown_report(self) -> str:
         extra = ', '.join(f'{k}={v}' for k, v in self.counts.items() if k != 'published')

@@ -151,7 +151,9 @@ def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[l
     one instant on different topics (an observation and its odometry, /clock and a sample) can
     reach a subscriber in either order, and a lockstep run would depend on timing; synchronous
     publication sends in call order.  A ``TimeoutError`` from the loop (the peers never
-    matched) is logged and exits 1.
+    matched) is logged and exits 1.  A loop that ran to its end then waits (bounded,
+    :data:`ACK_WAIT_S`) until its reliable subscribers acknowledged every message
+    (:func:`wait_for_acknowledgements`): its writers are destroyed right after.
     """
     os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
 
@@ -161,7 +163,55 @@ def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[l
         except TimeoutError as exc:
             node.get_logger().error(str(exc))
             raise SystemExit(1) from exc
+        if node.context.ok() and not _stop_requested.is_set():
+            if not wait_for_acknowledgements(node, ACK_WAIT_S):
+                node.get_logger().warning(
+                    f'subscribers did not acknowledge every message within {ACK_WAIT_S:g} s')
     return run_node(factory, args, spin)
+
+
+#: Seconds a lockstep source that finished its run waits at most for its reliable subscribers
+#: (a recorder) to acknowledge what it sent, before its writers are destroyed.  A sample lost
+#: in transit is repaired only after the writer's next heartbeat (Fast DDS: every 3 s), and
+#: only while the writer exists.
+ACK_WAIT_S = 5.0
+
+
+def wait_for_acknowledgements(node: rclpy.node.Node, timeout: float, poll: float = 0.1) -> bool:
+    """Wait until every reliable subscriber of every publisher of ``node`` has acknowledged
+    every message, at most ``timeout`` s; whether they all did.
+
+    A lockstep run is over within a fraction of a second of wall time: a source that then
+    destroyed its writers at once lost the samples a subscriber had not received yet (a
+    recorded run whose bag missed the simulator's last 6 of 41 steps, the recorder draining
+    for 30 s in vain, 1 in 40 runs; docs/bags.md).  ``Publisher.wait_for_all_acked`` blocks
+    in the middleware, so it is called in slices of ``poll`` s and the wait ends early on a
+    stop (SIGINT/SIGTERM must still stop the node within 2 s).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node whose publishers are waited for (best-effort ones return at once).
+    timeout : float
+        Upper bound of the wait, s.
+    poll : float, optional
+        Longest single middleware wait, s.
+
+    Returns
+    -------
+    bool
+        True if every subscriber acknowledged everything (or there is none).
+    """
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    pending = [p for p in node.publishers if p.get_subscription_count() > 0]
+    while pending:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0 or not node.context.ok() or _stop_requested.is_set():
+            return False
+        wait = Duration(seconds=min(poll, remaining))
+        pending = [p for p in pending if not p.wait_for_all_acked(wait)]
+    return True
 
 
 def _exit_process(code: int) -> None:
