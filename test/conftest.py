@@ -39,6 +39,32 @@ os.environ['XDG_CACHE_HOME'] = tempfile.mkdtemp(prefix='sdc-test-cache-')
 atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)
 
 
+#: The session-start clean's report, for the header.
+_SHM_REPORT = pytest.StashKey()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_sessionstart(session):
+    """Remove the Fast DDS shared-memory files of dead processes (zombie segments and ports,
+    :mod:`sdc_guidance.app.fastdds_shm`; never a live process's: the host is shared) before
+    any test starts a participant.  Processes killed by tests and by other sessions leave
+    them, and the ports keep numbers later participants of the same domain reuse."""
+    from sdc_guidance.app.fastdds_shm import clean_zombies
+    session.config.stash[_SHM_REPORT] = clean_zombies()
+
+
+def pytest_report_header(config):
+    report = config.stash.get(_SHM_REPORT, None)
+    return [report.summary() + ' (removed)'] if report is not None else []
+
+
+def pytest_sessionfinish(session):
+    """Again at the end: what this session's killed processes left (older than the age
+    guard) goes too."""
+    from sdc_guidance.app.fastdds_shm import clean_zombies
+    clean_zombies()
+
+
 @pytest.fixture(scope='session')
 def ros_domain_env():
     """Environment for node subprocesses: same isolated domain as this test session."""
