@@ -153,9 +153,13 @@ def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[l
     publication sends in call order.  A ``TimeoutError`` from the loop (the peers never
     matched) is logged and exits 1.  A loop that ran to its end then waits (bounded,
     :data:`ACK_WAIT_S`) until its reliable subscribers acknowledged every message
-    (:func:`wait_for_acknowledgements`): its writers are destroyed right after.
+    (:func:`wait_for_acknowledgements`): its writers are destroyed right after.  Its
+    writers send heartbeats every 50 ms (an XML profile, unless the user names one), so the
+    acknowledgements come at once.
     """
     os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+    if not any(os.environ.get(name) for name in _PROFILES_VARIABLES):
+        os.environ[_PROFILES_VARIABLES[0]] = _heartbeat_profiles_file()
 
     def spin(node: rclpy.node.Node) -> None:
         try:
@@ -168,6 +172,44 @@ def run_lockstep_source(factory: Callable[[], rclpy.node.Node], args: Optional[l
                 node.get_logger().warning(
                     f'subscribers did not acknowledge every message within {ACK_WAIT_S:g} s')
     return run_node(factory, args, spin)
+
+
+#: Environment variables naming a Fast DDS XML profiles file (2.x reads the first; 3.x the
+#: second): a user's own file is left in charge.
+_PROFILES_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+#: A reliable subscriber acknowledges only when a writer's heartbeat asks, every 3 s by
+#: default, so a source's wait for acknowledgements took 0.5-2.8 s (measured) and every
+#: lockstep run 3 s longer; with 50 ms it took 0.04-0.05 s.  Data and QoS are unchanged.
+_HEARTBEAT_PROFILES = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="sdc_guidance_lockstep_source" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def _heartbeat_profiles_file() -> str:
+    """Path of a Fast DDS profiles file giving writers :data:`_HEARTBEAT_PROFILES`'s
+    heartbeat period, written once per user in the temporary directory (atomically: several
+    sources may start at once)."""
+    import tempfile
+    path = os.path.join(tempfile.gettempdir(),
+                        f'sdc_guidance_lockstep_source_{os.getuid()}.xml')
+    try:
+        with open(path) as existing:
+            if existing.read() == _HEARTBEAT_PROFILES:
+                return path
+    except OSError:
+        pass
+    partial = f'{path}.{os.getpid()}'
+    with open(partial, 'w') as f:
+        f.write(_HEARTBEAT_PROFILES)
+    os.replace(partial, path)
+    return path
 
 
 #: Seconds a lockstep source that finished its run waits at most for its reliable subscribers
