@@ -55,7 +55,7 @@ def pytest_sessionstart(session):
 
 def pytest_report_header(config):
     report = config.stash.get(_SHM_REPORT, None)
-    return [report.summary() + ' (removed)'] if report is not None else []
+    return [report.summary() + '; the zombies removed'] if report is not None else []
 
 
 def pytest_sessionfinish(session):

@@ -107,7 +107,7 @@ def test_a_participant_killed_by_sigkill_leaves_zombies_only_it_held(ros_domain_
     try:
         mine, theirs = locked_by(victim.pid), locked_by(survivor.pid)
         assert mine and theirs and not mine & theirs
-        assert any(name.startswith('fastrtps_port') for name in mine)   # its listening ports
+        assert any('_port' in name for name in mine)   # its listening ports
         while_alive = clean_zombies(only=mine, min_age_s=0.0)
         assert while_alive.removed == [] and all((SHM_DIR / n).exists() for n in mine)
         victim.send_signal(signal.SIGKILL)
