@@ -214,8 +214,8 @@ def _heartbeat_profiles_file() -> str:
 
 #: Seconds a lockstep source that finished its run waits at most for its reliable subscribers
 #: (a recorder) to acknowledge what it sent, before its writers are destroyed.  A sample lost
-#: in transit is repaired only after the writer's next heartbeat (Fast DDS: every 3 s), and
-#: only while the writer exists.
+#: in transit is repaired only after the writer's next heartbeat (:data:`_HEARTBEAT_PROFILES`),
+#: and only while the writer exists.
 ACK_WAIT_S = 5.0
 
 
@@ -224,9 +224,9 @@ def wait_for_acknowledgements(node: rclpy.node.Node, timeout: float, poll: float
     every message, at most ``timeout`` s; whether they all did.
 
     A lockstep run is over within a fraction of a second of wall time: a source that then
-    destroyed its writers at once lost the samples a subscriber had not received yet (a
-    recorded run whose bag missed the simulator's last 6 of 41 steps, the recorder draining
-    for 30 s in vain, 1 in 40 runs; docs/bags.md).  ``Publisher.wait_for_all_acked`` blocks
+    destroyed its writers at once lost for good the samples a subscriber had not received
+    yet (3 of 140 recorded runs missed the simulator's messages from some step on, the
+    recorder draining for 30 s in vain; docs/bags.md).  ``Publisher.wait_for_all_acked`` blocks
     in the middleware, so it is called in slices of ``poll`` s and the wait ends early on a
     stop (SIGINT/SIGTERM must still stop the node within 2 s).
 
