@@ -225,7 +225,7 @@ def wait_for_acknowledgements(node: rclpy.node.Node, timeout: float, poll: float
 
     A lockstep run is over within a fraction of a second of wall time: a source that then
     destroyed its writers at once lost for good the samples a subscriber had not received
-    yet (3 of 140 recorded runs missed the simulator's messages from some step on, the
+    yet (3 of 143 recorded runs missed the simulator's messages from some step on, the
     recorder draining for 30 s in vain; docs/bags.md).  ``Publisher.wait_for_all_acked`` blocks
     in the middleware, so it is called in slices of ``poll`` s and the wait ends early on a
     stop (SIGINT/SIGTERM must still stop the node within 2 s).
