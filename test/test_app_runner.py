@@ -18,8 +18,9 @@ import yaml
 
 from demo_runs import demo_run
 from sdc_guidance.app.resources import config_file
+from sdc_guidance.app.runner import _check_run_complete
 from sdc_guidance.bag.reader import read_messages, topic_info
-from sdc_guidance.errors import UsageError
+from sdc_guidance.errors import RunFailedError, UsageError
 
 #: kind -> the demo's arguments.  The formation, observation-loss and wind runs are those of
 #: test_dds_formation.py, test_dds_observation_loss.py and test_wind_guidance_node.py.
@@ -124,6 +125,9 @@ def test_counters_are_those_of_the_bags_diagnostics(run):
         assert {k for k in reported if not k.startswith('_')} == set(recorded), label
         for key, text in recorded.items():
             assert _same(reported[key], text), (label, key, reported[key], text)
+    # the run's source (listed last) marked its report after the last step, and it is here
+    source = list(summary['parameters'])[-1]
+    assert raw[node_names[source]]['run_complete'] == 'True', source
     kind = KINDS[name]
     if kind == 'tracking':
         trk = raw['/tracker']
@@ -145,6 +149,19 @@ def test_counters_are_those_of_the_bags_diagnostics(run):
         assert summary['updates_reported'] == int(raw['/self_trigger']['updates']) == \
             summary['samples'] == counts['/control']
         assert summary['lockstep_timeouts'] == int(raw['/sampled_plant']['lockstep_timeouts'])
+
+
+@pytest.mark.parametrize('counters, says', [
+    ({'simulator': {'steps': 20, 'run_complete': False, '_stamp': 1.0}},
+     'its last report is of t = 1 s'),
+    ({}, 'none of its reports')])
+def test_a_bag_without_the_sources_final_report_fails_the_run(counters, says):
+    """The end of a run lost with its reports (the simulator's last periodic report says
+    fewer steps than ran) must not pass the published-against-recorded check."""
+    with pytest.raises(RunFailedError, match='no final report of simulator') as failed:
+        _check_run_complete('bag', 'simulator', counters, 'run')
+    assert says in str(failed.value)
+    _check_run_complete('bag', 'simulator', {'simulator': {'run_complete': True}}, 'run')
 
 
 def test_a_node_that_refuses_its_parameters_fails_the_run(tmp_path_factory):

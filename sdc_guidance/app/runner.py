@@ -383,6 +383,7 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
                     **scenario.published(_by_label(watch.reports, launches), prepared),
                     DIAGNOSTICS: watch.diagnostics_seen})
         counters = _by_label(_final_diagnostics(bag, launches), launches)
+        _check_run_complete(bag, launches[-1].label, counters, run_dir)
         _check_published(bag, scenario.published(counters, prepared), run_dir)
         context = RunContext(run_dir, bag, by_label,
                              {launch.label: effective_parameters(
@@ -452,6 +453,21 @@ def _final_diagnostics(bag: str, launches: list) -> dict:
 def _by_label(reports: Mapping[str, dict], launches: list) -> dict[str, dict]:
     """Reports by fully qualified node name -> by label (nodes without one get ``{}``)."""
     return {launch.label: dict(reports.get(launch.name, {})) for launch in launches}
+
+
+def _check_run_complete(bag: str, source: str, counters: Mapping[str, dict],
+                        run_dir: str) -> None:
+    """The bag holds the report the run's source (the node that ends it) publishes after its
+    last step (``run_complete``).  Without it the counts the bag is checked against would be
+    those of an earlier, periodic report: a recording that lost the end of the run, reports
+    included, would pass."""
+    from sdc_guidance.app.launcher import RunFailedError
+
+    if counters.get(source, {}).get('run_complete') is not True:
+        last = counters.get(source, {}).get('_stamp')
+        seen = 'none of its reports' if last is None else f'its last report is of t = {last:g} s'
+        raise RunFailedError(f'the bag lacks the end of the run: no final report of {source} '
+                             f'({seen}); bag {bag}, logs in {os.path.join(run_dir, "logs")}')
 
 
 def _check_published(bag: str, expected: Mapping[str, int], run_dir: str) -> None:

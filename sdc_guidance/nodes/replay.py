@@ -618,21 +618,24 @@ class ReplayNode(Node):
                     self.clock.hold(message.play_time_ns, time.monotonic())
                 else:
                     spin_once(0.0)
+            complete = rclpy.ok(context=self.context)   # else stopped by a signal
         except PlaybackError as exc:
             self.get_logger().error(str(exc))
-        self.publish_diagnostics()
+            complete = False
+        self.publish_diagnostics(run_complete=complete)
         for problem in self.player.problems:
             self.get_logger().warning(problem)
         self.get_logger().info(self.shutdown_report())
 
-    def publish_diagnostics(self) -> None:
-        """The counters on /diagnostics."""
+    def publish_diagnostics(self, run_complete: bool = False) -> None:
+        """The counters on /diagnostics; ``run_complete``: the playback reached its end."""
         late = self.counts['lockstep_timeouts']
         self.diag_pub.publish(make_diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: replay',
             self.get_fully_qualified_name(),
             (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
-            'played' if late == 0 else f'{late} lockstep timeouts', dict(self.counts)))
+            'played' if late == 0 else f'{late} lockstep timeouts',
+            dict(self.counts, run_complete=run_complete)))
 
     def shutdown_report(self) -> str:
         extra = ', '.join(f'{k}={v}' for k, v in self.counts.items() if k != 'published')

@@ -187,10 +187,13 @@ class SampledPlantNode(Node):
         self.state_pub.publish(msg)
         self.counts['samples'] += 1
 
-    def publish_diagnostics(self) -> None:
+    def publish_diagnostics(self, run_complete: bool = False) -> None:
+        """The counters on /diagnostics; ``run_complete`` marks the report at the end of
+        the run."""
         late = self.counts['lockstep_timeouts']
         values = dict(self.counts, sim_time=self.plant.time, state_norm=float(
-            np.linalg.norm(self.plant.state)), steps=self.plant.steps)
+            np.linalg.norm(self.plant.state)), steps=self.plant.steps,
+            run_complete=run_complete)
         self.diag_pub.publish(make_diagnostics(
             self.clock_msg_stamp(), f'{self.get_fully_qualified_name()}: sampled plant',
             self.get_fully_qualified_name(),
@@ -252,7 +255,7 @@ class SampledPlantNode(Node):
             if not rclpy.ok():
                 return
             self.publish_sample()
-        self.publish_diagnostics()
+        self.publish_diagnostics(run_complete=True)
 
     def shutdown_report(self) -> str:
         return ', '.join(f'{k}={v}' for k, v in self.counts.items()) + \

@@ -251,10 +251,13 @@ class SimulatorNode(Node):
                                             w.vehicle_x, w.vehicle_y, w.heading, p['speed'],
                                             float(self.turn_rate)))
 
-    def publish_diagnostics(self) -> None:
+    def publish_diagnostics(self, run_complete: bool = False) -> None:
+        """The counters on /diagnostics; ``run_complete`` marks the report after the last
+        step, without which a recording lacks the end of the run."""
         late = self.counts['lockstep_timeouts']
         level = DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN
-        values = dict(self.counts, sim_time=self.world.time, target_seen=self.world.seen)
+        values = dict(self.counts, sim_time=self.world.time, target_seen=self.world.seen,
+                      run_complete=run_complete)
         if self.wind_scenario:
             values.update(distance_to_goal=self.world.distance_to_goal,
                           arrived=self.world.arrived,
@@ -297,7 +300,7 @@ class SimulatorNode(Node):
             return
         self.fresh_command = False
         self.publish_state()
-        self.publish_diagnostics()
+        self.publish_diagnostics(run_complete=True)
         if p['lockstep']:
             # the controller answers the final state too; exiting before that would tear the
             # writers down while its inputs may still be in flight

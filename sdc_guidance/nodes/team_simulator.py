@@ -143,14 +143,17 @@ class TeamSimulatorNode(Node):
         np.fill_diagonal(r, np.inf)
         self.min_distance = min(self.min_distance, float(r.min()))
 
-    def publish_diagnostics(self) -> None:
+    def publish_diagnostics(self, run_complete: bool = False) -> None:
+        """The counters on /diagnostics; ``run_complete`` marks the report after the last
+        step."""
         late = self.counts['lockstep_timeouts']
         self.diag_pub.publish(make_diagnostics(
             seconds_to_stamp(self.time), f'{self.get_fully_qualified_name()}: team simulation',
             self.get_fully_qualified_name(), (DiagnosticStatus.OK if late == 0
                                               else DiagnosticStatus.WARN)[0],
             'running' if late == 0 else f'{late} lockstep timeouts',
-            dict(self.counts, sim_time=self.time, min_distance=self.min_distance)))
+            dict(self.counts, sim_time=self.time, min_distance=self.min_distance,
+                 run_complete=run_complete)))
 
     def wait_for_commands(self) -> None:
         if not spin_until(self, lambda: self.fresh.all(), self.params['lockstep_timeout']) \
@@ -189,7 +192,7 @@ class TeamSimulatorNode(Node):
             return
         self.fresh[:] = False
         self.publish_state()
-        self.publish_diagnostics()
+        self.publish_diagnostics(run_complete=True)
         self.wait_for_commands()
 
     def shutdown_report(self) -> str:
