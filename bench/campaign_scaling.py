@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Scaling of a campaign: the same tracking campaign inline, on 1 and on 2 Dask workers.
 
-One grid point, the shipped tracking table, ``--runs`` (32000) runs of ``--duration`` (200) s
+One grid point, the shipped tracking table, ``--runs`` (64000) runs of ``--duration`` (200) s
 in chunks of ``--chunk-runs`` (400), run three ways into fresh folders (the table is shipped,
 so no solve is timed):
 
@@ -58,7 +58,7 @@ SCHEDULER_SHARE = 0.05
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--runs', type=int, default=32000,
+    parser.add_argument('--runs', type=int, default=64000,
                         help='tracking runs (>= 2000; the compiled kernel does 2000 in about '
                         '1 s, too little work to time an engine by: 8000 runs, 4 s, varied '
                         'by 10 %% between repetitions on a quiet machine)')
