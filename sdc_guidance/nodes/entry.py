@@ -186,46 +186,22 @@ def main() -> int:
     return run(node)
 
 
-def simulator() -> int:
-    """``ros2 run sdc_guidance simulator``."""
-    return run('simulator')
+def _executable(node: str):
+    """The console script of ``node``: :func:`run` of it, named after it."""
+    def script() -> int:
+        return run(node)
+    script.__name__ = script.__qualname__ = node
+    script.__doc__ = f'``ros2 run sdc_guidance {node}``.'
+    return script
 
 
-def tracker() -> int:
-    """``ros2 run sdc_guidance tracker``."""
-    return run('tracker')
-
-
-def recorder() -> int:
-    """``ros2 run sdc_guidance recorder``."""
-    return run('recorder')
-
-
-def replay() -> int:
-    """``ros2 run sdc_guidance replay``."""
-    return run('replay')
-
-
-def self_trigger() -> int:
-    """``ros2 run sdc_guidance self_trigger``."""
-    return run('self_trigger')
-
-
-def sampled_plant() -> int:
-    """``ros2 run sdc_guidance sampled_plant``."""
-    return run('sampled_plant')
-
-
-def formation_agent() -> int:
-    """``ros2 run sdc_guidance formation_agent``."""
-    return run('formation_agent')
-
-
-def team_simulator() -> int:
-    """``ros2 run sdc_guidance team_simulator``."""
-    return run('team_simulator')
-
-
-def wind_guidance() -> int:
-    """``ros2 run sdc_guidance wind_guidance``."""
-    return run('wind_guidance')
+# setup.py's console scripts, one per name of NODES
+simulator = _executable('simulator')
+tracker = _executable('tracker')
+recorder = _executable('recorder')
+replay = _executable('replay')
+self_trigger = _executable('self_trigger')
+sampled_plant = _executable('sampled_plant')
+formation_agent = _executable('formation_agent')
+team_simulator = _executable('team_simulator')
+wind_guidance = _executable('wind_guidance')
