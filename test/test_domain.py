@@ -217,3 +217,41 @@ def test_run_watch_shows_sim_time_from_diagnostics():
             assert watch.bar.n == 2.0
     finally:
         node.close()
+
+
+def test_run_watch_counts_the_reports_that_come_once_the_recorder_matched():
+    """A managed node reports its configuration and activation before the run starts, maybe
+    before the recorder has discovered it: the recorder cannot be asked to hold those, so
+    the watch counts only the reports after the latched /recorder/ready."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from std_msgs.msg import Bool
+
+    from sdc_guidance.nodes.messages import ready_signal_qos
+
+    env = isolated_environment(BASE + 4)
+    node = Stranger(BASE + 4, name='tracker')
+    diagnostics = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+    ready = node.node.create_publisher(Bool, '/recorder/ready', ready_signal_qos())
+    report = DiagnosticArray(status=[DiagnosticStatus(hardware_id='/tracker')])
+    try:
+        with RunWatch(env, ['odom'], 2.0) as watch:
+            for _ in range(200):                     # bounded (10 s): until matched and received
+                diagnostics.publish(report)
+                watch._graph.spin(0.05)
+                if '/tracker' in watch.reports:
+                    break
+            assert '/tracker' in watch.reports
+            assert watch.diagnostics_seen == 0      # before the recorder matched: not counted
+            ready.publish(Bool(data=True))
+            for _ in range(200):
+                watch._graph.spin(0.05)
+                if watch._recorder_matched:
+                    break
+            diagnostics.publish(report)
+            for _ in range(200):
+                watch._graph.spin(0.05)
+                if watch.diagnostics_seen:
+                    break
+            assert watch.diagnostics_seen == 1
+    finally:
+        node.close()

@@ -254,14 +254,22 @@ class RunWatch:
     handshake, which is meant for the tracker and the recorder only.  The subscription is
     reliable: :attr:`reports` and :attr:`diagnostics_seen` tell the scenario runner what
     the recorder must hold before it is stopped, so none may be lost; a reliable keep-last
-    writer does not wait for it, so it never slows a node down.
+    writer does not wait for it, so it never slows a node down.  :attr:`diagnostics_seen`
+    counts the reports that arrive once the recorder said it matched every publisher (the
+    latched ``/recorder/ready``): a managed node reports its configuration and activation
+    before the run starts, when the recorder may not have discovered it yet (seen: a bag
+    lacking two such reports, and the run failed though it recorded every step).
     """
 
     def __init__(self, env: dict, topics: Sequence[str], duration: float,
                  label: str = 'sim time') -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Bool
         from tqdm import tqdm
+
+        from sdc_guidance.contract import RECORDER_READY
+        from sdc_guidance.nodes.messages import ready_signal_qos
 
         self.topics = sorted({_topic_name(t) for t in topics})
         self.duration = float(duration)
@@ -271,12 +279,15 @@ class RunWatch:
         #: were seen: what the recorder must hold at least before it is stopped
         self.reports: dict[str, dict] = {}
         self.diagnostics_seen = 0
+        self._recorder_matched = False
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
         # reliable: the run's counters are read from here to know when the recorder has
         # everything; a reliable keep-last writer never blocks, so no node is slowed down
         self._graph.node.create_subscription(
             DiagnosticArray, '/diagnostics', self._on_diagnostics,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self._graph.node.create_subscription(Bool, '/' + RECORDER_READY, self._on_recorder_ready,
+                                             ready_signal_qos())
         self.label = label
         # until the first stamp: the nodes are starting (and the simulator waits for them)
         self.bar = tqdm(total=round(self.duration, 3), desc=f'{label} (starting nodes)',
@@ -284,10 +295,14 @@ class RunWatch:
                         bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} sim s '
                                    '[{elapsed}<{remaining}]')
 
+    def _on_recorder_ready(self, msg) -> None:
+        self._recorder_matched = self._recorder_matched or msg.data
+
     def _on_diagnostics(self, msg) -> None:
         from sdc_guidance.bag.diagnostics import status_values
 
-        self.diagnostics_seen += 1
+        if self._recorder_matched:
+            self.diagnostics_seen += 1
         for status in msg.status:
             self.reports[status.hardware_id] = status_values(status)
         stamp = stamp_to_seconds(msg.header.stamp)
