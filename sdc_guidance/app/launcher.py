@@ -210,18 +210,27 @@ def _shortfall(recorded: dict[str, int], expected: dict[str, int]) -> dict[str, 
             if recorded.get(topic, 0) < n}
 
 
+#: Seconds :func:`finish_recorded_run` lets the run's live publishers repair what the bag
+#: misses (two heartbeat periods of Fast DDS's default 3 s, and the recorder's flush).
+REPAIR_WAIT_S = 7.0
+
+
 def finish_recorded_run(group: ProcessGroup, bag: str,
                         published: Callable[[], dict[str, int]], recorder: str = 'recorder',
                         timeout: float = 30.0,
                         say: Callable[[str], None] = print) -> dict[str, int]:
     """Stop a recorded run so that its bag holds everything that was published.
 
-    The other processes are stopped first (last started first), so their publishing is over
-    and their reports are final; ``published()`` then returns what they sent, by topic (the
-    scenario runner takes it from the nodes' /diagnostics).
-    The recorder is stopped only once its bag lists at least as many (bounded by
-    ``timeout``).  A recorder that died is reported and its bag repaired
-    (:func:`sdc_guidance.bag.repair.repair_bag`).  Finally the bag is counted.
+    ``published()`` returns what the other processes sent, by topic (the scenario runner
+    takes it from the nodes' /diagnostics, once their run is over).  While they still live,
+    the bag is first given up to :data:`REPAIR_WAIT_S` to list as many: a reliable writer
+    resends a sample lost in transit only at its next heartbeat (Fast DDS: every 3 s), and
+    only while it exists (seen: a tracker's two periodic reports missing from a bag that
+    held its later final one, under load).  Then they are stopped (last started first), so
+    their publishing is over and their reports are final, and the recorder is stopped only
+    once its bag lists at least as many (bounded by ``timeout``).  A recorder that died is
+    reported and its bag repaired (:func:`sdc_guidance.bag.repair.repair_bag`).  Finally the
+    bag is counted.
 
     Returns
     -------
@@ -237,10 +246,12 @@ def finish_recorded_run(group: ProcessGroup, bag: str,
     from sdc_guidance.bag.reader import topic_info
     from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
 
+    alive = [proc for label, proc, _ in group.processes if label == recorder]
+    spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
+               not _shortfall(bag_message_counts(bag), published()), REPAIR_WAIT_S, poll=0.05)
     codes = group.stop(keep=(recorder,))
     logs = group.log_dir
     expected = published()
-    alive = [proc for label, proc, _ in group.processes if label == recorder]
     spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
                not _shortfall(bag_message_counts(bag), expected), timeout, poll=0.05)
     codes.update(group.stop())
