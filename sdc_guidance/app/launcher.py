@@ -247,13 +247,17 @@ def finish_recorded_run(group: ProcessGroup, bag: str,
     from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
 
     alive = [proc for label, proc, _ in group.processes if label == recorder]
-    spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
-               not _shortfall(bag_message_counts(bag), published()), REPAIR_WAIT_S, poll=0.05)
+
+    def wait_for_bag(expected: Callable[[], dict[str, int]], seconds: float) -> None:
+        """Until the bag lists ``expected()`` or the recorder is gone, at most ``seconds``."""
+        spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
+                   not _shortfall(bag_message_counts(bag), expected()), seconds, poll=0.05)
+
+    wait_for_bag(published, REPAIR_WAIT_S)
     codes = group.stop(keep=(recorder,))
     logs = group.log_dir
     expected = published()
-    spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
-               not _shortfall(bag_message_counts(bag), expected), timeout, poll=0.05)
+    wait_for_bag(lambda: expected, timeout)
     codes.update(group.stop())
     problems = [f'{label} exited with code {code}' for label, code in codes.items() if code != 0]
     if os.path.isdir(bag) and bag_needs_repair(bag):
