@@ -11,7 +11,9 @@ SIGTERM.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
+import subprocess
 import threading
 import time
 
@@ -215,6 +217,48 @@ def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_en
     assert seconds <= EXIT_BUDGET_S, f'{seconds:.2f} s\n{text}'
     assert '[tracker] stopped during start-up' in text, text
     assert 'Traceback' not in text, text
+
+
+@pytest.fixture(scope='module')
+def slow_signal_thread(tmp_path_factory) -> str:
+    """``test/slow_signal_thread.c`` built as a shared library, for ``LD_PRELOAD``."""
+    compiler = shutil.which('cc') or shutil.which('gcc')
+    if compiler is None:
+        pytest.skip('needs a C compiler (cc) to build test/slow_signal_thread.c')
+    library = tmp_path_factory.mktemp('shim') / 'slow_signal_thread.so'
+    source = os.path.join(os.path.dirname(__file__), 'slow_signal_thread.c')
+    subprocess.run([compiler, '-shared', '-fPIC', '-O1', '-o', str(library), source, '-ldl'],
+                   check=True)
+    return str(library)
+
+
+def test_a_slow_signal_thread_does_not_crash_the_stopping_node(tmp_path, ros_domain_env,
+                                                               slow_signal_thread):
+    """rclpy's signal thread triggers the executors' guard conditions for the signal that
+    stops a node; preempted there (a loaded machine) it went on after the node's stop had
+    freed them, and the node died by SIGSEGV after its report (three tracker exits in CI).
+    With the thread made to pause 0.1 s after each trigger, every stop crashed before the
+    fix; ``run_node`` now joins that thread before it destroys anything
+    (docs/shutdown.md)."""
+    env = {**ros_domain_env, 'LD_PRELOAD': slow_signal_thread, 'SLOW_SIGNAL_THREAD_US': '100000'}
+    root = f'/slow_signal_{os.getpid()}'
+    group = ProcessGroup(str(tmp_path / 'logs'), env)
+    nodes = {'tracker': signal.SIGINT, 'wind_guidance': signal.SIGTERM}
+    with group:
+        procs = {node: group.start(node, ros_args({'use_sim_time': False}, namespace=root),
+                                   name=node) for node in nodes}
+        for node, proc in procs.items():
+            assert spin_until_text(tmp_path / 'logs' / f'{node}.log', 'active: commanding',
+                                   proc), (tmp_path / 'logs' / f'{node}.log').read_text()
+        for node, proc in procs.items():
+            proc.send_signal(nodes[node])
+        for proc in procs.values():
+            proc.wait(timeout=10.0)
+    for node, proc in procs.items():
+        log = (tmp_path / 'logs' / f'{node}.log').read_text()
+        assert proc.returncode == 0, \
+            f'{node} after {nodes[node].name}: exit {proc.returncode}\n{log}'
+        assert f'[{node}] published ' in log, f'{node}: no shutdown report\n{log}'
 
 
 def spin_until_text(path, text: str, proc, timeout: float = 60.0) -> bool:

@@ -12,7 +12,8 @@ from typing import Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.signals import SignalHandlerOptions, install_signal_handlers
+from rclpy.signals import (SignalHandlerOptions, install_signal_handlers,
+                           uninstall_signal_handlers)
 
 from sdc_guidance.errors import USAGE_EXIT_CODE
 from sdc_guidance.nodes import entry
@@ -93,6 +94,11 @@ def run_node(factory: Callable[[], rclpy.node.Node], args: Optional[list] = None
         entry.stop_begun()      # a signal from now on is redundant: ignored
         if args is None:
             faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)
+        # rclpy's signal thread may still be triggering the executors' guard conditions for
+        # the signal that stopped the spin; freed under it (the executor's shutdown), they
+        # crashed the process (SIGSEGV after its report, seen under load).  Its join, here,
+        # waits for that.
+        uninstall_signal_handlers()
         if node is not None:
             report = getattr(node, 'shutdown_report', None)
             if report is not None:
