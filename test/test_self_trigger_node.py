@@ -130,19 +130,25 @@ def test_bad_samples_are_dropped_counted_reported_and_asked_again(ros_context):
         assert (gate['state_dropped_not_finite'], gate['state_dropped_wrong_frame'],
                 gate['state_dropped_out_of_order'], gate['state_dropped_stale']) == (1, 1, 1, 1)
         assert h.node.dropped_shape == 2
-        # diagnostics tick on the node clock, i.e. sim time: advance it
-        n, ticks = len(h.diagnostics), iter(range(1, 10**6))
+        # diagnostics tick on the node clock, i.e. sim time: advance it until a report counts
+        # the last of them (one published before it was handled may arrive after)
+        ticks = iter(range(1, 10**6))
+
+        def final():
+            return next((d.status[0] for d in h.diagnostics
+                         if any(kv.key == 'state_dropped_stale' and kv.value == '1'
+                                for kv in d.status[0].values)), None)
 
         def advanced():
             h.send_clock(t + next(ticks) * NS // 100)
-            return len(h.diagnostics) > n
+            return final() is not None
         assert spin_until(h.executor, advanced)
-        values = {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}
+        status = final()
+        values = {kv.key: kv.value for kv in status.values}
         assert values['state_dropped_bad_shape'] == '2'
         assert values['state_dropped_not_finite'] == '1'
-        assert values['state_dropped_stale'] == '1'
         assert values['updates'] == '1'
-        assert h.diagnostics[-1].status[0].level == b'\x01'                # WARN
+        assert status.level == b'\x01'                                     # WARN
     finally:
         h.destroy()
 
@@ -227,9 +233,8 @@ def test_tracker_self_triggered_mode_holds_the_command_between_updates(ros_conte
         np.testing.assert_allclose(z, expected, rtol=0, atol=1e-12)
         updates = h.tracker.controller.schedule.updates
         assert 1 < updates < 40 and h.tracker.commands_sent == 40
-        n = len(h.diagnostics)
-        assert spin_until(h.executor, lambda: len(h.diagnostics) > n)
-        values = {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}
+        # the report once all 40 were handled (seen: an earlier one, the rate over 38 periods)
+        values = {kv.key: kv.value for kv in h.report(commands_sent=40).values}
         assert values['update_rule'] == 'self_triggered'
         assert values['command_updates'] == str(updates)
         assert float(values['updates_per_second']) == pytest.approx(updates / 1.95, rel=1e-3)

@@ -58,6 +58,18 @@ class Harness:
     def settle(self, commands, timeout=5.0):
         return spin_until(self.executor, lambda: len(self.commands) >= commands, timeout)
 
+    def report(self, commands_sent, timeout=5.0):
+        """The first of the tracker's /diagnostics statuses that counts ``commands_sent``
+        commands (waited for): a report published before the last message was handled may
+        still arrive after that message's command."""
+        def found():
+            return next((status for array in self.diagnostics for status in array.status
+                         if any(kv.key == 'commands_sent' and kv.value == str(commands_sent)
+                                for kv in status.values)), None)
+        assert spin_until(self.executor, lambda: found() is not None, timeout), \
+            f'no report of {commands_sent} commands'
+        return found()
+
     def destroy(self):
         self.executor.shutdown()
         self.tracker.destroy_node()
@@ -114,9 +126,7 @@ def test_bad_inputs_are_dropped_counted_and_never_commanded(ros_context):
         h.send_odom(-50.0, 0.0, 0.0)
         assert h.settle(1)
         assert all(math.isfinite(c.twist.angular.z) for c in h.commands)
-        n = len(h.diagnostics)
-        assert spin_until(h.executor, lambda: len(h.diagnostics) > n)
-        values = {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}
+        values = {kv.key: kv.value for kv in h.report(commands_sent=1).values}
         assert values['observation_dropped_not_finite'] == '1'
         assert values['observation_dropped_wrong_frame'] == '1'
         assert values['observation_dropped_stale'] == '1'
@@ -139,9 +149,7 @@ def test_outside_table_domain_commands_fallback_and_warns(ros_context):
         h.send_odom(-500.0, 0.0, yaw)
         assert h.settle(1)
         assert 0.0 < h.commands[-1].twist.angular.z <= 1.0
-        n = len(h.diagnostics)
-        assert spin_until(h.executor, lambda: len(h.diagnostics) > n)
-        status = h.diagnostics[-1].status[0]
+        status = h.report(commands_sent=1)
         assert status.level == b'\x01'  # WARN
         assert 'approach' in status.message
     finally:
