@@ -28,10 +28,8 @@ def _arguments(n=400_000, seed=0):
 @pytest.fixture(scope='module')
 def compiled():
     """The kernels' compiled versions of the three functions (the registration of the scalar
-    _select comes with the kernel module), applied in a compiled loop."""
-    from sdc_guidance.sim import tracking_kernel as kernel
-    atan2, sincos, hypot = kernel._atan2, kernel._sincos, kernel._hypot
-    chord_ratio = kernel._chord_ratio
+    _select comes with their module), applied in a compiled loop."""
+    from sdc_guidance.sim.kernel_math import atan2, chord_ratio, hypot, sincos
 
     @numba.njit(error_model='numpy')
     def apply(y, x, out):

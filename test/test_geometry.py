@@ -85,10 +85,10 @@ def test_compiled_twins_are_bit_equal():
     """The Monte Carlo kernels' scalar wraps give the NumPy functions' bits (the kernels are
     compared bit for bit with the NumPy path)."""
     pytest.importorskip('numba')
-    from sdc_guidance.sim.tracking_kernel import _wrap_to_pi, _wrap_to_pi_inclusive
+    from sdc_guidance.sim import kernel_math
     angles = np.concatenate([BOUNDARY, _random_angles(), [np.inf, -np.inf]])
-    for twin, reference in ((_wrap_to_pi, wrap_to_pi),
-                            (_wrap_to_pi_inclusive, wrap_to_pi_inclusive)):
+    for twin, reference in ((kernel_math.wrap_to_pi, wrap_to_pi),
+                            (kernel_math.wrap_to_pi_inclusive, wrap_to_pi_inclusive)):
         got = np.array([twin(float(a)) for a in angles])
         with np.errstate(invalid='ignore'):          # mod(inf) is NaN, as in the kernels
             want = reference(angles)

@@ -46,7 +46,8 @@ DEFAULT = _default()
 #: :mod:`sdc_guidance.sim.elementary`: a change to any of these files recompiles them all.
 jit = CachedJit('the Monte Carlo kernels', depends=[
     os.path.join(os.path.dirname(__file__), name)
-    for name in ('elementary.py', 'tracking_kernel.py', 'wind_kernel.py')])
+    for name in ('elementary.py', 'kernel_math.py', 'kernel_table.py', 'tracking_kernel.py',
+                 'wind_kernel.py')])
 
 
 def jit_inline(fn):

@@ -11,7 +11,7 @@ lane or scalar register) and comparisons, so the same formula gives the same bit
 
 Each function is written once: NumPy runs it on arrays as it stands; the kernels compile the
 same function with numba, where :func:`_select` becomes a scalar choice and the functions here
-calling each other become compiled calls (registered by :mod:`sdc_guidance.sim.tracking_kernel`).
+calling each other become compiled calls (registered by :mod:`sdc_guidance.sim.kernel_math`).
 numba compiles them without fast-math, so no multiply-add is fused.
 
 The approximations are those of the Cephes library (S. L. Moshier), as in Go's ``math``
@@ -162,7 +162,7 @@ def chord_ratio(half):
     float or ndarray
         :func:`chord_series` for |half| <= pi/4, else sin(half) / half (:func:`sincos`).  A
         kernel takes the branch instead of computing both
-        (:func:`sdc_guidance.sim.tracking_kernel._chord_ratio`).
+        (:func:`sdc_guidance.sim.kernel_math.chord_ratio`).
 
     See Also
     --------

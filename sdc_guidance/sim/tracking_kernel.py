@@ -18,6 +18,9 @@ The kernel draws the random numbers itself from the caller's NumPy generator
 bit generator), a block of steps at a time and in the order the NumPy path draws them (per
 step: the target's two normals, then the observation's uniforms), so both paths consume the
 same stream.  One call (:data:`SPECIALIZED`, :func:`run_any_layout`) runs the whole horizon.
+
+The scalar helpers and the table lookup are shared with the wind kernel
+(:mod:`sdc_guidance.sim.kernel_math`, :mod:`sdc_guidance.sim.kernel_table`).
 """
 from __future__ import annotations
 
@@ -26,9 +29,10 @@ import math
 import numpy as np
 
 from sdc_guidance.laws.fallback import SATURATION_BAND
-from sdc_guidance.models.geometry import TWO_PI
-from sdc_guidance.sim import elementary
 from sdc_guidance.sim.backend import jit, jit_inline
+from sdc_guidance.sim.kernel_math import arc, atan2, clip, hypot, wrap_to_pi
+from sdc_guidance.sim.kernel_table import (LAYOUT_3D, LAYOUT_LINEAR, LAYOUT_PERIODIC, LINEAR,
+                                           NEAREST, table_geometry, table_layout, table_value)
 from sdc_guidance.sim.observation import (AlternatingObservation, ExponentialObservation,
                                           ObservedOnlyAtStart)
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget
@@ -38,231 +42,11 @@ from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget
 TARGET_STILL, TARGET_BROWNIAN, TARGET_SHARED = 0, 1, 2
 # observation kinds: the same for every run (given per step), two-state Markov (uniforms)
 OBSERVE_SHARED, OBSERVE_MARKOV = 0, 1
-NEAREST, LINEAR = 0, 1
 #: Runs advanced together through a block of steps (see :func:`tracking_block`).
 TILE = 256
 #: Rows of the float record array, in :class:`~sdc_guidance.sim.tracking_run.TrackingRuns` order.
 RECORDED = ('vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distance',
             'distance_to_last_seen', 'turn_rate')
-
-
-def _register_elementary():
-    """Compile :mod:`sdc_guidance.sim.elementary` as it stands: there ``_select`` is np.where,
-    here the scalar choice, and its functions calling each other are compiled calls."""
-    from numba.extending import overload
-
-    @overload(elementary._select)
-    def _select_scalar(condition, a, b):
-        def choose(condition, a, b):
-            return a if condition else b
-        return choose
-
-    # each typing function has its function's signature, as numba requires
-    overload(elementary.arctan2)(lambda y, x: elementary.arctan2)
-    overload(elementary.sincos)(lambda x: elementary.sincos)
-    overload(elementary.chord_series)(lambda half: elementary.chord_series)
-    overload(elementary.chord_ratio)(lambda half: elementary.chord_ratio)
-    overload(elementary.hypot)(lambda x, y: elementary.hypot)
-
-
-_register_elementary()
-_atan2 = jit_inline(elementary.arctan2)
-_sincos = jit_inline(elementary.sincos)
-_hypot = jit_inline(elementary.hypot)
-_chord_series = jit_inline(elementary.chord_series)
-_chord_ratio_both = jit_inline(elementary.chord_ratio)
-
-
-@jit_inline
-def _chord_ratio(half):
-    """:func:`sdc_guidance.sim.elementary.chord_ratio`, taking its branch: the series alone in
-    a step of at most pi/2 rad, as every closed-loop step is."""
-    if abs(half) <= elementary.PI_4:
-        return _chord_series(half)
-    return _chord_ratio_both(half)
-
-
-@jit_inline
-def _arc(x, y, heading, length, turn, last_turn, last_ratio):
-    """The exact constant-turn-rate step of :func:`sdc_guidance.sim.vehicle.step_dubins`:
-    the chord v dt sin(half) / half at the mid-step heading, half = turn / 2.  Returns the new
-    x, y, the unwrapped heading + turn and the chord ratio sin(half) / half.
-
-    ``last_ratio`` is taken as the ratio when ``turn == last_turn`` (a run repeating its
-    command, as a saturated or nearest-cell law does): the same bits without the series.
-    ``last_turn`` NaN always computes it, which is faster where commands rarely repeat
-    (a multilinear table: the branch mispredicts more than the series costs).
-    """
-    half = 0.5 * turn
-    ratio = last_ratio if turn == last_turn else _chord_ratio(half)
-    chord = length * ratio
-    sine, cosine = _sincos(heading + half)
-    return x + chord * cosine, y + chord * sine, heading + turn, ratio
-
-
-@jit_inline
-def _mod(a, b):
-    """np.mod(a, b) for b > 0, bit for bit: fmod is exact, so on [-b, b) it is a or a + b,
-    without the slow fmod call (numba's float % has np.mod's semantics for the rest).  Each
-    further case inlined here (e.g. [b, 2 b), an exact a - b) cost ~3 s of compile time per
-    kernel, an exact reduction loop ~8 s (tried and dropped: their speed gain was not measured
-    apart from the other changes, the compile time was)."""
-    if 0.0 <= a < b:
-        return a + 0.0                 # -0.0 -> +0.0, as np.mod
-    if -b <= a < 0.0:
-        return a + b
-    return a % b
-
-
-@jit_inline
-def _imod(i, n):
-    """i % n (Python's, as NumPy's) for n > 0 without the slow integer division where the
-    index is at most one period off, as grid indices of wrapped angles are."""
-    if 0 <= i < n:
-        return i
-    if n <= i < 2 * n:
-        return i - n
-    if -n <= i < 0:
-        return i + n
-    return i % n
-
-
-@jit_inline
-def _wrap_to_pi(angle):
-    """:func:`sdc_guidance.models.geometry.wrap_to_pi`, to [-pi, pi)."""
-    return _mod(angle + math.pi, TWO_PI) - math.pi
-
-
-@jit_inline
-def _wrap_to_pi_inclusive(angle):
-    """:func:`sdc_guidance.models.geometry.wrap_to_pi_inclusive`, to (-pi, pi]."""
-    return math.pi - _mod(math.pi - angle, TWO_PI)
-
-
-@jit_inline
-def _clip(value, bound):
-    """np.clip(value, -bound, bound), NaN passing through."""
-    if value < -bound:
-        return -bound
-    if value > bound:
-        return bound
-    return value
-
-
-@jit_inline
-def _axis_position(value, lower, spacing, n, periodic):
-    """Fractional grid index of ``value`` on one axis: wrapped or clamped, as
-    :func:`sdc_guidance.mca.interpolation.interpolate` computes it."""
-    s = (value - lower) / spacing
-    if periodic:
-        return _mod(s, float(n))
-    return min(max(s, 0.0), n - 1.0)
-
-
-@jit_inline
-def _nearest_index(s, n, periodic):
-    i = np.int64(np.rint(s))
-    if periodic:
-        return _imod(i, n)
-    return min(max(i, 0), n - 1)
-
-
-@jit_inline
-def _lower_index(s, n, periodic):
-    i = np.int64(math.floor(s))
-    if periodic:
-        return i
-    return min(max(i, 0), n - 2)
-
-
-@jit_inline
-def _corner(i, c, n, periodic):
-    i = i + c
-    if periodic:
-        return _imod(i, n)
-    return i
-
-
-@jit_inline
-def _table(r, phi, tau, geometry, field, layout):
-    """:func:`sdc_guidance.mca.interpolation.interpolate` at one state (r, phi[, tau]) of a
-    table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table.
-
-    ``geometry`` is :func:`table_geometry`'s tuple of scalars: arrays passed between compiled
-    functions are reference counted at every call, which cost more than the lookup itself.
-    ``layout`` (:func:`table_layout`) is a compile-time constant in the kernels of the common
-    layouts (:data:`SPECIALIZED`): the method, the dimension and the periodic axes are then
-    known to the compiler, which drops the branches of the other layouts and keeps the rest in
-    registers (the 2-D multilinear lookup of the tracking Monte Carlo took ~27 ns per run-step
-    with them, ~12 without).
-    """
-    (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
-    three = (layout & LAYOUT_3D) != 0
-    p0 = (layout & LAYOUT_PERIODIC[0]) != 0
-    p1 = (layout & LAYOUT_PERIODIC[1]) != 0
-    p2 = (layout & LAYOUT_PERIODIC[2]) != 0
-    s0 = _axis_position(r, l0, h0, n0, p0)
-    s1 = _axis_position(phi, l1, h1, n1, p1)
-    s2 = _axis_position(tau, l2, h2, n2, p2) if three else 0.0
-    if (layout & LAYOUT_LINEAR) == 0:
-        flat = _nearest_index(s0, n0, p0) * c0 + _nearest_index(s1, n1, p1) * c1
-        if three:
-            flat += _nearest_index(s2, n2, p2) * c2
-        return field[flat]
-    i0 = _lower_index(s0, n0, p0)
-    i1 = _lower_index(s1, n1, p1)
-    t0 = s0 - i0
-    t1 = s1 - i1
-    i2 = _lower_index(s2, n2, p2) if three else 0
-    t2 = s2 - i2
-    result = 0.0
-    # corners in itertools.product((0, 1), repeat=ndim) order (first axis slowest), each weight
-    # built as the product over the axes in axis order, summed in that order
-    for a in range(2):
-        w0 = t0 if a else 1.0 - t0
-        f0 = _corner(i0, a, n0, p0) * c0
-        for b in range(2):
-            w1 = w0 * (t1 if b else 1.0 - t1)
-            f1 = f0 + _corner(i1, b, n1, p1) * c1
-            if three:
-                for c in range(2):
-                    w2 = w1 * (t2 if c else 1.0 - t2)
-                    f2 = f1 + _corner(i2, c, n2, p2) * c2
-                    result = result + w2 * field[f2]
-            else:
-                result = result + w1 * field[f1]
-    return result
-
-
-#: Bits of :func:`table_layout`: multilinear (else nearest), 3-D (else 2-D), periodic axes.
-LAYOUT_LINEAR, LAYOUT_3D, LAYOUT_PERIODIC = 1, 2, (4, 8, 16)
-
-
-def table_layout(grid, method):
-    """What the kernels compile a table lookup for, as one int: ``method`` NEAREST or LINEAR,
-    the dimension (2 or 3) and which axes of ``grid`` are periodic (:data:`LAYOUT_LINEAR`,
-    :data:`LAYOUT_3D`, :data:`LAYOUT_PERIODIC`).  Each layout is a kernel of its own."""
-    layout = (LAYOUT_LINEAR if method == LINEAR else 0) | (LAYOUT_3D if grid.ndim == 3 else 0)
-    for k, axis in enumerate(grid.axes):
-        if axis.periodic:
-            layout |= LAYOUT_PERIODIC[k]
-    return layout
-
-
-def table_geometry(grid):
-    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`_table` reads: per axis lower
-    bound, step, size and C stride (a dummy third axis for 2-D)."""
-    axes = list(grid.axes)
-    sizes = [a.n for a in axes]
-    strides = [int(np.prod(sizes[k + 1:])) for k in range(len(axes))]
-    values = []
-    for k in range(3):
-        if k < len(axes):
-            a = axes[k]
-            values += [float(a.lower), float(a.spacing), int(a.n), int(strides[k])]
-        else:
-            values += [0.0, 1.0, 1, 0]
-    return tuple(values)
 
 
 @jit_inline
@@ -325,12 +109,12 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     state[7, i] = t
                 dx = state[5, i] - state[0, i]
                 dy = state[6, i] - state[1, i]
-                scratch[0, i] = _hypot(dx, dy)
-                scratch[1, i] = _wrap_to_pi(_atan2(dy, dx) - state[2, i])
+                scratch[0, i] = hypot(dx, dy)
+                scratch[1, i] = wrap_to_pi(atan2(dy, dx) - state[2, i])
             # the table lookups in a loop of their own: the processor overlaps the lookups of
             # successive runs
             for i in range(lo, hi):
-                scratch[2, i] = _table(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
+                scratch[2, i] = table_value(scratch[0, i], scratch[1, i], t - state[7, i], geometry,
                                        field, layout)
             for i in range(lo, hi):
                 xa = state[0, i]
@@ -343,10 +127,10 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                 phi = scratch[1, i]
                 u = scratch[2, i]
                 if r > r_max:
-                    u = law_bound * _clip(_wrap_to_pi(phi - 0.0) / band, 1.0)
+                    u = law_bound * clip(wrap_to_pi(phi - 0.0) / band, 1.0)
                 elif r < r_min:
-                    u = law_bound * _clip(_wrap_to_pi(phi - math.pi) / band, 1.0)
-                u = _clip(_clip(u, law_bound), max_turn_rate)
+                    u = law_bound * clip(wrap_to_pi(phi - math.pi) / band, 1.0)
+                u = clip(clip(u, law_bound), max_turn_rate)
                 if record:
                     records[0, row, i] = xa
                     records[1, row, i] = ya
@@ -354,16 +138,16 @@ def tracking_block(k0, k1, steps, dt, record_every, speed, max_turn_rate,
                     records[3, row, i] = xt
                     records[4, row, i] = yt
                     # seen: the last-seen position is the target's, the same differences
-                    records[5, row, i] = r if s else _hypot(xt - xa, yt - ya)
+                    records[5, row, i] = r if s else hypot(xt - xa, yt - ya)
                     records[6, row, i] = r
                     records[7, row, i] = u
                     seen_record[row, i] = s
                 if k == steps:
                     continue
-                x1, y1, heading, _ = _arc(xa, ya, theta, length, u * dt, math.nan, 1.0)
+                x1, y1, heading, _ = arc(xa, ya, theta, length, u * dt, math.nan, 1.0)
                 state[0, i] = x1
                 state[1, i] = y1
-                state[2, i] = _wrap_to_pi(heading)
+                state[2, i] = wrap_to_pi(heading)
                 if target_kind == TARGET_BROWNIAN:
                     state[3, i] = xt + target_scale * normals[j, 0, i]
                     state[4, i] = yt + target_scale * normals[j, 1, i]

@@ -27,10 +27,10 @@ import numpy as np
 
 from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
-from sdc_guidance.sim.tracking_kernel import (LAYOUT_3D, LINEAR, NEAREST, _arc, _atan2, _clip,
-                                             _hypot, _imod, _sincos, _table,
-                                             _wrap_to_pi_inclusive, table_geometry,
-                                             table_layout)
+from sdc_guidance.sim.kernel_math import (arc, atan2, clip, hypot, imod, sincos,
+                                          wrap_to_pi_inclusive)
+from sdc_guidance.sim.kernel_table import (LAYOUT_3D, LINEAR, NEAREST, table_geometry,
+                                           table_layout, table_value)
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
@@ -39,7 +39,7 @@ TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
 @jit_inline
 def _gpp(phi):
     """:func:`sdc_guidance.laws.dubins.gpp_control`."""
-    phi = _wrap_to_pi_inclusive(phi)
+    phi = wrap_to_pi_inclusive(phi)
     if phi > 0.0:
         return -1.0
     if phi < 0.0:
@@ -52,7 +52,7 @@ def _gpn(phi, gamma, speed, wind_speed):
     """:func:`sdc_guidance.laws.dubins.gpn_control`."""
     wx = wind_speed * math.cos(gamma)
     wy = -wind_speed * math.sin(gamma)
-    return _gpp(_wrap_to_pi_inclusive(phi + math.atan2(wy, speed + wx)))
+    return _gpp(wrap_to_pi_inclusive(phi + math.atan2(wy, speed + wx)))
 
 
 @jit_inline
@@ -61,9 +61,9 @@ def _nearest(r, phi, gamma, geometry, inverse_step, field, three):
     (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
     v0, v1, v2 = inverse_step
     flat = min(max(np.int64(np.rint((r - l0) * v0)), 1), n0 - 1) * c0
-    flat += _imod(np.int64(np.rint((phi - l1) * v1)), n1) * c1
+    flat += imod(np.int64(np.rint((phi - l1) * v1)), n1) * c1
     if three:
-        flat += _imod(np.int64(np.rint((gamma - l2) * v2)), n2) * c2
+        flat += imod(np.int64(np.rint((gamma - l2) * v2)), n2) * c2
     return field[flat]
 
 
@@ -72,7 +72,7 @@ def _command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field):
     """u of the law at one state; ``law`` = (r_first, r_max, target_radius, speed,
     wind_speed) of a table law (speed and wind_speed also for GPN); ``geometry`` and
     ``inverse_step`` are scalar tuples (see :func:`table_geometry`), ``layout``
-    :func:`~sdc_guidance.sim.tracking_kernel.table_layout`'s."""
+    :func:`~sdc_guidance.sim.kernel_table.table_layout`'s."""
     r_first, r_max, target_radius, speed, wind_speed = law
     three = (layout & LAYOUT_3D) != 0
     if kind == GPP:
@@ -82,7 +82,7 @@ def _command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field):
     if kind == TABLE_NEAREST:
         u = _nearest(r, phi, gamma, geometry, inverse_step, field, three)
     else:
-        u = _table(min(max(r, r_first), r_max), phi, gamma, geometry, field, layout)
+        u = table_value(min(max(r, r_first), r_max), phi, gamma, geometry, field, layout)
     if r > r_max:
         u = _gpn(phi, gamma, speed, wind_speed) if three else _gpp(phi)
     if r <= target_radius:
@@ -102,8 +102,8 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_st
         Wind model W2 (else W1); Brownian-bridge hit test (W1).
     kind, law, geometry, layout, inverse_step, field
         The law (TABLE_NEAREST, TABLE_LINEAR, GPP, GPN) and, for a table, its parameters,
-        grid (:func:`~sdc_guidance.sim.tracking_kernel.table_geometry` and
-        :func:`~sdc_guidance.sim.tracking_kernel.table_layout`), inverse steps and flattened
+        grid (:func:`~sdc_guidance.sim.kernel_table.table_geometry` and
+        :func:`~sdc_guidance.sim.kernel_table.table_layout`), inverse steps and flattened
         control, as :func:`_law_args` makes them.
     p : ndarray (10,)
         time_step, v dt, turn rate x dt, delta, reach, W1 gust scale, W2 direction-noise scale,
@@ -145,22 +145,22 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_st
             if run < n_rec:
                 rec_x[k, run] = x0
                 rec_y[k, run] = y0
-            phi = _wrap_to_pi_inclusive(h0 - _atan2(y0, x0) + math.pi)
+            phi = wrap_to_pi_inclusive(h0 - atan2(y0, x0) + math.pi)
             abeam = flags[i] or abs(phi) >= 0.5 * math.pi
-            gamma = _wrap_to_pi_inclusive(h0 - wd) if w2 else 0.0
-            u = _clip(_command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field),
+            gamma = wrap_to_pi_inclusive(h0 - wd) if w2 else 0.0
+            u = clip(_command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field),
                       1.0)
-            # _arc; the laws here are mostly bang-bang (GPP, GPN, the tables' +-1 cells), so
+            # arc; the laws here are mostly bang-bang (GPP, GPN, the tables' +-1 cells), so
             # a run's command repeats and so does its chord ratio
             turn = u * turn_step
-            x1, y1, h1, runs[6, i] = _arc(x0, y0, h0, length, turn, runs[5, i], runs[6, i])
+            x1, y1, h1, runs[6, i] = arc(x0, y0, h0, length, turn, runs[5, i], runs[6, i])
             runs[5, i] = turn
             w1 = wd
             sine1 = cosine1 = 0.0
             if w2:
                 w1 = wd + direction_noise * normals[j, 0, column]
                 sine0, cosine0 = runs[7, i], runs[8, i]
-                sine1, cosine1 = _sincos(w1)
+                sine1, cosine1 = sincos(w1)
                 x1 = x1 + half_wind * (cosine0 + cosine1)
                 y1 = y1 + half_wind * (sine0 + sine1)
             else:
@@ -182,7 +182,7 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_st
                 when = t + (0.0 if inside0 else min(max(s, 0.0), 1.0)) * dt
                 if bridge and not w2:
                     d0 = r - delta
-                    d1 = _hypot(x1, y1) - delta
+                    d1 = hypot(x1, y1) - delta
                     if not hit and uniforms[j, column] < math.exp(-bridge_scale * d0 * d1):
                         hit = True
                         when = t + 0.5 * dt
@@ -198,7 +198,7 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_st
             runs[1, kept] = y1
             runs[2, kept] = h1
             runs[3, kept] = w1
-            runs[4, kept] = _hypot(x1, y1)
+            runs[4, kept] = hypot(x1, y1)
             runs[5, kept] = runs[5, i]
             runs[6, kept] = runs[6, i]
             runs[7, kept] = sine1
