@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from collections import Counter
 
 import pytest
@@ -245,13 +246,49 @@ def test_run_watch_counts_the_reports_that_come_once_the_recorder_matched():
             ready.publish(Bool(data=True))
             for _ in range(200):
                 watch._graph.spin(0.05)
-                if watch._recorder_matched:
+                if watch.recorder_matched:
                     break
             diagnostics.publish(report)
             for _ in range(200):
                 watch._graph.spin(0.05)
                 if watch.diagnostics_seen:
                     break
+            assert watch.diagnostics_seen == 1
+    finally:
+        node.close()
+
+
+def test_run_watch_does_not_count_reports_queued_before_the_recorder_matched():
+    """The watch spins only once the run's nodes are started, and then takes the reports
+    queued before the ready signal in either order with it (seen under load: 8 counted, 5
+    in a bag that held every step, and the run failed).  A report counts by when it was
+    written, not by when it is taken."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from std_msgs.msg import Bool
+
+    from sdc_guidance.nodes.messages import ready_signal_qos
+
+    env = isolated_environment(BASE + 4)
+    node = Stranger(BASE + 4, name='tracker')
+    diagnostics = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+    ready = node.node.create_publisher(Bool, '/recorder/ready', ready_signal_qos())
+    report = DiagnosticArray(status=[DiagnosticStatus(hardware_id='/tracker')])
+    try:
+        with RunWatch(env, ['odom'], 2.0) as watch:
+            deadline = time.monotonic() + 20.0   # discovery, bounded; the watch is not spun
+            while time.monotonic() < deadline and not (
+                    diagnostics.get_subscription_count() and ready.get_subscription_count()):
+                time.sleep(0.05)
+            assert diagnostics.get_subscription_count() and ready.get_subscription_count()
+            for _ in range(3):
+                diagnostics.publish(report)      # before the recorder matched
+            ready.publish(Bool(data=True))
+            diagnostics.publish(report)          # after
+            for _ in range(200):                 # bounded (10 s): until all are taken
+                watch._graph.spin(0.05)
+                if watch.recorder_matched and len(watch._diagnostics_written) == 4:
+                    break
+            assert watch.recorder_matched and len(watch._diagnostics_written) == 4
             assert watch.diagnostics_seen == 1
     finally:
         node.close()

@@ -255,10 +255,14 @@ class RunWatch:
     reliable: :attr:`reports` and :attr:`diagnostics_seen` tell the scenario runner what
     the recorder must hold before it is stopped, so none may be lost; a reliable keep-last
     writer does not wait for it, so it never slows a node down.  :attr:`diagnostics_seen`
-    counts the reports that arrive once the recorder said it matched every publisher (the
+    counts the reports written once the recorder said it matched every publisher (the
     latched ``/recorder/ready``): a managed node reports its configuration and activation
     before the run starts, when the recorder may not have discovered it yet (seen: a bag
-    lacking two such reports, and the run failed though it recorded every step).
+    lacking two such reports, and the run failed though it recorded every step).  Which
+    were written after is told by the writers' source timestamps (every node of a run is on
+    this host, one clock), not by when they arrive here: this process spins only once the
+    nodes are started, and then takes the reports queued before the ready signal in either
+    order with it (seen under load: 8 counted, 5 in a bag that held every step).
     """
 
     def __init__(self, env: dict, topics: Sequence[str], duration: float,
@@ -278,8 +282,10 @@ class RunWatch:
         #: the last /diagnostics values seen of each node (hardware_id) and how many arrays
         #: were seen: what the recorder must hold at least before it is stopped
         self.reports: dict[str, dict] = {}
-        self.diagnostics_seen = 0
-        self._recorder_matched = False
+        #: source timestamps (ns, system clock) of the /diagnostics arrays and of the
+        #: recorder's ready signal (None until it says True)
+        self._diagnostics_written: list[int] = []
+        self._recorder_ready_written: Optional[int] = None
         self._graph = _GraphNode(int(env['ROS_DOMAIN_ID']), env)
         # reliable: the run's counters are read from here to know when the recorder has
         # everything; a reliable keep-last writer never blocks, so no node is slowed down
@@ -295,14 +301,31 @@ class RunWatch:
                         bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} sim s '
                                    '[{elapsed}<{remaining}]')
 
-    def _on_recorder_ready(self, msg) -> None:
-        self._recorder_matched = self._recorder_matched or msg.data
+    @property
+    def recorder_matched(self) -> bool:
+        """Whether the recorder said it matched every publisher (latched /recorder/ready)."""
+        return self._recorder_ready_written is not None
 
-    def _on_diagnostics(self, msg) -> None:
+    @property
+    def diagnostics_seen(self) -> int:
+        """/diagnostics arrays seen that were written once the recorder had matched every
+        publisher: those it must hold."""
+        if self._recorder_ready_written is None:
+            return 0
+        return sum(written >= self._recorder_ready_written
+                   for written in self._diagnostics_written)
+
+    def _on_recorder_ready(self, msg, info) -> None:
+        from sdc_guidance.nodes.messages import source_timestamp
+
+        if msg.data and self._recorder_ready_written is None:
+            self._recorder_ready_written = source_timestamp(info)
+
+    def _on_diagnostics(self, msg, info) -> None:
         from sdc_guidance.bag.diagnostics import status_values
+        from sdc_guidance.nodes.messages import source_timestamp
 
-        if self._recorder_matched:
-            self.diagnostics_seen += 1
+        self._diagnostics_written.append(source_timestamp(info))
         for status in msg.status:
             self.reports[status.hardware_id] = status_values(status)
         stamp = stamp_to_seconds(msg.header.stamp)

@@ -102,3 +102,10 @@ def ready_signal_qos() -> QoSProfile:
     that starts listening later still hears the signal."""
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def source_timestamp(info) -> int:
+    """When a received message was written (ns, the writer's system clock), from the
+    ``MessageInfo`` rclpy passes to a two-argument subscription callback; 0 if the rmw gives
+    none."""
+    return int((info or {}).get('source_timestamp', 0))

@@ -17,6 +17,7 @@ from rclpy.signals import (SignalHandlerOptions, install_signal_handlers,
 
 from sdc_guidance.errors import USAGE_EXIT_CODE
 from sdc_guidance.nodes import entry
+from sdc_guidance.nodes.messages import source_timestamp
 from sdc_guidance.nodes.parameters import ParameterError
 
 
@@ -143,7 +144,7 @@ def earlier_run(info: Optional[dict], run_start_ns: Optional[int]) -> bool:
     source timestamp (an rmw that gives none) counts as this run's."""
     if run_start_ns is None:
         return True
-    source = (info or {}).get('source_timestamp', 0)
+    source = source_timestamp(info)
     return 0 < source < run_start_ns
 
 
