@@ -21,3 +21,10 @@ def sigkill_participant(proc, timeout: float = 10.0) -> int:
     code = proc.wait(timeout=timeout)
     clean_zombies(only=held, min_age_s=0.0)
     return code
+
+
+def status_with(arrays, key: str, value: str):
+    """The first status of the DiagnosticArray messages ``arrays`` whose ``key`` reads
+    ``value``, or None."""
+    return next((status for array in arrays for status in array.status
+                 if any(kv.key == key and kv.value == value for kv in status.values)), None)

@@ -17,15 +17,18 @@ from collections import Counter
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool
 
 from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag.checks import stamp_reversals
 from sdc_guidance.app import cli
 from sdc_guidance.app.demo import isolated_environment
 from sdc_guidance.app.launcher import node_command
+from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.app.domain import (DomainError, ForeignPublisherError, RunWatch,
                                  choose_domain_id, domain_nodes)
 
@@ -191,8 +194,6 @@ def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path, c
 
 
 def test_run_watch_shows_sim_time_from_diagnostics():
-    from diagnostic_msgs.msg import DiagnosticArray
-
     env = isolated_environment(BASE + 4)
     node = Stranger(BASE + 4, name='simulator')
     publisher = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -220,35 +221,44 @@ def test_run_watch_shows_sim_time_from_diagnostics():
         node.close()
 
 
+class ReportingTracker(Stranger):
+    """A node named tracker that publishes a report on /diagnostics (:meth:`send_report`)
+    and the recorder's latched ready signal (:meth:`say_ready`) when asked."""
+
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id, name='tracker')
+        self.diagnostics = self.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.ready = self.node.create_publisher(Bool, '/recorder/ready', ready_signal_qos())
+        self.report = DiagnosticArray(status=[DiagnosticStatus(hardware_id='/tracker')])
+
+    def send_report(self) -> None:
+        self.diagnostics.publish(self.report)
+
+    def say_ready(self) -> None:
+        self.ready.publish(Bool(data=True))
+
+
 def test_run_watch_counts_the_reports_that_come_once_the_recorder_matched():
     """A managed node reports its configuration and activation before the run starts, maybe
     before the recorder has discovered it: the recorder cannot be asked to hold those, so
     the watch counts only the reports after the latched /recorder/ready."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from std_msgs.msg import Bool
-
-    from sdc_guidance.nodes.messages import ready_signal_qos
-
     env = isolated_environment(BASE + 4)
-    node = Stranger(BASE + 4, name='tracker')
-    diagnostics = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
-    ready = node.node.create_publisher(Bool, '/recorder/ready', ready_signal_qos())
-    report = DiagnosticArray(status=[DiagnosticStatus(hardware_id='/tracker')])
+    node = ReportingTracker(BASE + 4)
     try:
         with RunWatch(env, ['odom'], 2.0) as watch:
             for _ in range(200):                     # bounded (10 s): until matched and received
-                diagnostics.publish(report)
+                node.send_report()
                 watch._graph.spin(0.05)
                 if '/tracker' in watch.reports:
                     break
             assert '/tracker' in watch.reports
             assert watch.diagnostics_seen == 0      # before the recorder matched: not counted
-            ready.publish(Bool(data=True))
+            node.say_ready()
             for _ in range(200):
                 watch._graph.spin(0.05)
                 if watch.recorder_matched:
                     break
-            diagnostics.publish(report)
+            node.send_report()
             for _ in range(200):
                 watch._graph.spin(0.05)
                 if watch.diagnostics_seen:
@@ -263,27 +273,20 @@ def test_run_watch_does_not_count_reports_queued_before_the_recorder_matched():
     queued before the ready signal in either order with it (seen under load: 8 counted, 5
     in a bag that held every step, and the run failed).  A report counts by when it was
     written, not by when it is taken."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from std_msgs.msg import Bool
-
-    from sdc_guidance.nodes.messages import ready_signal_qos
-
     env = isolated_environment(BASE + 4)
-    node = Stranger(BASE + 4, name='tracker')
-    diagnostics = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
-    ready = node.node.create_publisher(Bool, '/recorder/ready', ready_signal_qos())
-    report = DiagnosticArray(status=[DiagnosticStatus(hardware_id='/tracker')])
+    node = ReportingTracker(BASE + 4)
     try:
         with RunWatch(env, ['odom'], 2.0) as watch:
             deadline = time.monotonic() + 20.0   # discovery, bounded; the watch is not spun
             while time.monotonic() < deadline and not (
-                    diagnostics.get_subscription_count() and ready.get_subscription_count()):
+                    node.diagnostics.get_subscription_count()
+                    and node.ready.get_subscription_count()):
                 time.sleep(0.05)
-            assert diagnostics.get_subscription_count() and ready.get_subscription_count()
+            assert node.diagnostics.get_subscription_count() and node.ready.get_subscription_count()
             for _ in range(3):
-                diagnostics.publish(report)      # before the recorder matched
-            ready.publish(Bool(data=True))
-            diagnostics.publish(report)          # after
+                node.send_report()               # before the recorder matched
+            node.say_ready()
+            node.send_report()                   # after
             for _ in range(200):                 # bounded (10 s): until all are taken
                 watch._graph.spin(0.05)
                 if watch.recorder_matched and len(watch._diagnostics_written) == 4:

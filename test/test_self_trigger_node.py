@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Empty
 
-from ros_helpers import spin_until as _spin_until
+from ros_helpers import spin_until as _spin_until, status_with
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.nodes.self_trigger import SelfTriggerNode
 from sdc_guidance.trigger.examples import example
@@ -135,9 +135,7 @@ def test_bad_samples_are_dropped_counted_reported_and_asked_again(ros_context):
         ticks = iter(range(1, 10**6))
 
         def final():
-            return next((d.status[0] for d in h.diagnostics
-                         if any(kv.key == 'state_dropped_stale' and kv.value == '1'
-                                for kv in d.status[0].values)), None)
+            return status_with(h.diagnostics, 'state_dropped_stale', '1')
 
         def advanced():
             h.send_clock(t + next(ticks) * NS // 100)

@@ -11,7 +11,7 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from ros_helpers import spin_until
+from ros_helpers import spin_until, status_with
 from sdc_guidance.models.geometry import relative_state
 from sdc_guidance.nodes.messages import make_odometry, seconds_to_stamp
 from sdc_guidance.nodes.parameters import ParameterError
@@ -63,9 +63,7 @@ class Harness:
         commands (waited for): a report published before the last message was handled may
         still arrive after that message's command."""
         def found():
-            return next((status for array in self.diagnostics for status in array.status
-                         if any(kv.key == 'commands_sent' and kv.value == str(commands_sent)
-                                for kv in status.values)), None)
+            return status_with(self.diagnostics, 'commands_sent', str(commands_sent))
         assert spin_until(self.executor, lambda: found() is not None, timeout), \
             f'no report of {commands_sent} commands'
         return found()
