@@ -293,3 +293,29 @@ def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros
                              'observations_late': 0}
     finally:
         h.destroy()
+
+
+def test_diagnostics_keep_a_history_a_lockstep_run_can_repair(ros_context):
+    """A lockstep run publishes a report per simulated second in a fraction of a wall second;
+    a report lost in transit is resent only while still in the writer's history, after its
+    next heartbeat (3 s), so every node's /diagnostics keeps DIAGNOSTICS_HISTORY reports."""
+    import ast
+    import pathlib
+
+    import sdc_guidance.nodes as nodes
+    from sdc_guidance.nodes.messages import DIAGNOSTICS_HISTORY
+
+    h = Harness(ros_context)
+    try:
+        assert h.tracker.diag_pub.qos_profile.depth == DIAGNOSTICS_HISTORY
+    finally:
+        h.destroy()
+    # and every node creates its /diagnostics publisher with diagnostics_qos()
+    found = {}
+    for path in pathlib.Path(nodes.__file__).parent.glob('*.py'):
+        for call in ast.walk(ast.parse(path.read_text())):
+            if (isinstance(call, ast.Call) and getattr(call.func, 'attr', '') == 'create_publisher'
+                    and call.args and getattr(call.args[0], 'id', '') == 'DiagnosticArray'):
+                qos = call.args[2]
+                found[path.stem] = isinstance(qos, ast.Call) and qos.func.id == 'diagnostics_qos'
+    assert len(found) == 8 and all(found.values()), found

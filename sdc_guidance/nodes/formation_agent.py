@@ -41,8 +41,8 @@ from sdc_guidance.input_gate import InputGate
 from sdc_guidance.laws.flocking import FlockingGains
 from sdc_guidance.models.geometry import wrap_to_pi
 from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_velocity_command,
-                                         odometry_pose, stamp_to_seconds)
+from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
+                                         make_velocity_command, odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
@@ -154,7 +154,8 @@ class FormationAgentNode(ManagedNode):
         self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
                                                        contract_qos(p['transient_local']))
         self.path_pub = self.create_publisher(MarkerArray, 'predicted_path', 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         frame = p['frame_id']
         self.own_gate = InputGate('odom', p['max_odom_age'], frame)
         self.gates = {n: InputGate(f'{n}_odom', p['max_odom_age'], frame) for n in self.neighbours}

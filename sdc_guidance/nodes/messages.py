@@ -97,6 +97,24 @@ def contract_qos(transient_local: bool = False) -> QoSProfile:
     return QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
+def diagnostics_qos() -> QoSProfile:
+    """QoS of every node's /diagnostics publisher: reliable and volatile, as ROS 2's
+    diagnostics are, with a history of :data:`DIAGNOSTICS_HISTORY` reports.
+
+    A reliable writer resends a report lost in transit only while the report is still in its
+    history, and only after its next heartbeat (Fast DDS: 3 s).  A lockstep run publishes
+    a report per simulated second in a fraction of a wall second, so with 10 the reports
+    lost early in a run (seen: a tracker's of sim time 1-4 s, dropped while the recorder
+    took the run's burst) had left the history before the recorder could ask for them."""
+    return QoSProfile(depth=DIAGNOSTICS_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+#: Reports a /diagnostics writer keeps for repair (:func:`diagnostics_qos`): 100 s of a node's
+#: 1-Hz reports; a few kB each.
+DIAGNOSTICS_HISTORY = 100
+
+
 def ready_signal_qos() -> QoSProfile:
     """QoS of one-shot readiness signals (``recorder/ready``): reliable and latched, so a node
     that starts listening later still hears the signal."""

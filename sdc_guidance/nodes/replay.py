@@ -60,7 +60,7 @@ from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackCursor,
                                      parse_adapt_entries, parse_count_entries,
                                      parse_remap_entries, read_qos_override_file,
                                      topics_summary)
-from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ns_to_stamp
+from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
@@ -234,7 +234,8 @@ class ReplayNode(Node):
             if p['publish_clock'] else None
         # the playback's counters (published, lockstep retries and timeouts) once it ends:
         # a recording of the replay holds them (sdc_guidance.app.rerun reads them there)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                              diagnostics_qos())
         self._last_clock_ns: Optional[int] = None
 
         self.paused_at_start = p['start_paused']

@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 
 from sdc_guidance import contract
-from sdc_guidance.nodes.messages import contract_qos, make_diagnostics, ns_to_stamp
+from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
@@ -115,7 +115,8 @@ class SampledPlantNode(Node):
         in_qos = input_qos(p['qos'], p['transient_local'])
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.state_pub = self.create_publisher(JointState, contract.STATE, qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         self.control_sub = self.create_subscription(JointState, contract.CONTROL,
                                                     self.on_control, in_qos)
         self.schedule_sub = self.create_subscription(Time, 'self_trigger/next_update',

@@ -42,8 +42,8 @@ from std_msgs.msg import Empty
 
 from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, ns_to_stamp,
-                                         stamp_to_seconds)
+from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
+                                         ns_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec, use_sim_time_read_only
 from sdc_guidance.nodes.qos import input_qos, qos_spec
@@ -151,7 +151,8 @@ class SelfTriggerNode(ManagedNode):
         # local and so also gets the first request, sent before it was matched
         self.request_pub = self.create_lifecycle_publisher(Empty, contract.SAMPLE_REQUEST,
                                                            out_qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         self.state_sub = self.create_subscription(JointState, contract.STATE, self.on_state,
                                                   input_qos(p['qos'], newest=True))
         if self.sim_time:

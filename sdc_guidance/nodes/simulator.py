@@ -25,8 +25,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from sdc_guidance import contract
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
-                                         ready_signal_qos, seconds_to_stamp,
+from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
+                                         make_odometry, ready_signal_qos, seconds_to_stamp,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
@@ -158,7 +158,8 @@ class SimulatorNode(Node):
             self.goal_pub = self.create_publisher(PointStamped, contract.GOAL,
                                                   ready_signal_qos())
             self.wind_pub = self.create_publisher(Vector3Stamped, contract.WIND, qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
                                                 input_qos(p['qos'], p['transient_local']))

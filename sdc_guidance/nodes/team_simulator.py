@@ -28,8 +28,8 @@ from rosgraph_msgs.msg import Clock
 
 from sdc_guidance import contract
 from sdc_guidance.models.team import team_distances
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics, make_odometry,
-                                         seconds_to_stamp, stamp_to_seconds)
+from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
+                                         make_odometry, seconds_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
@@ -98,7 +98,8 @@ class TeamSimulatorNode(Node):
                                                   partial(self.on_command, i),
                                                   input_qos(p['qos'], p['transient_local']))
                          for i, a in enumerate(self.names)]
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         need = p['odom_subscribers'] or n
         odom_topics = [f'/{a}/{contract.ODOM}' for a in self.names]
         self.start_gate = StartGate(

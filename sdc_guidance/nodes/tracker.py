@@ -64,7 +64,7 @@ from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
 from sdc_guidance.nodes.markers import standoff_markers
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
+from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
@@ -176,7 +176,8 @@ class TrackerNode(ManagedNode):
         cmd_type = TwistStamped if self.params['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_lifecycle_publisher(
             cmd_type, contract.CMD_VEL, contract_qos(self.params['transient_local']))
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [

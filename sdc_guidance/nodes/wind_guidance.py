@@ -35,7 +35,7 @@ from sdc_guidance import contract
 from sdc_guidance.input_gate import InputGate
 from sdc_guidance.models.wind import relative_state
 from sdc_guidance.nodes.markers import SEEN, circle_marker, point_marker
-from sdc_guidance.nodes.messages import (contract_qos, make_diagnostics,
+from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
                                          make_velocity_command, odometry_pose,
                                          stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
@@ -152,7 +152,8 @@ class WindGuidanceNode(ManagedNode):
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
                                                        contract_qos(p['transient_local']))
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              diagnostics_qos())
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         # the goal is latched (transient-local), unless best effort, which gets no history.
         # A transient-local reader matches only transient-local writers: a goal from RViz,
