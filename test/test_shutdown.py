@@ -261,6 +261,58 @@ def test_a_slow_signal_thread_does_not_crash_the_stopping_node(tmp_path, ros_dom
         assert f'[{node}] published ' in log, f'{node}: no shutdown report\n{log}'
 
 
+#: sitecustomize for a recorder process whose stop hangs once its bag is closed
+_STUCK_AFTER_CLOSE = """
+import importlib.abc, importlib.machinery, sys, time
+
+class _Stick(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name != 'sdc_guidance.nodes.recorder':
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        load = spec.loader.exec_module
+
+        def exec_module(module):
+            load(module)
+            module.Recorder.destroy_node = lambda node: time.sleep(60)
+        spec.loader.exec_module = exec_module
+        return spec
+
+sys.meta_path.insert(0, _Stick())
+"""
+
+
+def test_a_recorder_stuck_after_closing_its_bag_ends_with_its_stack(tmp_path, ros_domain_env):
+    """Once its bag is closed the recorder cannot lose data; stuck after that (seen once in
+    CI: killed 10 s after SIGTERM, no stack) it ends by its deadline, exit 1, every thread's
+    stack in its log, the bag complete.  The stand-in hang: destroy_node sleeps 60 s."""
+    from sdc_guidance.bag.repair import bag_needs_repair
+    from sdc_guidance.nodes.recorder import CLOSED_EXIT_DEADLINE_S
+
+    (tmp_path / 'site').mkdir()
+    (tmp_path / 'site' / 'sitecustomize.py').write_text(_STUCK_AFTER_CLOSE)
+    path = os.pathsep.join(p for p in (str(tmp_path / 'site'), ros_domain_env.get('PYTHONPATH'))
+                           if p)
+    group = ProcessGroup(str(tmp_path / 'logs'), {**ros_domain_env, 'PYTHONPATH': path})
+    bag = tmp_path / 'bag'
+    with group:
+        proc = group.start('recorder', ros_args({'output': str(bag), 'topics': ['/odom']},
+                                                namespace=f'/stuck_{os.getpid()}'))
+        log = tmp_path / 'logs' / 'recorder.log'
+        assert spin_until_text(log, 'recorder ready', proc), log.read_text()
+        proc.send_signal(signal.SIGTERM)
+        start = time.monotonic()
+        proc.wait(timeout=CLOSED_EXIT_DEADLINE_S + 10.0)
+        seconds = time.monotonic() - start
+    text = log.read_text()
+    assert proc.returncode == 1, text
+    assert CLOSED_EXIT_DEADLINE_S <= seconds <= CLOSED_EXIT_DEADLINE_S + 3.0, f'{seconds:.2f} s'
+    assert 'recorded 0 messages' in text and 'Timeout (0:00:05)!' in text, text
+    assert 'sitecustomize.py' in text, text            # the stack names the stuck call
+    assert not bag_needs_repair(str(bag)), 'the bag was left unclosed'
+
+
 def spin_until_text(path, text: str, proc, timeout: float = 60.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:

@@ -57,6 +57,7 @@ DDS has already delivered (until no callback is ready for a moment), closes the 
 """
 from __future__ import annotations
 
+import faulthandler
 import importlib
 import math
 import signal
@@ -741,6 +742,11 @@ def _install_stop_handlers(stop: threading.Event) -> dict[int, Any]:
     return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
+#: Seconds from the bag's close to the recorder's end at the latest (the interpreter's
+#: teardown, which ends it, takes 0.5-2.2 s on a loaded 2-core machine: docs/shutdown.md).
+CLOSED_EXIT_DEADLINE_S = 5.0
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM.
 
@@ -781,6 +787,11 @@ def main(args: list[str] | None = None) -> int:
             signal.signal(sig, handler)
         if node is not None:
             node.close()
+            if args is None:
+                # the bag is closed: what remains cannot lose data, and a process still there
+                # after CLOSED_EXIT_DEADLINE_S prints every thread's stack and exits 1 (seen
+                # once: a recorder that had closed its bag never exited, and gave no stack)
+                faulthandler.dump_traceback_later(CLOSED_EXIT_DEADLINE_S, exit=True)
             node.destroy_node()
         rclpy.try_shutdown()
         if args is not None:
