@@ -18,6 +18,6 @@
     k_p: 1.0
     k_v: 1.0
     neighbour_timeout: 1.0
-    neighbour_wait: 0.0   # answer at once (wall time); lockstep sets 0.5 (contract.py)
+    pair_neighbours: false   # answer at once (wall time); lockstep over DDS: true (contract.py)
     frame_id: map
     publish_path: true

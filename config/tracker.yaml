@@ -17,4 +17,4 @@
     update_rule: every_sample    # or self_triggered: recompute only at the dissertation's §3.4 times
     trigger_tolerance: 100.0     # m^2 per s added to k in (3.21); 0 = the dissertation's rule as printed
     max_update_interval: 1.0     # s; self_triggered: longest hold
-    observation_wait: 0.0        # s of wall time to hold odometry for its step's observation (lockstep sims: 0.5)
+    pair_observations: false     # lockstep over DDS: hold odometry for the report of its stamp (needs observation_type pose_array)

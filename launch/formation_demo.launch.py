@@ -26,6 +26,7 @@ from launch_ros.actions import Node
 from sdc_guidance.contract import (LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS,
                                    RECORDED_FORMATION_AGENT, formation_topics,
                                    recorded_formation_simulator)
+from sdc_guidance.launch_environment import lockstep_environment_actions
 from sdc_guidance.models.team import pentagon_distances
 
 PACKAGE = 'sdc_guidance'
@@ -65,6 +66,8 @@ def generate_launch_description():
             condition=condition)
 
     return LaunchDescription([
+        # Fast DDS settings for lockstep between processes, unless the user set them
+        *lockstep_environment_actions(config),
         DeclareLaunchArgument('mode', default_value='cuf', description='reference, cuf or ih'),
         DeclareLaunchArgument('record', default_value='true'),
         DeclareLaunchArgument('bag', default_value='runs/formation/bag'),

@@ -24,6 +24,7 @@ from launch_ros.parameter_descriptions import ParameterValue
 
 from sdc_guidance.contract import (LOCKSTEP_QOS, RECORDED_SELF_TRIGGER,
                                    RECORDED_SELF_TRIGGER_PLANT, SELF_TRIGGER_TOPICS)
+from sdc_guidance.launch_environment import lockstep_environment_actions
 
 PACKAGE = 'sdc_guidance'
 
@@ -55,6 +56,8 @@ def generate_launch_description():
     record = LaunchConfiguration('record')
 
     return LaunchDescription([
+        # Fast DDS settings for lockstep between processes, unless the user set them
+        *lockstep_environment_actions(config_dir),
         DeclareLaunchArgument(
             'namespace', default_value='',
             description='ROS namespace of the plant, self_trigger and recorder (and topics)'),

@@ -21,6 +21,7 @@ from launch_ros.parameter_descriptions import ParameterValue
 
 from sdc_guidance.contract import (LOCKSTEP_QOS, RECORDED_RUN_SIMULATOR, RECORDED_RUN_TRACKER,
                                    TRACKING_TOPICS)
+from sdc_guidance.launch_environment import lockstep_environment_actions
 
 PACKAGE = 'sdc_guidance'
 
@@ -50,6 +51,8 @@ def generate_launch_description():
     bag = LaunchConfiguration('bag')
 
     return LaunchDescription([
+        # Fast DDS settings for lockstep between processes, unless the user set them
+        *lockstep_environment_actions(config_dir),
         DeclareLaunchArgument(
             'namespace', default_value='',
             description='ROS namespace of the simulator, tracker and recorder (and their topics)'),
@@ -66,7 +69,7 @@ def generate_launch_description():
         # recording: the simulator waits until the recorder is matched with every publisher,
         # so the bag starts at t = 0 (see sdc_guidance.contract)
         simulator(IfCondition(record), RECORDED_RUN_SIMULATOR),
-        simulator(UnlessCondition(record), LOCKSTEP_QOS),
+        simulator(UnlessCondition(record), {**LOCKSTEP_QOS, 'observation_type': 'pose_array'}),
         Node(
             package=PACKAGE,
             executable='tracker',
@@ -76,7 +79,7 @@ def generate_launch_description():
                 {
                     'use_sim_time': True,
                     # transient-local cmd_vel: a recorder matched late still gets every
-                    # command; observation_wait: each step answered with its own observation
+                    # command; pair_observations: each step answered with its own report
                     **RECORDED_RUN_TRACKER,
                     # value_type=str: keep '' (and paths YAML would retype) a string
                     'policy_table': ParameterValue(policy_table, value_type=str),

@@ -15,6 +15,9 @@ TRACKER_READY = 'tracker/ready'             # std_msgs/Bool, latched: tracker he
 #: Input QoS of every node in a lockstep run through our own simulators: reliable, so no
 #: sample is lost and the run equals its off-line twin (a node's default, 'auto', is best
 #: effort, which matches the sensor-data publishers of other stacks; sdc_guidance.nodes.qos).
+#: A composed recorded run (sdc_guidance.nodes.composition: the demos, rerun) needs nothing
+#: else: in one process matching is immediate and delivery synchronous.  The RECORDED_*
+#: settings below are for recorded runs whose nodes are separate processes (ros2 launch).
 LOCKSTEP_QOS = {'qos': 'reliable'}
 
 # self-triggered sampling (ch. 7): the self_trigger node and the sampled_plant simulator
@@ -62,6 +65,12 @@ RECORDED_WIND_GUIDANCE = {'transient_local': True, **LOCKSTEP_QOS}
 #: What a tracking run records.
 TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS,
                    'tracker/markers:visualization_msgs/msg/MarkerArray']
+#: The message type of target/observation for each ``observation_type`` of simulator and
+#: tracker: a recorder composed with them must subscribe the same one (one participant
+#: refuses two types on one topic).
+OBSERVATION_MSG_TYPES = {'point': 'geometry_msgs/msg/PointStamped',
+                         'pose': 'geometry_msgs/msg/PoseStamped',
+                         'pose_array': 'geometry_msgs/msg/PoseArray'}
 
 #: Simulator parameters for a loss-free recorded run: start only once the tracker and the
 #: recorder hear every stream -- matched on the simulator's side (required_subscribers) and on
@@ -73,11 +82,14 @@ RECORDED_RUN_SIMULATOR = {
                              f'{GROUND_TRUTH}=1', f'{CMD_VEL}=2'],
     'start_triggers': [RECORDER_READY, TRACKER_READY],
     'transient_local': True,
+    'observation_type': 'pose_array',
     **LOCKSTEP_QOS,
 }
 #: Tracker parameters for the same run: the observation of a step may arrive after its odometry
-#: (DDS orders per topic), so the tracker waits for it (0.5 s < the simulator's lockstep_timeout).
-RECORDED_RUN_TRACKER = {'transient_local': True, 'observation_wait': 0.5, **LOCKSTEP_QOS}
+#: (DDS orders per topic), so the simulator reports at every step (a PoseArray, empty = not
+#: seen) and the tracker answers each odometry with the report of its stamp (pairing by stamp).
+RECORDED_RUN_TRACKER = {'transient_local': True, 'observation_type': 'pose_array',
+                        'pair_observations': True, **LOCKSTEP_QOS}
 
 # formation control (ch. 6): formation_agent nodes in namespaces agent<i>, one team_simulator
 FORMATION_AGENT_READY = 'formation_agent/ready'  # std_msgs/Bool, latched: it hears every odom
@@ -86,11 +98,12 @@ PREDICTED_PATH = 'predicted_path'                 # visualization_msgs/MarkerArr
 
 #: formation_agent parameters for a recorded formation run.
 RECORDED_FORMATION_AGENT = {'transient_local': True, **LOCKSTEP_QOS}
-#: formation_agent parameters for any lockstep run: a neighbour's odometry of a step may
-#: arrive after the own (DDS orders per topic), so the agent waits for it (0.5 s < the team
-#: simulator's lockstep_timeout).  The node's default, 0, answers at once with the latest
-#: states, as a robot on wall time needs (its neighbours never publish its own stamp).
-LOCKSTEP_FORMATION_AGENT = {'neighbour_wait': 0.5}
+#: formation_agent parameters for any lockstep run, composed or not: a neighbour's odometry of
+#: a step may be served after the own, so the agent answers its own odometry once every
+#: neighbour's of the same stamp has come (pairing by stamp).  The node's default, false,
+#: answers at once with the latest states, as a robot on wall time needs (its neighbours
+#: never publish its own stamp).
+LOCKSTEP_FORMATION_AGENT = {'pair_neighbours': True}
 
 
 def formation_topics(names, predicted_path=False):
@@ -115,7 +128,8 @@ def recorded_formation_simulator(agents):
     As RECORDED_RUN_SIMULATOR: start only once every odom is matched with the agent, its
     N − 1 neighbours and the recorder (N + 1 subscribers), and the recorder's latched ready
     says it is matched with every publisher; the agents' formation_agent/ready the team
-    simulator always waits for.  cmd_vel is transient-local on both sides by default.
+    simulator always waits for.  cmd_vel transient-local, as the agents publish it
+    (RECORDED_FORMATION_AGENT).
     """
     return {'odom_subscribers': int(agents) + 1, 'start_triggers': [RECORDER_READY],
-            **LOCKSTEP_QOS}
+            'transient_local': True, **LOCKSTEP_QOS}

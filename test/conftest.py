@@ -12,17 +12,18 @@ import pytest
 # one colcon build per session, shared by the packaging test files
 from packaging_helpers import colcon_install  # noqa: F401
 
-#: Domains of test sessions, apart from the demos' own choice (1-101, app/domain.py).
+#: Domains of test sessions (0 is left to the user's own stack).
 TEST_DOMAINS = range(120, 220)
 
 
 def _free_test_domain() -> int:
-    """A domain of TEST_DOMAINS on which no ROS node is seen (app/domain.choose_domain_id, in
-    a subprocess so that this process creates no DDS participant before the tests do): other
+    """A domain of TEST_DOMAINS on which no ROS node is seen (free_domain.py, in a
+    subprocess so that this process creates no DDS participant before the tests do): other
     test sessions and ROS processes on this host may be on any domain."""
-    code = ('from sdc_guidance.app.domain import candidate_domains, choose_domain_id; '
+    code = ('import sys; sys.path.insert(0, %r); '
+            'from free_domain import candidate_domains, choose_domain_id; '
             f'print(choose_domain_id(candidate_domains(range({TEST_DOMAINS.start}, '
-            f'{TEST_DOMAINS.stop})), log=lambda line: None))')
+            f'{TEST_DOMAINS.stop})), log=lambda line: None))') % os.path.dirname(__file__)
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120, env={**os.environ,
                                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
@@ -46,10 +47,11 @@ _SHM_REPORT = pytest.StashKey()
 @pytest.hookimpl(tryfirst=True)
 def pytest_sessionstart(session):
     """Remove the Fast DDS shared-memory files of dead processes (zombie segments and ports,
-    :mod:`sdc_guidance.app.fastdds_shm`; never a live process's: the host is shared) before
-    any test starts a participant.  Processes killed by tests and by other sessions leave
-    them, and the ports keep numbers later participants of the same domain reuse."""
-    from sdc_guidance.app.fastdds_shm import clean_zombies
+    test/fastdds_shm.py; never a live process's: the host is shared) before any test starts
+    a participant.  With discovery on localhost the nodes use shared memory, processes killed
+    by tests and by other sessions leave those files, and the ports keep numbers later
+    participants of the same domain reuse."""
+    from fastdds_shm import clean_zombies
     session.config.stash[_SHM_REPORT] = clean_zombies()
 
 
@@ -61,7 +63,7 @@ def pytest_report_header(config):
 def pytest_sessionfinish(session):
     """Again at the end: what this session's killed processes left (older than the age
     guard) goes too."""
-    from sdc_guidance.app.fastdds_shm import clean_zombies
+    from fastdds_shm import clean_zombies
     clean_zombies()
 
 

@@ -7,7 +7,6 @@ run folder, look at the same run when they ask for the same command line.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -41,8 +40,7 @@ def demo_run(tmp_path_factory, *args: str, timeout: float = 900.0) -> DemoRun:
     if args not in _RUNS:
         root = tmp_path_factory.mktemp('demo')
         done = subprocess.run(
-            [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', *args, '--output', str(root),
-             '--domain-id', os.environ['ROS_DOMAIN_ID']],
+            [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', *args, '--output', str(root)],
             capture_output=True, text=True, timeout=timeout)
         _RUNS[args] = DemoRun(done.returncode, done.stdout, done.stderr, root)
     return _RUNS[args]

@@ -6,7 +6,6 @@ observation-loss metrics: over 12 s the target is unseen for t in [4, 6) and [10
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from sdc_guidance.app.demo import run_demo
@@ -23,7 +22,6 @@ def recorded_run(tmp_path_factory) -> tuple[Path, dict]:
     """``(run directory, summary)`` of the shared run, recording it on first use."""
     if 'run' not in _RUNS:
         root = tmp_path_factory.mktemp('recorded_run')
-        summary = run_demo(str(root), duration=DURATION_S, simulator_overrides=SIMULATOR,
-                           domain_id=int(os.environ['ROS_DOMAIN_ID']))
+        summary = run_demo(str(root), duration=DURATION_S, simulator_overrides=SIMULATOR)
         _RUNS['run'] = (root / 'latest').resolve(), summary
     return _RUNS['run']

@@ -11,11 +11,11 @@ def spin_until(executor, predicate, timeout=10.0, poll=0.05) -> bool:
 def sigkill_participant(proc, timeout: float = 10.0) -> int:
     """SIGKILL ``proc`` (a ``subprocess.Popen`` with a DDS participant), wait for it, and remove
     the Fast DDS shared-memory files its death leaves (only those: the lock files it held just
-    before, :func:`sdc_guidance.app.fastdds_shm.locked_by`); returns its exit code.  A test
-    that kills a participant on purpose so leaves no zombie ports for later processes."""
+    before, :func:`fastdds_shm.locked_by`); returns its exit code.  A test that kills a
+    participant on purpose so leaves no zombie ports for later processes."""
     import signal
 
-    from sdc_guidance.app.fastdds_shm import clean_zombies, locked_by
+    from fastdds_shm import clean_zombies, locked_by
     held = locked_by(proc.pid)
     proc.send_signal(signal.SIGKILL)
     code = proc.wait(timeout=timeout)

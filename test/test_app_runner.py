@@ -18,9 +18,9 @@ import yaml
 
 from demo_runs import demo_run
 from sdc_guidance.app.resources import config_file
-from sdc_guidance.app.runner import _check_run_complete
+from sdc_guidance.app.runner import _losses
 from sdc_guidance.bag.reader import read_messages, topic_info
-from sdc_guidance.errors import RunFailedError, UsageError
+from sdc_guidance.errors import UsageError
 
 #: kind -> the demo's arguments.  The formation, observation-loss and wind runs are those of
 #: test_dds_formation.py, test_dds_observation_loss.py and test_wind_guidance_node.py.
@@ -79,9 +79,12 @@ def test_the_run_folder_has_the_same_layout_for_every_kind(run):
     assert {'bag', 'logs', 'params', 'summary.json', 'summary.png'} <= set(os.listdir(run_dir))
     labels = set(summary['parameters'])
     assert set(os.listdir(run_dir / 'params')) == {f'{label}.yaml' for label in labels
-                                                   | {'recorder'}}
-    assert {f'{label}.log' for label in labels | {'recorder'}} <= \
-        set(os.listdir(run_dir / 'logs'))
+                                                   | {'recorder', 'members'}}
+    # one process ran them all, recorder first, the run's source last
+    members = yaml.safe_load((run_dir / 'params' / 'members.yaml').read_text())
+    assert [m['label'] for m in members['members']] == ['recorder', *summary['parameters']]
+    assert members['source'] == list(summary['parameters'])[-1]
+    assert os.listdir(run_dir / 'logs') == ['run.log']
     png = (run_dir / 'summary.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10_000
     assert os.readlink(done.root / 'latest') == run_dir.name
@@ -99,11 +102,11 @@ def test_summary_holds_the_parameters_each_node_read_with_units(run):
         assert {k: params[k] for k in given} == given, label
     assert set(summary['units']) == set(summary['parameters'])
     if KINDS[name] == 'tracking':
-        # the issue's lie: summary.json said 0.0 / false while the tracker read 0.5 / true
+        # what the run forces over config/tracker.yaml ('auto') is what summary.json says
         trk = summary['tracker_parameters']
-        assert trk['observation_wait'] == 0.5 and trk['transient_local'] is True
+        assert trk['qos'] == 'reliable' and trk['pair_observations'] is False
         assert summary['units']['simulator']['speed'] == 'm/s'
-        assert summary['units']['tracker']['observation_wait'] == 's'
+        assert summary['units']['tracker']['lost_after'] == 's'
         assert summary['units']['simulator']['target_noise'] == 'm/sqrt(s)'
         # a parameter no file gives runs at its declared default, and is listed with it
         assert 'wind_model' not in yaml.safe_load(
@@ -155,13 +158,16 @@ def test_counters_are_those_of_the_bags_diagnostics(run):
     ({'simulator': {'steps': 20, 'run_complete': False, '_stamp': 1.0}},
      'its last report is of t = 1 s'),
     ({}, 'none of its reports')])
-def test_a_bag_without_the_sources_final_report_fails_the_run(counters, says):
+def test_a_bag_without_the_sources_final_report_fails_the_run(counters, says, monkeypatch):
     """The end of a run lost with its reports (the simulator's last periodic report says
     fewer steps than ran) must not pass the published-against-recorded check."""
-    with pytest.raises(RunFailedError, match='no final report of simulator') as failed:
-        _check_run_complete('bag', 'simulator', counters, 'run')
-    assert says in str(failed.value)
-    _check_run_complete('bag', 'simulator', {'simulator': {'run_complete': True}}, 'run')
+    import sdc_guidance.bag.reader
+    monkeypatch.setattr(sdc_guidance.bag.reader, 'topic_info', lambda bag: {})
+    (lost,) = _losses('bag', 'simulator', counters, {})
+    assert 'no final report of simulator' in lost and says in lost
+    assert _losses('bag', 'simulator', {'simulator': {'run_complete': True}}, {}) == []
+    assert _losses('bag', 'simulator', {'simulator': {'run_complete': True}},
+                   {'/odom': 3}) == ['the bag misses published messages (/odom: 0 of 3)']
 
 
 def test_a_node_that_refuses_its_parameters_fails_the_run(tmp_path_factory):

@@ -6,7 +6,6 @@ the 2 m tolerance on the mean is ~5 times the spread of a single 100-s run's mea
 """
 import json
 import math
-import os
 
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from sdc_guidance.sim.tracking_twin import twin_of_demo
 @pytest.fixture(scope='module')
 def demo_run(tmp_path_factory):
     root = tmp_path_factory.mktemp('runs')
-    summary = run_demo(str(root), duration=100.0, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    summary = run_demo(str(root), duration=100.0)
     return root, summary
 
 
@@ -31,8 +30,9 @@ def test_tracker_holds_standoff_distance_over_dds(demo_run):
     assert abs(summary['mean_distance'] - 50.0) < 2.0
     assert abs(summary['steady']['mean_distance'] - 50.0) < 2.0
     assert summary['lockstep_timeouts'] == 0
-    # always observed: an odometry held for its observation always got it (README, Lockstep)
-    assert summary['observation_wait_timeouts'] == summary['observations_late'] == 0
+    # composed: no odometry is held for its observation, none comes late
+    assert summary['observation_waits'] == summary['observations_missed'] == 0
+    assert summary['observations_late'] == 0
 
 
 def test_lockstep_run_is_its_offline_twin(demo_run):
@@ -90,10 +90,9 @@ def _commands(bag):
 
 
 def test_lockstep_runs_are_reproducible(tmp_path):
-    domain = int(os.environ['ROS_DOMAIN_ID'])
-    first = run_demo(str(tmp_path / 'a'), duration=20.0, domain_id=domain)
-    second = run_demo(str(tmp_path / 'b'), duration=20.0, domain_id=domain)
-    waits = [{k: run[k] for k in ('observation_waits', 'observation_wait_timeouts',
+    first = run_demo(str(tmp_path / 'a'), duration=20.0)
+    second = run_demo(str(tmp_path / 'b'), duration=20.0)
+    waits = [{k: run[k] for k in ('observation_waits', 'observations_missed',
                                   'observations_late', 'lockstep_timeouts')}
              for run in (first, second)]
     assert len(_commands(first['bag'])) == 401

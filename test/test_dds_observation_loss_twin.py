@@ -3,7 +3,6 @@ target input is detector-style (``observation_type: pose_array``): the simulator
 every step, with no pose while the target is unseen, so the tracker waits for the report of
 each step and a first sighting after a loss no longer races its odometry (with PointStamped,
 sent only while seen, nothing announces it)."""
-import os
 
 import numpy as np
 import pytest
@@ -23,8 +22,7 @@ TRACKER = {'observation_type': 'pose_array',
 @pytest.mark.parametrize('repeat', [0, 1])
 def test_loss_run_is_its_offline_twin_every_time(repeat, tmp_path, loss_tables):
     summary = run_demo(str(tmp_path / 'runs'), duration=DURATION_S,
-                       simulator_overrides=SIMULATOR, tracker_overrides=TRACKER,
-                       domain_id=int(os.environ['ROS_DOMAIN_ID']))
+                       simulator_overrides=SIMULATOR, tracker_overrides=TRACKER)
     assert summary['lockstep_timeouts'] == 0
     summary['simulator_parameters'].update(SIMULATOR)
     summary['tracker_parameters'].update(TRACKER)
@@ -36,4 +34,4 @@ def test_loss_run_is_its_offline_twin_every_time(repeat, tmp_path, loss_tables):
     seen = np.array([len(m.poses) > 0 for _, _, m in
                      read_messages(summary['bag'], ['/target/observation'])])
     assert seen.size == len(commands) and 0 < (~seen).sum() < seen.size
-    assert summary['observation_wait_timeouts'] == 0
+    assert summary['observations_missed'] == 0

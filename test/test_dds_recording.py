@@ -1,10 +1,12 @@
 """Recorded demo runs hold every message their nodes published, first to last, and a run
-whose recorder dies is repaired, said and failed.
+whose process is killed is repaired, summarised as far as it went, said and failed.
 
-The default suite runs two short runs; the 20-run form of issue 16 is marked slow.
+The default suite runs two short runs; the 20-run form of issue 16 is marked slow; the
+100 + 10 demo repetition is bench/demo_repetition.py.
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import threading
@@ -17,8 +19,8 @@ from rosbags.highlevel import AnyReader
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.bag.repair import bag_needs_repair
 from sdc_guidance.app.demo import run_demo
-from sdc_guidance.app.fastdds_shm import clean_zombies, locked_by
-from sdc_guidance.app.launcher import RunFailedError, bag_message_counts, node_of
+from sdc_guidance.app.composed_run import COMPOSITION
+from sdc_guidance.errors import RunFailedError
 from test_bag import assert_only_rosbag2_files
 
 STEP_S = 0.05  # RECORDED_RUN_SIMULATOR's step (config/simulator.yaml)
@@ -38,19 +40,14 @@ def _check_complete_run(summary: dict, duration: float) -> None:
         got = _stamps_ns(bag, topic)
         assert [round(t / 1e6) for t in got] == [round(t / 1e6) for t in every_step], topic
     assert summary['commands_published'] == summary['commands_recorded'] == steps + 1
-    # the bag holds rosbag2's files only; the readiness handshake is gone with the recorder
     assert_only_rosbag2_files(Path(bag))
-    assert not (Path(bag).parent / 'logs' / 'recorder.ready').exists()
-    log = (Path(bag).parent / 'logs' / 'recorder.log').read_text()
-    # the fix of the 398-of-401 race: cmd_vel is transient-local before the run may start
-    assert log.index('/cmd_vel [geometry_msgs/msg/TwistStamped] (reliable, transient_local)') \
-        < log.index('recorder matched every publisher')
+    log = (Path(bag).parent / 'logs' / 'run.log').read_text()
+    assert 'recorder matched every publisher' in log
 
 
 def _runs(tmp_path: Path, count: int, duration: float) -> None:
-    domain = int(os.environ['ROS_DOMAIN_ID'])
     for k in range(count):
-        summary = run_demo(str(tmp_path / f'run{k}'), duration=duration, domain_id=domain)
+        summary = run_demo(str(tmp_path / f'run{k}'), duration=duration)
         _check_complete_run(summary, duration)
 
 
@@ -63,10 +60,9 @@ def test_twenty_recorded_runs_hold_every_published_message(tmp_path):
     _runs(tmp_path, 20, 2.0)
 
 
-def _recorder_pid(bag: str) -> int | None:
-    """The pid of the recorder process writing ``bag`` (its command line names the
-    parameter file of the run folder, which names the bag)."""
-    params = os.path.join(os.path.dirname(bag), 'params', 'recorder.yaml').encode()
+def _composition_pid(run_dir: Path) -> int | None:
+    """The pid of the composed run whose members file is in ``run_dir``."""
+    members = str(run_dir / 'params' / 'members.yaml').encode()
     for entry in os.listdir('/proc'):
         if not entry.isdigit():
             continue
@@ -75,20 +71,30 @@ def _recorder_pid(bag: str) -> int | None:
                 argv = f.read().split(b'\0')
         except OSError:
             continue
-        if node_of([a.decode(errors='replace') for a in argv]) == 'recorder' \
-                and params in argv:
+        if COMPOSITION.encode() in argv and members in argv:
             return int(entry)
     return None
 
 
-def test_demo_repairs_the_bag_of_a_killed_recorder_and_fails(tmp_path, capsys):
+def _recorded_odometry(bag: Path) -> int:
+    """Odometry messages in the flushed part of a bag being written."""
+    try:
+        return sum(1 for _ in read_messages(str(bag), ['/odom']))
+    except Exception:     # noqa: BLE001 - a file being written: try again later
+        return 0
+
+
+def test_a_killed_run_is_repaired_summarised_said_and_failed(tmp_path, capsys):
+    """SIGKILL of the run's process at about t = 2 s of a 20-s run: the runner repairs the
+    bag (it loses at most the recorder's flush interval), writes summary.json ('incomplete',
+    what was lost in one line, the statistics of what was recorded) and summary.png, and
+    fails with that line."""
     root = tmp_path / 'runs'
     result: dict = {}
 
     def run() -> None:
         try:
-            result['summary'] = run_demo(str(root), duration=20.0,
-                                         domain_id=int(os.environ['ROS_DOMAIN_ID']))
+            result['summary'] = run_demo(str(root), duration=20.0)
         except BaseException as err:  # noqa: BLE001 - handed to the test thread
             result['error'] = err
 
@@ -98,26 +104,29 @@ def test_demo_repairs_the_bag_of_a_killed_recorder_and_fails(tmp_path, capsys):
     killed = False
     while thread.is_alive() and time.monotonic() < deadline and not killed:
         for bag in root.glob('*/bag'):
-            if bag_message_counts(str(bag)).get('/odom', 0) >= 40:
-                pid = _recorder_pid(str(bag))
+            if _recorded_odometry(bag) >= 40:
+                pid = _composition_pid(bag.parent)
                 if pid is not None:
-                    # its shared-memory files, removed once it has gone (not our child)
-                    held = locked_by(pid)
                     os.kill(pid, signal.SIGKILL)
                     killed = True
         time.sleep(0.05)
     thread.join(timeout=180)
     assert killed, result
-    clean_zombies(only=held, min_age_s=0.0)
     assert isinstance(result.get('error'), RunFailedError), result
-    assert 'recorder exited with code -9' in str(result['error'])
-    out = capsys.readouterr().out
-    assert 'the recorder did not close the bag' in out and 'repaired bag' in out
+    message = str(result['error'])
+    assert 'the run ended with exit code -9' in message
+    assert 'summary.json and summary.png of what was recorded' in message
+    assert 'repaired bag' in capsys.readouterr().err
     (bag,) = root.glob('*/bag')
     assert not bag_needs_repair(bag)
     ours = sum(1 for _ in read_messages(bag))
     with AnyReader([bag]) as reader:
         assert sum(1 for _ in reader.messages()) == ours >= 40
+    summary = json.loads((bag.parent / 'summary.json').read_text())
+    assert summary['status'] == 'incomplete' and summary['lost'] in message
+    assert 40 <= summary['samples'] < 401 and summary['mean_distance'] > 0
+    assert (bag.parent / 'summary.png').stat().st_size > 0
+    assert not (root / 'latest').exists()
 
 
 def test_cli_demo_failed_run_is_one_line_and_exit_1(monkeypatch, capsys):

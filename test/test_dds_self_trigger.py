@@ -6,7 +6,6 @@
 * The tracker with the §3.4 rule (update_rule: self_triggered) against the fixed 20 Hz loop on
   the same seed; both loops are computed off-line by sim.tracking_twin, which the DDS runs equal.
 """
-import os
 
 import numpy as np
 import pytest
@@ -25,8 +24,7 @@ DURATION = 10.0
 @pytest.fixture(scope='module')
 def cart_run(tmp_path_factory):
     root = tmp_path_factory.mktemp('self_trigger')
-    return run_self_trigger_demo(str(root), 'cart', DURATION, seed=1,
-                                 domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    return run_self_trigger_demo(str(root), 'cart', DURATION, seed=1)
 
 
 def test_cart_run_is_the_offline_run_sample_for_sample(cart_run):
@@ -90,7 +88,6 @@ def tracker_run(tmp_path_factory):
     """The demo with the tracker self-triggered, default seed and parameters."""
     root = tmp_path_factory.mktemp('tracker_self_trigger')
     return run_demo(str(root), duration=TRACKER_DURATION,
-                    domain_id=int(os.environ['ROS_DOMAIN_ID']),
                     tracker_overrides={'update_rule': 'self_triggered'})
 
 

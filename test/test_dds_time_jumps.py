@@ -16,7 +16,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ros_helpers import spin_until as _spin_until
-from sdc_guidance.contract import LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS, TRACKER_READY
+from sdc_guidance.contract import (LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS, RECORDED_RUN_TRACKER,
+                                   TRACKER_READY)
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from test_interop import write_foreign_bag
 
@@ -57,8 +58,7 @@ def test_two_lockstep_runs_from_zero_against_one_tracker_are_both_answered(tmp_p
     try:
         with group:
             tracker = group.start('tracker', ros_args({
-                'use_sim_time': True, 'transient_local': True, 'observation_wait': 0.5,
-                **LOCKSTEP_QOS}))
+                'use_sim_time': True, **RECORDED_RUN_TRACKER}))
             assert spin_until(listener.executor, lambda: tracker.poll() is None and
                               listener.sub.get_publisher_count() >= 1), 'no tracker'
             runs = []
@@ -68,7 +68,7 @@ def test_two_lockstep_runs_from_zero_against_one_tracker_are_both_answered(tmp_p
                     'duration': DURATION_S, 'step': STEP_S, 'seed': 3, 'lockstep': True,
                     'required_subscribers': ['odom=1', 'target/observation=1', 'cmd_vel=2'],
                     'start_triggers': [TRACKER_READY], 'transient_local': True,
-                    **LOCKSTEP_QOS}), name=f'simulator{run}')
+                    'observation_type': 'pose_array', **LOCKSTEP_QOS}), name=f'simulator{run}')
                 assert spin_until(listener.executor, lambda: sim.poll() is not None), \
                     f'simulator run {run} did not end'
                 assert sim.returncode == 0
@@ -161,10 +161,12 @@ SCENARIOS = {
 
 
 def _report(log: str, name: str) -> str:
-    """The source's shutdown report without the count of an earlier run's commands."""
+    """The source's shutdown report without the counts of an earlier run's commands (from a
+    transient-local writer's history): dropped as written before the run or, if they came
+    before the run began, as ahead of its time."""
     lines = [line for line in log.splitlines() if line.startswith(f'[{name}]')]
     assert lines, log
-    return re.sub(r'(commands|inputs)_dropped_earlier_run=\d+(, )?', '', lines[-1])
+    return re.sub(r'(commands|inputs)_dropped_(ahead|earlier_run)=\d+(, )?', '', lines[-1])
 
 
 @pytest.mark.parametrize('scenario', sorted(SCENARIOS))

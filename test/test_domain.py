@@ -1,36 +1,28 @@
-"""A domain of the run's own: a free ROS_DOMAIN_ID is chosen, strangers' publishers fail the run.
+"""Who sees a recorded run: nobody by default; on a domain asked for, strangers fail the run.
 
 The foreign participant is an rclpy node in a context of its own on the domain it occupies
 (another process would be seen the same way: discovery does not care).  The domains used
-here (220-231) are outside the range the demos choose from (1-101) and the test sessions'
-(120 + pid % 100), so other test sessions on this machine do not take them.
+here (220-231) are outside the test sessions' (120 + pid % 100, test/free_domain.py), so
+other test sessions on this machine do not take them.
 """
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import threading
-import time
-from collections import Counter
 
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Bool
 
 from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag.checks import stamp_reversals
 from sdc_guidance.app import cli
-from sdc_guidance.app.demo import isolated_environment
-from sdc_guidance.app.launcher import node_command
-from sdc_guidance.nodes.messages import ready_signal_qos
-from sdc_guidance.app.domain import (DomainError, ForeignPublisherError, RunWatch,
-                                 choose_domain_id, domain_nodes)
+from sdc_guidance.app.composed_run import run_environment
+from sdc_guidance.app.domain import DomainError, check_domain_id
+from free_domain import choose_domain_id, domain_nodes
 
 # a per-session pick from 220-231 (BASE + 4 at most 231: ids above 232 have no valid port),
 # so two sessions running this file at once rarely collide
@@ -90,18 +82,31 @@ def test_a_domain_id_without_ports_is_refused_before_dds_sees_it():
     # Fast DDS would exit the process without a word: the port of domain 233 is above 65535
     for bad in (233, -1):
         with pytest.raises(DomainError, match=f'ROS domain {bad}.*0-232'):
-            domain_nodes(bad)
+            check_domain_id(bad)
+        with pytest.raises(DomainError, match=f'ROS domain {bad}.*0-232'):
+            run_environment(bad)
 
 
-def test_isolated_environment_keeps_a_domain_the_user_chose(monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', '57')
-    assert isolated_environment()['ROS_DOMAIN_ID'] == '57'
-    assert isolated_environment(58)['ROS_DOMAIN_ID'] == '58'
-    monkeypatch.delenv('ROS_DOMAIN_ID')
-    import sdc_guidance.app.domain as domain
-    monkeypatch.setattr(domain, 'choose_domain_id', lambda env: 99)
-    env = isolated_environment()
-    assert env['ROS_DOMAIN_ID'] == '99' and env['ROS_AUTOMATIC_DISCOVERY_RANGE']
+def test_a_run_without_a_domain_is_invisible_and_one_with_a_domain_is_on_localhost():
+    base = {'ROS_DOMAIN_ID': '57', 'ROS_STATIC_PEERS': '10.0.0.2', 'PATH': '/bin'}
+    alone = run_environment(None, base)
+    assert alone['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'OFF' and 'ROS_STATIC_PEERS' not in alone
+    assert alone['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4' and alone['PATH'] == '/bin'
+    seen = run_environment(58, base)
+    assert seen['ROS_DOMAIN_ID'] == '58' and seen['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    # a range the user set stays (SUBNET: ros2 topic echo from another machine)
+    assert run_environment(58, {**base, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'})[
+        'ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert base == {'ROS_DOMAIN_ID': '57', 'ROS_STATIC_PEERS': '10.0.0.2', 'PATH': '/bin'}
+
+
+def test_a_run_without_a_domain_does_not_see_a_stranger_on_its_domain(stranger, tmp_path,
+                                                                     monkeypatch):
+    # the stranger publishes /odom on the very domain the run's process gets: it is not seen
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(BASE))
+    assert cli.main(['demo', '--duration', '2', '--output', str(tmp_path)]) == 0
+    assert (tmp_path / 'latest' / 'summary.json').exists()
+    assert stamp_reversals(str(tmp_path / 'latest' / 'bag')) == {}
 
 
 def _odometry_bag(path, stamps_s, clock_s=()):
@@ -125,62 +130,10 @@ def test_stamp_reversals_find_a_second_source(tmp_path):
     assert stamp_reversals(mixed) == {'/odom': 2, '/clock': 1}
 
 
-class _Group:
-    """What RunWatch.wait reads of a ProcessGroup: (label, process, log) per node."""
-
-    def __init__(self, *processes):
-        self.processes = [(str(k), p, None) for k, p in enumerate(processes)]
-
-
-def _sleeping_node(node: str, seconds: float) -> subprocess.Popen:
-    """A process launched as ProcessGroup launches ``node`` (it only sleeps)."""
-    return subprocess.Popen([sys.executable, '-c', f'import time; time.sleep({seconds})',
-                             *node_command(node)[1:]])
-
-
-def test_run_watch_fails_the_run_for_a_stranger_publishing_on_its_topics(stranger, tmp_path):
-    env = {**isolated_environment(BASE)}
-    bag = _odometry_bag(tmp_path / 'bag', [0.0, 0.05])
-    # the stranger is named as none of the run's nodes
-    with RunWatch(env, ['odom', '/clock'], 1.0) as watch:
-        simulator = _sleeping_node('simulator', 30.0)
-        try:
-            for _ in range(200):                           # bounded wait (10 s) for discovery
-                watch._graph.spin(0.05)
-                watch.sample(Counter(simulator=1))
-                if watch.foreign:
-                    break
-        finally:
-            simulator.kill()
-            simulator.wait()
-    assert watch.foreign == {'/odom': {'/stranger'}}
-    with pytest.raises(ForeignPublisherError, match=r'/odom published by /stranger'):
-        watch.check(bag)
-
-
-def test_run_watch_accepts_the_runs_own_publisher(tmp_path):
-    own = Stranger(BASE + 3, name='simulator')         # a node of the run's name: ours
-    try:
-        env = isolated_environment(BASE + 3)
-        with RunWatch(env, ['odom'], 1.0) as watch:
-            for _ in range(200):                     # bounded (10 s): discovered, with its name
-                watch._graph.spin(0.05)
-                if any(info.node_name == 'simulator' for info in
-                       watch._graph.node.get_publishers_info_by_topic('/odom')):
-                    break
-            simulator = _sleeping_node('simulator', 0.5)
-            assert watch.wait(simulator, _Group(simulator), 30.0) == 0
-            assert watch.foreign == {}                 # the run's own simulator
-            watch.check(_odometry_bag(tmp_path / 'bag', [0.0, 0.05]))
-            watch.sample(Counter(recorder=1))          # as a stranger's, it is reported
-        assert watch.foreign == {'/odom': {'/simulator'}}
-    finally:
-        own.close()
-
-
 def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path, capsys):
-    # the issue's failed demo: another process's odometry in the bag
-    assert cli.main(['demo', '--duration', '2', '--output', str(tmp_path),
+    # the issue's failed demo: another process's odometry in the bag.  60 s of simulated
+    # time last some 4 s of wall time: discovery on localhost takes up to about 3 s
+    assert cli.main(['demo', '--duration', '60', '--output', str(tmp_path),
                      '--domain-id', str(BASE)]) == 1
     err = capsys.readouterr().err.replace('\r', '\n')
     errors = [line for line in err.splitlines() if line.startswith('error: ')]
@@ -193,105 +146,3 @@ def test_a_demo_with_a_stranger_on_its_domain_fails_loudly(stranger, tmp_path, c
     assert not (tmp_path / 'latest').exists()       # no summary of a contaminated run
 
 
-def test_run_watch_shows_sim_time_from_diagnostics():
-    env = isolated_environment(BASE + 4)
-    node = Stranger(BASE + 4, name='simulator')
-    publisher = node.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
-    try:
-        with RunWatch(env, ['odom'], 2.0, 'test run') as watch:
-            assert watch.bar.desc == 'test run (starting nodes)'
-            message = DiagnosticArray()
-            message.header.stamp = Time(sec=1, nanosec=250_000_000)
-            for _ in range(200):                     # bounded (10 s): until matched and received
-                publisher.publish(message)
-                watch._graph.spin(0.05)
-                if watch.sim_time:
-                    break
-            assert watch.sim_time == pytest.approx(1.25)
-            assert watch.bar.n == pytest.approx(1.25) and watch.bar.total == 2.0
-            assert watch.bar.desc == 'test run'
-            message.header.stamp = Time(sec=9)       # past the duration: the bar stops full
-            publisher.publish(message)
-            for _ in range(200):
-                watch._graph.spin(0.05)
-                if watch.sim_time > 2:
-                    break
-            assert watch.bar.n == 2.0
-    finally:
-        node.close()
-
-
-class ReportingTracker(Stranger):
-    """A node named tracker that publishes a report on /diagnostics (:meth:`send_report`)
-    and the recorder's latched ready signal (:meth:`say_ready`) when asked."""
-
-    def __init__(self, domain_id: int) -> None:
-        super().__init__(domain_id, name='tracker')
-        self.diagnostics = self.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.ready = self.node.create_publisher(Bool, '/recorder/ready', ready_signal_qos())
-        self.report = DiagnosticArray(status=[DiagnosticStatus(hardware_id='/tracker')])
-
-    def send_report(self) -> None:
-        self.diagnostics.publish(self.report)
-
-    def say_ready(self) -> None:
-        self.ready.publish(Bool(data=True))
-
-
-def test_run_watch_counts_the_reports_that_come_once_the_recorder_matched():
-    """A managed node reports its configuration and activation before the run starts, maybe
-    before the recorder has discovered it: the recorder cannot be asked to hold those, so
-    the watch counts only the reports after the latched /recorder/ready."""
-    env = isolated_environment(BASE + 4)
-    node = ReportingTracker(BASE + 4)
-    try:
-        with RunWatch(env, ['odom'], 2.0) as watch:
-            for _ in range(200):                     # bounded (10 s): until matched and received
-                node.send_report()
-                watch._graph.spin(0.05)
-                if '/tracker' in watch.reports:
-                    break
-            assert '/tracker' in watch.reports
-            assert watch.diagnostics_seen == 0      # before the recorder matched: not counted
-            node.say_ready()
-            for _ in range(200):
-                watch._graph.spin(0.05)
-                if watch.recorder_matched:
-                    break
-            node.send_report()
-            for _ in range(200):
-                watch._graph.spin(0.05)
-                if watch.diagnostics_seen:
-                    break
-            assert watch.diagnostics_seen == 1
-    finally:
-        node.close()
-
-
-def test_run_watch_does_not_count_reports_queued_before_the_recorder_matched():
-    """The watch spins only once the run's nodes are started, and then takes the reports
-    queued before the ready signal in either order with it (seen under load: 8 counted, 5
-    in a bag that held every step, and the run failed).  A report counts by when it was
-    written, not by when it is taken."""
-    env = isolated_environment(BASE + 4)
-    node = ReportingTracker(BASE + 4)
-    try:
-        with RunWatch(env, ['odom'], 2.0) as watch:
-            deadline = time.monotonic() + 20.0   # discovery, bounded; the watch is not spun
-            while time.monotonic() < deadline and not (
-                    node.diagnostics.get_subscription_count()
-                    and node.ready.get_subscription_count()):
-                time.sleep(0.05)
-            assert node.diagnostics.get_subscription_count() and node.ready.get_subscription_count()
-            for _ in range(3):
-                node.send_report()               # before the recorder matched
-            node.say_ready()
-            node.send_report()                   # after
-            for _ in range(200):                 # bounded (10 s): until all are taken
-                watch._graph.spin(0.05)
-                if watch.recorder_matched and len(watch._diagnostics_written) == 4:
-                    break
-            assert watch.recorder_matched and len(watch._diagnostics_written) == 4
-            assert watch.diagnostics_seen == 1
-    finally:
-        node.close()

@@ -1,4 +1,4 @@
-"""The zombie rule of :mod:`sdc_guidance.app.fastdds_shm`: only the files of an unlocked (dead
+"""The zombie rule of :mod:`fastdds_shm`: only the files of an unlocked (dead
 owner's) lock file go, never those of a live process, on fake files and on a real participant
 killed by SIGKILL."""
 from __future__ import annotations
@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from sdc_guidance.app import fastdds_shm
-from sdc_guidance.app.fastdds_shm import SHM_DIR, clean_zombies, locked_by
+import fastdds_shm
+from fastdds_shm import SHM_DIR, clean_zombies, locked_by
 
 SEGMENT = 549408    # a participant's segment size, bytes (as measured in /dev/shm)
 

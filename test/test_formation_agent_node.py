@@ -28,7 +28,7 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
         [sys.executable, '-m', 'sdc_guidance.nodes.formation_agent', '--ros-args',
          '-r', '__ns:=/a0', '-p', 'mode:=ih', '-p', 'neighbours:=[a1,ghost]',
          '-p', 'nominal_distances:=[5.0,5.0]', '-p', 'neighbour_timeout:=0.5',
-         '-p', 'neighbour_wait:=0.2', '-p', 'diagnostics_period:=0.2'],
+         '-p', 'diagnostics_period:=0.2'],
         env=ros_domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     rclpy.init()
     node = rclpy.create_node('formation_agent_test')
@@ -44,7 +44,11 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
         _spin_until(node, lambda: ready and all(p.get_subscription_count() > 0
                                                 for p in pubs.values()), 30.0)
         positions = {'a0': (0.0, 0.0), 'a1': (6.0, 0.0), 'ghost': (0.0, 6.0)}
+        start = time.monotonic()
         for k in range(20):
+            # 20 Hz on wall time, as sensors publish: the ghost is silent for > 0.5 s of
+            # stamps from about step 14
+            spin_until(node, None, start + 0.05 * k - time.monotonic())
             stamp = seconds_to_stamp(time.time())
             talking = ['a1', 'a0'] if k >= 3 else ['ghost', 'a1', 'a0']   # ghost stops at k = 3
             for n in talking:
@@ -61,7 +65,7 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
         rclpy.shutdown()
         proc.terminate()
         out, _ = proc.communicate(timeout=30)
-    assert 'neighbour ghost silent' in out
+    assert 'neighbour ghost silent' in out, out
     # the compiled smoother is compiled/loaded during start-up, before the subscriptions and
     # the ready signal (logged at the end of start-up): the first command is not late for it
     assert 0 <= out.find('smoother: numba, ready in') < out.find('ih formation agent observing')
@@ -107,53 +111,44 @@ def test_morph_and_retune_at_run_time_atomically(ros_context):
         node.destroy_node()
 
 
-@pytest.mark.parametrize('lag, wait, expected', [(0.0, 0.22, 40), (0.03, 0.22, 6),
-                                                 (0.03, None, 40), (0.0, None, 40)])
-def test_wall_time_wait_is_bounded_from_the_oldest_unanswered_odometry(lag, wait, expected,
-                                                                       ros_context,
-                                                                       monkeypatch):
-    """On wall time a neighbour's odometry never carries the agent's own stamp: with stamps
-    30 ms behind the own (another localisation's latency), every new own odometry used to
-    restart ``neighbour_wait``, so at 20 Hz the wait never ended (1 command for 100 messages
-    from an outside driver).  The wait now runs from the oldest unanswered odometry: at most
-    ``neighbour_wait`` after it, the newest is answered.  Equal stamps (lockstep) are
-    answered at once, every one.  Wall time is a fake clock here, so the count is exact:
-    neighbour_wait 0.22 s, 20 Hz -> answered at steps 5, 11, ..., 35 of 40.  The default
-    (``wait`` None: 0, for a robot) answers every odometry at once with the latest states."""
-    import types
-
+@pytest.mark.parametrize('lag, pair, answered', [(0.0, True, 40), (0.03, True, 39),
+                                                  (0.03, False, 40), (0.0, False, 40)])
+def test_pair_neighbours_answers_each_odometry_once_its_neighbours_stamp_came(lag, pair,
+                                                                          answered,
+                                                                          ros_context):
+    """Lockstep (``pair_neighbours``): the own odometry is held until the neighbour's of the
+    same stamp (or a later one) has come -- the neighbour second here, as DDS may serve it --
+    then answered; every one of 40 steps.  A neighbour 30 ms behind (never the own stamp, as
+    on wall time) never releases a step: the next own odometry answers the held one, so 39
+    of 40 (the last stays held).  Unpaired (the default, for a robot), every odometry is
+    answered at once with the latest states."""
     from rclpy.parameter import Parameter
 
     import sdc_guidance.nodes.formation_agent as module
 
-    wall = [0.0]
-    monkeypatch.setattr(module, 'time', types.SimpleNamespace(
-        monotonic=lambda: wall[0], perf_counter=time.perf_counter))
     overrides = [
         Parameter('neighbours', value=['a1']), Parameter('nominal_distances', value=[2.0]),
         Parameter('max_odom_age', value=10.0), Parameter('neighbour_timeout', value=10.0),
-        Parameter('publish_path', value=False)]
-    if wait is not None:
-        overrides.append(Parameter('neighbour_wait', value=wait))
+        Parameter('publish_path', value=False), Parameter('pair_neighbours', value=pair)]
     node = module.FormationAgentNode(context=ros_context, parameter_overrides=overrides)
     try:
         base = node.get_clock().now().nanoseconds * 1e-9 - 5.0
         for k in range(40):
-            wall[0] = 0.05 * k
             stamp = base + 0.05 * k
             node.on_own_odom(make_odometry(seconds_to_stamp(stamp), 'map', 'base_link',
                                            0.0, 0.0, 0.0, 1.0, 0.0))
+            if pair and k and not lag:
+                assert node.commands_sent == k      # step k held for its neighbour
             node.on_neighbour_odom('a1', make_odometry(seconds_to_stamp(stamp - lag), 'map',
                                                        'base_link', 0.0, 2.0, 0.0, 1.0, 0.0))
-            node.on_wait_timer()
-        assert node.commands_sent == expected
+        assert node.commands_sent == answered
     finally:
         node.destroy_node()
 
 
 def test_default_answers_a_20_hz_agent_on_wall_time_with_a_lagging_neighbour(ros_domain_env,
                                                                             ros_context):
-    """A robot's case over DDS, the agent with its defaults (``neighbour_wait`` 0): own
+    """A robot's case over DDS, the agent with its defaults (``pair_neighbours`` off): own
     odometry at 20 Hz on wall time from a sensor-data (best-effort) publisher, the
     neighbour's 30 ms behind (another localisation's latency), so no neighbour ever carries
     the own stamp.  With the former default (0.5 s) this test saw 8 of 100 answered (one

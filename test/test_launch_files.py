@@ -160,6 +160,18 @@ class LogInfo(_Stub):
         super().__init__(msg=msg, **kwargs)
 
 
+class SetEnvironmentVariable(_Stub):
+    def __init__(self, name, value, **kwargs):
+        super().__init__(name, value, **kwargs)
+        self.name, self.value = name, value
+
+
+class EnvironmentVariable(_Stub):
+    def __init__(self, name, *, default_value=''):
+        super().__init__(name, default_value=default_value)
+        self.name, self.default_value = name, default_value
+
+
 class LaunchConfiguration(_Stub):
     def __init__(self, variable_name, *, default=None):
         super().__init__(variable_name, default=default)
@@ -239,9 +251,10 @@ class FindPackageShare(_Stub):
 _STUB_MODULES = {
     'launch': {'LaunchDescription': LaunchDescription},
     'launch.actions': {c.__name__: c for c in (
-        DeclareLaunchArgument, Shutdown, GroupAction, LogInfo)},
+        DeclareLaunchArgument, Shutdown, GroupAction, LogInfo, SetEnvironmentVariable)},
     'launch.substitutions': {c.__name__: c for c in (
-        LaunchConfiguration, PythonExpression, TextSubstitution, PathJoinSubstitution)},
+        EnvironmentVariable, LaunchConfiguration, PythonExpression, TextSubstitution,
+        PathJoinSubstitution)},
     'launch.conditions': {c.__name__: c for c in (IfCondition, UnlessCondition)},
     'launch_ros': {},
     'launch_ros.actions': {c.__name__: c for c in (Node, PushROSNamespace)},
@@ -324,12 +337,20 @@ def _demo_launch(name, colcon_install, monkeypatch, arguments, executables, name
     declared, nodes = _load_launch_description(name, colcon_install, monkeypatch)
     assert declared == arguments
     assert set(nodes) == executables
+    # the Fast DDS settings of lockstep between processes, each unless the user set it
+    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
+    settings = {a.name: a.value for a in _Stub.created if isinstance(a, SetEnvironmentVariable)}
+    assert {name: (v.name, v.default_value) for name, v in settings.items()} == {
+        'FASTRTPS_DEFAULT_PROFILES_FILE': ('FASTRTPS_DEFAULT_PROFILES_FILE',
+                                           str(config / 'fastdds_lockstep.xml')),
+        'RMW_FASTRTPS_PUBLICATION_MODE': ('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')}
+    assert (config / 'fastdds_lockstep.xml').is_file()
     for exe, variants in nodes.items():
         for node in variants:
             assert node.package == PACKAGE
             if namespaced:
                 assert node.namespace == LaunchConfiguration('namespace'), exe
-    return nodes, colcon_install.prefix / 'share' / PACKAGE / 'config'
+    return nodes, config
 
 
 def _recorded_and_plain(variants, config_file, recorded_waits, plain_lacks):

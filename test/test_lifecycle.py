@@ -97,7 +97,7 @@ NODES = {   # name: (arguments, node name, ready topic)
     'tracker': ([], '/tracker', '/tracker/ready'),
     'wind_guidance': ([], '/wind_guidance', '/wind_guidance/ready'),
     'formation_agent': (['-r', '__ns:=/lc0', '-p', 'mode:=cuf', '-p', 'neighbours:=[lc1]',
-                         '-p', 'nominal_distances:=[5.0]', '-p', 'neighbour_wait:=0.2'],
+                         '-p', 'nominal_distances:=[5.0]'],
                         '/lc0/formation_agent', '/lc0/formation_agent/ready'),
     'self_trigger': ([], '/self_trigger', '/self_trigger/ready'),
 }

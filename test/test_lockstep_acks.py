@@ -1,6 +1,7 @@
 """A lockstep source waits for its reliable subscribers' acknowledgements before its writers go
-(``nodes/runner.py:wait_for_acknowledgements``), and they come within a heartbeat of 50 ms,
-not Fast DDS's default 3 s (docs/bags.md, "Recorded runs")."""
+(``nodes/process.py:wait_for_acknowledgements``), and with the shipped profile
+(config/fastdds_lockstep.xml, set by whoever starts the process: ``lockstep_environment``)
+they come within a heartbeat of 50 ms, not Fast DDS's default 3 s (docs/shutdown.md)."""
 from __future__ import annotations
 
 import subprocess
@@ -11,7 +12,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from sdc_guidance.nodes.runner import ACK_WAIT_S, wait_for_acknowledgements
+from sdc_guidance.app.launcher import lockstep_environment
+from sdc_guidance.nodes.process import ACK_WAIT_S, wait_for_acknowledgements
 
 TOPIC = 'lockstep_ack_probe'
 BURSTS = 3
@@ -25,7 +27,7 @@ import os, sys, time
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-from sdc_guidance.nodes import runner
+from sdc_guidance.nodes import process
 
 
 class Source(rclpy.node.Node):
@@ -44,12 +46,12 @@ class Source(rclpy.node.Node):
             for i in range(20):
                 self.pub.publish(String(data=f'{{burst}} {{i}}'))
             start = time.monotonic()
-            acked = runner.wait_for_acknowledgements(self, 5.0)
+            acked = process.wait_for_acknowledgements(self, 5.0)
             print('acked', acked, time.monotonic() - start, flush=True)
             time.sleep(0.2)
 
 
-sys.exit(runner.run_lockstep_source(Source))
+sys.exit(process.run_node(Source, drive=Source.run))
 """
 
 
@@ -74,8 +76,8 @@ def test_a_lockstep_source_is_acknowledged_within_its_short_heartbeat(ros_contex
     received = []
     node.create_subscription(String, TOPIC, lambda m: received.append(m.data),
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    env = {k: v for k, v in ros_domain_env.items()
-           if k not in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')}
+    env = lockstep_environment({k: v for k, v in ros_domain_env.items() if k not in (
+        'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')})
     proc = subprocess.Popen([sys.executable, '-c', _SOURCE], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:

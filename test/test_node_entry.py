@@ -221,7 +221,7 @@ def _replay_bag(path) -> None:
 
 def test_the_entry_imports_nothing_heavy():
     """The entry's point is to handle signals before the heavy imports."""
-    heavy = ('rclpy', 'numpy', 'yaml', 'numba', 'sdc_guidance.nodes.runner')
+    heavy = ('rclpy', 'numpy', 'yaml', 'numba', 'sdc_guidance.nodes.process')
     code = ('import sys; import sdc_guidance.nodes.entry; '
             f'print(sorted(m for m in {heavy!r} if m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -134,11 +134,12 @@ def _tracker(tmp_path):
         'max_update_interval': ({'max_update_interval': 2.0},
                                 lambda n: n.controller.max_update_interval == 2.0
                                 and n.controller.trigger.horizon == 2.0),
-        'observation_wait': ({'observation_wait': 0.2},
-                             lambda n: _period_s(n.wait_timer) == pytest.approx(0.2)),
+        'pair_observations': ({'pair_observations': True},
+                              lambda n: n.params['pair_observations'] is True),
         'use_sim_time': ({'use_sim_time': True}, lambda n: n.get_clock().ros_time_is_active),
     }
-    return TrackerNode, [], live
+    # a detector's reports, so that pairing can be switched on
+    return TrackerNode, [Parameter('observation_type', value='pose_array')], live
 
 
 def _wind_copy(path, model, **parameters) -> str:
@@ -244,7 +245,8 @@ def _formation_agent(tmp_path):
         'k_v': ({'k_v': 0.4}, lambda n: n.core.gains.k_v == 0.4),
         'neighbour_timeout': ({'neighbour_timeout': 2.0},
                               lambda n: n.params['neighbour_timeout'] == 2.0),
-        'neighbour_wait': ({'neighbour_wait': 0.3}, lambda n: n.params['neighbour_wait'] == 0.3),
+        'pair_neighbours': ({'pair_neighbours': True},
+                            lambda n: n.params['pair_neighbours'] is True),
         'max_odom_age': ({'max_odom_age': 2.0}, lambda n: n.own_gate.max_age == 2.0
                          and n.gates['a1'].max_age == 2.0),
         'frame_id': ({'frame_id': 'odom'}, lambda n: n.own_gate.frame_id == 'odom'
@@ -293,7 +295,7 @@ def _replay(tmp_path):
         node = ReplayNode(**kwargs)
         node.clock = PlaybackClock(1.0, time.monotonic())   # as play() has it
         return node
-    live = _lockstep_wait(lockstep_retries=3)
+    live = _lockstep_wait()
     live['rate'] = ({'rate': 2.0}, lambda n: n.params['rate'] == 2.0 and n.clock.rate == 2.0)
     # read when used: delay at the start of a pass, clock_frequency between messages, the
     # service arguments at the call (test_replay_controls drives each of them)

@@ -333,9 +333,9 @@ def test_replay_pause_and_resume_services(bag, ros_context):
         peer.destroy_node()
 
 
-def test_lockstep_waits_for_each_answer_and_republishes_an_unanswered_step(bag, ros_context):
-    """A consumer that missed a step (as a tracker whose /clock came late drops it) gets the
-    whole step again; one that never answers costs a bounded wait, then playback goes on."""
+def test_lockstep_waits_for_each_answer_and_goes_on_after_an_unanswered_step(bag, ros_context):
+    """Playback publishes a step only once the previous one is answered; a consumer that
+    never answers a step costs one bounded wait (counted), then playback goes on."""
     path, written = bag
     replay = replay_node(ros_context, bag=str(path), lockstep=True, lockstep_timeout=0.3,
                          publish_clock=False, required_subscribers=['/odom=1', '/points=1'])
@@ -347,16 +347,14 @@ def test_lockstep_waits_for_each_answer_and_republishes_an_unanswered_step(bag, 
     answer = peer.create_publisher(TwistStamped, 'cmd_vel', qos)
     stamp = lambda k: T0 + k * STEP                                        # noqa: E731
     arrivals, points, pending = [], [], []
-    ignore_once, never = {stamp(0)}, {stamp(8)}
+    never = {stamp(8)}
 
     def on_odom(msg: Odometry) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         arrivals.append(t)
         # playback must wait: no later odometry before this one is answered
         assert not pending, 'odometry published before the previous one was answered'
-        if t in ignore_once:
-            ignore_once.discard(t)
-        elif t not in never:
+        if t not in never:
             pending.append(msg.header.stamp)
 
     peer.create_subscription(Odometry, '/odom', on_odom, qos)
@@ -365,20 +363,14 @@ def test_lockstep_waits_for_each_answer_and_republishes_an_unanswered_step(bag, 
         TwistStamped(header=Header(stamp=pending.pop()))))
     try:
         replay.play(lambda timeout: executor.spin_once(timeout_sec=timeout))
-        assert spin_until(executor, lambda: len(points) == 23)
-        odom_stamps = [t for t, _ in written['/odom']]
-        assert arrivals == [odom_stamps[0]] + odom_stamps[:4] + [odom_stamps[4]] + \
-            odom_stamps[4:]
-        # republished with their steps: point 0, then points 7 and 8
-        assert sorted(m.point.x for m in points) == sorted([float(k) for k in range(20)]
-                                                           + [0.0, 7.0, 8.0])
-        assert replay.counts['lockstep_retries'] == 2
+        assert spin_until(executor, lambda: len(points) == 20)
+        assert arrivals == [t for t, _ in written['/odom']]       # each step once, in order
+        assert sorted(m.point.x for m in points) == [float(k) for k in range(20)]
         assert replay.counts['lockstep_timeouts'] == 1
         assert replay.counts['published'] == 30
     finally:
         executor.shutdown()
         replay.destroy_node()
-        peer.destroy_node()
 
 
 def test_replay_node_rejects_bad_parameters(bag, ros_context):

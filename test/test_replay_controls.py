@@ -294,7 +294,7 @@ def test_controls_on_a_killed_recording(tmp_path):
 def test_replay_parameters_are_live_or_read_only():
     live = {s.name for s in PARAMETERS if not s.read_only}
     assert live == {'rate', 'delay', 'clock_frequency', 'burst.num_messages', 'seek.time',
-                    'set_rate.rate', 'lockstep_timeout', 'lockstep_retries'}
+                    'set_rate.rate', 'lockstep_timeout'}
 
 
 def test_replay_node_applies_qos_overrides_and_rejects_bad_controls(bag, tmp_path,
@@ -440,11 +440,11 @@ def test_live_rate_and_delay_are_read_at_use(bag, ros_context):
     published = []
     real_publish = replay._publish
 
-    def publish(message, again=False):
+    def publish(message):
         published.append((time.monotonic(), message))
         if len(published) == 5:
             replay.set_parameters([Parameter('rate', value=10.0)])   # as `ros2 param set`
-        return real_publish(message, again)
+        return real_publish(message)
 
     replay._publish = publish
     try:

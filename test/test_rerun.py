@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 
 import pytest
 import yaml
@@ -25,7 +24,7 @@ from sdc_guidance.app import cli
 from sdc_guidance.app import demo
 from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag.reader import read_raw_messages
-from sdc_guidance.contract import RECORDED_RUN_TRACKER
+from sdc_guidance.contract import LOCKSTEP_QOS
 from sdc_guidance.app.resources import config_file
 from sdc_guidance.app.rerun import (TRACKER_PARAMETERS_FILE, RerunError, command_series,
                                 compare_commands, find_recorded_run, prepare_inputs, run_rerun)
@@ -41,16 +40,14 @@ def test_demo_stores_the_tracker_parameters_it_used(run):
     assert TRACKER_PARAMETERS_FILE == demo.TRACKER_PARAMETERS_FILE
     stored = yaml.safe_load((run_dir / TRACKER_PARAMETERS_FILE).read_text())
     params = stored['/**']['ros__parameters']
-    assert params['use_sim_time'] is True and params['transient_local'] is True
+    assert params['use_sim_time'] is True and params['pair_observations'] is False
     configured = demo._node_parameters(config_file('tracker.yaml'))
-    assert params == {**configured, 'use_sim_time': True, 'policy_table': '',
-                      **RECORDED_RUN_TRACKER}
+    assert params == {**configured, 'use_sim_time': True, 'policy_table': '', **LOCKSTEP_QOS}
 
 
 def test_rerun_reproduces_every_recorded_command(run, tmp_path):
     run_dir, summary = run
-    domain = int(os.environ['ROS_DOMAIN_ID'])
-    report = run_rerun(run_dir, tmp_path / 'rerun', domain_id=domain)
+    report = run_rerun(run_dir, tmp_path / 'rerun')
     steps = summary['commands_recorded']
     assert steps == 241                                     # 12 s at 50 ms, plus the final state
     assert report['commands_recorded'] == report['commands_rerun'] == steps
@@ -79,8 +76,7 @@ def test_rerun_reproduces_every_recorded_command(run, tmp_path):
 def test_rerun_cli_reports_a_changed_parameter_as_divergence(run, tmp_path, capsys):
     run_dir, _ = run
     code = cli.main(['rerun', str(run_dir), '--output', str(tmp_path / 'nearest'),
-                     '--set', 'interpolation=nearest',
-                     '--domain-id', os.environ['ROS_DOMAIN_ID']])
+                     '--set', 'interpolation=nearest'])
     out = capsys.readouterr().out.rstrip('\n').split('\n')
     # the report, then the line naming the re-run's summary and picture
     report = json.loads('\n'.join(out[:-1]))

@@ -1,19 +1,17 @@
 """SIGINT and SIGTERM stop every node promptly with its shutdown report, under load.
 
-All nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
+All nine nodes run at once, as processes, while this process floods ``odom`` at 1 kHz (the
 tracker, wind_guidance and formation_agent answer it) and ``state`` at 100 Hz; then each gets
-the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed, and leave the
-graph
-a peer (the flooding participant) sees within :data:`LEAVE_BUDGET_S`.  The slow variant
-repeats the round eight times; the default runs one, half the nodes getting SIGINT, half
-SIGTERM.
+the signal and must exit within :data:`EXIT_BUDGET_S` with code 0, its report printed, and
+leave the graph a peer (the flooding participant) sees within :data:`LEAVE_BUDGET_S`.  With
+discovery on localhost rmw_fastrtps uses shared memory and UDP whatever
+``FASTDDS_BUILTIN_TRANSPORTS`` says, so this is the shared-memory case (docs/shutdown.md).
+The slow variant repeats the round eight times.  Half the nodes get SIGINT, half SIGTERM.
 """
 from __future__ import annotations
 
 import os
-import shutil
 import signal
-import subprocess
 import threading
 import time
 
@@ -27,8 +25,10 @@ from sensor_msgs.msg import JointState
 from ros_helpers import spin_until
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import contract_qos, make_odometry
+from sdc_guidance.nodes.process import STOP_DEADLINE_S
 
-EXIT_BUDGET_S = 2.0
+#: The issue's bound, and the life cycle's own deadline (a process still there then exits 1).
+EXIT_BUDGET_S = STOP_DEADLINE_S
 #: Seconds from the last exit until no node is on the peer's graph.  A destroyed participant
 #: says so at once (0.00 s measured under load); one killed alive leaves only when its lease
 #: (Fast DDS's default, 20 s) runs out.
@@ -37,7 +37,7 @@ SETTLE_S = 1.0          # flood time once every node is on the graph, before the
 
 #: label -> (node, parameters, namespace); the node name on the graph is the node
 NODES = {
-    'tracker': ('tracker', {'observation_wait': 0.5}, ''),
+    'tracker': ('tracker', {}, ''),
     'wind_guidance': ('wind_guidance', {'law': 'gpp'}, ''),
     'formation_agent': ('formation_agent', {'mode': 'reference', 'neighbours': ['other'],
                                             'nominal_distances': [5.0]}, ''),
@@ -45,6 +45,8 @@ NODES = {
     'simulator': ('simulator', {'required_subscribers': ['odom=9']}, 'sim'),
     'sampled_plant': ('sampled_plant', {}, 'plant'),
     'team_simulator': ('team_simulator', {'agents': 2}, 'team'),
+    'recorder': ('recorder', {'topics': ['odom', 'state']}, ''),      # + output (per round)
+    'replay': ('replay', {'loop': True}, 'replay'),                   # + bag (per round)
 }
 
 #: The lifecycle (commanding) nodes, which log "active: commanding" once built.
@@ -102,15 +104,33 @@ class Flood:
         rclpy.shutdown(context=self.context)
 
 
+def _odometry_bag(path) -> str:
+    """A 10-s bag of odometry at 10 Hz, for the replay node to loop."""
+    from rclpy.serialization import serialize_message
+
+    from sdc_guidance.bag import McapBagWriter
+
+    with McapBagWriter(str(path)) as writer:
+        writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
+        for k in range(100):
+            stamp = rclpy.time.Time(nanoseconds=k * 100_000_000).to_msg()
+            msg = make_odometry(stamp, 'map', 'base_link', 0.0, 0.0, 0.0, 10.0, 0.0)
+            writer.write('/odom', serialize_message(msg), k * 100_000_000)
+    return str(path)
+
+
 def _round(tmp_path, env, k: int) -> dict:
     """Start every node, flood, signal them all (SIGINT and SIGTERM alternately, shifted by
     ``k``); returns label -> (signal, exit code, seconds, log)."""
     root = f'/shutdown_{os.getpid()}_{k}'   # this round's nodes, whoever shares the domain
     flood = Flood(root)
     group = ProcessGroup(str(tmp_path / f'logs{k}'), env)
+    files = {'recorder': {'output': str(tmp_path / f'bag{k}')},
+             'replay': {'bag': _odometry_bag(tmp_path / f'played{k}')}}
     results = {}
     try:
-        procs = {label: group.start(node, ros_args({'use_sim_time': False, **params},
+        procs = {label: group.start(node, ros_args({'use_sim_time': False, **params,
+                                                    **files.get(label, {})},
                                                    namespace=f'{root}/{ns}'.rstrip('/')),
                                     name=label)
                  for label, (node, params, ns) in NODES.items()}
@@ -156,38 +176,24 @@ def _round(tmp_path, env, k: int) -> dict:
     return results
 
 
-def _check(results: dict, deadline_exits: bool = False) -> None:
-    """Every node exited 0 within :data:`EXIT_BUDGET_S` with its report, and left the graph.
-
-    With ``deadline_exits``, a node may also have ended by the runner's stop deadline (exit
-    1, the stuck middleware call's stack in its log): a send stalled on a shared-memory port
-    that another process left locked (docs/shutdown.md), which this machine's other sessions
-    can cause.  Such a node could not say goodbye, so it is not expected off the graph.
-    """
+def _check(results: dict) -> None:
+    """Every node exited 0 within :data:`EXIT_BUDGET_S` with its report, and left the graph."""
     leave, still = results.pop('graph')
     print(', '.join(f'{label} {r[0].name} {r[1]} {r[2]:.2f} s' for label, r in results.items())
           + f'; graph left {leave:.2f} s after the last exit'
           + (f', still there: {still}' if still else ''))
-    stuck = set()
     for label, (sig, code, seconds, log) in results.items():
         node = NODES[label][0]
-        if deadline_exits and code == 1 and 'Timeout (0:00:01.500000)!' in log:
-            stuck.add(node)
-        else:
-            assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
+        assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
         # the wait above polls every process in turn, so a time measured late is an upper bound
         assert seconds <= EXIT_BUDGET_S, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
         assert any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
                    for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
-    if stuck:
-        print(f'ended by the stop deadline: {sorted(stuck)}')
-    ghosts = {(ns, name) for ns, name in still if name not in stuck}
-    assert not ghosts and (leave <= LEAVE_BUDGET_S or still), \
-        f'{ghosts} on the graph {leave:.2f} s after'
+    assert not still and leave <= LEAVE_BUDGET_S, f'{still} on the graph {leave:.2f} s after'
 
 
 def test_every_node_stops_promptly_with_its_report_under_load(tmp_path, ros_domain_env):
-    _check(_round(tmp_path, ros_domain_env, 0), deadline_exits=True)
+    _check(_round(tmp_path, ros_domain_env, 0))
 
 
 @pytest.mark.slow
@@ -219,48 +225,6 @@ def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_en
     assert 'Traceback' not in text, text
 
 
-@pytest.fixture(scope='module')
-def slow_signal_thread(tmp_path_factory) -> str:
-    """``test/slow_signal_thread.c`` built as a shared library, for ``LD_PRELOAD``."""
-    compiler = shutil.which('cc') or shutil.which('gcc')
-    if compiler is None:
-        pytest.skip('needs a C compiler (cc) to build test/slow_signal_thread.c')
-    library = tmp_path_factory.mktemp('shim') / 'slow_signal_thread.so'
-    source = os.path.join(os.path.dirname(__file__), 'slow_signal_thread.c')
-    subprocess.run([compiler, '-shared', '-fPIC', '-O1', '-o', str(library), source, '-ldl'],
-                   check=True)
-    return str(library)
-
-
-def test_a_slow_signal_thread_does_not_crash_the_stopping_node(tmp_path, ros_domain_env,
-                                                               slow_signal_thread):
-    """rclpy's signal thread triggers the executors' guard conditions for the signal that
-    stops a node; preempted there (a loaded machine) it went on after the node's stop had
-    freed them, and the node died by SIGSEGV after its report (three tracker exits in CI).
-    With the thread made to pause 0.1 s after each trigger, every stop crashed before the
-    fix; ``run_node`` now joins that thread before it destroys anything
-    (docs/shutdown.md)."""
-    env = {**ros_domain_env, 'LD_PRELOAD': slow_signal_thread, 'SLOW_SIGNAL_THREAD_US': '100000'}
-    root = f'/slow_signal_{os.getpid()}'
-    group = ProcessGroup(str(tmp_path / 'logs'), env)
-    nodes = {'tracker': signal.SIGINT, 'wind_guidance': signal.SIGTERM}
-    with group:
-        procs = {node: group.start(node, ros_args({'use_sim_time': False}, namespace=root),
-                                   name=node) for node in nodes}
-        for node, proc in procs.items():
-            assert spin_until_text(tmp_path / 'logs' / f'{node}.log', 'active: commanding',
-                                   proc), (tmp_path / 'logs' / f'{node}.log').read_text()
-        for node, proc in procs.items():
-            proc.send_signal(nodes[node])
-        for proc in procs.values():
-            proc.wait(timeout=10.0)
-    for node, proc in procs.items():
-        log = (tmp_path / 'logs' / f'{node}.log').read_text()
-        assert proc.returncode == 0, \
-            f'{node} after {nodes[node].name}: exit {proc.returncode}\n{log}'
-        assert f'[{node}] published ' in log, f'{node}: no shutdown report\n{log}'
-
-
 #: sitecustomize for a recorder process whose stop hangs once its bag is closed
 _STUCK_AFTER_CLOSE = """
 import importlib.abc, importlib.machinery, sys, time
@@ -285,10 +249,10 @@ sys.meta_path.insert(0, _Stick())
 
 def test_a_recorder_stuck_after_closing_its_bag_ends_with_its_stack(tmp_path, ros_domain_env):
     """Once its bag is closed the recorder cannot lose data; stuck after that (seen once in
-    CI: killed 10 s after SIGTERM, no stack) it ends by its deadline, exit 1, every thread's
-    stack in its log, the bag complete.  The stand-in hang: destroy_node sleeps 60 s."""
+    CI: killed 10 s after SIGTERM, no stack) it ends by the life cycle's deadline, exit 1,
+    every thread's stack in its log, the bag complete.  The stand-in hang: destroy_node
+    sleeps 60 s."""
     from sdc_guidance.bag.repair import bag_needs_repair
-    from sdc_guidance.nodes.recorder import CLOSED_EXIT_DEADLINE_S
 
     (tmp_path / 'site').mkdir()
     (tmp_path / 'site' / 'sitecustomize.py').write_text(_STUCK_AFTER_CLOSE)
@@ -303,12 +267,12 @@ def test_a_recorder_stuck_after_closing_its_bag_ends_with_its_stack(tmp_path, ro
         assert spin_until_text(log, 'recorder ready', proc), log.read_text()
         proc.send_signal(signal.SIGTERM)
         start = time.monotonic()
-        proc.wait(timeout=CLOSED_EXIT_DEADLINE_S + 10.0)
+        proc.wait(timeout=STOP_DEADLINE_S + 10.0)
         seconds = time.monotonic() - start
     text = log.read_text()
     assert proc.returncode == 1, text
-    assert CLOSED_EXIT_DEADLINE_S <= seconds <= CLOSED_EXIT_DEADLINE_S + 3.0, f'{seconds:.2f} s'
-    assert 'recorded 0 messages' in text and 'Timeout (0:00:05)!' in text, text
+    assert STOP_DEADLINE_S <= seconds <= STOP_DEADLINE_S + 1.0, f'{seconds:.2f} s'
+    assert 'recorded 0 messages' in text and 'Timeout (0:00:02)!' in text, text
     assert 'sitecustomize.py' in text, text            # the stack names the stuck call
     assert not bag_needs_repair(str(bag)), 'the bag was left unclosed'
 

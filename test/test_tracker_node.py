@@ -6,7 +6,7 @@ import sys
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from geometry_msgs.msg import Pose, PointStamped, PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -23,7 +23,7 @@ from sdc_guidance.policy.tracking_law import TrackingLaw
 class Harness:
     """A test node that plays the simulator's role towards one tracker."""
 
-    def __init__(self, context, tracker_overrides=(), stamped=True):
+    def __init__(self, context, tracker_overrides=(), stamped=True, observation=PointStamped):
         overrides = [Parameter('use_sim_time', value=False), *tracker_overrides]
         self.tracker = TrackerNode(context=context, parameter_overrides=overrides)
         self.peer = rclpy.create_node('peer', context=context)
@@ -31,7 +31,7 @@ class Harness:
         self.executor.add_node(self.tracker)
         self.executor.add_node(self.peer)
         self.odom = self.peer.create_publisher(Odometry, 'odom', 10)
-        self.obs = self.peer.create_publisher(PointStamped, 'target/observation', 10)
+        self.obs = self.peer.create_publisher(observation, 'target/observation', 10)
         self.commands = []
         self.diagnostics = []
         self.peer.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
@@ -234,65 +234,105 @@ def test_loss_table_reads_tau_since_last_sighting(ros_context, loss_tables, cloc
         h.destroy()
 
 
-@pytest.mark.parametrize('wait', [1.0, 0.0])
-def test_observation_wait_answers_odometry_with_the_observation_of_its_stamp(ros_context, wait):
-    """Lockstep (observation_wait > 0): an odometry message that overtook its step's
-    observation is held until that observation arrives, then answered with it; at a loss onset
-    the wait times out and the last sighting is used.  Without the wait the odometry is
-    answered at once (and nothing is counted: in real time late observations are normal)."""
+def _report(stamp: float, target=None) -> PoseArray:
+    """A detector's report at ``stamp``: the target's pose, or no pose (not seen)."""
+    msg = PoseArray()
+    msg.header.stamp, msg.header.frame_id = seconds_to_stamp(stamp), 'map'
+    if target is not None:
+        pose = Pose()
+        pose.position.x, pose.position.y = target
+        msg.poses.append(pose)
+    return msg
+
+
+@pytest.mark.parametrize('pair', [True, False])
+def test_pair_observations_answers_odometry_with_the_report_of_its_stamp(ros_context, pair):
+    """Lockstep over DDS (pair_observations): an odometry message that overtook its step's
+    report is held until that report comes -- or a newer odometry message, which answers it
+    with what is known -- never for a wall time.  Unpaired, odometry is answered at once."""
     table, _ = load_default_tracking_table()
     law = TrackingLaw(table, 'linear')
 
     def expected(target):
         return float(law.command(*relative_state(-60.0, 5.0, 1.2, *target))[0])
 
-    h = Harness(ros_context, [Parameter('observation_wait', value=wait)])
+    h = Harness(ros_context, [Parameter('observation_type', value='pose_array'),
+                              Parameter('pair_observations', value=pair),
+                              Parameter('max_odom_age', value=30.0),
+                              Parameter('max_observation_age', value=30.0)],
+                observation=PoseArray)
+    reports = h.obs
     try:
-        t = h.now()
-        h.send_observation(0.0, 0.0, stamp=t)
+        # steps 50 ms apart from 1 s ago: none of them ahead of the node's clock (that would
+        # read as a clock gone back, a new run)
+        t = h.now() - 1.0
+        reports.publish(_report(t, (0.0, 0.0)))
         assert spin_until(h.executor, lambda: h.tracker.controller.target is not None)
         h.send_odom(-60.0, 5.0, 1.2, stamp=t)
         assert h.settle(1)
-        # step 2: the odometry comes before the observation of its stamp
-        t2 = h.now()
+        # step 2: the odometry comes before the report of its stamp
+        t2 = t + 0.05
         h.send_odom(-60.0, 5.0, 1.2, stamp=t2)
-        if wait:
+        if pair:
             assert spin_until(h.executor, lambda: h.tracker.pending is not None)
+            spin_until(h.executor, lambda: len(h.commands) > 1, timeout=0.5)
             assert len(h.commands) == 1                      # held, not answered
         else:
             assert h.settle(2)
             assert h.commands[-1].twist.angular.z == pytest.approx(expected((0.0, 0.0)),
                                                                    abs=1e-12)
-        h.send_observation(8.0, -3.0, stamp=t2)
+        reports.publish(_report(t2, (8.0, -3.0)))
         assert spin_until(h.executor, lambda: h.tracker.controller.target == (8.0, -3.0))
         assert h.settle(2)
         waits = h.tracker.waits
-        if wait:
-            assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
-                                                                   abs=1e-12)
-            assert h.commands[-1].header.stamp == seconds_to_stamp(t2)
-            assert waits == {'observation_waits': 1, 'observation_wait_timeouts': 0,
+        if not pair:
+            assert waits == {'observation_waits': 0, 'observations_missed': 0,
                              'observations_late': 0}
-            # step 3: the target is lost, no observation comes: answered after the wait
-            h.send_odom(-60.0, 5.0, 1.2)
-            assert h.settle(3, timeout=10.0)
-            assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
-                                                                   abs=1e-12)
-            assert waits['observation_waits'] == 2 and waits['observation_wait_timeouts'] == 1
-            # step 4: not seen at the previous step, so nothing is waited for
-            t4 = h.now()
-            h.send_odom(-60.0, 5.0, 1.2, stamp=t4)
-            assert h.settle(4)
-            assert waits['observation_waits'] == 2
-            # its observation, after the answer, is counted late
-            h.send_observation(1.0, 1.0, stamp=t4)
-            assert spin_until(h.executor, lambda: h.tracker.controller.target == (1.0, 1.0))
-            assert waits['observations_late'] == 1
-        else:
-            assert waits == {'observation_waits': 0, 'observation_wait_timeouts': 0,
-                             'observations_late': 0}
+            return
+        assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
+                                                               abs=1e-12)
+        assert h.commands[-1].header.stamp == seconds_to_stamp(t2)
+        assert waits == {'observation_waits': 1, 'observations_missed': 0,
+                         'observations_late': 0}
+        # step 3: its report never comes; the odometry of step 4 answers it with the last
+        # sighting, then waits for its own report (not seen: an empty one)
+        t3, t4 = t2 + 0.05, t2 + 0.1
+        h.send_odom(-60.0, 5.0, 1.2, stamp=t3)
+        assert spin_until(h.executor, lambda: h.tracker.pending is not None)
+        h.send_odom(-60.0, 5.0, 1.2, stamp=t4)
+        assert h.settle(3)
+        assert h.commands[-1].header.stamp == seconds_to_stamp(t3)
+        assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
+                                                               abs=1e-12)
+        reports.publish(_report(t4))
+        assert h.settle(4)
+        assert h.commands[-1].header.stamp == seconds_to_stamp(t4)
+        assert waits == {'observation_waits': 3, 'observations_missed': 1,
+                         'observations_late': 0}
+        # step 5 answered by step 6's odometry, then step 5's report: counted late, and
+        # it does not release step 6, whose own report does
+        t5, t6 = t4 + 0.05, t4 + 0.1
+        h.send_odom(-60.0, 5.0, 1.2, stamp=t5)
+        assert spin_until(h.executor, lambda: h.tracker.pending is not None)
+        h.send_odom(-60.0, 5.0, 1.2, stamp=t6)
+        assert h.settle(5)
+        reports.publish(_report(t5, (1.0, 1.0)))
+        assert spin_until(h.executor, lambda: waits['observations_late'] == 1)
+        assert len(h.commands) == 5 and h.tracker.pending is not None
+        reports.publish(_report(t6, (1.0, 1.0)))
+        assert h.settle(6)
+        assert h.commands[-1].twist.angular.z == pytest.approx(expected((1.0, 1.0)),
+                                                               abs=1e-12)
+        assert waits == {'observation_waits': 5, 'observations_missed': 2,
+                         'observations_late': 1}
     finally:
         h.destroy()
+
+
+def test_pair_observations_needs_per_step_reports(ros_context):
+    with pytest.raises(ParameterError, match="'pair_observations': needs observation_type"):
+        TrackerNode(context=ros_context,
+                    parameter_overrides=[Parameter('pair_observations', value=True)])
 
 
 def test_diagnostics_keep_a_history_a_lockstep_run_can_repair(ros_context):

@@ -1,19 +1,17 @@
-"""The main job: simulator + tracker + recorder over DDS, then a summary and a picture.
+"""The main job: simulator + tracker + recorder, then a summary and a picture.
 
-Each node is its own process (as on a robot); the simulator runs in lockstep on sim time, so
-the result depends on the seed only, not on machine load.  The run itself is the scenario
-runner's (:func:`sdc_guidance.app.runner.run_scenario`); the functions here keep the
-keyword interface the tests and benches call.
+The nodes run composed in one process (:mod:`sdc_guidance.nodes.composition`); the simulator
+runs in lockstep on sim time, so the result depends on the seed only, not on machine load.
+The run itself is the scenario runner's (:func:`sdc_guidance.app.runner.run_scenario`); the
+functions here keep the keyword interface the tests and benches call.
 """
 from __future__ import annotations
 
 from typing import Optional
 
-from sdc_guidance.app.domain import isolated_environment
 from sdc_guidance.app.runner import PARAMS_DIR, read_parameter_file, write_parameter_file
 
-__all__ = ['TRACKER_PARAMETERS_FILE', 'isolated_environment', 'run_demo', 'run_formation_demo',
-           'write_node_parameters']
+__all__ = ['TRACKER_PARAMETERS_FILE', 'run_demo', 'run_formation_demo', 'write_node_parameters']
 
 #: Parameters of a run's tracker, in the run directory (ROS 2 parameter file it read).
 TRACKER_PARAMETERS_FILE = f'{PARAMS_DIR}/tracker.yaml'
@@ -43,8 +41,8 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
 def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents: int = 5,
                        mode: str = 'cuf', seed: int = 1, domain_id: Optional[int] = None,
                        timeout: float = 900.0) -> dict:
-    """The formation scenario: ``agents`` formation_agent processes (pentagon of side 5 m),
-    a team_simulator and a recorder over DDS; returns the summary."""
+    """The formation scenario: ``agents`` formation_agent nodes (pentagon of side 5 m), a
+    team_simulator and a recorder; returns the summary."""
     from sdc_guidance.app.runner import run_scenario
 
     overrides = {'team_simulator': {'agents': int(agents), 'seed': int(seed)},

@@ -2,7 +2,8 @@
 
 Each node runs as ``python -u -m sdc_guidance.nodes <name> --ros-args ...`` (what
 ``ros2 run sdc_guidance <name>`` runs: :mod:`sdc_guidance.nodes.entry`, which handles a stop
-signal from the first instant) with its own log file; the group stops them in reverse start
+signal from the first instant) with its own log file, in the environment lockstep runs
+between processes need (:func:`lockstep_environment`); the group stops them in reverse start
 order with SIGINT, then SIGKILL after a grace period.
 """
 from __future__ import annotations
@@ -12,19 +13,39 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import yaml
 
 from sdc_guidance.errors import (NodeStartError, RunFailedError,  # noqa: F401 (re-exported)
                                  USAGE_EXIT_CODE)
 from sdc_guidance.nodes.entry import blocked_stop_signals
-from sdc_guidance.nodes.spin import spin_until
 
 #: The module ``python -m`` runs a node with (``sdc_guidance/nodes/__main__.py``).
 NODE_RUNNER = 'sdc_guidance.nodes'
+
+
+#: Environment variables naming a Fast DDS XML profiles file (2.x reads the first; 3.x the
+#: second): a user's own file is left in charge.
+PROFILES_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def lockstep_environment(env: Optional[dict] = None) -> dict:
+    """``env`` (default this process's) with what lockstep nodes in separate processes need,
+    where the user set nothing else: the shipped Fast DDS profile (:data:`LOCKSTEP_PROFILE`:
+    a reliable subscriber acknowledges within 50 ms, not 3 s, so a source's final wait for
+    acknowledgements is short) and synchronous publication (a source's messages of one
+    instant leave in call order).  The launch files set the same."""
+    from sdc_guidance.app.resources import share_directory
+    from sdc_guidance.launch_environment import lockstep_variables
+
+    env = dict(os.environ if env is None else env)
+    wanted = lockstep_variables(os.path.join(share_directory(), 'config'))
+    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', wanted['RMW_FASTRTPS_PUBLICATION_MODE'])
+    if not any(env.get(name) for name in PROFILES_VARIABLES):
+        env[PROFILES_VARIABLES[0]] = wanted[PROFILES_VARIABLES[0]]
+    return env
 
 
 def node_command(node: str, args: Sequence[str] = ()) -> list[str]:
@@ -107,6 +128,9 @@ class ProcessGroup:
     env: dict = field(default_factory=lambda: dict(os.environ))
     processes: list = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        self.env = lockstep_environment(self.env)
+
     def start(self, node: str, args: Sequence[str] = (),
               name: Optional[str] = None) -> subprocess.Popen:
         os.makedirs(self.log_dir, exist_ok=True)
@@ -133,7 +157,10 @@ class ProcessGroup:
         RunFailedError
             A node exited with another error code.
         """
-        check_started(self)
+        for label, proc, _ in self.processes:
+            if proc.poll() == USAGE_EXIT_CODE:
+                log = self.log_path(label)
+                raise NodeStartError(label, USAGE_EXIT_CODE, log, fatal_lines(log))
         for label, proc, _ in self.processes:
             code = proc.poll()
             if code not in (None, 0):
@@ -167,109 +194,3 @@ class ProcessGroup:
 
     def __exit__(self, *exc) -> None:
         self.stop()
-
-
-def check_started(group: ProcessGroup) -> None:
-    """Raise :class:`NodeStartError` if a process of ``group`` refused its parameters (exit
-    code 2); other exits are left to whoever stops the run (a dead recorder's bag is
-    repaired there, :func:`finish_recorded_run`)."""
-    for label, proc, _ in group.processes:
-        if proc.poll() == USAGE_EXIT_CODE:
-            log = os.path.join(group.log_dir, label + '.log')
-            raise NodeStartError(label, USAGE_EXIT_CODE, log, fatal_lines(log))
-
-
-def wait_for_file(path: str, timeout: float, group: Optional[ProcessGroup] = None) -> None:
-    """Wait (bounded) until ``path`` exists, failing early if a group process dies."""
-
-    def appeared() -> bool:
-        if os.path.exists(path):
-            return True
-        if group is not None:
-            group.check_alive()
-        return False
-
-    if not spin_until(time.sleep, appeared, timeout, poll=0.05):
-        raise TimeoutError(f'{path} did not appear within {timeout} s')
-
-
-def bag_message_counts(bag: str) -> dict[str, int]:
-    """Messages per topic a bag's ``metadata.yaml`` lists (the recorder keeps it current
-    while recording, at every flush); ``{}`` while it names none."""
-    try:
-        with open(os.path.join(bag, 'metadata.yaml')) as f:
-            info = yaml.safe_load(f)['rosbag2_bagfile_information']
-        return {e['topic_metadata']['name']: int(e['message_count'])
-                for e in info['topics_with_message_count']}
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
-        return {}
-
-
-def _shortfall(recorded: dict[str, int], expected: dict[str, int]) -> dict[str, tuple[int, int]]:
-    return {topic: (recorded.get(topic, 0), n) for topic, n in expected.items()
-            if recorded.get(topic, 0) < n}
-
-
-#: Seconds :func:`finish_recorded_run` lets the run's live publishers repair what the bag
-#: misses (two heartbeat periods of Fast DDS's default 3 s, and the recorder's flush).
-REPAIR_WAIT_S = 7.0
-
-
-def finish_recorded_run(group: ProcessGroup, bag: str,
-                        published: Callable[[], dict[str, int]], recorder: str = 'recorder',
-                        timeout: float = 30.0,
-                        say: Callable[[str], None] = print) -> dict[str, int]:
-    """Stop a recorded run so that its bag holds everything that was published.
-
-    ``published()`` returns what the other processes sent, by topic (the scenario runner
-    takes it from the nodes' /diagnostics, once their run is over).  While they still live,
-    the bag is first given up to :data:`REPAIR_WAIT_S` to list as many: a reliable writer
-    resends a sample lost in transit only at its next heartbeat (Fast DDS: every 3 s), and
-    only while it exists (seen: a tracker's two periodic reports missing from a bag that
-    held its later final one, under load).  Then they are stopped (last started first), so
-    their publishing is over and their reports are final, and the recorder is stopped only
-    once its bag lists at least as many (bounded by ``timeout``).  A recorder that died is
-    reported and its bag repaired (:func:`sdc_guidance.bag.repair.repair_bag`).  Finally the
-    bag is counted.
-
-    Returns
-    -------
-    dict
-        Exit codes by process label.
-
-    Raises
-    ------
-    RunFailedError
-        If a process exited with an error, the recorder died, or the bag holds fewer
-        messages on a topic than were published -- such a run is never a success.
-    """
-    from sdc_guidance.bag.reader import topic_info
-    from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
-
-    alive = [proc for label, proc, _ in group.processes if label == recorder]
-
-    def wait_for_bag(expected: Callable[[], dict[str, int]], seconds: float) -> None:
-        """Until the bag lists ``expected()`` or the recorder is gone, at most ``seconds``."""
-        spin_until(time.sleep, lambda: not alive or alive[0].poll() is not None or
-                   not _shortfall(bag_message_counts(bag), expected()), seconds, poll=0.05)
-
-    wait_for_bag(published, REPAIR_WAIT_S)
-    codes = group.stop(keep=(recorder,))
-    logs = group.log_dir
-    expected = published()
-    wait_for_bag(lambda: expected, timeout)
-    codes.update(group.stop())
-    problems = [f'{label} exited with code {code}' for label, code in codes.items() if code != 0]
-    if os.path.isdir(bag) and bag_needs_repair(bag):
-        report = repair_bag(bag)
-        say(f'the recorder did not close the bag (exit code {codes.get(recorder)}); '
-            + report.describe())
-    if problems:
-        raise RunFailedError(f"{'; '.join(problems)}; logs in {logs}")
-    recorded = {name: info.message_count for name, info in topic_info(bag).items()}
-    missing = _shortfall(recorded, expected)
-    if missing:
-        detail = ', '.join(f'{topic}: {got} of {n}' for topic, (got, n) in missing.items())
-        raise RunFailedError(f'the bag misses published messages ({detail}); bag {bag}, '
-                             f'logs in {logs}')
-    return codes

@@ -299,7 +299,6 @@ def _rerun_summary(ctx) -> dict:
         'inputs_bag': ctx.prepared['inputs'], 'inputs_replayed': ctx.prepared['inputs_replayed'],
         'tracker_parameters': ctx.parameters['tracker'],
         'lockstep_timeouts': replay.get('lockstep_timeouts'),
-        'lockstep_retries': replay.get('lockstep_retries'),
         'rerun_commands_published': tracker.get('commands_sent'),
     })
     return report
@@ -378,7 +377,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     tolerance : float
         See :func:`compare_commands`.
     domain_id : int, optional
-        ROS domain for the processes; default the demo's isolated choice.
+        ROS domain to run on, visible to other tools; default: a run of its own, invisible.
     timeout : float
         Wall seconds the replay may take.
 

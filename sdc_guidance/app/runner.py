@@ -7,29 +7,30 @@ run is summarised and drawn.  :func:`run_scenario` does the rest the same way fo
 
 1. a run folder ``<output>/<stamp>-<kind>/`` with ``params/<label>.yaml`` -- the one
    ROS 2 parameter file each node reads (``--params-file``, nothing on the command line), so
-   the folder holds exactly what every node was given;
-2. a ROS domain of the run's own (:func:`sdc_guidance.app.domain.isolated_environment`) and a
-   :class:`~sdc_guidance.app.domain.RunWatch` (progress bar, foreign publishers);
-3. the recorder first (``bag/``), then the nodes (``logs/<label>.log``); the last one ends
-   the run;
-4. at the end the lifecycle nodes are deactivated, which makes them publish their final
-   ``/diagnostics`` (a periodic report on the stopped sim time would miss the last command),
-   then everything is stopped and the bag checked against what the nodes report they
-   published (:func:`sdc_guidance.app.launcher.finish_recorded_run`);
-5. ``summary.json`` -- the parameters each node ran with (its parameter file over its
+   the folder holds exactly what every node was given -- and ``params/members.yaml``;
+2. one process that runs the recorder (``bag/``) and the nodes on one executor, the last
+   of them driving the run (:mod:`sdc_guidance.nodes.composition`, started by
+   :mod:`sdc_guidance.app.composed_run`): the bag holds everything published and the run
+   equals its off-line twin by construction; ``logs/run.log`` holds what they logged;
+3. at the end the lifecycle nodes are deactivated, which makes them publish their final
+   ``/diagnostics``, and the bag is closed; it is checked against what the nodes report
+   they published;
+4. ``summary.json`` -- the parameters each node ran with (its parameter file over its
    declared defaults) with their units, its final ``/diagnostics`` counters read back from
    the bag, and the scenario's own numbers -- and ``summary.png``;
-6. ``<output>/latest`` pointing at the folder once the run is complete.
+5. ``<output>/latest`` pointing at the folder once the run is complete.
 
-A run that fails leaves ``summary.json`` with ``"status": "failed"`` and the ``"reason"``
-(no picture; ``latest`` keeps pointing at the last complete run), and raises:
-:class:`~sdc_guidance.app.launcher.NodeStartError` if a node refused its parameters (its
+A run that went wrong (a timeout, an exit code, a bag that misses messages) still gets
+``summary.json`` (``"status": "incomplete"`` and what was ``"lost"``, in one line) and
+``summary.png`` of what was recorded, then raises :class:`~sdc_guidance.errors.RunFailedError`
+with that line; ``latest`` keeps pointing at the last complete run.  A run with nothing to
+summarise leaves ``summary.json`` with ``"status": "failed"`` and the ``"reason"``, and raises
+:class:`~sdc_guidance.errors.NodeStartError` if a node refused its parameters (its
 ``[FATAL]`` lines in the message; the CLI exits 2),
-:class:`~sdc_guidance.app.launcher.RunFailedError` or
-:class:`~sdc_guidance.app.domain.ForeignPublisherError` otherwise (exit 1).
+:class:`~sdc_guidance.errors.RunFailedError` or
+:class:`~sdc_guidance.errors.ForeignPublisherError` otherwise (exit 1).
 
-No rclpy at module level: the nodes are other processes; the watch imports it when a run
-starts.
+No rclpy at module level: the nodes are another process's.
 """
 from __future__ import annotations
 
@@ -38,21 +39,20 @@ import enum
 import importlib
 import os
 import re
-import subprocess
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Optional
 
 import yaml
 
 from sdc_guidance.app import strict_json
-from sdc_guidance.contract import (CMD_VEL, DIAGNOSTICS, GROUND_TRUTH, ODOM,
-                                   LOCKSTEP_FORMATION_AGENT, RECORDED_FORMATION_AGENT,
-                                   RECORDED_RUN_SIMULATOR,
-                                   RECORDED_RUN_TRACKER, RECORDED_SELF_TRIGGER,
-                                   RECORDED_SELF_TRIGGER_PLANT, RECORDED_WIND_GUIDANCE,
-                                   RECORDED_WIND_SIMULATOR, SELF_TRIGGER_TOPICS, TRACKING_TOPICS,
-                                   WIND_TOPICS, formation_topics, recorded_formation_simulator)
+from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, LOCKSTEP_FORMATION_AGENT,
+                                   LOCKSTEP_QOS, OBSERVATION, OBSERVATION_MSG_TYPES, ODOM,
+                                   SELF_TRIGGER_TOPICS, TRACKING_TOPICS, WIND_TOPICS,
+                                   formation_topics)
+from sdc_guidance.errors import (ForeignPublisherError, NodeStartError, RunFailedError,
+                                 USAGE_EXIT_CODE)
 
 __all__ = ['NodeLaunch', 'PARAMS_DIR', 'RunContext', 'SCENARIOS', 'Scenario',
            'new_run_dir', 'parameter_file', 'parameter_units', 'point_latest',
@@ -63,6 +63,10 @@ __all__ = ['NodeLaunch', 'PARAMS_DIR', 'RunContext', 'SCENARIOS', 'Scenario',
 PARAMS_DIR = 'params'
 #: Label of the recorder in every run.
 RECORDER = 'recorder'
+#: The composition's members file, in :data:`PARAMS_DIR`.
+MEMBERS_FILE = 'members.yaml'
+#: The run's log, in ``logs/``: the composition's standard error and the nodes' reports.
+RUN_LOG = 'run.log'
 
 
 # ------------------------------------------------------------------ parameter files and units
@@ -308,7 +312,8 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
         Already validated parameters by node label (``{'simulator': {'seed': 3}}``); the
         labels are those of ``SCENARIOS[kind].nodes(overrides)``.
     domain_id : int, optional
-        ROS domain; default one of the run's own.
+        Run on this ROS domain, visible to other tools on this machine; default: invisible
+        to every other process (:func:`sdc_guidance.app.composed_run.run_environment`).
     timeout : float
         Wall seconds the run may take.
     run_dir : str, optional
@@ -325,11 +330,11 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
     Raises
     ------
     NodeStartError, RunFailedError, ForeignPublisherError, DomainError
-        See the module docstring; the folder is marked failed first.
+        See the module docstring; the folder holds what could be made of the run first.
     """
-    from sdc_guidance.app.domain import RunWatch, isolated_environment
-    from sdc_guidance.app.launcher import (ProcessGroup, RunFailedError, finish_recorded_run,
-                                           ros_args, wait_for_file)
+    from sdc_guidance.app.composed_run import (run_composition, run_environment,
+                                               write_members_file)
+    from sdc_guidance.app.launcher import fatal_lines
 
     scenario = SCENARIOS[kind] if isinstance(kind, str) else kind
     kind = scenario.kind
@@ -345,66 +350,70 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
         run_dir = os.path.abspath(run_dir)
         os.makedirs(run_dir, exist_ok=True)
     bag = os.path.join(run_dir, 'bag')
-    # the handshake lives with the logs: the bag directory holds only what rosbag2 writes
-    ready_file = os.path.join(run_dir, 'logs', 'recorder.ready')
     recorder = NodeLaunch(RECORDER, 'recorder',
-                          {'output': bag, 'topics': topics, 'use_sim_time': True,
-                           'ready_file': ready_file})
-    for launch in (recorder, *launches):
+                          {'output': bag, 'topics': topics, 'use_sim_time': True})
+    members = (recorder, *launches)
+    for launch in members:
         write_parameter_file(parameter_file(run_dir, launch.label), launch.params)
-    by_label = {launch.label: launch for launch in launches}
-    env = None
+    members_file = write_members_file(
+        os.path.join(run_dir, PARAMS_DIR, MEMBERS_FILE),
+        [{'label': m.label, 'node': m.node, 'params_file': parameter_file(run_dir, m.label),
+          'namespace': m.namespace} for m in members], launches[-1].label)
+    log = os.path.join(run_dir, 'logs', RUN_LOG)
+    summary_written = False
     try:
-        env = isolated_environment(domain_id)
-        group = ProcessGroup(os.path.join(run_dir, 'logs'), env)
-        with group, RunWatch(env, topics, duration, f'{kind} run') as watch:
-            group.start(RECORDER, ros_args(params_file=parameter_file(run_dir, RECORDER)))
-            wait_for_file(ready_file, 60.0, group)
-            for launch in launches:
-                ending = group.start(launch.node, ros_args(
-                    params_file=parameter_file(run_dir, launch.label),
-                    namespace=launch.namespace), name=launch.label)
-            try:
-                watch.wait(ending, group, timeout)
-            except subprocess.TimeoutExpired:
-                raise RunFailedError(f'the run did not end within {timeout:g} wall s; logs '
-                                     f"in {os.path.join(run_dir, 'logs')}") from None
-            with watch.checking(bag):
-                for name in watch.deactivate([launch.name for launch in launches
-                                              if launch.managed]):
-                    print(f'warning: {name} did not confirm its deactivation; its counters '
-                          'in summary.json are those of its last periodic report',
-                          file=sys.stderr)
-                watch.drain()
-                # the recorder is stopped once it holds what the watch saw published, the
-                # /diagnostics too: its executor serves the busy streams first, so the
-                # reports can still be queued when the last command is written
-                finish_recorded_run(group, bag, lambda: {
-                    **scenario.published(_by_label(watch.reports, launches), prepared),
-                    DIAGNOSTICS: watch.diagnostics_seen})
+        env = run_environment(domain_id)
+        result = run_composition(members_file, log, env, duration, f'{kind} run', timeout)
+        if result.code == USAGE_EXIT_CODE:
+            fatal = fatal_lines(log)
+            raise NodeStartError(_refusing_member(fatal, members), result.code, log, fatal)
+        _check_own(bag, result.foreign, domain_id)
+        failures = [] if result.code == 0 else [
+            f'the run did not end within {timeout:g} wall s (stopped at t = '
+            f'{result.last_progress:g} s)' if result.timed_out else
+            f'the run ended with exit code {result.code} at t = {result.last_progress:g} s']
+        if not any(name.endswith('.mcap') for name in _listing(bag)):
+            raise RunFailedError('; '.join(failures + ['nothing was recorded']) +
+                                 f'; log {log}')
+        if failures:
+            _complete_bag(bag)
         counters = _by_label(_final_diagnostics(bag, launches), launches)
-        _check_run_complete(bag, launches[-1].label, counters, run_dir)
-        _check_published(bag, scenario.published(counters, prepared), run_dir)
-        context = RunContext(run_dir, bag, by_label,
+        failures += _losses(bag, launches[-1].label, counters,
+                            scenario.published(counters, prepared))
+        context = RunContext(run_dir, bag, {launch.label: launch for launch in launches},
                              {launch.label: effective_parameters(
                                  launch.node, read_parameter_file(
                                      parameter_file(run_dir, launch.label)))
                               for launch in launches},
                              counters, duration, prepared)
-        summary = {'status': 'ok', 'kind': kind, 'run_dir': run_dir, 'bag': bag,
-                   'ros_domain_id': int(env['ROS_DOMAIN_ID']),
-                   **scenario.summarise(context),
-                   'parameters': context.parameters,
-                   'units': {launch.label: parameter_units(launch.node) for launch in launches},
-                   'diagnostics': counters}
+        lost = '; '.join(failures)
+        try:
+            summary = {'status': 'incomplete' if failures else 'ok', 'kind': kind,
+                       **({'lost': lost} if failures else {}),
+                       'run_dir': run_dir, 'bag': bag, 'ros_domain_id': domain_id,
+                       **scenario.summarise(context),
+                       'parameters': context.parameters,
+                       'units': {launch.label: parameter_units(launch.node)
+                                 for launch in launches},
+                       'diagnostics': counters}
+        except Exception as exc:
+            if not failures:
+                raise           # a complete bag that cannot be summarised: a defect
+            raise RunFailedError(f'{lost}; what was recorded cannot be summarised ({exc}); '
+                                 f'bag {bag}, log {log}') from None
         strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
+        summary_written = True
         scenario.plot(context, summary, os.path.join(run_dir, 'summary.png'))
+        if failures:
+            raise RunFailedError(f'{lost}; summary.json and summary.png of what was recorded '
+                                 f'are in {run_dir}, log {log}')
         if own_folder:
             # only a complete run: `rerun runs/latest`, `summarize runs/latest/bag` need one
             point_latest(output_root, run_dir)
         return summary
     except BaseException as exc:
-        _mark_failed(run_dir, kind, env, exc)
+        if not summary_written:
+            _mark_failed(run_dir, kind, domain_id, exc)
         raise
 
 
@@ -430,18 +439,69 @@ def point_latest(output_root: str, run_dir: str) -> None:
     os.replace(tmp, latest)
 
 
-def _mark_failed(run_dir: str, kind: str, env: Optional[dict], exc: BaseException) -> None:
-    """summary.json of a failed run: status, reason, where the logs are."""
+def _mark_failed(run_dir: str, kind: str, domain_id: Optional[int],
+                 exc: BaseException) -> None:
+    """summary.json of a run that left nothing to summarise: status, reason, the log."""
     reason = 'interrupted' if isinstance(exc, KeyboardInterrupt) else str(exc) or \
         type(exc).__name__
     summary = {'status': 'failed', 'kind': kind, 'reason': reason, 'run_dir': run_dir,
-               'logs': os.path.join(run_dir, 'logs')}
+               'logs': os.path.join(run_dir, 'logs'), 'ros_domain_id': domain_id}
     fatal = getattr(exc, 'fatal', None)
     if fatal is not None:
         summary.update(failed_node=exc.label, exit_code=exc.code, fatal=fatal)
-    if env is not None and env.get('ROS_DOMAIN_ID'):
-        summary['ros_domain_id'] = int(env['ROS_DOMAIN_ID'])
     strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
+
+
+def _refusing_member(fatal: list, members: Sequence[NodeLaunch]) -> str:
+    """The label of the member a composition's ``[FATAL] <label>: ...`` line names."""
+    for line in fatal:
+        head = line.partition('[FATAL]')[2].strip().partition(':')[0]
+        if any(head == m.label for m in members):
+            return head
+    return 'composition'
+
+
+def _complete_bag(bag: str) -> None:
+    """Repair the bag of a run whose process was killed (it holds what was flushed: at
+    most the recorder's ``flush_interval`` is lost), and say so."""
+    from sdc_guidance.bag.repair import bag_needs_repair, repair_bag
+
+    if bag_needs_repair(bag):
+        print(repair_bag(bag).describe(), file=sys.stderr)
+
+
+def _listing(path: str) -> list:
+    try:
+        return os.listdir(path)
+    except OSError:
+        return []
+
+
+def _check_own(bag: str, foreign: Sequence, domain_id: Optional[int]) -> None:
+    """Fail a run on a ROS domain (``--domain-id``) if another process published on its
+    topics: a stranger the composition saw on the graph, or the bag's clock or odometry
+    going back in time (two sources interleaved).  An isolated run cannot have one.
+
+    Raises
+    ------
+    ForeignPublisherError
+    """
+    if domain_id is None:
+        return
+    from sdc_guidance.bag.checks import stamp_reversals
+
+    problems = [f'{topic} published by {node}' for topic, node in sorted(set(foreign))]
+    try:
+        reversals = stamp_reversals(bag)
+    except (OSError, ValueError):
+        reversals = {}
+    problems += [f'{topic} goes back in time {count} times'
+                 for topic, count in sorted(reversals.items())]
+    if problems:
+        raise ForeignPublisherError(
+            f"the bag {bag} is not this run's alone: another process on ROS domain "
+            f"{domain_id} published on its topics ({'; '.join(problems)}); run again "
+            'without --domain-id (a run of its own) or on a domain no one else uses')
 
 
 def _final_diagnostics(bag: str, launches: list) -> dict:
@@ -455,32 +515,24 @@ def _by_label(reports: Mapping[str, dict], launches: list) -> dict[str, dict]:
     return {launch.label: dict(reports.get(launch.name, {})) for launch in launches}
 
 
-def _check_run_complete(bag: str, source: str, counters: Mapping[str, dict],
-                        run_dir: str) -> None:
-    """The bag holds the report the run's source (the node that ends it) publishes after its
-    last step (``run_complete``).  Without it the counts the bag is checked against would be
-    those of an earlier, periodic report: a recording that lost the end of the run, reports
-    included, would pass."""
-    from sdc_guidance.app.launcher import RunFailedError
+def _losses(bag: str, source: str, counters: Mapping[str, dict],
+            expected: Mapping[str, int]) -> list[str]:
+    """What the bag misses, one phrase each: the report the run's source publishes after its
+    last step (``run_complete``: without it the counts below would be those of an earlier,
+    periodic report), and messages the nodes' final /diagnostics say they published."""
+    from sdc_guidance.bag.reader import topic_info
 
+    lost = []
     if counters.get(source, {}).get('run_complete') is not True:
         last = counters.get(source, {}).get('_stamp')
         seen = 'none of its reports' if last is None else f'its last report is of t = {last:g} s'
-        raise RunFailedError(f'the bag lacks the end of the run: no final report of {source} '
-                             f'({seen}); bag {bag}, logs in {os.path.join(run_dir, "logs")}')
-
-
-def _check_published(bag: str, expected: Mapping[str, int], run_dir: str) -> None:
-    """The bag holds at least what the nodes' final /diagnostics say they published."""
-    from sdc_guidance.app.launcher import RunFailedError
-    from sdc_guidance.bag.reader import topic_info
-
+        lost.append(f'the bag lacks the end of the run: no final report of {source} ({seen})')
     recorded = {name: info.message_count for name, info in topic_info(bag).items()}
     short = {t: (recorded.get(t, 0), n) for t, n in expected.items() if recorded.get(t, 0) < n}
     if short:
-        detail = ', '.join(f'{t}: {got} of {n}' for t, (got, n) in short.items())
-        raise RunFailedError(f'the bag misses published messages ({detail}); bag {bag}, '
-                             f"logs in {os.path.join(run_dir, 'logs')}")
+        lost.append('the bag misses published messages (' +
+                    ', '.join(f'{t}: {got} of {n}' for t, (got, n) in short.items()) + ')')
+    return lost
 
 
 def _count(counters: Mapping[str, dict], label: str, key: str) -> int:
@@ -507,15 +559,23 @@ def _tracking_prepare(overrides: dict) -> dict:
     return {'table': table, 'table_path': table_path}
 
 
+def _tracking_topics(launches: list) -> list:
+    """The recorded topics of a tracking run, target/observation typed as its simulator
+    publishes it."""
+    simulator = next(launch for launch in launches if launch.label == 'simulator')
+    kind = simulator.params.get('observation_type', 'point')
+    return [f'{OBSERVATION}:{OBSERVATION_MSG_TYPES[kind]}' if topic == OBSERVATION else topic
+            for topic in TRACKING_TOPICS]
+
+
 def _tracking_launches(duration: float, overrides: dict, prepared: dict) -> list:
     from sdc_guidance.app.resources import config_file
 
+    # reliable inputs win over the user's: a composed run is loss-free and equals its twin
     sim = {**read_parameter_file(config_file('simulator.yaml')), 'duration': duration,
-           **RECORDED_RUN_SIMULATOR, **overrides.get('simulator', {})}
-    # the recorded run's QoS and observation wait win over the user's: the run must stay
-    # loss-free and equal to its twin
+           **overrides.get('simulator', {}), **LOCKSTEP_QOS}
     trk = {**read_parameter_file(config_file('tracker.yaml')), 'use_sim_time': True,
-           **overrides.get('tracker', {}), **RECORDED_RUN_TRACKER}
+           **overrides.get('tracker', {}), **LOCKSTEP_QOS}
     return [NodeLaunch('tracker', 'tracker', trk, managed=True),
             NodeLaunch('simulator', 'simulator', sim)]
 
@@ -552,7 +612,7 @@ def _tracking_summary(ctx: RunContext) -> dict:
         'commands_published': trk.get('commands_sent'),
         'lockstep_timeouts': sim.get('lockstep_timeouts'),
         # the tracker's lockstep waits: observations that came after their step's odometry
-        **{key: trk.get(key) for key in ('observation_waits', 'observation_wait_timeouts',
+        **{key: trk.get(key) for key in ('observation_waits', 'observations_missed',
                                          'observations_late')},
         # the fixed-rate tracker updates at every command; a self-triggered one less often
         'command_updates': trk.get('command_updates'),
@@ -586,9 +646,9 @@ def _wind_launches(duration: float, overrides: dict, prepared: dict) -> list:
 
     given = {**WIND_SIMULATOR_DEFAULTS, **overrides.get('simulator', {})}
     sim = {**read_parameter_file(config_file('simulator.yaml')), 'duration': duration,
-           **RECORDED_WIND_SIMULATOR, **given}
-    guidance = {'use_sim_time': True, **RECORDED_WIND_GUIDANCE,
-                'wind_model': sim['wind_model'], **overrides.get('wind_guidance', {})}
+           **given, **LOCKSTEP_QOS}
+    guidance = {'use_sim_time': True, 'wind_model': sim['wind_model'],
+                **overrides.get('wind_guidance', {}), **LOCKSTEP_QOS}
     return [NodeLaunch('wind_guidance', 'wind_guidance', guidance, managed=True),
             NodeLaunch('simulator', 'simulator', sim)]
 
@@ -639,12 +699,12 @@ def _formation_launches(duration: float, overrides: dict, prepared: dict) -> lis
         others = [j for j in range(n) if j != i]
         params = {'mode': 'cuf', 'neighbours': [names[j] for j in others],
                   'nominal_distances': [float(D[i, j]) for j in others], 'use_sim_time': True,
-                  'publish_path': False, **LOCKSTEP_FORMATION_AGENT, **overrides.get(name, {}),
-                  **RECORDED_FORMATION_AGENT}
+                  'publish_path': False, **overrides.get(name, {}),
+                  **LOCKSTEP_FORMATION_AGENT, **LOCKSTEP_QOS}
         launches.append(NodeLaunch(name, 'formation_agent', params, namespace=name,
                                    managed=True))
-    sim = {'agents': n, 'duration': duration, 'seed': 1, **recorded_formation_simulator(n),
-           **overrides.get('team_simulator', {})}
+    sim = {'agents': n, 'duration': duration, 'seed': 1,
+           **overrides.get('team_simulator', {}), **LOCKSTEP_QOS}
     return [*launches, NodeLaunch('team_simulator', 'team_simulator', sim)]
 
 
@@ -703,10 +763,9 @@ def _self_trigger_launches(duration: float, overrides: dict, prepared: dict) -> 
     from sdc_guidance.app.resources import config_file
 
     plant = {**read_parameter_file(config_file('sampled_plant.yaml')), 'duration': duration,
-             **RECORDED_SELF_TRIGGER_PLANT, **overrides.get('sampled_plant', {})}
+             **overrides.get('sampled_plant', {}), **LOCKSTEP_QOS}
     trigger = {**read_parameter_file(config_file('self_trigger.yaml')), 'use_sim_time': True,
-               'system': plant['system'], **RECORDED_SELF_TRIGGER,
-               **overrides.get('self_trigger', {})}
+               'system': plant['system'], **overrides.get('self_trigger', {}), **LOCKSTEP_QOS}
     return [NodeLaunch('self_trigger', 'self_trigger', trigger, managed=True),
             NodeLaunch('sampled_plant', 'sampled_plant', plant)]
 
@@ -744,7 +803,7 @@ SCENARIOS: dict[str, Scenario] = {
         'tracking', 200.0, 'simulator',
         {'simulator': 'simulator', 'tracker': 'tracker', 'guidance': 'tracker'},
         _fixed({'simulator': 'simulator', 'tracker': 'tracker'}), _tracking_prepare,
-        _tracking_launches, lambda launches: list(TRACKING_TOPICS),
+        _tracking_launches, _tracking_topics,
         _lockstep_published('tracker', (ODOM, GROUND_TRUTH)), _tracking_summary,
         _tracking_plot),
     'wind': Scenario(

@@ -1,5 +1,10 @@
 """Process entry of every node: a stop signal ends it cleanly from the first instant.
 
+While a node starts (imports, construction) a SIGINT or SIGTERM interrupts it: the handler
+raises :class:`KeyboardInterrupt`.  Once it runs (:func:`running`) the handler only sets
+:data:`stop_requested`, which every wait polls (:mod:`sdc_guidance.nodes.spin`), so no
+callback is interrupted half-way; the stop is :mod:`sdc_guidance.nodes.process`'s.
+
 ``ros2 run sdc_guidance <node>`` (setup.py's console scripts: :func:`tracker`, ...) and
 ``python -m sdc_guidance.nodes <node> --ros-args ...`` (:func:`main`, which the app launcher
 uses) come here.  Importing a node module (rclpy, numpy, numba, the policy tables) takes
@@ -7,7 +12,7 @@ uses) come here.  Importing a node module (rclpy, numpy, numba, the policy table
 ``KeyboardInterrupt`` traceback and SIGTERM killed the process without a word.  This module
 imports only the standard library, installs :func:`interrupt_start_up` for SIGINT and
 SIGTERM, and only then imports the node module and calls its ``main``.  A signal before the
-node takes over (``nodes/runner.run_node`` installs the same handler, so none falls between
+node takes over (``nodes/process.run_node`` installs the same handler, so none falls between
 the two) ends the process with one line, ``[<node>] stopped during start-up``, exit 0.
 
 The one stop signal that counts is the first: while its interrupt is on its way, and once a
@@ -44,18 +49,25 @@ stop_requested = threading.Event()
 #: further stop signals are redundant.
 _stopping = threading.Event()
 
+#: Set once the nodes are built and running (:func:`running`): a stop signal then only sets
+#: :data:`stop_requested`.
+_running = threading.Event()
+
 #: The signal whose interrupt is on its way (raised, not yet swallowed), or None.
 _interrupting: list = [None]
 
 
 def interrupt_start_up(signum: int, frame) -> None:
-    """Stop-signal handler: a SIGINT/SIGTERM raises :class:`KeyboardInterrupt` in the main
-    thread (between two Python steps: an import or a node's construction stops there), once:
-    while that interrupt is on its way, or once a stop has begun, signals are ignored."""
+    """Stop-signal handler: sets :data:`stop_requested`; during start-up it also raises
+    :class:`KeyboardInterrupt` in the main thread (between two Python steps: an import or a
+    node's construction stops there), once: while that interrupt is on its way, or once a
+    stop has begun, signals are ignored."""
     if _stopping.is_set() or _interrupting[0] is not None:
         return
-    _interrupting[0] = signum
     stop_requested.set()
+    if _running.is_set():
+        return
+    _interrupting[0] = signum
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
@@ -93,8 +105,8 @@ def _quiet_interrupts(hook):
     callback during a node module's import), the interrupt cannot propagate: Python prints
     it as "Exception ignored" with a traceback and carries on, maybe for a minute (a table
     solved in the constructor).  Delivered again, it is raised in the next Python step,
-    outside that callback.  (Should that too swallow it, the entry after the import,
-    ``run_node`` and the recorder still look at :data:`stop_requested`.)
+    outside that callback.  (Should that too swallow it, the entry after the import and
+    ``run_node`` still look at :data:`stop_requested`.)
     """
     def quiet(unraisable) -> None:
         signum = _interrupting[0]
@@ -123,6 +135,12 @@ def blocked_stop_signals() -> set:
     return signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
 
 
+def running() -> None:
+    """Mark the nodes as built and running: a stop signal from now on only sets
+    :data:`stop_requested`."""
+    _running.set()
+
+
 def stop_begun() -> None:
     """Mark the process as stopping: later stop signals are ignored."""
     _stopping.set()
@@ -131,6 +149,7 @@ def stop_begun() -> None:
 def reset() -> None:
     """Forget a stop (an in-process caller that runs a node again, e.g. a test)."""
     _stopping.clear()
+    _running.clear()
     stop_requested.clear()
     _interrupting[0] = None
 

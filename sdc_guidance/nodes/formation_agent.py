@@ -8,12 +8,13 @@ Publishes   cmd_vel (TwistStamped: angular.z = ω_R + ω, linear.x = speed integ
             formation_agent/ready (std_msgs/Bool, latched: every odom input is matched)
 
 No communication beyond observing neighbours.  One command per accepted own odometry, stamped
-with its stamp, computed once every live neighbour's odometry of that stamp has arrived (so a
-lockstep simulator gets a deterministic run) or after ``neighbour_wait`` s of wall time with
-the latest states; with ``neighbour_wait`` 0 (the default, for a robot on wall time, where a
-neighbour's odometry never carries the own stamp) at once with the latest states.  Lockstep
-runs set it > 0 (``contract.LOCKSTEP_FORMATION_AGENT``).  A neighbour whose last odometry is
-older than ``neighbour_timeout`` is dropped from the cost and reported, not waited for.
+with its stamp, computed at once with the latest states (a robot on wall time, where a
+neighbour's odometry never carries the own stamp), or, with ``pair_neighbours`` (lockstep
+runs over DDS, ``contract.LOCKSTEP_FORMATION_AGENT``), once every live neighbour's odometry
+of that stamp has come -- or a newer own odometry, which answers it with the latest states:
+a pairing by stamp, never by wall time, so the run does not depend on delivery order.  A
+neighbour whose last odometry is older than ``neighbour_timeout`` is dropped from the cost
+and reported, not waited for.
 Setting ``nominal_distances`` at run time morphs the formation (Fig. 6.9); every parameter
 applies live or is read-only (``neighbours``, ``dt`` and the cmd_vel type and QoS).  A
 lifecycle node (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure
@@ -33,7 +34,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from visualization_msgs.msg import Marker, MarkerArray
 
 from sdc_guidance import contract
@@ -47,7 +47,7 @@ from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
@@ -80,10 +80,10 @@ PARAMETERS = (
     Spec('k_v', 1.0, 'reference law velocity-alignment gain, 1/s', low=0.0),
     Spec('neighbour_timeout', 1.0, 'a neighbour silent for longer than this (odom stamps, s) '
          'is dropped from the cost', low=0.0, low_open=True),
-    Spec('neighbour_wait', 0.0, "wall time to wait for neighbours' odometry of the current "
-         'stamp before computing with the latest, s; 0: answer at once with the latest (wall '
-         'time: on a robot a neighbour never publishes the own stamp); lockstep runs set '
-         '0.5', low=0.0),
+    Spec('pair_neighbours', False, "hold each own odometry message until every live "
+         "neighbour's odometry of its stamp (or a later one) has come, or a newer own "
+         'odometry message (lockstep runs over DDS); false = answer at once with the latest '
+         'states (on a robot a neighbour never publishes the own stamp)'),
     Spec('max_odom_age', 1.0, 'odometry older than this (s) on arrival is dropped', low=0.0,
          low_open=True),
     Spec('frame_id', 'map', 'world frame of every odom; other frames are dropped'),
@@ -165,11 +165,9 @@ class FormationAgentNode(ManagedNode):
                                                  partial(self.on_neighbour_odom, n), qos)
                         for n in self.neighbours]
         self.ready = ReadySignal(self, READY_TOPIC, inputs_matched(self.inputs))
-        self.create_timer(0.02, self.on_wait_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
 
         self.own = None               # (stamp, x, y, θ, v, child_frame)
-        self.pending_since = None     # wall time the oldest unanswered own odometry came
         self.answered = -math.inf     # stamp of the last command
         self.states = {}              # neighbour -> (stamp, x, y, θ, v)
         self.dropped = set()
@@ -227,7 +225,7 @@ class FormationAgentNode(ManagedNode):
                                f'({self.time_resets} time resets)')
         for gate in (self.own_gate, *self.gates.values()):
             gate.reset()
-        self.own = self.pending_since = None
+        self.own = None
         self.answered = -math.inf
         self.states = {}
         self.dropped = set()
@@ -242,11 +240,9 @@ class FormationAgentNode(ManagedNode):
     def on_own_odom(self, msg: Odometry) -> None:
         state = self._accept(self.own_gate, msg)
         if state is not None:
+            # a held older step is answered now, with the latest states
+            self.try_command(force=True)
             self.own = (*state, msg.header.stamp, msg.child_frame_id)
-            # the wait runs from the oldest unanswered odometry: restarted by every new one, it
-            # never ended on wall time when a neighbour's stamps lag the own (1 of 100 answered)
-            if self.pending_since is None:
-                self.pending_since = time.monotonic()
             self.try_command(force=False)
 
     def on_neighbour_odom(self, name: str, msg: Odometry) -> None:
@@ -254,11 +250,6 @@ class FormationAgentNode(ManagedNode):
         if state is not None:
             self.states[name] = state
             self.try_command(force=False)
-
-    def on_wait_timer(self) -> None:
-        if self.pending_since is not None and \
-                time.monotonic() - self.pending_since > self.params['neighbour_wait']:
-            self.try_command(force=True)
 
     # ---- control ---------------------------------------------------------------------------
     def live_neighbours(self, stamp: float) -> list[int]:
@@ -278,14 +269,14 @@ class FormationAgentNode(ManagedNode):
         if self.own is None or self.own[0] <= self.answered:
             return
         if self.withhold():             # inactive: this stamp is not answered
-            self.answered, self.pending_since = self.own[0], None
+            self.answered = self.own[0]
             return
         stamp = self.own[0]
         live = self.live_neighbours(stamp)
         # never heard yet counts as on its way (start-up), as does one a step behind
         waiting = [n for n in self.neighbours if n not in self.states] + \
             [self.neighbours[i] for i in live if self.states[self.neighbours[i]][0] < stamp]
-        if waiting and not force and self.params['neighbour_wait'] > 0:
+        if waiting and not force and self.params['pair_neighbours']:
             return                      # a neighbour's odometry of this stamp is on its way
         start = time.perf_counter()
         _, x, y, theta, v, ros_stamp, child = self.own
@@ -318,7 +309,6 @@ class FormationAgentNode(ManagedNode):
         self.cmd_pub.publish(make_velocity_command(self.params['stamped_cmd_vel'], ros_stamp,
                                                    child, speed, turn))
         self.answered = stamp
-        self.pending_since = None
         self.commands_sent += 1
         self.last.update(omega=omega, a=a)
         self.solve_ms.append(1e3 * (time.perf_counter() - start))

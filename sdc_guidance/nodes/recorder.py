@@ -57,20 +57,14 @@ DDS has already delivered (until no callback is ready for a moment), closes the 
 """
 from __future__ import annotations
 
-import faulthandler
 import importlib
-import math
-import signal
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 import yaml
 from rclpy.duration import Duration
@@ -78,7 +72,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from std_msgs.msg import Bool
@@ -88,11 +81,10 @@ from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
 from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
-from sdc_guidance.nodes import entry as node_entry
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
-from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.nodes.process import run_node
 from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
 
 __all__ = [
@@ -136,7 +128,7 @@ _MAX_REORDER_NS = NS_PER_S
 # Stopping: done once no callback became ready for this long (the wait set stayed empty, so
 # DDS holds nothing more for us), or at the limit should publishers never fall silent.
 _DRAIN_QUIET_S = 0.2
-_DRAIN_LIMIT_S = 10.0
+_DRAIN_LIMIT_S = 1.0
 _INT32_MAX = 2**31 - 1
 
 
@@ -687,27 +679,54 @@ class Recorder(Node):
         held = len(self._snapshot) + self._snapshot.dropped if self._snapshot else 0
         return self.message_count + held
 
+    def finish(self, executor: SingleThreadedExecutor) -> None:
+        """The recorder's part of a stop (:mod:`sdc_guidance.nodes.process`): take what DDS
+        has delivered (:meth:`drain`), then close the bag."""
+        self.drain(executor)
+        self.close()
+
     def drain(self, executor: SingleThreadedExecutor) -> None:
         """Process every message DDS has delivered before stopping.
 
-        Stops once a wait of ``_DRAIN_QUIET_S`` found no callback ready -- the measure is
-        the wait set, not wall time between messages, so a recorder starved of CPU still
-        takes everything queued -- or after ``_DRAIN_LIMIT_S`` if publishers keep sending.
+        The recorder is taken off ``executor`` and spun alone: the other nodes of a
+        composition keep timers that are always ready (a ready signal's poll), which would
+        end every wait early.  Stops once a wait of ``_DRAIN_QUIET_S`` found no callback
+        ready -- the measure is the wait set, not wall time between messages, so a recorder
+        starved of CPU still takes everything queued -- or after ``_DRAIN_LIMIT_S`` if
+        publishers of other processes keep sending (within the process's stop deadline).
+        In a composition every message is in its reader once its publisher returned, so the
+        first quiet wait ends it.
         """
         self._scan_timer.cancel()  # a ready timer would end a wait early
         if self._flush_timer is not None:
             self._flush_timer.cancel()
-        deadline = time.monotonic() + _DRAIN_LIMIT_S
-        while time.monotonic() < deadline:
-            before = self.received_count
-            started = time.monotonic()
-            executor.spin_once(timeout_sec=_DRAIN_QUIET_S)
-            waited = time.monotonic() - started
-            if self.received_count == before and waited >= 0.9 * _DRAIN_QUIET_S:
-                return
+        executor.remove_node(self)
+        alone = SingleThreadedExecutor(context=self.context)
+        alone.add_node(self)
+        try:
+            deadline = time.monotonic() + _DRAIN_LIMIT_S
+            while time.monotonic() < deadline:
+                before = self.received_count
+                started = time.monotonic()
+                alone.spin_once(timeout_sec=_DRAIN_QUIET_S)
+                waited = time.monotonic() - started
+                if self.received_count == before and waited >= 0.9 * _DRAIN_QUIET_S:
+                    return
+        finally:
+            alone.remove_node(self)
+            alone.shutdown(timeout_sec=0)
+            executor.add_node(self)
+
+    def shutdown_report(self) -> str:
+        """What the bag holds: the recorder's line at its stop (nodes/process.py)."""
+        counts = self._writer.message_counts
+        detail = ', '.join(f'{topic}: {n}' for topic, n in counts.items()) or 'no topics'
+        closed = '' if self._writer.closed else '; the bag is not closed'
+        return (f'recorded {sum(counts.values())} messages into {str(self._writer.path)!r} '
+                f'({detail}){closed}')
 
     def close(self) -> None:
-        """Close the bag (writes ``metadata.yaml``) and log what was recorded."""
+        """Close the bag (writes ``metadata.yaml``)."""
         if self._writer.closed:
             return
         self._scan_timer.cancel()
@@ -720,35 +739,15 @@ class Recorder(Node):
         if self.config.ready_file is not None:
             # ready no more: an orchestrator of a next run must not take it for a new one
             self.config.ready_file.unlink(missing_ok=True)
-        counts = self._writer.message_counts
-        detail = ', '.join(f'{topic}: {n}' for topic, n in counts.items()) or 'no topics'
-        self.get_logger().info(
-            f'recorded {sum(counts.values())} messages into {str(self._writer.path)!r} ({detail})'
-        )
         if self._snapshot is not None and len(self._snapshot):
             self.get_logger().info(
                 f'snapshot mode: {len(self._snapshot)} buffered messages not asked for, '
                 'not written')
 
 
-
-
-def _install_stop_handlers(stop: threading.Event) -> dict[int, Any]:
-    """Route SIGINT and SIGTERM to ``stop`` and return the previous handlers."""
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-
-
-#: Seconds from the bag's close to the recorder's end at the latest (the interpreter's
-#: teardown, which ends it, takes 0.5-2.2 s on a loaded 2-core machine: docs/shutdown.md).
-CLOSED_EXIT_DEADLINE_S = 5.0
-
-
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT or SIGTERM.
+    """Run the recorder until SIGINT or SIGTERM (:func:`sdc_guidance.nodes.process.run_node`:
+    its :meth:`Recorder.finish` takes what DDS delivered and closes the bag).
 
     Parameters
     ----------
@@ -760,42 +759,7 @@ def main(args: list[str] | None = None) -> int:
     int
         0 after a clean stop, 2 for invalid parameters.
     """
-    # rclpy's own handlers would shut the context down at once; ours let the node finish
-    # the messages already received and close the bag first.  Until they are installed,
-    # the process entry's handler stops start-up (sdc_guidance.nodes.entry).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    previous = _install_stop_handlers(stop)
-    if node_entry.stop_requested.is_set():
-        stop.set()          # an import swallowed the interrupt of an earlier signal
-    node: Recorder | None = None
-    try:
-        try:
-            node = Recorder()
-        except RecorderConfigError as err:
-            rclpy.logging.get_logger('recorder').fatal(str(err))
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_until(executor, stop.is_set, math.inf, poll=_SPIN_PERIOD_S)
-        node.drain(executor)
-        node.close()
-        return 0
-    finally:
-        node_entry.stop_begun()     # the entry's handler, restored now, ignores later signals
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if node is not None:
-            node.close()
-            if args is None:
-                # the bag is closed: what remains cannot lose data, and a process still there
-                # after CLOSED_EXIT_DEADLINE_S prints every thread's stack and exits 1 (seen
-                # once: a recorder that had closed its bag never exited, and gave no stack)
-                faulthandler.dump_traceback_later(CLOSED_EXIT_DEADLINE_S, exit=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-        if args is not None:
-            node_entry.reset()  # an in-process caller may run a node again
+    return run_node(Recorder, args)
 
 
 if __name__ == '__main__':

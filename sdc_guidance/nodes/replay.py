@@ -17,7 +17,7 @@ keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``dur
 e.g. a ``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``; the
 semantics of ``ros2 bag play``, compared side by side in docs/replay.md.  Live parameters:
 ``rate`` (applied when set, from the playback time reached), ``clock_frequency``, ``delay``,
-``lockstep_timeout``, ``lockstep_retries`` (read at use from ``self.params``) and the three
+``lockstep_timeout`` (read at use from ``self.params``) and the three
 service arguments (from the parameter itself, at the call); every other one is read-only.
 
 ``/clock`` carries the recorded log time of each message just before the message, and
@@ -29,8 +29,7 @@ Lockstep (``lockstep:=true``): after each message on ``lockstep_input`` (default
 waits, bounded by ``lockstep_timeout`` wall seconds, for a ``lockstep_output`` (default
 ``cmd_vel``) message with the same header stamp, ignoring the recorded timing: a controller
 then gets every input in order however slow it is (``sdc-guidance rerun`` uses this).  An
-unanswered step is published once more (``lockstep_retries``): a best-effort ``/clock``
-reader that matched late may have missed the clock and dropped the step as from the future.
+unanswered step is counted (``lockstep_timeouts``) and playback goes on.
 ``required_subscribers``/``start_triggers`` hold the start until the listeners are matched.
 
 Topics whose type is not installed here, or that are not CDR, are skipped and reported; a
@@ -44,7 +43,6 @@ import sys
 import time
 from typing import Any, Optional
 
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
@@ -64,8 +62,8 @@ from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diag
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
-from sdc_guidance.nodes.runner import run_lockstep_source
-from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.nodes.process import run_node
+from sdc_guidance.nodes.spin import STOP_POLL_S, running, spin_once_of, spin_until
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 
@@ -125,11 +123,8 @@ PARAMETERS = (
     Spec('lockstep_output', 'cmd_vel', 'topic answering them, matched by header stamp', **RO),
     Spec('lockstep_output_type', 'geometry_msgs/msg/TwistStamped',
          'message type of lockstep_output', **RO),
-    Spec('lockstep_timeout', 2.0, 'wall time to wait for an answer, s; then publish the '
-         "step's messages again (lockstep_retries times), then go on; live", low=0.0,
-         low_open=True),
-    Spec('lockstep_retries', 1, 'how often an unanswered step is published again (a consumer '
-         'drops what it already had as out of order); live', low=0),
+    Spec('lockstep_timeout', 2.0, 'wall time to wait for an answer, s; then go on (counted in '
+         'lockstep_timeouts); live', low=0.0, low_open=True),
     Spec('transient_local', False, 'subscribe lockstep_output transient-local, so an answer '
          'sent before its writer matched us is not lost (the writer must offer it)', **RO),
 )
@@ -164,7 +159,6 @@ def publisher_qos(qos: QosSpec) -> QoSProfile:
             setattr(profile, name, Duration(nanoseconds=value))
     return profile
 _CLOCK = '/clock'
-_MAX_SPIN_S = 0.1
 
 
 def _stamp_ns(msg: Any) -> Optional[int]:
@@ -267,7 +261,7 @@ class ReplayNode(Node):
             self.lockstep_sub = self.create_subscription(
                 reply_type, p['lockstep_output'], self._on_answer,
                 contract_qos(p['transient_local']))
-        self.counts = {'published': 0, 'lockstep_retries': 0, 'lockstep_timeouts': 0,
+        self.counts = {'published': 0, 'lockstep_timeouts': 0,
                        'loops': 0, 'burst': 0, 'seeks': 0}
         self.start_gate = StartGate(
             self, p['start_timeout'], self.required_subscribers, self._own_publishers(),
@@ -496,8 +490,7 @@ class ReplayNode(Node):
         self.clock_pub.publish(Clock(clock=ns_to_stamp(bag_ns)))
         self._last_clock_ns = bag_ns
 
-    def _publish(self, message: ScheduledMessage, again: bool = False
-                 ) -> tuple[bool, Optional[int]]:
+    def _publish(self, message: ScheduledMessage) -> tuple[bool, Optional[int]]:
         """Publish one message; return whether to wait for an answer (lockstep) and the
         stamp it must carry (``None``: the input has no header, any answer counts)."""
         source = message.source
@@ -513,13 +506,12 @@ class ReplayNode(Node):
                 self.get_logger().warning(f'dropped an undecodable message on {source}: {exc}',
                                           throttle_duration_sec=5.0)
                 return False, None
-        self._publish_clock(message.bag_time_ns, again)
+        self._publish_clock(message.bag_time_ns)
         if adapter is not None:
             publisher.publish(adapter.convert(decoded, self.output_classes[source]))
         else:
             publisher.publish(message.data)
-        if not again:
-            self.counts['published'] += 1
+        self.counts['published'] += 1
         return lockstep, _stamp_ns(decoded) if lockstep else None
 
     def _answered_yet(self, stamp: Optional[int], answers_before: int) -> bool:
@@ -530,30 +522,18 @@ class ReplayNode(Node):
             return True
         return False
 
-    def _wait_answer(self, stamp: Optional[int], answers_before: int, spin_once) -> bool:
-        """Spin until the answer arrives (True) or ``lockstep_timeout`` passes (False)."""
-        return spin_until(spin_once, lambda: self._answered_yet(stamp, answers_before),
-                          self.params['lockstep_timeout'], poll=_MAX_SPIN_S,
-                          context=self.context)
-
-    def _lockstep(self, step: list[ScheduledMessage], stamp: Optional[int],
-                  answers_before: int, spin_once) -> None:
-        """Wait for the answer to the step's input, publishing the step again if needed."""
-        for attempt in range(1 + self.params['lockstep_retries']):
-            if attempt:
-                self.counts['lockstep_retries'] += 1
-                for message in step:
-                    self._publish(message, again=True)
-            if self._wait_answer(stamp, answers_before, spin_once):
-                return
-            if not rclpy.ok(context=self.context):
-                return
+    def _lockstep(self, stamp: Optional[int], answers_before: int, spin_once) -> None:
+        """Wait (bounded by ``lockstep_timeout``) for the answer to the step's input."""
+        if spin_until(spin_once, lambda: self._answered_yet(stamp, answers_before),
+                      self.params['lockstep_timeout'], context=self.context):
+            return
+        if not running(self):
+            return
         self.counts['lockstep_timeouts'] += 1
         what = 'a message' if stamp is None else f'stamp {ns_to_seconds(stamp):.9f} s'
         self.get_logger().warning(
             f'no {self.params["lockstep_output"]} answer to {what} within '
-            f'{self.params["lockstep_timeout"]:g} s, {self.params["lockstep_retries"]} '
-            'times; going on', throttle_duration_sec=5.0)
+            f'{self.params["lockstep_timeout"]:g} s; going on', throttle_duration_sec=5.0)
 
     def play(self, spin_once=None) -> None:
         """Play the bag to its end (forever with ``loop``), serving services meanwhile.
@@ -561,12 +541,12 @@ class ReplayNode(Node):
         Parameters
         ----------
         spin_once : callable, optional
-            ``spin_once(timeout_s)`` processing this node's callbacks; by default
-            ``rclpy.spin_once(self, ...)``.  Tests pass an executor's that also spins theirs.
+            ``spin_once(timeout_s)`` processing this node's callbacks; by default its
+            executor's (:func:`~sdc_guidance.nodes.spin.spin_until` of the node).  Tests pass
+            an executor's that also spins theirs.
         """
         if spin_once is None:
-            def spin_once(timeout: float) -> None:
-                rclpy.spin_once(self, timeout_sec=timeout)
+            spin_once = spin_once_of(self)
         # meanwhile /clock carries the window's start, so that use_sim_time nodes already have
         # bag time when the first message comes
         start_ns = self.player.window[0]
@@ -577,8 +557,6 @@ class ReplayNode(Node):
         self.clock.postpone(self.params['delay'])
         next_clock = time.monotonic()
         loop = 0
-        # lockstep: the messages since the last answered input, published again on a retry
-        step: list[ScheduledMessage] = []
         answers_before = 0
         self.get_logger().info('playback started' + (' (paused)' if self.clock.paused else '')
                                + (f", {self.params['delay']:g} s delay"
@@ -586,7 +564,7 @@ class ReplayNode(Node):
         try:
             # services (play_next, burst, seek) run inside spin_once and move the cursor: the
             # next message is looked up again after every spin
-            while rclpy.ok(context=self.context):
+            while running(self):
                 message = cursor.peek()
                 if message is None and not self.clock.paused:
                     break           # the end; while paused a seek may still go back (rosbag2)
@@ -605,21 +583,17 @@ class ReplayNode(Node):
                         self._publish_clock(message.bag_time_ns - max(0, int(
                             message.play_time_ns - self.clock.play_time_ns(now))))
                         next_clock = now + 1.0 / self.params['clock_frequency']
-                    spin_once(max(0.0, min(wait, next_clock - now, _MAX_SPIN_S)))
+                    spin_once(max(0.0, min(wait, next_clock - now, STOP_POLL_S)))
                     continue
                 cursor.next()
-                if lockstep:
-                    if not step:
-                        answers_before = self._answers_any
-                    step.append(message)
                 wait_answer, stamp = self._publish(message)
                 if wait_answer:
-                    self._lockstep(step, stamp, answers_before, spin_once)
-                    step = []
+                    self._lockstep(stamp, answers_before, spin_once)
+                    answers_before = self._answers_any
                     self.clock.hold(message.play_time_ns, time.monotonic())
                 else:
                     spin_once(0.0)
-            complete = rclpy.ok(context=self.context)   # else stopped by a signal
+            complete = running(self)   # else stopped by a signal
         except PlaybackError as exc:
             self.get_logger().error(str(exc))
             complete = False
@@ -644,7 +618,7 @@ class ReplayNode(Node):
 
 
 def main(args=None) -> int:
-    return run_lockstep_source(ReplayNode, args, loop='play')
+    return run_node(ReplayNode, args, drive=ReplayNode.play)
 
 
 if __name__ == '__main__':

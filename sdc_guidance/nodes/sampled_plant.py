@@ -28,10 +28,8 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -44,8 +42,8 @@ from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diag
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
-from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
-from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.nodes.process import run_node
+from sdc_guidance.nodes.spin import running, spin_until
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.stamps import NS_PER_S, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
@@ -135,11 +133,10 @@ class SampledPlantNode(Node):
         self.counts = {'samples': 0, 'controls': 0, 'requests': 0, 'lockstep_timeouts': 0,
                        'controls_dropped_not_finite': 0, 'controls_dropped_bad_shape': 0,
                        'controls_dropped_stale': 0, 'inputs_dropped_earlier_run': 0}
-        self.run_start_ns = None      # wall time the run started (system clock), ns
 
     # ---- inputs -------------------------------------------------------------------------------
     def on_control(self, msg: JointState, info) -> None:
-        if earlier_run(info, self.run_start_ns):
+        if self.start_gate.earlier_run(info):
             self.counts['inputs_dropped_earlier_run'] += 1
             return
         values = tuple(msg.effort)
@@ -159,9 +156,8 @@ class SampledPlantNode(Node):
         self.counts['controls'] += 1
 
     def on_schedule(self, msg: Time, info) -> None:
-        # a schedule carries no stamp: one from a transient-local history of an earlier run
-        # is told apart by when it was written
-        if earlier_run(info, self.run_start_ns):
+        # a schedule carries no stamp: only when it was written tells an earlier run's apart
+        if self.start_gate.earlier_run(info):
             self.counts['inputs_dropped_earlier_run'] += 1
             return
         t = stamp_to_ns(msg)
@@ -213,19 +209,18 @@ class SampledPlantNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
-        self.run_start_ns = time.time_ns()
         self.get_logger().info(f'{p["system"]} plant, |x(0)| = '
                                f'{np.linalg.norm(self.plant.state):.4g}, {p["duration"]:g} s, '
                                f'step {p["step"]:g} s')
         self.publish_clock()
         self.publish_sample()
         next_diag = 0
-        while rclpy.ok() and self.plant.time_ns < self._end_ns:
+        while running(self) and self.plant.time_ns < self._end_ns:
             # the controller answers the sample with a control and a schedule; a request
             # instead means it dropped the sample and asks again
             ok = self.spin_until(lambda: (self.answered and self.schedule_ns is not None)
                                  or self.requested)
-            if not rclpy.ok():
+            if not running(self):
                 return
             if self.requested and not self.answered:
                 self.publish_sample()
@@ -253,7 +248,7 @@ class SampledPlantNode(Node):
                 break
             if ok and not self.spin_until(lambda: self.requested):
                 self.counts['lockstep_timeouts'] += 1
-            if not rclpy.ok():
+            if not running(self):
                 return
             self.publish_sample()
         self.publish_diagnostics(run_complete=True)
@@ -264,7 +259,7 @@ class SampledPlantNode(Node):
 
 
 def main(args=None) -> int:
-    return run_lockstep_source(SampledPlantNode, args)
+    return run_node(SampledPlantNode, args, drive=SampledPlantNode.run)
 
 
 if __name__ == '__main__':

@@ -48,7 +48,7 @@ from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec, use_sim_time_read_only
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.analytic import TriggerParams

@@ -16,7 +16,6 @@ import math
 import sys
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import (Pose, PointStamped, PoseArray, PoseStamped, Twist, TwistStamped,
                                Vector3Stamped)
@@ -31,8 +30,8 @@ from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_dia
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
-from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
-from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.nodes.process import run_node
+from sdc_guidance.nodes.spin import running, spin_until
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.sim.observation import OBSERVATION_PROCESSES, observation_process
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
@@ -172,18 +171,17 @@ class SimulatorNode(Node):
             self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
             own, {'cmd_vel': self.cmd_sub} if p['lockstep'] else {}, p['start_triggers'])
 
-        self.run_start_ns = None          # wall time the run started (system clock), ns
         self.turn_rate = 0.0              # held command, rad/s
         self.command_stamp = -math.inf    # stamp of the last accepted command, s
         self.fresh_command = False
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'commands_dropped_not_finite': 0, 'commands_dropped_out_of_order': 0,
-                       'commands_dropped_wrong_frame': 0, 'commands_dropped_earlier_run': 0,
-                       'commands_clipped': 0}
+                       'commands_dropped_wrong_frame': 0, 'commands_dropped_ahead': 0,
+                       'commands_dropped_earlier_run': 0, 'commands_clipped': 0}
 
     # ---- inputs -------------------------------------------------------------------------------
     def on_command(self, msg, info) -> None:
-        if earlier_run(info, self.run_start_ns):
+        if self.start_gate.earlier_run(info):
             self.counts['commands_dropped_earlier_run'] += 1
             return
         stamped = isinstance(msg, TwistStamped)
@@ -197,7 +195,7 @@ class SimulatorNode(Node):
             return
         stamp = stamp_to_seconds(msg.header.stamp) if stamped else self.world.time
         if stamped and stamp > self.world.time + 1e-9:
-            self.counts['commands_dropped_earlier_run'] += 1   # answers no state of this run
+            self.counts['commands_dropped_ahead'] += 1   # answers no state it has published
             return
         if stamped and stamp < self.command_stamp:
             self.counts['commands_dropped_out_of_order'] += 1
@@ -273,7 +271,6 @@ class SimulatorNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
-        self.run_start_ns = time.time_ns()
         scenario = (f'wind {p["wind_model"]}, goal ({p["goal_x"]:g}, {p["goal_y"]:g})'
                     if self.wind_scenario else
                     f'target {p["target_model"]}, observation {p["observation"]}')
@@ -282,7 +279,7 @@ class SimulatorNode(Node):
         total_steps = int(round(p['duration'] / p['step'])) if p['duration'] > 0 else None
         diag_every = max(1, int(round(1.0 / p['step'])))
         wall_start = time.monotonic()
-        while rclpy.ok() and (total_steps is None or self.counts['steps'] < total_steps):
+        while running(self) and (total_steps is None or self.counts['steps'] < total_steps):
             if self.wind_scenario and self.world.arrived and p['stop_at_goal']:
                 break
             self.fresh_command = False
@@ -297,7 +294,7 @@ class SimulatorNode(Node):
                 spin_until(self, None, target_wall - time.monotonic())
             self.world.step(self.turn_rate, p['step'])
             self.counts['steps'] += 1
-        if not rclpy.ok():  # stopped (SIGINT/SIGTERM): no final state to publish
+        if not running(self):  # stopped (SIGINT/SIGTERM): no final state to publish
             return
         self.fresh_command = False
         self.publish_state()
@@ -309,7 +306,7 @@ class SimulatorNode(Node):
 
     def wait_for_command(self) -> None:
         if not spin_until(self, lambda: self.fresh_command, self.params['lockstep_timeout']) \
-                and rclpy.ok():
+                and running(self):
             self.counts['lockstep_timeouts'] += 1
 
     def shutdown_report(self) -> str:
@@ -330,7 +327,7 @@ def _pose(point: PointStamped) -> Pose:
 
 
 def main(args=None) -> int:
-    return run_lockstep_source(SimulatorNode, args)
+    return run_node(SimulatorNode, args, drive=SimulatorNode.run)
 
 
 if __name__ == '__main__':

@@ -9,19 +9,24 @@ DDS discovery takes a moment, and matching is not symmetric, so the source waits
 * each latched std_msgs/Bool ready topic (``start_triggers``) has said True,
 
 all bounded by ``start_timeout`` of wall time: discovery is waited for, never slept.
+
+The gate also marks when the run began (:meth:`StartGate.earlier_run`): a controller that
+outlives a run and publishes transient-local hands its history to the next run's source
+the moment they match; those messages are told apart by when they were written, not by
+their stamps, which a restarted run repeats.
 """
 from __future__ import annotations
 
+import time
 from functools import partial
 from typing import Callable, Iterable, Mapping, Optional
 
-import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
-from sdc_guidance.nodes.messages import ready_signal_qos
+from sdc_guidance.nodes.messages import ready_signal_qos, source_timestamp
 from sdc_guidance.nodes.parameters import ParameterError
-from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.nodes.spin import running, spin_once_of, spin_until
 
 __all__ = ['StartGate', 'parse_required_subscribers']
 
@@ -69,6 +74,7 @@ class StartGate:
         self.own_publishers = dict(own_publishers or {})
         self.answering_inputs = dict(answering_inputs or {})
         self.waiting_for = {t for t in triggers if t}
+        self.started_ns: Optional[int] = None   # when the run began (system clock), ns
         for topic in sorted(self.waiting_for):
             node.create_subscription(Bool, topic, partial(self._on_trigger, topic),
                                      ready_signal_qos())
@@ -101,12 +107,12 @@ class StartGate:
              while_waiting: Optional[Callable[[], None]] = None) -> None:
         """Block until nothing is missing; TimeoutError naming what is after ``timeout`` s.
 
-        ``spin_once(timeout_s)`` serves the node (default ``rclpy.spin_once`` on it);
-        ``while_waiting()`` runs at every poll (replay keeps /clock at the bag's start).
+        ``spin_once(timeout_s)`` serves the node (default its executor's); ``while_waiting()``
+        runs at every poll (replay keeps /clock at the bag's start).  A stop signal ends the
+        wait without an error.
         """
         if spin_once is None:
-            def spin_once(timeout_sec):
-                rclpy.spin_once(self.node, timeout_sec=timeout_sec)
+            spin_once = spin_once_of(self.node)
 
         def started() -> bool:
             if while_waiting is not None:
@@ -114,7 +120,16 @@ class StartGate:
             return not self.missing()
 
         if spin_until(spin_once, started, self.timeout, poll=0.05, context=self.node.context) \
-                or not rclpy.ok(context=self.node.context):
+                or not running(self.node):
+            self.started_ns = time.time_ns()
             return
         raise TimeoutError(f'after {self.timeout:g} s still waiting for ' + ', '.join(
             f'{label}: {have} of {need}' for label, (have, need) in self.missing().items()))
+
+    def earlier_run(self, info) -> bool:
+        """Whether a received message (the ``MessageInfo`` rclpy passes to a two-argument
+        callback) was written before this run began, or the run has not begun: it answers
+        no state of this run.  A message without a source timestamp counts as this run's."""
+        if self.started_ns is None:
+            return True
+        return 0 < source_timestamp(info) < self.started_ns

@@ -15,11 +15,9 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from functools import partial
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
@@ -33,8 +31,8 @@ from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_dia
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.qos import input_qos, qos_spec
-from sdc_guidance.nodes.runner import earlier_run, run_lockstep_source
-from sdc_guidance.nodes.spin import spin_until
+from sdc_guidance.nodes.process import run_node
+from sdc_guidance.nodes.spin import running, spin_until
 from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
 
@@ -64,8 +62,8 @@ PARAMETERS = (
          read_only=True),
     Spec('start_timeout', 60.0, 'wall time to wait for them, s', low=0.0, low_open=True,
          read_only=True),
-    Spec('transient_local', True, 'subscribe cmd_vel transient-local (agents publish so)',
-         read_only=True),
+    Spec('transient_local', False, 'subscribe cmd_vel transient-local (the agents must publish '
+         'so: their transient_local)', read_only=True),
     Spec('frame_id', 'map', 'world frame', read_only=True),
     qos_spec(),
 )
@@ -110,12 +108,12 @@ class TeamSimulatorNode(Node):
                                      for a in self.names)])
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'missing_commands': 0, 'commands_dropped_not_finite': 0,
-                       'commands_dropped_stale': 0, 'commands_dropped_earlier_run': 0}
+                       'commands_dropped_stale': 0, 'commands_dropped_ahead': 0,
+                       'commands_dropped_earlier_run': 0}
         self.min_distance = math.inf
-        self.run_start_ns = None          # wall time the run started (system clock), ns
 
     def on_command(self, i: int, msg: TwistStamped, info) -> None:
-        if earlier_run(info, self.run_start_ns):
+        if self.start_gate.earlier_run(info):
             self.counts['commands_dropped_earlier_run'] += 1
             return
         w, v = msg.twist.angular.z, msg.twist.linear.x
@@ -127,7 +125,7 @@ class TeamSimulatorNode(Node):
             self.counts['commands_dropped_stale'] += 1
             return
         if stamp > self.time + 1e-9:
-            self.counts['commands_dropped_earlier_run'] += 1   # answers no state of this run
+            self.counts['commands_dropped_ahead'] += 1   # answers no state it has published
             return
         self.turn[i], self.speed_cmd[i] = w, v
         self.fresh[i] = True
@@ -158,7 +156,7 @@ class TeamSimulatorNode(Node):
 
     def wait_for_commands(self) -> None:
         if not spin_until(self, lambda: self.fresh.all(), self.params['lockstep_timeout']) \
-                and rclpy.ok():
+                and running(self):
             self.counts['lockstep_timeouts'] += 1
             self.counts['missing_commands'] += int((~self.fresh).sum())
 
@@ -178,18 +176,17 @@ class TeamSimulatorNode(Node):
     def run(self) -> None:
         p = self.params
         self.start_gate.wait()
-        self.run_start_ns = time.time_ns()
         self.get_logger().info(f'simulating {len(self.names)} unicycles for {p["duration"]:g} s')
         total = int(round(p['duration'] / p['step']))
         diag_every = max(1, int(round(1.0 / p['step'])))
-        while rclpy.ok() and self.counts['steps'] < total:
+        while running(self) and self.counts['steps'] < total:
             self.fresh[:] = False
             self.publish_state()
             if self.counts['steps'] % diag_every == 0:
                 self.publish_diagnostics()
             self.wait_for_commands()
             self.step()
-        if not rclpy.ok():
+        if not running(self):
             return
         self.fresh[:] = False
         self.publish_state()
@@ -202,7 +199,7 @@ class TeamSimulatorNode(Node):
 
 
 def main(args=None) -> int:
-    return run_lockstep_source(TeamSimulatorNode, args)
+    return run_node(TeamSimulatorNode, args, drive=TeamSimulatorNode.run)
 
 
 if __name__ == '__main__':

@@ -8,18 +8,19 @@ Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
             target and standoff circle, at the diagnostics rate)
 
 One command per accepted odometry message, stamped with the odometry's stamp (the simulator's
-lockstep waits for exactly that stamp).  DDS orders messages per topic only, so a step's
-observation can reach us after that step's odometry.  With ``observation_wait`` > 0 an
-odometry message is held (bounded, wall time) for the observation of its own stamp whenever
-the target was seen at the previous odometry's stamp, so a lockstep run no longer depends on
-delivery timing, except at a first sighting after a loss, which nothing announces -- unless
-the observations are PoseArray reports at every step (``observation_type: pose_array``), an
-empty one saying "not seen": then every odometry is held for its step's report.  When the
-clock goes back (a simulator restarted, a looped bag) the run state is reset
-(:mod:`sdc_guidance.nodes.time_jump`).
-Diagnostics count the waits, those that timed out (the target was lost at that step) and,
-while waiting is on, the observations stamped no later than an odometry message already
-answered (``observations_late``; in real time that is mere sensor latency).  The decisions
+lockstep waits for exactly that stamp).  DDS orders messages per topic only, so over DDS a
+step's observation can reach us after that step's odometry.  With ``pair_observations`` and
+a detector's PoseArray reports at every step (``observation_type: pose_array``, an empty one
+saying "not seen") each odometry message is held until the report of its stamp (or a later
+one) has come -- or a newer odometry message, which answers it with what is known: a
+pairing by stamp, never by wall time, so a lockstep run over DDS does not depend on delivery
+order.  (Composed in one process with its source, the observation is in our reader before
+the odometry is published, and no pairing is needed: :mod:`sdc_guidance.nodes.composition`.)
+When the clock goes back (a simulator restarted, a looped bag) the run state is reset
+(:mod:`sdc_guidance.nodes.time_jump`).  Diagnostics count the held odometry messages
+(``observation_waits``), those a newer one released without their report
+(``observations_missed``) and, while pairing is on, the reports stamped no later than an
+odometry message already answered (``observations_late``).  The decisions
 are :class:`sdc_guidance.policy.tracking_controller.TrackingController` (the law:
 :class:`sdc_guidance.policy.tracking_law.TrackingLaw`); this file only wires them to ROS.
 
@@ -57,7 +58,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -71,7 +71,7 @@ from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
@@ -128,10 +128,10 @@ PARAMETERS = (
          low=0.0),
     Spec('max_update_interval', 1.0, 'self_triggered: longest time between updates, s',
          low=0.0, low_open=True),
-    Spec('observation_wait', 0.0, 'wall time, s, to hold an odometry message for the '
-         'observation of the same stamp when the target was seen at the previous odometry '
-         "stamp (lockstep simulation: DDS orders messages per topic only); keep it below the "
-         "simulator's lockstep_timeout; 0 = answer at once (real vehicles)", low=0.0),
+    Spec('pair_observations', False, 'hold each odometry message until the target/observation '
+         'report of its stamp (or a later one) has come, or a newer odometry message: lockstep '
+         'runs over DDS with a source reporting at every step (needs observation_type '
+         'pose_array); false = answer at once with the latest observation (real vehicles)'),
     Spec('observation_type', 'point', "message type of target/observation: 'point' "
          "(geometry_msgs/PointStamped, sent only when the target is seen), 'pose' "
          "(geometry_msgs/PoseStamped, likewise) or 'pose_array' (geometry_msgs/PoseArray, a "
@@ -166,6 +166,7 @@ class TrackerNode(ManagedNode):
 
     def configure(self) -> None:
         p = self.params
+        check_pairing(p)
         self.law, self.table_path = self._load_law(p)
         self.controller = TrackingController(
             self.law, self._load_trigger(p, self.law),
@@ -187,12 +188,6 @@ class TrackerNode(ManagedNode):
                                      input_qos(self.params['qos'], newest=True))]
         self.diag_timer = self.create_timer(self.params['diagnostics_period'],
                                             self.publish_diagnostics)
-        # one-shot: started when an odometry message is held, cancelled when it is answered;
-        # it exists with observation_wait 0 as well, so that the wait can be turned on live
-        self.wait_timer = self.create_timer(self.params['observation_wait'] or 1.0,
-                                            self.on_wait_timer,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.wait_timer.cancel()
         self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
@@ -202,7 +197,7 @@ class TrackerNode(ManagedNode):
         self.pending = None           # held odometry: (message, stamp, pose, tau-clock time)
         self.announced = None         # stamp of the last admitted pose_array (seen or not), s
         self.answered = -math.inf     # stamp of the last odometry answered, s
-        self.waits = {'observation_waits': 0, 'observation_wait_timeouts': 0,
+        self.waits = {'observation_waits': 0, 'observations_missed': 0,
                       'observations_late': 0}
         self.latency = deque(maxlen=2000)
         self.time_resets = 0
@@ -267,6 +262,7 @@ class TrackerNode(ManagedNode):
     def validate_parameters(self, new: dict, changed: dict) -> None:
         """Build the law and rule a request asks for (refusing it if the table does not
         match), so that applying it cannot fail."""
+        check_pairing(new)
         law, path, trigger = self.law, self.table_path, self.controller.trigger
         if changed.keys() & LAW_PARAMETERS:
             try:
@@ -293,11 +289,8 @@ class TrackerNode(ManagedNode):
                                                                  p['max_observation_age'])
         self.odom_gate.frame_id = self.observation_gate.frame_id = p['frame_id']
         self.diag_timer.timer_period_ns = seconds_to_ns(p['diagnostics_period'])
-        if 'observation_wait' in changed:
-            if self.pending is not None:
-                self.release()           # answered now; a new wait starts with the next one
-            self.wait_timer.timer_period_ns = seconds_to_ns(p['observation_wait'] or 1.0)
-            self.wait_timer.cancel()
+        if not p['pair_observations'] and self.pending is not None:
+            self.release()               # answered now: pairing is off
 
     def now_seconds(self) -> float:
         return ns_to_seconds(self.get_clock().now().nanoseconds)
@@ -325,7 +318,6 @@ class TrackerNode(ManagedNode):
         self.odom_gate.reset()
         self.observation_gate.reset()
         self.controller.reset()
-        self.wait_timer.cancel()
         self.pending = None
         self.announced = None
         self.answered = -math.inf
@@ -346,7 +338,7 @@ class TrackerNode(ManagedNode):
             self.announced = stamp
         if p is not None:
             self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
-        if self.params['observation_wait'] > 0 and stamp <= self.answered:
+        if self.params['pair_observations'] and stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
             self.release()
@@ -356,42 +348,24 @@ class TrackerNode(ManagedNode):
         x, y, yaw, _ = odometry_pose(msg)
         stamp = stamp_to_seconds(msg.header.stamp)
         clock = self.follow_clock()            # first: it may start a new run
-        previous = self.odom_gate.last_stamp   # before this message
         if self.odom_gate.check(stamp, (x, y, yaw), clock, msg.header.frame_id) is not None:
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
+            self.waits['observations_missed'] += 1
             self.release()
         due = self.controller.sample(stamp)   # False: self-triggered, hold the command
         now = self.clock_time(msg.header.stamp)   # at arrival, also for a held message
-        if due and self.observation_expected(previous, stamp):
+        if due and self.params['pair_observations'] and \
+                (self.announced is None or self.announced < stamp):
+            # every stamp is reported, seen or not: its report is on its way
             self.pending = (msg, stamp, (x, y, yaw), now)
-            self.wait_timer.reset()
             self.waits['observation_waits'] += 1
             return
         self.answer(msg, stamp, (x, y, yaw), now, start, due)
 
-    def observation_expected(self, previous: float | None, stamp: float) -> bool:
-        """Whether to hold the odometry stamped ``stamp`` for its observation: waiting is on
-        and the target was seen at the previous odometry's stamp ``previous`` but not yet at
-        this one."""
-        if self.params['observation_wait'] <= 0:
-            return False
-        if self.params['observation_type'] == 'pose_array':
-            # every stamp is announced, seen or not: wait for this one's, first sighting too
-            return self.announced is None or self.announced < stamp
-        seen = self.observation_gate.last_stamp
-        return previous is not None and seen is not None and previous <= seen < stamp
-
-    def on_wait_timer(self) -> None:
-        self.wait_timer.cancel()
-        if self.pending is not None:
-            self.waits['observation_wait_timeouts'] += 1   # lost at this step, or very late
-            self.release()
-
     def release(self) -> None:
         """Answer the held odometry now (its latency counts from here; waits are counted
         apart).  Only odometry whose command is due is ever held."""
-        self.wait_timer.cancel()
         self.answer(*self.pending, time.perf_counter(), True)
 
     def answer(self, msg: Odometry, stamp: float, pose: tuple, now: float, start: float,
@@ -461,6 +435,16 @@ class TrackerNode(ManagedNode):
                 + (f' ({rate:.3f} per second)' if math.isfinite(rate) else '') + ', '
                 f'time_resets={self.time_resets}, '
                 + ', '.join(f'{k}={v}' for k, v in self.waits.items()))
+
+
+def check_pairing(params: dict) -> None:
+    """Refuse ``pair_observations`` without per-step reports: a PointStamped or PoseStamped
+    observation comes only while the target is seen, so a held odometry message would wait
+    for a report that never comes whenever it is not."""
+    if params['pair_observations'] and params['observation_type'] != 'pose_array':
+        raise ParameterError("parameter 'pair_observations': needs observation_type "
+                             f"pose_array (a report at every step), not "
+                             f"{params['observation_type']!r}")
 
 
 def observation_state(tau: float, current_within: float, anticipates_loss: bool) -> str:

@@ -42,7 +42,7 @@ from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw

@@ -1,4 +1,10 @@
-"""Remove the shared-memory files that dead Fast DDS processes left in ``/dev/shm``.
+"""Test support: remove the shared-memory files that dead Fast DDS processes left in ``/dev/shm``.
+
+The test session's nodes discover each other on localhost, where rmw_fastrtps uses the
+shared-memory transport whatever ``FASTDDS_BUILTIN_TRANSPORTS`` says, and some tests SIGKILL
+participants on purpose; the session cleans up after them (conftest, ``ros_helpers.
+sigkill_participant``).  On a machine of your own, Fast DDS's ``fastdds shm clean`` does the
+same (docs/robot.md); the package's own runs use no shared memory (docs/shutdown.md).
 
 Fast DDS (rmw_fastrtps, the default rmw of ROS 2 Jazzy) puts two kinds of files there for
 its shared-memory transport:
@@ -30,7 +36,7 @@ their files, and their ports keep the numbers the next participants of that doma
 DDS reports "matched but no data" after such crashes (its issues #2078, #2811, #5053).  See
 docs/robot.md, "Stale shared memory".
 
-Run ``python -m sdc_guidance.app.fastdds_shm`` (``--dry-run`` to only count); a ROS install
+Run ``python -m fastdds_shm`` (``--dry-run`` to only count); a ROS install
 has the same as ``fastdds shm clean``.  Nothing here imports ROS.
 """
 from __future__ import annotations
@@ -237,10 +243,10 @@ def clean_zombies(shm_dir: Path = SHM_DIR, *, dry_run: bool = False,
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``python -m sdc_guidance.app.fastdds_shm [--dry-run] [--dir DIR]``: remove the
+    """``python -m fastdds_shm [--dry-run] [--dir DIR]``: remove the
     shared-memory files of dead Fast DDS processes and print what was found."""
     parser = argparse.ArgumentParser(
-        prog='python -m sdc_guidance.app.fastdds_shm',
+        prog='python -m fastdds_shm',
         description='Remove the Fast DDS shared-memory files of dead processes (zombie '
                     'segments and ports; like `fastdds shm clean`). Files of live processes '
                     'are left alone.')

@@ -1,4 +1,4 @@
-"""run_node (nodes/runner.py): exit codes and clean stops."""
+"""run_node (nodes/process.py): exit codes and clean stops."""
 import os
 
 import pytest
@@ -6,11 +6,13 @@ import rclpy
 
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.errors import USAGE_EXIT_CODE
-from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.process import run_node
 
 
 class _Node:
     """Stands in for a node: records that it was reported and destroyed."""
+
+    publishers = ()
 
     def __init__(self):
         self.events = []
