@@ -22,12 +22,16 @@ __all__ = [
     'PolicyTableError', 'RecorderConfigError',
     'MessageDefinitionNotFoundError', 'SchedulerConnectionError', 'RunFailedError',
     'NodeStartError', 'DomainError', 'ForeignPublisherError', 'RerunError', 'ConvergenceError',
-    'ImproperProblemError', 'USAGE_EXIT_CODE',
+    'ImproperProblemError', 'CorruptBagError', 'USAGE_EXIT_CODE', 'CORRUPT_BAG_EXIT_CODE',
+    'BagWarning', 'TruncatedBagWarning', 'CorruptBagWarning',
 ]
 
 #: Exit code of a bad input: the ``sdc-guidance`` command on a :class:`UsageError`, and a node
 #: that refuses its parameters at start-up.
 USAGE_EXIT_CODE = 2
+#: Exit code of a scoring command (``summarize``, ``analyze``, ``rerun``) refusing a bag that
+#: fails a checksum or holds a damaged record, unless ``--allow-corrupt`` was given.
+CORRUPT_BAG_EXIT_CODE = 3
 
 
 class SdcGuidanceError(Exception):
@@ -119,3 +123,36 @@ class ConvergenceError(SdcGuidanceError, RuntimeError):
 
 class ImproperProblemError(ConvergenceError):
     """Some cells cannot reach the absorbing set under any control: V is infinite there."""
+
+
+class CorruptBagError(SdcGuidanceError):
+    """A bag fails a checksum or holds a damaged record, and what reads it must not score it
+    (:data:`CORRUPT_BAG_EXIT_CODE`); the message is one line saying which file, where and what
+    is lost.  Not a :class:`UsageError`: the path is a bag, its bytes are not what was written."""
+
+
+# ---------------------------------------------------------------------- warning categories
+
+class BagWarning(UserWarning):
+    """A bag file a reader could read only in part: it reads what is intact and says so.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    kind : str
+        What is wrong with it (``'incomplete'``, ``'damage'``, ...): the command line shows
+        one warning per file and kind.
+    """
+
+    def __init__(self, message: str, path: str = '', kind: str = '') -> None:
+        super().__init__(message)
+        self.path, self.kind = path, kind
+
+
+class TruncatedBagWarning(BagWarning):
+    """A bag file was not closed cleanly (killed writer); only its readable prefix is read."""
+
+
+class CorruptBagWarning(BagWarning):
+    """A bag file fails a checksum or holds damaged records; only what is intact is read."""

@@ -382,7 +382,7 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
                 namespace: str = '', nominal_distance: float = 50.0, steady_start: float = 30.0,
                 observation_gap: Optional[float] = None, plots: bool = True,
                 metrics: Optional[Sequence[str]] = None, target_radius: float = 0.1,
-                formation: str = 'pentagon:5') -> dict:
+                formation: str = 'pentagon:5', skipped: Optional[dict] = None) -> dict:
     """Compute every applicable registered metric of a bag and write JSON and figures.
 
     Parameters
@@ -407,12 +407,16 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
         Radius of a goal's target disc, m (the ``goal`` metric).
     formation : str
         Nominal formation of a team (the ``formation`` metric), see :class:`AnalysisContext`.
+    skipped : dict, optional
+        What of a corrupt bag was skipped
+        (:meth:`sdc_guidance.bag.integrity.BagIntegrity.skipped`), recorded in the result.
 
     Returns
     -------
     dict
         ``bag``, ``topics``, ``metrics`` (by name), ``not_applicable`` (metric -> missing
-        topics) and ``figures``; the same is written to ``<output_dir>/metrics.json``.
+        topics), ``figures`` and, given ``skipped``, ``skipped``; the same is written to
+        ``<output_dir>/metrics.json``.
 
     Raises
     ------
@@ -433,6 +437,8 @@ def analyze_bag(bag: str | os.PathLike[str], output_dir: Optional[str | os.PathL
                               formation)
     result: dict[str, Any] = {'bag': bag, 'topics': context.topics, 'metrics': {},
                               'not_applicable': {}, 'figures': []}
+    if skipped is not None:
+        result['skipped'] = skipped
     applicable = []
     for name in names:
         missing = METRICS[name].missing_topics(context)

@@ -3,8 +3,10 @@ replay and analyse bags, re-run a recorded run."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
+from collections.abc import Iterator
 from typing import Optional
 
 import yaml
@@ -335,6 +337,47 @@ def _bad_bag(exc: Exception) -> int:
     return 2
 
 
+class _OneLineWarnings:
+    """Every warning as one line on stderr (``warning: ...``), a bag's once per file and kind
+    (:class:`~sdc_guidance.errors.BagWarning`), any other once per text: no Python warning
+    format, no echoed source line."""
+
+    def __init__(self) -> None:
+        self.seen: set[tuple[str, str]] = set()
+
+    def show(self, message, category, filename, lineno, file=None, line=None) -> None:
+        from sdc_guidance.errors import BagWarning
+
+        text = ' '.join(str(message).split())
+        key = ((message.path, message.kind) if isinstance(message, BagWarning) and message.kind
+               else (category.__name__, text))
+        if key not in self.seen:
+            self.seen.add(key)
+            print(f'warning: {text}', file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _scoring(allow_corrupt: bool) -> Iterator[None]:
+    """While a scoring command reads its bag: a damaged record met while reading (a message
+    that does not fit its schema, which no checksum tells) is an error unless
+    ``--allow-corrupt``, then a warning."""
+    import warnings
+
+    from sdc_guidance.errors import CorruptBagWarning
+
+    with warnings.catch_warnings():
+        if not allow_corrupt:
+            warnings.filterwarnings('error', category=CorruptBagWarning)
+        yield
+
+
+def _refused(message: str) -> int:
+    from sdc_guidance.errors import CORRUPT_BAG_EXIT_CODE
+
+    print(f'error: {message}', file=sys.stderr)
+    return CORRUPT_BAG_EXIT_CODE
+
+
 def _print_reference(reference: str) -> None:
     """Say on stderr what a tracking bag's distances were measured to."""
     from sdc_guidance.analysis.tracking import REFERENCE_MEANING
@@ -345,15 +388,24 @@ def _print_reference(reference: str) -> None:
 def _summarize(args: argparse.Namespace) -> int:
     from sdc_guidance.analysis.bag_series import tracking_series_from_bag
     from sdc_guidance.analysis.tracking import tracking_summary
-    from sdc_guidance.bag.checks import check_bag, require_scenario
+    from sdc_guidance.bag.checks import check_scored_bag, require_scenario
+    from sdc_guidance.errors import CorruptBagError, CorruptBagWarning
 
     try:
-        bag = check_bag(args.bag)
+        bag, skipped = check_scored_bag(args.bag, args.allow_corrupt)
         require_scenario(bag, ('tracking', 'tracking-observed'), 'summarize', args.namespace)
-        series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
+        with _scoring(args.allow_corrupt):
+            series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
+    except CorruptBagError as exc:
+        return _refused(str(exc))
+    except CorruptBagWarning as exc:
+        return _refused(f'{exc}; not scored (--allow-corrupt scores what is intact)')
     except ValueError as exc:     # BagInputError, or odometry and ground truth never matched
         return _bad_bag(exc)
-    print(strict_json.dumps(tracking_summary(series, args.nominal_distance, args.steady_start)))
+    summary = tracking_summary(series, args.nominal_distance, args.steady_start)
+    if skipped is not None:
+        summary['skipped'] = skipped
+    print(strict_json.dumps(summary))
     _print_reference(series.reference)
     return 0
 
@@ -368,9 +420,27 @@ def _bag_repair(args: argparse.Namespace) -> int:
         return 2
     for entry in report.files:
         if entry.rewritten:
-            print(f'{entry.path.name}: {entry.message_count} messages kept'
-                  + (f' (read stopped: {entry.reason})' if entry.reason else ''))
+            print(entry.describe())
     print(report.describe())
+    if not report.valid:
+        print(f'error: bag {str(report.bag)!r}: a repaired file still fails its check',
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _bag_info(args: argparse.Namespace) -> int:
+    from sdc_guidance.bag.info import bag_info, format_bag_info
+
+    try:
+        info = bag_info(args.bag)
+    except (FileNotFoundError, ValueError) as err:
+        print(f'error: bag: {err}', file=sys.stderr)
+        return 2
+    if args.json:
+        print(strict_json.dumps(info))
+    else:
+        sys.stdout.write(format_bag_info(info))
     return 0
 
 
@@ -403,10 +473,22 @@ def _replay(args: argparse.Namespace) -> int:
 def _rerun(args: argparse.Namespace) -> int:
     from sdc_guidance.app.rerun import RerunError, rerun_scenario, run_rerun
 
+    from sdc_guidance.bag.checks import BagInputError, check_scored_bag
+    from sdc_guidance.errors import CorruptBagError, CorruptBagWarning
+
     overrides = _overrides(args, rerun_scenario()).get('tracker', {})
     try:
-        report = run_rerun(args.run, args.output, args.tracker_params, overrides, args.tolerance,
-                           args.domain_id)
+        try:
+            skipped = check_scored_bag(args.run, args.allow_corrupt)[1]
+        except BagInputError:
+            skipped = None         # run_rerun says what is wrong with the path
+        with _scoring(args.allow_corrupt):
+            report = run_rerun(args.run, args.output, args.tracker_params, overrides,
+                               args.tolerance, args.domain_id, skipped=skipped)
+    except CorruptBagError as exc:
+        return _refused(str(exc))
+    except CorruptBagWarning as exc:
+        return _refused(f'{exc}; not re-run (--allow-corrupt re-runs what is intact)')
     except RerunError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
@@ -421,13 +503,24 @@ def _rerun(args: argparse.Namespace) -> int:
 def _analyze(args: argparse.Namespace) -> int:
     from sdc_guidance.app.bag_metrics import analyze_bag
 
+    from sdc_guidance.bag.checks import check_scored_bag
+    from sdc_guidance.errors import CorruptBagError, CorruptBagWarning
+
     try:
-        result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
-                             args.steady_start, args.observation_gap, plots=not args.no_plots,
-                             target_radius=args.target_radius, formation=args.formation)
+        skipped = check_scored_bag(args.bag, args.allow_corrupt)[1]
+        with _scoring(args.allow_corrupt):
+            result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
+                                 args.steady_start, args.observation_gap,
+                                 plots=not args.no_plots, target_radius=args.target_radius,
+                                 formation=args.formation, skipped=skipped)
+    except CorruptBagError as exc:
+        return _refused(str(exc))
+    except CorruptBagWarning as exc:
+        return _refused(f'{exc}; not scored (--allow-corrupt scores what is intact)')
     except (FileNotFoundError, ValueError) as exc:   # BagInputError is a ValueError
         return _bad_bag(exc)
-    print(strict_json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures')}))
+    print(strict_json.dumps({k: result[k] for k in ('metrics', 'not_applicable', 'figures',
+                                                    'skipped') if k in result}))
     if 'tracking' in result['metrics']:
         _print_reference(result['metrics']['tracking']['reference'])
     return 0
@@ -497,6 +590,15 @@ def _campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+def _allow_corrupt(parser: argparse.ArgumentParser) -> None:
+    from sdc_guidance.errors import CORRUPT_BAG_EXIT_CODE
+
+    parser.add_argument('--allow-corrupt', action='store_true',
+                        help='score what is intact of a bag that fails a checksum (the summary '
+                             'records what was skipped); without it such a bag is refused '
+                             f'with exit code {CORRUPT_BAG_EXIT_CODE}')
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = arguments.ArgumentParser(prog='sdc-guidance', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -547,13 +649,22 @@ def build_parser() -> argparse.ArgumentParser:
                       metavar='S',
                       help='a bag without ground truth: observations further apart mark a '
                            'loss of the target; default 1.5 x their median interval')
+    _allow_corrupt(summ)
     summ.set_defaults(func=_summarize)
 
-    bag = sub.add_parser('bag', help='bag tools (like ros2 bag): repair')
+    bag = sub.add_parser('bag', help='bag tools (like ros2 bag): info, repair')
     bag_sub = bag.add_subparsers(dest='bag_command', required=True)
+    info = bag_sub.add_parser(
+        'info', help='files, size, duration, messages, compression and per topic its type, '
+                     'count, serialization format and offered QoS, like ros2 bag info; and '
+                     'what is incomplete or corrupt, where')
+    info.add_argument('bag', help='bag directory (with or without metadata.yaml) or .mcap file')
+    info.add_argument('--json', action='store_true', help='one JSON object, for scripts')
+    info.set_defaults(func=_bag_info)
     repair = bag_sub.add_parser(
-        'repair', help='make a bag whose recorder was killed complete again (footer, index, '
-                       'metadata.yaml), like ros2 bag reindex / mcap recover')
+        'repair', help='make a bag whose recorder was killed, or whose chunks fail their CRC, '
+                       'a valid bag again (what checks is kept; footer, index, metadata.yaml '
+                       'rebuilt), like ros2 bag reindex / mcap recover')
     repair.add_argument('bag', help='bag directory')
     repair.add_argument('--no-backup', action='store_true',
                         help='do not keep the original bytes of a rewritten file as '
@@ -613,6 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
     rerun.add_argument('--tolerance', type=arguments.non_negative_number, default=1e-9,
                        help='largest difference counted as equal (exit 1 above it)')
     rerun.add_argument('--domain-id', type=arguments.domain_id, default=None)
+    _allow_corrupt(rerun)
     rerun.set_defaults(func=_rerun)
 
     analyze = sub.add_parser('analyze', help='metrics (JSON) and figures (PNG) of a bag that '
@@ -632,6 +744,7 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('--formation', default='pentagon:5', metavar='SHAPE:SIZE',
                          help='nominal formation of a team bag: pentagon:SIDE or line:SPACING')
     analyze.add_argument('--no-plots', action='store_true')
+    _allow_corrupt(analyze)
     analyze.set_defaults(func=_analyze)
     figures = sub.add_parser('trigger-figures', help='self-triggered Monte Carlo of the '
                                                      "dissertation's Figs. 7.1, 7.2, 7.4: PNGs "
@@ -668,15 +781,24 @@ def main(argv=None) -> int:
     A bad input (:class:`~sdc_guidance.errors.UsageError`: an argument, a ``--set`` value, a
     scenario entry, a bag or table file) is one line on stderr and exit code 2, checked before
     anything starts where it can be; a node refusing its parameters at start-up is its FATAL
-    line and exit code 2; a failed run is one line and exit code 1.  Any other exception is a
-    bug and keeps its traceback.
+    line and exit code 2; a failed run is one line and exit code 1; a scoring command
+    (``summarize``, ``analyze``, ``rerun``) refusing a corrupt bag is one line and
+    :data:`~sdc_guidance.errors.CORRUPT_BAG_EXIT_CODE` (3).  Every warning is one line on
+    stderr, a bag's once per file and kind.  Any other exception is a bug and keeps its
+    traceback.
     """
+    import warnings
+
     from sdc_guidance.app.launcher import NodeStartError, RunFailedError
-    from sdc_guidance.errors import UsageError
+    from sdc_guidance.errors import BagWarning, UsageError
 
     try:
-        args = build_parser().parse_args(argv)
-        return args.func(args)
+        with warnings.catch_warnings():
+            # a bag's problems once per file and kind, whatever module warned
+            warnings.simplefilter('always', BagWarning)
+            warnings.showwarning = _OneLineWarnings().show
+            args = build_parser().parse_args(argv)
+            return args.func(args)
     except UsageError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2

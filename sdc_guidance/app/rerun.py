@@ -360,7 +360,8 @@ def rerun_scenario():
 def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[str]] = None,
               tracker_parameters: Optional[str | os.PathLike[str]] = None,
               tracker_overrides: Optional[dict[str, Any]] = None, tolerance: float = 1e-9,
-              domain_id: Optional[int] = None, timeout: float = 600.0) -> dict:
+              domain_id: Optional[int] = None, timeout: float = 600.0,
+              skipped: Optional[dict] = None) -> dict:
     """Replay a recorded run's inputs into a fresh tracker and compare its commands.
 
     Parameters
@@ -381,6 +382,9 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
         ROS domain for the processes; default the demo's isolated choice.
     timeout : float
         Wall seconds the replay may take.
+    skipped : dict, optional
+        What of a corrupt recorded bag is skipped
+        (:meth:`sdc_guidance.bag.integrity.BagIntegrity.skipped`), recorded in the report.
 
     Returns
     -------
@@ -427,5 +431,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     report = {k: v for k, v in summary.items()
               if k not in ('status', 'kind', 'run_dir', 'bag', 'ros_domain_id', 'parameters',
                            'units', 'diagnostics')}
+    if skipped is not None:
+        report['skipped'] = skipped
     strict_json.dump(report, out / 'rerun.json')
     return report

@@ -17,15 +17,13 @@ from pathlib import Path
 from typing import Optional
 
 from sdc_guidance import contract
+from sdc_guidance.bag.mcap_scan import MCAP_MAGIC
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_raw_messages, topic_info
-from sdc_guidance.errors import BagInputError  # noqa: F401 (re-exported)
+from sdc_guidance.errors import BagInputError, CorruptBagError  # noqa: F401 (re-exported)
 
-__all__ = ['BagInputError', 'SCENARIOS', 'bag_scenario', 'check_bag', 'require_scenario',
-           'stamp_reversals']
-
-_MCAP_MAGIC = b'\x89MCAP0\r\n'
-
+__all__ = ['BagInputError', 'CorruptBagError', 'SCENARIOS', 'bag_scenario', 'check_bag',
+           'check_scored_bag', 'require_scenario', 'stamp_reversals']
 
 #: Scenarios told apart by their topics: name -> (what it is, the command that reads it;
 #: ``{bag}`` is replaced by the bag's path).
@@ -85,9 +83,9 @@ def _check_file(path: Path, given: str) -> None:
     if size == 0:
         raise BagInputError(f'{given}: {path.name} is empty (0 bytes), not a bag')
     with open(path, 'rb') as f:
-        head = f.read(len(_MCAP_MAGIC))
-    if head != _MCAP_MAGIC:
-        if _MCAP_MAGIC.startswith(head):
+        head = f.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        if MCAP_MAGIC.startswith(head):
             raise BagInputError(f'{given}: {path.name} ends inside the MCAP header '
                                 f'({size} bytes): its recorder was killed at start-up')
         hint = (' (an SQLite rosbag2 bag: convert it with `ros2 bag convert` to MCAP)'
@@ -114,6 +112,58 @@ def check_bag(path: str | os.PathLike[str]) -> Path:
         If the path does not exist, is a folder without ``.mcap`` files, a file that is
         empty or not MCAP, or a bag without messages.
     """
+    bag = _checked_files(path)
+    if not any(entry.message_count for entry in topic_info(bag).values()):
+        raise BagInputError(f'{os.fspath(path)}: the bag holds no message')
+    return bag
+
+
+def check_scored_bag(path: str | os.PathLike[str], allow_corrupt: bool = False
+                     ) -> tuple[Path, Optional[dict]]:
+    """:func:`check_bag` for a command that scores a bag: also every checksum of every file
+    (:func:`sdc_guidance.bag.integrity.verify_bag`), before anything is read.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        As :func:`check_bag`.
+    allow_corrupt : bool
+        Score what is intact of a corrupt bag instead of refusing it.
+
+    Returns
+    -------
+    (pathlib.Path, dict or None)
+        The bag, and what of it is skipped
+        (:meth:`~sdc_guidance.bag.integrity.BagIntegrity.skipped`; ``None``: nothing, the
+        bag is intact) for the command's summary to record.
+
+    Raises
+    ------
+    BagInputError
+        As :func:`check_bag`; also if a split file is not MCAP, or no intact message is left.
+    sdc_guidance.errors.CorruptBagError
+        If the bag is corrupt and ``allow_corrupt`` is false: one line naming each damaged
+        file, where, and the messages lost per topic.
+    """
+    from sdc_guidance.bag.integrity import verify_bag
+    from sdc_guidance.bag.mcap_scan import NotMcapError
+
+    bag = _checked_files(path)
+    try:
+        integrity = verify_bag(bag)
+    except NotMcapError as exc:
+        raise BagInputError(f'{os.fspath(path)}: {exc}') from None
+    if integrity.corrupt and not allow_corrupt:
+        raise CorruptBagError(f'{integrity.describe()}; not scored (--allow-corrupt scores '
+                              'what is intact; sdc-guidance bag repair makes it a valid bag)')
+    if not any(scan.message_count for scan in integrity.scans):
+        intact = ' intact' if integrity.corrupt else ''
+        raise BagInputError(f'{os.fspath(path)}: the bag holds no{intact} message')
+    return bag, integrity.skipped() if integrity.corrupt else None
+
+
+def _checked_files(path: str | os.PathLike[str]) -> Path:
+    """The bag at ``path`` (``<run>/bag`` for a run folder), its files checked to be MCAP."""
     given = os.fspath(path)
     bag = Path(path)
     if not bag.exists():
@@ -129,8 +179,6 @@ def check_bag(path: str | os.PathLike[str]) -> Path:
         files = [bag]
     for file in files:
         _check_file(file, given)
-    if not any(entry.message_count for entry in topic_info(bag).values()):
-        raise BagInputError(f'{given}: the bag holds no message')
     return bag
 
 

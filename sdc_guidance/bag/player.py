@@ -31,6 +31,7 @@ import yaml
 
 from sdc_guidance.bag.reader import (RawBagMessage, TopicInfo, TruncatedBagWarning,
                                      read_raw_messages, topic_info)
+from sdc_guidance.errors import BagWarning, CorruptBagWarning
 from sdc_guidance.errors import PlaybackError  # noqa: F401 (re-exported)
 from sdc_guidance.stamps import NS_PER_S, seconds_to_ns
 
@@ -544,10 +545,14 @@ class BagPlayer:
 
     def _read_info(self) -> dict[str, TopicInfo]:
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter('always', TruncatedBagWarning)
+            warnings.simplefilter('always', BagWarning)
             info = topic_info(self.path)
         self._truncated = [str(w.message) for w in caught
                            if issubclass(w.category, TruncatedBagWarning)]
+        #: What is damaged in the bag (one line per file and kind); playback skips it.
+        self.damaged = [str(w.message) for w in caught
+                        if issubclass(w.category, CorruptBagWarning)]
+        _pass_on([w for w in caught if not issubclass(w.category, BagWarning)])
         return info
 
     @property
@@ -625,15 +630,18 @@ class BagPlayer:
         messages = read_raw_messages(self.path)
         while True:
             with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter('always', TruncatedBagWarning)
+                warnings.simplefilter('always', BagWarning)
                 message = next(messages, None)
             for w in caught:
                 if issubclass(w.category, TruncatedBagWarning):
                     text = f'{w.message}; playback ends at the last readable message'
-                    if text not in self.problems:
-                        self.problems.append(text)
+                elif issubclass(w.category, BagWarning):
+                    text = f'{w.message}; playback skips it'
                 else:
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+                    continue
+                if text not in self.problems:
+                    self.problems.append(text)
+            _pass_on([w for w in caught if not issubclass(w.category, BagWarning)])
             if message is None:
                 return
             yield message
@@ -674,6 +682,12 @@ class BagPlayer:
             parts.append('skipped ' + '; '.join(f'{t} ({why})' for t, why in self.skipped.items()))
         parts += self.problems
         return '; '.join(parts)
+
+
+def _pass_on(caught: list[warnings.WarningMessage]) -> None:
+    """Warn again what a ``catch_warnings(record=True)`` caught that is not the player's."""
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 class PlaybackCursor:

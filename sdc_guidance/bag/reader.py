@@ -1,10 +1,13 @@
-"""Read rosbag2 MCAP bags, including ones whose recorder was killed mid-run.
+"""Read rosbag2 MCAP bags, including ones whose recorder was killed mid-run or whose bytes
+were damaged since.
 
-A cleanly closed MCAP file ends with a summary and footer that index every chunk; a
-file left by a killed recorder has neither and may end inside a chunk.  The reader
-uses the index when it is there and otherwise scans the file from the start, stopping
-with a :class:`TruncatedBagWarning` at the first record it cannot read, so everything
-up to the last complete chunk is still available.
+Every file is first checked record by record (:func:`sdc_guidance.bag.mcap_scan.scan_file`):
+chunk CRCs, the data-section and summary CRCs, compressed frames.  Only what is intact is
+read; a file that ends early (killed writer) is read up to its last complete record.  What
+could not be read is said once per file and kind, as a :class:`TruncatedBagWarning` (the file
+ends early) or a :class:`CorruptBagWarning` (a checksum fails or a record is damaged: which
+record, at which byte, how many messages on which topics are lost).  The summary and index
+of a file are never trusted for what the records themselves tell.
 
 This module never imports rclpy: messages are decoded by ``mcap_ros2`` from the
 ``ros2msg`` schemas stored in the file.
@@ -12,32 +15,25 @@ This module never imports rclpy: messages are decoded by ``mcap_ros2`` from the
 from __future__ import annotations
 
 import heapq
-import io
 import os
 import re
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from operator import attrgetter
 from pathlib import Path
-from typing import Any, BinaryIO, NamedTuple, Optional
+from typing import Any, NamedTuple, Optional
 
 import yaml
-from mcap.exceptions import EndOfFile, McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Schema
 from mcap_ros2.decoder import DecoderFactory
 
-__all__ = ['BagMessage', 'RawBagMessage', 'TopicInfo', 'TruncatedBagWarning', 'bag_files',
-           'read_messages', 'read_raw_messages', 'topic_info', 'topic_types']
+from sdc_guidance.bag.mcap_scan import FileScan, scan_file
+from sdc_guidance.errors import (BagInputError, BagWarning, CorruptBagWarning,
+                                 TruncatedBagWarning)
 
-_MCAP_MAGIC = b'\x89MCAP0\r\n'
-
-_RawMessage = tuple[Optional[Schema], Channel, Message]
-
-
-class TruncatedBagWarning(UserWarning):
-    """A bag file was not closed cleanly; only its readable prefix was returned."""
+__all__ = ['BagMessage', 'CorruptBagWarning', 'RawBagMessage', 'TopicInfo',
+           'TruncatedBagWarning', 'bag_files', 'listed_files', 'read_messages',
+           'read_raw_messages', 'cached_scan', 'scan_bag_file', 'topic_info', 'topic_types']
 
 
 class BagMessage(NamedTuple):
@@ -71,7 +67,7 @@ class TopicInfo(NamedTuple):
     #: rosbag2 ``offered_qos_profiles``: a YAML string (metadata version <= 8), a list of
     #: dicts (version 9), or ``''`` when the writer stored none.
     offered_qos_profiles: Any
-    #: Messages on the topic (from the index, or counted while scanning a truncated file).
+    #: Readable messages on the topic (intact chunks only).
     message_count: int
 
 
@@ -87,13 +83,18 @@ def bag_files(bag_path: str | os.PathLike[str]) -> list[Path]:
     Parameters
     ----------
     bag_path : str or os.PathLike
-        A ``.mcap`` file, or a bag directory.  A directory's ``metadata.yaml`` decides
-        the files when present; without it (killed recorder) every ``*.mcap`` counts.
+        A ``.mcap`` file, or a bag directory: every ``*.mcap`` in it, and every file its
+        ``metadata.yaml`` lists (a listed file that is missing is warned about).
 
     Returns
     -------
     list of pathlib.Path
         Files in recording order.
+
+    Warns
+    -----
+    CorruptBagWarning
+        When ``metadata.yaml`` lists a file that is not there.
 
     Raises
     ------
@@ -105,181 +106,164 @@ def bag_files(bag_path: str | os.PathLike[str]) -> list[Path]:
         return [path]
     if not path.is_dir():
         raise FileNotFoundError(f'no bag at {str(path)!r}')
-    files = _files_from_metadata(path)
-    if not files:
-        files = sorted(path.glob('*.mcap'), key=_index_suffix)
+    files, missing = listed_files(path)
+    for name in missing:
+        warnings.warn(CorruptBagWarning(
+            f'{str(path)!r}: metadata.yaml lists {name}, which is missing: its messages are '
+            'lost', str(path), f'missing {name}'), stacklevel=2)
+    # files metadata.yaml does not list (written after its last update by a killed recorder,
+    # or no metadata.yaml at all) are part of the bag too, as bag repair takes them
+    unlisted = [f for f in path.glob('*.mcap') if f not in files]
+    if unlisted:
+        files = sorted([*files, *unlisted], key=_index_suffix)
     if not files:
         raise FileNotFoundError(f'bag directory {str(path)!r} holds no .mcap file')
     return files
 
 
-def _files_from_metadata(directory: Path) -> list[Path]:
-    """Files named by ``metadata.yaml`` that exist, or ``[]`` if it cannot tell."""
+def listed_files(directory: Path) -> tuple[list[Path], list[str]]:
+    """The files ``metadata.yaml`` names that exist, and the names of those that do not.
+
+    ``([], [])`` when the folder has no readable ``metadata.yaml`` (a
+    :class:`~sdc_guidance.errors.BagWarning` says why it is unreadable).
+    """
     metadata_path = directory / 'metadata.yaml'
     if not metadata_path.is_file():
-        return []
+        return [], []
     try:
         info = yaml.safe_load(metadata_path.read_text(encoding='utf-8'))
-        names = info['rosbag2_bagfile_information']['relative_file_paths']
-    except (yaml.YAMLError, KeyError, TypeError) as err:
-        warnings.warn(
-            f'ignoring unreadable {str(metadata_path)!r} ({err}); using the .mcap files found',
-            stacklevel=3,
-        )
-        return []
+        names = [str(n) for n in info['rosbag2_bagfile_information']['relative_file_paths']]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as err:
+        reason = ' '.join(str(err).split())
+        warnings.warn(BagWarning(f'ignoring unreadable {str(metadata_path)!r} ({reason}); '
+                                 'using the .mcap files found', str(metadata_path), 'metadata'),
+                      stacklevel=3)
+        return [], []
     files = [directory / Path(name).name for name in names]
-    return [f for f in files if f.is_file()]
+    return [f for f in files if f.is_file()], [f.name for f in files if not f.is_file()]
 
 
-def _has_footer(stream: BinaryIO) -> bool:
-    """Whether the file ends in MCAP magic, i.e. its writer reached ``finish()``.
+def scan_bag_file(path: str | os.PathLike[str]) -> FileScan:
+    """:func:`~sdc_guidance.bag.mcap_scan.scan_file`, with the file's problems said as one
+    warning per kind.
 
-    Checking first keeps the seeking reader from parsing arbitrary chunk bytes of a
-    truncated file as if they were a footer.
+    Warns
+    -----
+    TruncatedBagWarning
+        When the file ends early (its writer did not close it).
+    CorruptBagWarning
+        When a checksum fails or a record is damaged: where, and the messages lost.
+
+    Raises
+    ------
+    ValueError
+        If the file is not an MCAP file.
     """
-    stream.seek(0, io.SEEK_END)
-    size = stream.tell()
-    if size < 2 * len(_MCAP_MAGIC):
-        return False
-    stream.seek(-len(_MCAP_MAGIC), io.SEEK_END)
-    ends_with_magic = stream.read(len(_MCAP_MAGIC)) == _MCAP_MAGIC
-    stream.seek(0)
-    return ends_with_magic
+    scan = cached_scan(Path(path))
+    where = str(scan.path)
+    if scan.incomplete:
+        warnings.warn(TruncatedBagWarning(f'{where!r}: {scan.incomplete}', where, 'incomplete'),
+                      stacklevel=2)
+    if scan.damage:
+        warnings.warn(CorruptBagWarning(f'{where!r}: corrupt: {scan.describe_damage()}; '
+                                        'reading what is intact', where, 'damage'),
+                      stacklevel=2)
+    return scan
 
 
-def _warn_truncated(path: Path, reason: str) -> None:
-    warnings.warn(f'{str(path)!r}: {reason}', TruncatedBagWarning, stacklevel=4)
+#: Scans by (path, inode, size, mtime): the commands read one bag many times (a topic at a
+#: time), and a scan reads and decompresses every chunk.
+_SCANS: dict[tuple[str, int, int, int], FileScan] = {}
+_SCANS_KEPT = 32
 
 
-_KILLED = 'its writer did not close it (killed run?)'
+def cached_scan(path: Path) -> FileScan:
+    """:func:`scan_file`, remembered while the file is unchanged (its chunks are checked
+    again as they are read, so a file changed in place still yields only intact chunks)."""
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    scan = _SCANS.get(key)
+    if scan is None:
+        scan = scan_file(path)
+        if len(_SCANS) >= _SCANS_KEPT:
+            _SCANS.pop(next(iter(_SCANS)))
+        _SCANS[key] = scan
+    return scan
 
 
-def _guarded(records: Iterator[Any], path: Path, cause: str = _KILLED) -> Iterator[Any]:
-    """Yield from ``records`` until the first one that cannot be read, then stop.
-
-    Parameters
-    ----------
-    records : iterator
-        Records or messages from an mcap reader.
-    path : pathlib.Path
-        File being read, for the warning.
-    cause : str
-        Likely reason a record is unreadable, for the warning.
-    """
-    while True:
-        try:
-            record = next(records)
-        except StopIteration:
-            return
-        except EndOfFile:
-            _warn_truncated(path, f'file ends early: {cause}; read up to its last complete record')
-            return
-        except Exception as err:  # noqa: BLE001 - any parse failure marks the end of usable data
-            _warn_truncated(path, f'stopped at an unreadable record: {cause}; read everything '
-                            f'before it [{type(err).__name__}: {err}]')
-            return
-        yield record
+#: What :meth:`_Decoders.decode` returns for a message it cannot decode.
+_UNDECODABLE = object()
 
 
-def _indexed_reader(stream: BinaryIO) -> SeekingReader | None:
-    """A seeking reader if the file has a usable chunk index, else ``None``."""
-    if not _has_footer(stream):
-        return None
-    try:
-        reader = SeekingReader(stream)
-        summary = reader.get_summary()
-    except (McapError, ValueError, OSError, EOFError):
-        return None
-    if summary is None or not summary.chunk_indexes:
-        return None
-    return reader
-
-
-def _scan_records(stream: BinaryIO, path: Path) -> Iterator[Any]:
-    """All readable records of a file, in file order, tolerant of a missing end."""
-    stream.seek(0)
-    head = stream.read(len(_MCAP_MAGIC))
-    # A short head is a file killed while starting; anything else must begin with the magic.
-    if not _MCAP_MAGIC.startswith(head):
-        raise ValueError(f'{str(path)!r} is not an MCAP file')
-    stream.seek(0)
-    yield from _guarded(iter(StreamReader(stream, validate_crcs=True).records), path)
-
-
-def _scan_messages(
-    stream: BinaryIO, path: Path, topics: frozenset[str] | None
-) -> list[_RawMessage]:
-    """Messages of a file without an index, sorted stably by log time."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    found: list[_RawMessage] = []
-    for record in _scan_records(stream, path):
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message):
-            channel = channels.get(record.channel_id)
-            if channel is None:
-                _warn_truncated(path, f'message on unknown channel {record.channel_id}; stopping')
-                break
-            if topics is None or channel.topic in topics:
-                found.append((schemas.get(channel.schema_id), channel, record))
-    # Stable: equal log times keep the order in which the recorder received them.
-    found.sort(key=lambda item: item[2].log_time)
-    return found
+def _undecodable(data: bytes) -> object:
+    """The decoder of a schema that cannot be parsed."""
+    return _UNDECODABLE
 
 
 class _Decoders:
-    """Per-file cache of ``mcap_ros2`` decoders, one per schema."""
+    """Per-file cache of ``mcap_ros2`` decoders, one per schema; a schema or message that
+    cannot be decoded is skipped with one warning per topic."""
 
-    def __init__(self) -> None:
+    def __init__(self, path: Path) -> None:
+        self._path = path
         self._factory = DecoderFactory()
         self._by_schema: dict[int, Callable[[bytes], Any]] = {}
+        self._failed: set[str] = set()
 
-    def decode(self, schema: Schema | None, channel: Channel, data: bytes) -> Any:
+    def decode(self, schema: Optional[Schema], channel: Channel, data: bytes) -> Any:
         key = schema.id if schema is not None else -1
         decoder = self._by_schema.get(key)
         if decoder is None:
-            decoder = self._factory.decoder_for(channel.message_encoding, schema)
+            try:
+                decoder = self._factory.decoder_for(channel.message_encoding, schema)
+            except Exception as exc:  # noqa: BLE001 - mcap_ros2 raises what its parser meets
+                self._skip(channel, f'its schema {getattr(schema, "name", "")!r} cannot be '
+                                    f'parsed ({" ".join(str(exc).split())})')
+                self._by_schema[key] = _undecodable
+                return _UNDECODABLE
             if decoder is None:
-                raise ValueError(
+                raise BagInputError(
                     f'cannot decode topic {channel.topic!r}: message encoding '
                     f'{channel.message_encoding!r} with schema encoding '
                     f'{getattr(schema, "encoding", None)!r} is not ROS 2 CDR/ros2msg'
                 )
             self._by_schema[key] = decoder
-        return decoder(data)
+        try:
+            return decoder(data)
+        except Exception as exc:  # noqa: BLE001 - a CDR payload that does not fit its schema
+            self._skip(channel, f'a message does not fit its schema '
+                                f'{getattr(schema, "name", "")!r} ({type(exc).__name__}: {exc})')
+            return _UNDECODABLE
 
-
-def _file_raw_messages(path: Path, topics: frozenset[str] | None) -> Iterator[_RawMessage]:
-    """Undecoded messages of one MCAP file in log-time order."""
-    with open(path, 'rb') as stream:
-        reader = _indexed_reader(stream)
-        if reader is not None:
-            raw: Iterable[_RawMessage] = _guarded(
-                iter(reader.iter_messages(topics=topics, log_time_order=True)),
-                path,
-                cause='a chunk of the indexed file is damaged',
-            )
-        else:
-            raw = _scan_messages(stream, path, topics)
-        yield from raw
+    def _skip(self, channel: Channel, why: str) -> None:
+        if channel.topic in self._failed:
+            return
+        self._failed.add(channel.topic)
+        where = str(self._path)
+        warnings.warn(CorruptBagWarning(
+            f'{where!r}: messages on {channel.topic} cannot be decoded: {why}; skipping them',
+            where, f'undecodable {channel.topic}'), stacklevel=4)
 
 
 def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
     """Decoded messages of one MCAP file in log-time order."""
-    decoders = _Decoders()
-    for schema, channel, message in _file_raw_messages(path, topics):
-        yield BagMessage(
-            channel.topic, message.log_time, decoders.decode(schema, channel, message.data)
-        )
+    decoders = _Decoders(path)
+    for schema, channel, message in scan_bag_file(path).messages(topics):
+        msg = decoders.decode(schema, channel, message.data)
+        if msg is not _UNDECODABLE:
+            yield BagMessage(channel.topic, message.log_time, msg)
 
 
 def _file_stored_messages(path: Path, topics: frozenset[str] | None) -> Iterator[RawBagMessage]:
-    for schema, channel, message in _file_raw_messages(path, topics):
+    for schema, channel, message in scan_bag_file(path).messages(topics):
         yield RawBagMessage(channel.topic, message.log_time, bytes(message.data),
                             schema.name if schema is not None else '', channel.message_encoding)
+
+
+def _wanted(topics: Iterable[str] | str | None) -> frozenset[str] | None:
+    if topics is None:
+        return None
+    return frozenset([topics] if isinstance(topics, str) else topics)
 
 
 def read_raw_messages(
@@ -288,8 +272,9 @@ def read_raw_messages(
 ) -> Iterator[RawBagMessage]:
     """Iterate over the stored (serialized) messages of a bag in log-time order.
 
-    Same files, order and truncation handling as :func:`read_messages`, without decoding,
-    so messages can be republished byte for byte and types without a schema still pass.
+    Same files, order and handling of damaged and truncated files as :func:`read_messages`,
+    without decoding, so messages can be republished byte for byte and types without a
+    schema still pass.
 
     Parameters
     ----------
@@ -306,15 +291,11 @@ def read_raw_messages(
     -----
     TruncatedBagWarning
         When a file was not closed cleanly; its readable prefix is still yielded.
+    CorruptBagWarning
+        When a file fails a checksum or holds damaged records; what is intact is yielded.
     """
-    wanted = None
-    if topics is not None:
-        wanted = frozenset([topics] if isinstance(topics, str) else topics)
-    files = bag_files(bag_path)
-    streams = [_file_stored_messages(path, wanted) for path in files]
-    if len(streams) == 1:
-        return streams[0]
-    return heapq.merge(*streams, key=attrgetter('log_time_ns'))
+    return _merged([_file_stored_messages(path, _wanted(topics))
+                    for path in bag_files(bag_path)])
 
 
 def read_messages(
@@ -334,33 +315,39 @@ def read_messages(
     ------
     BagMessage
         ``(topic, log_time_ns, msg)``, ``msg`` supporting attribute access such as
-        ``msg.pose.pose.position.x``.  Equal log times keep recording order.
+        ``msg.pose.pose.position.x``.  Equal log times keep recording order.  Only messages
+        of intact chunks (see :mod:`sdc_guidance.bag.mcap_scan`); a message that cannot be
+        decoded with its schema is skipped.
 
     Warns
     -----
     TruncatedBagWarning
         When a file was not closed cleanly; its readable prefix is still yielded.
+    CorruptBagWarning
+        When a file fails a checksum, holds damaged records or messages that cannot be
+        decoded: one warning per file and kind, naming where and what is lost.
 
     Raises
     ------
     FileNotFoundError
         If there is no bag at ``bag_path``.
+    sdc_guidance.errors.BagInputError
+        If a topic is not ROS 2 CDR with a ``ros2msg`` schema.
+
+    See Also
+    --------
+    sdc_guidance.bag.integrity.verify_bag : every problem of a bag, before reading it.
     """
-    wanted = None
-    if topics is not None:
-        wanted = frozenset([topics] if isinstance(topics, str) else topics)
     # Resolve the files now so a wrong path fails at the call, not at the first next().
-    return _bag_messages(bag_files(bag_path), wanted)
+    return _merged([_file_messages(path, _wanted(topics)) for path in bag_files(bag_path)])
 
 
-def _bag_messages(files: list[Path], topics: frozenset[str] | None) -> Iterator[BagMessage]:
-    """Messages of all files of a bag, merged in log-time order."""
-    streams = [_file_messages(path, topics) for path in files]
+def _merged(streams: list[Iterator]) -> Iterator:
+    """The messages of every file of a bag, merged in log-time order."""
     if len(streams) == 1:
-        yield from streams[0]
-    else:
-        # rosbag2 splits keep each file time ordered; merging keeps the whole bag so.
-        yield from heapq.merge(*streams, key=attrgetter('log_time_ns'))
+        return streams[0]
+    # rosbag2 splits keep each file time ordered; merging keeps the whole bag so.
+    return heapq.merge(*streams, key=attrgetter('log_time_ns'))
 
 
 def topic_types(bag_path: str | os.PathLike[str]) -> dict[str, str]:
@@ -388,36 +375,24 @@ def _metadata_topics(directory: Path) -> dict[str, dict[str, Any]]:
         return {e['topic_metadata']['name']: {**e['topic_metadata'],
                                               'message_count': e.get('message_count')}
                 for e in entries}
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
         return {}
 
 
-def _file_topic_info(path: Path) -> dict[str, TopicInfo]:
-    """Topic information of one file, from its summary or by scanning it."""
-    with open(path, 'rb') as stream:
-        reader = _indexed_reader(stream)
-        if reader is not None:
-            summary = reader.get_summary()
-            assert summary is not None  # guaranteed by _indexed_reader
-            schemas, channels = summary.schemas, summary.channels
-            counts = dict(summary.statistics.channel_message_counts) if summary.statistics \
-                else {}
-        else:
-            schemas, channels, counts = {}, {}, {}
-            for record in _scan_records(stream, path):
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+def file_topic_info(scan: FileScan) -> dict[str, TopicInfo]:
+    """Topic information of one scanned file: every channel, its readable messages.
+
+    A topic may have several channels (the recorder re-declares a topic whose type it
+    learnt late, before its first message): the one with messages describes it, counts add
+    up.
+    """
     info: dict[str, TopicInfo] = {}
-    for channel_id, channel in channels.items():
-        schema = schemas.get(channel.schema_id)
+    for channel_id, channel in sorted(scan.channels.items()):
+        schema = scan.schemas.get(channel.schema_id)
         previous = info.get(channel.topic)
-        count = counts.get(channel_id, 0) + (previous.message_count if previous else 0)
+        count = scan.counts.get(channel_id, 0) + (previous.message_count if previous else 0)
         # a re-typed topic (recorder) has an old channel without messages: the used one wins
-        if previous is not None and counts.get(channel_id, 0) == 0:
+        if previous is not None and scan.counts.get(channel_id, 0) == 0:
             info[channel.topic] = previous._replace(message_count=count)
             continue
         info[channel.topic] = TopicInfo(
@@ -432,7 +407,8 @@ def topic_info(bag_path: str | os.PathLike[str]) -> dict[str, TopicInfo]:
     Parameters
     ----------
     bag_path : str or os.PathLike
-        Bag directory or single ``.mcap`` file; truncated files are scanned.
+        Bag directory or single ``.mcap`` file; every file is checked (damaged chunks do
+        not count) and truncated files are read up to their end.
 
     Returns
     -------
@@ -440,10 +416,15 @@ def topic_info(bag_path: str | os.PathLike[str]) -> dict[str, TopicInfo]:
         By topic name.  QoS profiles come from ``metadata.yaml`` when the bag directory has
         one and it names them, else from the MCAP channel metadata (rosbag2 stores them in
         both places).
+
+    Warns
+    -----
+    TruncatedBagWarning, CorruptBagWarning
+        As :func:`read_messages`.
     """
     merged: dict[str, TopicInfo] = {}
     for path in bag_files(bag_path):
-        for name, entry in _file_topic_info(path).items():
+        for name, entry in file_topic_info(scan_bag_file(path)).items():
             before = merged.get(name)
             merged[name] = entry if before is None else entry._replace(
                 message_count=entry.message_count + before.message_count)

@@ -1,17 +1,21 @@
-"""Make a bag whose recorder was killed a complete rosbag2 MCAP bag again.
+"""Make a bag whose recorder was killed, or whose files were damaged, a complete rosbag2 MCAP
+bag again.
 
 A recorder killed with SIGKILL leaves ``.mcap`` files without summary and footer (and
-possibly ending inside a chunk) and a ``metadata.yaml`` that is missing or behind.  Other
-tools refuse such a bag (rosbags: "File end magic is invalid", ``mcap.reader.make_reader``
-alike).  :func:`repair_bag` rewrites every unfinished file with every complete record it
-holds -- the same messages :func:`sdc_guidance.bag.reader.read_messages` recovers -- plus
-chunk indexes, statistics, summary and footer, and rebuilds ``metadata.yaml`` (topics,
-types, serialization format, offered QoS, type hashes, counts, times, files) from the files
-themselves, as ``ros2 bag reindex`` and ``mcap recover`` do.  What the files cannot tell (a
-type hash that a writer such as rosbags keeps only in ``metadata.yaml``, the distro, custom
-data) is taken from what the bag already stated: the old ``metadata.yaml`` and the
-``rosbag2`` metadata records of its files.  A complete bag, whose ``metadata.yaml`` agrees
-with its files, is left byte for byte as it is.
+possibly ending inside a chunk) and a ``metadata.yaml`` that is missing or behind; a file
+damaged since (a bad disk, a broken copy) has chunks that fail their CRC, or records that
+cannot be read.  Other tools refuse such a bag (rosbags: "File end magic is invalid", the
+mcap library: "crc validation failed in Chunk").  :func:`repair_bag` rewrites every file that
+is unfinished or damaged with every record that is intact -- the messages of the chunks that
+check (:mod:`sdc_guidance.bag.mcap_scan`), exactly what
+:func:`sdc_guidance.bag.reader.read_messages` reads -- plus chunk indexes, statistics,
+summary and footer, and rebuilds ``metadata.yaml`` (topics, types, serialization format,
+offered QoS, type hashes, counts, times, files) from the files themselves, as ``ros2 bag
+reindex`` and ``mcap recover`` do.  It says how many messages each file lost, per topic.
+What the files cannot tell (a type hash that a writer such as rosbags keeps only in
+``metadata.yaml``, the distro, custom data) is taken from what the bag already stated: the old
+``metadata.yaml`` and the ``rosbag2`` metadata records of its files.  A complete, intact bag,
+whose ``metadata.yaml`` agrees with its files, is left byte for byte as it is.
 
 Original bytes are never overwritten in place: a repaired file is written beside the
 original (``<name>.mcap.repair``), synced, and then renamed over it; the original stays as
@@ -23,20 +27,16 @@ from __future__ import annotations
 
 import os
 import shutil
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, Optional
 
 import yaml
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Metadata, Schema
 from mcap.writer import Writer
 
-from sdc_guidance.bag.reader import (_MCAP_MAGIC, _has_footer, _index_suffix, _indexed_reader,
-                                     _scan_records)
+from sdc_guidance.bag.mcap_scan import FileScan, describe_lost, scan_file
+from sdc_guidance.bag.reader import _index_suffix
 from sdc_guidance.bag.writer import (_COMPRESSIONS, _DEFAULT_CHUNK_SIZE, _LIBRARY,
                                      add_rosbag2_metadata_record, rosbag2_metadata,
                                      write_metadata_file)
@@ -52,11 +52,20 @@ class FileRepair:
     """What a repair found in one ``.mcap`` file."""
 
     path: Path
-    #: Whether the file was rewritten (it had no usable footer/summary).
+    #: Whether the file was rewritten (it was unfinished or damaged).
     rewritten: bool
+    #: Messages the (repaired) file holds.
     message_count: int
-    #: Why reading stopped early, ``''`` for a complete file.
+    #: What was wrong with it (where it ends early, what is damaged), ``''`` if nothing.
     reason: str = ''
+    #: Messages it lost per topic (to damage); ``None`` when the file cannot tell how many.
+    lost: Optional[dict[str, int]] = None
+
+    def describe(self) -> str:
+        """``'bag_0.mcap: kept 2852 messages, lost 246 (/odom 48, ...): chunk at ...'``."""
+        lost = '' if self.lost == {} else '; ' + describe_lost(self.lost)
+        return (f'{self.path.name}: kept {self.message_count} messages{lost}'
+                + (f' ({self.reason})' if self.reason else ''))
 
 
 @dataclass(frozen=True)
@@ -69,6 +78,19 @@ class RepairReport:
     message_counts: dict[str, int]
     #: Whether ``metadata.yaml`` was written; ``False``: the bag was complete, nothing changed.
     metadata_rebuilt: bool = True
+    #: Whether every file of the repaired bag is complete and intact (checked after writing).
+    valid: bool = True
+
+    @property
+    def lost(self) -> Optional[dict[str, int]]:
+        """Messages lost per topic over the rewritten files; ``None`` if some cannot tell."""
+        total: dict[str, int] = {}
+        for entry in self.files:
+            if entry.lost is None:
+                return None
+            for topic, n in entry.lost.items():
+                total[topic] = total.get(topic, 0) + n
+        return total
 
     @property
     def message_count(self) -> int:
@@ -92,8 +114,10 @@ class RepairReport:
                     f'metadata.yaml agrees with them; {self.message_count} messages on '
                     f'{len(self.message_counts)} topics')
         fixed = ', '.join(p.name for p in self.rewritten) or 'no file (all were complete)'
+        lost = self.lost
         return (f'repaired bag {str(self.bag)!r}: rewrote {fixed}; metadata.yaml rebuilt; '
-                f'{self.message_count} messages on {len(self.message_counts)} topics')
+                f'{self.message_count} messages on {len(self.message_counts)} topics'
+                + ('' if lost == {} else f'; {describe_lost(lost)}'))
 
 
 @dataclass
@@ -185,19 +209,14 @@ def _mcap_files(directory: Path) -> list[Path]:
     return sorted(directory.glob('*.mcap'), key=_index_suffix)
 
 
-def _complete(path: Path) -> bool:
-    """Whether the file has a footer and a readable summary (an empty one counts)."""
-    with open(path, 'rb') as stream:
-        if _indexed_reader(stream) is not None:
-            return True
-        if not _has_footer(stream):
-            return False
-        try:
-            summary = SeekingReader(stream).get_summary()
-        except (McapError, ValueError, OSError, EOFError):
-            return False
-        return summary is not None and summary.statistics is not None \
-            and summary.statistics.message_count == 0
+def _scans(files: list[Path]) -> dict[Path, FileScan]:
+    """Every file scanned (without warnings: the repair reports what it finds)."""
+    return {path: scan_file(path) for path in files}
+
+
+def _intact(scan: FileScan) -> bool:
+    """Whether a file is finished and nothing in it is damaged."""
+    return not scan.incomplete and not scan.damage
 
 
 def _metadata_agrees(directory: Path, files: list[Path], contents: list[_FileContent]) -> bool:
@@ -219,19 +238,22 @@ def _metadata_agrees(directory: Path, files: list[Path], contents: list[_FileCon
 
 
 def bag_needs_repair(bag_path: str | os.PathLike[str]) -> bool:
-    """Whether a bag directory has an unfinished ``.mcap`` file, or no ``metadata.yaml`` that
-    lists its files and message counts.
+    """Whether a bag directory has an unfinished or damaged ``.mcap`` file, or no
+    ``metadata.yaml`` that lists its files and message counts.
 
     Raises
     ------
     FileNotFoundError
         If ``bag_path`` is not a directory holding ``.mcap`` files.
+    ValueError
+        If a ``.mcap`` file is not an MCAP file at all.
     """
     directory = _bag_directory(bag_path)
     files = _mcap_files(directory)
-    if not all(_complete(p) for p in files):
+    scans = _scans(files)
+    if not all(_intact(scan) for scan in scans.values()):
         return True
-    return not _metadata_agrees(directory, files, [_content_of_complete(p) for p in files])
+    return not _metadata_agrees(directory, files, [_content(scans[p]) for p in files])
 
 
 def _bag_directory(bag_path: str | os.PathLike[str]) -> Path:
@@ -243,97 +265,65 @@ def _bag_directory(bag_path: str | os.PathLike[str]) -> Path:
     return directory
 
 
-def _content_of_complete(path: Path) -> _FileContent:
-    with open(path, 'rb') as stream:
-        reader = SeekingReader(stream)
-        summary = reader.get_summary()
-        assert summary is not None
-        stats = summary.statistics
-        counts = dict(stats.channel_message_counts) if stats else {}
-        if stats is None:  # a foreign file without statistics: count from the messages
-            for _, channel, _ in reader.iter_messages():
-                counts[channel.id] = counts.get(channel.id, 0) + 1
-        has = stats is not None and stats.message_count > 0
-        info = None
-        try:
-            for record in reader.iter_metadata():
-                if record.name == 'rosbag2':
-                    info = _record_info(record) or info
-        except (McapError, ValueError, OSError, EOFError):
-            pass  # a damaged metadata record only costs what it could have told
-        return _FileContent(dict(summary.schemas), dict(summary.channels), counts,
-                            stats.message_start_time if has else None,
-                            stats.message_end_time if has else None, info)
+def _content(scan: FileScan) -> _FileContent:
+    """What a file holds that is intact: schemas, channels, counts, times, rosbag2 record."""
+    info = None
+    for record in scan.metadata:
+        if record.name == 'rosbag2':
+            info = _record_info(record) or info
+    return _FileContent(dict(scan.schemas), dict(scan.channels), dict(scan.counts),
+                        scan.start_ns, scan.end_ns, info)
 
 
-def _chunk_compression(path: Path) -> str:
-    """Compression of the file's first chunk, ``'none'`` if it has none readable."""
-    with open(path, 'rb') as stream:
-        try:
-            for record in StreamReader(stream, emit_chunks=True).records:
-                if isinstance(record, Chunk):
-                    return record.compression or 'none'
-        except Exception:  # noqa: BLE001 - a truncated file ends somewhere; no chunk seen
-            pass
-    return 'none'
-
-
-def _rewrite(path: Path, out: Path, stated: _Stated) -> tuple[_FileContent, str]:
-    """Copy every readable record of ``path`` into a finished MCAP file ``out``."""
-    compression = _chunk_compression(path)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    counts: dict[int, int] = {}
-    start = end = None
-    reason = ''
-    new_schema: dict[int, int] = {}
-    new_channel: dict[int, int] = {}
-    rosbag2_record: Metadata | None = None
-    profile = 'ros2'
+def _rewrite(scan: FileScan, out: Path, stated: _Stated) -> _FileContent:
+    """Write every intact record of a scanned file into a finished MCAP file ``out``: its
+    schemas and channels (with their metadata), the messages of its intact chunks (log and
+    publish times, sequence numbers), its metadata records, in the compression of its first
+    chunk, with a ``rosbag2`` record describing the result."""
+    compressions = scan.compressions
+    compression = compressions[0] if compressions else 'none'
     with open(out, 'xb') as raw:
         writer = Writer(raw, chunk_size=_DEFAULT_CHUNK_SIZE, compression=_COMPRESSIONS.get(
-            compression, _COMPRESSIONS['none']))
-        writer.start(profile=profile, library=_LIBRARY)
-        with open(path, 'rb') as stream, warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter('always')
-            for record in _scan_records(stream, path):
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                    new_schema[record.id] = writer.register_schema(
-                        record.name, record.encoding, record.data)
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    # a channel without schema (id 0) stays schemaless
-                    schema_id = new_schema.get(record.schema_id, 0)
-                    new_channel[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schema_id, dict(record.metadata))
-                elif isinstance(record, Message):
-                    if record.channel_id not in new_channel:
-                        reason = f'message on unknown channel {record.channel_id}'
-                        break
-                    writer.add_message(new_channel[record.channel_id], record.log_time,
-                                       record.data, record.publish_time, record.sequence)
-                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-                    start = record.log_time if start is None else min(start, record.log_time)
-                    end = record.log_time if end is None else max(end, record.log_time)
-                elif isinstance(record, Metadata) and record.name == 'rosbag2':
-                    rosbag2_record = record  # replaced below by one matching the repaired file
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-            reason = reason or '; '.join(str(w.message) for w in caught)
+            compression, _COMPRESSIONS['none']), enable_data_crcs=True)
+        writer.start(profile=scan.profile or 'ros2', library=_LIBRARY)
+        new_schema = {schema_id: writer.register_schema(schema.name, schema.encoding,
+                                                        schema.data)
+                      for schema_id, schema in sorted(scan.schemas.items())}
+        # a channel without schema (id 0) stays schemaless
+        new_channel = {channel_id: writer.register_channel(
+            channel.topic, channel.message_encoding, new_schema.get(channel.schema_id, 0),
+            dict(channel.metadata))
+            for channel_id, channel in sorted(scan.readable_channels().items())}
+        for _, channel, message in scan.messages():
+            writer.add_message(new_channel[channel.id], message.log_time, message.data,
+                               message.publish_time, message.sequence)
+        rosbag2_record = None
+        for record in scan.metadata:
+            if record.name == 'rosbag2':
+                rosbag2_record = record   # replaced below by one matching the repaired file
+            else:
+                writer.add_metadata(record.name, dict(record.metadata))
         info = _record_info(rosbag2_record) if rosbag2_record is not None else None
-        content = _FileContent(schemas, channels, counts, start, end, info)
+        content = _FileContent(dict(scan.schemas), scan.readable_channels(),
+                               dict(scan.counts), scan.start_ns, scan.end_ns, info)
         if info is not None:
             stated = _Stated([*stated.infos, info])
         topics, _ = _topics_of([content], stated)
         fields = stated.bag_fields()
         add_rosbag2_metadata_record(writer, rosbag2_metadata(
-            topics, [{'path': path.name, 'start_ns': start, 'end_ns': end,
-                      'message_count': sum(counts.values())}], **fields), fields['ros_distro'])
+            topics, [{'path': scan.path.name, 'start_ns': scan.start_ns,
+                      'end_ns': scan.end_ns, 'message_count': scan.message_count}],
+            **fields), fields['ros_distro'])
         writer.finish()
         raw.flush()
         os.fsync(raw.fileno())
-    return content, reason
+    return content
+
+
+def _findings(scan: FileScan) -> str:
+    """What was wrong with a file, for its :class:`FileRepair`."""
+    damage = '; '.join(d.where() for d in scan.damage)
+    return '; '.join(part for part in (scan.incomplete, damage) if part)
 
 
 def _topics_of(contents: list[_FileContent],
@@ -387,17 +377,19 @@ def _swap(original: Path, repaired: Path, keep_original: bool) -> None:
 
 
 def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) -> RepairReport:
-    """Complete a bag directory left by a killed writer.
+    """Complete a bag directory left by a killed writer, or whose files were damaged.
 
-    Every ``.mcap`` file without usable summary and footer is rewritten with every complete
-    record it holds (schemas, channels with their metadata, messages with their log and
-    publish times and sequence numbers, metadata records), in the compression of its first
-    chunk, with chunk indexes, statistics, summary and footer.  ``metadata.yaml`` is then
+    Every ``.mcap`` file that is unfinished (no usable summary and footer) or damaged (a
+    chunk fails its CRC, a record cannot be read, the summary fails its CRC) is rewritten
+    with every intact record it holds (schemas, channels with their metadata, the messages
+    of its intact chunks with their log and publish times and sequence numbers, metadata
+    records), in the compression of its first chunk, with chunk indexes, statistics,
+    summary, footer and CRCs; what it lost is reported per topic.  ``metadata.yaml`` is then
     rebuilt from all files: what their channels carry (type, serialization format, offered
     QoS, type hash), else what the bag stated before (the old ``metadata.yaml``, the files'
     ``rosbag2`` records: a type hash, the distro, custom data, rosbag2 compression).  A
-    complete bag -- every file finished, ``metadata.yaml`` listing them and their message
-    counts -- is not touched at all (:attr:`RepairReport.changed` is ``False``), whichever
+    complete bag -- every file finished and intact, ``metadata.yaml`` listing them and their
+    message counts -- is not touched at all (:attr:`RepairReport.changed` is ``False``), whichever
     tool wrote it.
 
     Parameters
@@ -410,8 +402,9 @@ def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) 
     Returns
     -------
     RepairReport
-        Per-file findings and the message counts of the repaired bag, which equal what
-        :func:`sdc_guidance.bag.reader.read_messages` read from the unrepaired one.
+        Per-file findings, the messages each file lost per topic and the message counts of
+        the repaired bag, which equal what :func:`sdc_guidance.bag.reader.read_messages`
+        read from the unrepaired one; ``valid`` says whether every file checks afterwards.
 
     Raises
     ------
@@ -426,51 +419,46 @@ def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) 
     """
     directory = _bag_directory(bag_path)
     files = _mcap_files(directory)
-    for path in files:
-        with open(path, 'rb') as stream:
-            _check_magic(stream, path)
-    finished = {path: _content_of_complete(path) for path in files if _complete(path)}
-    if len(finished) == len(files):
-        contents = [finished[path] for path in files]
+    scans = _scans(files)
+    intact = {path for path, scan in scans.items() if _intact(scan)}
+    if len(intact) == len(files):
+        contents = [_content(scans[path]) for path in files]
         if _metadata_agrees(directory, files, contents):
             return RepairReport(
-                directory, tuple(FileRepair(p, False, sum(c.counts.values()))
+                directory, tuple(FileRepair(p, False, sum(c.counts.values()), '', {})
                                  for p, c in zip(files, contents)),
                 _topics_of(contents, _Stated([]))[1], metadata_rebuilt=False)
     stated = _Stated([info for info in (_metadata_file_info(directory),
-                                        *(c.rosbag2_info for c in finished.values()))
+                                        *(_content(scans[p]).rosbag2_info for p in files
+                                          if p in intact))
                       if info is not None])
     contents = []
     reports: list[FileRepair] = []
     for path in files:
-        if path in finished:
-            content, rewritten, reason = finished[path], False, ''
+        scan = scans[path]
+        if path in intact:
+            content, rewritten, lost = _content(scan), False, {}
         else:
             tmp = path.with_name(path.name + REPAIR_SUFFIX)
             if tmp.exists():
                 tmp.unlink()  # left by an interrupted repair; the original is intact
             try:
-                content, reason = _rewrite(path, tmp, stated)
+                content = _rewrite(scan, tmp, stated)
             except BaseException:
                 tmp.unlink(missing_ok=True)
                 raise
             _swap(path, tmp, keep_original)
-            rewritten = True
+            rewritten, lost = True, scan.lost() if scan.damage else {}
             if content.rosbag2_info is not None:
                 stated.infos.append(content.rosbag2_info)
         contents.append(content)
-        reports.append(FileRepair(path, rewritten, sum(content.counts.values()), reason))
+        reports.append(FileRepair(path, rewritten, sum(content.counts.values()),
+                                  _findings(scan), lost))
     topics, counts = _topics_of(contents, stated)
     file_entries = [{'path': p.name, 'start_ns': c.start_ns, 'end_ns': c.end_ns,
                      'message_count': sum(c.counts.values())} for p, c in zip(files, contents)]
     write_metadata_file(directory / 'metadata.yaml',
                         rosbag2_metadata(topics, file_entries, **stated.bag_fields()))
     (directory / 'metadata.yaml.tmp').unlink(missing_ok=True)
-    return RepairReport(directory, tuple(reports), counts)
-
-
-def _check_magic(stream: BinaryIO, path: Path) -> None:
-    head = stream.read(len(_MCAP_MAGIC))
-    if not _MCAP_MAGIC.startswith(head):
-        raise ValueError(f'{str(path)!r} is not an MCAP file')
-
+    valid = all(_intact(scan_file(p)) for p in files if p not in intact)
+    return RepairReport(directory, tuple(reports), counts, valid=valid)

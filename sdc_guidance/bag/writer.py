@@ -311,7 +311,10 @@ class McapBagWriter:
         raw: BinaryIO = open(path, 'xb')
         stream = _CountingStream(raw)
         try:
-            writer = Writer(stream, chunk_size=self._chunk_size, compression=self._compression)
+            # every CRC the format has: chunks, the data section (message indexes, metadata
+            # records), the summary; a reader can tell any damaged byte from an intact one
+            writer = Writer(stream, chunk_size=self._chunk_size, compression=self._compression,
+                            enable_data_crcs=True)
             writer.start(profile='ros2', library=_LIBRARY)
             stream.flush()
         except BaseException:

@@ -282,6 +282,8 @@ class ReplayNode(Node):
         if self.player.truncated:
             self.get_logger().warning(f"{p['bag']} was not closed cleanly (killed recorder?): "
                                       'playing up to its last readable message')
+        for damage in self.player.damaged:
+            self.get_logger().warning(f'{damage}; playing what is intact')
         for source, topic in self.player.topics.items():
             if topic.qos.overridden:
                 self.get_logger().info(f'overriding QoS profile for topic {source}')
