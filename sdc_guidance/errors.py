@@ -22,8 +22,9 @@ __all__ = [
     'PolicyTableError', 'RecorderConfigError',
     'MessageDefinitionNotFoundError', 'SchedulerConnectionError', 'RunFailedError',
     'NodeStartError', 'DomainError', 'ForeignPublisherError', 'RerunError', 'ConvergenceError',
-    'ImproperProblemError', 'CorruptBagError', 'USAGE_EXIT_CODE', 'CORRUPT_BAG_EXIT_CODE',
-    'BagWarning', 'TruncatedBagWarning', 'CorruptBagWarning',
+    'ImproperProblemError', 'CorruptBagError', 'NotMcapError', 'UnreadableRecordError',
+    'USAGE_EXIT_CODE', 'CORRUPT_BAG_EXIT_CODE', 'BagWarning', 'TruncatedBagWarning',
+    'CorruptBagWarning',
 ]
 
 #: Exit code of a bad input: the ``sdc-guidance`` command on a :class:`UsageError`, and a node
@@ -51,6 +52,10 @@ class ParameterError(UsageError, ValueError):
 
 class BagInputError(UsageError, ValueError):
     """A path given as a bag is not a readable bag, or not one of the scenario asked for."""
+
+
+class NotMcapError(BagInputError):
+    """A file of a bag does not begin with the MCAP magic."""
 
 
 class PlaybackError(UsageError, ValueError):
@@ -131,9 +136,14 @@ class CorruptBagError(SdcGuidanceError):
     is lost.  Not a :class:`UsageError`: the path is a bag, its bytes are not what was written."""
 
 
+class UnreadableRecordError(SdcGuidanceError, ValueError):
+    """One record of an MCAP file cannot be used (raised and caught inside
+    :mod:`sdc_guidance.bag.mcap_scan`); the message says why, lower case, no full stop."""
+
+
 # ---------------------------------------------------------------------- warning categories
 
-class BagWarning(UserWarning):
+class BagWarning(SdcGuidanceError, UserWarning):
     """A bag file a reader could read only in part: it reads what is intact and says so.
 
     Attributes

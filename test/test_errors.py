@@ -27,6 +27,7 @@ OLD_HOMES = {
     'sdc_guidance.nodes.recorder': {'RecorderConfigError': ValueError},
     'sdc_guidance.mca.solver': {'ConvergenceError': RuntimeError},
     'sdc_guidance.mca.first_exit': {'ImproperProblemError': RuntimeError},
+    'sdc_guidance.bag.reader': {'TruncatedBagWarning': UserWarning},
 }
 
 #: bad input from the user: the CLI answers them with one line and exit code 2
@@ -49,9 +50,12 @@ def test_the_old_import_path_gives_the_class_of_errors(module, name, base):
 def test_every_class_of_the_module_is_listed_and_derives_from_the_base():
     classes = {name for name, obj in vars(errors).items()
                if inspect.isclass(obj) and issubclass(obj, BaseException)}
-    assert classes == set(errors.__all__) - {'USAGE_EXIT_CODE'}
-    assert classes == {name for _, name, _ in OLD} | {'SdcGuidanceError', 'UsageError',
-                                                      'NodeStartError'}
+    assert classes == set(errors.__all__) - {'USAGE_EXIT_CODE', 'CORRUPT_BAG_EXIT_CODE'}
+    assert classes == {name for _, name, _ in OLD} | {
+        'SdcGuidanceError', 'UsageError', 'NodeStartError',
+        # issue 21: corrupt bags
+        'NotMcapError', 'CorruptBagError', 'UnreadableRecordError', 'BagWarning',
+        'CorruptBagWarning'}
     for name in classes:
         assert issubclass(getattr(errors, name), errors.SdcGuidanceError)
 

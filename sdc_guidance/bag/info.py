@@ -90,8 +90,8 @@ def describe_qos(offered: Any) -> str:
             names[policy] = table.get(value, str(value)) if isinstance(value, int) \
                 else str(value)
         history = names['history']
-        if history == 'keep_last':
-            history += f" {profile.get('depth')}"
+        history = f"keep_last {profile.get('depth')}" if history == 'keep_last' \
+            else f'history {history}'
         shown.append(f"{names['reliability']}, {names['durability']}, {history}")
     return ' / '.join(dict.fromkeys(shown))
 

@@ -49,6 +49,9 @@ from mcap.opcode import Opcode
 from mcap.records import (Attachment, Channel, ChunkIndex, Header, Message, MessageIndex,
                           Metadata, Schema, Statistics)
 
+from sdc_guidance.errors import NotMcapError
+from sdc_guidance.errors import UnreadableRecordError as _Unreadable
+
 __all__ = ['ChunkSpan', 'Damage', 'FileScan', 'MCAP_MAGIC', 'NotMcapError', 'scan_file']
 
 #: The 8 bytes an MCAP file begins and ends with.
@@ -70,14 +73,6 @@ _SEARCH_BLOCK = 1 << 20
 _MAX_CHUNK_BYTES = 4 << 30
 
 
-class NotMcapError(ValueError):
-    """The file does not begin with the MCAP magic."""
-
-
-class _Unreadable(Exception):
-    """A record that cannot be used; the message says why (lower case, no full stop)."""
-
-
 @dataclass(frozen=True)
 class Damage:
     """A part of a file that cannot be used.
@@ -90,8 +85,7 @@ class Damage:
         What is damaged: ``'chunk'``, ``'schema record'``, ``'channel record'``,
         ``'message record'``, ``'metadata record'``, ``'attachment'``, ``'message index'``,
         ``'bytes'`` (a region that holds no readable record), ``'data section'``,
-        ``'summary'``, ``'footer'``, ``'messages'`` (messages whose channel was lost) or
-        ``'schema'`` (a schema that checks but cannot be parsed; ``offset`` 0).
+        ``'summary'``, ``'footer'`` or ``'messages'`` (messages whose channel was lost).
     reason : str
         Why, e.g. ``'fails its CRC'``.
     lost : dict of int to int, or None
@@ -115,8 +109,6 @@ class Damage:
             return f'the data section {self.reason}'
         if self.what == 'messages':
             return self.reason
-        if self.what == 'schema':
-            return f'schema {self.reason}'
         resumed = f' (nothing readable up to byte {self.end})' if self.end else ''
         return f'{self.what} at byte {self.offset} {self.reason}{resumed}'
 
