@@ -46,10 +46,11 @@ def _point(ns: int, x: float, y: float) -> PointStamped:
     return msg
 
 
-def robot_stack_bag(path: Path) -> Path:
+def robot_stack_bag(path: Path, compression: str = 'none') -> Path:
     """odom (20 Hz) circling (0, 0) at RADIUS, target/observation (10 Hz) of a target at the
-    origin, none during LOSS_S; also stamped cmd_vel, as a robot stack's tracker sends."""
-    with McapBagWriter(path) as writer:
+    origin, none during LOSS_S; also stamped cmd_vel, as a robot stack's tracker sends.
+    ``compression``: the MCAP chunk compression (``'none'``, ``'zstd'``, ``'lz4'``)."""
+    with McapBagWriter(path, compression=compression) as writer:
         writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
         writer.add_topic('/target/observation', 'geometry_msgs/msg/PointStamped')
         writer.add_topic('/cmd_vel', 'geometry_msgs/msg/TwistStamped')

@@ -201,6 +201,9 @@ class FileScan:
     summary_crc: str = 'absent'
     _loose: list[_Loose] = field(default_factory=list, repr=False)
     _times: list[int] = field(default_factory=list, repr=False)
+    #: Topics by channel id from a summary that fails its CRC: used only to name what was
+    #: lost when no intact channel record is left (the topic of a lost chunk's messages).
+    _unchecked_topics: dict[int, str] = field(default_factory=dict, repr=False)
 
     # ---------------------------------------------------------------------- what it holds
     @property
@@ -228,9 +231,12 @@ class FileScan:
         return {c: ch for c, ch in self.channels.items() if _readable(ch, self.schemas)}
 
     def topic(self, channel_id: int) -> str:
-        """The topic of a channel id, ``'channel N'`` if its channel record was lost."""
+        """The topic of a channel id; if no intact channel record of it is left, the topic a
+        summary failing its CRC names, else ``'channel N'``."""
         channel = self.channels.get(channel_id)
-        return channel.topic if channel is not None else f'channel {channel_id}'
+        if channel is not None:
+            return channel.topic
+        return self._unchecked_topics.get(channel_id, f'channel {channel_id}')
 
     def lost(self) -> Optional[dict[str, int]]:
         """Messages lost to damage, per topic; ``None`` when some damage cannot tell how many.
@@ -550,6 +556,8 @@ class _Scanner:
         self._channels: dict[int, tuple[Channel, bool, int]] = {}
         #: the last chunk: (offset, its span or None if damaged, its messages by channel)
         self._last_chunk: Optional[tuple[int, Optional[ChunkSpan], dict]] = None
+        #: damaged chunks one of whose message indexes is damaged too
+        self._uncertain: set[int] = set()
 
     # -------------------------------------------------------------------------- top level
     def run(self) -> FileScan:
@@ -602,6 +610,7 @@ class _Scanner:
             if zlib.crc32(footer_fields, zlib.crc32(blob)) != crc:
                 self.scan.summary_crc = 'failed'
                 self._damage(start, 'summary', 'fails its CRC', {})
+                self.scan._unchecked_topics = _channel_names(blob)
                 return
         summary = _Summary({}, {}, None, {}, bool(crc))
         at = 0
@@ -733,7 +742,16 @@ class _Scanner:
         else:
             # what a lost schema or channel costs is counted once every channel is known
             lost, reason = {}, f'cannot be read ({reason})'
+            if opcode == Opcode.MESSAGE_INDEX and self._last_chunk is not None \
+                    and self._last_chunk[1] is None:
+                # an index of a damaged chunk: how many of its messages were lost is unknown
+                self._unknown_loss(self._last_chunk[0])
         self._damage(pos, what, reason, lost, resumed)
+
+    def _unknown_loss(self, chunk_at: int) -> None:
+        """Mark the damaged chunk at ``chunk_at`` as having lost an unknown number of
+        messages (its other indexes, read after, would otherwise tell only part)."""
+        self._uncertain.add(chunk_at)
 
     def _chunk(self, pos: int, content: bytes) -> None:
         records = _chunk_records(content)
@@ -881,6 +899,16 @@ class _Scanner:
     def _settle(self) -> None:
         """Definitions, counts and the comparisons with the summary, once the walk is done."""
         scan, summary = self.scan, self.summary
+        declared = {*self._channels, *scan._unchecked_topics,
+                    *(summary.channels if summary is not None else ())}
+
+        def uncertain(d: Damage) -> bool:
+            # a damaged chunk's loss comes from its message indexes, which carry no CRC: one
+            # of them damaged, or naming a channel the file never declares, leaves it unknown
+            return d.what == 'chunk' and (d.offset in self._uncertain or bool(
+                declared and d.lost and set(d.lost) - declared))
+        scan.damage = [Damage(d.offset, d.what, d.reason, None, d.end) if uncertain(d) else d
+                       for d in scan.damage]
         for found, kind, target in ((self._schemas, 'schema', scan.schemas),
                                     (self._channels, 'channel', scan.channels)):
             stated = getattr(summary, kind + 's') if summary is not None else {}
@@ -940,6 +968,26 @@ def _summary_record(summary: _Summary, opcode: int, body: bytes) -> None:
     elif opcode == Opcode.CHUNK_INDEX:
         index = _parse(ChunkIndex, body)
         summary.chunk_index[index.chunk_start_offset] = dict(index.message_index_offsets)
+
+
+def _channel_names(blob: bytes) -> dict[int, str]:
+    """Topics by channel id of the channel records that parse in a summary's bytes, up to
+    the first record that does not."""
+    names: dict[int, str] = {}
+    at = 0
+    while at + _RECORD_HEADER.size <= len(blob):
+        opcode, length = _RECORD_HEADER.unpack_from(blob, at)
+        body = blob[at + _RECORD_HEADER.size:at + _RECORD_HEADER.size + length]
+        if len(body) < length:
+            break
+        if opcode == Opcode.CHANNEL:
+            try:
+                channel = _parse(Channel, body)
+            except _Unreadable:
+                break
+            names.setdefault(channel.id, channel.topic)
+        at += _RECORD_HEADER.size + length
+    return names
 
 
 def _message_index(content: bytes) -> MessageIndex:

@@ -60,10 +60,13 @@ class FileRepair:
     reason: str = ''
     #: Messages it lost per topic (to damage); ``None`` when the file cannot tell how many.
     lost: Optional[dict[str, int]] = None
+    #: Whether something in it was damaged (not only cut short by a killed writer).
+    damaged: bool = False
 
     def describe(self) -> str:
-        """``'bag_0.mcap: kept 2852 messages, lost 246 (/odom 48, ...): chunk at ...'``."""
-        lost = '' if self.lost == {} else '; ' + describe_lost(self.lost)
+        """``'bag_0.mcap: kept 2852 messages; 246 messages lost (/odom 48, ...) (chunk at
+        ...)'``; a damaged file says ``no message lost`` when its damage cost none."""
+        lost = '; ' + describe_lost(self.lost) if self.damaged or self.lost != {} else ''
         return (f'{self.path.name}: kept {self.message_count} messages{lost}'
                 + (f' ({self.reason})' if self.reason else ''))
 
@@ -453,7 +456,7 @@ def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) 
                 stated.infos.append(content.rosbag2_info)
         contents.append(content)
         reports.append(FileRepair(path, rewritten, sum(content.counts.values()),
-                                  _findings(scan), lost))
+                                  _findings(scan), lost, bool(scan.damage)))
     topics, counts = _topics_of(contents, stated)
     file_entries = [{'path': p.name, 'start_ns': c.start_ns, 'end_ns': c.end_ns,
                      'message_count': sum(c.counts.values())} for p, c in zip(files, contents)]
