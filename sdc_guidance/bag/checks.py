@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Optional
 
 from sdc_guidance import contract
+from sdc_guidance.bag.file_compression import ZSTD_MAGIC
 from sdc_guidance.bag.mcap_scan import MCAP_MAGIC
 from sdc_guidance.bag.player import cdr_stamp_ns
-from sdc_guidance.bag.reader import read_raw_messages, topic_info
+from sdc_guidance.bag.reader import mcap_files_in, read_raw_messages, topic_info
 from sdc_guidance.errors import BagInputError, CorruptBagError  # noqa: F401 (re-exported)
 
 __all__ = ['BagInputError', 'CorruptBagError', 'SCENARIOS', 'bag_scenario', 'check_bag',
@@ -84,6 +85,8 @@ def _check_file(path: Path, given: str) -> None:
         raise BagInputError(f'{given}: {path.name} is empty (0 bytes), not a bag')
     with open(path, 'rb') as f:
         head = f.read(len(MCAP_MAGIC))
+    if head.startswith(ZSTD_MAGIC):
+        return          # rosbag2's file compression: the scan decompresses it
     if head != MCAP_MAGIC:
         if MCAP_MAGIC.startswith(head):
             raise BagInputError(f'{given}: {path.name} ends inside the MCAP header '
@@ -169,9 +172,9 @@ def _checked_files(path: str | os.PathLike[str]) -> Path:
     if not bag.exists():
         raise BagInputError(f'{given}: no such file or folder')
     if bag.is_dir():
-        if not any(bag.glob('*.mcap')) and (bag / 'bag').is_dir():
+        if not mcap_files_in(bag) and (bag / 'bag').is_dir():
             bag = bag / 'bag'   # a run folder
-        files = sorted(bag.glob('*.mcap'))
+        files = mcap_files_in(bag)
         if not files:
             raise BagInputError(f'{given}: not a bag (a folder without .mcap files; a bag is a '
                                 'folder holding <name>_0.mcap, or one .mcap file)')

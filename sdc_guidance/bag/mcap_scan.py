@@ -49,6 +49,7 @@ from mcap.opcode import Opcode
 from mcap.records import (Attachment, Channel, ChunkIndex, Header, Message, MessageIndex,
                           Metadata, Schema, Statistics)
 
+from sdc_guidance.bag.file_compression import COMPRESSED_SUFFIX, decompressed, is_zstd_file
 from sdc_guidance.errors import NotMcapError
 from sdc_guidance.errors import UnreadableRecordError as _Unreadable
 
@@ -159,7 +160,7 @@ class FileScan:
     ----------
     path : pathlib.Path
     size : int
-        Bytes.
+        Bytes of the file on disk.
     profile, library : str
         From the header (``'ros2'``, the writer's name).
     schemas, channels : dict
@@ -199,6 +200,10 @@ class FileScan:
     crc_chunks: int = 0
     data_crc: str = 'absent'
     summary_crc: str = 'absent'
+    #: Where the MCAP bytes are read from when ``path`` is a rosbag2 file-compressed split
+    #: (``.mcap.zstd``, decompressed by :mod:`sdc_guidance.bag.file_compression`); offsets
+    #: are then of the decompressed bytes.
+    data_path: Optional[Path] = None
     _loose: list[_Loose] = field(default_factory=list, repr=False)
     _times: list[int] = field(default_factory=list, repr=False)
     #: Topics by channel id from a summary that fails its CRC: used only to name what was
@@ -298,7 +303,7 @@ class FileScan:
         spans = sorted((s for s in self.chunks if wanted.intersection(s.counts)),
                        key=lambda s: (s.start_ns, s.offset))
         loose = [m for m in self._loose if m.channel_id in wanted]
-        with open(self.path, 'rb') as stream:
+        with open(self.data_path or self.path, 'rb') as stream:
             source = _Source(stream.fileno(), os.fstat(stream.fileno()).st_size)
             groups: list[tuple[int, int, Iterator[Message]]] = [
                 (s.start_ns, s.offset, _lazy(self._chunk_messages, source, s, wanted))
@@ -1050,5 +1055,15 @@ def scan_file(path: str | os.PathLike[str]) -> FileScan:
     FileScan.messages : the readable messages, in log-time order.
     """
     path = Path(path)
-    with open(path, 'rb') as stream:
-        return _Scanner(path, _Source(stream.fileno(), os.fstat(stream.fileno()).st_size)).run()
+    data, problem = path, ''
+    if path.name.endswith(COMPRESSED_SUFFIX) or is_zstd_file(path):
+        data, problem = decompressed(path)      # rosbag2's file compression
+    with open(data, 'rb') as stream:
+        scan = _Scanner(path, _Source(stream.fileno(), os.fstat(stream.fileno()).st_size)).run()
+    if data != path:
+        scan.data_path, scan.size = data, path.stat().st_size
+        if 'damaged' in problem:
+            scan.damage.insert(0, Damage(0, 'zstd-compressed file', problem, None))
+        elif problem:
+            scan.incomplete = scan.incomplete or problem
+    return scan

@@ -27,9 +27,10 @@ import yaml
 from mcap.records import Channel, Schema
 from mcap_ros2.decoder import DecoderFactory
 
+from sdc_guidance.bag.file_compression import COMPRESSED_SUFFIX, ZSTD_MAGIC
 from sdc_guidance.bag.mcap_scan import FileScan, scan_file
 from sdc_guidance.errors import (BagInputError, BagWarning, CorruptBagWarning,
-                                 TruncatedBagWarning)
+                                 TruncatedBagWarning, UnreadableRecordError)
 
 __all__ = ['BagMessage', 'CorruptBagWarning', 'RawBagMessage', 'TopicInfo',
            'TruncatedBagWarning', 'bag_files', 'listed_files', 'read_messages',
@@ -73,7 +74,8 @@ class TopicInfo(NamedTuple):
 
 def _index_suffix(path: Path) -> tuple[int, str]:
     """Sort key putting ``bag_2.mcap`` before ``bag_10.mcap`` as rosbag2 numbers splits."""
-    match = re.search(r'_(\d+)$', path.stem)
+    stem = path.name.removesuffix(COMPRESSED_SUFFIX).removesuffix('.mcap')
+    match = re.search(r'_(\d+)$', stem)
     return (int(match.group(1)) if match else -1, path.name)
 
 
@@ -83,8 +85,9 @@ def bag_files(bag_path: str | os.PathLike[str]) -> list[Path]:
     Parameters
     ----------
     bag_path : str or os.PathLike
-        A ``.mcap`` file, or a bag directory: every ``*.mcap`` in it, and every file its
-        ``metadata.yaml`` lists (a listed file that is missing is warned about).
+        A ``.mcap`` file, or a bag directory: every ``*.mcap`` (and rosbag2 file-compressed
+        ``*.mcap.zstd``) in it, and every file its ``metadata.yaml`` lists (a listed file
+        that is missing is warned about).
 
     Returns
     -------
@@ -113,12 +116,19 @@ def bag_files(bag_path: str | os.PathLike[str]) -> list[Path]:
             'lost', str(path), f'missing {name}'), stacklevel=2)
     # files metadata.yaml does not list (written after its last update by a killed recorder,
     # or no metadata.yaml at all) are part of the bag too, as bag repair takes them
-    unlisted = [f for f in path.glob('*.mcap') if f not in files]
+    unlisted = [f for f in mcap_files_in(path) if f not in files]
     if unlisted:
         files = sorted([*files, *unlisted], key=_index_suffix)
     if not files:
         raise FileNotFoundError(f'bag directory {str(path)!r} holds no .mcap file')
     return files
+
+
+def mcap_files_in(directory: Path) -> list[Path]:
+    """The ``*.mcap`` files of a folder and rosbag2's file-compressed ``*.mcap.zstd``, in
+    recording order."""
+    return sorted([*directory.glob('*.mcap'), *directory.glob('*.mcap' + COMPRESSED_SUFFIX)],
+                  key=_index_suffix)
 
 
 def listed_files(directory: Path) -> tuple[list[Path], list[str]]:
@@ -217,7 +227,7 @@ class _Decoders:
             try:
                 decoder = self._factory.decoder_for(channel.message_encoding, schema)
             except Exception as exc:  # noqa: BLE001 - mcap_ros2 raises what its parser meets
-                self._skip(channel, f'its schema {getattr(schema, "name", "")!r} cannot be '
+                self.skip(channel, f'its schema {getattr(schema, "name", "")!r} cannot be '
                                     f'parsed ({" ".join(str(exc).split())})')
                 self._by_schema[key] = _undecodable
                 return _UNDECODABLE
@@ -231,11 +241,12 @@ class _Decoders:
         try:
             return decoder(data)
         except Exception as exc:  # noqa: BLE001 - a CDR payload that does not fit its schema
-            self._skip(channel, f'a message does not fit its schema '
+            self.skip(channel, f'a message does not fit its schema '
                                 f'{getattr(schema, "name", "")!r} ({type(exc).__name__}: {exc})')
             return _UNDECODABLE
 
-    def _skip(self, channel: Channel, why: str) -> None:
+    def skip(self, channel: Channel, why: str) -> None:
+        """Warn once per topic that its messages are skipped, and why."""
         if channel.topic in self._failed:
             return
         self._failed.add(channel.topic)
@@ -245,18 +256,50 @@ class _Decoders:
             where, f'undecodable {channel.topic}'), stacklevel=4)
 
 
+def message_data(data: bytes) -> bytes:
+    """A message's serialized bytes, decompressed if rosbag2 compressed it (a bag recorded
+    with ``--compression-mode message``: each message one zstd frame; a CDR message never
+    begins with the zstd magic, its first byte being 0).
+
+    Raises
+    ------
+    sdc_guidance.errors.UnreadableRecordError
+        If the frame cannot be decompressed.
+    """
+    if not data.startswith(ZSTD_MAGIC):
+        return data
+    import zstandard
+
+    try:
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=1 << 31)
+    except zstandard.ZstdError as exc:
+        raise UnreadableRecordError(
+            f'its zstd message compression is damaged ({" ".join(str(exc).split())})') from None
+
+
 def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
     """Decoded messages of one MCAP file in log-time order."""
     decoders = _Decoders(path)
     for schema, channel, message in scan_bag_file(path).messages(topics):
-        msg = decoders.decode(schema, channel, message.data)
+        try:
+            data = message_data(message.data)
+        except UnreadableRecordError as exc:
+            decoders.skip(channel, f'a message {exc}')
+            continue
+        msg = decoders.decode(schema, channel, data)
         if msg is not _UNDECODABLE:
             yield BagMessage(channel.topic, message.log_time, msg)
 
 
 def _file_stored_messages(path: Path, topics: frozenset[str] | None) -> Iterator[RawBagMessage]:
+    decoders = _Decoders(path)          # only to warn about what cannot be decompressed
     for schema, channel, message in scan_bag_file(path).messages(topics):
-        yield RawBagMessage(channel.topic, message.log_time, bytes(message.data),
+        try:
+            data = message_data(message.data)
+        except UnreadableRecordError as exc:
+            decoders.skip(channel, f'a message {exc}')
+            continue
+        yield RawBagMessage(channel.topic, message.log_time, bytes(data),
                             schema.name if schema is not None else '', channel.message_encoding)
 
 

@@ -36,7 +36,8 @@ from mcap.records import Channel, Metadata, Schema
 from mcap.writer import Writer
 
 from sdc_guidance.bag.mcap_scan import FileScan, describe_lost, scan_file
-from sdc_guidance.bag.reader import _index_suffix
+from sdc_guidance.bag.file_compression import COMPRESSED_SUFFIX
+from sdc_guidance.bag.reader import mcap_files_in
 from sdc_guidance.bag.writer import (_COMPRESSIONS, _DEFAULT_CHUNK_SIZE, _LIBRARY,
                                      add_rosbag2_metadata_record, rosbag2_metadata,
                                      write_metadata_file)
@@ -209,7 +210,19 @@ class _Stated:
 
 
 def _mcap_files(directory: Path) -> list[Path]:
-    return sorted(directory.glob('*.mcap'), key=_index_suffix)
+    return mcap_files_in(directory)
+
+
+def _compress_file(path: Path) -> None:
+    """Compress ``path`` in place into one zstd frame, as rosbag2's file compression."""
+    import zstandard
+
+    packed = path.with_name(path.name + '.zstd')
+    with open(path, 'rb') as source, open(packed, 'xb') as sink:
+        zstandard.ZstdCompressor(write_checksum=True).copy_stream(source, sink)
+        sink.flush()
+        os.fsync(sink.fileno())
+    os.replace(packed, path)
 
 
 def _scans(files: list[Path]) -> dict[Path, FileScan]:
@@ -447,6 +460,8 @@ def repair_bag(bag_path: str | os.PathLike[str], *, keep_original: bool = True) 
                 tmp.unlink()  # left by an interrupted repair; the original is intact
             try:
                 content = _rewrite(scan, tmp, stated)
+                if path.name.endswith(COMPRESSED_SUFFIX):
+                    _compress_file(tmp)     # a file-compressed split stays one
             except BaseException:
                 tmp.unlink(missing_ok=True)
                 raise
