@@ -329,3 +329,51 @@ def test_bag_info_says_a_file_ends_early(base, tmp_path, capsys):
     (line,) = info['incomplete']
     assert line.startswith(only_file(bag).name) and 'ends early' in line
     assert info['corrupt'] == [] and info['message_count'] == readable > 0
+
+
+# ------------------------------------------------------------- every consumer says it once
+
+def test_replay_command_says_once_what_it_skips(bad):
+    """``sdc-guidance replay`` of a bag with a damaged chunk: one warning line on stderr
+    (the replay node's, before playback), the report naming what was skipped; no other
+    mention, no traceback."""
+    bag, span = bad
+    result = run_cli('replay', str(bag), '--rate', '50')
+    assert result.returncode == 0, result.stderr
+    assert 'Traceback' not in result.stderr
+    said = [line for line in result.stderr.splitlines() if f'chunk at byte {span.offset}' in line]
+    assert len(said) == 1 and 'WARN' in said[0], result.stderr
+    assert 'skipped what is damaged in bag_0.mcap' in result.stdout      # the final report
+
+
+def test_rerun_refuses_or_says_once_what_it_skips(bad, tmp_path, capsys, monkeypatch):
+    """``rerun`` reads the recorded bag for its inputs and commands: refused (exit 3, one
+    line) without --allow-corrupt; with it, one warning line and the report's ``skipped``
+    (the run itself is stubbed here: no process starts)."""
+    from sdc_guidance.app import runner
+
+    bag, span = bad
+    params = tmp_path / 'tracker.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    speed: 12.0\n')
+    contexts = []
+
+    def stand_in(scenario, **kwargs):
+        contexts.append(kwargs['context'])
+        return {'status': 'ok', 'within_tolerance': True, 'rerun_bag': str(tmp_path / 'r')}
+    monkeypatch.setattr(runner, 'run_scenario', stand_in)
+    argv = ['rerun', str(bag), '--tracker-params', str(params), '--output', str(tmp_path / 'o')]
+    assert cli_main(argv) == CORRUPT_BAG_EXIT_CODE
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith('error: ') and f'chunk at byte {span.offset}' in line
+    assert contexts == []
+    cli_main([*argv, '--allow-corrupt'])
+    err = capsys.readouterr().err
+    said = [line for line in err.splitlines() if f'chunk at byte {span.offset}' in line]
+    assert len(said) == 1 and said[0].startswith('warning: '), err
+    (context,) = contexts
+    lost = lost_of(span, bag)
+    assert context['inputs_replayed'] == {'/odom': 200 - lost['/odom'],
+                                          '/target/observation': 80 - lost.get(
+                                              '/target/observation', 0)}
+    report = json.loads((tmp_path / 'o' / 'rerun.json').read_text())
+    assert report['skipped']['messages_lost'] == lost

@@ -449,8 +449,15 @@ def _replay(args: argparse.Namespace) -> int:
     from sdc_guidance.app.launcher import ros_args
     from sdc_guidance.nodes.replay import main as replay_main
 
+    import warnings
+
+    from sdc_guidance.errors import BagWarning
+
     try:
-        bag = check_bag(args.bag)     # a run folder plays its bag/
+        with warnings.catch_warnings():
+            # what is damaged or cut short the replay node says itself, once
+            warnings.simplefilter('ignore', BagWarning)
+            bag = check_bag(args.bag)     # a run folder plays its bag/
     except BagInputError as exc:
         return _bad_bag(exc)
     params = {'bag': str(bag), 'rate': args.rate, 'start_offset': args.start_offset,

@@ -552,6 +552,9 @@ class BagPlayer:
         #: What is damaged in the bag (one line per file and kind); playback skips it.
         self.damaged = [str(w.message) for w in caught
                         if issubclass(w.category, CorruptBagWarning)]
+        self._damaged_files = list(dict.fromkeys(
+            Path(w.message.path).name for w in caught
+            if issubclass(w.category, CorruptBagWarning) and w.message.path))
         _pass_on([w for w in caught if not issubclass(w.category, BagWarning)])
         return info
 
@@ -636,6 +639,8 @@ class BagPlayer:
                 if issubclass(w.category, TruncatedBagWarning):
                     text = f'{w.message}; playback ends at the last readable message'
                 elif issubclass(w.category, BagWarning):
+                    if str(w.message) in self.damaged:
+                        continue        # said once before playback (see report)
                     text = f'{w.message}; playback skips it'
                 else:
                     continue
@@ -680,6 +685,8 @@ class BagPlayer:
         parts = [f'played {sum(self.played.values())} messages ({played})']
         if self.skipped:
             parts.append('skipped ' + '; '.join(f'{t} ({why})' for t, why in self.skipped.items()))
+        if self._damaged_files:     # what and where was warned before playback
+            parts.append('skipped what is damaged in ' + ', '.join(self._damaged_files))
         parts += self.problems
         return '; '.join(parts)
 
