@@ -47,8 +47,11 @@ CASES = ([(kind, 'none', seed) for kind in KINDS for seed in SEEDS]
          + [(kind, 'zstd', seed) for kind in ('bit_flips', 'garbage_block', 'truncation')
             for seed in SEEDS[:2]])
 #: The robot-stack bag's topics and message counts (small_bags.robot_stack_bag).
-TOPICS = {'/odom': 200, '/target/observation': 80, '/cmd_vel': 200}
-INPUTS = ('/odom', '/target/observation')        # what a rerun replays of them
+ROBOT_STACK_TOPICS = {'/odom': 200, '/target/observation': 80, '/cmd_vel': 200}
+#: What a rerun replays of a bag's topics.
+INPUTS = ('/clock', '/target/ground_truth', '/target/observation', '/odom')
+#: ``SDC_BAG_FUZZ_BAG=<bag folder>``: fuzz that (uncompressed) bag instead, e.g. a demo's.
+OTHER_BAG = os.environ.get('SDC_BAG_FUZZ_BAG')
 
 
 class Intact:
@@ -56,6 +59,8 @@ class Intact:
 
     def __init__(self, bag: Path, summary: str) -> None:
         self.bag, self.raw, self.summary = bag, only_file(bag).read_bytes(), summary
+        #: messages per topic
+        self.topics: dict[str, int] = {}
 
 
 @pytest.fixture(scope='module')
@@ -68,7 +73,11 @@ def intact(intact_bags, tmp_path_factory, capsys):
     """``intact(compression)``: the intact bag, written once per module and compression."""
     def get(compression: str) -> Intact:
         if compression not in intact_bags:
-            bag = robot_stack_bag(tmp_path_factory.mktemp(compression) / 'bag', compression)
+            bag = tmp_path_factory.mktemp(compression) / 'bag'
+            if OTHER_BAG and compression == 'none':
+                shutil.copytree(OTHER_BAG, bag)
+            else:
+                robot_stack_bag(bag, compression)
             assert mcap_library_error(bag) == ''
             assert {s.compression for s in scan_file(only_file(bag)).chunks} == {
                 '' if compression == 'none' else compression}
@@ -77,6 +86,9 @@ def intact(intact_bags, tmp_path_factory, capsys):
             summary = capsys.readouterr().out
             assert json.loads(summary)['samples'] > 0
             intact_bags[compression] = Intact(bag, summary)
+            topics = Counter(m.topic for m in read_messages(bag))
+            assert OTHER_BAG or topics == ROBOT_STACK_TOPICS
+            intact_bags[compression].topics = dict(topics)
         return intact_bags[compression]
     return get
 
@@ -220,13 +232,14 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
         if integrity.corrupt and lost is not None and not integrity.incomplete:
             # what is said lost is what is missing, on the topics named (a topic whose
             # channel record is lost everywhere is 'channel N')
-            unnamed = set(lost) - set(TOPICS)
+            topics = original.topics
+            unnamed = set(lost) - set(topics)
             assert all(re.fullmatch(r'channel \d+', name) for name in unnamed), lost
-            total = {t: readable.get(t, 0) + lost.get(t, 0) for t in TOPICS}
-            assert sum(total.values()) + sum(lost[t] for t in unnamed) == sum(TOPICS.values())
-            assert all(total[t] <= TOPICS[t] for t in TOPICS), integrity.problems()
+            total = {t: readable.get(t, 0) + lost.get(t, 0) for t in topics}
+            assert sum(total.values()) + sum(lost[t] for t in unnamed) == sum(topics.values())
+            assert all(total[t] <= topics[t] for t in topics), integrity.problems()
             if not unnamed:
-                assert total == TOPICS, integrity.problems()
+                assert total == topics, integrity.problems()
     broken = integrity is None or integrity.corrupt
     sound = integrity is not None and not integrity.corrupt and not integrity.incomplete
 
@@ -239,7 +252,7 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
         if integrity.corrupt or integrity.incomplete:
             assert warned
         if sound:
-            assert dict(counts) == TOPICS
+            assert dict(counts) == original.topics
 
     # ---- summarize: refused with its own exit code, or scored, equal to the intact result
     code, out, lines = clean_run(['summarize', str(copy), '--steady-start', '0'], capsys)
