@@ -46,11 +46,12 @@ def _point(ns: int, x: float, y: float) -> PointStamped:
     return msg
 
 
-def robot_stack_bag(path: Path, compression: str = 'none') -> Path:
+def robot_stack_bag(path: Path, compression: str = 'none', max_bag_size: int = 0) -> Path:
     """odom (20 Hz) circling (0, 0) at RADIUS, target/observation (10 Hz) of a target at the
     origin, none during LOSS_S; also stamped cmd_vel, as a robot stack's tracker sends.
-    ``compression``: the MCAP chunk compression (``'none'``, ``'zstd'``, ``'lz4'``)."""
-    with McapBagWriter(path, compression=compression) as writer:
+    ``compression``: the MCAP chunk compression (``'none'``, ``'zstd'``, ``'lz4'``);
+    ``max_bag_size``: split the bag into files of about this many bytes (0: one file)."""
+    with McapBagWriter(path, compression=compression, max_bag_size=max_bag_size) as writer:
         writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
         writer.add_topic('/target/observation', 'geometry_msgs/msg/PointStamped')
         writer.add_topic('/cmd_vel', 'geometry_msgs/msg/TwistStamped')

@@ -38,6 +38,8 @@ from small_bags import robot_stack_bag
 from test_bag_integrity import mcap_library_error, only_file
 
 SEEDS = range(int(os.environ.get('SDC_BAG_FUZZ_SEEDS', '5')))
+#: Seeds of the variants (zstd, split): two in the suite, all of SEEDS when asked for more.
+FEW = SEEDS if 'SDC_BAG_FUZZ_SEEDS' in os.environ else SEEDS[:2]
 #: Corruptions of the uncompressed bag.
 KINDS = ('bit_flips', 'garbage_block', 'zeroed_block', 'truncation', 'schema_record',
          'channel_record', 'message_index', 'chunk_index', 'footer')
@@ -45,7 +47,13 @@ CASES = ([(kind, 'none', seed) for kind in KINDS for seed in SEEDS]
          + [('compressed_frame', compression, seed) for compression in ('zstd', 'lz4')
             for seed in SEEDS]
          + [(kind, 'zstd', seed) for kind in ('bit_flips', 'garbage_block', 'truncation')
-            for seed in SEEDS[:2]])
+            for seed in FEW]
+         # a bag split into three files, one of them damaged; a damaged metadata.yaml
+         + [(kind, 'split', seed) for kind in ('bit_flips', 'zeroed_block', 'truncation',
+                                               'chunk_index', 'footer', 'metadata_yaml')
+            for seed in FEW])
+#: Bytes per file of the "split" bag (three files or more).
+SPLIT_SIZE = 50_000
 #: The robot-stack bag's topics and message counts (small_bags.robot_stack_bag).
 ROBOT_STACK_TOPICS = {'/odom': 200, '/target/observation': 80, '/cmd_vel': 200}
 #: What a rerun replays of a bag's topics.
@@ -58,7 +66,10 @@ class Intact:
     """The intact bag of one chunk compression, its bytes, and what ``summarize`` prints."""
 
     def __init__(self, bag: Path, summary: str) -> None:
-        self.bag, self.raw, self.summary = bag, only_file(bag).read_bytes(), summary
+        self.bag, self.summary = bag, summary
+        #: the bytes of each file, by name
+        self.files = {p.name: p.read_bytes() for p in sorted(bag.glob('*.mcap'))}
+        self.raw = next(iter(self.files.values()))
         #: messages per topic
         self.topics: dict[str, int] = {}
 
@@ -76,11 +87,14 @@ def intact(intact_bags, tmp_path_factory, capsys):
             bag = tmp_path_factory.mktemp(compression) / 'bag'
             if OTHER_BAG and compression == 'none':
                 shutil.copytree(OTHER_BAG, bag)
+            elif compression == 'split':
+                robot_stack_bag(bag, max_bag_size=SPLIT_SIZE)
+                assert len(list(bag.glob('*.mcap'))) >= 3
             else:
                 robot_stack_bag(bag, compression)
             assert mcap_library_error(bag) == ''
-            assert {s.compression for s in scan_file(only_file(bag)).chunks} == {
-                '' if compression == 'none' else compression}
+            assert {s.compression for p in bag.glob('*.mcap') for s in scan_file(p).chunks} \
+                == {compression if compression in ('zstd', 'lz4') else ''}
             capsys.readouterr()
             assert cli_main(['summarize', str(bag), '--steady-start', '0']) == 0
             summary = capsys.readouterr().out
@@ -165,6 +179,21 @@ def corrupt(raw: bytes, kind: str, rng: random.Random) -> bytes:
     return bytes(data)
 
 
+def corrupt_text(raw: bytes, rng: random.Random) -> bytes:
+    """A ``metadata.yaml`` with bytes changed, cut short, or a line dropped."""
+    how = rng.choice(('bytes', 'cut', 'line'))
+    if how == 'bytes':
+        data = bytearray(raw)
+        for _ in range(3):
+            _scribble(data, rng.randrange(len(data)), 1, rng)
+        return bytes(data)
+    if how == 'cut':
+        return raw[:rng.randrange(len(raw))]
+    lines = raw.splitlines(keepends=True)
+    del lines[rng.randrange(len(lines))]
+    return b''.join(lines)
+
+
 def clean_run(argv: list[str], capsys) -> tuple[int, str, list[str]]:
     """Exit code, stdout and stderr lines of one command, checked to be clean: no traceback
     (an exception would leave cli_main), every stderr line ``error:``/``warning:``/the
@@ -202,18 +231,25 @@ def no_run(monkeypatch):
     return given
 
 
+# a bag's warning escaping a command or the player (not shown as one line) fails the test
+@pytest.mark.filterwarnings('error::sdc_guidance.errors.BagWarning')
 @pytest.mark.parametrize('kind, compression, seed', CASES)
 def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, compression, seed,
                                                       tmp_path, capsys):
     original = intact(compression)
     copy = tmp_path / 'bag'
     shutil.copytree(original.bag, copy)
-    path = only_file(copy)
     rng = random.Random(f'{kind}-{compression}-{seed}')
-    path.write_bytes(corrupt(original.raw, kind, rng))
+    path = copy / rng.choice(sorted(original.files))
+    if kind == 'metadata_yaml':
+        (copy / 'metadata.yaml').write_bytes(corrupt_text((copy / 'metadata.yaml').read_bytes(),
+                                                          rng))
+    else:
+        path.write_bytes(corrupt(original.files[path.name], kind, rng))
     library = mcap_library_error(copy)
     crc_failed = 'crc' in library.lower()
     magic_damaged = path.read_bytes()[:len(MCAP_MAGIC)] != MCAP_MAGIC
+    damaged = 'metadata.yaml' if kind == 'metadata_yaml' else path.name   # named when said
 
     # ---- the check: at least as strict as the mcap library's
     try:
@@ -223,7 +259,10 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
         integrity = None
     else:
         assert not magic_damaged
-        readable = {scan.topic(c): n for scan in integrity.scans for c, n in scan.counts.items()}
+        readable = Counter()
+        for scan in integrity.scans:
+            for channel_id, n in scan.counts.items():
+                readable[scan.topic(channel_id)] += n
         if library:
             assert integrity.corrupt or integrity.incomplete, library
         if crc_failed:
@@ -260,7 +299,7 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
     if broken or crc_failed:
         assert code != 0, 'a corrupt bag scored without --allow-corrupt'
     if code == CORRUPT_BAG_EXIT_CODE:
-        assert 'corrupt' in lines[-1] and path.name in lines[-1] and '--allow-corrupt' in lines[-1]
+        assert 'corrupt' in lines[-1] and damaged in lines[-1] and '--allow-corrupt' in lines[-1]
     elif code == USAGE_EXIT_CODE:
         assert str(copy) in lines[-1] or path.name in lines[-1], lines
     if sound:
@@ -290,7 +329,7 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
         assert bool(info['corrupt']) == integrity.corrupt
         assert bool(info['incomplete']) == bool(integrity.incomplete)
         assert info['message_count'] == sum(readable.values())
-        assert all(line.startswith(path.name) for line in info['corrupt'])
+        assert all(damaged in line for line in info['corrupt'])
         code, out, _ = clean_run(['bag', 'info', str(copy)], capsys)
         assert code == 0 and ('Problems:' in out) == (not sound)
 
@@ -301,7 +340,7 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
     else:
         player = BagPlayer(copy)
         assert bool(player.damaged) == integrity.corrupt
-        assert all(path.name in line for line in player.damaged)
+        assert all(damaged in line for line in player.damaged)
         assert sum(1 for _ in player.messages()) == sum(readable.values())
 
     # ---- rerun: refused before anything starts, or its inputs are what is intact
@@ -327,9 +366,11 @@ def test_every_command_is_right_or_says_what_is_wrong(intact, no_run, kind, comp
         assert mcap_library_error(copy) == ''
         repaired = verify_bag(copy)
         assert not repaired.corrupt and not repaired.incomplete
-        assert {repaired.scans[0].topic(c): n
-                for c, n in repaired.scans[0].counts.items() if n} == {
-            t: n for t, n in readable.items() if n}
+        kept = Counter()
+        for scan in repaired.scans:
+            for channel_id, n in scan.counts.items():
+                kept[scan.topic(channel_id)] += n
+        assert +kept == +readable
         if integrity.corrupt:
             assert 'lost' in out
         code, _, lines = clean_run(['summarize', str(copy), '--steady-start', '0'], capsys)

@@ -190,3 +190,27 @@ def test_demo_summary_is_strict_json_and_summarize_reads_the_run_folder(run, cap
     strict_loads((run_dir / 'summary.json').read_text())
     assert cli.main(['summarize', str(run_dir)]) == 0
     assert strict_loads(capsys.readouterr().out)['reference'] == REFERENCE_GROUND_TRUTH
+
+
+def test_a_contract_topic_of_another_type_is_refused_in_one_line(tmp_path, capsys):
+    """/odom recorded as PointStamped (another stack's bag, or a damaged channel record in a
+    file without CRCs) is bad input, not an AttributeError from deep in the scoring."""
+    from rclpy.serialization import serialize_message
+
+    from sdc_guidance.bag import McapBagWriter
+
+    bag = tmp_path / 'retyped'
+    with McapBagWriter(bag) as writer:
+        writer.add_topic('/odom', 'geometry_msgs/msg/PointStamped')
+        writer.add_topic('/target/observation', 'nav_msgs/msg/Odometry')
+        for k in range(5):
+            writer.write('/odom', serialize_message(small_bags._point(k, 1.0, 2.0)), k)
+            writer.write('/target/observation',
+                         serialize_message(small_bags._odometry(k, 0.0, 0.0)), k)
+    for argv in (['summarize', str(bag)],
+                 ['analyze', str(bag), '--no-plots', '--output', str(tmp_path / 'a')]):
+        assert cli.main(argv) == 2
+        out, err = capsys.readouterr()
+        assert out == ''
+        assert err == (f'error: {bag}: topic /odom is geometry_msgs/msg/PointStamped, not '
+                       'nav_msgs/msg/Odometry as it is read\n')

@@ -392,7 +392,7 @@ def _summarize(args: argparse.Namespace) -> int:
     from sdc_guidance.errors import CorruptBagError, CorruptBagWarning
 
     try:
-        bag, skipped = check_scored_bag(args.bag, args.allow_corrupt)
+        bag, skipped = check_scored_bag(args.bag, args.allow_corrupt, args.namespace)
         require_scenario(bag, ('tracking', 'tracking-observed'), 'summarize', args.namespace)
         with _scoring(args.allow_corrupt):
             series = tracking_series_from_bag(str(bag), args.namespace, args.observation_gap)
@@ -514,7 +514,7 @@ def _analyze(args: argparse.Namespace) -> int:
     from sdc_guidance.errors import CorruptBagError, CorruptBagWarning
 
     try:
-        skipped = check_scored_bag(args.bag, args.allow_corrupt)[1]
+        skipped = check_scored_bag(args.bag, args.allow_corrupt, args.namespace)[1]
         with _scoring(args.allow_corrupt):
             result = analyze_bag(args.bag, args.output, args.namespace, args.nominal_distance,
                                  args.steady_start, args.observation_gap,

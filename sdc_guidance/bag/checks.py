@@ -23,8 +23,9 @@ from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import mcap_files_in, read_raw_messages, topic_info
 from sdc_guidance.errors import BagInputError, CorruptBagError  # noqa: F401 (re-exported)
 
-__all__ = ['BagInputError', 'CorruptBagError', 'SCENARIOS', 'bag_scenario', 'check_bag',
-           'check_scored_bag', 'require_scenario', 'stamp_reversals']
+__all__ = ['BagInputError', 'CorruptBagError', 'SCENARIOS', 'SCORED_TYPES', 'bag_scenario',
+           'check_bag', 'check_scored_bag', 'check_topic_types', 'require_scenario',
+           'stamp_reversals']
 
 #: Scenarios told apart by their topics: name -> (what it is, the command that reads it;
 #: ``{bag}`` is replaced by the bag's path).
@@ -121,8 +122,41 @@ def check_bag(path: str | os.PathLike[str]) -> Path:
     return bag
 
 
-def check_scored_bag(path: str | os.PathLike[str], allow_corrupt: bool = False
-                     ) -> tuple[Path, Optional[dict]]:
+#: The message types the scoring commands read a contract topic as (in any namespace).
+SCORED_TYPES = {
+    contract.ODOM: ('nav_msgs/msg/Odometry',),
+    contract.GROUND_TRUTH: ('geometry_msgs/msg/PointStamped',),
+    contract.OBSERVATION: ('geometry_msgs/msg/PointStamped', 'geometry_msgs/msg/PoseStamped',
+                           'geometry_msgs/msg/PoseArray'),
+    contract.CMD_VEL: ('geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/Twist'),
+    contract.GOAL: ('geometry_msgs/msg/PointStamped',),
+    contract.STATE: ('sensor_msgs/msg/JointState',),
+    contract.CONTROL: ('sensor_msgs/msg/JointState',),
+}
+
+
+def check_topic_types(path: str | os.PathLike[str], types: dict[str, str],
+                      namespace: str = '') -> None:
+    """Refuse a bag whose contract topics (:data:`SCORED_TYPES`, in ``namespace`` or an
+    ``agentN`` namespace) have other types than the scoring code reads them as.
+
+    Raises
+    ------
+    BagInputError
+        Naming the first such topic, its type and the types it must have.
+    """
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    for topic, type_name in sorted(types.items()):
+        for name, accepted in SCORED_TYPES.items():
+            if (topic == f'{ns}/{name}' or re.fullmatch(rf'/agent\d+/{name}', topic)) \
+                    and type_name not in accepted:
+                raise BagInputError(
+                    f'{os.fspath(path)}: topic {topic} is {type_name or "without schema"}, '
+                    f'not {" or ".join(accepted)} as it is read')
+
+
+def check_scored_bag(path: str | os.PathLike[str], allow_corrupt: bool = False,
+                     namespace: str = '') -> tuple[Path, Optional[dict]]:
     """:func:`check_bag` for a command that scores a bag: also every checksum of every file
     (:func:`sdc_guidance.bag.integrity.verify_bag`), before anything is read.
 
@@ -132,6 +166,8 @@ def check_scored_bag(path: str | os.PathLike[str], allow_corrupt: bool = False
         As :func:`check_bag`.
     allow_corrupt : bool
         Score what is intact of a corrupt bag instead of refusing it.
+    namespace : str
+        Namespace of the contract topics, whose types are checked (:func:`check_topic_types`).
 
     Returns
     -------
@@ -162,6 +198,10 @@ def check_scored_bag(path: str | os.PathLike[str], allow_corrupt: bool = False
     if not any(scan.message_count for scan in integrity.scans):
         intact = ' intact' if integrity.corrupt else ''
         raise BagInputError(f'{os.fspath(path)}: the bag holds no{intact} message')
+    check_topic_types(path, {channel.topic: (scan.schemas[channel.schema_id].name
+                                             if channel.schema_id in scan.schemas else '')
+                             for scan in integrity.scans
+                             for channel in scan.readable_channels().values()}, namespace)
     return bag, integrity.skipped() if integrity.corrupt else None
 
 

@@ -538,7 +538,7 @@ class BagPlayer:
         self.options = options or PlaybackOptions()
         self.info: dict[str, TopicInfo] = self._read_info()
         self.skipped: dict[str, str] = {}
-        self.problems: list[str] = []
+        self.problems: list[str] = list(self._notes)
         self.topics: dict[str, PlayedTopic] = self._select()
         self._start_ns: Optional[int] = None
         self.played: dict[str, int] = {}
@@ -552,6 +552,10 @@ class BagPlayer:
         #: What is damaged in the bag (one line per file and kind); playback skips it.
         self.damaged = [str(w.message) for w in caught
                         if issubclass(w.category, CorruptBagWarning)]
+        # the rest (an unreadable metadata.yaml) is reported with the read problems
+        self._notes = list(dict.fromkeys(
+            str(w.message) for w in caught if issubclass(w.category, BagWarning)
+            and not issubclass(w.category, (TruncatedBagWarning, CorruptBagWarning))))
         self._damaged_files = list(dict.fromkeys(
             Path(w.message.path).name for w in caught
             if issubclass(w.category, CorruptBagWarning) and w.message.path))
@@ -630,7 +634,10 @@ class BagPlayer:
 
     def _read(self) -> Iterator[RawBagMessage]:
         """Stored messages of every topic; truncation reported in :attr:`problems`."""
-        messages = read_raw_messages(self.path)
+        with warnings.catch_warnings():
+            # what listing the files warns (metadata.yaml) was collected by _read_info
+            warnings.simplefilter('ignore', BagWarning)
+            messages = read_raw_messages(self.path)
         while True:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter('always', BagWarning)
