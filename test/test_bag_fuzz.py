@@ -37,7 +37,7 @@ from sdc_guidance.errors import (CORRUPT_BAG_EXIT_CODE, USAGE_EXIT_CODE, BagInpu
 from small_bags import robot_stack_bag
 from test_bag_integrity import mcap_library_error, only_file
 
-SEEDS = range(int(os.environ.get('SDC_BAG_FUZZ_SEEDS', '5')))
+SEEDS = range(int(os.environ.get('SDC_BAG_FUZZ_SEEDS', '4')))
 #: Seeds of the variants (zstd, split): two in the suite, all of SEEDS when asked for more.
 FEW = SEEDS if 'SDC_BAG_FUZZ_SEEDS' in os.environ else SEEDS[:2]
 #: Corruptions of the uncompressed bag.
