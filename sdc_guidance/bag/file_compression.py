@@ -68,7 +68,7 @@ def decompressed(path: Path) -> tuple[Path, str]:
     key = (str(path.resolve()), stat.st_ino, stat.st_size, stat.st_mtime_ns)
     if key in _DONE and _DONE[key][0].exists():
         return _DONE[key]
-    out = _temporary_folder() / f'{len(_DONE)}-{path.name[:-len(COMPRESSED_SUFFIX)]}'
+    out = _temporary_folder() / f'{len(_DONE)}-{path.name.removesuffix(COMPRESSED_SUFFIX)}'
     problem = ''
     with open(path, 'rb') as source, open(out, 'wb') as sink:
         fresh = zstandard.ZstdDecompressor().decompressobj
