@@ -17,15 +17,15 @@ from pathlib import Path
 from typing import Optional
 
 from sdc_guidance import contract
+from sdc_guidance.bag.file_compression import ZSTD_MAGIC
+from sdc_guidance.bag.mcap_scan import MCAP_MAGIC
 from sdc_guidance.bag.player import cdr_stamp_ns
-from sdc_guidance.bag.reader import read_raw_messages, topic_info
-from sdc_guidance.errors import BagInputError  # noqa: F401 (re-exported)
+from sdc_guidance.bag.reader import mcap_files_in, read_raw_messages, topic_info
+from sdc_guidance.errors import BagInputError, CorruptBagError  # noqa: F401 (re-exported)
 
-__all__ = ['BagInputError', 'SCENARIOS', 'bag_scenario', 'check_bag', 'require_scenario',
+__all__ = ['BagInputError', 'CorruptBagError', 'SCENARIOS', 'SCORED_TYPES', 'bag_scenario',
+           'check_bag', 'check_scored_bag', 'check_topic_types', 'require_scenario',
            'stamp_reversals']
-
-_MCAP_MAGIC = b'\x89MCAP0\r\n'
-
 
 #: Scenarios told apart by their topics: name -> (what it is, the command that reads it;
 #: ``{bag}`` is replaced by the bag's path).
@@ -85,9 +85,11 @@ def _check_file(path: Path, given: str) -> None:
     if size == 0:
         raise BagInputError(f'{given}: {path.name} is empty (0 bytes), not a bag')
     with open(path, 'rb') as f:
-        head = f.read(len(_MCAP_MAGIC))
-    if head != _MCAP_MAGIC:
-        if _MCAP_MAGIC.startswith(head):
+        head = f.read(len(MCAP_MAGIC))
+    if head.startswith(ZSTD_MAGIC):
+        return          # rosbag2's file compression: the scan decompresses it
+    if head != MCAP_MAGIC:
+        if MCAP_MAGIC.startswith(head):
             raise BagInputError(f'{given}: {path.name} ends inside the MCAP header '
                                 f'({size} bytes): its recorder was killed at start-up')
         hint = (' (an SQLite rosbag2 bag: convert it with `ros2 bag convert` to MCAP)'
@@ -114,14 +116,105 @@ def check_bag(path: str | os.PathLike[str]) -> Path:
         If the path does not exist, is a folder without ``.mcap`` files, a file that is
         empty or not MCAP, or a bag without messages.
     """
+    bag = _checked_files(path)
+    if not any(entry.message_count for entry in topic_info(bag).values()):
+        raise BagInputError(f'{os.fspath(path)}: the bag holds no message')
+    return bag
+
+
+#: The message types the scoring commands read a contract topic as (in any namespace).
+SCORED_TYPES = {
+    contract.ODOM: ('nav_msgs/msg/Odometry',),
+    contract.GROUND_TRUTH: ('geometry_msgs/msg/PointStamped',),
+    contract.OBSERVATION: ('geometry_msgs/msg/PointStamped', 'geometry_msgs/msg/PoseStamped',
+                           'geometry_msgs/msg/PoseArray'),
+    contract.CMD_VEL: ('geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/Twist'),
+    contract.GOAL: ('geometry_msgs/msg/PointStamped',),
+    contract.STATE: ('sensor_msgs/msg/JointState',),
+    contract.CONTROL: ('sensor_msgs/msg/JointState',),
+}
+
+
+def check_topic_types(path: str | os.PathLike[str], types: dict[str, str],
+                      namespace: str = '') -> None:
+    """Refuse a bag whose contract topics (:data:`SCORED_TYPES`, in ``namespace`` or an
+    ``agentN`` namespace) have other types than the scoring code reads them as.
+
+    Raises
+    ------
+    BagInputError
+        Naming the first such topic, its type and the types it must have.
+    """
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    for topic, type_name in sorted(types.items()):
+        for name, accepted in SCORED_TYPES.items():
+            if (topic == f'{ns}/{name}' or re.fullmatch(rf'/agent\d+/{name}', topic)) \
+                    and type_name not in accepted:
+                raise BagInputError(
+                    f'{os.fspath(path)}: topic {topic} is {type_name or "without schema"}, '
+                    f'not {" or ".join(accepted)} as it is read')
+
+
+def check_scored_bag(path: str | os.PathLike[str], allow_corrupt: bool = False,
+                     namespace: str = '') -> tuple[Path, Optional[dict]]:
+    """:func:`check_bag` for a command that scores a bag: also every checksum of every file
+    (:func:`sdc_guidance.bag.integrity.verify_bag`), before anything is read.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        As :func:`check_bag`.
+    allow_corrupt : bool
+        Score what is intact of a corrupt bag instead of refusing it.
+    namespace : str
+        Namespace of the contract topics, whose types are checked (:func:`check_topic_types`).
+
+    Returns
+    -------
+    (pathlib.Path, dict or None)
+        The bag, and what of it is skipped
+        (:meth:`~sdc_guidance.bag.integrity.BagIntegrity.skipped`; ``None``: nothing, the
+        bag is intact) for the command's summary to record.
+
+    Raises
+    ------
+    BagInputError
+        As :func:`check_bag`; also if a split file is not MCAP, or no intact message is left.
+    sdc_guidance.errors.CorruptBagError
+        If the bag is corrupt and ``allow_corrupt`` is false: one line naming each damaged
+        file, where, and the messages lost per topic.
+    """
+    from sdc_guidance.bag.integrity import verify_bag
+    from sdc_guidance.bag.mcap_scan import NotMcapError
+
+    bag = _checked_files(path)
+    try:
+        integrity = verify_bag(bag)
+    except NotMcapError as exc:
+        raise BagInputError(f'{os.fspath(path)}: {exc}') from None
+    if integrity.corrupt and not allow_corrupt:
+        raise CorruptBagError(f'{integrity.describe()}; not scored (--allow-corrupt scores '
+                              'what is intact; sdc-guidance bag repair makes it a valid bag)')
+    if not any(scan.message_count for scan in integrity.scans):
+        intact = ' intact' if integrity.corrupt else ''
+        raise BagInputError(f'{os.fspath(path)}: the bag holds no{intact} message')
+    check_topic_types(path, {channel.topic: (scan.schemas[channel.schema_id].name
+                                             if channel.schema_id in scan.schemas else '')
+                             for scan in integrity.scans
+                             for channel in scan.readable_channels().values()}, namespace)
+    return bag, integrity.skipped() if integrity.corrupt else None
+
+
+def _checked_files(path: str | os.PathLike[str]) -> Path:
+    """The bag at ``path`` (``<run>/bag`` for a run folder), its files checked to be MCAP."""
     given = os.fspath(path)
     bag = Path(path)
     if not bag.exists():
         raise BagInputError(f'{given}: no such file or folder')
     if bag.is_dir():
-        if not any(bag.glob('*.mcap')) and (bag / 'bag').is_dir():
+        if not mcap_files_in(bag) and (bag / 'bag').is_dir():
             bag = bag / 'bag'   # a run folder
-        files = sorted(bag.glob('*.mcap'))
+        files = mcap_files_in(bag)
         if not files:
             raise BagInputError(f'{given}: not a bag (a folder without .mcap files; a bag is a '
                                 'folder holding <name>_0.mcap, or one .mcap file)')
@@ -129,8 +222,6 @@ def check_bag(path: str | os.PathLike[str]) -> Path:
         files = [bag]
     for file in files:
         _check_file(file, given)
-    if not any(entry.message_count for entry in topic_info(bag).values()):
-        raise BagInputError(f'{given}: the bag holds no message')
     return bag
 
 

@@ -31,6 +31,7 @@ import yaml
 
 from sdc_guidance.bag.reader import (RawBagMessage, TopicInfo, TruncatedBagWarning,
                                      read_raw_messages, topic_info)
+from sdc_guidance.errors import BagWarning, CorruptBagWarning
 from sdc_guidance.errors import PlaybackError  # noqa: F401 (re-exported)
 from sdc_guidance.stamps import NS_PER_S, seconds_to_ns
 
@@ -537,17 +538,28 @@ class BagPlayer:
         self.options = options or PlaybackOptions()
         self.info: dict[str, TopicInfo] = self._read_info()
         self.skipped: dict[str, str] = {}
-        self.problems: list[str] = []
+        self.problems: list[str] = list(self._notes)
         self.topics: dict[str, PlayedTopic] = self._select()
         self._start_ns: Optional[int] = None
         self.played: dict[str, int] = {}
 
     def _read_info(self) -> dict[str, TopicInfo]:
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter('always', TruncatedBagWarning)
+            warnings.simplefilter('always', BagWarning)
             info = topic_info(self.path)
         self._truncated = [str(w.message) for w in caught
                            if issubclass(w.category, TruncatedBagWarning)]
+        #: What is damaged in the bag (one line per file and kind); playback skips it.
+        self.damaged = [str(w.message) for w in caught
+                        if issubclass(w.category, CorruptBagWarning)]
+        # the rest (an unreadable metadata.yaml) is reported with the read problems
+        self._notes = list(dict.fromkeys(
+            str(w.message) for w in caught if issubclass(w.category, BagWarning)
+            and not issubclass(w.category, (TruncatedBagWarning, CorruptBagWarning))))
+        self._damaged_files = list(dict.fromkeys(
+            Path(w.message.path).name for w in caught
+            if issubclass(w.category, CorruptBagWarning) and w.message.path))
+        _pass_on([w for w in caught if not issubclass(w.category, BagWarning)])
         return info
 
     @property
@@ -622,18 +634,26 @@ class BagPlayer:
 
     def _read(self) -> Iterator[RawBagMessage]:
         """Stored messages of every topic; truncation reported in :attr:`problems`."""
-        messages = read_raw_messages(self.path)
+        with warnings.catch_warnings():
+            # what listing the files warns (metadata.yaml) was collected by _read_info
+            warnings.simplefilter('ignore', BagWarning)
+            messages = read_raw_messages(self.path)
         while True:
             with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter('always', TruncatedBagWarning)
+                warnings.simplefilter('always', BagWarning)
                 message = next(messages, None)
             for w in caught:
                 if issubclass(w.category, TruncatedBagWarning):
                     text = f'{w.message}; playback ends at the last readable message'
-                    if text not in self.problems:
-                        self.problems.append(text)
+                elif issubclass(w.category, BagWarning):
+                    if str(w.message) in self.damaged:
+                        continue        # said once before playback (see report)
+                    text = f'{w.message}; playback skips it'
                 else:
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+                    continue
+                if text not in self.problems:
+                    self.problems.append(text)
+            _pass_on([w for w in caught if not issubclass(w.category, BagWarning)])
             if message is None:
                 return
             yield message
@@ -672,8 +692,16 @@ class BagPlayer:
         parts = [f'played {sum(self.played.values())} messages ({played})']
         if self.skipped:
             parts.append('skipped ' + '; '.join(f'{t} ({why})' for t, why in self.skipped.items()))
+        if self._damaged_files:     # what and where was warned before playback
+            parts.append('skipped what is damaged in ' + ', '.join(self._damaged_files))
         parts += self.problems
         return '; '.join(parts)
+
+
+def _pass_on(caught: list[warnings.WarningMessage]) -> None:
+    """Warn again what a ``catch_warnings(record=True)`` caught that is not the player's."""
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 class PlaybackCursor:
