@@ -28,7 +28,7 @@ CONFIG_FILES = ('simulator.yaml', 'tracker.yaml', 'tracking_solve.yaml', 'wind_g
                 'tracking_loss_0.01_0.1.yaml', 'demo_observation_loss.yaml', 'demo_wind_w2.yaml',
                 'self_trigger.yaml', 'sampled_plant.yaml')
 LAUNCH_FILES = ('tracker_demo.launch.py', 'tracker.launch.py', 'formation_demo.launch.py',
-                'self_trigger_demo.launch.py')
+                'self_trigger_demo.launch.py', 'vehicle.launch.py')
 
 # ROS packages whose import must be matched by an <exec_depend> in package.xml
 KNOWN_ROS_PACKAGES = frozenset({

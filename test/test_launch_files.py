@@ -414,6 +414,39 @@ def test_tracker_launch_description(colcon_install, monkeypatch):
     assert node.condition is None
 
 
+def test_vehicle_launch_description(colcon_install, monkeypatch):
+    """vehicle:=mavros|ardupilot_dds starts the chosen node once, with its own parameter file
+    then the vehicle's installed profile, and the stack's remaps."""
+    from sdc_guidance.vehicle_interface import VEHICLE_NODES, VEHICLES
+    arguments, nodes = _load_launch_description('vehicle.launch.py', colcon_install,
+                                                monkeypatch)
+    config = colcon_install.prefix / 'share' / PACKAGE / 'config'
+    assert arguments['vehicle'] == 'mavros' and arguments['node'] == 'tracker'
+    assert set(VEHICLE_NODES) == {'tracker', 'wind_guidance'}
+    (variants,) = nodes.values()           # executable: the `node` argument
+    assert {n.executable for n in variants} == {LaunchConfiguration('node')}
+    assert len(variants) == len(VEHICLES) == 2
+    expected = {
+        'mavros': {'odom': '/mavros/local_position/odom',
+                   'cmd_vel': '/mavros/setpoint_velocity/cmd_vel'},
+        'ardupilot_dds': {'pose': '/ap/pose/filtered', 'twist': '/ap/twist/filtered',
+                          'cmd_vel': '/ap/cmd_vel'}}
+    seen = set()
+    for node in variants:
+        assert node.package == PACKAGE
+        files = _param_files(node)
+        assert files[0] == LaunchConfiguration('params_file')
+        (name,) = [v for v in expected if files[1] == str(config / 'vehicles' / f'{v}.yaml')]
+        assert Path(files[1]).is_file()
+        remaps = dict(node.remappings)
+        assert expected[name].items() <= remaps.items()
+        assert remaps['target/observation'] == LaunchConfiguration('observation_topic')
+        assert isinstance(node.condition, IfCondition)
+        assert name in repr(node.condition.predicate)
+        seen.add(name)
+    assert seen == set(expected)
+
+
 def test_self_trigger_demo_launch_description(colcon_install, monkeypatch):
     from sdc_guidance.contract import (RECORDED_SELF_TRIGGER, RECORDED_SELF_TRIGGER_PLANT,
                                        SELF_TRIGGER_TOPICS)

@@ -99,6 +99,28 @@ class ParameterClient:
 # Each case: factory(context, tmp_path) -> node, and {parameter: (request, effect)} for the
 # live parameters, applied in this order; effect(node) must hold after the request.
 
+def _vehicle_io():
+    """Live parameters of the state input and the command output
+    (:mod:`sdc_guidance.nodes.vehicle_io` reads them at each message), probed through the
+    functions that read them."""
+    from builtin_interfaces.msg import Time
+    from sdc_guidance.nodes.vehicle_io import velocity_command
+    from sdc_guidance.vehicle_interface import world_state_frame
+
+    def command(n):
+        return velocity_command(n.params, Time(), 'body_frame', 0.0, 1.0, 0.0)
+    return {
+        'command_frame': ({'command_frame': 'world'},
+                          lambda n: command(n).header.frame_id == n.params['frame_id']),
+        'world_frame_alias': ({'world_frame_alias': 'base_link'}, lambda n: world_state_frame(
+            'base_link', n.params['frame_id'], n.params['world_frame_alias'])
+            == n.params['frame_id']),
+        'twist_frame': ({'twist_frame': 'body'}, lambda n: n.params['twist_frame'] == 'body'),
+        'body_frame_id': ({'body_frame_id': 'base_footprint'},
+                          lambda n: n.params['body_frame_id'] == 'base_footprint'),
+    }
+
+
 def _tracker(tmp_path):
     from sdc_guidance.nodes.tracker import TrackerNode
     copy = _table_copy(tmp_path / 'copy.npz')
@@ -138,6 +160,7 @@ def _tracker(tmp_path):
                              lambda n: _period_s(n.wait_timer) == pytest.approx(0.2)),
         'use_sim_time': ({'use_sim_time': True}, lambda n: n.get_clock().ros_time_is_active),
     }
+    live.update(_vehicle_io())
     return TrackerNode, [], live
 
 
@@ -194,6 +217,7 @@ def _wind_guidance(tmp_path):
                                lambda n: _period_s(n.diag_timer) == pytest.approx(0.25)),
         'use_sim_time': ({'use_sim_time': True}, lambda n: n.get_clock().ros_time_is_active),
     }
+    live.update(_vehicle_io())
     return WindGuidanceNode, [], live
 
 
@@ -256,6 +280,7 @@ def _formation_agent(tmp_path):
     }
     overrides = [Parameter('mode', value='reference'), Parameter('neighbours', value=['a1']),
                  Parameter('nominal_distances', value=[5.0])]
+    live.update(_vehicle_io())
     return FormationAgentNode, overrides, live
 
 
@@ -435,7 +460,9 @@ def test_wind_command_rate_and_tracker_diagnostics_period_are_live_over_dds(ros_
                                              seconds_to_stamp)
     from sdc_guidance.nodes.tracker import TrackerNode
     from sdc_guidance.nodes.wind_guidance import WindGuidanceNode
-    wind = WindGuidanceNode(context=ros_context)
+    # its fixed-rate commands stop max_odom_age after the last odometry; one message here
+    wind = WindGuidanceNode(context=ros_context, parameter_overrides=[
+        Parameter('max_odom_age', value=60.0)])
     tracker = TrackerNode(context=ros_context, parameter_overrides=[
         Parameter('diagnostics_period', value=1.0)])
     executor = SingleThreadedExecutor(context=ros_context)

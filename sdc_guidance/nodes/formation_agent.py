@@ -1,8 +1,10 @@
 """`formation_agent` node: one unicycle of a formation (dissertation ch. 6), one process per agent.
 
-Subscribes  odom (own, nav_msgs/Odometry), /<ns>/odom of every listed neighbour
+Subscribes  odom (own, nav_msgs/Odometry), /<ns>/odom of every listed neighbour (or pose and
+            twist, /<ns>/pose and /<ns>/twist: ``state_input``)
 Publishes   cmd_vel (TwistStamped: angular.z = ω_R + ω, linear.x = speed integrated from
-            a_R + a over one step), predicted_path (visualization_msgs/MarkerArray: the
+            a_R + a over one step, or that speed along the heading in the world frame:
+            ``command_frame``), predicted_path (visualization_msgs/MarkerArray: the
             smoothed trajectory the agent expects for itself and its neighbours),
             /diagnostics (solve time, CUF horizon, formation error, neighbours dropped),
             formation_agent/ready (std_msgs/Bool, latched: every odom input is matched)
@@ -37,18 +39,20 @@ from rclpy.clock import Clock, ClockType
 from visualization_msgs.msg import Marker, MarkerArray
 
 from sdc_guidance import contract
-from sdc_guidance.input_gate import InputGate
+from sdc_guidance.input_gate import DropLog, InputGate
 from sdc_guidance.laws.flocking import FlockingGains
 from sdc_guidance.models.geometry import wrap_to_pi
 from sdc_guidance.models.team import FormationParameters, drift, in_formation, measurement
 from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
-                                         make_velocity_command, odometry_pose, stamp_to_seconds)
+                                         odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
-from sdc_guidance.nodes.qos import input_qos, qos_spec
+from sdc_guidance.nodes.qos import qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
+from sdc_guidance.nodes.vehicle_io import (VehicleStateInput, state_topic, vehicle_specs,
+                                           velocity_command)
 from sdc_guidance.smoothing import path_integral
 from sdc_guidance.smoothing.path_integral import MODES, control
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
@@ -94,6 +98,7 @@ PARAMETERS = (
          read_only=True),
     Spec('publish_path', True, 'publish the predicted smoothed trajectory as markers'),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+    *vehicle_specs(),
     qos_spec(),
 )
 
@@ -149,21 +154,21 @@ class FormationAgentNode(ManagedNode):
             # now, before any subscription or the ready signal, so no command is late for it
             self.warm_up()
 
-        qos = input_qos(p['qos'])
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_pub = self.create_lifecycle_publisher(cmd_type, contract.CMD_VEL,
                                                        contract_qos(p['transient_local']))
         self.path_pub = self.create_publisher(MarkerArray, 'predicted_path', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               diagnostics_qos())
-        frame = p['frame_id']
-        self.own_gate = InputGate('odom', p['max_odom_age'], frame)
-        self.gates = {n: InputGate(f'{n}_odom', p['max_odom_age'], frame) for n in self.neighbours}
-        self.inputs = [self.create_subscription(Odometry, contract.ODOM, self.on_own_odom,
-                                                input_qos(p['qos'], newest=True))]
-        self.inputs += [self.create_subscription(Odometry, f'/{n}/{contract.ODOM}',
-                                                 partial(self.on_neighbour_odom, n), qos)
-                        for n in self.neighbours]
+        frame, topic, log = p['frame_id'], state_topic(p), DropLog(self.get_logger().warn)
+        self.own_gate = InputGate(topic, p['max_odom_age'], frame, log=log)
+        self.gates = {n: InputGate(f'{n}_{topic}', p['max_odom_age'], frame, log=log)
+                      for n in self.neighbours}
+        self.vehicles = [VehicleStateInput(self, self.on_own_odom, p['qos'], log=log)]
+        self.vehicles += [VehicleStateInput(self, partial(self.on_neighbour_odom, n), p['qos'],
+                                            prefix=f'/{n}/', name=f'{n}_', newest=False, log=log)
+                          for n in self.neighbours]
+        self.inputs = [sub for vehicle in self.vehicles for sub in vehicle.required]
         self.ready = ReadySignal(self, READY_TOPIC, inputs_matched(self.inputs))
         self.create_timer(0.02, self.on_wait_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag_timer = self.create_timer(p['diagnostics_period'], self.publish_diagnostics)
@@ -315,8 +320,7 @@ class FormationAgentNode(ManagedNode):
         if not (math.isfinite(turn) and math.isfinite(speed)):
             self.get_logger().error('non-finite command suppressed')
             return
-        self.cmd_pub.publish(make_velocity_command(self.params['stamped_cmd_vel'], ros_stamp,
-                                                   child, speed, turn))
+        self.cmd_pub.publish(velocity_command(self.params, ros_stamp, child, theta, speed, turn))
         self.answered = stamp
         self.pending_since = None
         self.commands_sent += 1
@@ -371,6 +375,8 @@ class FormationAgentNode(ManagedNode):
         values.update(self.own_gate.report(), time_resets=self.time_resets)
         for gate in self.gates.values():
             values.update(gate.report())
+        for vehicle in self.vehicles:
+            values.update(vehicle.report())
         message = 'in formation' if self.last['in_formation'] else 'forming'
         if self.dropped:
             message += f'; dropped {",".join(sorted(self.dropped))}'

@@ -52,10 +52,13 @@ def make_odometry(stamp: Time, frame_id: str, child_frame_id: str, x: float, y: 
 
 
 def make_velocity_command(stamped: bool, stamp: Time, frame_id: str, speed: float,
-                          turn_rate: float):
-    """cmd_vel as TwistStamped (default) or plain Twist: linear.x m/s, angular.z rad/s."""
+                          turn_rate: float, linear_y: float = 0.0):
+    """cmd_vel as TwistStamped (default) or plain Twist: linear.x (``speed``) and linear.y
+    m/s in ``frame_id``, angular.z rad/s (:func:`sdc_guidance.nodes.vehicle_io.velocity_command`
+    gives the world-frame velocity of a stack that takes one)."""
     twist = Twist()
     twist.linear.x = float(speed)
+    twist.linear.y = float(linear_y)
     twist.angular.z = float(turn_rate)
     if not stamped:
         return twist

@@ -41,7 +41,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 
 from sdc_guidance import contract
-from sdc_guidance.input_gate import InputGate
+from sdc_guidance.input_gate import DropLog, InputGate
 from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
                                          ns_to_stamp, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
@@ -163,7 +163,8 @@ class SelfTriggerNode(ManagedNode):
         # a plant waits for it, as the simulator waits for tracker/ready (one-sided matching)
         self.ready = ReadySignal(self, contract.SELF_TRIGGER_READY, self.peers_matched)
 
-        self.gate = InputGate('state', p['max_sample_age'], p['frame_id'] or None)
+        self.gate = InputGate('state', p['max_sample_age'], p['frame_id'] or None,
+                              log=DropLog(self.get_logger().warn))
         self.dropped_shape = 0
         self.request_at_ns = None     # scheduled sample time not yet requested, ns
         self.request_timer = None

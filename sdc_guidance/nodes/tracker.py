@@ -1,8 +1,10 @@
 """`tracker` node: keeps a Dubins vehicle at a standoff distance from a target (dissertation ch. 4).
 
-Subscribes  odom (nav_msgs/Odometry), target/observation (geometry_msgs/PointStamped, or
-            PoseStamped, or a detector's PoseArray: ``observation_type``); QoS: ``qos``
-Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics,
+Subscribes  odom (nav_msgs/Odometry; or pose and twist, ArduPilot's shape: ``state_input``),
+            target/observation (geometry_msgs/PointStamped, or PoseStamped, or a detector's
+            PoseArray: ``observation_type``); QoS: ``qos``
+Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist; the velocity in the body or the
+            world frame: ``command_frame``), /diagnostics,
             tracker/ready (std_msgs/Bool, latched: True once odom and target/observation are
             matched with a publisher), ~/markers (visualization_msgs/MarkerArray: last-seen
             target and standoff circle, at the diagnostics rate)
@@ -61,18 +63,19 @@ from rclpy.clock import Clock, ClockType
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
-from sdc_guidance.input_gate import InputGate
+from sdc_guidance.input_gate import DropLog, InputGate
 from sdc_guidance.models.observation_loss import PROBLEM_NAME as OBSERVATION_LOSS_PROBLEM
 from sdc_guidance.nodes.markers import standoff_markers
 from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
-                                         make_velocity_command, odometry_pose,
-                                         stamp_to_seconds)
+                                         odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
+from sdc_guidance.nodes.vehicle_io import (VehicleStateInput, state_topic, vehicle_specs,
+                                           velocity_command)
 from sdc_guidance.policy.defaults import load_table
 from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.tracking_controller import TrackingController
@@ -98,7 +101,8 @@ PARAMETERS = (
          low=0.0, low_open=True),
     Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; must match the table',
          low=0.0, low_open=True),
-    Spec('frame_id', 'map', 'frame of odom and target/observation; other frames are dropped'),
+    Spec('frame_id', 'map', 'frame of odom (or pose) and target/observation; other frames are '
+         'dropped'),
     # the type and QoS of a publisher are fixed: its subscribers would be orphaned
     Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
          read_only=True),
@@ -137,6 +141,7 @@ PARAMETERS = (
          "(geometry_msgs/PoseStamped, likewise) or 'pose_array' (geometry_msgs/PoseArray, a "
          "detector's output: sent at every step, no pose = not seen at that stamp, several = "
          'the first is taken)', choices=OBSERVATION_TYPES, read_only=True),
+    *vehicle_specs(),
     qos_spec(),
 )
 
@@ -179,12 +184,13 @@ class TrackerNode(ManagedNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               diagnostics_qos())
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 10)
+        self.drop_log = DropLog(self.get_logger().warn)
         # observation first: when both are ready, the executor serves the older subscription first
         self.inputs = [
             self.create_subscription(_OBSERVATION_MSGS[self.params['observation_type']],
-                                     contract.OBSERVATION, self.on_observation, qos),
-            self.create_subscription(Odometry, contract.ODOM, self.on_odom,
-                                     input_qos(self.params['qos'], newest=True))]
+                                     contract.OBSERVATION, self.on_observation, qos)]
+        self.vehicle = VehicleStateInput(self, self.on_odom, self.params['qos'], log=self.drop_log)
+        self.inputs += self.vehicle.required
         self.diag_timer = self.create_timer(self.params['diagnostics_period'],
                                             self.publish_diagnostics)
         # one-shot: started when an odometry message is held, cancelled when it is answered;
@@ -196,8 +202,10 @@ class TrackerNode(ManagedNode):
         self.ready = ReadySignal(self, contract.TRACKER_READY, inputs_matched(self.inputs))
 
         frame = self.params['frame_id']
-        self.odom_gate = InputGate('odom', self.params['max_odom_age'], frame)
-        self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame)
+        self.odom_gate = InputGate(state_topic(self.params), self.params['max_odom_age'], frame,
+                                   log=self.drop_log)
+        self.observation_gate = InputGate('observation', self.params['max_observation_age'], frame,
+                                          log=self.drop_log)
         self.commands_sent = 0
         self.pending = None           # held odometry: (message, stamp, pose, tau-clock time)
         self.announced = None         # stamp of the last admitted pose_array (seen or not), s
@@ -408,11 +416,12 @@ class TrackerNode(ManagedNode):
         self.publish_command(msg, u, start)
 
     def publish_command(self, msg: Odometry, u: float, start: float) -> None:
-        """cmd_vel answering ``msg`` (its stamp, its child frame) with turn rate ``u``."""
+        """cmd_vel answering ``msg`` (its stamp, its child frame, its heading) with turn rate
+        ``u``."""
         if self.withhold():
             return
-        self.cmd_pub.publish(make_velocity_command(
-            self.params['stamped_cmd_vel'], msg.header.stamp, msg.child_frame_id,
+        self.cmd_pub.publish(velocity_command(
+            self.params, msg.header.stamp, msg.child_frame_id, odometry_pose(msg)[2],
             self.params['speed'], u))
         self.commands_sent += 1
         self.latency.append(time.perf_counter() - start)
@@ -435,6 +444,7 @@ class TrackerNode(ManagedNode):
                   'next_update': schedule.next_update}
         values.update(self.odom_gate.report())
         values.update(self.observation_gate.report())
+        values.update(self.vehicle.report())
         values.update(self.waits)
         if self.latency:
             lat = np.asarray(self.latency)

@@ -1,8 +1,10 @@
 """`wind_guidance` node: minimum-expected-time guidance of a Dubins vehicle to a goal in wind.
 
-Subscribes  odom (nav_msgs/Odometry), goal (geometry_msgs/PointStamped), and for the W2 laws
-            wind (geometry_msgs/Vector3Stamped: wind velocity in the odom frame, m/s)
-Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist), /diagnostics, ~/markers
+Subscribes  odom (nav_msgs/Odometry; or pose and twist, ArduPilot's shape: ``state_input``),
+            goal (geometry_msgs/PointStamped), and for the W2 laws wind
+            (geometry_msgs/Vector3Stamped: wind velocity in the odom frame, m/s)
+Publishes   cmd_vel (geometry_msgs/TwistStamped, or Twist; the velocity in the body or the
+            world frame: ``command_frame``), /diagnostics, ~/markers
             (visualization_msgs/MarkerArray: goal and target disc), wind_guidance/ready
             (std_msgs/Bool, latched: True once odom and goal are matched with a publisher)
 
@@ -32,18 +34,19 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
-from sdc_guidance.input_gate import InputGate
+from sdc_guidance.input_gate import DropLog, InputGate
 from sdc_guidance.models.wind import relative_state
 from sdc_guidance.nodes.markers import SEEN, circle_marker, point_marker
 from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
-                                         make_velocity_command, odometry_pose,
-                                         stamp_to_seconds)
+                                         odometry_pose, stamp_to_seconds)
 from sdc_guidance.nodes.managed import ManagedNode
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
+from sdc_guidance.nodes.vehicle_io import (VehicleStateInput, state_topic, vehicle_specs,
+                                           velocity_command)
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
@@ -67,7 +70,7 @@ PARAMETERS = (
          low=0.0),
     Spec('command_rate', 0.0, 'Hz on the node clock; 0 = one command per accepted odometry',
          low=0.0),
-    Spec('frame_id', 'map', 'frame of odom, goal and wind; other frames are dropped'),
+    Spec('frame_id', 'map', 'frame of odom (or pose), goal and wind; other frames are dropped'),
     # the type and QoS of a publisher are fixed: its subscribers would be orphaned
     Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
          read_only=True),
@@ -79,6 +82,7 @@ PARAMETERS = (
          low_open=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics and ~/markers, s', low=0.0,
          low_open=True),
+    *vehicle_specs(),
     qos_spec(),
 )
 
@@ -161,6 +165,7 @@ class WindGuidanceNode(ManagedNode):
         # arrive; with 'auto' a second, volatile best-effort reader matches any writer, so
         # the first one's incompatible-QoS warning would only mislead
         auto = p['qos'] == 'auto'
+        self.drop_log = DropLog(self.get_logger().warn)
         goal_readers = [self.create_subscription(
             PointStamped, contract.GOAL, self.on_goal,
             input_qos(p['qos'], transient_local=p['qos'] != 'best_effort'),
@@ -175,8 +180,8 @@ class WindGuidanceNode(ManagedNode):
         if self.needs_wind:
             self.inputs.append(self.subscribe_wind())
         # odometry last: when inputs are ready together the older subscriptions go first
-        self.inputs.append(self.create_subscription(Odometry, contract.ODOM, self.on_odom,
-                                                    input_qos(p['qos'], newest=True)))
+        self.vehicle = VehicleStateInput(self, self.on_odom, p['qos'], log=self.drop_log)
+        self.inputs += self.vehicle.required
         streams = inputs_matched(self.inputs[len(goal_readers):])
         self.ready = ReadySignal(self, contract.WIND_GUIDANCE_READY,
                                  lambda: streams() and any(sub.get_publisher_count() > 0
@@ -186,9 +191,9 @@ class WindGuidanceNode(ManagedNode):
         self.start_command_timer()
 
         frame = p['frame_id']
-        self.odom_gate = InputGate('odom', p['max_odom_age'], frame)
-        self.goal_gate = InputGate('goal', math.inf, frame)
-        self.wind_gate = InputGate('wind', p['max_wind_age'], frame)
+        self.odom_gate = InputGate(state_topic(p), p['max_odom_age'], frame, log=self.drop_log)
+        self.goal_gate = InputGate('goal', math.inf, frame, log=self.drop_log)
+        self.wind_gate = InputGate('wind', p['max_wind_age'], frame, log=self.drop_log)
         self.goal = None
         self.wind_direction, self.wind_stamp = None, -math.inf
         self.pose = None              # latest accepted (stamp, x, y, yaw, child_frame_id)
@@ -322,7 +327,10 @@ class WindGuidanceNode(ManagedNode):
             self.publish_command(msg.header.stamp)
 
     def on_command_timer(self) -> None:
-        if self.pose is not None:
+        # never on stale state: when the state stops, so do the commands, and the stack's
+        # command timeout (ArduPilot GUIDED: 3 s) stops the vehicle
+        if self.pose is not None and \
+                self.now_seconds() - self.pose_stamp_s() <= self.params['max_odom_age']:
             self.publish_command(self.get_clock().now().to_msg())
 
     # ---- the law ------------------------------------------------------------------------------
@@ -361,8 +369,8 @@ class WindGuidanceNode(ManagedNode):
         if not math.isfinite(rate):
             self.get_logger().error('non-finite command suppressed')
             return
-        self.cmd_pub.publish(make_velocity_command(
-            self.params['stamped_cmd_vel'], stamp, self.pose[4], self.params['speed'], rate))
+        self.cmd_pub.publish(velocity_command(self.params, stamp, self.pose[4], self.pose[3],
+                                              self.params['speed'], rate))
         self.commands_sent += 1
         self.last_solve_ms = 1e3 * (time.perf_counter() - start)
 
@@ -384,6 +392,7 @@ class WindGuidanceNode(ManagedNode):
                   'commands_sent': self.commands_sent, 'solve_time_ms': self.last_solve_ms}
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             values.update(gate.report())
+        values.update(self.vehicle.report())
         ok = self.goal is not None and not self.regime.startswith('no wind')
         self.diag_pub.publish(self.with_lifecycle(make_diagnostics(
             stamp, f'{self.get_fully_qualified_name()}: wind guidance',
