@@ -33,15 +33,14 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- MCAP chunk compression (recorder compression:=zstd / lz4) -->
-  <exec_depend>python3-zstandard</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
-  <!-- sdc-guidance campaign: Dask distributed (Debian/Ubuntu package python3-distributed) -->
-  <exec_depend>python3-distributed</exec_depend>
-  <!-- not in rosdep's Debian keys on every platform: installed with pip (requirements.txt) -->
+  <!-- Every key here resolves on Jazzy / Ubuntu 24.04 (rosdistro's jazzy/distribution.yaml,
+       rosdep/base.yaml and rosdep/python.yaml: test/test_rosdep_keys.py, docs/install.md).
+       Two are pip rules, which rosdep installs with pip: filterpy (the reference smoother)
+       and mcap-ros2-support (bag decoding), which brings mcap, which brings zstandard and
+       lz4 (chunk compression). Dask distributed has no key: campaigns run inline without it
+       and say so; pip install 'dask[distributed]' for worker processes. -->
   <exec_depend>python3-filterpy-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ros2launch</exec_depend>

@@ -28,12 +28,15 @@ from tqdm import tqdm
 from sdc_guidance.app.campaign.config import Campaign
 from sdc_guidance.app.campaign.store import ChunkStore
 from sdc_guidance.app.campaign.tasks import ChunkTask, expand, run_chunk, solve_table
-from sdc_guidance.errors import SchedulerConnectionError  # noqa: F401 (re-exported)
+from sdc_guidance.errors import SchedulerConnectionError
 
 #: How long to try to reach a given scheduler, s.
 SCHEDULER_TIMEOUT_S = 10.0
 #: Retries of a task that raised (a lost worker is retried by the scheduler regardless).
 TASK_RETRIES = 2
+#: Dask distributed is optional: it has no rosdep key on ROS 2 Jazzy (docs/install.md).
+DASK_MISSING = ("Dask distributed is not installed (no rosdep key on ROS 2 Jazzy): "
+                "pip install 'dask[distributed]>=2024.1'")
 
 
 def default_workers() -> int:
@@ -92,12 +95,26 @@ def cluster_client(scheduler: Optional[str] = None, workers: Optional[int] = Non
         Otherwise: worker processes of an embedded LocalCluster (one thread each; default
         :func:`default_workers`).  0 yields None: run inline, without a cluster.
     log : callable
-        Told the dashboard address when there is one.
+        Told the dashboard address when there is one, and, without Dask distributed
+        installed, that the campaign runs inline (one line: it yields None then).
+
+    Raises
+    ------
+    SchedulerConnectionError
+        For ``scheduler`` without Dask distributed installed, too.
     """
     if scheduler is None and workers == 0:
         yield None
         return
-    from dask.distributed import Client, LocalCluster
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        if scheduler is not None:
+            raise SchedulerConnectionError(f'cannot reach {scheduler!r}: {DASK_MISSING}')
+        # the same results (inline is the reference a cluster run equals), on one core
+        log(f'WARN: {DASK_MISSING}; the campaign runs inline in this process (--workers 0)')
+        yield None
+        return
     cluster = None
     if scheduler is None:
         # ':0': a free port, so campaigns running side by side do not collide on 8787
