@@ -23,6 +23,8 @@ from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, Stationar
 from sdc_guidance.sim.tracking_run import simulate_tracking, table_controller
 
 pytest.importorskip('numba')
+if mc_backend.numba_problem() is not None:      # an older numba: the NumPy path runs
+    pytest.skip(mc_backend.numba_problem(), allow_module_level=True)
 
 TOLERANCE = 1e-12
 FIELDS = ('time', 'vehicle_x', 'vehicle_y', 'heading', 'target_x', 'target_y', 'distance',

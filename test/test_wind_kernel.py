@@ -16,9 +16,12 @@ from sdc_guidance.mca.grid import Grid
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
 from sdc_guidance.policy.table import PolicyTable
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw, load_default_wind_table
+from sdc_guidance.sim import backend as mc_backend
 from sdc_guidance.sim.wind_run import simulate_wind
 
 pytest.importorskip('numba')
+if mc_backend.numba_problem() is not None:      # an older numba: the NumPy path runs
+    pytest.skip(mc_backend.numba_problem(), allow_module_level=True)
 
 TOLERANCE = 1e-12
 

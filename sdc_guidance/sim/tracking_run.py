@@ -11,7 +11,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from sdc_guidance.models.geometry import wrap_to_pi
-from sdc_guidance.sim.backend import resolve
+from sdc_guidance.sim.backend import compile_failed, resolve
 from sdc_guidance.sim.elementary import arctan2, hypot
 from sdc_guidance.sim.observation import (AlternatingObservation, AlwaysObserved,
                                           ExponentialObservation, ObservedOnlyAtStart)
@@ -105,9 +105,15 @@ def simulate_tracking(controller: Controller, target_model, n_runs: int, duratio
                      _kernel)
     xa, ya, theta = initial_states_at_distance(n_runs, initial_distance, rng, initial_heading)
     if kernel is not None:
-        return _simulate_compiled(kernel, controller.law, target_model, observation, rng,
-                                  (xa, ya, theta), steps, control_period, speed, max_turn_rate,
-                                  record_every)
+        start = rng.bit_generator.state
+        try:
+            return _simulate_compiled(kernel, controller.law, target_model, observation, rng,
+                                      (xa, ya, theta), steps, control_period, speed,
+                                      max_turn_rate, record_every)
+        except Exception as exc:  # noqa: BLE001 -- numba's compile errors, re-raised otherwise
+            if backend == 'compiled' or not compile_failed(exc):
+                raise
+        rng.bit_generator.state = start     # the NumPy path from the same noise
     xt, yt = np.zeros(n_runs), np.zeros(n_runs)
     seen = np.ones(n_runs, dtype=bool)
     last_x, last_y, last_seen_time = xt.copy(), yt.copy(), np.zeros(n_runs)

@@ -38,7 +38,7 @@ import numpy as np
 
 from sdc_guidance.models.geometry import wrap_to_pi_inclusive
 from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters, cartesian_state
-from sdc_guidance.sim.backend import resolve
+from sdc_guidance.sim.backend import compile_failed, resolve
 from sdc_guidance.sim.elementary import arctan2, chord_ratio, hypot, sincos
 
 #: Steps per noise block (see the module docstring): a few % of the draws are left unused by
@@ -224,10 +224,17 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
         step_args = (time_step, v * time_step, rate * time_step, delta, reach, noise,
                      direction_noise, 0.5 * parameters.wind_speed * time_step if w2 else 0.0,
                      bridge_scale, 0.0)
-        vehicle_steps = kernel.simulate(law, w2, bool(bridge), rng, x, y, heading, wind_dir,
-                                        abeam, ids, steps, step_args, hitting_time,
-                                        first_pass, rec_x, rec_y, NOISE_BLOCK)
-        ids = ids[:0]                       # every run is done: skip the NumPy loop
+        start = rng.bit_generator.state
+        try:
+            vehicle_steps = kernel.simulate(law, w2, bool(bridge), rng, x, y, heading,
+                                            wind_dir, abeam, ids, steps, step_args,
+                                            hitting_time, first_pass, rec_x, rec_y,
+                                            NOISE_BLOCK)
+            ids = ids[:0]                   # every run is done: skip the NumPy loop
+        except Exception as exc:  # noqa: BLE001 -- numba's compile errors, re-raised otherwise
+            if backend == 'compiled' or not compile_failed(exc):
+                raise
+            rng.bit_generator.state = start     # the NumPy path from the same noise
     for k in range(steps):
         if ids.size == 0:
             break
