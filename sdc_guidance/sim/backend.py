@@ -26,9 +26,12 @@ fails to compile, ``'auto'`` runs the NumPy path and says so once per process
 (:class:`CompiledKernelWarning`); ``'compiled'`` raises ImportError.  numba 0.58.1 (what an
 Ubuntu 24.04 ROS install may bring) compiles the inlined table lookup
 (:func:`sdc_guidance.sim.kernel_table.table_value`) in 91 s instead of 3 s, and the tracking
-kernel, which inlines it with the rest of the closed loop, had not compiled after 7 CPU-minutes
-(24 s with numba 0.59.1): the version is checked before any compile, so none is started that
-would not end.
+kernel, which inlines it with the rest of the closed loop, had not compiled after 8 CPU-minutes
+(18 min on 2 shared cores, 4.8 GB resident; 24 s with numba 0.59.1).  It was still in numba
+0.58's untyped inlining (``InlineInlinables``), which deep-copies the IR of every
+``inline='always'`` callee at every call site and reruns the untyped passes on it, nested
+callees again inside each copy.  The version is checked before any compile, so none is
+started that would not end.
 """
 from __future__ import annotations
 
@@ -64,7 +67,7 @@ jit = CachedJit('the Monte Carlo kernels', depends=[
 
 
 #: The oldest numba that compiles the kernels in seconds (0.59.1: the tracking kernel in 24 s,
-#: wind in 22 s; 0.58.1: the table lookup alone in 91 s, the tracking kernel not in 7 CPU-min).
+#: wind in 22 s; 0.58.1: the table lookup alone in 91 s, the tracking kernel not in 8 CPU-min).
 MIN_NUMBA = (0, 59)
 
 
