@@ -28,6 +28,14 @@ def fresh_gate(monkeypatch):
     monkeypatch.setattr(mc_backend, 'DEFAULT', 'auto')
 
 
+@pytest.fixture
+def passing_numba(fresh_gate, monkeypatch):
+    """numba installed and judged new enough, whatever its version here: the kernels below are
+    replaced, so nothing is compiled."""
+    pytest.importorskip('numba')
+    monkeypatch.setattr(mc_backend.metadata, 'version', lambda name: '0.68.1')
+
+
 def _tracking_args():
     law = TrackingLaw(load_default_tracking_table()[0])
     return (table_controller(law), BrownianTarget(5.0), 12, 3.0, 10.0, 1.0)
@@ -85,8 +93,7 @@ def _compile_error(*args, **kwargs):
                       'type the kernel)')
 
 
-def test_a_tracking_kernel_that_fails_to_compile_falls_back_once(fresh_gate, monkeypatch):
-    pytest.importorskip('numba')
+def test_a_tracking_kernel_that_fails_to_compile_falls_back_once(passing_numba, monkeypatch):
     from sdc_guidance.sim import tracking_kernel
     calls = []
     monkeypatch.setattr(tracking_kernel, 'simulate',
@@ -106,8 +113,7 @@ def test_a_tracking_kernel_that_fails_to_compile_falls_back_once(fresh_gate, mon
         simulate_tracking(*args, backend='compiled')
 
 
-def test_a_wind_kernel_that_fails_to_compile_falls_back(fresh_gate, monkeypatch):
-    pytest.importorskip('numba')
+def test_a_wind_kernel_that_fails_to_compile_falls_back(passing_numba, monkeypatch):
     from sdc_guidance.sim import wind_kernel
     monkeypatch.setattr(wind_kernel, 'simulate', _compile_error)
     law = TableWindLaw(load_default_wind_table('wind_w1')[0])
@@ -120,8 +126,7 @@ def test_a_wind_kernel_that_fails_to_compile_falls_back(fresh_gate, monkeypatch)
     assert len(_gate_warnings(record)) == 1
 
 
-def test_compiled_asked_for_raises_the_compile_error(fresh_gate, monkeypatch):
-    pytest.importorskip('numba')
+def test_compiled_asked_for_raises_the_compile_error(passing_numba, monkeypatch):
     from numba.core.errors import TypingError
 
     from sdc_guidance.sim import tracking_kernel
@@ -130,8 +135,7 @@ def test_compiled_asked_for_raises_the_compile_error(fresh_gate, monkeypatch):
         simulate_tracking(*_tracking_args(), backend='compiled')
 
 
-def test_other_kernel_errors_are_not_taken_for_a_failed_compile(fresh_gate, monkeypatch):
-    pytest.importorskip('numba')
+def test_other_kernel_errors_are_not_taken_for_a_failed_compile(passing_numba, monkeypatch):
     from sdc_guidance.sim import tracking_kernel
 
     def broken(*args, **kwargs):
