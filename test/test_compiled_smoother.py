@@ -135,10 +135,16 @@ def test_psd_sqrt_takes_the_numpy_branch():
     singular = A @ A.T                          # rank 3: eigen-root
     definite = singular + np.eye(6)             # Cholesky
     nearly = singular + 1e-13 * np.eye(6)       # Cholesky succeeds, pivots below the tolerance
-    for P in (singular, definite, nearly, np.zeros((6, 6)), np.diag([1.0, 0, 2.0, 0, 0, 3.0])):
+    # the eigen-root of a (nearly) singular P takes square roots of round-off eigenvalues
+    # (~eps |P|): two LAPACK builds (numba's and NumPy's, e.g. scipy 1.11.4's and numpy
+    # 1.26.4's: 6.4e-9 apart) agree there to sqrt(eps |P|) only
+    root_of_round_off = 4.0 * np.sqrt(np.finfo(float).eps * np.linalg.norm(singular, 2))
+    for P, atol in ((singular, root_of_round_off), (definite, 1e-12),
+                    (nearly, root_of_round_off), (np.zeros((6, 6)), 1e-12),
+                    (np.diag([1.0, 0, 2.0, 0, 0, 3.0]), 1e-12)):
         U = _compiled_sqrt(P)
         np.testing.assert_allclose(U.T @ U, P, atol=1e-12)
-        np.testing.assert_allclose(U, urts.psd_sqrt(P), atol=1e-12)
+        np.testing.assert_allclose(U, urts.psd_sqrt(P), atol=atol)
     assert np.allclose(np.tril(_compiled_sqrt(definite), -1), 0.0)     # the triangular factor
     np.testing.assert_allclose(_compiled_sqrt(nearly), _compiled_sqrt(nearly).T, atol=1e-12)
 

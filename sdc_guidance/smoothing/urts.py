@@ -67,7 +67,8 @@ class SigmaWeights:
 
 def _eigen_sqrt(P: np.ndarray) -> np.ndarray:
     """Symmetric square root S (S S = P) of PSD matrices (..., n, n); negative round-off
-    eigenvalues are set to 0.  Unique, so any two computations agree to round-off.
+    eigenvalues are set to 0.  Unique, so any two computations agree to round-off where P is
+    definite, and to the square root of round-off (~sqrt(eps |P|)) where it is singular.
 
     A matrix with a non-finite entry (a state the model maps to inf, e.g. a neighbour at
     distance 0) gets NaN, as every other step of the smoother would give, instead of
