@@ -107,8 +107,8 @@ def numba_problem(version: Optional[str] = None) -> Optional[str]:
             return None
     if _version_tuple(version) < MIN_NUMBA:
         return (f'numba {version} is older than {".".join(map(str, MIN_NUMBA))}, which the '
-                'compiled Monte Carlo kernels need (under numba 0.58 their compile takes '
-                'minutes to hours)')
+                'compiled Monte Carlo kernels need (under numba 0.58.1 the tracking kernel '
+                'had not compiled after 8 CPU-minutes)')
     return _compile_failure
 
 
