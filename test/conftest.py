@@ -37,6 +37,8 @@ os.environ['ROS_DOMAIN_ID'] = str(_free_test_domain())
 # Node subprocesses inherit it: a tracker asked for a built-in table finds the session's copy.
 os.environ['XDG_CACHE_HOME'] = tempfile.mkdtemp(prefix='sdc-test-cache-')
 atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)
+# ... and the table store in it, whatever the user's environment names
+os.environ.pop('SDC_GUIDANCE_TABLE_STORE', None)
 
 
 #: The session-start clean's report, for the header.

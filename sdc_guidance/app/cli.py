@@ -64,42 +64,44 @@ class _SolveProgress:
 
 class _SolveKind:
     """What differs between the problems of ``sdc-guidance solve``: how the config's
-    ``parameters`` become the problem's, the progress bar's label and unit, the solver call
-    ``solve(params, solver_section, tolerance, progress) -> PolicyTable`` and the text after
-    ``wrote PATH:``; ``history`` names the residuals printed before it (None: not printed)."""
+    ``parameters`` become the problem's, the progress bar's label and unit, the solver
+    options the config's ``solver`` section gives ``options(solver_section, tolerance) ->
+    dict`` (they are part of the table store's key), the solver's progress callbacks
+    ``callbacks(progress) -> dict`` and the text after ``wrote PATH:``; ``history`` names the
+    residuals printed before it (None: not printed)."""
 
-    def __init__(self, parameters, label, unit, solve, report, history=None) -> None:
+    def __init__(self, parameters, label, unit, options, callbacks, report,
+                 history=None) -> None:
         self.parameters, self.label, self.unit = parameters, label, unit
-        self.solve, self.report, self.history = solve, report, history
+        self.options, self.callbacks = options, callbacks
+        self.report, self.history = report, history
 
 
 def _tracking_kind(problem: str) -> _SolveKind:
-    from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
-    from sdc_guidance.policy.solve import compute_table
+    from sdc_guidance.models.tracking import TrackingParameters
 
     return _SolveKind(
         lambda values: TrackingParameters(**values),
         lambda p: f' ({p.n_r}x{p.n_phi}, {p.n_controls} controls)', 'iter',
-        lambda p, solver, tolerance, progress: compute_table(
-            tracking_problem(p), tolerance=tolerance,
-            method=solver.get('method', 'policy_iteration'),
-            coarse_levels=int(solver.get('coarse_levels', 2)), progress=progress.improvement),
+        lambda solver, tolerance: {'tolerance': tolerance,
+                                   'method': solver.get('method', 'policy_iteration'),
+                                   'coarse_levels': int(solver.get('coarse_levels', 2))},
+        lambda progress: {'progress': progress.improvement},
         lambda table, r, tolerance: f"{r['method']}, {r['iterations']} iterations, residual "
         f"{r['residual']:.3g} (tolerance {tolerance:.0e}), {r['elapsed_s']:.2f} s")
 
 
 def _tracking_loss_kind(problem: str) -> _SolveKind:
     from sdc_guidance.models.observation_loss import ObservationLossParameters
-    from sdc_guidance.policy.solve import compute_observation_loss_table
 
     return _SolveKind(
         ObservationLossParameters.from_flat,
         lambda p: f' ({p.tracking.n_r}x{p.tracking.n_phi}x{p.n_tau}, '
                   f'lambda_12={p.loss_rate:g}, lambda_21={p.recovery_rate:g})', 'plane',
-        lambda p, solver, tolerance, progress: compute_observation_loss_table(
-            p, tolerance=tolerance, max_sweeps=int(solver.get('max_sweeps', 50)),
-            max_plane_iterations=int(solver.get('max_plane_iterations', 100)),
-            progress=progress.sweep, plane_progress=progress.step),
+        lambda solver, tolerance: {
+            'tolerance': tolerance, 'max_sweeps': int(solver.get('max_sweeps', 50)),
+            'max_plane_iterations': int(solver.get('max_plane_iterations', 100))},
+        lambda progress: {'progress': progress.sweep, 'plane_progress': progress.step},
         lambda table, r, tolerance: f"{r['iterations']} sweeps, {r['plane_iterations']} plane "
         f"policy improvements, residual {r['residual']:.3g} (tolerance {tolerance:.0e}), "
         f"{r['elapsed_s']:.1f} s")
@@ -107,15 +109,14 @@ def _tracking_loss_kind(problem: str) -> _SolveKind:
 
 def _wind_kind(problem: str) -> _SolveKind:
     from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
-    from sdc_guidance.policy.wind_law import compute_wind_table
 
     kind = WindW1Parameters if problem == 'wind-w1' else WindW2Parameters
     return _SolveKind(
         lambda values: kind(**values), lambda p: '', 'improvement',
-        lambda p, solver, tolerance, progress: compute_wind_table(
-            p, tolerance=tolerance, coarse_levels=int(solver.get('coarse_levels', 2)),
-            evaluation=str(solver.get('evaluation', 'auto')), progress=progress.improvement,
-            level_progress=progress.level),
+        lambda solver, tolerance: {'tolerance': tolerance,
+                                   'coarse_levels': int(solver.get('coarse_levels', 2)),
+                                   'evaluation': str(solver.get('evaluation', 'auto'))},
+        lambda progress: {'progress': progress.improvement, 'level_progress': progress.level},
         lambda table, r, tolerance: f"grid {'x'.join(map(str, table.grid.shape))}, "
         f"{r['method']}, {r['iterations']} improvements, residual {r['residual']:.3g} "
         f"(tolerance {tolerance:.0e}), {r['elapsed_s']:.2f} s",
@@ -128,27 +129,74 @@ _SOLVE_KINDS = {'tracking': _tracking_kind, 'tracking-loss': _tracking_loss_kind
 
 
 def _solve(args: argparse.Namespace) -> int:
-    """``sdc-guidance solve``: config -> problem -> solve with a progress bar -> table file."""
+    """``sdc-guidance solve``: config -> problem -> the table store (found, or solved with a
+    progress bar and stored) -> table file."""
     from sdc_guidance.mca.solver import ConvergenceError
+    from sdc_guidance.policy.store import TableStore
 
     kind = _SOLVE_KINDS[args.problem](args.problem)
     loaded = _solve_config(args, kind.parameters)
     if loaded is None:
         return 2
     params, solver, tolerance, output = loaded
+    store = TableStore()
+    try:
+        options = kind.options(solver, tolerance)
+        found = store.find(params, options)
+    except (TypeError, ValueError) as exc:
+        print(f'error: {args.config}: solver: {exc}', file=sys.stderr)
+        return 2
+    if found is not None:
+        table, _ = store.get(params, options)
+        path = table.save(output)
+        print(f'wrote {path}: the table store had it ({found}), solved before: '
+              f'{kind.report(table, table.solver, tolerance)}')
+        return 0
     progress = _SolveProgress(args.problem, kind.label(params), kind.unit, tolerance)
     try:
-        table = kind.solve(params, solver, tolerance, progress)
+        table, stored = store.get(params, options, progress=kind.callbacks(progress),
+                                  log=progress.bar.write)
     except ConvergenceError as exc:
         progress.bar.close()
         print(f'error: not converged, no table written: {exc}', file=sys.stderr)
         return 1
     progress.bar.close()
     path = table.save(output)
-    if kind.history is not None:
+    if kind.history is not None and progress.history:
         print(f'{kind.history}: ' + ', '.join(f'{r:.2e}' for r in progress.history))
-    print(f'wrote {path}: {kind.report(table, table.solver, tolerance)}')
+    print(f'wrote {path}: {kind.report(table, table.solver, tolerance)}; stored at {stored}')
     return 0
+
+
+def _tables(args: argparse.Namespace) -> int:
+    """``sdc-guidance tables list`` / ``prune``: the table store's entries."""
+    import datetime as dt
+
+    from sdc_guidance.policy.store import TableStore, solver_version
+
+    store = TableStore(args.store)
+    if args.tables_command == 'list':
+        entries = store.entries()
+        print(f'table store {store.directory}: {len(entries)} table(s), solver version '
+              f'{solver_version()}')
+        for e in entries:
+            p = e.parameters
+            shown = ', '.join(f'{k}={p[k]:g}' for k in _LISTED_PARAMETERS
+                              if isinstance(p.get(k), (int, float)))
+            when = dt.datetime.fromtimestamp(e.modified).strftime('%Y-%m-%d %H:%M')
+            print(f"{os.path.basename(e.path)}  {e.size / 1e6:6.2f} MB  {when}  "
+                  f"{'current' if e.current else 'stale  '}  {shown}")
+        return 0
+    removed = store.prune(everything=args.all, older_than_days=args.older_than)
+    freed = sum(e.size for e in removed)
+    print(f'removed {len(removed)} table(s), {freed / 1e6:.2f} MB, from {store.directory}')
+    return 0
+
+
+#: The parameters ``tables list`` shows, when a table has them.
+_LISTED_PARAMETERS = ('speed', 'nominal_distance', 'max_turn_rate', 'target_noise',
+                      'loss_rate', 'recovery_rate', 'min_turn_radius', 'target_radius',
+                      'wind_intensity', 'wind_speed', 'direction_intensity')
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -507,6 +555,22 @@ def build_parser() -> argparse.ArgumentParser:
                        help='YAML file, e.g. config/tracking_solve.yaml')
     solve.add_argument('--output', help="table file (.npz); default: the config's output")
     solve.set_defaults(func=_solve)
+
+    tables = sub.add_parser('tables', help='the table store every solve shares (nodes, '
+                                           'campaigns, solve): list or prune it')
+    tables_sub = tables.add_subparsers(dest='tables_command', required=True)
+    listing = tables_sub.add_parser('list', help='every stored table: file, size, date, '
+                                                 'solver version, parameters')
+    prune = tables_sub.add_parser('prune', help='remove the tables of other solver versions '
+                                                '(this install never reads them)')
+    prune.add_argument('--all', action='store_true', help='remove every table')
+    prune.add_argument('--older-than', type=arguments.non_negative_number, metavar='DAYS',
+                       help='only tables last written more than DAYS days ago')
+    for command in (listing, prune):
+        command.add_argument('--store', metavar='DIR',
+                             help='store directory (default $SDC_GUIDANCE_TABLE_STORE, else '
+                                  '$XDG_CACHE_HOME/sdc_guidance/tables)')
+    tables.set_defaults(func=_tables)
 
     plot = sub.add_parser('plot', help="render policy tables as PNG (the dissertation's Fig. 4.3)")
     plot.add_argument('tables', nargs='+', type=arguments.existing_file)

@@ -2,21 +2,18 @@
 
 * The continuous-observation tracking table is shipped in the package (``data/``).
 * The dissertation's two observation-loss tables (§4.3.3) are *built in*: named, solved on first use
-  (about a minute each on two cores) and cached under ``$XDG_CACHE_HOME/sdc_guidance``, so a
-  3 MB file per table need not live in the source tree.  A node or the CLI names them as
-  ``builtin:<name>``.
+  (about a minute each on two cores) and kept in the table store
+  (:mod:`sdc_guidance.policy.store`), so a 3 MB file per table need not live in the source
+  tree.  A node or the CLI names them as ``builtin:<name>``.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from importlib import resources
 from typing import Callable, Optional
 
 from sdc_guidance.models.observation_loss import ObservationLossParameters
-from sdc_guidance.models.tracking import TrackingParameters, tracking_problem
-from sdc_guidance.policy.solve import compute_observation_loss_table, compute_table
+from sdc_guidance.models.tracking import TrackingParameters
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 
 #: Parameters of the shipped table: the dissertation's §4.3.2 case, epsilon = 0.
@@ -37,7 +34,8 @@ BUILTIN_PREFIX = 'builtin:'
 
 
 def cache_directory() -> str:
-    """Where solved tables are cached: ``$XDG_CACHE_HOME/sdc_guidance`` (``~/.cache/...``)."""
+    """The package's cache: ``$XDG_CACHE_HOME/sdc_guidance`` (``~/.cache/...``); the table
+    store lives in it unless ``$SDC_GUIDANCE_TABLE_STORE`` names another place."""
     return os.path.join(os.environ.get('XDG_CACHE_HOME', os.path.expanduser('~/.cache')),
                         'sdc_guidance')
 
@@ -49,46 +47,39 @@ def default_tracking_table_path() -> str:
 
 def load_default_tracking_table() -> tuple[PolicyTable, str]:
     """The shipped table and its path; if it is missing from this install, solve it (about a
-    second) and cache it under ``$XDG_CACHE_HOME/sdc_guidance``."""
-    path = default_tracking_table_path()
-    if os.path.isfile(path):
-        return PolicyTable.load(path), path
-    cache = os.path.join(cache_directory(), DEFAULT_TRACKING_FILE)
-    if os.path.isfile(cache):
-        return PolicyTable.load(cache), cache
-    table = compute_table(tracking_problem(DEFAULT_TRACKING))
-    return table, table.save(cache)
+    second) into the table store."""
+    from sdc_guidance.policy.store import TableStore
+    return TableStore().get(DEFAULT_TRACKING)
 
 
 def builtin_table_path(name: str) -> str:
-    """Cache path of built-in table ``name``; the file name carries a hash of its parameters,
-    so a changed definition is never served from a stale cache."""
-    params = _builtin_parameters(name)
-    digest = hashlib.sha256(json.dumps(params.to_dict(), sort_keys=True).encode()).hexdigest()
-    return os.path.join(cache_directory(), f'{name}-{digest[:12]}.npz')
+    """The table store's path of built-in table ``name`` (its key is the table's parameters,
+    so a changed definition is never served from a stale entry)."""
+    from sdc_guidance.policy.store import TableStore
+    return TableStore().path(builtin_parameters(name))
 
 
 def load_builtin_table(name: str, progress: Optional[Callable[[str], None]] = None
                        ) -> tuple[PolicyTable, str]:
     """Built-in table ``name`` (see :data:`BUILTIN_LOSS_TABLES`) and its path.
 
-    Solved and cached on first use; ``progress(message)`` is told before a solve starts.
+    Solved into the table store on first use; ``progress(message)`` is told before a solve
+    starts.
 
     Raises
     ------
     PolicyTableError
         For an unknown name.
     sdc_guidance.mca.solver.ConvergenceError
-        If the solve does not converge (nothing is cached then).
+        If the solve does not converge (nothing is stored then).
     """
-    path = builtin_table_path(name)
-    if os.path.isfile(path):
-        return PolicyTable.load(path), path
-    if progress is not None:
-        progress(f'solving built-in table {name!r} (first use; about a minute), caching it '
-                 f'at {path}')
-    table = compute_observation_loss_table(_builtin_parameters(name))
-    return table, table.save(path)
+    from sdc_guidance.policy.store import TableStore
+    params = builtin_parameters(name)
+    store = TableStore()
+    if progress is not None and store.find(params) is None:
+        progress(f'solving built-in table {name!r} (first use; about a minute), storing it '
+                 f'at {store.path(params)}')
+    return store.get(params)
 
 
 def load_table(spec: str, progress: Optional[Callable[[str], None]] = None
@@ -102,7 +93,8 @@ def load_table(spec: str, progress: Optional[Callable[[str], None]] = None
     return PolicyTable.load(spec), spec
 
 
-def _builtin_parameters(name: str) -> ObservationLossParameters:
+def builtin_parameters(name: str) -> ObservationLossParameters:
+    """The problem of built-in table ``name``; PolicyTableError for an unknown name."""
     if name not in BUILTIN_LOSS_TABLES:
         raise PolicyTableError(f'unknown built-in table {name!r}; choose one of '
                                f'{", ".join(sorted(BUILTIN_LOSS_TABLES))}')

@@ -18,6 +18,7 @@ import datetime as _dt
 import hashlib
 import json
 import os
+import secrets
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -99,10 +100,17 @@ class PolicyTable:
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         arrays = {n: getattr(self, n) for n in _ARRAYS}
         arrays.update({f'axis_{a.name}': a.points for a in self.grid.axes})
-        tmp = path + '.tmp.npz'
-        np.savez_compressed(tmp, metadata=np.array(json.dumps(self.metadata(), sort_keys=True)),
-                            checksum=np.array(self.checksum()), **arrays)
-        os.replace(tmp, path)  # a reader never sees a half-written table
+        # a name of this writer's own: two processes saving the same table at once (the
+        # table store, a campaign) never write into one temporary file
+        tmp = f'{path}.{os.getpid()}-{secrets.token_hex(4)}.tmp.npz'
+        try:
+            np.savez_compressed(tmp, metadata=np.array(json.dumps(self.metadata(),
+                                                                  sort_keys=True)),
+                                checksum=np.array(self.checksum()), **arrays)
+            os.replace(tmp, path)  # a reader never sees a half-written table
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
         return path
 
     @classmethod

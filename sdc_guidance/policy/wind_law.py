@@ -281,14 +281,6 @@ def default_wind_table_path(model: str) -> str:
 
 def load_default_wind_table(model: str) -> tuple[PolicyTable, str]:
     """The shipped table and its path; if this install lacks it, solve it (W1 about 5 s, W2
-    about 30 s) and cache it under ``$XDG_CACHE_HOME/sdc_guidance``."""
-    import os
-    path = default_wind_table_path(model)
-    if os.path.isfile(path):
-        return PolicyTable.load(path), path
-    cache = os.path.join(os.environ.get('XDG_CACHE_HOME', os.path.expanduser('~/.cache')),
-                         'sdc_guidance', DEFAULT_WIND_FILES[model])
-    if os.path.isfile(cache):
-        return PolicyTable.load(cache), cache
-    table = compute_wind_table(default_wind_parameters(model))
-    return table, table.save(cache)
+    about 30 s) into the table store (:mod:`sdc_guidance.policy.store`)."""
+    from sdc_guidance.policy.store import TableStore
+    return TableStore().get(default_wind_parameters(model))

@@ -16,7 +16,7 @@
       # range: {start: 0.1, stop: 2.0, num: 20} (both ends included) or {start, stop, step}
     zip:                         # optional: lists that advance together, not crossed
       - [loss_rate, recovery_rate]
-    table_cache: ~/tables        # optional; default $XDG_CACHE_HOME/sdc_guidance/campaign_tables
+    table_cache: ~/tables        # optional; default: the table store (policy/store.py)
 
 Anything wrong (unknown key, scenario, parameter or law; an empty grid; a value of the wrong
 type; zipped lists of different lengths) raises :class:`CampaignConfigError` with one line
@@ -99,8 +99,10 @@ def point_key(point: Mapping[str, Any]) -> str:
 
 
 def default_table_cache() -> str:
-    from sdc_guidance.policy.defaults import cache_directory
-    return os.path.join(cache_directory(), 'campaign_tables')
+    """The table store's directory (:func:`sdc_guidance.policy.store.store_directory`), which
+    the nodes and ``sdc-guidance solve`` share."""
+    from sdc_guidance.policy.store import store_directory
+    return store_directory()
 
 
 def load_campaign(path: str) -> Campaign:

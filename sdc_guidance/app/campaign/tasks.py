@@ -3,9 +3,11 @@
 Both kinds of task are pure functions of their description, so running one twice (a worker
 lost mid-task and the task retried, a resumed campaign) gives the same result bit for bit:
 
-* :func:`solve_table` writes the table into the shared cache under a content hash of its
-  parameters (``<kind>-<sha256[:16]>.npz``, atomically), or finds it there -- every point and
-  every campaign that needs the same table reads the same file;
+* :func:`solve_table` writes the table into the table store
+  (:mod:`sdc_guidance.policy.store`: keyed by its parameters and the solver's version,
+  atomically, one solve however many processes ask at once), or finds it there -- every
+  point, every campaign, ``sdc-guidance solve`` and the nodes that need the same table read
+  the same file;
 * :func:`run_chunk` simulates ``n_runs`` runs of one law at one point from its own random
   stream, :func:`chunk_seed`.
 
@@ -84,25 +86,18 @@ def chunk_seed(master_seed: int, point: Mapping, chunk: int,
 
 # ---- tables -----------------------------------------------------------------------------------
 def table_parameters_object(kind: str, parameters: Mapping):
-    """The problem parameters of a table kind, built from a flat mapping.
+    """The problem parameters of a table kind, built from a flat mapping (None for the
+    shipped table).
 
     Raises
     ------
     TypeError, ValueError
         For parameters the problem refuses.
     """
-    if kind == 'tracking':
-        from sdc_guidance.models.tracking import TrackingParameters
-        return TrackingParameters(**parameters)
-    if kind == 'observation-loss':
-        from sdc_guidance.models.observation_loss import ObservationLossParameters
-        return ObservationLossParameters.from_flat(parameters)
-    if kind in ('wind-w1', 'wind-w2'):
-        from sdc_guidance.models.wind import WindW1Parameters, WindW2Parameters
-        return (WindW1Parameters if kind == 'wind-w1' else WindW2Parameters)(**parameters)
     if kind == 'shipped-tracking':
         return None
-    raise ValueError(f'unknown table kind {kind!r}')
+    from sdc_guidance.policy.store import problem_parameters
+    return problem_parameters(kind, parameters)
 
 
 def table_grid(kind: str, parameters: Mapping):
@@ -128,63 +123,38 @@ def table_grid(kind: str, parameters: Mapping):
 
 
 def table_task(kind: str, parameters: Mapping, cache: str) -> TableTask:
-    """The task of the table ``kind`` with ``parameters``, cached in directory ``cache``."""
+    """The task of the table ``kind`` with ``parameters``, kept in the table store in
+    directory ``cache`` (:class:`~sdc_guidance.policy.store.TableStore`)."""
+    from sdc_guidance.policy.store import TableStore
     params = tuple(sorted(parameters.items()))
     if kind == 'shipped-tracking':
         from sdc_guidance.policy.defaults import default_tracking_table_path
         return TableTask(kind, params, default_tracking_table_path())
-    digest = hashlib.sha256(json.dumps({'kind': kind, 'parameters': dict(params)},
-                                       sort_keys=True).encode()).hexdigest()
-    return TableTask(kind, params, os.path.join(cache, f'{kind}-{digest[:16]}.npz'))
+    store = TableStore(cache)
+    problem = table_parameters_object(kind, parameters)
+    return TableTask(kind, params, store.find(problem) or store.path(problem))
 
 
 def solve_table(task: TableTask) -> str:
-    """Make sure the table of ``task`` is in the cache; returns its path.
+    """Make sure the table of ``task`` is in the store; returns its path.
 
-    A table the package ships or builds in (the shipped tracking and wind tables, the two
-    built-in observation-loss tables) is copied from there instead of solved again.
+    A table the package ships for the problem (the shipped tracking and wind tables) is read
+    from the package; one another process is solving is waited for, not solved twice
+    (:meth:`~sdc_guidance.policy.store.TableStore.get`).
 
     Raises
     ------
     sdc_guidance.mca.solver.ConvergenceError
-        If the solve does not converge (nothing is cached then).
+        If the solve does not converge (nothing is stored then).
     """
     if os.path.isfile(task.path):
         return task.path
     if task.kind == 'shipped-tracking':
         from sdc_guidance.policy.defaults import load_default_tracking_table
         return load_default_tracking_table()[1]
-    params = table_parameters_object(task.kind, dict(task.parameters))
-    table = _known_table(task.kind, params)
-    if table is None:
-        if task.kind == 'tracking':
-            from sdc_guidance.models.tracking import tracking_problem
-            from sdc_guidance.policy.solve import compute_table
-            table = compute_table(tracking_problem(params))
-        elif task.kind == 'observation-loss':
-            from sdc_guidance.policy.solve import compute_observation_loss_table
-            table = compute_observation_loss_table(params)
-        else:
-            from sdc_guidance.policy.wind_law import compute_wind_table
-            table = compute_wind_table(params)
-    return table.save(task.path)
-
-
-def _known_table(kind: str, params):
-    """The shipped or built-in table with exactly these parameters, or None."""
-    from sdc_guidance.policy import defaults
-    if kind == 'tracking' and params == defaults.DEFAULT_TRACKING:
-        return defaults.load_default_tracking_table()[0]
-    if kind == 'observation-loss':
-        for name, builtin in defaults.BUILTIN_LOSS_TABLES.items():
-            if builtin == params:
-                return defaults.load_builtin_table(name)[0]
-    if kind in ('wind-w1', 'wind-w2'):
-        from sdc_guidance.policy.wind_law import default_wind_parameters, load_default_wind_table
-        model = kind.replace('-', '_')
-        if params == default_wind_parameters(model):
-            return load_default_wind_table(model)[0]
-    return None
+    from sdc_guidance.policy.store import TableStore
+    return TableStore(os.path.dirname(task.path)).get(
+        table_parameters_object(task.kind, dict(task.parameters)))[1]
 
 
 # ---- expansion
