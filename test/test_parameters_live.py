@@ -99,6 +99,14 @@ class ParameterClient:
 # Each case: factory(context, tmp_path) -> node, and {parameter: (request, effect)} for the
 # live parameters, applied in this order; effect(node) must hold after the request.
 
+def _solving(**values):
+    """A tracker effect: a table for ``values`` is being made in the background."""
+    def effect(node):
+        job = node.tables.job
+        return job is not None and all(job.values[k] == v for k, v in values.items())
+    return effect
+
+
 def _tracker(tmp_path):
     from sdc_guidance.nodes.tracker import TrackerNode
     copy = _table_copy(tmp_path / 'copy.npz')
@@ -110,14 +118,36 @@ def _tracker(tmp_path):
                          and n.controller.law is n.law and n.law.table.checksum() is not None),
         'interpolation': ({'interpolation': 'nearest'},
                           lambda n: n.controller.law.interpolation == 'nearest'),
-        'speed': ({'policy_table': fast, 'speed': 12.0},
-                  lambda n: n.law.table.parameters['speed'] == 12.0
-                  and n.controller.waiting_turn_rate == pytest.approx(12.0 / 50.0)),
-        'nominal_distance': ({'policy_table': far, 'nominal_distance': 60.0, 'speed': 10.0},
-                             lambda n: n.controller.waiting_turn_rate == pytest.approx(10 / 60)),
-        'max_turn_rate': ({'policy_table': slow_turn, 'max_turn_rate': 0.8,
-                           'nominal_distance': 50.0},
-                          lambda n: n.controller.law.max_turn_rate == 0.8),
+        # the parameters that identify the table: accepted, the table of the values asked
+        # for is being made (test_tracker_resolve.py follows a solve to its swap); a request
+        # naming a table solved for them puts it in force at once
+        'speed': ({'speed': 12.0}, _solving(speed=12.0)),
+        'nominal_distance': ({'nominal_distance': 60.0},
+                             _solving(speed=12.0, nominal_distance=60.0)),
+        'max_turn_rate': ({'max_turn_rate': 0.8},
+                          _solving(speed=12.0, nominal_distance=60.0, max_turn_rate=0.8)),
+        'target_noise': ({'target_noise': 2.0}, _solving(target_noise=2.0, speed=12.0)),
+        'loss_rate': ({'loss_rate': 0.05}, _solving(loss_rate=0.05, target_noise=2.0)),
+        'recovery_rate': ({'recovery_rate': 0.5}, _solving(loss_rate=0.05, recovery_rate=0.5)),
+        'adapt_to_target': ({'adapt_to_target': True},
+                            lambda n: n.params['adapt_to_target'] is True),
+        'adapt_band': ({'adapt_band': 0.4}, lambda n: n.noise.report()['target_noise_band']
+                       == '[{:.4g}, {:.4g}]'.format(
+                           n.tables.in_force.values['target_noise'] / 1.4,
+                           n.tables.in_force.values['target_noise'] * 1.4)),
+        'noise_window': ({'noise_window': 10.0}, lambda n: n.noise.estimator.window == 10.0),
+        # a table solved for the values: in force at once, no solve
+        'speed (a table for it)': ({'policy_table': fast, 'speed': 12.0},
+                                   lambda n: n.law.table.parameters['speed'] == 12.0
+                                   and n.tables.job is None
+                                   and n.controller.waiting_turn_rate == pytest.approx(0.24)),
+        'nominal_distance (a table for it)': (
+            {'policy_table': far, 'nominal_distance': 60.0, 'speed': 10.0},
+            lambda n: n.controller.waiting_turn_rate == pytest.approx(10 / 60)
+            and n.tables.job is None),
+        'max_turn_rate (a table for it)': (
+            {'policy_table': slow_turn, 'max_turn_rate': 0.8, 'nominal_distance': 50.0},
+            lambda n: n.controller.law.max_turn_rate == 0.8 and n.tables.job is None),
         'frame_id': ({'frame_id': 'odom'}, lambda n: n.odom_gate.frame_id == 'odom'
                      and n.observation_gate.frame_id == 'odom'),
         'max_observation_age': ({'max_observation_age': 2.5},
@@ -338,11 +368,13 @@ def test_every_parameter_is_live_or_read_only(ros_context, tmp_path, name):
             f'{name}: listed {sorted(names)}, PARAMETERS has {sorted(specs)}'
         descriptors = dict(zip(names, client.describe(names)))
         read_only = sorted(n for n, d in descriptors.items() if d.read_only)
-        unclassified = sorted(set(names) - set(read_only) - set(live))
+        # a probe 'name (case)' is one more probe of the parameter 'name'
+        probed = {key.split(' (')[0] for key in live}
+        unclassified = sorted(set(names) - set(read_only) - probed)
         assert not unclassified, f'{name}: neither read-only nor live (no probe): {unclassified}'
-        both = sorted(set(read_only) & set(live))
+        both = sorted(set(read_only) & probed)
         assert not both, f'{name}: read-only but listed as live: {both}'
-        assert not set(live) - set(names), f'{name}: probes for undeclared {set(live) - set(names)}'
+        assert not probed - set(names), f'{name}: probes for undeclared {probed - set(names)}'
         for parameter in read_only:
             result = client.set_same(parameter, descriptors[parameter].type)
             assert not result.successful, f'{name}: read-only {parameter} was accepted'
@@ -361,10 +393,13 @@ def test_every_parameter_is_live_or_read_only(ros_context, tmp_path, name):
         executor.shutdown()
 
 
-def test_tracker_table_swap_moves_speed_and_a_mismatch_is_refused(ros_context, tmp_path):
-    """Observable over DDS: a live table swap also moves the speed the table was solved for,
-    and the commanded speed follows; a speed or standoff distance the table was not solved
-    for is refused naming the parameter and changes nothing."""
+def test_tracker_table_swap_moves_speed_and_an_unsolvable_value_is_refused(ros_context,
+                                                                          tmp_path):
+    """Observable over DDS: a speed the table was not solved for is accepted and re-solves
+    in the background while the commands keep the speed of the table in force; a live table
+    swap puts a table solved for it in force at once (cancelling the solve) and moves the
+    speed, and the commanded speed follows; a standoff distance no table can be solved for
+    is refused naming the parameter and changes nothing."""
     from test_tracker_node import Harness
     h = Harness(ros_context)
     client = ParameterClient(ros_context, h.executor, 'tracker')
@@ -374,20 +409,22 @@ def test_tracker_table_swap_moves_speed_and_a_mismatch_is_refused(ros_context, t
         h.send_odom(-60.0, 5.0, 1.2, stamp=h.now())
         assert h.settle(1)
         assert h.commands[-1].twist.linear.x == 10.0
-        refused = client.set({'speed': 12.0})
-        assert not refused.successful and "'policy_table'" in refused.reason \
-            and 'speed' in refused.reason, refused.reason
-        assert client.get('speed').value == 10.0 and h.tracker.params['speed'] == 10.0
-        refused = client.set({'nominal_distance': 40.0})     # the issue's example
-        assert not refused.successful and 'nominal_distance' in refused.reason
         law = h.tracker.law
-        fast = _table_copy(tmp_path / 'fast.npz', speed=12.0)
-        refused = client.set({'policy_table': fast, 'speed': 10.0})   # contradicts the table
-        assert not refused.successful and h.tracker.law is law
-        assert client.set({'policy_table': fast}).successful   # the swap moves speed
-        assert client.get('speed').value == 12.0 and h.tracker.law is not law
+        assert client.set({'speed': 12.0}).successful
+        assert client.get('speed').value == 12.0 and h.tracker.tables.job is not None
         h.send_odom(-60.0, 5.0, 1.2, stamp=h.now())
         assert h.settle(2)
+        assert h.commands[-1].twist.linear.x == 10.0 and h.tracker.law is law   # meanwhile
+        refused = client.set({'nominal_distance': 8.0})      # inside the 10-m smallest turn
+        assert not refused.successful and "'nominal_distance'" in refused.reason, \
+            refused.reason
+        assert client.get('nominal_distance').value == 50.0
+        fast = _table_copy(tmp_path / 'fast.npz', speed=12.0)
+        assert client.set({'policy_table': fast}).successful   # solved for speed 12
+        assert client.get('speed').value == 12.0 and h.tracker.law is not law
+        assert h.tracker.tables.job is None and h.tracker.table_path == fast
+        h.send_odom(-60.0, 5.0, 1.2, stamp=h.now())
+        assert h.settle(3)
         assert h.commands[-1].twist.linear.x == 12.0
         nearest = client.set({'interpolation': 'nearest'})
         assert nearest.successful

@@ -167,8 +167,9 @@ def test_plain_twist_option(ros_context):
 
 
 @pytest.mark.parametrize('override, name', [
-    ('speed:=12.0', 'policy_table'),          # table computed for v = 10
-    ('nominal_distance:=40.0', 'policy_table'),
+    ('nominal_distance:=5.0', 'nominal_distance'),   # inside the smallest turn: no table
+    ('recovery_rate:=0.5', 'recovery_rate'),         # a continuous table has no recovery
+    ('update_rule:=self_triggered', 'update_rule'),  # with a loss table
     ('interpolation:=cubic', 'interpolation'),
     ('max_observation_age:=-1.0', 'max_observation_age'),
     ('policy_table:=/nonexistent/table.npz', 'policy_table'),
@@ -176,9 +177,11 @@ def test_plain_twist_option(ros_context):
     ('tau_clock:=gps', 'tau_clock'),
 ])
 def test_invalid_parameter_stops_startup_naming_it(override, name, ros_domain_env):
+    loss = ['-p', 'policy_table:=builtin:observation_loss_0.05_0.5'] \
+        if override.startswith('update_rule') else []
     proc = subprocess.run([sys.executable, '-m', 'sdc_guidance.nodes.tracker', '--ros-args',
-                           '-p', override], env=ros_domain_env, capture_output=True, text=True,
-                          timeout=60)
+                           '-p', override, *loss], env=ros_domain_env, capture_output=True,
+                          text=True, timeout=300)
     assert proc.returncode == 2
     assert f"parameter '{name}'" in proc.stderr
 

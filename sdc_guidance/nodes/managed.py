@@ -122,7 +122,11 @@ class ManagedNode(LifecycleNode):
         node on the graph until its lease ran out (20 s), and a process ended then
         (``os._exit``) killed the participant's threads wherever they were, maybe holding the
         shared-memory lock of a peer's port, which every peer then waited 1 s on per send.
+
+        What configure loaded goes first (:meth:`release_resources`, in whatever state the
+        node is): a table being solved in the background ends with its child process.
         """
+        self.release_resources()
         super().destroy_node()
         self._state_machine.destroy_when_not_in_use()
     def _entities(self) -> set:

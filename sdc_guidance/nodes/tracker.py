@@ -42,9 +42,13 @@ second beside the commands.
 Lifecycle (:mod:`sdc_guidance.nodes.managed`): configure loads and checks the table, activate
 starts commanding, deactivate withholds commands (counted, reported on /diagnostics);
 ``autostart`` (default true) does configure and activate at start-up.  Every parameter applies
-live or is read-only (see PARAMETERS); a live ``policy_table`` swap also moves the speed,
-standoff distance and turn-rate bound to the values the table was solved for, which alone
-are refused unless they match the table.
+live or is read-only (see PARAMETERS).  The parameters that identify the table (speed,
+standoff distance, turn-rate bound, target noise, loss and recovery rates) apply by
+re-solving the base table's problem in the background while the table in force commands
+(:mod:`sdc_guidance.nodes.table_resolve`); a live ``policy_table`` swap moves them to the
+values the new table was solved for.  At start-up one left at its default takes the base
+table's value.  The target's intensity is measured from the sightings
+(``target_noise_estimate`` on /diagnostics) and, with ``adapt_to_target``, re-solved for.
 """
 from __future__ import annotations
 
@@ -58,6 +62,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from sdc_guidance import contract
@@ -72,9 +77,13 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.table_resolve import (LiveTable, NoiseWatch, check_tracker_request,
+                                              describe_tracking, table_for, tracker_base,
+                                              tracker_problem)
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
-from sdc_guidance.policy.defaults import load_table
+from sdc_guidance.policy.store import TableStore
 from sdc_guidance.policy.table import PolicyTableError
+from sdc_guidance.policy.table_problem import TRACKING_IDENTIFIED
 from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
@@ -85,19 +94,40 @@ from sdc_guidance.trigger.schedule import UPDATE_RULES
 OBSERVATION_TYPES = ('point', 'pose', 'pose_array')
 _OBSERVATION_MSGS = {'point': PointStamped, 'pose': PoseStamped, 'pose_array': PoseArray}
 
+#: Said of the parameters that identify the table.
+_RESOLVED = ('; a change re-solves the table in the background (the table in force commands '
+             "until the new one is ready); at start-up the default takes the base table's "
+             'value')
+
 PARAMETERS = (
-    Spec('policy_table', '', "policy-table file (.npz): a continuous-observation (r, phi) or an "
-         "observation-loss (r, phi, tau) table; '' = the continuous table shipped with the "
-         "package; 'builtin:observation_loss_0.01_0.1' or 'builtin:observation_loss_0.05_0.5' "
-         "= the dissertation's loss tables (solved and cached on first use)"),
+    Spec('policy_table', '', "the base policy table (.npz): a continuous-observation (r, phi) "
+         "or an observation-loss (r, phi, tau) table; '' = the continuous table shipped with "
+         "the package; 'builtin:observation_loss_0.01_0.1' or "
+         "'builtin:observation_loss_0.05_0.5' = the dissertation's loss tables (solved and "
+         'stored on first use); its problem is re-solved for speed, nominal_distance, ... '
+         'when they differ from its own; a change moves them to its own'),
     Spec('interpolation', 'linear', 'how controls are read from the table',
          choices=('linear', 'nearest')),
-    Spec('speed', 10.0, 'vehicle speed commanded as linear.x, m/s; must match the table',
+    Spec('speed', 10.0, 'vehicle speed commanded as linear.x, m/s' + _RESOLVED,
          low=0.0, low_open=True),
-    Spec('nominal_distance', 50.0, 'standoff distance d, m; must match the table',
-         low=0.0, low_open=True),
-    Spec('max_turn_rate', 1.0, 'turn-rate bound, rad/s; must match the table',
-         low=0.0, low_open=True),
+    Spec('nominal_distance', 50.0, 'standoff distance d, m' + _RESOLVED, low=0.0,
+         low_open=True),
+    Spec('max_turn_rate', 1.0, "turn-rate bound u_max, rad/s (the table's r_min is speed / "
+         'u_max)' + _RESOLVED, low=0.0, low_open=True),
+    Spec('target_noise', 5.0, "the target's diffusion intensity sigma the table is solved "
+         'for, m/sqrt(s)' + _RESOLVED, low=0.0),
+    Spec('loss_rate', 0.0, 'lambda_12, the rate of losing the target that the table '
+         'anticipates, 1/s: 0 = a continuous-observation (r, phi) table, > 0 = an '
+         'observation-loss (r, phi, tau) table' + _RESOLVED, low=0.0),
+    Spec('recovery_rate', 0.1, 'lambda_21, the rate of finding it again, 1/s (loss_rate > 0 '
+         'only)' + _RESOLVED, low=0.0),
+    Spec('adapt_to_target', False, "re-solve for the target's measured intensity "
+         '(target_noise_estimate on /diagnostics) when its 95 % interval leaves the band '
+         'adapt_band around the target_noise of the table in force; sets target_noise'),
+    Spec('adapt_band', 0.25, 'relative half-width b of the band [sigma / (1 + b), '
+         'sigma (1 + b)] a table solved for sigma serves', low=0.0, low_open=True),
+    Spec('noise_window', 30.0, 'the sightings of the last noise_window s make the target '
+         'noise estimate, s', low=0.0, low_open=True),
     Spec('frame_id', 'map', 'frame of odom and target/observation; other frames are dropped'),
     # the type and QoS of a publisher are fixed: its subscribers would be orphaned
     Spec('stamped_cmd_vel', True, 'publish TwistStamped (true) or plain Twist (false)',
@@ -142,12 +172,10 @@ PARAMETERS = (
 
 TABLE_PROBLEMS = ('tracking', OBSERVATION_LOSS_PROBLEM)
 
-#: Live parameters that rebuild the law: a table and the parameters it was solved for
-#: change together (one request), or the table check refuses the request.
-LAW_PARAMETERS = frozenset({'policy_table', 'interpolation', 'speed', 'nominal_distance',
-                            'max_turn_rate'})
-#: The parameters a tracking table is solved for: a live ``policy_table`` swap moves them.
-TABLE_IDENTIFIED = ('speed', 'nominal_distance', 'max_turn_rate')
+#: The parameters that identify the table (with ``policy_table``, the base): changed, they
+#: re-solve it; a live ``policy_table`` swap moves them to the new table's values.
+TABLE_IDENTIFIED = TRACKING_IDENTIFIED
+TABLE_PARAMETERS = ('policy_table', *TABLE_IDENTIFIED)
 #: Live parameters that rebuild the self-triggered rule.
 TRIGGER_PARAMETERS = frozenset({'update_rule', 'trigger_tolerance', 'max_update_interval'})
 
@@ -159,17 +187,27 @@ class TrackerNode(ManagedNode):
     """Thin ROS adapter around :class:`TrackingController`; a lifecycle node
     (:class:`~sdc_guidance.nodes.managed.ManagedNode`): configure loads and checks the table."""
 
-    _peeked = None     # (policy_table value, table, path) loaded for the request being set
+    _peeked = None     # the Base loaded for the request being set
 
     def __init__(self, **kwargs):
         super().__init__('tracker', PARAMETERS, **kwargs)
 
     def configure(self) -> None:
         p = self.params
-        self.law, self.table_path = self._load_law(p)
+        self.store = TableStore()
+        base = tracker_base(p['policy_table'], self.store)
+        self.take_base_values(base)
+        defaults = {spec.name: spec.default for spec in PARAMETERS}
+        check_tracker_request(p, {k: v for k, v in p.items() if defaults.get(k, v) != v})
+        table, path = table_for(base, {k: p[k] for k in TABLE_PARAMETERS}, tracker_problem,
+                                self.store, self.get_logger().info)
+        self.law, self.table_path = self._law(table, path, p, p['interpolation'])
+        self.tables = LiveTable(self, TABLE_PARAMETERS, self._accept, self._install, path,
+                                describe_tracking, tracker_problem, self.store)
+        self.noise = NoiseWatch(self, self.tables)
         self.controller = TrackingController(
             self.law, self._load_trigger(p, self.law),
-            waiting_turn_rate=min(p['speed'] / p['nominal_distance'], p['max_turn_rate']),
+            waiting_turn_rate=self.waiting_turn_rate(),
             max_update_interval=p['max_update_interval'])
 
         qos = input_qos(self.params['qos'])
@@ -213,24 +251,55 @@ class TrackerNode(ManagedNode):
             f'tracking with table {self.table_path} ({self.params["interpolation"]} '
             f'interpolation, r in [{self.law.r_min:g}, {self.law.r_max:g}] m, {loss})')
 
-    def _load_law(self, p: dict) -> tuple[TrackingLaw, str]:
-        """The law of the table ``p['policy_table']``, checked against ``p``."""
-        path = p['policy_table']
+    def take_base_values(self, base) -> None:
+        """Start-up: an identifying parameter left at its default takes the value the base
+        table was solved for (as a live ``policy_table`` swap moves them)."""
+        defaults = {spec.name: spec.default for spec in PARAMETERS}
+        moved = {k: v for k, v in base.values.items()
+                 if k in TABLE_IDENTIFIED and self.params[k] == defaults[k] != v}
+        if moved:
+            self.set_parameters([Parameter(k, value=v) for k, v in moved.items()])
+
+    def _law(self, table, path: str, values: dict, interpolation: str
+             ) -> tuple[TrackingLaw, str]:
+        """The law of ``table`` (at ``path``), checked against the identifying ``values``."""
         try:
-            if self._peeked is not None and self._peeked[0] == path:
-                _, table, path = self._peeked
-            else:
-                table, path = load_table(path, self.get_logger().info)
             if table.problem not in TABLE_PROBLEMS:
                 raise PolicyTableError(f"policy table is for problem '{table.problem}', "
                                        f"not one of {', '.join(TABLE_PROBLEMS)}")
-            table.check_parameters({'speed': p['speed'],
-                                    'nominal_distance': p['nominal_distance'],
-                                    'max_turn_rate': p['max_turn_rate']})
+            table.check_parameters({k: values[k] for k in
+                                    ('speed', 'nominal_distance', 'max_turn_rate')})
         except PolicyTableError as exc:
             raise ParameterError(f"parameter 'policy_table': {exc}") from exc
-        law = TrackingLaw(table, p['interpolation'], p['max_turn_rate'])
-        return law, path
+        return TrackingLaw(table, interpolation, values['max_turn_rate']), path
+
+    @property
+    def in_force(self) -> dict:
+        """The identifying parameters the table in force was solved for (commands carry
+        its speed; the markers show its standoff circle)."""
+        return self.tables.in_force.values
+
+    def waiting_turn_rate(self) -> float:
+        """Before the first sighting: the standoff circle of the table in force, rad/s."""
+        f = self.in_force
+        return min(f['speed'] / f['nominal_distance'], f['max_turn_rate'])
+
+    def _accept(self, table, path: str, values: dict):
+        """A finished table, validated against what was asked for, with the rule for it."""
+        law, path = self._law(table, path, values, self.params['interpolation'])
+        return law, path, self._load_trigger(self.params, law)
+
+    def _install(self, staged, values: dict) -> None:
+        """The swap (:meth:`LiveTable.take`, on the executor thread)."""
+        self._put_in_force(*staged)
+
+    def _put_in_force(self, law, path: str, trigger) -> None:
+        c = self.controller
+        if law is not self.law or trigger is not c.trigger:
+            self.law, self.table_path = law, path
+            c.law, c.trigger = law, trigger
+            c.schedule.next_update = -math.inf   # the new law or rule decides the next sample
+        c.waiting_turn_rate = self.waiting_turn_rate()
 
     def _load_trigger(self, p: dict, law: TrackingLaw):
         """The §3.4 rule for ``law``'s table, or None for the fixed-rate loop."""
@@ -249,45 +318,51 @@ class TrackerNode(ManagedNode):
             raise ParameterError(f"parameter 'update_rule': {exc}") from exc
 
     def release_resources(self) -> None:
+        if getattr(self, 'tables', None) is not None:
+            self.tables.close()          # a solve in progress ends with its child process
         self.law = self._staged = None
         if hasattr(self, 'controller'):
             self.controller.law = self.controller.trigger = None
 
     # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
+    def base(self, setting: str):
+        """The base table ``policy_table`` = ``setting`` names (the one loaded for the
+        request being set, if it is that)."""
+        if self._peeked is not None and self._peeked.setting == setting:
+            return self._peeked
+        return tracker_base(setting, self.store)
+
     def complete_parameters(self, request: dict) -> dict:
-        """A request naming ``policy_table`` also sets the speed, standoff distance and
-        turn-rate bound the table was solved for, unless it sets them itself."""
+        """A request naming ``policy_table`` also sets the parameters the table was solved
+        for, unless it sets them itself."""
         self._peeked = None
         if 'policy_table' not in request:
             return {}
-        table, path = load_table(request['policy_table'], self.get_logger().info)
-        self._peeked = (request['policy_table'], table, path)
-        return {k: table.parameters[k] for k in TABLE_IDENTIFIED if k in table.parameters}
+        self._peeked = self.base(request['policy_table'])
+        return dict(self._peeked.values)
 
     def validate_parameters(self, new: dict, changed: dict) -> None:
-        """Build the law and rule a request asks for (refusing it if the table does not
-        match), so that applying it cannot fail."""
+        """Plan what a request needs (refusing what no table can be solved for) and build
+        the law and rule it asks for now, so that applying it cannot fail."""
         law, path, trigger = self.law, self.table_path, self.controller.trigger
-        if changed.keys() & LAW_PARAMETERS:
-            try:
-                law, path = self._load_law(new)
-            except ParameterError as exc:
-                if 'policy_table' in changed:
-                    raise
-                raise ParameterError(f'{exc}; set policy_table to a table solved for it '
-                                     '(that moves it)') from exc
+        check_tracker_request(new, changed)
+        plan = None
+        if changed.keys() & set(TABLE_PARAMETERS):
+            plan = self.tables.plan(new, changed, self.base(new['policy_table']))
+        if plan is not None and plan.action == 'now':
+            law, path = self._law(plan.table, plan.path, new, new['interpolation'])
+        elif 'interpolation' in changed:
+            law = TrackingLaw(law.table, new['interpolation'], law.max_turn_rate)
         if law is not self.law or changed.keys() & TRIGGER_PARAMETERS:
             trigger = self._load_trigger(new, law)
-        self._staged = (law, path, trigger)
+        self._staged = (law, path, trigger, plan)
 
     def on_parameters_changed(self, changed: dict) -> None:
         p, c = self.params, self.controller
-        law, path, trigger = self._staged
-        if law is not self.law or trigger is not c.trigger:
-            self.law, self.table_path = law, path
-            c.law, c.trigger = law, trigger
-            c.schedule.next_update = -math.inf   # the new law or rule decides the next sample
-        c.waiting_turn_rate = min(p['speed'] / p['nominal_distance'], p['max_turn_rate'])
+        law, path, trigger, plan = self._staged
+        self.tables.apply(plan)
+        self._put_in_force(law, path, trigger)
+        self.noise.follow(p)
         c.max_update_interval = p['max_update_interval']
         self.odom_gate.max_age, self.observation_gate.max_age = (p['max_odom_age'],
                                                                  p['max_observation_age'])
@@ -325,6 +400,8 @@ class TrackerNode(ManagedNode):
         self.odom_gate.reset()
         self.observation_gate.reset()
         self.controller.reset()
+        self.tables.new_run()
+        self.noise.new_run()
         self.wait_timer.cancel()
         self.pending = None
         self.announced = None
@@ -346,6 +423,7 @@ class TrackerNode(ManagedNode):
             self.announced = stamp
         if p is not None:
             self.controller.observe(p.x, p.y, self.clock_time(msg.header.stamp))
+            self.noise.observe(stamp, p.x, p.y)
         if self.params['observation_wait'] > 0 and stamp <= self.answered:
             self.waits['observations_late'] += 1   # its step was answered without it
         if self.pending is not None and stamp >= self.pending[1]:
@@ -361,6 +439,7 @@ class TrackerNode(ManagedNode):
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
             self.release()
+        self.tables.take(stamp)           # the swap point of a re-solved table
         due = self.controller.sample(stamp)   # False: self-triggered, hold the command
         now = self.clock_time(msg.header.stamp)   # at arrival, also for a held message
         if due and self.observation_expected(previous, stamp):
@@ -413,7 +492,7 @@ class TrackerNode(ManagedNode):
             return
         self.cmd_pub.publish(make_velocity_command(
             self.params['stamped_cmd_vel'], msg.header.stamp, msg.child_frame_id,
-            self.params['speed'], u))
+            self.in_force['speed'], u))
         self.commands_sent += 1
         self.latency.append(time.perf_counter() - start)
 
@@ -433,6 +512,8 @@ class TrackerNode(ManagedNode):
                   'updates_per_second': schedule.updates_per_second,
                   'last_update_interval': schedule.last_interval,
                   'next_update': schedule.next_update}
+        values.update(self.tables.report())
+        values.update(self.noise.report())
         values.update(self.odom_gate.report())
         values.update(self.observation_gate.report())
         values.update(self.waits)
@@ -447,7 +528,7 @@ class TrackerNode(ManagedNode):
         if c.target is not None:
             lost = math.isfinite(tau) and tau > self.params['lost_after']
             self.marker_pub.publish(standoff_markers(stamp, self.params['frame_id'], *c.target,
-                                                     self.params['nominal_distance'], lost))
+                                                     self.in_force['nominal_distance'], lost))
 
     def shutdown_report(self) -> str:
         if not hasattr(self, 'controller'):

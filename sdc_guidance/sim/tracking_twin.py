@@ -77,7 +77,8 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
                       target_noise: float = 5.0,
                       vehicle_x: float = -80.0, vehicle_y: float = 0.0,
                       vehicle_heading: float = 1.5707963,
-                      max_update_interval: float = 1.0, observation=None) -> TwinRun:
+                      max_update_interval: float = 1.0, observation=None,
+                      swaps=()) -> TwinRun:
     """The demo's lockstep run (Brownian target) without ROS.
 
     Parameters
@@ -116,8 +117,12 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
     steps = round(duration / step)
     time, turn_rate, positions = np.empty(steps + 1), np.empty(steps + 1), np.empty((steps + 1, 4))
     updated = np.zeros(steps + 1, dtype=bool)
+    pending = sorted(swaps, key=lambda swap: swap[0])
     for k in range(steps + 1):
         stamp = seconds_on_stamp(world.time)
+        while pending and stamp >= pending[0][0]:      # the node's LiveTable.take
+            _, tracker.law, tracker.trigger = pending.pop(0)
+            tracker.schedule.next_update = -np.inf
         # the observation precedes the odometry of its stamp (the node waits for it)
         if world.seen:
             tracker.observe(world.target_x, world.target_y, stamp)
