@@ -214,6 +214,15 @@ def _wind_guidance(tmp_path):
                             'wind_intensity': 0.2},
                            lambda n: n.law.table.problem == 'wind_w1'
                            and n.law.table.parameters['wind_intensity'] == 0.2),
+        # alone, each re-solves in the background (test_wind_resolve.py follows a swap)
+        'speed (re-solve)': ({'speed': 1.5}, _solving(speed=1.5)),
+        'min_turn_radius (re-solve)': ({'min_turn_radius': 1.2}, _solving(min_turn_radius=1.2)),
+        'target_radius (re-solve)': ({'target_radius': 0.15}, _solving(target_radius=0.15)),
+        'wind_intensity (re-solve)': ({'wind_intensity': 0.15}, _solving(wind_intensity=0.15)),
+        'wind_speed (re-solve)': ({'wind_model': 'w2', 'policy_table': '', 'wind_speed': 0.6},
+                                  _solving(wind_speed=0.6, wind_model='w2')),
+        'direction_intensity (re-solve)': ({'direction_intensity': 0.2},
+                                           _solving(direction_intensity=0.2, wind_speed=0.6)),
         'command_rate': ({'command_rate': 5.0},
                          lambda n: _period_s(n.command_timer) == pytest.approx(0.2)),
         'frame_id': ({'frame_id': 'odom'}, lambda n: {g.frame_id for g in (
@@ -445,14 +454,19 @@ def test_wind_table_swap_moves_the_model_and_what_the_table_was_solved_for(ros_c
     client = ParameterClient(ros_context, executor, 'wind_guidance')
     try:
         assert node.law.table.problem == 'wind_w1' and not node.needs_wind
+        law = node.law
         fast = _wind_copy(tmp_path / 'fast_w2.npz', 'wind_w2', speed=2.0, wind_speed=0.7)
-        refused = client.set({'speed': 2.0})
-        assert not refused.successful and 'speed' in refused.reason
-        assert client.set({'policy_table': fast}).successful
+        assert client.set({'speed': 2.0}).successful          # re-solves in the background
+        assert node.tables.job is not None and node.law is law
+        assert client.set({'policy_table': fast}).successful   # solved for it: at once
+        assert node.tables.job is None
         assert client.get('wind_model').value == 'w2' and client.get('speed').value == 2.0
         assert client.get('wind_speed').value == 0.7
         assert node.law.table.problem == 'wind_w2' and node.needs_wind
         assert node.wind_sub is not None and node.params['speed'] == 2.0
+        refused = client.set({'wind_speed': 3.0})              # a wind faster than the vehicle
+        assert not refused.successful and "'wind_speed'" in refused.reason, refused.reason
+        assert client.get('wind_speed').value == 0.7
     finally:
         client.destroy()
         executor.remove_node(node)

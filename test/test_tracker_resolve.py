@@ -202,9 +202,14 @@ def test_adapt_to_target_measures_a_calm_target_and_resolves_for_it(ros_context,
         for i in range(n):
             x += rng.normal(0.0, math.sqrt(0.05))
             y += rng.normal(0.0, math.sqrt(0.05))
-            h.send_observation(x, y, stamp=t0 + 0.05 * i)
-            assert spin_until(h.executor, lambda: h.tracker.noise.estimator.latest[0] >=
-                              t0 + 0.05 * i - 1e-9, 10.0)
+            # the first may go before the reader matched the writer: sent until taken
+            for _ in range(10 if i == 0 else 1):
+                h.send_observation(x, y, stamp=t0 + 0.05 * i)
+                if spin_until(h.executor, lambda: h.tracker.noise.estimator.latest[0] >=
+                              t0 + 0.05 * i - 1e-9, 1.0 if i == 0 else 10.0):
+                    break
+            else:
+                raise AssertionError(f'sighting {i} not taken')
         assert client.get('target_noise').value == pytest.approx(
             float(h.tracker.params['target_noise']))
         assert h.tracker.noise.adaptations == 1

@@ -26,7 +26,7 @@ from sdc_guidance.sim.observation import AlwaysObserved
 from sdc_guidance.sim.targets import BrownianTarget
 from sdc_guidance.sim.tracking_twin import tracking_twin_run
 from sdc_guidance.sim.world import TrackingWorld
-from sdc_guidance.stamps import ns_to_seconds, seconds_on_stamp
+from sdc_guidance.stamps import ns_to_seconds, seconds_on_stamp, seconds_to_ns
 from test_parameters_live import ParameterClient
 from test_tracker_node import Harness
 
@@ -72,8 +72,9 @@ class Lockstep:
         else:
             raise AssertionError(f'/clock {w.time} not seen')
         h.send_observation(w.target_x, w.target_y, stamp=w.time)
-        assert spin_until(h.executor, lambda: h.tracker.noise.estimator.latest[0] >= stamp,
-                          5.0), f'sighting at {w.time} not taken'
+        c = h.tracker.controller
+        assert spin_until(h.executor, lambda: c.target == (w.target_x, w.target_y) and
+                          c.seen_at == stamp, 5.0), f'sighting at {w.time} not taken'
         before = len(h.commands)
         h.odom.publish(make_odometry(seconds_to_stamp(w.time), 'map', 'base_link',
                                      w.vehicle_x, w.vehicle_y, w.heading, 10.0, 0.0))
@@ -106,8 +107,9 @@ def test_a_standoff_change_in_lockstep_is_reproduced_by_the_twin(ros_context, st
             loop.step()
             steps_during += 1
         assert steps_during >= 1
-        swap_s = ns_to_seconds(h.tracker.tables.in_force.since_ns)
-        assert swap_s == pytest.approx(loop.time[-1], abs=1e-9)   # at a step's odometry
+        swap_ns = h.tracker.tables.in_force.since_ns
+        assert swap_ns == seconds_to_ns(loop.time[-1])          # at a step's odometry
+        k = len(loop.time) - 1                                   # the swap step
         assert h.tracker.tables.report()['table_swaps'] == 1
         for _ in range(int(round(AFTER_SWAP_S / STEP_S))):
             loop.step()
@@ -118,11 +120,12 @@ def test_a_standoff_change_in_lockstep_is_reproduced_by_the_twin(ros_context, st
         law50 = TrackingLaw(table50, 'linear', 1.0)
         duration = (len(loop.time) - 1) * STEP_S
         twin = tracking_twin_run(law50, duration=duration, seed=SEED, step=STEP_S,
-                                 swaps=[(swap_s, law35, None)])
-        assert twin.turn_rate.tolist() == loop.turn_rate
+                                 swaps=[(swap_ns, law35, None)])
+        differ = np.flatnonzero(twin.turn_rate != np.array(loop.turn_rate))
+        assert differ.size == 0, (f'{differ.size} commands differ from step {differ[:5]} on '
+                                  f'(swap at step {k}, {steps_during} steps during the solve)')
         # without the swap the twin differs from the swap on: the swap is what it reproduces
         fixed = tracking_twin_run(law50, duration=duration, seed=SEED, step=STEP_S)
-        k = loop.time.index(swap_s)
         assert fixed.turn_rate[:k].tolist() == loop.turn_rate[:k]
         assert fixed.turn_rate[k:].tolist() != loop.turn_rate[k:]
         # it circles at 35 m: the mean distance of the last 20 s

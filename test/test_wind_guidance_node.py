@@ -19,8 +19,9 @@ from sdc_guidance.app.resources import config_file
 
 
 @pytest.mark.parametrize('override, name', [
-    ('speed:=2.0', 'policy_table'),                 # the shipped table is for v = 1 m/s
-    ('wind_intensity:=0.5', 'policy_table'),        # ... and sigma_W = 0.1
+    # no table can be solved for these (other values re-solve the table at start-up)
+    ('wind_intensity:=0.0', 'wind_intensity'),      # the deterministic problem: analytic laws
+    ('target_radius:=10.0', 'target_radius'),       # beyond the table's 5-m domain
     ('law:=pure_pursuit', 'law'),
     ('wind_model:=w3', 'wind_model'),
     ('policy_table:=/nonexistent.npz', 'policy_table'),

@@ -21,7 +21,7 @@ Swap point.  The new table commands from the first odometry message the node acc
 stamp is at or after the node-clock time at which the table was ready (validated): in a
 lockstep simulation, where the node clock is /clock, the next state the simulator sends.
 The stamp of that odometry is reported (``table_since_ns``) and logged, so the off-line twin
-(:func:`sdc_guidance.sim.tracking_twin.tracking_twin_run`, its ``swaps``) reproduces the run
+(:func:`sdc_guidance.sim.tracking_twin.tracking_twin_run`, its ``swaps`` in ns) reproduces the run
 command for command; when the solve ends depends on the machine, what follows from it does
 not.
 
@@ -155,15 +155,20 @@ class LiveTable:
         The problem of ``values`` from ``base``; raises ParameterError naming what no table
         can be solved for.
     store : TableStore, optional
+    relevant : callable (params) -> tuple of str, optional
+        The names among ``names`` that identify the table ``params`` ask for (wind_guidance:
+        a W1 table has no wind speed); default all of them.
     """
 
     def __init__(self, node, names: tuple, accept: Callable, install: Callable, path: str,
                  describe: Callable[[dict], str], problem_for: Callable,
-                 store: Optional[TableStore] = None) -> None:
+                 store: Optional[TableStore] = None,
+                 relevant: Optional[Callable[[dict], tuple]] = None) -> None:
         self.node, self.names = node, tuple(names)
         self.accept, self.install, self.describe = accept, install, describe
         self.problem_for = problem_for
         self.store = store or TableStore()
+        self.relevant = relevant or (lambda params: self.names)
         self.in_force = _InForce(self.requested(node.params), path)
         self.job: Optional[_Job] = None
         self.failure = ''
@@ -175,7 +180,7 @@ class LiveTable:
     # ---- requests (from the node's validate_parameters / on_parameters_changed) -------------
     def requested(self, params: dict) -> dict:
         """The identifying values of ``params``."""
-        return {k: params[k] for k in self.names}
+        return {k: params[k] for k in self.relevant(params)}
 
     def answers(self, values: dict) -> bool:
         """Whether the table in force answers ``values``."""
@@ -273,13 +278,15 @@ class LiveTable:
         if back:
             self.node.set_parameters([Parameter(k, value=v) for k, v in back.items()])
 
-    def take(self, stamp: float) -> None:
-        """At an accepted odometry message stamped ``stamp`` (s): the swap point."""
+    def take(self, stamp: float, stamp_ns: Optional[int] = None) -> None:
+        """At an accepted odometry message stamped ``stamp`` (s; ``stamp_ns`` the same
+        exactly, ns, which is reported): the swap point."""
         job = self.job
         if job is None or job.staged is None or stamp < job.ready_at:
             return
         self.job = None
-        self._record(job.values, job.path, seconds_to_ns(stamp))
+        self._record(job.values, job.path,
+                     seconds_to_ns(stamp) if stamp_ns is None else int(stamp_ns))
         self.install(job.staged, job.values)
         self.node.get_logger().info(
             f'table {job.path} ({self.describe(job.values)}) in force from the odometry '
@@ -304,8 +311,8 @@ class LiveTable:
 
     def changes(self, values: dict) -> str:
         """``values`` where they differ from the table in force (all if none differs)."""
-        diff = {k: v for k, v in values.items()
-                if not _same({k: v}, {k: self.in_force.values.get(k)})}
+        diff = {k: v for k, v in values.items() if k not in self.in_force.values
+                or not _same({k: v}, {k: self.in_force.values[k]})}
         return ', '.join(f'{k}={v!r}' for k, v in (diff or values).items())
 
     @property
@@ -430,6 +437,60 @@ def describe_tracking(values: dict) -> str:
     if values.get('loss_rate', 0) > 0:
         names.append('recovery_rate')
     return ', '.join(f'{k}={values[k]:g}' for k in names if k in values)
+
+
+# ---- wind_guidance's table --------------------------------------------------------------
+#: wind_guidance's parameters that identify its table (per model: :func:`wind_relevant`).
+WIND_PARAMETERS = ('policy_table', 'wind_model', 'speed', 'min_turn_radius', 'target_radius',
+                   'wind_intensity', 'wind_speed', 'direction_intensity')
+#: ``wind_model`` -> table problem.
+WIND_TABLE_MODEL = {'w1': 'wind_w1', 'w2': 'wind_w2'}
+
+
+def wind_relevant(params: dict) -> tuple:
+    """The names of :data:`WIND_PARAMETERS` that identify the table of ``params``'s
+    ``wind_model`` (a W1 table has no wind speed, a W2 one no wind intensity)."""
+    from sdc_guidance.policy.table_problem import WIND_IDENTIFIED
+    return ('policy_table', 'wind_model',
+            *WIND_IDENTIFIED[WIND_TABLE_MODEL[params['wind_model']]])
+
+
+def wind_base(path: str, table=None) -> Base:
+    """wind_guidance's base table at ``path`` (``table``: already loaded from it).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``policy_table`` for a missing, malformed or non-wind table.
+    """
+    from sdc_guidance.policy.table import PolicyTable
+    from sdc_guidance.policy.table_problem import WIND_IDENTIFIED, identified_values
+    try:
+        table = table if table is not None else PolicyTable.load(path)
+    except PolicyTableError as exc:
+        raise ParameterError(f"parameter 'policy_table': {exc}") from exc
+    if table.problem not in WIND_IDENTIFIED:
+        raise ParameterError(f"parameter 'policy_table': table is for problem "
+                             f"'{table.problem}', not a wind table")
+    return Base(path, table.problem, dict(table.parameters),
+                identified_values(table.problem, table.parameters), table, path)
+
+
+def wind_problem(base: Base, values: dict):
+    """The wind problem of ``values`` from ``base`` (:func:`~sdc_guidance.policy.
+    table_problem.wind_problem_for`); a wind model other than the base table's is refused."""
+    from sdc_guidance.policy.table_problem import wind_problem_for
+    model = WIND_TABLE_MODEL[values['wind_model']]
+    if model != base.problem:
+        raise ParameterError(f"parameter 'wind_model': {values['wind_model']!r} needs a "
+                             f"'{model}' table, policy_table is a '{base.problem}' one")
+    return wind_problem_for(model, base.parameters, values)
+
+
+def describe_wind(values: dict) -> str:
+    """'wind_model=w1, speed=1, ...' of the identifying values of a wind table."""
+    return ', '.join(f'{k}={v:g}' if isinstance(v, float) else f'{k}={v}'
+                     for k, v in values.items() if k != 'policy_table')
 
 
 # ---- the target's intensity, measured ------------------------------------------------------

@@ -86,7 +86,7 @@ from sdc_guidance.policy.table import PolicyTableError
 from sdc_guidance.policy.table_problem import TRACKING_IDENTIFIED
 from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.policy.tracking_law import Regime, TrackingLaw
-from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.schedule import UPDATE_RULES
 
 #: target/observation message types (the ``observation_type`` parameter of tracker and
@@ -439,7 +439,7 @@ class TrackerNode(ManagedNode):
             return
         if self.pending is not None:      # a newer state came first: answer the older one now
             self.release()
-        self.tables.take(stamp)           # the swap point of a re-solved table
+        self.tables.take(stamp, stamp_to_ns(msg.header.stamp))   # a re-solved table's swap
         due = self.controller.sample(stamp)   # False: self-triggered, hold the command
         now = self.clock_time(msg.header.stamp)   # at arrival, also for a held message
         if due and self.observation_expected(previous, stamp):

@@ -16,7 +16,12 @@ time-to-go estimate (the table's expected time; T_DV for OPP).
 
 Lifecycle (:mod:`sdc_guidance.nodes.managed`, ``autostart`` true by default): configure loads
 the table, deactivate withholds commands.  Every parameter applies live or is read-only; a
-live table swap also moves ``wind_model`` and the parameters the table was solved for.
+live table swap also moves ``wind_model`` and the parameters the table was solved for.  The
+parameters that identify the table (speed, min_turn_radius, target_radius and the wind's
+statistics) apply by re-solving the base table's problem in the background while the table
+in force commands (:mod:`sdc_guidance.nodes.table_resolve`; swap at the first odometry
+stamped at or after the node-clock time the table was ready, or the next fixed-rate
+command); at start-up one left at its default takes the base table's value.
 """
 from __future__ import annotations
 
@@ -43,10 +48,19 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
+from sdc_guidance.nodes.table_resolve import (WIND_PARAMETERS, LiveTable, describe_wind,
+                                              table_for, wind_base, wind_problem,
+                                              wind_relevant)
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
+from sdc_guidance.policy.store import TableStore
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
 from sdc_guidance.policy.wind_law import AnalyticWindLaw, TableWindLaw
-from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns
+from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
+
+#: Said of the parameters that identify the table.
+_RESOLVED = ('; with the table law a change re-solves the table in the background (the table '
+             "in force commands until the new one is ready); at start-up the default takes "
+             "the base table's value")
 
 PARAMETERS = (
     Spec('law', 'table', 'feedback law: the stochastic policy table or an analytic law',
@@ -56,15 +70,16 @@ PARAMETERS = (
     Spec('policy_table', '', "policy-table file (.npz); '' = the table shipped for wind_model"),
     Spec('interpolation', 'nearest', 'how controls are read from the table',
          choices=('nearest', 'linear')),
-    Spec('speed', 1.0, 'air speed commanded as linear.x, m/s; must match the table',
+    Spec('speed', 1.0, 'air speed commanded as linear.x, m/s' + _RESOLVED,
          low=0.0, low_open=True),
-    Spec('min_turn_radius', 1.0, 'rho_min, m; must match the table', low=0.0, low_open=True),
-    Spec('target_radius', 0.1, 'delta, m: arrival radius; must match the table', low=0.0,
+    Spec('min_turn_radius', 1.0, 'rho_min, m' + _RESOLVED, low=0.0, low_open=True),
+    Spec('target_radius', 0.1, 'delta, m: arrival radius' + _RESOLVED, low=0.0,
          low_open=True),
-    Spec('wind_intensity', 0.1, 'W1 sigma_W the table was solved for, m/sqrt(s)', low=0.0),
-    Spec('wind_speed', 0.5, 'W2 v_w the table was solved for, m/s', low=0.0),
-    Spec('direction_intensity', 0.1, 'W2 sigma_theta the table was solved for, rad/sqrt(s)',
+    Spec('wind_intensity', 0.1, 'W1 sigma_W the table is solved for, m/sqrt(s)' + _RESOLVED,
          low=0.0),
+    Spec('wind_speed', 0.5, 'W2 v_w the table is solved for, m/s' + _RESOLVED, low=0.0),
+    Spec('direction_intensity', 0.1, 'W2 sigma_theta the table is solved for, rad/sqrt(s)'
+         + _RESOLVED, low=0.0),
     Spec('command_rate', 0.0, 'Hz on the node clock; 0 = one command per accepted odometry',
          low=0.0),
     Spec('frame_id', 'map', 'frame of odom, goal and wind; other frames are dropped'),
@@ -146,7 +161,20 @@ class WindGuidanceNode(ManagedNode):
 
     def configure(self) -> None:
         p = self.params
-        self.law = build_law(p)
+        self.store = TableStore()
+        self.table_law, path = None, ''
+        if p['law'] == 'table':
+            base = wind_base(table_path(p))
+            self.take_base_values(base)
+            table, path = table_for(base, {k: p[k] for k in wind_relevant(p)}, wind_problem,
+                                    self.store, self.get_logger().info)
+            self.law = self.table_law = build_law(p, table)
+        else:
+            self.law = build_law(p)
+        self.tables = LiveTable(self, WIND_PARAMETERS, self._accept, self._install, path,
+                                describe_wind, wind_problem, self.store, wind_relevant)
+        if self.table_law is None:
+            self.tables.in_force.values = {}    # no table in force: the first one is asked for
         self.needs_wind = getattr(self.law, 'ndim', 2) == 3
 
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
@@ -216,8 +244,38 @@ class WindGuidanceNode(ManagedNode):
             self.command_timer = self.create_timer(1.0 / self.params['command_rate'],
                                                    self.on_command_timer)
 
+    def take_base_values(self, base) -> None:
+        """Start-up: an identifying parameter left at its default takes the value the base
+        table was solved for (as a live table swap moves them)."""
+        from rclpy.parameter import Parameter
+        defaults = {spec.name: spec.default for spec in PARAMETERS}
+        moved = {k: v for k, v in base.values.items()
+                 if self.params[k] == defaults[k] != v}
+        if moved:
+            self.set_parameters([Parameter(k, value=v) for k, v in moved.items()])
+
     def release_resources(self) -> None:
-        self.law = self._staged = None
+        if getattr(self, 'tables', None) is not None:
+            self.tables.close()          # a solve in progress ends with its child process
+        self.law = self.table_law = self._staged = None
+
+    def _accept(self, table, path: str, values: dict):
+        """A finished table, checked against what was asked for (:meth:`LiveTable.poll`)."""
+        return build_law({**self.params, **values, 'law': 'table'}, table)
+
+    def _install(self, law, values: dict) -> None:
+        """The swap (:meth:`LiveTable.take`); an analytic law chosen meanwhile stays."""
+        if self.params['law'] != 'table':
+            return
+        if law.interpolation != self.params['interpolation']:
+            law = TableWindLaw(law.table, self.params['interpolation'], law.expected)
+        self.law = self.table_law = law
+        self.follow_law()
+
+    def follow_law(self) -> None:
+        self.needs_wind = getattr(self.law, 'ndim', 2) == 3
+        if self.needs_wind and self.wind_sub is None:
+            self.subscribe_wind()     # a W2 law from now on; the ready signal was W1's
 
     # ---- live parameters (see sdc_guidance.nodes.parameters.apply_live) ----------------------
     _peeked = None     # (path, table) loaded for the request being set
@@ -243,22 +301,38 @@ class WindGuidanceNode(ManagedNode):
         return extra
 
     def validate_parameters(self, new: dict, changed: dict) -> None:
-        """Build the law a request asks for (refusing a table that does not match it)."""
+        """Build the law a request asks for, or plan the table it needs (refusing what no
+        table can be solved for), so that applying it cannot fail."""
         if not changed.keys() & LAW_PARAMETERS:
-            self._staged = self.law
+            self._staged = (self.law, self.table_law, None)
+            return
+        if new['law'] != 'table':
+            self._staged = (build_law(new), self.table_law, 'cancel')
             return
         peeked = self._peeked
-        if new['law'] == 'table' and peeked is not None and peeked[0] == table_path(new):
-            self._staged = build_law(new, peeked[1])
-        else:
-            self._staged = build_law(new)
+        path = table_path(new)
+        base = wind_base(path, peeked[1] if peeked is not None and peeked[0] == path
+                         else None)
+        asks = changed if self.table_law is not None and 'law' not in changed else \
+            {k: new[k] for k in WIND_PARAMETERS}      # back to the table law: all of it
+        plan = self.tables.plan(new, asks, base)
+        table_law = self.table_law
+        if plan is not None and plan.action == 'now':
+            table_law = build_law(new, plan.table)
+        elif table_law is not None and table_law.interpolation != new['interpolation']:
+            table_law = TableWindLaw(table_law.table, new['interpolation'], table_law.expected)
+        # until a table is made, the analytic law chosen before (if any) commands
+        law = table_law if table_law is not None else self.law
+        self._staged = (law, table_law, plan)
 
     def on_parameters_changed(self, changed: dict) -> None:
         p = self.params
-        self.law = self._staged
-        self.needs_wind = getattr(self.law, 'ndim', 2) == 3
-        if self.needs_wind and self.wind_sub is None:
-            self.subscribe_wind()     # a W2 law from now on; the ready signal was W1's
+        self.law, self.table_law, plan = self._staged
+        if plan == 'cancel':
+            self.tables.cancel()
+        else:
+            self.tables.apply(plan)
+        self.follow_law()
         self.odom_gate.max_age, self.wind_gate.max_age = p['max_odom_age'], p['max_wind_age']
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             gate.frame_id = p['frame_id']
@@ -318,12 +392,15 @@ class WindGuidanceNode(ManagedNode):
                                 msg.header.frame_id) is not None:
             return
         self.pose = (msg.header.stamp, x, y, yaw, msg.child_frame_id)
+        self.tables.take(stamp, stamp_to_ns(msg.header.stamp))   # a re-solved table's swap
         if self.params['command_rate'] == 0:
             self.publish_command(msg.header.stamp)
 
     def on_command_timer(self) -> None:
         if self.pose is not None:
-            self.publish_command(self.get_clock().now().to_msg())
+            now = self.get_clock().now()
+            self.tables.take(ns_to_seconds(now.nanoseconds), now.nanoseconds)
+            self.publish_command(now.to_msg())
 
     # ---- the law ------------------------------------------------------------------------------
     def compute(self) -> float:
@@ -346,9 +423,13 @@ class WindGuidanceNode(ManagedNode):
             self.state = tuple(float(s) for s in state)
             self.regime = self.params['law']
             u = float(np.asarray(self.law.command(np.array(self.state)[:, None]))[0])
-        if self.state[0] <= self.params['target_radius'] and self.arrived_at is None:
+        if self.state[0] <= self.target_radius() and self.arrived_at is None:
             self.arrived_at = self.pose_stamp_s()
-        return u * self.params['speed'] / self.params['min_turn_radius']
+        return u * self.law.max_turn_rate       # the vehicle of the law in force
+
+    def target_radius(self) -> float:
+        """delta of the table in force (an analytic law: the parameter), m."""
+        return getattr(self.law, 'target_radius', self.params['target_radius'])
 
     def pose_stamp_s(self) -> float:
         return stamp_to_seconds(self.pose[0])
@@ -362,7 +443,7 @@ class WindGuidanceNode(ManagedNode):
             self.get_logger().error('non-finite command suppressed')
             return
         self.cmd_pub.publish(make_velocity_command(
-            self.params['stamped_cmd_vel'], stamp, self.pose[4], self.params['speed'], rate))
+            self.params['stamped_cmd_vel'], stamp, self.pose[4], self.law.speed, rate))
         self.commands_sent += 1
         self.last_solve_ms = 1e3 * (time.perf_counter() - start)
 
@@ -382,6 +463,7 @@ class WindGuidanceNode(ManagedNode):
                   'arrival_time': self.arrived_at if arrived else math.nan,
                   'time_to_go_estimate': self.time_to_go(),
                   'commands_sent': self.commands_sent, 'solve_time_ms': self.last_solve_ms}
+        values.update(self.tables.report())
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             values.update(gate.report())
         ok = self.goal is not None and not self.regime.startswith('no wind')
@@ -395,7 +477,7 @@ class WindGuidanceNode(ManagedNode):
             self.marker_pub.publish(MarkerArray(markers=[
                 point_marker(stamp, frame, 'goal', 0, *self.goal, 0.05, SEEN),
                 circle_marker(stamp, frame, 'target_set', 1, *self.goal,
-                              self.params['target_radius'], SEEN, width=0.01)]))
+                              self.target_radius(), SEEN, width=0.01)]))
 
     def shutdown_report(self) -> str:
         if not hasattr(self, 'odom_gate'):

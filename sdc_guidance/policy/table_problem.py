@@ -156,9 +156,17 @@ def wind_problem_for(model: str, base: Mapping, values: Mapping):
     try:
         return cls(**{**_fields(cls, base), **{k: values[k] for k in names}})
     except (TypeError, ValueError) as exc:
-        name = next((k for k in names if k in str(exc)), 'policy_table')
-        raise ParameterError(f"parameter '{name}': no table can be solved for it: {exc}"
-                             ) from exc
+        raise ParameterError(f"parameter '{_named(str(exc), names)}': no table can be "
+                             f'solved for it: {exc}') from exc
+
+
+def _named(message: str, names) -> str:
+    """The parameter of ``names`` a check's ``message`` names first, as a whole word
+    ('need 0 <= wind_speed < speed' names wind_speed); 'policy_table' if none."""
+    import re
+    found = [(m.start(), k) for k in names
+             for m in [re.search(rf'\b{re.escape(k)}\b', message)] if m]
+    return min(found)[1] if found else 'policy_table'
 
 
 def base_problem(problem: str, parameters: Mapping) -> Optional[object]:

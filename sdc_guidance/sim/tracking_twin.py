@@ -30,7 +30,7 @@ from sdc_guidance.policy.tracking_controller import TrackingController
 from sdc_guidance.sim.observation import AlwaysObserved, observation_process
 from sdc_guidance.sim.targets import BrownianTarget
 from sdc_guidance.sim.world import TrackingWorld
-from sdc_guidance.stamps import seconds_on_stamp
+from sdc_guidance.stamps import seconds_on_stamp, seconds_to_ns
 from sdc_guidance.trigger.schedule import UPDATE_RULES
 
 __all__ = ['TwinRun', 'tracking_twin_run', 'twin_of_demo']
@@ -103,6 +103,10 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
         When the target is seen (:mod:`sdc_guidance.sim.observation`); default always.  A
         DDS run with losses equals this only with ``observation_type: pose_array`` on both
         nodes (the tracker then learns at every step whether the target was seen).
+    swaps : sequence of (int, TrackingLaw, TableTrigger or None)
+        Re-solved tables (:mod:`sdc_guidance.nodes.table_resolve`): from the step whose
+        stamp, ns, is at or after the first (the node's ``table_since_ns``) the law and
+        rule are the other two.
 
     Returns
     -------
@@ -120,7 +124,8 @@ def tracking_twin_run(law, trigger=None, duration: float = 100.0, seed: int = 1,
     pending = sorted(swaps, key=lambda swap: swap[0])
     for k in range(steps + 1):
         stamp = seconds_on_stamp(world.time)
-        while pending and stamp >= pending[0][0]:      # the node's LiveTable.take
+        # the node's LiveTable.take, at the odometry stamped (exactly, in ns) as reported
+        while pending and seconds_to_ns(world.time) >= pending[0][0]:
             _, tracker.law, tracker.trigger = pending.pop(0)
             tracker.schedule.next_update = -np.inf
         # the observation precedes the odometry of its stamp (the node waits for it)
