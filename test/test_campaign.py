@@ -240,13 +240,16 @@ def test_ctrl_c_on_the_command_leaves_a_resumable_folder(inline, tmp_path):
 def test_shipped_campaign_configs_are_valid():
     folder = os.path.join(os.path.dirname(__file__), '..', 'config', 'campaigns')
     names = sorted(os.listdir(folder))
-    assert names == ['fig5_5.yaml', 'formation_reach.yaml', 'observation_loss_gain.yaml',
-                     'tracking_standoff_sigma.yaml']
+    assert names == ['adaptive_tracking_sigma.yaml', 'adaptive_tracking_sigma1.yaml',
+                     'adaptive_tracking_switch.yaml', 'fig5_5.yaml', 'formation_reach.yaml',
+                     'observation_loss_gain.yaml', 'tracking_standoff_sigma.yaml']
     from sdc_guidance.app.campaign.config import load_campaign
     swept = {name: load_campaign(os.path.join(folder, name)).swept for name in names}
     assert swept['fig5_5.yaml'] == ('wind_intensity',)
     assert swept['observation_loss_gain.yaml'] == ('recovery_rate',)
     assert swept['tracking_standoff_sigma.yaml'] == ('target_noise',)
+    assert swept['adaptive_tracking_sigma.yaml'] == ('target_noise',)
+    assert swept['adaptive_tracking_switch.yaml'] == ()
 
 
 def test_estimates_and_intervals():

@@ -48,12 +48,12 @@ def store(tmp_path, monkeypatch):
 class Lockstep:
     """The simulator's side of the loop, in the test's process."""
 
-    def __init__(self, h: Harness):
+    def __init__(self, h: Harness, target_noise: float = 5.0):
         self.h = h
         self.clock = h.peer.create_publisher(Clock, '/clock', 10)
         assert spin_until(h.executor, lambda: self.clock.get_subscription_count() >= 1, 15.0)
         self.world = TrackingWorld(speed=10.0, max_turn_rate=1.0,
-                                   target_model=BrownianTarget(5.0), seed=SEED,
+                                   target_model=BrownianTarget(target_noise), seed=SEED,
                                    vehicle_x=-80.0, vehicle_y=0.0, heading=1.5707963,
                                    observation=AlwaysObserved())
         self.turn_rate, self.distance, self.time = [], [], []
@@ -134,4 +134,38 @@ def test_a_standoff_change_in_lockstep_is_reproduced_by_the_twin(ros_context, st
         assert abs(fixed.distance[-last.size:].mean() - 50.0) < 3.0
     finally:
         client.destroy()
+        h.destroy()
+
+
+def test_adapt_to_target_in_lockstep_decides_as_the_twin_and_is_reproduced(ros_context,
+                                                                           store):
+    """A sigma = 1 target with ``adapt_to_target``: the node's watch decides at the same
+    sighting and for the same sigma as the off-line twin's (the same TargetWatch on the same
+    sightings), and with the reported swap the twin reproduces every command."""
+    from sdc_guidance.sim.adaptive_twin import TableSource, adaptive_twin_run
+    h = Harness(ros_context, [Parameter('use_sim_time', value=True),
+                              Parameter('adapt_to_target', value=True)])
+    try:
+        loop = Lockstep(h, target_noise=1.0)
+        decided = None
+        while h.tracker.tables.in_force.since_ns is None:
+            assert len(loop.time) < (10.0 + SOLVE_TIMEOUT_S) / STEP_S, 'no swap'
+            loop.step()
+            if decided is None and h.tracker.tables.job is not None:
+                decided = (seconds_to_ns(loop.time[-1]), h.tracker.params['target_noise'])
+        swap_ns = h.tracker.tables.in_force.since_ns
+        for _ in range(int(round(10.0 / STEP_S))):
+            loop.step()
+        assert h.tracker.noise.adaptations == 1 and decided is not None
+        assert 0.75 <= decided[1] <= 1.25
+        duration = (len(loop.time) - 1) * STEP_S
+        # delay 0: the twin's table commands from its decision's own step
+        twin = adaptive_twin_run(TableSource.shipped(), 1.0, duration=duration, seed=SEED)
+        assert twin.swaps[0] == decided
+        table50, _ = load_default_tracking_table()
+        replay = tracking_twin_run(TrackingLaw(table50, 'linear', 1.0), duration=duration,
+                                   seed=SEED, step=STEP_S, target_noise=1.0,
+                                   swaps=[(swap_ns, h.tracker.law, None)])
+        assert replay.turn_rate.tolist() == loop.turn_rate
+    finally:
         h.destroy()

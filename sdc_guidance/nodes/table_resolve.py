@@ -494,55 +494,42 @@ def describe_wind(values: dict) -> str:
 
 
 # ---- the target's intensity, measured ------------------------------------------------------
-#: Stamps of sightings between two checks of the adaptation rule, s.
-ADAPT_CHECK_S = 1.0
-
-
 class NoiseWatch:
-    """The tracker's estimate of its target's intensity from the sightings it accepts
-    (:class:`~sdc_guidance.analysis.target_noise.TargetNoiseEstimator`, window
-    ``noise_window``), and, with ``adapt_to_target``, its re-solve for it: once per
-    :data:`ADAPT_CHECK_S` s of sighting stamps, while no table is being made, the rule
-    (:class:`~sdc_guidance.policy.noise_adaptation.NoiseAdaptation`, band ``adapt_band``)
-    compares the estimate with the ``target_noise`` of the table in force and, when the
-    estimate's interval has left its band, sets ``target_noise`` on the node (a parameter
-    event shows it) -- which re-solves like any other setting.  Deterministic in the
-    sightings' stamps and positions, so a lockstep run re-solves at the same sighting every
-    time.
+    """The tracker's estimate of its target's intensity from the sightings it accepts and,
+    with ``adapt_to_target``, its re-solve for it
+    (:class:`~sdc_guidance.policy.noise_adaptation.TargetWatch`: window ``noise_window``,
+    band ``adapt_band``, a check once per second of sighting stamps while no table is being
+    made): when the estimate's interval has left the band of the table in force it sets
+    ``target_noise`` on the node (a parameter event shows it) -- which re-solves like any
+    other setting.  Deterministic in the sightings' stamps and positions, so a lockstep run
+    re-solves at the same sighting every time, and the off-line twin
+    (:mod:`sdc_guidance.sim.adaptive_twin`) runs the same watch.
     """
 
     def __init__(self, node, live: LiveTable) -> None:
-        from sdc_guidance.analysis.target_noise import TargetNoiseEstimator
+        from sdc_guidance.policy.noise_adaptation import TargetWatch
         self.node, self.live = node, live
-        self.estimator = TargetNoiseEstimator(window=node.params['noise_window'])
-        self.next_check = -math.inf
+        self.watch = TargetWatch(node.params['noise_window'], node.params['adapt_band'])
+        self.estimator = self.watch.estimator
         self.adaptations = 0
 
     def follow(self, params: dict) -> None:
-        """Live ``noise_window``."""
+        """Live ``noise_window`` and ``adapt_band``."""
         self.estimator.window = float(params['noise_window'])
+        self.watch.band = float(params['adapt_band'])
 
     def new_run(self) -> None:
-        self.estimator.reset()
-        self.next_check = -math.inf
+        self.watch.reset()
 
     def observe(self, stamp: float, x: float, y: float) -> None:
         """An accepted sighting at (x, y) m stamped ``stamp`` s."""
-        from sdc_guidance.policy.noise_adaptation import NoiseAdaptation
-        self.estimator.observe(stamp, x, y)
-        p = self.node.params
-        if not p['adapt_to_target'] or stamp < self.next_check:
-            return
-        self.next_check = stamp + ADAPT_CHECK_S
-        if self.live.job is not None:
-            return                              # one table at a time
         solved = float(self.live.in_force.values['target_noise'])
-        estimate = self.estimator.estimate()
-        rule = NoiseAdaptation(band=p['adapt_band'])
-        target = float(rule.decide(solved, estimate)[0])
+        target = self.watch.observe(stamp, x, y, solved, self.live.job is not None,
+                                    self.node.params['adapt_to_target'])
         if not math.isfinite(target):
             return
-        low, high = rule.bounds(solved)
+        estimate = self.estimator.estimate()
+        low, high = self.watch.rule().bounds(solved)
         self.node.get_logger().info(
             f'target noise estimate {estimate.sigma[0]:.3g} m/sqrt(s) (95 % '
             f'[{estimate.low[0]:.3g}, {estimate.high[0]:.3g}], {estimate.count[0]} triples) '
@@ -556,10 +543,8 @@ class NoiseWatch:
 
     def report(self) -> dict:
         """Diagnostics: the estimate, its interval and the band of the table in force."""
-        from sdc_guidance.policy.noise_adaptation import NoiseAdaptation
         e = self.estimator.estimate()
-        low, high = NoiseAdaptation(band=self.node.params['adapt_band']).bounds(
-            float(self.live.in_force.values['target_noise']))
+        low, high = self.watch.rule().bounds(float(self.live.in_force.values['target_noise']))
         return {'target_noise_estimate': float(e.sigma[0]),
                 'target_noise_low': float(e.low[0]), 'target_noise_high': float(e.high[0]),
                 'target_noise_triples': int(e.count[0]),

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['NoiseAdaptation', 'round_sigma']
+__all__ = ['ADAPT_CHECK_S', 'NoiseAdaptation', 'TargetWatch', 'round_sigma']
 
 
 def round_sigma(sigma: np.ndarray, floor: float = 0.1) -> np.ndarray:
@@ -82,3 +82,61 @@ class NoiseAdaptation:
                              self.floor)
         changed = outside & ~np.isclose(target, solved_for, rtol=1e-9, atol=0.0)
         return np.where(changed, target, np.nan)
+
+
+#: Stamps of sightings between two checks of the rule, s.
+ADAPT_CHECK_S = 1.0
+
+
+class TargetWatch:
+    """The tracker's target-noise watch, ROS-free (the node's ``NoiseWatch`` and the
+    off-line twin :mod:`sdc_guidance.sim.adaptive_twin` both run this one): the estimate of
+    one target's intensity from its sightings
+    (:class:`~sdc_guidance.analysis.target_noise.TargetNoiseEstimator`, ``window`` s) and,
+    once per :data:`ADAPT_CHECK_S` s of sighting stamps while no table is being made, the
+    rule (:class:`NoiseAdaptation`, ``band``).  Deterministic in the sightings' stamps and
+    positions.
+
+    Parameters
+    ----------
+    window : float
+        The sightings of the last ``window`` s make the estimate, s.
+    band : float
+        The rule's relative half-width b.
+    """
+
+    def __init__(self, window: float = 30.0, band: float = 0.25) -> None:
+        from sdc_guidance.analysis.target_noise import TargetNoiseEstimator
+        self.estimator = TargetNoiseEstimator(window=window)
+        self.band = float(band)
+        self.next_check = -math.inf
+
+    def reset(self) -> None:
+        """A new run."""
+        self.estimator.reset()
+        self.next_check = -math.inf
+
+    def observe(self, stamp: float, x: float, y: float, solved_for: float, busy: bool,
+                adapt: bool = True) -> float:
+        """A sighting at (x, y) m stamped ``stamp`` s; the sigma (m/sqrt(s)) to re-solve for,
+        or NaN.
+
+        Parameters
+        ----------
+        solved_for : float
+            The ``target_noise`` of the table in force, m/sqrt(s).
+        busy : bool
+            A table is being made (no decision, as if the check had been made).
+        adapt : bool
+            ``adapt_to_target``: False only estimates.
+        """
+        self.estimator.observe(stamp, x, y)
+        if not adapt or stamp < self.next_check:
+            return math.nan
+        self.next_check = stamp + ADAPT_CHECK_S
+        if busy:
+            return math.nan
+        return float(self.rule().decide(solved_for, self.estimator.estimate())[0])
+
+    def rule(self) -> NoiseAdaptation:
+        return NoiseAdaptation(band=self.band)

@@ -23,6 +23,33 @@ class BrownianTarget:
 
 
 @dataclass(frozen=True)
+class PiecewiseBrownianTarget:
+    """2-D Brownian motion whose intensity changes at given times: ``pieces`` are
+    (from_time s, sigma m/sqrt(s)), the first from 0 or earlier; a step from t uses the sigma
+    in force at t.  With one piece it draws exactly what :class:`BrownianTarget` draws."""
+
+    pieces: tuple = ((0.0, 5.0),)
+
+    def __post_init__(self) -> None:
+        times = [t for t, _ in self.pieces]
+        if not self.pieces or times != sorted(times) or times[0] > 0 or \
+                any(not (s >= 0 and np.isfinite(s)) for _, s in self.pieces):
+            raise ValueError('pieces must be (from_time, sigma >= 0) in time order, the '
+                             f'first from 0: {self.pieces!r}')
+
+    def noise_at(self, t: float) -> float:
+        """sigma in force at ``t`` s."""
+        sigma = self.pieces[0][1]
+        for start, value in self.pieces:
+            if t >= start:
+                sigma = value
+        return float(sigma)
+
+    def step(self, x, y, t: float, dt: float, rng: np.random.Generator):
+        return BrownianTarget(self.noise_at(t)).step(x, y, t, dt, rng)
+
+
+@dataclass(frozen=True)
 class StationaryTarget:
     """A target that does not move."""
 

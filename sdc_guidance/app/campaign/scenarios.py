@@ -9,6 +9,9 @@ scenario           simulator                                 per-run metrics fro
 =================  ========================================  ==================================
 tracking           :func:`~sdc_guidance.sim.tracking_run     :func:`~sdc_guidance.analysis.
                    .simulate_tracking`                       tracking.distance_statistics`
+adaptive-tracking  :func:`~sdc_guidance.sim.adaptive_twin    :class:`~sdc_guidance.sim.
+                   .adaptive_twin_run` (the node's twin,     adaptive_twin.AdaptiveRun`
+                   one run at a time)
 observation-loss   same, with ``ExponentialObservation``     :func:`~sdc_guidance.analysis.
                                                              observation_loss.loss_period_distance`
 wind-w1, wind-w2   :func:`~sdc_guidance.sim.wind_run         :class:`~sdc_guidance.sim.wind_run
@@ -167,6 +170,62 @@ TRACKING_METRICS = (
     Metric('mean_distance', 'mean', 'm', 'standoff distance, mean of r (steady phase)'),
     Metric('std_distance', 'mean', 'm', 'standoff distance, std of r within a run'),
     Metric('rms_error', 'mean', 'm', 'RMS standoff error sqrt(mean (r - d)^2)'),
+)
+
+
+# ---- adaptive tracking ------------------------------------------------------------------------
+def _adaptive_parameters() -> dict:
+    return {'target_noise': 1.0, 'switch_time': 0.0, 'target_noise_after': 5.0,
+            'delay': 5.0, 'adapt_band': 0.25, 'noise_window': 30.0, 'steady_start': 30.0}
+
+
+def _adaptive_simulate(law, point, n_runs, duration, seed, table_path):
+    """``n_runs`` runs of the off-line twin of the node (:mod:`sdc_guidance.sim.adaptive_twin`)
+    with the tracker's table following the target ('adaptive'), fixed at the shipped one
+    ('fixed') or the target's true sigma ('matched'); the run seeds come from ``seed``, so
+    every law sees the same targets."""
+    from sdc_guidance.sim.adaptive_twin import TableSource, adaptive_twin_run
+    tables = TableSource.shipped()
+    noise = point['target_noise']
+    if point['switch_time'] > 0:
+        noise = [(0.0, noise), (point['switch_time'], point['target_noise_after'])]
+    final_sigma = point['target_noise_after'] if point['switch_time'] > 0 else \
+        point['target_noise']
+    out = {k: np.empty(n_runs) for k in ('rms_error', 'estimate', 'table_sigma', 'swaps')}
+    for i, child in enumerate(seed.spawn(n_runs)):
+        run = adaptive_twin_run(tables, noise, duration, seed=int(child.generate_state(1)[0]),
+                                mode=law, delay=point['delay'],
+                                noise_window=point['noise_window'],
+                                adapt_band=point['adapt_band'])
+        out['rms_error'][i] = run.rms_error(tables.values['nominal_distance'],
+                                            point['steady_start'])
+        out['estimate'][i] = run.estimate[-1] / final_sigma
+        out['table_sigma'][i] = run.solved_for[-1] / final_sigma
+        out['swaps'][i] = len(run.swaps)
+    return out
+
+
+def _adaptive_per_run(raw, point, duration):
+    return {'rms_error': raw['rms_error'], 'estimate_ratio': raw['estimate'],
+            'estimate_within_25': np.abs(raw['estimate'] - 1.0) <= 0.25,
+            'table_ratio': raw['table_sigma'], 'swaps': raw['swaps']}
+
+
+def _check_adaptive(point: Mapping) -> None:
+    for name in ('target_noise', 'target_noise_after', 'noise_window', 'adapt_band'):
+        if not point[name] > 0:
+            raise ValueError(f'parameter {name!r} must be > 0, got {point[name]!r}')
+    for name in ('switch_time', 'delay', 'steady_start'):
+        if not point[name] >= 0:
+            raise ValueError(f'parameter {name!r} must be >= 0, got {point[name]!r}')
+
+
+ADAPTIVE_METRICS = (
+    Metric('rms_error', 'mean', 'm', 'RMS standoff error sqrt(mean (r - d)^2), steady phase'),
+    Metric('estimate_ratio', 'mean', '-', "final target-noise estimate / the target's sigma"),
+    Metric('estimate_within_25', 'proportion', '-', 'final estimate within 25 % of the truth'),
+    Metric('table_ratio', 'mean', '-', "sigma of the final table / the target's sigma"),
+    Metric('swaps', 'mean', '-', 'tables put in force per run'),
 )
 
 
@@ -401,6 +460,10 @@ SCENARIOS = {
     'tracking': Scenario('tracking', _tracking_parameters(), ('table', 'shipped'),
                          TRACKING_METRICS, 200.0, _tracking_table, _tracking_simulate,
                          _tracking_per_run, _check_tracking),
+    'adaptive-tracking': Scenario('adaptive-tracking', _adaptive_parameters(),
+                                  ('adaptive', 'fixed', 'matched'), ADAPTIVE_METRICS, 200.0,
+                                  lambda law, point: None, _adaptive_simulate,
+                                  _adaptive_per_run, _check_adaptive),
     'observation-loss': Scenario('observation-loss', _loss_parameters(),
                                  ('anticipating', 'holding'), LOSS_METRICS, 630.0, _loss_table,
                                  _loss_simulate, _loss_per_run, _check_tracking),
