@@ -223,6 +223,9 @@ def _wind_guidance(tmp_path):
                                   _solving(wind_speed=0.6, wind_model='w2')),
         'direction_intensity (re-solve)': ({'direction_intensity': 0.2},
                                            _solving(direction_intensity=0.2, wind_speed=0.6)),
+        'adapt_to_wind': ({'adapt_to_wind': True}, lambda n: n.params['adapt_to_wind']),
+        'adapt_band': ({'adapt_band': 0.4}, lambda n: n.wind_watch.rule().band == 0.4),
+        'wind_window': ({'wind_window': 10.0}, lambda n: n.wind_watch.estimator.window == 10.0),
         'command_rate': ({'command_rate': 5.0},
                          lambda n: _period_s(n.command_timer) == pytest.approx(0.2)),
         'frame_id': ({'frame_id': 'odom'}, lambda n: {g.frame_id for g in (

@@ -206,7 +206,7 @@ def test_adapt_to_target_measures_a_calm_target_and_resolves_for_it(ros_context,
             for _ in range(10 if i == 0 else 1):
                 h.send_observation(x, y, stamp=t0 + 0.05 * i)
                 if spin_until(h.executor, lambda: h.tracker.noise.estimator.latest[0] >=
-                              t0 + 0.05 * i - 1e-9, 1.0 if i == 0 else 10.0):
+                              t0 + 0.05 * i - 1e-6, 1.0 if i == 0 else 10.0):
                     break
             else:
                 raise AssertionError(f'sighting {i} not taken')

@@ -53,7 +53,9 @@ def test_wind_intensity_and_speed_resolve_in_the_background(ros_context, store):
         peer.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
         assert spin_until(executor, lambda: odom.get_subscription_count() >= 1 and
                           goal.get_subscription_count() >= 1 and
-                          peer.count_publishers('/cmd_vel') >= 1)
+                          peer.count_publishers('/cmd_vel') >= 1 and
+                          node.count_publishers('/odom') >= 1 and
+                          all(sub.get_publisher_count() >= 1 for sub in node.inputs), 30.0)
 
         def now():
             return peer.get_clock().now().nanoseconds * 1e-9
@@ -103,6 +105,56 @@ def test_wind_intensity_and_speed_resolve_in_the_background(ros_context, store):
         assert math.isfinite(node.time_to_go())
     finally:
         client.destroy()
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+
+
+def test_adapt_to_wind_measures_the_w2_wind_and_resolves_for_it(ros_context, store):
+    """A W2 wind at 0.5 m/s whose direction diffuses with sigma_theta = 0.3 rad/sqrt(s)
+    (the shipped W2 table: 0.1), sampled at 20 Hz for 30 s: the estimate's interval leaves
+    the band [0.08, 0.125] and the node sets direction_intensity to the estimate (the
+    speed, measured exactly, stays) and re-solves.  600 samples: a standard error of
+    about 5 %, so 0.3 +- 25 % is 5 of them."""
+    from geometry_msgs.msg import Vector3Stamped
+    node = WindGuidanceNode(context=ros_context, parameter_overrides=[
+        Parameter('use_sim_time', value=False), Parameter('wind_model', value='w2'),
+        Parameter('adapt_to_wind', value=True), Parameter('max_wind_age', value=1000.0),
+        Parameter('diagnostics_period', value=0.1)])
+    peer = rclpy.create_node('peer', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    try:
+        wind = peer.create_publisher(Vector3Stamped, 'wind', 10)
+        # both ends matched: a sample sent before the reader matched would be lost
+        assert spin_until(executor, lambda: wind.get_subscription_count() >= 1 and
+                          node.wind_sub.get_publisher_count() >= 1, 30.0)
+        rng = np.random.default_rng(5)
+        t0 = peer.get_clock().now().nanoseconds * 1e-9 - 40.0
+        theta = 1.0
+        for i in range(600):
+            msg = Vector3Stamped()
+            msg.header.stamp, msg.header.frame_id = seconds_to_stamp(t0 + 0.05 * i), 'map'
+            msg.vector.x, msg.vector.y = 0.5 * math.cos(theta), 0.5 * math.sin(theta)
+            theta += 0.3 * math.sqrt(0.05) * rng.standard_normal()
+            for _ in range(10 if i == 0 else 1):    # the first may precede the match
+                wind.publish(msg)
+                if spin_until(executor, lambda: node.wind_watch.estimator.latest >=
+                              t0 + 0.05 * i - 1e-6, 1.0 if i == 0 else 10.0):
+                    break
+            else:
+                raise AssertionError(f'wind sample {i} not taken: {node.wind_gate.report()}')
+        assert node.wind_watch.adaptations == 1
+        assert 0.225 <= node.params['direction_intensity'] <= 0.375
+        assert node.params['wind_speed'] == 0.5
+        job = node.tables.job
+        assert job is not None and job.values['direction_intensity'] == \
+            node.params['direction_intensity']
+        e = node.wind_watch.estimator.estimate()
+        assert e.direction_intensity.low[0] < 0.3 < e.direction_intensity.high[0]
+        assert e.speed.sigma[0] == pytest.approx(0.5, abs=1e-12)
+    finally:
         executor.shutdown()
         node.destroy_node()
         peer.destroy_node()

@@ -550,3 +550,81 @@ class NoiseWatch:
                 'target_noise_triples': int(e.count[0]),
                 'target_noise_band': f'[{low:.4g}, {high:.4g}]',
                 'target_noise_adaptations': self.adaptations}
+
+
+class WindWatch:
+    """wind_guidance's measurement of the W2 wind's statistics from its ``wind`` input
+    (:class:`~sdc_guidance.analysis.wind_statistics.WindStatisticsEstimator`, window
+    ``wind_window``) and, with ``adapt_to_wind`` and a W2 table in force, its re-solve for
+    them: once per :data:`~sdc_guidance.policy.noise_adaptation.ADAPT_CHECK_S` s of sample
+    stamps while no table is being made, each of ``wind_speed`` and ``direction_intensity``
+    whose estimate's interval has left the band ``adapt_band`` around the table's value is
+    set to the estimate (two significant digits) in one request, which re-solves like any
+    other setting.  W1 has nothing to measure here (its wind is a Brownian displacement, no
+    velocity; :mod:`sdc_guidance.analysis.wind_statistics`).
+    """
+
+    #: parameter -> the estimate's field
+    MEASURED = {'wind_speed': 'speed', 'direction_intensity': 'direction_intensity'}
+
+    def __init__(self, node, live: LiveTable) -> None:
+        from sdc_guidance.analysis.wind_statistics import WindStatisticsEstimator
+        self.node, self.live = node, live
+        self.estimator = WindStatisticsEstimator(window=node.params['wind_window'])
+        self.next_check = -math.inf
+        self.adaptations = 0
+
+    def follow(self, params: dict) -> None:
+        self.estimator.window = float(params['wind_window'])
+
+    def new_run(self) -> None:
+        self.estimator.reset()
+        self.next_check = -math.inf
+
+    def rule(self):
+        from sdc_guidance.policy.noise_adaptation import NoiseAdaptation
+        return NoiseAdaptation(band=self.node.params['adapt_band'], floor=0.01)
+
+    def observe(self, stamp: float, wx: float, wy: float) -> None:
+        """An accepted wind sample (m/s) stamped ``stamp`` s."""
+        self.estimator.observe(stamp, wx, wy)
+        p, force = self.node.params, self.live.in_force.values
+        if not p['adapt_to_wind'] or stamp < self.next_check:
+            return
+        from sdc_guidance.policy.noise_adaptation import ADAPT_CHECK_S
+        self.next_check = stamp + ADAPT_CHECK_S
+        if self.live.job is not None or p['law'] != 'table' or \
+                force.get('wind_model') != 'w2':
+            return
+        estimate, rule = self.estimator.estimate(), self.rule()
+        new = {}
+        for name, part in self.MEASURED.items():
+            value = float(rule.decide(float(force[name]), getattr(estimate, part))[0])
+            if math.isfinite(value):
+                new[name] = value
+        if not new:
+            return
+        self.node.get_logger().info(
+            'wind estimate ' + ', '.join(f'{k} {getattr(estimate, v).sigma[0]:.3g} (95 % '
+                                         f'[{getattr(estimate, v).low[0]:.3g}, '
+                                         f'{getattr(estimate, v).high[0]:.3g}])'
+                                         for k, v in self.MEASURED.items())
+            + ' left the band of the table in force: ' + ', '.join(f'{k} -> {v:g}'
+                                                                   for k, v in new.items()))
+        result = self.node.set_parameters_atomically(
+            [Parameter(k, value=v) for k, v in new.items()])
+        if result.successful:
+            self.adaptations += 1
+        else:
+            self.node.get_logger().warn(f'wind statistics refused: {result.reason}')
+
+    def report(self) -> dict:
+        """Diagnostics: both estimates and their intervals."""
+        e = self.estimator.estimate()
+        values = {'wind_adaptations': self.adaptations}
+        for name, part in self.MEASURED.items():
+            x = getattr(e, part)
+            values.update({f'{name}_estimate': float(x.sigma[0]),
+                           f'{name}_low': float(x.low[0]), f'{name}_high': float(x.high[0])})
+        values['wind_samples'] = int(e.speed.count[0])
+        return values

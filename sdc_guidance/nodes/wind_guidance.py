@@ -48,9 +48,9 @@ from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.ready import ReadySignal, inputs_matched
 from sdc_guidance.nodes.runner import run_node
-from sdc_guidance.nodes.table_resolve import (WIND_PARAMETERS, LiveTable, describe_wind,
-                                              table_for, wind_base, wind_problem,
-                                              wind_relevant)
+from sdc_guidance.nodes.table_resolve import (WIND_PARAMETERS, LiveTable, WindWatch,
+                                              describe_wind, table_for, wind_base,
+                                              wind_problem, wind_relevant)
 from sdc_guidance.nodes.time_jump import watch_backward_jumps
 from sdc_guidance.policy.store import TableStore
 from sdc_guidance.policy.table import PolicyTable, PolicyTableError
@@ -80,6 +80,14 @@ PARAMETERS = (
     Spec('wind_speed', 0.5, 'W2 v_w the table is solved for, m/s' + _RESOLVED, low=0.0),
     Spec('direction_intensity', 0.1, 'W2 sigma_theta the table is solved for, rad/sqrt(s)'
          + _RESOLVED, low=0.0),
+    Spec('adapt_to_wind', False, 'with a W2 table: re-solve for the wind measured on the wind '
+         'input (wind_speed_estimate, direction_intensity_estimate on /diagnostics) when an '
+         "estimate's 95 % interval leaves the band adapt_band around the table's value; sets "
+         'wind_speed / direction_intensity'),
+    Spec('adapt_band', 0.25, 'relative half-width b of the band [x / (1 + b), x (1 + b)] a '
+         'table solved for x serves', low=0.0, low_open=True),
+    Spec('wind_window', 30.0, 'the wind samples of the last wind_window s make the estimates, '
+         's', low=0.0, low_open=True),
     Spec('command_rate', 0.0, 'Hz on the node clock; 0 = one command per accepted odometry',
          low=0.0),
     Spec('frame_id', 'map', 'frame of odom, goal and wind; other frames are dropped'),
@@ -175,6 +183,7 @@ class WindGuidanceNode(ManagedNode):
                                 describe_wind, wind_problem, self.store, wind_relevant)
         if self.table_law is None:
             self.tables.in_force.values = {}    # no table in force: the first one is asked for
+        self.wind_watch = WindWatch(self, self.tables)
         self.needs_wind = getattr(self.law, 'ndim', 2) == 3
 
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
@@ -333,6 +342,7 @@ class WindGuidanceNode(ManagedNode):
         else:
             self.tables.apply(plan)
         self.follow_law()
+        self.wind_watch.follow(p)
         self.odom_gate.max_age, self.wind_gate.max_age = p['max_odom_age'], p['max_wind_age']
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             gate.frame_id = p['frame_id']
@@ -361,6 +371,7 @@ class WindGuidanceNode(ManagedNode):
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             gate.reset()
         self.wind_direction, self.wind_stamp = None, -math.inf
+        self.wind_watch.new_run()
         self.pose = self.state = None
         self.arrived_at = None
 
@@ -384,6 +395,7 @@ class WindGuidanceNode(ManagedNode):
         if self.wind_gate.check(stamp, (v.x, v.y, v.z), self.follow_clock(),
                                 msg.header.frame_id) is None and (v.x or v.y):
             self.wind_direction, self.wind_stamp = math.atan2(v.y, v.x), stamp
+            self.wind_watch.observe(stamp, v.x, v.y)
 
     def on_odom(self, msg: Odometry) -> None:
         x, y, yaw, _ = odometry_pose(msg)
@@ -464,6 +476,7 @@ class WindGuidanceNode(ManagedNode):
                   'time_to_go_estimate': self.time_to_go(),
                   'commands_sent': self.commands_sent, 'solve_time_ms': self.last_solve_ms}
         values.update(self.tables.report())
+        values.update(self.wind_watch.report())
         for gate in (self.odom_gate, self.goal_gate, self.wind_gate):
             values.update(gate.report())
         ok = self.goal is not None and not self.regime.startswith('no wind')
