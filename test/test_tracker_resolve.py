@@ -226,3 +226,39 @@ def test_adapt_to_target_measures_a_calm_target_and_resolves_for_it(ros_context,
     finally:
         client.destroy()
         h.destroy()
+
+
+def test_the_loss_model_resolves_to_an_observation_loss_table(ros_context, loss_tables):
+    """loss_rate 0.01 with recovery_rate 0.1 set on the shipped table asks for the
+    observation-loss (r, phi, tau) problem -- exactly the built-in table's, which the
+    session's store has (``loss_tables``), so the job only loads it; it commands from the
+    swap, and setting loss_rate back to 0 puts the shipped table back at once."""
+    h = Harness(ros_context)
+    client = ParameterClient(ros_context, h.executor, 'tracker')
+    try:
+        _see_target(h)
+        before, before_path = h.tracker.law, h.tracker.table_path
+        assert before.table.grid.ndim == 2
+        result = client.set({'loss_rate': 0.01, 'recovery_rate': 0.1})
+        assert result.successful, result.reason
+        assert h.tracker.tables.job is not None
+        answered = 0
+        while h.tracker.tables.job is not None and h.tracker.tables.job.staged is None:
+            assert answered < SOLVE_TIMEOUT_S / 0.05, 'not ready in time'
+            h.send_odom(*STATE, stamp=h.now())
+            answered += 1
+            assert h.settle(answered)
+            assert h.tracker.law is before
+        h.send_odom(*STATE, stamp=max(h.now(), h.tracker.tables.job.ready_at))
+        assert h.settle(answered + 1)
+        law = h.tracker.law
+        expected = loss_tables['observation_loss_0.01_0.1']
+        assert law.table.problem == 'tracking_observation_loss' and law.table.grid.ndim == 3
+        assert law.table.checksum() == expected.checksum()
+        assert h.tracker.tables.report()['table_parameters'].endswith(
+            'loss_rate=0.01, recovery_rate=0.1')
+        assert client.set({'loss_rate': 0.0}).successful
+        assert h.tracker.tables.job is None and h.tracker.table_path == before_path
+    finally:
+        client.destroy()
+        h.destroy()
