@@ -4,8 +4,8 @@
 title: adaptive tracking, sigma switching 1 -> 5 at 100 s
 scenario: adaptive-tracking
 laws: [fixed, adaptive, matched]
-runs: 30
-chunk_runs: 15
+runs: 20
+chunk_runs: 10
 duration: 200.0
 seed: 2203
 parameters:

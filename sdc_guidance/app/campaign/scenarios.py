@@ -207,7 +207,7 @@ def _adaptive_simulate(law, point, n_runs, duration, seed, table_path):
 
 def _adaptive_per_run(raw, point, duration):
     return {'rms_error': raw['rms_error'], 'estimate_ratio': raw['estimate'],
-            'estimate_within_25': np.abs(raw['estimate'] - 1.0) <= 0.25,
+            'estimate_within_25': (np.abs(raw['estimate'] - 1.0) <= 0.25).astype(float),
             'table_ratio': raw['table_sigma'], 'swaps': raw['swaps']}
 
 
