@@ -75,6 +75,12 @@ def test_the_campaign_scenario_reports_the_adaptation():
     assert np.all(np.abs(adaptive['table_ratio'] - 1.0) <= 0.25)
     assert np.all(adaptive['estimate_within_25'])
     assert np.all(fixed['table_ratio'] == 5.0)
+    assert np.all(np.isnan(adaptive['rms_before_switch']))      # no switch: no phases
+    switching = {**point, 'switch_time': 30.0, 'target_noise_after': 5.0}
+    phases = scenario.per_run(scenario.simulate('matched', switching, 1, DURATION_S, seed,
+                                                None), switching, DURATION_S)
+    assert phases['swaps'][0] == 1 and np.isfinite(phases['rms_after_switch'][0])
+    assert np.isnan(phases['rms_before_switch'][0])   # steady_start 30 = the switch: empty
     with pytest.raises(ValueError, match='delay'):
         scenario.check({**point, 'delay': -1.0})
 

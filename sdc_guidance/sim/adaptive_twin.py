@@ -110,9 +110,12 @@ class AdaptiveRun:
     solved_for: np.ndarray
     swaps: list = field(default_factory=list)
 
-    def rms_error(self, nominal_distance: float, steady_start: float = 30.0) -> float:
-        """sqrt(mean (r - d)^2) over t >= ``steady_start``, m."""
-        d = self.distance[self.time >= steady_start]
+    def rms_error(self, nominal_distance: float, steady_start: float = 30.0,
+                  end: float = math.inf) -> float:
+        """sqrt(mean (r - d)^2) over ``steady_start`` <= t < ``end``, m (NaN: no sample)."""
+        d = self.distance[(self.time >= steady_start) & (self.time < end)]
+        if d.size == 0:
+            return math.nan
         return float(np.sqrt(np.mean((d - nominal_distance) ** 2)))
 
 

@@ -191,14 +191,18 @@ def _adaptive_simulate(law, point, n_runs, duration, seed, table_path):
         noise = [(0.0, noise), (point['switch_time'], point['target_noise_after'])]
     final_sigma = point['target_noise_after'] if point['switch_time'] > 0 else \
         point['target_noise']
-    out = {k: np.empty(n_runs) for k in ('rms_error', 'estimate', 'table_sigma', 'swaps')}
+    out = {k: np.full(n_runs, np.nan) for k in ('rms_error', 'estimate', 'table_sigma', 'swaps',
+                                                 'rms_before', 'rms_after')}
     for i, child in enumerate(seed.spawn(n_runs)):
         run = adaptive_twin_run(tables, noise, duration, seed=int(child.generate_state(1)[0]),
                                 mode=law, delay=point['delay'],
                                 noise_window=point['noise_window'],
                                 adapt_band=point['adapt_band'])
-        out['rms_error'][i] = run.rms_error(tables.values['nominal_distance'],
-                                            point['steady_start'])
+        d, switch = tables.values['nominal_distance'], point['switch_time']
+        out['rms_error'][i] = run.rms_error(d, point['steady_start'])
+        if switch > 0:          # each phase on its own: before the switch, and after it
+            out['rms_before'][i] = run.rms_error(d, point['steady_start'], switch)
+            out['rms_after'][i] = run.rms_error(d, switch)
         out['estimate'][i] = run.estimate[-1] / final_sigma
         out['table_sigma'][i] = run.solved_for[-1] / final_sigma
         out['swaps'][i] = len(run.swaps)
@@ -208,7 +212,8 @@ def _adaptive_simulate(law, point, n_runs, duration, seed, table_path):
 def _adaptive_per_run(raw, point, duration):
     return {'rms_error': raw['rms_error'], 'estimate_ratio': raw['estimate'],
             'estimate_within_25': (np.abs(raw['estimate'] - 1.0) <= 0.25).astype(float),
-            'table_ratio': raw['table_sigma'], 'swaps': raw['swaps']}
+            'table_ratio': raw['table_sigma'], 'swaps': raw['swaps'],
+            'rms_before_switch': raw['rms_before'], 'rms_after_switch': raw['rms_after']}
 
 
 def _check_adaptive(point: Mapping) -> None:
@@ -226,6 +231,8 @@ ADAPTIVE_METRICS = (
     Metric('estimate_within_25', 'proportion', '-', 'final estimate within 25 % of the truth'),
     Metric('table_ratio', 'mean', '-', "sigma of the final table / the target's sigma"),
     Metric('swaps', 'mean', '-', 'tables put in force per run'),
+    Metric('rms_before_switch', 'mean', 'm', 'RMS standoff error, steady_start <= t < switch'),
+    Metric('rms_after_switch', 'mean', 'm', 'RMS standoff error, t >= switch (from the switch)'),
 )
 
 
