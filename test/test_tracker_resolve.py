@@ -134,6 +134,9 @@ def test_a_second_change_supersedes_the_first_and_commands_carry_speed_and_limit
             os.kill(first.pid, 0)
         assert spin_until(h.executor, lambda: h.tracker.tables.job is not None and
                           h.tracker.tables.job.staged is not None, SOLVE_TIMEOUT_S)
+        # set while the table waits for its swap point: it applies to the new table too
+        assert client.set({'interpolation': 'nearest'}).successful
+        assert h.tracker.tables.job is not None and h.tracker.tables.job.staged is not None
         # the commands until the swap carry the speed of the table in force
         h.send_odom(-60.0, 5.0, 1.2, stamp=h.tracker.tables.job.ready_at - 1e-3)
         assert h.settle(1) and h.commands[-1].twist.linear.x == 10.0
@@ -145,6 +148,7 @@ def test_a_second_change_supersedes_the_first_and_commands_carry_speed_and_limit
             assert h.commands[-1].twist.linear.x == 12.0
             assert abs(h.commands[-1].twist.angular.z) <= 0.8 + 1e-12
         table = h.tracker.law.table
+        assert h.tracker.law.interpolation == 'nearest'
         assert table.parameters['speed'] == 12.0
         assert table.parameters['r_min'] == pytest.approx(15.0)     # v / u_max
     finally:
@@ -259,6 +263,28 @@ def test_the_loss_model_resolves_to_an_observation_loss_table(ros_context, loss_
             'loss_rate=0.01, recovery_rate=0.1')
         assert client.set({'loss_rate': 0.0}).successful
         assert h.tracker.tables.job is None and h.tracker.table_path == before_path
+    finally:
+        client.destroy()
+        h.destroy()
+
+
+def test_cleanup_ends_a_solve_and_its_child(ros_context, store):
+    """A table being solved when the node is cleaned up: the child is killed and reaped,
+    and the node configures again with the values asked for (solved at configure)."""
+    h = Harness(ros_context)
+    client = ParameterClient(ros_context, h.executor, 'tracker')
+    try:
+        assert client.set({'target_noise': 3.0}).successful
+        job = h.tracker.tables.job
+        assert job is not None and job.background.pid is not None
+        h.tracker.trigger_deactivate()
+        h.tracker.trigger_cleanup()
+        assert h.tracker.tables is None and job.background._process.poll() is not None
+        with pytest.raises(ProcessLookupError):
+            os.kill(job.background.pid, 0)
+        h.tracker.trigger_configure()
+        assert h.tracker.law.table.parameters['target_noise'] == 3.0
+        assert h.tracker.tables.job is None
     finally:
         client.destroy()
         h.destroy()

@@ -235,8 +235,11 @@ class LiveTable:
         self.timer.cancel()
 
     def close(self) -> None:
-        """Cleanup, shutdown, destruction: cancel the job; the timer goes with the node."""
-        self.cancel()
+        """Cleanup, shutdown, destruction: end the job and its child.  The timer is not
+        touched: cleanup has destroyed it already (it goes with configure's entities)."""
+        if self.job is not None:
+            self.job.background.cancel()
+            self.job = None
 
     # ---- the job ---------------------------------------------------------------------------
     def poll(self) -> None:

@@ -290,8 +290,13 @@ class TrackerNode(ManagedNode):
         return law, path, self._load_trigger(self.params, law)
 
     def _install(self, staged, values: dict) -> None:
-        """The swap (:meth:`LiveTable.take`, on the executor thread)."""
-        self._put_in_force(*staged)
+        """The swap (:meth:`LiveTable.take`, on the executor thread); an interpolation set
+        since the table was accepted applies to it too."""
+        law, path, trigger = staged
+        if law.interpolation != self.params['interpolation']:
+            law = TrackingLaw(law.table, self.params['interpolation'], law.max_turn_rate)
+            trigger = self._load_trigger(self.params, law)
+        self._put_in_force(law, path, trigger)
 
     def _put_in_force(self, law, path: str, trigger) -> None:
         c = self.controller
@@ -320,6 +325,7 @@ class TrackerNode(ManagedNode):
     def release_resources(self) -> None:
         if getattr(self, 'tables', None) is not None:
             self.tables.close()          # a solve in progress ends with its child process
+            self.tables = None
         self.law = self._staged = None
         if hasattr(self, 'controller'):
             self.controller.law = self.controller.trigger = None

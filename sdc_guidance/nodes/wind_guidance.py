@@ -266,6 +266,7 @@ class WindGuidanceNode(ManagedNode):
     def release_resources(self) -> None:
         if getattr(self, 'tables', None) is not None:
             self.tables.close()          # a solve in progress ends with its child process
+            self.tables = None
         self.law = self.table_law = self._staged = None
 
     def _accept(self, table, path: str, values: dict):
