@@ -370,8 +370,12 @@ def table_for(base: Base, values: dict, problem_for: Callable, store: TableStore
     ParameterError
         Naming what no table can be solved for.
     """
-    if base.table is not None and _same(base.values, {k: values[k] for k in base.values}):
+    own = _same(base.values, {k: values[k] for k in base.values})
+    if base.table is not None and own:
         return base.table, base.path
+    from sdc_guidance.policy.defaults import BUILTIN_PREFIX, load_builtin_table
+    if own and base.setting.startswith(BUILTIN_PREFIX):     # a built-in table's first use
+        return load_builtin_table(base.setting[len(BUILTIN_PREFIX):], log)
     problem = problem_for(base, values)
     found = store.find(problem)
     if found is None:
