@@ -8,6 +8,7 @@ re-solves for the target with ``adapt_to_target``.
 Each test has a table store of its own (``SDC_GUIDANCE_TABLE_STORE``), so its solves happen.
 """
 import math
+import time
 import os
 
 import numpy as np
@@ -75,8 +76,9 @@ def test_nominal_distance_resolves_in_the_background_and_swaps_at_the_next_odome
         assert 'nominal_distance=50' in v['table_parameters']
         # every odometry answered with the 50-m table while the child solves
         answered = 0
+        deadline = time.monotonic() + SOLVE_TIMEOUT_S     # wall time the child may take
         while h.tracker.tables.job is not None and h.tracker.tables.job.staged is None:
-            assert answered < SOLVE_TIMEOUT_S / 0.05, 'not ready in time'
+            assert time.monotonic() < deadline, 'not ready in time'
             h.send_odom(*STATE, stamp=h.now())
             answered += 1
             assert h.settle(answered), 'an odometry was not answered during the solve'
@@ -247,8 +249,9 @@ def test_the_loss_model_resolves_to_an_observation_loss_table(ros_context, loss_
         assert result.successful, result.reason
         assert h.tracker.tables.job is not None
         answered = 0
+        deadline = time.monotonic() + SOLVE_TIMEOUT_S     # wall time the child may take
         while h.tracker.tables.job is not None and h.tracker.tables.job.staged is None:
-            assert answered < SOLVE_TIMEOUT_S / 0.05, 'not ready in time'
+            assert time.monotonic() < deadline, 'not ready in time'
             h.send_odom(*STATE, stamp=h.now())
             answered += 1
             assert h.settle(answered)

@@ -3,6 +3,7 @@ and wind parameters are accepted, every odometry is answered with the table in f
 child process solves, and the new table commands from the first odometry stamped at or after
 the moment it was ready, with the new speed and turn-rate bound."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -77,8 +78,9 @@ def test_wind_intensity_and_speed_resolve_in_the_background(ros_context, store):
         assert result.successful, result.reason
         assert node.tables.job is not None and node.tables.job.background.pid is not None
         answered = 0
+        deadline = time.monotonic() + SOLVE_TIMEOUT_S     # wall time the child may take
         while node.tables.job is not None and node.tables.job.staged is None:
-            assert answered < SOLVE_TIMEOUT_S / 0.05, 'not ready in time'
+            assert time.monotonic() < deadline, 'not ready in time'
             command = send()
             answered += 1
             assert command.twist.linear.x == 1.0 and command.twist.angular.z == \

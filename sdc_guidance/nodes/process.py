@@ -175,9 +175,15 @@ def run_nodes(factories: Sequence[Factory], args: Optional[list] = None,
             # now, its DDS participant is destroyed (and says goodbye), not killed at the exit
             gc.collect()
         rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-        if not process:
+        if process:
+            # the stop has begun: a later signal is redundant.  Ignored, not handled: the
+            # interpreter's teardown resets Python-level handlers to the default, and a
+            # SIGINT 20 ms after a SIGTERM then ended the process by SIGINT (exit -2)
+            for s in previous:
+                signal.signal(s, signal.SIG_IGN)
+        else:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
             entry.reset()       # an in-process caller may run a node again
     if process:
         _end_process(code)
