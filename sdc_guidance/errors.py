@@ -22,7 +22,8 @@ __all__ = [
     'PolicyTableError', 'RecorderConfigError',
     'MessageDefinitionNotFoundError', 'SchedulerConnectionError', 'RunFailedError',
     'NodeStartError', 'DomainError', 'ForeignPublisherError', 'RerunError', 'ConvergenceError',
-    'ImproperProblemError', 'CorruptBagError', 'NotMcapError', 'UnreadableRecordError',
+    'ImproperProblemError', 'SolveFailed', 'CorruptBagError', 'NotMcapError',
+    'UnreadableRecordError',
     'USAGE_EXIT_CODE', 'CORRUPT_BAG_EXIT_CODE', 'BagWarning', 'TruncatedBagWarning',
     'CorruptBagWarning',
 ]
@@ -128,6 +129,11 @@ class ConvergenceError(SdcGuidanceError, RuntimeError):
 
 class ImproperProblemError(ConvergenceError):
     """Some cells cannot reach the absorbing set under any control: V is infinite there."""
+
+
+class SolveFailed(SdcGuidanceError, RuntimeError):
+    """A background solve or load of a policy table failed; the message says why in one
+    line (:mod:`sdc_guidance.policy.background`)."""
 
 
 class CorruptBagError(SdcGuidanceError):

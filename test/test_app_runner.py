@@ -171,14 +171,15 @@ def test_a_bag_without_the_sources_final_report_fails_the_run(counters, says, mo
 
 
 def test_a_node_that_refuses_its_parameters_fails_the_run(tmp_path_factory):
-    """The tracker accepts speed = 11 m/s as a number but refuses it against its table:
-    its FATAL line on the terminal, exit code 2, the folder marked failed, no traceback."""
-    done = demo_run(tmp_path_factory, '--duration', '2', '--set', 'tracker.speed=11.0')
+    """The tracker accepts a standoff of 5 m as a number but refuses it: no table can be
+    solved inside the vehicle's smallest turn (10 m).  Its FATAL line on the terminal, exit
+    code 2, the folder marked failed, no traceback."""
+    done = demo_run(tmp_path_factory, '--duration', '2', '--set', 'tracker.nominal_distance=5')
     assert done.returncode == 2, done.stderr[-2000:]
     err = done.stderr.replace('\r', '\n')
     assert 'Traceback' not in err
     fatal = [line for line in err.splitlines() if line.startswith('[FATAL]')]
-    assert len(fatal) == 1 and "parameter 'policy_table'" in fatal[0] and '11' in fatal[0]
+    assert len(fatal) == 1 and "parameter 'nominal_distance'" in fatal[0] and '5 m' in fatal[0]
     assert err.rstrip('\n').split('\n')[-1].startswith('error: tracker did not start')
     (run_dir,) = [p for p in done.root.iterdir()]
     summary = json.loads((run_dir / 'summary.json').read_text())

@@ -28,6 +28,7 @@ OLD_HOMES = {
     'sdc_guidance.mca.solver': {'ConvergenceError': RuntimeError},
     'sdc_guidance.mca.first_exit': {'ImproperProblemError': RuntimeError},
     'sdc_guidance.bag.reader': {'TruncatedBagWarning': UserWarning},
+    'sdc_guidance.policy.background': {'SolveFailed': RuntimeError},
 }
 
 #: bad input from the user: the CLI answers them with one line and exit code 2

@@ -47,10 +47,8 @@ NODES = {
 
 
 def _report_line(node: str, log: str) -> bool:
-    """Whether ``log`` holds the report of a node built before the signal came: the
-    runner's ``[<node>] ...`` line, the recorder's log of its closed bag."""
-    if node == 'recorder':
-        return ': recorded ' in log
+    """Whether ``log`` holds the report of a node built before the signal came: the life
+    cycle's ``[<node>] ...`` line (the recorder's says what it recorded)."""
     return any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
                for line in log.splitlines())
 

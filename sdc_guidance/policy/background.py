@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass
 from typing import Optional
 
+from sdc_guidance.errors import SolveFailed  # noqa: F401 (raised here, re-exported)
 from sdc_guidance.policy.store import TableStore, kind_of, problem_parameters
 from sdc_guidance.policy.table import PolicyTable
 
@@ -43,10 +44,6 @@ _CHILD_THREADS = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS',
                   'NUMBA_NUM_THREADS')
 #: Niceness added to the child's.
 CHILD_NICENESS = 10
-
-
-class SolveFailed(RuntimeError):
-    """The background solve or load failed; the message says why in one line."""
 
 
 @dataclass(frozen=True)
