@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import threading
 import time
 
@@ -150,18 +151,27 @@ def _round(tmp_path, env, k: int) -> dict:
         spin_until(flood.executor, lambda: False, timeout=SETTLE_S)
         assert all(p.poll() is None for p in procs.values()), \
             {label: p.returncode for label, p in procs.items()}
-        sent, signals = {}, {}
+        sent, signals, ended = {}, {}, {}
+
+        def wait(label, proc):          # one waiter per process: each exit timed as it comes
+            try:
+                proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            ended[label] = time.monotonic()
+
+        waiters = []
         for i, (label, proc) in enumerate(procs.items()):
             signals[label] = (signal.SIGINT, signal.SIGTERM)[(i + k) % 2]
             proc.send_signal(signals[label])
             sent[label] = time.monotonic()
+            waiters.append(threading.Thread(target=wait, args=(label, proc)))
+            waiters[-1].start()
+        for waiter in waiters:
+            waiter.join()
         for label, proc in procs.items():
-            try:
-                proc.wait(timeout=max(0.0, sent[label] + 10.0 - time.monotonic()))
-            except Exception:
-                proc.kill()
-                proc.wait()
-            results[label] = [signals[label], proc.returncode, time.monotonic() - sent[label]]
+            results[label] = [signals[label], proc.returncode, ended[label] - sent[label]]
         exited = time.monotonic()
         spin_until(flood.executor, lambda: not wanted & flood.names(),
                    timeout=LEAVE_BUDGET_S + 1.0)
@@ -185,7 +195,6 @@ def _check(results: dict) -> None:
     for label, (sig, code, seconds, log) in results.items():
         node = NODES[label][0]
         assert code == 0, f'{label} after {sig.name}: exit {code}\n{log}'
-        # the wait above polls every process in turn, so a time measured late is an upper bound
         assert seconds <= EXIT_BUDGET_S, f'{label} took {seconds:.2f} s after {sig.name}\n{log}'
         assert any(line.startswith(f'[{node}] ') and 'stopped during start-up' not in line
                    for line in log.splitlines()), f'{label}: no shutdown report\n{log}'
