@@ -61,6 +61,8 @@ NOW = [
     ('sdc_guidance/nodes/process.py', 'wait_for_acknowledgements'),
     ('sdc_guidance/nodes/process.py', '_end_process'),
     ('sdc_guidance/nodes/process.py', '_threads_named'),
+    ('sdc_guidance/nodes/process.py', '_watchdog_asleep'),
+    ('sdc_guidance/nodes/process.py', '_in_shared_memory'),
     ('sdc_guidance/nodes/composition.py', 'check_matched'),
     ('sdc_guidance/nodes/composition.py', '_Progress.sample'),
     ('sdc_guidance/app/composed_run.py', 'run_environment'),

@@ -25,18 +25,19 @@ The whole stop, from the moment it begins to the process's end, takes at most
 No rclpy signal handler is ever installed: rclpy's own handler wakes executors from a
 thread of its own, which read freed memory when a stopping process destroyed them under it
 (a SIGSEGV after the report, seen under load), and needs the interpreter's teardown to
-stop.  A process without Fast DDS's shared-memory transport (a composed recorded run:
-discovery off, ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``) ends at once once its participant is
-destroyed (:func:`os._exit`; the teardown took 0.25-2 s and does nothing a node needs); with
-it (any node discovering on localhost: rmw_fastrtps then adds shared memory whatever that
-variable says) it ends by the normal teardown, which stops Fast DDS's shared-memory
-watchdog cleanly (docs/shutdown.md).
+stop.  The process ends at once once its participant is destroyed (:func:`os._exit`; the
+interpreter's teardown takes about 0.5 s, 2 s under load, and does nothing a node needs):
+without Fast DDS's shared-memory transport (a composed recorded run: discovery off,
+``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``) at once, with it (any node discovering on localhost:
+rmw_fastrtps then adds shared memory whatever that variable says) once the transport's
+watchdog thread is asleep, holding no peer's lock (docs/shutdown.md).
 """
 from __future__ import annotations
 
 import faulthandler
 import gc
 import os
+import platform
 import signal
 import sys
 import time
@@ -262,23 +263,61 @@ def _say_stopped_during_start_up(factory: Factory) -> None:
 
 
 def _end_process(code: int) -> None:
-    """End the node's process (step 6) at once where nothing of Fast DDS is left running;
-    else return, and the interpreter's normal teardown ends it."""
+    """End the node's process (step 6) at once (:func:`os._exit`) unless Fast DDS still
+    runs something that must end cleanly; else return, and the interpreter's teardown
+    (about 0.5 s with this package's imports) ends it."""
     # the participant leaves the graph now, not at the interpreter's teardown
     rclpy.get_default_context().destroy()
     sys.stdout.flush()
     sys.stderr.flush()
-    # Fast DDS's shared-memory watchdog ('dds.shm.wdog', a process-wide singleton) locks its
-    # peers' ports, mutexes in shared memory, one after the other; killed inside one it
-    # would leave it taken, and every peer would wait 1 s on each send to that port.  Only
-    # the C++ static destructors of the normal teardown stop it.  (A participant that
-    # outlived its node, 'dds.ev.', also says goodbye there.)
-    if not _threads_named(_FAST_DDS_THREAD):
+    left = _threads_named(_FAST_DDS_THREAD)
+    # A participant that outlived its node ('dds.ev.', ...) says goodbye only in the
+    # teardown.  The one thread that may remain otherwise, on localhost, is Fast DDS's
+    # shared-memory watchdog ('dds.shm.wdog', a process-wide singleton that only the C++
+    # static destructors stop): every period it locks its peers' ports, mutexes in shared
+    # memory, one after the other, and killed inside one it would leave it taken (every
+    # peer would then wait 1 s on each send to that port).  Asleep between two periods it
+    # holds none.
+    if not left or (left == _threads_named(_SHM_WATCHDOG) and _watchdog_asleep(left[0])):
         os._exit(code)
 
 
-#: The prefix of the names of Fast DDS's threads.
+#: The prefix of the names of Fast DDS's threads, and its shared-memory watchdog's name.
 _FAST_DDS_THREAD = 'dds.'
+_SHM_WATCHDOG = 'dds.shm.wdog'
+#: futex(2)'s number in ``/proc/<pid>/task/<tid>/syscall`` (x86-64; arm64: 98).
+_SYS_FUTEX = {'x86_64': '202', 'aarch64': '98'}.get(platform.machine())
+#: Longest wait for the watchdog to be asleep, s.
+_WATCHDOG_WAIT_S = 0.3
+
+
+def _watchdog_asleep(task: str) -> bool:
+    """Whether the watchdog thread ``task`` is, or within :data:`_WATCHDOG_WAIT_S` falls,
+    asleep in a futex outside shared memory (its wait for the next period; a port lock is in
+    ``/dev/shm``).  False where ``/proc`` does not tell."""
+    deadline = time.monotonic() + _WATCHDOG_WAIT_S
+    while True:
+        try:
+            with open(f'/proc/self/task/{task}/syscall') as f:
+                call = f.read().split()
+            if _SYS_FUTEX is not None and len(call) > 1 and call[0] == _SYS_FUTEX:
+                address = int(call[1], 16)
+                with open('/proc/self/maps') as f:
+                    if not any(_in_shared_memory(line, address) for line in f):
+                        return True
+        except (OSError, ValueError):
+            return False
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.001)
+
+
+def _in_shared_memory(maps_line: str, address: int) -> bool:
+    """Whether a line of ``/proc/self/maps`` maps ``/dev/shm`` and holds ``address``."""
+    if '/dev/shm/' not in maps_line:
+        return False
+    low, high = (int(a, 16) for a in maps_line.split(None, 1)[0].split('-'))
+    return low <= address < high
 
 
 def _threads_named(prefix: str) -> list[str]:
