@@ -31,6 +31,7 @@ from typing import Mapping, Optional, Sequence
 import yaml
 
 from sdc_guidance.app.domain import check_domain_id
+from sdc_guidance.app.launcher import interrupt
 from sdc_guidance.nodes.entry import blocked_stop_signals
 
 __all__ = ['COMPOSITION', 'CompositionResult', 'run_composition', 'run_environment',
@@ -204,11 +205,4 @@ def _read_line(line: str, result: CompositionResult, bar, log_file) -> None:
 def _stop(proc: subprocess.Popen, result: CompositionResult, timed_out: bool = True) -> None:
     """SIGINT, then SIGKILL after :data:`STOP_GRACE_S`."""
     result.timed_out = result.timed_out or timed_out
-    if proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=STOP_GRACE_S)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    interrupt(proc, STOP_GRACE_S)

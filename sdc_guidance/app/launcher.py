@@ -120,6 +120,19 @@ def fatal_lines(log: str) -> list[str]:
         return []
 
 
+def interrupt(proc: subprocess.Popen, grace: float) -> int:
+    """SIGINT ``proc`` unless it has ended, SIGKILL it if it is still there ``grace`` s
+    later; its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
 @dataclass
 class ProcessGroup:
     """Node processes sharing one environment (ROS domain, discovery range)."""
@@ -174,14 +187,7 @@ class ProcessGroup:
         for label, proc, log in reversed(self.processes):
             if label in keep:
                 continue
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=grace)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            codes[label] = proc.returncode
+            codes[label] = interrupt(proc, grace)
             log.close()
         self.processes[:] = [entry for entry in self.processes if entry[0] in keep]
         return codes
