@@ -59,6 +59,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+# imported with the module, not at the first estimate: scipy.stats takes 1-1.6 s to import,
+# and the tracker's first /diagnostics stalled its executor that long (odometry lost)
+from scipy.stats import binom
 
 __all__ = ['MEDIAN_CHI2_2', 'NoiseEstimate', 'TargetNoiseEstimator', 'median_interval_ranks']
 
@@ -90,7 +93,6 @@ def median_interval_ranks(n: np.ndarray, confidence: float = 0.95) -> np.ndarray
     """0-based rank of the lower end of the order-statistics interval of a median from
     ``n`` values (the upper end is ``n - 1 - rank``); -1 where no interval reaches
     ``confidence`` (n < 6 at 95 %)."""
-    from scipy.stats import binom
     n = np.asarray(n, dtype=np.int64)
     tail = (1.0 - confidence) / 2.0
     # smallest k with P(B <= k) >= tail: then P(B <= k - 1) < tail, and l = k (1-based)
