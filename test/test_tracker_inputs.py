@@ -43,11 +43,13 @@ def test_detector_style_observations(kind, ros_context):
             return
         send(now, (3.0, 4.0), (7.0, 8.0))          # several: the first is taken
         assert spin_until(executor, lambda: tracker.controller.target == (3.0, 4.0))
-        assert tracker.announced == pytest.approx(now, abs=1e-9)
+        # seconds since 1970 as a float: 2.4e-7 s apart, so the round trip through a stamp
+        # (whole ns) is exact only to within that
+        assert tracker.announced == pytest.approx(now, abs=1e-6)
         send(now + 0.05)                           # none: not seen at this stamp
         assert spin_until(executor, lambda: tracker.announced > now)
         assert tracker.controller.target == (3.0, 4.0)     # the last sighting stays
-        assert tracker.controller.seen_at == pytest.approx(now, abs=1e-9)
+        assert tracker.controller.seen_at == pytest.approx(now, abs=1e-6)
         assert sum(tracker.observation_gate.rejected.values()) == 0
     finally:
         executor.shutdown()
