@@ -52,15 +52,6 @@ WIND_GUIDANCE_READY = 'wind_guidance/ready'  # std_msgs/Bool, latched: it hears 
 WIND_TOPICS = [CLOCK, ODOM, CMD_VEL, f'{GOAL}:geometry_msgs/msg/PointStamped',
                f'{WIND}:geometry_msgs/msg/Vector3Stamped',
                'wind_guidance/markers:visualization_msgs/msg/MarkerArray', DIAGNOSTICS]
-#: Simulator parameters for a loss-free recorded wind run (as RECORDED_RUN_SIMULATOR).
-RECORDED_WIND_SIMULATOR = {
-    'required_subscribers': [f'{CLOCK}=2', f'{ODOM}=2', f'{CMD_VEL}=2'],
-    'start_triggers': [RECORDER_READY, WIND_GUIDANCE_READY],
-    'transient_local': True,
-    **LOCKSTEP_QOS,
-}
-#: wind_guidance parameters for the same run.
-RECORDED_WIND_GUIDANCE = {'transient_local': True, **LOCKSTEP_QOS}
 
 #: What a tracking run records.
 TRACKING_TOPICS = [CLOCK, ODOM, CMD_VEL, OBSERVATION, GROUND_TRUTH, DIAGNOSTICS,

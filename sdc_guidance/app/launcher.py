@@ -33,7 +33,7 @@ PROFILES_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILE
 
 def lockstep_environment(env: Optional[dict] = None) -> dict:
     """``env`` (default this process's) with what lockstep nodes in separate processes need,
-    where the user set nothing else: the shipped Fast DDS profile (:data:`LOCKSTEP_PROFILE`:
+    where the user set nothing else: the shipped Fast DDS profile (``config/fastdds_lockstep.xml``:
     a reliable subscriber acknowledges within 50 ms, not 3 s, so a source's final wait for
     acknowledgements is short) and synchronous publication (a source's messages of one
     instant leave in call order).  The launch files set the same."""

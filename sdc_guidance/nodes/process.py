@@ -220,7 +220,7 @@ def wait_for_acknowledgements(nodes: Node | Sequence[Node], timeout: float,
     yet (3 of 143 recorded runs missed the simulator's last messages; docs/bags.md).
     ``Publisher.wait_for_all_acked`` blocks in the middleware, so it is called in slices of
     ``poll`` s.  A reliable subscriber acknowledges when the writer's heartbeat asks, every
-    3 s by default; the Fast DDS profile the launcher sets (``config/fastdds_profile.xml``,
+    3 s by default; the Fast DDS profile the launcher sets (``config/fastdds_lockstep.xml``,
     50 ms) makes that at once.
 
     Parameters

@@ -121,7 +121,6 @@ CONVENTIONAL_TYPES: dict[str, str] = {
 _SCAN_PERIOD_S = 1.0
 # Listed topics still missing are looked for more often so readiness follows discovery.
 _PENDING_SCAN_PERIOD_S = 0.1
-_SPIN_PERIOD_S = 0.1
 # A receive clock that steps back by less than this is jitter (or a sim clock that
 # updated between two callbacks): keep receive order. Larger steps are clock resets.
 _MAX_REORDER_NS = NS_PER_S
