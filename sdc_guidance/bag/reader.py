@@ -277,15 +277,22 @@ def message_data(data: bytes) -> bytes:
             f'its zstd message compression is damaged ({" ".join(str(exc).split())})') from None
 
 
-def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
-    """Decoded messages of one MCAP file in log-time order."""
-    decoders = _Decoders(path)
+def _payloads(path: Path, topics: frozenset[str] | None, decoders: '_Decoders'):
+    """``(schema, channel, message, data)`` of one MCAP file in log-time order, ``data`` the
+    message's bytes decompressed; a message that cannot be is skipped (``decoders`` warns)."""
     for schema, channel, message in scan_bag_file(path).messages(topics):
         try:
             data = message_data(message.data)
         except UnreadableRecordError as exc:
             decoders.skip(channel, f'a message {exc}')
             continue
+        yield schema, channel, message, data
+
+
+def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMessage]:
+    """Decoded messages of one MCAP file in log-time order."""
+    decoders = _Decoders(path)
+    for schema, channel, message, data in _payloads(path, topics, decoders):
         msg = decoders.decode(schema, channel, data)
         if msg is not _UNDECODABLE:
             yield BagMessage(channel.topic, message.log_time, msg)
@@ -293,12 +300,7 @@ def _file_messages(path: Path, topics: frozenset[str] | None) -> Iterator[BagMes
 
 def _file_stored_messages(path: Path, topics: frozenset[str] | None) -> Iterator[RawBagMessage]:
     decoders = _Decoders(path)          # only to warn about what cannot be decompressed
-    for schema, channel, message in scan_bag_file(path).messages(topics):
-        try:
-            data = message_data(message.data)
-        except UnreadableRecordError as exc:
-            decoders.skip(channel, f'a message {exc}')
-            continue
+    for schema, channel, message, data in _payloads(path, topics, decoders):
         yield RawBagMessage(channel.topic, message.log_time, bytes(data),
                             schema.name if schema is not None else '', channel.message_encoding)
 
