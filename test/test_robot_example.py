@@ -76,9 +76,7 @@ def test_a_foreign_stack_gets_a_command_for_its_odometry(qos, tmp_path, ros_doma
                 # serve our subscription until the next step is due (real time, 20 Hz)
                 due = start + (k + 1) / RATE_HZ
                 spin_until(executor, None, due - time.monotonic(), poll=None)
-            # bounded above Fast DDS's 3-s heartbeat: a reliable sample lost in transit on a
-            # loaded machine is resent only when the writer's next heartbeat asks
-            spin_until(executor, lambda: len(commands) >= steps, timeout=8.0)
+            spin_until(executor, lambda: len(commands) >= steps, timeout=2.0)
             codes = group.stop()
     finally:
         executor.shutdown()

@@ -297,13 +297,19 @@ def test_pair_observations_answers_odometry_with_the_report_of_its_stamp(ros_con
         assert h.commands[-1].header.stamp == seconds_to_stamp(t2)
         assert waits == {'observation_waits': 1, 'observations_missed': 0,
                          'observations_late': 0}
+
+        def overtaken(held: float, newer: float, answered: int) -> None:
+            """Odometry at ``held`` is held for its report; odometry at ``newer`` answers
+            it, ``answered`` commands in all."""
+            h.send_odom(-60.0, 5.0, 1.2, stamp=held)
+            assert spin_until(h.executor, lambda: h.tracker.pending is not None)
+            h.send_odom(-60.0, 5.0, 1.2, stamp=newer)
+            assert h.settle(answered)
+
         # step 3: its report never comes; the odometry of step 4 answers it with the last
         # sighting, then waits for its own report (not seen: an empty one)
         t3, t4 = t2 + 0.05, t2 + 0.1
-        h.send_odom(-60.0, 5.0, 1.2, stamp=t3)
-        assert spin_until(h.executor, lambda: h.tracker.pending is not None)
-        h.send_odom(-60.0, 5.0, 1.2, stamp=t4)
-        assert h.settle(3)
+        overtaken(t3, t4, 3)
         assert h.commands[-1].header.stamp == seconds_to_stamp(t3)
         assert h.commands[-1].twist.angular.z == pytest.approx(expected((8.0, -3.0)),
                                                                abs=1e-12)
@@ -315,10 +321,7 @@ def test_pair_observations_answers_odometry_with_the_report_of_its_stamp(ros_con
         # step 5 answered by step 6's odometry, then step 5's report: counted late, and
         # it does not release step 6, whose own report does
         t5, t6 = t4 + 0.05, t4 + 0.1
-        h.send_odom(-60.0, 5.0, 1.2, stamp=t5)
-        assert spin_until(h.executor, lambda: h.tracker.pending is not None)
-        h.send_odom(-60.0, 5.0, 1.2, stamp=t6)
-        assert h.settle(5)
+        overtaken(t5, t6, 5)
         reports.publish(_report(t5, (1.0, 1.0)))
         assert spin_until(h.executor, lambda: waits['observations_late'] == 1)
         assert len(h.commands) == 5 and h.tracker.pending is not None
