@@ -28,7 +28,7 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
         [sys.executable, '-m', 'sdc_guidance.nodes.formation_agent', '--ros-args',
          '-r', '__ns:=/a0', '-p', 'mode:=ih', '-p', 'neighbours:=[a1,ghost]',
          '-p', 'nominal_distances:=[5.0,5.0]', '-p', 'neighbour_timeout:=0.5',
-         '-p', 'diagnostics_period:=0.2'],
+         '-p', 'max_odom_age:=600.0', '-p', 'diagnostics_period:=0.2'],
         env=ros_domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     rclpy.init()
     node = rclpy.create_node('formation_agent_test')
@@ -44,12 +44,12 @@ def test_silent_neighbour_is_dropped_and_reported(ros_domain_env):
         _spin_until(node, lambda: ready and all(p.get_subscription_count() > 0
                                                 for p in pubs.values()), 30.0)
         positions = {'a0': (0.0, 0.0), 'a1': (6.0, 0.0), 'ghost': (0.0, 6.0)}
-        start = time.monotonic()
+        # 20 Hz in stamps, not in wall time: silence is judged on stamps, so a test delayed
+        # by a loaded machine must not make a1 look silent (max_odom_age is lifted for it).
+        # The ghost's last stamp is step 2's (0.10 s): it is silent for > 0.5 s from step 13.
+        start = time.time()
         for k in range(20):
-            # 20 Hz on wall time, as sensors publish: the ghost is silent for > 0.5 s of
-            # stamps from about step 14
-            spin_until(node, None, start + 0.05 * k - time.monotonic())
-            stamp = seconds_to_stamp(time.time())
+            stamp = seconds_to_stamp(start + 0.05 * k)
             talking = ['a1', 'a0'] if k >= 3 else ['ghost', 'a1', 'a0']   # ghost stops at k = 3
             for n in talking:
                 x, y = positions[n]
