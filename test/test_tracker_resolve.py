@@ -27,6 +27,9 @@ from test_tracker_node import Harness
 #: Generous: a child process imports numpy/scipy/numba and solves the 161 x 128 table
 #: (about 0.6 s) at nice +10 on a shared machine.
 SOLVE_TIMEOUT_S = 120.0
+#: Odometry is stamped when sent: a child solving beside the test must not make a message
+#: stale on arrival (0.5 s by default) by slowing its delivery; staleness is not under test.
+LIFTED_ODOM_AGE = Parameter('max_odom_age', value=60.0)
 #: 42 m from the target, tangent: the 50-m table turns out, the 35-m table in.
 STATE = (-42.0, 0.0, math.pi / 2)
 
@@ -59,7 +62,7 @@ def _command_of(law, x, y, yaw):
 
 def test_nominal_distance_resolves_in_the_background_and_swaps_at_the_next_odometry(
         ros_context, store):
-    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1)])
+    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1), LIFTED_ODOM_AGE])
     client = ParameterClient(ros_context, h.executor, 'tracker')
     try:
         _see_target(h)
@@ -164,7 +167,7 @@ def test_a_failed_solve_keeps_the_table_and_puts_the_parameter_back(ros_context,
     blocked.write_text('')
     # the store's directory cannot be made: the child's solve fails
     monkeypatch.setenv('SDC_GUIDANCE_TABLE_STORE', str(blocked / 'store'))
-    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1)])
+    h = Harness(ros_context, [Parameter('diagnostics_period', value=0.1), LIFTED_ODOM_AGE])
     events = []
     h.peer.create_subscription(ParameterEvent, '/parameter_events', events.append, 100)
     client = ParameterClient(ros_context, h.executor, 'tracker')
@@ -198,7 +201,7 @@ def test_adapt_to_target_measures_a_calm_target_and_resolves_for_it(ros_context,
     and re-solves.  300 triples give a standard error of 4.2 %: 25 % is 6 of them."""
     h = Harness(ros_context, [Parameter('adapt_to_target', value=True),
                               Parameter('max_observation_age', value=1000.0),
-                              Parameter('diagnostics_period', value=0.1)])
+                              Parameter('diagnostics_period', value=0.1), LIFTED_ODOM_AGE])
     client = ParameterClient(ros_context, h.executor, 'tracker')
     try:
         rng = np.random.default_rng(11)

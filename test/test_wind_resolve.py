@@ -23,6 +23,9 @@ from test_parameters_live import ParameterClient
 
 #: a W1 table (about 5-8 s in-process) in a child at nice +10 on a shared machine
 SOLVE_TIMEOUT_S = 300.0
+#: Odometry is stamped when sent: the child solving beside the test must not make a message
+#: stale on arrival (0.5 s by default; seen at 0.57 s on a loaded machine); not under test.
+LIFTED_ODOM_AGE = Parameter('max_odom_age', value=60.0)
 #: 1.5 m from the goal at (1, 2), heading 0.4 rad
 POSE = (-0.2, 1.1, 0.4)
 
@@ -40,7 +43,8 @@ def _command_of(law, x, y, yaw):
 
 def test_wind_intensity_and_speed_resolve_in_the_background(ros_context, store):
     node = WindGuidanceNode(context=ros_context, parameter_overrides=[
-        Parameter('use_sim_time', value=False), Parameter('diagnostics_period', value=0.1)])
+        Parameter('use_sim_time', value=False), Parameter('diagnostics_period', value=0.1),
+        LIFTED_ODOM_AGE])
     peer = rclpy.create_node('peer', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
@@ -122,7 +126,7 @@ def test_adapt_to_wind_measures_the_w2_wind_and_resolves_for_it(ros_context, sto
     node = WindGuidanceNode(context=ros_context, parameter_overrides=[
         Parameter('use_sim_time', value=False), Parameter('wind_model', value='w2'),
         Parameter('adapt_to_wind', value=True), Parameter('max_wind_age', value=1000.0),
-        Parameter('diagnostics_period', value=0.1)])
+        Parameter('diagnostics_period', value=0.1), LIFTED_ODOM_AGE])
     peer = rclpy.create_node('peer', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
