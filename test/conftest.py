@@ -1,5 +1,6 @@
-"""Shared fixtures: every test session gets its own ROS domain, discovery kept on localhost,
-and its own table cache (so built-in tables are solved by the code under test)."""
+"""Shared fixtures: every test session (every xdist worker) gets its own ROS domain,
+discovery kept on localhost, its own cache directory, and one table store shared by every
+session on this machine (:func:`persistent_table_store`)."""
 import atexit
 import os
 import shutil
@@ -16,14 +17,26 @@ from packaging_helpers import colcon_install  # noqa: F401
 TEST_DOMAINS = range(120, 220)
 
 
+def _worker_domains() -> range:
+    """The part of TEST_DOMAINS this session chooses from: all of it, or under pytest-xdist
+    every n-th domain from the worker's index, so that two workers started together never
+    choose the same one."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+    index = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
+    return range(TEST_DOMAINS.start + index % count, TEST_DOMAINS.stop, count)
+
+
 def _free_test_domain() -> int:
-    """A domain of TEST_DOMAINS on which no ROS node is seen (free_domain.py, in a
-    subprocess so that this process creates no DDS participant before the tests do): other
+    """A domain of :func:`_worker_domains` on which no ROS node is seen (free_domain.py, in
+    a subprocess so that this process creates no DDS participant before the tests do): other
     test sessions and ROS processes on this host may be on any domain."""
+    domains = _worker_domains()
     code = ('import sys; sys.path.insert(0, %r); '
             'from free_domain import candidate_domains, choose_domain_id; '
-            f'print(choose_domain_id(candidate_domains(range({TEST_DOMAINS.start}, '
-            f'{TEST_DOMAINS.stop})), log=lambda line: None))') % os.path.dirname(__file__)
+            f'print(choose_domain_id(candidate_domains(range({domains.start}, '
+            f'{domains.stop}, {domains.step})), log=lambda line: None))'
+            ) % os.path.dirname(__file__)
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120, env={**os.environ,
                                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
@@ -32,14 +45,28 @@ def _free_test_domain() -> int:
     return int(result.stdout.split()[-1])
 
 
+def persistent_table_store() -> str:
+    """The table store every test session on this machine shares: ``$SDC_TEST_TABLE_STORE``,
+    else ``sdc_guidance-tests/tables`` in the user's cache directory -- never the user's own
+    store.  Entries are keyed by the problem and the solver's source (policy/store.py), so a
+    session of changed solver code solves its tables anew, and the store's lock makes two
+    sessions asking at once solve a table once.  Tests of solving give themselves an empty
+    store of their own (``SDC_GUIDANCE_TABLE_STORE`` in tmp)."""
+    chosen = os.environ.get('SDC_TEST_TABLE_STORE')
+    if chosen:
+        return chosen
+    cache = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return os.path.join(cache, 'sdc_guidance-tests', 'tables')
+
+
 # Set before any test imports rclpy: rmw reads these when a context is created.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(_free_test_domain())
-# Node subprocesses inherit it: a tracker asked for a built-in table finds the session's copy.
+# Node subprocesses inherit these: a tracker asked for a built-in table finds it in the shared
+# store, whatever the user's environment names; other caches are the session's own.
+os.environ['SDC_GUIDANCE_TABLE_STORE'] = persistent_table_store()
 os.environ['XDG_CACHE_HOME'] = tempfile.mkdtemp(prefix='sdc-test-cache-')
 atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)
-# ... and the table store in it, whatever the user's environment names
-os.environ.pop('SDC_GUIDANCE_TABLE_STORE', None)
 
 
 #: The session-start clean's report, for the header.
@@ -55,6 +82,9 @@ def pytest_sessionstart(session):
     participants of the same domain reuse."""
     from fastdds_shm import clean_zombies
     session.config.stash[_SHM_REPORT] = clean_zombies()
+    # the shared table store keeps what sessions of the last week's solver versions solved
+    from sdc_guidance.policy.store import TableStore
+    TableStore(os.environ['SDC_GUIDANCE_TABLE_STORE']).prune(older_than_days=7.0)
 
 
 def pytest_report_header(config):

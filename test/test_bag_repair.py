@@ -107,6 +107,7 @@ def run_then_kill(proc: subprocess.Popen, bag_dir: Path, seconds: float) -> int:
     return killed_at
 
 
+@pytest.mark.timing    # the loss is bounded in wall time (LOSS_BOUND_S)
 @pytest.mark.parametrize('writer_args', [{}, {'compression': 'lz4', 'max_bag_size': 40_000}],
                          ids=['default', 'lz4-split'])
 def test_killed_writer_loses_at_most_the_flush_window_and_repairs(tmp_path, writer_args):

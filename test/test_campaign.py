@@ -291,7 +291,8 @@ FIG5_5_DOCUMENTED_RUNS = 10000
 
 
 def test_the_shipped_fig5_5_campaign_reproduces_the_documented_values(client, tmp_path):
-    """The shipped config, unchanged but for the table cache, on a 2-worker LocalCluster and
+    """The shipped config, unchanged but for the table cache (the tests' shared store: its
+    solves are test_table_store's and the wind tests' subject), on a 2-worker LocalCluster and
     inline: bit-identical, and each point within 3 SE of the documented value.
 
     SE is that of the difference of two independent binomial estimates (the campaign's runs and
@@ -301,7 +302,7 @@ def test_the_shipped_fig5_5_campaign_reproduces_the_documented_values(client, tm
     assert '/'.join(f'{p:.3f}' for p in FIG5_5_DOCUMENTED.values()) in docs
     path = os.path.join(os.path.dirname(__file__), '..', 'config', 'campaigns', 'fig5_5.yaml')
     config = yaml.safe_load(open(path))
-    config['table_cache'] = str(tmp_path / 'tables')
+    config['table_cache'] = os.environ['SDC_GUIDANCE_TABLE_STORE']   # conftest: shared
     campaign = parse_campaign(config)
     run_campaign(campaign, str(tmp_path / 'cluster'), client, progress=False)
     run_campaign(campaign, str(tmp_path / 'inline'), None, progress=False)

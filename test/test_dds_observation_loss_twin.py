@@ -1,11 +1,12 @@
-"""A lockstep run with observation loss equals its off-line twin, run after run, once the
-target input is detector-style (``observation_type: pose_array``): the simulator reports at
-every step, with no pose while the target is unseen, so the tracker waits for the report of
-each step and a first sighting after a loss no longer races its odometry (with PointStamped,
-sent only while seen, nothing announces it)."""
+"""A lockstep run with observation loss equals its off-line twin, once the target input is
+detector-style (``observation_type: pose_array``): the simulator reports at every step, with
+no pose while the target is unseen, so the tracker waits for the report of each step and a
+first sighting after a loss no longer races its odometry (with PointStamped, sent only while
+seen, nothing announces it).  One run: the composed run's delivery is by protocol, so a
+second run of the same seed repeats the same assertion (the demo repetitions of
+bench/demo_repetition.py are the check against chance)."""
 
 import numpy as np
-import pytest
 
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.app.demo import run_demo
@@ -19,8 +20,7 @@ TRACKER = {'observation_type': 'pose_array',
            'policy_table': 'builtin:observation_loss_0.05_0.5'}
 
 
-@pytest.mark.parametrize('repeat', [0, 1])
-def test_loss_run_is_its_offline_twin_every_time(repeat, tmp_path, loss_tables):
+def test_loss_run_is_its_offline_twin(tmp_path, loss_tables):
     summary = run_demo(str(tmp_path / 'runs'), duration=DURATION_S,
                        simulator_overrides=SIMULATOR, tracker_overrides=TRACKER)
     assert summary['lockstep_timeouts'] == 0

@@ -7,6 +7,8 @@
   the same seed; both loops are computed off-line by sim.tracking_twin, which the DDS runs equal.
 """
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -75,8 +77,11 @@ def test_analyze_reports_the_update_intervals(cart_run, tmp_path):
     assert metric['controls'] == run.stamp_ns.size
 
 
-#: Length of the self-triggered DDS run, s: long enough that the spread of the paired
-#: difference (below) is well under the issue's 1 m, short enough for CI (~35 s over DDS).
+#: Length of the self-triggered DDS run, s: its twin (equal to it, command for command) is
+#: continued to TRACKER_DURATION off-line for the comparison with the fixed-rate loop.
+DDS_TRACKER_DURATION = 20.0
+#: Length of that comparison, s: long enough that the spread of the paired difference (below)
+#: is well under the issue's 1 m.
 TRACKER_DURATION = 150.0
 # The sd of (self-triggered - fixed-rate) whole-run mean distance over one TRACKER_DURATION run
 # of this scenario on the same seed is 0.297 m, measured with the twin over seeds 101-124
@@ -87,42 +92,53 @@ TRACKER_DURATION = 150.0
 def tracker_run(tmp_path_factory):
     """The demo with the tracker self-triggered, default seed and parameters."""
     root = tmp_path_factory.mktemp('tracker_self_trigger')
-    return run_demo(str(root), duration=TRACKER_DURATION,
+    return run_demo(str(root), duration=DDS_TRACKER_DURATION,
                     tracker_overrides={'update_rule': 'self_triggered'})
 
 
-def test_self_triggered_tracker_keeps_the_standoff_with_3x_fewer_updates(tracker_run):
-    """Issue 6: mean standoff within 1 m of the fixed-rate loop's, >= 3x fewer updates.
-
-    The fixed-rate loop is the same lockstep run with every sample updating, on the same seed
-    (common random numbers: the same target path), computed by the twin: the DDS run equals
-    its self-triggered twin command for command here, and the fixed-rate DDS demo equals its
-    twin in test_dds_demo.py, so the twin *is* each DDS loop.  Pairing removes the target
-    path's share of the run-to-run spread; what is left is the sd of the paired difference,
-    0.30 m at 150 s (0.51 m at 100 s, 0.82 m at 50 s; 24 seeds), so 1 m is 3.4 sd
-    (a false failure about once in 1000 seeds if the difference is normal; the largest of the
-    24 was 0.75 m).  Longer runs barely help (0.30 m at 200 s) and cost CI time.  Seed: the
-    simulator's default (1), not chosen from results; it gives +0.57 m at 5.99 updates per
-    second against 20.0.
-    """
+def test_self_triggered_tracker_is_its_twin(tracker_run):
+    """The self-triggered DDS run equals its self-triggered twin, to the last bit, and holds
+    its command between updates."""
     run = tracker_run
     assert run['simulator_parameters']['seed'] == 1
     assert run['lockstep_timeouts'] == 0
-    steps = round(TRACKER_DURATION / run['simulator_parameters']['step']) + 1
+    steps = round(DDS_TRACKER_DURATION / run['simulator_parameters']['step']) + 1
     assert run['commands_published'] == run['commands_recorded'] == steps   # one per odom
     assert run['tracker_parameters']['update_rule'] == 'self_triggered'
-    # the DDS run is its twin, to the last bit
     twin = twin_of_demo(run)
-    commands = np.array([m.twist.angular.z for _, _, m in read_messages(run['bag'],
-                                                                         ['/cmd_vel'])])
+    commands = _turn_rates(run)
     np.testing.assert_array_equal(commands, twin.turn_rate)
     assert run['mean_distance'] == twin.mean_distance
     assert run['command_updates'] == twin.updates
     # the command changes only at updates (held in between)
     assert int(np.count_nonzero(np.diff(commands))) < run['command_updates']
-    # against the fixed-rate loop on the same seed
-    fixed = twin_of_demo(run, 'every_sample')
+
+
+def test_self_triggered_tracker_keeps_the_standoff_with_3x_fewer_updates(tracker_run):
+    """Issue 6: mean standoff within 1 m of the fixed-rate loop's, >= 3x fewer updates.
+
+    Both loops over TRACKER_DURATION are computed by the twin from the DDS run's summary: the
+    self-triggered one continues the DDS run (its first DDS_TRACKER_DURATION seconds are the
+    DDS run's commands, checked here), and the fixed-rate DDS demo equals its twin in
+    test_dds_demo.py, so the twin *is* each DDS loop.  Same seed (common random numbers: the
+    same target path): pairing removes the target path's share of the run-to-run spread; what
+    is left is the sd of the paired difference, 0.30 m at 150 s (0.51 m at 100 s, 0.82 m at
+    50 s; 24 seeds), so 1 m is 3.4 sd (a false failure about once in 1000 seeds if the
+    difference is normal; the largest of the 24 was 0.75 m).  Seed: the simulator's default
+    (1), not chosen from results; it gives +0.57 m at 5.99 updates per second against 20.0.
+    """
+    longer = copy.deepcopy(tracker_run)
+    longer['simulator_parameters']['duration'] = TRACKER_DURATION
+    triggered = twin_of_demo(longer)
+    commands = _turn_rates(tracker_run)
+    np.testing.assert_array_equal(triggered.turn_rate[:commands.size], commands)
+    fixed = twin_of_demo(longer, 'every_sample')
+    steps = round(TRACKER_DURATION / tracker_run['simulator_parameters']['step']) + 1
     assert fixed.updates == steps and fixed.updates_per_second == pytest.approx(20.0, rel=1e-3)
-    difference = run['mean_distance'] - fixed.mean_distance
+    difference = triggered.mean_distance - fixed.mean_distance
     assert abs(difference) < 1.0, difference        # 1 m = 3.4 sd of 0.30 m
-    assert 3.0 * run['command_updates'] <= fixed.updates
+    assert 3.0 * triggered.updates <= fixed.updates
+
+
+def _turn_rates(run) -> np.ndarray:
+    return np.array([m.twist.angular.z for _, _, m in read_messages(run['bag'], ['/cmd_vel'])])

@@ -146,6 +146,7 @@ def test_pair_neighbours_answers_each_odometry_once_its_neighbours_stamp_came(la
         node.destroy_node()
 
 
+@pytest.mark.timing
 def test_default_answers_a_20_hz_agent_on_wall_time_with_a_lagging_neighbour(ros_domain_env,
                                                                             ros_context):
     """A robot's case over DDS, the agent with its defaults (``pair_neighbours`` off): own

@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -67,6 +69,7 @@ def test_no_subscriber_means_nothing_to_wait_for(ros_context):
         node.destroy_node()
 
 
+@pytest.mark.timing
 def test_a_lockstep_source_is_acknowledged_within_its_short_heartbeat(ros_context,
                                                                      ros_domain_env):
     import rclpy

@@ -21,6 +21,8 @@ from packaging_helpers import NODE_EXECUTABLES
 from sdc_guidance.app.launcher import ProcessGroup, node_command, node_of, ros_args
 from sdc_guidance.nodes import entry
 
+pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+
 EXIT_BUDGET_S = 2.0
 #: After Popen: 0 and 0.05 s fall in the interpreter's start-up or the entry's imports, 0.3 s
 #: in the node module's imports, 0.8 s in its imports or construction (or later, when idle).

@@ -18,6 +18,8 @@ from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.models.geometry import quaternion_from_yaw
 
+pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+
 RATE_HZ, DURATION_S = 20, 6.0
 
 #: The tracker's command line in the example (docs/robot.md, "A worked example").

@@ -28,6 +28,8 @@ from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import contract_qos, make_odometry
 from sdc_guidance.nodes.process import STOP_DEADLINE_S
 
+pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+
 #: The issue's bound, and the life cycle's own deadline (a process still there then exits 1).
 EXIT_BUDGET_S = STOP_DEADLINE_S
 #: Seconds from the last exit until no node is on the peer's graph.  A destroyed participant
@@ -214,8 +216,8 @@ def test_every_node_stops_promptly_with_its_report_under_load_repeatedly(tmp_pat
 
 def test_a_signal_during_start_up_stops_the_node_cleanly(tmp_path, ros_domain_env):
     """A signal while the node is being built (here: solving a built-in table, in an empty
-    cache) ends start-up at once, saying so, with exit code 0 and no traceback."""
-    env = {**ros_domain_env, 'XDG_CACHE_HOME': str(tmp_path / 'empty_cache')}
+    store) ends start-up at once, saying so, with exit code 0 and no traceback."""
+    env = {**ros_domain_env, 'SDC_GUIDANCE_TABLE_STORE': str(tmp_path / 'empty_store')}
     group = ProcessGroup(str(tmp_path / 'logs'), env)
     with group:
         proc = group.start('tracker',

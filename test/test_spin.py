@@ -32,6 +32,7 @@ def test_true_after_some_spins():
     assert len(spin.timeouts) == 3 and max(spin.timeouts) <= 0.01
 
 
+@pytest.mark.timing
 def test_timeout_returns_false_and_stays_bounded():
     spin = _Clock()
     start = time.monotonic()

@@ -8,6 +8,10 @@ The 10-s run, its 50-ms p99 budget and the baseline ratio are in docs/robot.md."
 import importlib.util
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+
 BENCH = Path(__file__).resolve().parents[1] / 'bench' / 'tracker_flood.py'
 
 

@@ -11,6 +11,7 @@ ready), whose stamp the node reports (``table_since_ns``).  The twin, given that
 reproduces every command bit for bit, and the vehicle circles at 35 m.
 """
 import math
+import time
 
 import numpy as np
 import pytest
@@ -36,6 +37,8 @@ CHANGE_AT_S = 5.0
 #: simulated time after the swap: 30 s to settle on the new circle, 20 s measured
 AFTER_SWAP_S = 50.0
 MEASURED_S = 20.0
+#: wall time, s, the child may take to solve (about 0.6 s alone; its steps run meanwhile, as
+#: fast as the loop goes, so the steps it takes are no measure of it)
 SOLVE_TIMEOUT_S = 120.0
 
 
@@ -102,8 +105,9 @@ def test_a_standoff_change_in_lockstep_is_reproduced_by_the_twin(ros_context, st
         assert h.tracker.tables.job is not None
         # every step answered (Lockstep.step asserts it) while the child solves
         steps_during = 0
+        deadline = time.monotonic() + SOLVE_TIMEOUT_S     # wall time the child may take
         while h.tracker.tables.in_force.since_ns is None:
-            assert steps_during < SOLVE_TIMEOUT_S / STEP_S, 'no swap'
+            assert time.monotonic() < deadline, 'no swap'
             loop.step()
             steps_during += 1
         assert steps_during >= 1
@@ -148,8 +152,9 @@ def test_adapt_to_target_in_lockstep_decides_as_the_twin_and_is_reproduced(ros_c
     try:
         loop = Lockstep(h, target_noise=1.0)
         decided = None
+        deadline = time.monotonic() + SOLVE_TIMEOUT_S     # wall time the child may take
         while h.tracker.tables.in_force.since_ns is None:
-            assert len(loop.time) < (10.0 + SOLVE_TIMEOUT_S) / STEP_S, 'no swap'
+            assert time.monotonic() < deadline, 'no swap'
             loop.step()
             if decided is None and h.tracker.tables.job is not None:
                 decided = (seconds_to_ns(loop.time[-1]), h.tracker.params['target_noise'])
