@@ -19,7 +19,12 @@ from typing import Any, Optional, Sequence
 
 from sdc_guidance.errors import ParameterError
 
-__all__ = ['Spec', 'as_declared', 'check_start_value', 'ros_type']
+__all__ = ['UNITS', 'Spec', 'as_declared', 'check_start_value', 'ros_type']
+
+#: The units a parameter may declare (:attr:`Spec.unit`), as summary.json's ``units`` block
+#: writes them: SI (REP 103), ``sqrt(s)`` for the diffusions' square-root time.
+UNITS = frozenset({'m', 'm^2', 's', 'rad', 'm/s', 'rad/s', '1/s', '1/s^2', 'm/sqrt(s)',
+                   'rad/sqrt(s)'})
 
 
 @dataclass(frozen=True)
@@ -30,7 +35,9 @@ class Spec:
     strings.  Integers and floats get ROS ranges in their descriptor so tools can show them.
     ``read_only`` parameters are fixed at start-up: rclpy refuses to set them at run time.
     ``default`` may also be a ROS parameter type (``Parameter.Type.STRING_ARRAY``) for an array
-    that is empty by default.
+    that is empty by default.  ``unit`` is the unit of a physical quantity, one of
+    :data:`UNITS` (``None`` for names, flags, counts and plain ratios); run summaries list it
+    beside the value.  The description says it too, for readers of ``ros2 param describe``.
     """
 
     name: str
@@ -41,6 +48,12 @@ class Spec:
     low_open: bool = False
     choices: Optional[Sequence[str]] = None
     read_only: bool = False
+    unit: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        if self.unit is not None and self.unit not in UNITS:
+            raise ValueError(f"parameter '{self.name}': unit {self.unit!r} is not one of "
+                             f'{sorted(UNITS)}')
 
     def check(self, value: Any) -> Any:
         """``value`` if this parameter admits it (choices, finite number, range), else

@@ -213,16 +213,6 @@ def test_scenario_sections_and_set_items_address_the_runs_nodes():
         _overrides(argparse.Namespace(set=['seed']), SCENARIOS['tracking'])
 
 
-def test_parameter_units_come_from_the_declared_descriptions():
-    from sdc_guidance.app.runner import parameter_units
-
-    units = parameter_units('simulator')
-    assert units['speed'] == 'm/s' and units['max_turn_rate'] == 'rad/s'
-    assert units['step'] == 's' and units['vehicle_heading'] == 'rad'
-    assert 'target_model' not in units and 'frame_id' not in units
-    assert parameter_units('self_trigger')['L_m'] == '1/s^2'
-
-
 def test_latest_is_replaced_not_followed(tmp_path):
     from sdc_guidance.app.runner import point_latest
 

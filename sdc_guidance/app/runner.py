@@ -38,7 +38,6 @@ import datetime as _dt
 import enum
 import importlib
 import os
-import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -123,21 +122,10 @@ def _node_specs(node: str) -> tuple:
     return specs
 
 
-#: A unit as the parameter descriptions write it after the last comma: m, s, m/s, rad/s,
-#: 1/s^2, m/sqrt(s), Hz, ms ...
-_UNIT = re.compile(r',\s*((?:1|m|s|ms|rad|Hz|sqrt\(s\))(?:\s*[/^*]\s*(?:m|s|rad|\d|sqrt\(s\)))*)'
-                   r'(?=$|[\s;,(])')
-
-
 def parameter_units(node: str) -> dict[str, str]:
-    """Units of the node's parameters, from their declared descriptions (``'vehicle
-    speed, m/s'`` -> ``'m/s'``); parameters without one (names, flags, counts) are absent."""
-    units = {}
-    for spec in _node_specs(node):
-        found = _UNIT.findall(spec.description)
-        if found:
-            units[spec.name] = found[-1].replace(' ', '')
-    return units
+    """Units of the node's parameters (:attr:`~sdc_guidance.parameter_spec.Spec.unit`);
+    parameters without one (names, flags, counts) are absent."""
+    return {spec.name: spec.unit for spec in _node_specs(node) if spec.unit is not None}
 
 
 def effective_parameters(node: str, given: Mapping[str, Any]) -> dict[str, Any]:

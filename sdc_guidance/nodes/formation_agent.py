@@ -64,24 +64,24 @@ PARAMETERS = (
     Spec('neighbours', [''], 'namespaces of the observed neighbours, e.g. [agent1, agent2]',
          read_only=True),   # they fix the subscriptions and the size of the smoother
     Spec('nominal_distances', [0.0], 'nominal distance δ_m to each neighbour, m (same order); '
-         'settable at run time (morphing)'),
+         'settable at run time (morphing)', unit='m'),
     Spec('dt', 0.1, "control and smoother step Δt, s (the plant's step)", low=0.0,
-         low_open=True, read_only=True),
+         low_open=True, read_only=True, unit='s'),
     Spec('lam', 100.0, 'λ of the log transform', low=0.0, low_open=True),
     Spec('sigma_theta', 0.1, 'heading noise σ_θ (own and neighbours), rad/√s', low=0.0,
          low_open=True),
     Spec('sigma_v', 0.1, 'speed noise σ_v (own and neighbours), m/s/√s', low=0.0, low_open=True),
     Spec('q', 100.0, 'state-cost weight, Q = q I', low=0.0, low_open=True),
-    Spec('beta', 0.5, 'IH discount rate β, 1/s', low=0.0, low_open=True),
-    Spec('horizon', 10.0, 'IH horizon T, s', low=0.0, low_open=True),
+    Spec('beta', 0.5, 'IH discount rate β, 1/s', low=0.0, low_open=True, unit='1/s'),
+    Spec('horizon', 10.0, 'IH horizon T, s', low=0.0, low_open=True, unit='s'),
     Spec('cuf_horizons', [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0],
-         'CUF hitting times τ_i, s'),
-    Spec('eps_r', 0.1, 'formation tolerance on distances, m', low=0.0, low_open=True),
+         'CUF hitting times τ_i, s', unit='s'),
+    Spec('eps_r', 0.1, 'formation tolerance on distances, m', low=0.0, low_open=True, unit='m'),
     Spec('eps_theta_deg', 10.0, 'formation tolerance on headings, deg', low=0.0, low_open=True),
-    Spec('eps_v', 0.1, 'formation tolerance on speeds, m/s', low=0.0, low_open=True),
+    Spec('eps_v', 0.1, 'formation tolerance on speeds, m/s', low=0.0, low_open=True, unit='m/s'),
     Spec('k_p', 1.0, 'reference law potential gain; k_p = k_v = 0 drops the reference law, as '
          "the dissertation's morph to a line does (Fig. 6.9)", low=0.0),
-    Spec('k_v', 1.0, 'reference law velocity-alignment gain, 1/s', low=0.0),
+    Spec('k_v', 1.0, 'reference law velocity-alignment gain, 1/s', low=0.0, unit='1/s'),
     Spec('neighbour_timeout', 1.0, 'a neighbour silent for longer than this (odom stamps, s) '
          'is dropped from the cost', low=0.0, low_open=True),
     Spec('pair_neighbours', False, "hold each own odometry message until every live "
@@ -97,7 +97,7 @@ PARAMETERS = (
     Spec('transient_local', False, 'publish cmd_vel transient-local (loss-free recording)',
          read_only=True),
     Spec('publish_path', True, 'publish the predicted smoothed trajectory as markers'),
-    Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+    Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True, unit='s'),
     *vehicle_specs(),
     qos_spec(),
 )

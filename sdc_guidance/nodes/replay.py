@@ -79,7 +79,7 @@ PARAMETERS = (
     Spec('duration', 0.0, 'play this many s of bag time; 0 = to the end', low=0.0, **RO),
     Spec('playback_until_sec', -1.0, 'stop before the first message recorded after this bag '
          'time, s (as ros2 bag play --playback-until-sec); < 0 = no limit; with duration the '
-         'later end applies', **RO),
+         'later end applies', **RO, unit='s'),
     Spec('playback_until_nsec', -1, 'the same in ns (--playback-until-nsec); set at most one '
          'of the two', **RO),
     Spec('topics', STRING_ARRAY, 'recorded topics to play; empty (and no regex) = all', **RO),
@@ -108,7 +108,7 @@ PARAMETERS = (
     Spec('burst.num_messages', 0, 'messages ~/burst plays (rosbag2 Burst.num_messages); 0 = to '
          'the end of the bag (pass); live', low=0),
     Spec('seek.time', 0.0, 'bag time ~/seek moves to, s (rosbag2 Seek.time); before the start '
-         '= the start; live'),
+         '= the start; live', unit='s'),
     # unbounded: ~/set_rate itself refuses a rate <= 0 with an answer, as rosbag2's does
     Spec('set_rate.rate', 1.0, 'rate ~/set_rate applies (rosbag2 SetRate.rate; the service '
          'refuses <= 0); live'),
@@ -116,7 +116,8 @@ PARAMETERS = (
          'names) has that many matched subscriptions', **RO),
     Spec('start_triggers', [''], 'also wait for True on each of these std_msgs/Bool topics '
          "(latched), e.g. ['recorder/ready', 'tracker/ready']; [''] = do not wait", **RO),
-    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True, **RO),
+    Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True, **RO,
+         unit='s'),
     Spec('lockstep', False, 'after each lockstep_input message wait for the lockstep_output '
          'message with its stamp, ignoring recorded timing', **RO),
     Spec('lockstep_input', 'odom', 'published topic whose messages must be answered', **RO),
@@ -124,7 +125,7 @@ PARAMETERS = (
     Spec('lockstep_output_type', 'geometry_msgs/msg/TwistStamped',
          'message type of lockstep_output', **RO),
     Spec('lockstep_timeout', 2.0, 'wall time to wait for an answer, s; then go on (counted in '
-         'lockstep_timeouts); live', low=0.0, low_open=True),
+         'lockstep_timeouts); live', low=0.0, low_open=True, unit='s'),
     Spec('transient_local', False, 'subscribe lockstep_output transient-local, so an answer '
          'sent before its writer matched us is not lost (the writer must offer it)', **RO),
 )

@@ -65,20 +65,21 @@ PARAMETERS = (
     Spec('initial_norm', 5.0, '|x(0)| when initial_state is not given', low=0.0, read_only=True),
     Spec('step', 1e-3, 'Euler-Maruyama step, s; keep it far below the shortest tau_i '
          '(cart ~0.02 s; the linear system needs ~2e-5 s)', low=0.0, high=1.0, low_open=True,
-         read_only=True),
+         read_only=True, unit='s'),
     Spec('clock_period', 0.01, 'sim time between /clock messages while integrating, s',
-         low=0.0, low_open=True, read_only=True),
-    Spec('duration', 10.0, 'simulated time to run, s', low=0.0, low_open=True, read_only=True),
+         low=0.0, low_open=True, read_only=True, unit='s'),
+    Spec('duration', 10.0, 'simulated time to run, s', low=0.0, low_open=True, read_only=True,
+         unit='s'),
     Spec('lockstep_timeout', 2.0, 'wall time to wait for a control, a schedule or a request, '
-         's', low=0.0, low_open=True),
+         's', low=0.0, low_open=True, unit='s'),
     Spec('timeout_hold', 0.1, 'after a timeout, hold the input this long and sample again, s',
-         low=0.0, low_open=True),
+         low=0.0, low_open=True, unit='s'),
     Spec('required_subscribers', [f'{contract.STATE}=1'], "start once each 'topic=count' has "
          'that many subscribers (e.g. the controller and a recorder)', read_only=True),
     Spec('start_triggers', [contract.SELF_TRIGGER_READY], 'also wait for True on each of these '
          "latched std_msgs/Bool topics; [''] = none", read_only=True),
     Spec('start_timeout', 30.0, 'wall time to wait for them, s', low=0.0, low_open=True,
-         read_only=True),
+         read_only=True, unit='s'),
     Spec('transient_local', False, 'subscribe control and next_update transient-local (the '
          'controller must publish them transient-local)', read_only=True),
     Spec('frame_id', '', 'header.frame_id of the published state', read_only=True),

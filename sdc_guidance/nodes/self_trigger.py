@@ -69,24 +69,26 @@ PARAMETERS = (
          "d_alpha (eq. 7.50, reproduces §7.5), 'inside' = theta alpha_v(B + d_alpha) (7.39)",
          choices=('outside', 'inside')),
     Spec('K', EXAMPLE_VALUE, "monotone-growth constant of (7.10), 1/s; -1 = the example's",
-         low=EXAMPLE_VALUE),
+         low=EXAMPLE_VALUE, unit='1/s'),
     Spec('L_m', EXAMPLE_VALUE, "Lipschitz constant of (7.11), 1/s^2; -1 = the example's",
-         low=EXAMPLE_VALUE),
+         low=EXAMPLE_VALUE, unit='1/s^2'),
     Spec('theta', EXAMPLE_VALUE, "theta of (7.24), in (0, 1); -1 = the example's",
          low=EXAMPLE_VALUE, high=1.0),
     Spec('d_alpha', EXAMPLE_VALUE, 'offset d_alpha of the rule, state units^2, >= 0; -1 = the '
          "example's", low=EXAMPLE_VALUE),
-    Spec('k1', EXAMPLE_VALUE, "cart gain k1, 1/s; -1 = the dissertation's 0.5", low=EXAMPLE_VALUE),
-    Spec('k2', EXAMPLE_VALUE, "cart gain k2, 1/s; -1 = the dissertation's 0.5", low=EXAMPLE_VALUE),
+    Spec('k1', EXAMPLE_VALUE, "cart gain k1, 1/s; -1 = the dissertation's 0.5", low=EXAMPLE_VALUE,
+         unit='1/s'),
+    Spec('k2', EXAMPLE_VALUE, "cart gain k2, 1/s; -1 = the dissertation's 0.5", low=EXAMPLE_VALUE,
+         unit='1/s'),
     Spec('max_interval', 10.0, 'longest interval between samples, s (the C/D rule never '
-         'samples again at x = 0)', low=0.0, low_open=True),
+         'samples again at x = 0)', low=0.0, low_open=True, unit='s'),
     Spec('frame_id', '', "required header.frame_id of state samples; '' = any"),
     Spec('max_sample_age', 1.0, 'samples older than this (s) on arrival are dropped',
          low=0.0, low_open=True),
     Spec('transient_local', False, 'publish control, ~/next_update and sample_request '
          'transient-local, so a recorder matched late still gets them', read_only=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics, s (node clock)', low=0.0,
-         low_open=True),
+         low_open=True, unit='s'),
     qos_spec(),
 )
 

@@ -112,25 +112,25 @@ PARAMETERS = (
     Spec('interpolation', 'linear', 'how controls are read from the table',
          choices=('linear', 'nearest')),
     Spec('speed', 10.0, 'vehicle speed commanded as linear.x, m/s' + _RESOLVED,
-         low=0.0, low_open=True),
+         low=0.0, low_open=True, unit='m/s'),
     Spec('nominal_distance', 50.0, 'standoff distance d, m' + _RESOLVED, low=0.0,
-         low_open=True),
+         low_open=True, unit='m'),
     Spec('max_turn_rate', 1.0, "turn-rate bound u_max, rad/s (the table's r_min is speed / "
-         'u_max)' + _RESOLVED, low=0.0, low_open=True),
+         'u_max)' + _RESOLVED, low=0.0, low_open=True, unit='rad/s'),
     Spec('target_noise', 5.0, "the target's diffusion intensity sigma the table is solved "
-         'for, m/sqrt(s)' + _RESOLVED, low=0.0),
+         'for, m/sqrt(s)' + _RESOLVED, low=0.0, unit='m/sqrt(s)'),
     Spec('loss_rate', 0.0, 'lambda_12, the rate of losing the target that the table '
          'anticipates, 1/s: 0 = a continuous-observation (r, phi) table, > 0 = an '
          'observation-loss (r, phi, tau) table' + _RESOLVED, low=0.0),
     Spec('recovery_rate', 0.1, 'lambda_21, the rate of finding it again, 1/s (loss_rate > 0 '
-         'only)' + _RESOLVED, low=0.0),
+         'only)' + _RESOLVED, low=0.0, unit='1/s'),
     Spec('adapt_to_target', False, "re-solve for the target's measured intensity "
          '(target_noise_estimate on /diagnostics) when its 95 % interval leaves the band '
          'adapt_band around the target_noise of the table in force; sets target_noise'),
     Spec('adapt_band', 0.25, 'relative half-width b of the band [sigma / (1 + b), '
          'sigma (1 + b)] a table solved for sigma serves', low=0.0, low_open=True),
     Spec('noise_window', 30.0, 'the sightings of the last noise_window s make the target '
-         'noise estimate, s', low=0.0, low_open=True),
+         'noise estimate, s', low=0.0, low_open=True, unit='s'),
     Spec('frame_id', 'map', 'frame of odom (or pose) and target/observation; other frames are '
          'dropped'),
     # the type and QoS of a publisher are fixed: its subscribers would be orphaned
@@ -143,14 +143,14 @@ PARAMETERS = (
          low=0.0, low_open=True),
     Spec('max_odom_age', 0.5, 'odometry older than this (s) on arrival is dropped',
          low=0.0, low_open=True),
-    Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True),
+    Spec('diagnostics_period', 1.0, 'period of /diagnostics, s', low=0.0, low_open=True, unit='s'),
     Spec('tau_clock', 'stamps', "how tau (time since the last sighting) is measured: 'stamps' = "
          "odometry stamp minus observation stamp (follows sim time and bag replay), 'node' = "
          "the node clock (wall time, or /clock with use_sim_time) at the odometry's arrival",
          # the last sighting's time is on this clock: switching would mix the two
          choices=('stamps', 'node'), read_only=True),
     Spec('lost_after', 0.5, 'diagnostics report the target lost once its last sighting is '
-         'older than this, s (the law itself reads tau directly)', low=0.0),
+         'older than this, s (the law itself reads tau directly)', low=0.0, unit='s'),
     Spec('update_rule', 'every_sample', "when the command is recomputed: 'every_sample' (each "
          "odometry message) or 'self_triggered' (at the times of the dissertation's §3.4 rule, "
          'holding the command in between; continuous-observation tables only)',
@@ -159,9 +159,9 @@ PARAMETERS = (
          'at which the held command may let the cost-to-go grow, m^2 (V per s); 0 = '
          "the dissertation's rule, which near the standoff circle asks for an update at every "
          'sample',
-         low=0.0),
+         low=0.0, unit='m^2'),
     Spec('max_update_interval', 1.0, 'self_triggered: longest time between updates, s',
-         low=0.0, low_open=True),
+         low=0.0, low_open=True, unit='s'),
     Spec('pair_observations', False, 'hold each odometry message until the target/observation '
          'report of its stamp (or a later one) has come, or a newer odometry message: lockstep '
          'runs over DDS with a source reporting at every step (needs observation_type '

@@ -74,15 +74,15 @@ PARAMETERS = (
     Spec('interpolation', 'nearest', 'how controls are read from the table',
          choices=('nearest', 'linear')),
     Spec('speed', 1.0, 'air speed commanded as linear.x, m/s' + _RESOLVED,
-         low=0.0, low_open=True),
-    Spec('min_turn_radius', 1.0, 'rho_min, m' + _RESOLVED, low=0.0, low_open=True),
+         low=0.0, low_open=True, unit='m/s'),
+    Spec('min_turn_radius', 1.0, 'rho_min, m' + _RESOLVED, low=0.0, low_open=True, unit='m'),
     Spec('target_radius', 0.1, 'delta, m: arrival radius' + _RESOLVED, low=0.0,
          low_open=True),
     Spec('wind_intensity', 0.1, 'W1 sigma_W the table is solved for, m/sqrt(s)' + _RESOLVED,
-         low=0.0),
-    Spec('wind_speed', 0.5, 'W2 v_w the table is solved for, m/s' + _RESOLVED, low=0.0),
+         low=0.0, unit='m/sqrt(s)'),
+    Spec('wind_speed', 0.5, 'W2 v_w the table is solved for, m/s' + _RESOLVED, low=0.0, unit='m/s'),
     Spec('direction_intensity', 0.1, 'W2 sigma_theta the table is solved for, rad/sqrt(s)'
-         + _RESOLVED, low=0.0),
+         + _RESOLVED, low=0.0, unit='rad/sqrt(s)'),
     Spec('adapt_to_wind', False, 'with a W2 table: re-solve for the wind measured on the wind '
          'input (wind_speed_estimate, direction_intensity_estimate on /diagnostics) when an '
          "estimate's 95 % interval leaves the band adapt_band around the table's value; sets "
@@ -90,7 +90,7 @@ PARAMETERS = (
     Spec('adapt_band', 0.25, 'relative half-width b of the band [x / (1 + b), x (1 + b)] a '
          'table solved for x serves', low=0.0, low_open=True),
     Spec('wind_window', 30.0, 'the wind samples of the last wind_window s make the estimates, '
-         's', low=0.0, low_open=True),
+         's', low=0.0, low_open=True, unit='s'),
     Spec('command_rate', 0.0, 'Hz on the node clock; 0 = one command per accepted odometry',
          low=0.0),
     Spec('frame_id', 'map', 'frame of odom (or pose), goal and wind; other frames are dropped'),
@@ -104,7 +104,7 @@ PARAMETERS = (
     Spec('max_wind_age', 5.0, 'a wind estimate older than this (s) is not used', low=0.0,
          low_open=True),
     Spec('diagnostics_period', 1.0, 'period of /diagnostics and ~/markers, s', low=0.0,
-         low_open=True),
+         low_open=True, unit='s'),
     *vehicle_specs(),
     qos_spec(),
 )
