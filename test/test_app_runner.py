@@ -18,7 +18,7 @@ import yaml
 
 from demo_runs import demo_run
 from sdc_guidance.app.resources import config_file
-from sdc_guidance.app.runner import _losses
+from sdc_guidance.app.scenario_run import _losses
 from sdc_guidance.bag.reader import read_messages, topic_info
 from sdc_guidance.errors import UsageError
 
@@ -194,7 +194,8 @@ def test_scenario_sections_and_set_items_address_the_runs_nodes():
     import argparse
 
     from sdc_guidance.app.cli import _overrides
-    from sdc_guidance.app.runner import SCENARIOS, scenario_overrides
+    from sdc_guidance.app.scenario import scenario_overrides
+    from sdc_guidance.app.scenarios import SCENARIOS
 
     formation = SCENARIOS['formation']
     nodes = formation.nodes({'team_simulator': {'agents': 3}})
@@ -214,7 +215,7 @@ def test_scenario_sections_and_set_items_address_the_runs_nodes():
 
 
 def test_latest_is_replaced_not_followed(tmp_path):
-    from sdc_guidance.app.runner import point_latest
+    from sdc_guidance.app.run_folder import point_latest
 
     for name in ('a', 'b'):
         (tmp_path / name).mkdir()

@@ -219,7 +219,7 @@ def readable_counts(bag: Path) -> Counter:
 def no_run(monkeypatch):
     """``run_scenario`` replaced: the rerun's reading path runs, no process starts; the
     contexts it was given are kept."""
-    from sdc_guidance.app import runner
+    from sdc_guidance.app import scenario_run
     from sdc_guidance.app.launcher import RunFailedError
 
     given = []
@@ -227,7 +227,7 @@ def no_run(monkeypatch):
     def stand_in(scenario, **kwargs):
         given.append(kwargs['context'])
         raise RunFailedError('stand-in: no run in the fuzz test')
-    monkeypatch.setattr(runner, 'run_scenario', stand_in)
+    monkeypatch.setattr(scenario_run, 'run_scenario', stand_in)
     return given
 
 

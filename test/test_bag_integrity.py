@@ -350,7 +350,7 @@ def test_rerun_refuses_or_says_once_what_it_skips(bad, tmp_path, capsys, monkeyp
     """``rerun`` reads the recorded bag for its inputs and commands: refused (exit 3, one
     line) without --allow-corrupt; with it, one warning line and the report's ``skipped``
     (the run itself is stubbed here: no process starts)."""
-    from sdc_guidance.app import runner
+    from sdc_guidance.app import scenario_run
 
     bag, span = bad
     params = tmp_path / 'tracker.yaml'
@@ -360,7 +360,7 @@ def test_rerun_refuses_or_says_once_what_it_skips(bad, tmp_path, capsys, monkeyp
     def stand_in(scenario, **kwargs):
         contexts.append(kwargs['context'])
         return {'status': 'ok', 'within_tolerance': True, 'rerun_bag': str(tmp_path / 'r')}
-    monkeypatch.setattr(runner, 'run_scenario', stand_in)
+    monkeypatch.setattr(scenario_run, 'run_scenario', stand_in)
     argv = ['rerun', str(bag), '--tracker-params', str(params), '--output', str(tmp_path / 'o')]
     assert cli_main(argv) == CORRUPT_BAG_EXIT_CODE
     (line,) = capsys.readouterr().err.splitlines()

@@ -130,13 +130,13 @@ def test_a_killed_run_is_repaired_summarised_said_and_failed(tmp_path, capsys):
 
 
 def test_cli_demo_failed_run_is_one_line_and_exit_1(monkeypatch, capsys):
-    import sdc_guidance.app.runner
+    import sdc_guidance.app.scenario_run
     from sdc_guidance.app.cli import main
 
     def failing(*args, **kwargs):
         raise RunFailedError('the bag misses published messages (/cmd_vel: 398 of 401)')
 
-    monkeypatch.setattr(sdc_guidance.app.runner, 'run_scenario', failing)
+    monkeypatch.setattr(sdc_guidance.app.scenario_run, 'run_scenario', failing)
     assert main(['demo', '--duration', '1']) == 1
     err = capsys.readouterr().err
     assert err == 'error: run failed: the bag misses published messages (/cmd_vel: 398 of ' \

@@ -39,7 +39,7 @@ def test_declared_units_are_known_on_numbers_and_the_ones_the_description_says(n
 
 
 def test_parameter_units_are_the_declared_ones():
-    from sdc_guidance.app.runner import parameter_units
+    from sdc_guidance.app.node_specs import parameter_units
 
     units = parameter_units('simulator')
     assert units['speed'] == 'm/s' and units['max_turn_rate'] == 'rad/s'

@@ -217,7 +217,7 @@ def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: floa
         ax.set_title(f'{int(lost.sum())} samples without observation')
         ax.legend(loc='best')
     fig.tight_layout()
-    return plots._save(fig, path)
+    return plots.save_figure(fig, path)
 
 
 def _plot_tracking(context: AnalysisContext, values: dict) -> list[str]:

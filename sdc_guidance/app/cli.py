@@ -276,7 +276,7 @@ def _load_scenario_file(path: str) -> dict:
 def _overrides(args: argparse.Namespace, spec, nodes: Optional[dict] = None
                ) -> dict[str, dict[str, object]]:
     """``--set [label.]name=value`` as parameters by node label of the run (``spec``: a
-    :class:`sdc_guidance.app.runner.Scenario`), each checked against the declared parameters
+    :class:`sdc_guidance.app.scenario.Scenario`), each checked against the declared parameters
     of the node it targets (:func:`sdc_guidance.app.overrides.check_overrides`); a name
     without ``label.`` is the scenario's default node's (the simulator).  The one place --set
     is read.
@@ -305,7 +305,8 @@ def _plan_demo(args: argparse.Namespace) -> tuple[str, dict[str, dict], float]:
         One line naming the file and entry or the argument.
     """
     from sdc_guidance.app.overrides import check_parameter_block
-    from sdc_guidance.app.runner import SCENARIOS, scenario_overrides
+    from sdc_guidance.app.scenario import scenario_overrides
+    from sdc_guidance.app.scenarios import SCENARIOS
     from sdc_guidance.errors import UsageError
 
     source = args.scenario or 'scenario'
@@ -349,7 +350,7 @@ def _plan_demo(args: argparse.Namespace) -> tuple[str, dict[str, dict], float]:
 
 
 def _demo_scenario(args: argparse.Namespace) -> int:
-    from sdc_guidance.app.runner import run_scenario
+    from sdc_guidance.app.scenario_run import run_scenario
 
     kind, overrides, duration = _plan_demo(args)
     summary = run_scenario(kind, args.output, duration, overrides, args.domain_id)

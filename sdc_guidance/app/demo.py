@@ -2,14 +2,14 @@
 
 The nodes run composed in one process (:mod:`sdc_guidance.nodes.composition`); the simulator
 runs in lockstep on sim time, so the result depends on the seed only, not on machine load.
-The run itself is the scenario runner's (:func:`sdc_guidance.app.runner.run_scenario`); the
+The run itself is the scenario runner's (:func:`sdc_guidance.app.scenario_run.run_scenario`); the
 functions here keep the keyword interface the tests and benches call.
 """
 from __future__ import annotations
 
 from typing import Optional
 
-from sdc_guidance.app.runner import PARAMS_DIR, read_parameter_file, write_parameter_file
+from sdc_guidance.app.run_folder import PARAMS_DIR, read_parameter_file, write_parameter_file
 
 __all__ = ['TRACKER_PARAMETERS_FILE', 'run_demo', 'run_formation_demo', 'write_node_parameters']
 
@@ -25,12 +25,12 @@ def run_demo(output_root: str = 'runs', duration: float = 200.0,
              simulator_overrides: Optional[dict] = None, policy_table: str = '',
              domain_id: Optional[int] = None, timeout: float = 600.0,
              tracker_overrides: Optional[dict] = None) -> dict:
-    """The tracking scenario (:data:`sdc_guidance.app.runner.SCENARIOS` ``'tracking'``).
+    """The tracking scenario (:data:`sdc_guidance.app.scenarios.SCENARIOS` ``'tracking'``).
 
     ``policy_table`` is a file, ``builtin:<name>`` or '' (the shipped table); a
     ``policy_table`` in ``tracker_overrides`` wins.  Returns the summary.
     """
-    from sdc_guidance.app.runner import run_scenario
+    from sdc_guidance.app.scenario_run import run_scenario
 
     tracker = {'policy_table': policy_table, **(tracker_overrides or {})}
     return run_scenario('tracking', output_root, duration,
@@ -43,7 +43,7 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
                        timeout: float = 900.0) -> dict:
     """The formation scenario: ``agents`` formation_agent nodes (pentagon of side 5 m), a
     team_simulator and a recorder; returns the summary."""
-    from sdc_guidance.app.runner import run_scenario
+    from sdc_guidance.app.scenario_run import run_scenario
 
     overrides = {'team_simulator': {'agents': int(agents), 'seed': int(seed)},
                  **{f'agent{i}': {'mode': mode} for i in range(agents)}}

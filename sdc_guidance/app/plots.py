@@ -31,7 +31,7 @@ def plot_policy(tables: list[PolicyTable], path: str, titles: list[str] | None =
             ax.axvline(p['nominal_distance'], color='k', lw=0.8, ls='--')
         fig.colorbar(image, ax=ax, label='turn rate u [rad/s]')
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 #: tau slices of the dissertation's Figs. 4.5-4.6, s.
@@ -71,7 +71,7 @@ def plot_tau_slices(table: PolicyTable, path: str, taus=SEED_TAU_SLICES,
     fig.suptitle(f"anticipating observation loss: lambda_12 = {p.get('loss_rate', '?')}, "
                  f"lambda_21 = {p.get('recovery_rate', '?')} 1/s")
     fig.colorbar(image, ax=axes.ravel().tolist(), label='turn rate u [rad/s]', shrink=0.6)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_distance_to_last_seen(time: np.ndarray, curves: dict, path: str,
@@ -90,7 +90,7 @@ def plot_distance_to_last_seen(time: np.ndarray, curves: dict, path: str,
     ax.set_ylabel('distance to last-seen position [m]')
     ax.legend(loc='best')
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_tracking_run(series: TrackingSeries, path: str, nominal_distance: float,
@@ -118,10 +118,15 @@ def plot_tracking_run(series: TrackingSeries, path: str, nominal_distance: float
     ax_r.set_title(f'mean(r) = {d.mean():.2f} m, std(r) = {d.std():.2f} m')
     ax_r.legend(loc='best')
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: str) -> str:
+def save_figure(fig, path: str) -> str:
+    """Write ``fig`` as the PNG ``path`` (its folder made) and close it; returns ``path``.
+
+    Every figure of the package is saved here: one resolution (110 dpi), and closed so that
+    a long series of figures does not hold them all in memory.
+    """
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -9,28 +9,17 @@
 """
 from __future__ import annotations
 
-import os
 from typing import Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use('Agg')  # files only; no display on robots and CI
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from sdc_guidance.laws import dubins  # noqa: E402
-from sdc_guidance.models.geometry import wrap_to_pi_inclusive  # noqa: E402
-from sdc_guidance.policy.table import PolicyTable  # noqa: E402
+from sdc_guidance.app.plots import plt, save_figure  # plots sets the file-only backend
+from sdc_guidance.laws import dubins
+from sdc_guidance.models.geometry import wrap_to_pi_inclusive
+from sdc_guidance.policy.table import PolicyTable
 
 #: gamma slices drawn for a W2 table: tailwind and headwind (Fig. 5.9 a, b)
 DEFAULT_GAMMAS = (0.0, np.pi)
-
-
-def _save(fig, path: str) -> str:
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def _curves(ax, curves: dict, r_limit: float) -> None:
@@ -96,7 +85,7 @@ def plot_wind_policy(tables: Sequence[PolicyTable], path: str, r_limit: float = 
     for ax, (r, phi, control, title, curves) in zip(axes[0], panels):
         image = _policy_panel(ax, r, phi, control, title, curves, r_limit)
     fig.colorbar(image, ax=list(axes[0]), label='u (turn rate u v / rho_min)')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_min_time(path: str, speed: float = 1.0, min_turn_radius: float = 1.0,
@@ -112,7 +101,7 @@ def plot_min_time(path: str, speed: float = 1.0, min_turn_radius: float = 1.0,
     ax.set_xlabel('r [m]')
     ax.set_ylabel('phi [rad]')
     ax.set_title('minimum time-to-go, still air (Fig. 5.3)')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_hit_probability(wind_intensity: np.ndarray, probability: np.ndarray,
@@ -128,7 +117,7 @@ def plot_hit_probability(wind_intensity: np.ndarray, probability: np.ndarray,
     ax.set_title(f'from (r, phi) = {tuple(initial_state)}{runs}')
     ax.set_ylim(min(0.5, float(np.min(probability)) - 0.05), 1.01)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_trajectories(runs: dict, path: str, title: str = '', limit: float = 2.5) -> str:
@@ -163,7 +152,7 @@ def plot_trajectories(runs: dict, path: str, title: str = '', limit: float = 2.5
     ax.set_ylabel('y [m]')
     ax.legend(loc='upper right', fontsize=8)
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_difference_maps(r: np.ndarray, phi: np.ndarray, mean_difference: np.ndarray,
@@ -179,4 +168,4 @@ def plot_difference_maps(r: np.ndarray, phi: np.ndarray, mean_difference: np.nda
         ax.set_xlabel('r [m]')
         ax.set_ylabel('phi [rad]')
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -13,7 +13,7 @@
    (:func:`compare_commands`): the tracker stamps each command with its odometry's stamp.
 
 For the deterministic tracker on lockstep sim time the difference is zero.  The run itself
-is the scenario runner's (:func:`sdc_guidance.app.runner.run_scenario` with
+is the scenario runner's (:func:`sdc_guidance.app.scenario_run.run_scenario` with
 :func:`rerun_scenario`), so the re-run folder has a demo's layout.  This module never imports
 rclpy: the nodes run as processes.
 """
@@ -62,7 +62,7 @@ def _load_node_parameters(path: Path) -> dict:
     RerunError
         If the file is missing or not a ROS 2 parameter file.
     """
-    from sdc_guidance.app.runner import read_parameter_file
+    from sdc_guidance.app.run_folder import read_parameter_file
 
     try:
         return read_parameter_file(str(path))
@@ -264,7 +264,7 @@ def compare_commands(recorded: dict[int, tuple[float, float]],
 
 
 def _rerun_launches(duration: float, overrides: dict, prepared: dict) -> list:
-    from sdc_guidance.app.runner import NodeLaunch
+    from sdc_guidance.app.scenario import NodeLaunch
 
     params = prepared['tracker_parameters']
     replay = {
@@ -317,7 +317,7 @@ def plot_rerun(recorded: dict[int, tuple[float, float]], rerun: dict[int, tuple[
     title : str
         Figure title.
     """
-    from sdc_guidance.app.plots import _save, plt
+    from sdc_guidance.app.plots import plt, save_figure
 
     start = min(recorded) if recorded else 0
     fig, (ax, ax_diff) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -335,7 +335,7 @@ def plot_rerun(recorded: dict[int, tuple[float, float]], rerun: dict[int, tuple[
     ax_diff.set_xlabel('t [s]')
     for a in (ax, ax_diff):
         a.grid(True, alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _rerun_plot(ctx, summary: dict, path: str) -> None:
@@ -346,9 +346,9 @@ def _rerun_plot(ctx, summary: dict, path: str) -> None:
 
 
 def rerun_scenario():
-    """The re-run as a :class:`sdc_guidance.app.runner.Scenario`: recorder, a tracker with
+    """The re-run as a :class:`sdc_guidance.app.scenario.Scenario`: recorder, a tracker with
     the recorded parameters and the ``replay`` node in lockstep (which ends the run)."""
-    from sdc_guidance.app.runner import Scenario
+    from sdc_guidance.app.scenario import Scenario
 
     return Scenario('rerun', 0.0, 'tracker', {}, lambda overrides: {'tracker': 'tracker'},
                     lambda overrides: {}, _rerun_launches,
@@ -399,7 +399,7 @@ def run_rerun(path: str | os.PathLike[str], output: Optional[str | os.PathLike[s
     """
     from sdc_guidance.app.domain import ForeignPublisherError
     from sdc_guidance.app.launcher import NodeStartError, RunFailedError
-    from sdc_guidance.app.runner import run_scenario
+    from sdc_guidance.app.scenario_run import run_scenario
 
     bag, params = find_recorded_run(path, tracker_parameters)
     # reliable inputs: every replayed step is answered (a run recorded before the qos

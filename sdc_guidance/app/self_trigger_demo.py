@@ -1,8 +1,9 @@
 """A self-triggered run over DDS (sampled_plant + self_trigger + recorder) and its off-line twin.
 
 :func:`run_self_trigger_demo` runs the three nodes as separate processes through the scenario
-runner (:mod:`sdc_guidance.app.runner`, whose summary and picture use
-:func:`sampled_run_from_bag` and :func:`plot_sampled_run`).
+runner (:mod:`sdc_guidance.app.scenario_run`; the summary and picture of
+:mod:`sdc_guidance.app.scenarios.self_trigger` use :func:`sampled_run_from_bag` and
+:func:`plot_sampled_run`).
 :func:`replay_run` computes the same run without ROS: the same plant, steps, feedback and
 rule, so every sample of a lockstep run can be compared with it exactly.
 No rclpy here: the nodes are other processes.
@@ -127,10 +128,10 @@ def run_self_trigger_demo(output_root: str = 'runs', system: str = 'cart',
                           plant_overrides: Optional[dict] = None,
                           trigger_overrides: Optional[dict] = None,
                           domain_id: Optional[int] = None, timeout: float = 300.0) -> dict:
-    """The self-trigger scenario (:data:`sdc_guidance.app.runner.SCENARIOS`
+    """The self-trigger scenario (:data:`sdc_guidance.app.scenarios.SCENARIOS`
     ``'self_trigger'``): sampled_plant + self_trigger + recorder over DDS; returns the
     summary."""
-    from sdc_guidance.app.runner import run_scenario
+    from sdc_guidance.app.scenario_run import run_scenario
 
     plant = {'system': system, 'seed': int(seed), **(plant_overrides or {})}
     return run_scenario('self_trigger', output_root, duration,
@@ -154,7 +155,7 @@ def plot_sampled_run(run: SampledRun, path: str, title: str = '') -> str:
     --------
     sdc_guidance.app.trigger_figures : the dissertation's Figs. 7.1, 7.2, 7.4 (Monte Carlo).
     """
-    from sdc_guidance.app.plots import _save, plt
+    from sdc_guidance.app.plots import plt, save_figure
 
     t = run.stamp_ns * 1e-9
     fig, (ax_x, ax_tau) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -168,4 +169,4 @@ def plot_sampled_run(run: SampledRun, path: str, title: str = '') -> str:
     summary = run.summary()
     ax_x.set_title(f"{title}: {summary['samples']} samples in {run.duration:g} s, "
                    f"mean tau {summary['tau_mean']:.3g} s")
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -160,7 +160,7 @@ def plot_summary(figure_paths: list, path: str) -> str:
         ax.imshow(mpimg.imread(figure))
         ax.set_axis_off()
     fig.tight_layout()
-    return plots._save(fig, path)
+    return plots.save_figure(fig, path)
 
 
 def run_trigger_figures(output_root: str = 'runs', runs: int = 1000, seed: int = 1,
@@ -179,9 +179,9 @@ def run_trigger_figures(output_root: str = 'runs', runs: int = 1000, seed: int =
 
     See Also
     --------
-    sdc_guidance.app.runner.run_scenario : the runs with nodes.
+    sdc_guidance.app.scenario_run.run_scenario : the runs with nodes.
     """
-    from sdc_guidance.app.runner import new_run_dir, point_latest
+    from sdc_guidance.app.run_folder import new_run_dir, point_latest
 
     run_dir = new_run_dir(output_root, 'trigger_figures')
     numbers = reproduce(run_dir, runs, seed, horizon, figures)

@@ -1,6 +1,7 @@
 """The wind scenario as a recorded run: simulator (W1 or W2 wind) + wind_guidance + recorder,
 each its own process, in lockstep on sim time (the dissertation's ch. 5).  The run is the
-scenario runner's (:mod:`sdc_guidance.app.runner`); here are its summary and picture."""
+scenario runner's (:mod:`sdc_guidance.app.scenario_run` with
+:mod:`sdc_guidance.app.scenarios.wind`); here are its summary and picture."""
 from __future__ import annotations
 
 from typing import Optional
@@ -16,12 +17,12 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
                   simulator_overrides: Optional[dict] = None,
                   guidance_overrides: Optional[dict] = None, domain_id: Optional[int] = None,
                   timeout: float = 600.0) -> dict:
-    """The wind scenario (:data:`sdc_guidance.app.runner.SCENARIOS` ``'wind'``).
+    """The wind scenario (:data:`sdc_guidance.app.scenarios.SCENARIOS` ``'wind'``).
 
     The simulator ends the run when the vehicle enters the target disc (or after
     ``duration`` s).  Returns the summary: arrival time, path, commands and wind.
     """
-    from sdc_guidance.app.runner import run_scenario
+    from sdc_guidance.app.scenario_run import run_scenario
 
     return run_scenario('wind', output_root, duration,
                         {'simulator': dict(simulator_overrides or {}),
@@ -52,7 +53,7 @@ def wind_summary(bag: str, sim: dict) -> dict:
 
 def plot_wind_run(bag: str, sim: dict, path: str, summary: dict) -> str:
     """The vehicle's path and the target disc of a recorded wind run, as PNG ``path``."""
-    from sdc_guidance.app.plots import _save, plt
+    from sdc_guidance.app.plots import plt, save_figure
     t, x, y = _trajectory(bag)
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(x, y, 'r-', lw=1.0, label='vehicle')
@@ -68,4 +69,4 @@ def plot_wind_run(bag: str, sim: dict, path: str, summary: dict) -> str:
                  (f'goal reached after {reached:.2f} s' if reached is not None
                   else 'goal not reached'))
     ax.legend(loc='best')
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -3,7 +3,7 @@
 Every sdc_guidance node publishes ``diagnostic_msgs/DiagnosticArray`` with one status whose
 ``hardware_id`` is the node's fully qualified name and whose key/value pairs are its counters
 (steps, commands sent, inputs dropped by reason, lockstep timeouts, ...).  The last status of
-a node is its final report; the scenario runner (:mod:`sdc_guidance.app.runner`) takes a run's
+a node is its final report; a recorded run (:mod:`sdc_guidance.app.scenario_run`) takes its
 counters from there, not from log text.
 """
 from __future__ import annotations

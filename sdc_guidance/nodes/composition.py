@@ -5,7 +5,7 @@ builds the nodes a members file lists, in its order (the recorder first), adds t
 :class:`~rclpy.executors.SingleThreadedExecutor` and lets the run's source (a lockstep
 simulator, or replay) drive it; then the life cycle of every node
 (:mod:`sdc_guidance.nodes.process`) stops them.  Every recorded run of this package is
-composed (:mod:`sdc_guidance.app.runner`), because in one process two things hold by
+composed (:mod:`sdc_guidance.app.scenario_run`), because in one process two things hold by
 construction that over DDS between processes only timing made likely:
 
 * **A recording holds everything published.**  Endpoints of one participant are matched
