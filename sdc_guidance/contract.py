@@ -97,6 +97,20 @@ RECORDED_FORMATION_AGENT = {'transient_local': True, **LOCKSTEP_QOS}
 LOCKSTEP_FORMATION_AGENT = {'pair_neighbours': True}
 
 
+def absolute_topic(name, namespace=''):
+    """The fully qualified name of a topic: ``name`` if it is absolute, else ``name`` in
+    ``namespace`` (``''`` = the root), as ROS resolves a node's relative topic.
+
+    ``absolute_topic('odom')`` is ``'/odom'``, ``absolute_topic('odom', 'agent0')``
+    ``'/agent0/odom'``, ``absolute_topic('/clock', 'agent0')`` ``'/clock'``.  A node's fully
+    qualified name is made the same way (``absolute_topic('formation_agent', 'agent0')``).
+    """
+    if name.startswith('/'):
+        return name
+    ns = namespace.strip('/')
+    return f'/{ns}/{name}' if ns else f'/{name}'
+
+
 def formation_topics(names, predicted_path=False):
     """What a formation run records: /clock, /diagnostics and every agent's odom and cmd_vel
     (and its predicted_path markers, typed: they need not be on the graph yet).

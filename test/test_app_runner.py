@@ -170,6 +170,47 @@ def test_a_bag_without_the_sources_final_report_fails_the_run(counters, says, mo
                    {'/odom': 3}) == ['the bag misses published messages (/odom: 0 of 3)']
 
 
+def test_what_each_kind_published_is_read_from_its_nodes_final_counters():
+    """The counts the bag is checked against: a lockstep source's steps + 1 states on each
+    state topic, the controllers' commands_sent (0 without a number), the plant's samples
+    and the trigger's updates, the rerun's replayed inputs."""
+    from sdc_guidance.app.rerun import rerun_scenario
+    from sdc_guidance.app.scenarios import SCENARIOS
+
+    published = {kind: scenario.published for kind, scenario in SCENARIOS.items()}
+    assert published['tracking']({'simulator': {'steps': 40},
+                                  'tracker': {'commands_sent': 41}}, {}) == \
+        {'/odom': 41, '/target/ground_truth': 41, '/cmd_vel': 41}
+    # no final count of steps: no states to expect; a controller without a count: none
+    assert published['tracking']({'tracker': {'commands_sent': 3.0}}, {}) == {'/cmd_vel': 3}
+    assert published['wind']({'simulator': {'steps': 9}, 'wind_guidance': {}}, {}) == \
+        {'/odom': 10, '/cmd_vel': 0}
+    team = {'team_simulator': {'steps': 5}, 'agent0': {'commands_sent': 6},
+            'agent1': {'commands_sent': 5}}
+    assert published['formation'](team, {}) == {'/agent0/cmd_vel': 6, '/agent0/odom': 6,
+                                                '/agent1/cmd_vel': 5, '/agent1/odom': 6}
+    assert published['self_trigger']({'sampled_plant': {'samples': 12},
+                                      'self_trigger': {'updates': True}}, {}) == \
+        {'/state': 12, '/control': 0}
+    assert rerun_scenario().published({'tracker': {'commands_sent': 7}},
+                                      {'inputs_replayed': {'/odom': 7}}) == \
+        {'/odom': 7, '/cmd_vel': 7}
+
+
+def test_absolute_topic_resolves_relative_names_in_a_namespace():
+    from sdc_guidance.app.scenario import NodeLaunch
+    from sdc_guidance.contract import absolute_topic
+
+    assert absolute_topic('odom') == '/odom'
+    assert absolute_topic('odom', 'agent0') == absolute_topic('odom', '/agent0/') == \
+        '/agent0/odom'
+    assert absolute_topic('/clock', 'agent0') == '/clock'
+    assert absolute_topic('target/observation', '') == '/target/observation'
+    assert NodeLaunch('agent1', 'formation_agent', {}, namespace='agent1').name == \
+        '/agent1/formation_agent'
+    assert NodeLaunch('tracker', 'tracker', {}).name == '/tracker'
+
+
 def test_a_node_that_refuses_its_parameters_fails_the_run(tmp_path_factory):
     """The tracker accepts a standoff of 5 m as a number but refuses it: no table can be
     solved inside the vehicle's smallest turn (10 m).  Its FATAL line on the terminal, exit

@@ -21,11 +21,11 @@ from rosgraph_msgs.msg import Clock
 import small_bags
 from recorded_run import recorded_run
 from sdc_guidance.app import cli
-from sdc_guidance.app import demo
 from sdc_guidance.bag import McapBagWriter
 from sdc_guidance.bag.reader import read_raw_messages
 from sdc_guidance.contract import LOCKSTEP_QOS
 from sdc_guidance.app.resources import config_file
+from sdc_guidance.app.run_folder import read_parameter_file, write_parameter_file
 from sdc_guidance.app.rerun import (TRACKER_PARAMETERS_FILE, RerunError, command_series,
                                 compare_commands, find_recorded_run, prepare_inputs, run_rerun)
 
@@ -37,11 +37,10 @@ def run(tmp_path_factory):
 
 def test_demo_stores_the_tracker_parameters_it_used(run):
     run_dir, summary = run
-    assert TRACKER_PARAMETERS_FILE == demo.TRACKER_PARAMETERS_FILE
     stored = yaml.safe_load((run_dir / TRACKER_PARAMETERS_FILE).read_text())
     params = stored['/**']['ros__parameters']
     assert params['use_sim_time'] is True and params['pair_observations'] is False
-    configured = demo._node_parameters(config_file('tracker.yaml'))
+    configured = read_parameter_file(config_file('tracker.yaml'))
     assert params == {**configured, 'use_sim_time': True, 'policy_table': '', **LOCKSTEP_QOS}
 
 
@@ -187,5 +186,5 @@ def test_find_recorded_run_needs_parameters(tmp_path):
     (tmp_path / 'summary.json').write_text(json.dumps({'tracker_parameters': {'speed': 10.0}}))
     found, params = find_recorded_run(bag)
     assert found == bag and params['speed'] == 10.0 and params['transient_local'] is True
-    demo.write_node_parameters(str(tmp_path / 'p.yaml'), {'speed': 12.0})
+    write_parameter_file(str(tmp_path / 'p.yaml'), {'speed': 12.0})
     assert find_recorded_run(bag, tmp_path / 'p.yaml')[1] == {'speed': 12.0}

@@ -10,6 +10,7 @@ from sdc_guidance.analysis.observation_loss import loss_mask, observation_gap
 from sdc_guidance.analysis.tracking import (REFERENCE_GROUND_TRUTH, REFERENCE_OBSERVATION,
                                             TrackingSeries)
 from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.contract import CMD_VEL, GROUND_TRUTH, OBSERVATION, ODOM, absolute_topic
 from sdc_guidance.stamps import ns_to_seconds, stamp_to_ns
 
 
@@ -50,9 +51,10 @@ def tracking_series_from_bag(bag_path: str, namespace: str = '',
     ValueError
         If the bag has no odometry, or neither ground truth nor observations.
     """
-    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
-    names = {f'{ns}/odom': 'odom', f'{ns}/target/ground_truth': 'truth',
-             f'{ns}/target/observation': 'observation', f'{ns}/cmd_vel': 'cmd'}
+    names = {absolute_topic(ODOM, namespace): 'odom',
+             absolute_topic(GROUND_TRUTH, namespace): 'truth',
+             absolute_topic(OBSERVATION, namespace): 'observation',
+             absolute_topic(CMD_VEL, namespace): 'cmd'}
     odom, truth, observation, command = {}, {}, {}, {}
     for topic, _, msg in read_messages(bag_path, list(names)):
         kind = names[topic]

@@ -94,10 +94,7 @@ class AnalysisContext:
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a contract topic in this bag's namespace."""
-        if name.startswith('/'):
-            return name
-        ns = self.namespace.strip('/')
-        return f'/{ns}/{name}' if ns else f'/{name}'
+        return contract.absolute_topic(name, self.namespace)
 
     @functools.cached_property
     def tracking_series(self) -> TrackingSeries:

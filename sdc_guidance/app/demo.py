@@ -2,23 +2,14 @@
 
 The nodes run composed in one process (:mod:`sdc_guidance.nodes.composition`); the simulator
 runs in lockstep on sim time, so the result depends on the seed only, not on machine load.
-The run itself is the scenario runner's (:func:`sdc_guidance.app.scenario_run.run_scenario`); the
-functions here keep the keyword interface the tests and benches call.
+The run itself is the scenario runner's (:func:`sdc_guidance.app.scenario_run.run_scenario`);
+the functions here keep the keyword interface the tests and benches call.
 """
 from __future__ import annotations
 
 from typing import Optional
 
-from sdc_guidance.app.run_folder import PARAMS_DIR, read_parameter_file, write_parameter_file
-
-__all__ = ['TRACKER_PARAMETERS_FILE', 'run_demo', 'run_formation_demo', 'write_node_parameters']
-
-#: Parameters of a run's tracker, in the run directory (ROS 2 parameter file it read).
-TRACKER_PARAMETERS_FILE = f'{PARAMS_DIR}/tracker.yaml'
-
-# the one parameter-file reader and writer, under the names the rerun and tests use
-_node_parameters = read_parameter_file
-write_node_parameters = write_parameter_file
+__all__ = ['run_demo', 'run_formation_demo']
 
 
 def run_demo(output_root: str = 'runs', duration: float = 200.0,

@@ -30,12 +30,15 @@ import numpy as np
 import yaml
 
 from sdc_guidance.app import strict_json
+from sdc_guidance.app.run_folder import PARAMS_DIR, read_parameter_file
+from sdc_guidance.app.scenario import NodeLaunch, Scenario, commands_published
 from sdc_guidance.bag.player import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
 from sdc_guidance.bag.checks import BagInputError, check_bag, require_scenario
 from sdc_guidance.contract import (CLOCK, CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION, ODOM,
-                                   RECORDER_READY, TRACKER_READY, TRACKING_TOPICS)
+                                   RECORDER_READY, TRACKER_READY, TRACKING_TOPICS,
+                                   absolute_topic)
 from sdc_guidance.errors import RerunError  # noqa: F401 (re-exported)
 from sdc_guidance.stamps import ns_to_seconds, stamp_to_ns
 
@@ -45,13 +48,9 @@ __all__ = ['INPUT_TOPICS', 'RerunError', 'command_series', 'compare_commands',
 #: The simulator's topics, in the order it publishes them within one step.
 INPUT_TOPICS = (CLOCK, GROUND_TRUTH, OBSERVATION, ODOM)
 #: Where a run folder keeps the parameter file its tracker read (the runner's naming).
-TRACKER_PARAMETERS_FILE = 'params/tracker.yaml'
+TRACKER_PARAMETERS_FILE = f'{PARAMS_DIR}/tracker.yaml'
 #: The name of that file in run folders written before the scenario runner.
 _OLD_TRACKER_PARAMETERS_FILE = 'tracker_parameters.yaml'
-
-
-def _absolute(topic: str) -> str:
-    return topic if topic.startswith('/') else '/' + topic
 
 
 def _load_node_parameters(path: Path) -> dict:
@@ -62,8 +61,6 @@ def _load_node_parameters(path: Path) -> dict:
     RerunError
         If the file is missing or not a ROS 2 parameter file.
     """
-    from sdc_guidance.app.run_folder import read_parameter_file
-
     try:
         return read_parameter_file(str(path))
     except (OSError, ValueError) as exc:
@@ -158,11 +155,11 @@ def prepare_inputs(bag: str | os.PathLike[str], output: str | os.PathLike[str]) 
     RerunError
         If the bag has no odometry to replay.
     """
-    wanted = [_absolute(t) for t in INPUT_TOPICS]
+    wanted = [absolute_topic(t) for t in INPUT_TOPICS]
     info = topic_info(bag)
     present = [t for t in wanted if t in info]
-    if _absolute(ODOM) not in present:
-        raise RerunError(f'{bag}: no {_absolute(ODOM)} to replay (topics: {sorted(info)})')
+    if absolute_topic(ODOM) not in present:
+        raise RerunError(f'{bag}: no {absolute_topic(ODOM)} to replay (topics: {sorted(info)})')
     rank = {topic: k for k, topic in enumerate(wanted)}
     messages = sorted(((cdr_stamp_ns(m.data), rank[m.topic], k, m)
                        for k, m in enumerate(read_raw_messages(bag, present))),
@@ -195,7 +192,7 @@ def command_series(bag: str | os.PathLike[str], topic: str = CMD_VEL
         If the commands carry no stamp (plain Twist) or one stamp occurs twice.
     """
     commands: dict[int, tuple[float, float]] = {}
-    for _, _, msg in read_messages(bag, [_absolute(topic)]):
+    for _, _, msg in read_messages(bag, [absolute_topic(topic)]):
         if not hasattr(msg, 'header'):
             raise RerunError(f'{bag}: {topic} is not stamped (Twist), commands cannot be matched')
         stamp = stamp_to_ns(msg.header.stamp)
@@ -264,8 +261,6 @@ def compare_commands(recorded: dict[int, tuple[float, float]],
 
 
 def _rerun_launches(duration: float, overrides: dict, prepared: dict) -> list:
-    from sdc_guidance.app.scenario import NodeLaunch
-
     params = prepared['tracker_parameters']
     replay = {
         'bag': prepared['inputs'], 'publish_clock': False, 'lockstep': True,
@@ -283,9 +278,7 @@ def _rerun_launches(duration: float, overrides: dict, prepared: dict) -> list:
 
 
 def _rerun_published(counters: dict, prepared: dict) -> dict:
-    commands = counters.get('tracker', {}).get('commands_sent')
-    return {**prepared['inputs_replayed'],
-            **({} if commands is None else {_absolute(CMD_VEL): int(commands)})}
+    return {**prepared['inputs_replayed'], **commands_published(counters, 'tracker')}
 
 
 def _rerun_summary(ctx) -> dict:
@@ -348,8 +341,6 @@ def _rerun_plot(ctx, summary: dict, path: str) -> None:
 def rerun_scenario():
     """The re-run as a :class:`sdc_guidance.app.scenario.Scenario`: recorder, a tracker with
     the recorded parameters and the ``replay`` node in lockstep (which ends the run)."""
-    from sdc_guidance.app.scenario import Scenario
-
     return Scenario('rerun', 0.0, 'tracker', {}, lambda overrides: {'tracker': 'tracker'},
                     lambda overrides: {}, _rerun_launches,
                     lambda launches: list(TRACKING_TOPICS), _rerun_published, _rerun_summary,

@@ -10,12 +10,12 @@ lockstep run's nodes published by their final counters.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
-from sdc_guidance.contract import CMD_VEL
+from sdc_guidance.contract import CMD_VEL, absolute_topic
 
-__all__ = ['NodeLaunch', 'RunContext', 'Scenario', 'counter', 'fixed_nodes',
-           'lockstep_published', 'scenario_overrides']
+__all__ = ['NodeLaunch', 'RunContext', 'Scenario', 'commands_published', 'counter',
+           'fixed_nodes', 'lockstep_published', 'scenario_overrides', 'states_published']
 
 
 @dataclass(frozen=True)
@@ -46,8 +46,7 @@ class NodeLaunch:
     @property
     def name(self) -> str:
         """Fully qualified node name (the ``hardware_id`` of its /diagnostics)."""
-        return (f'/{self.namespace.strip("/")}' if self.namespace.strip('/') else '') + \
-            f'/{self.node}'
+        return absolute_topic(self.node, self.namespace)
 
 
 @dataclass
@@ -167,13 +166,27 @@ def counter(counters: Mapping[str, dict], label: str, key: str) -> int:
     return int(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else 0
 
 
-def lockstep_published(controller: str, state_topics: tuple) -> Callable[[dict, dict], dict]:
-    """:attr:`Scenario.published` of a lockstep run: its ``simulator`` publishes steps + 1
-    states (the final one too) on each of ``state_topics``; the controller its
-    ``commands_sent`` commands."""
+def states_published(counters: Mapping[str, dict], source: str,
+                     topics: Sequence[str]) -> dict[str, int]:
+    """What the lockstep source ``source`` published on each of ``topics``: steps + 1 states
+    (the final one too) by its final ``steps`` counter; nothing without one."""
+    steps = counters.get(source, {}).get('steps')
+    return {} if steps is None else {absolute_topic(t): int(steps) + 1 for t in topics}
+
+
+def commands_published(counters: Mapping[str, dict], controller: str,
+                       namespace: str = '') -> dict[str, int]:
+    """What the controller ``controller`` published on its ``cmd_vel`` (in ``namespace``):
+    its ``commands_sent``."""
+    return {absolute_topic(CMD_VEL, namespace): counter(counters, controller, 'commands_sent')}
+
+
+def lockstep_published(source: str, controller: str,
+                       state_topics: Sequence[str]) -> Callable[[dict, dict], dict]:
+    """:attr:`Scenario.published` of a lockstep run of one source and one controller: the
+    source's states on ``state_topics`` (:func:`states_published`), the controller's
+    commands (:func:`commands_published`)."""
     def published(counters: dict, prepared: dict) -> dict:
-        steps = counters.get('simulator', {}).get('steps')
-        out = {} if steps is None else {'/' + t: int(steps) + 1 for t in state_topics}
-        out['/' + CMD_VEL] = counter(counters, controller, 'commands_sent')
-        return out
+        return {**states_published(counters, source, state_topics),
+                **commands_published(counters, controller)}
     return published

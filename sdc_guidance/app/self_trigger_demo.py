@@ -16,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from sdc_guidance.contract import CONTROL, STATE, absolute_topic
 from sdc_guidance.trigger.examples import example, make_plant
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.solver import InterExecutionRule
@@ -103,10 +104,11 @@ def sampled_run_from_bag(bag: str, duration: float, namespace: str = '') -> Samp
     """Samples, controls and schedules of a recorded run, matched by stamp."""
     from sdc_guidance.bag.reader import read_messages
 
-    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     states, controls, schedules = {}, {}, []
-    for topic, _, msg in read_messages(bag, [f'{ns}/state', f'{ns}/control',
-                                             f'{ns}/self_trigger/next_update']):
+    for topic, _, msg in read_messages(bag, [absolute_topic(STATE, namespace),
+                                             absolute_topic(CONTROL, namespace),
+                                             absolute_topic('self_trigger/next_update',
+                                                            namespace)]):
         if topic.endswith('next_update'):
             schedules.append(stamp_to_ns(msg))
             continue

@@ -9,7 +9,7 @@ from typing import Optional
 import numpy as np
 
 from sdc_guidance.bag.reader import read_messages
-from sdc_guidance.contract import CMD_VEL, ODOM
+from sdc_guidance.contract import CMD_VEL, ODOM, absolute_topic
 from sdc_guidance.stamps import stamp_to_seconds
 
 
@@ -31,7 +31,7 @@ def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
 
 def _trajectory(bag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t, x, y = [], [], []
-    for _, _, msg in read_messages(bag, ['/' + ODOM]):
+    for _, _, msg in read_messages(bag, [absolute_topic(ODOM)]):
         t.append(stamp_to_seconds(msg.header.stamp))
         x.append(msg.pose.pose.position.x)
         y.append(msg.pose.pose.position.y)
@@ -44,7 +44,7 @@ def wind_summary(bag: str, sim: dict) -> dict:
     gx, gy = sim.get('goal_x', 0.0), sim.get('goal_y', 0.0)
     distance = np.hypot(x - gx, y - gy)
     inside = np.flatnonzero(distance <= sim.get('target_radius', 0.1))
-    commands = sum(1 for _ in read_messages(bag, ['/' + CMD_VEL]))
+    commands = sum(1 for _ in read_messages(bag, [absolute_topic(CMD_VEL)]))
     return {'reached_goal': bool(inside.size), 'time_to_goal': float(t[inside[0]] - t[0])
             if inside.size else None, 'final_distance': float(distance[-1]),
             'path_length': float(np.sum(np.hypot(np.diff(x), np.diff(y)))),

@@ -40,13 +40,6 @@ SCENARIOS = {
 }
 
 
-def _absolute(name: str, namespace: str) -> str:
-    if name.startswith('/'):
-        return name
-    ns = namespace.strip('/')
-    return f'/{ns}/{name}' if ns else f'/{name}'
-
-
 def bag_scenario(topics: Iterable[str], namespace: str = '') -> Optional[str]:
     """Which scenario of :data:`SCENARIOS` a bag's topics describe.
 
@@ -65,7 +58,7 @@ def bag_scenario(topics: Iterable[str], namespace: str = '') -> Optional[str]:
     present = set(topics)
 
     def has(*names: str) -> bool:
-        return all(_absolute(n, namespace) in present for n in names)
+        return all(contract.absolute_topic(n, namespace) in present for n in names)
 
     if sum(1 for t in present if re.fullmatch(r'/agent\d+/odom', t)) >= 2:
         return 'formation'
@@ -145,11 +138,10 @@ def check_topic_types(path: str | os.PathLike[str], types: dict[str, str],
     BagInputError
         Naming the first such topic, its type and the types it must have.
     """
-    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     for topic, type_name in sorted(types.items()):
         for name, accepted in SCORED_TYPES.items():
-            if (topic == f'{ns}/{name}' or re.fullmatch(rf'/agent\d+/{name}', topic)) \
-                    and type_name not in accepted:
+            if (topic == contract.absolute_topic(name, namespace)
+                    or re.fullmatch(rf'/agent\d+/{name}', topic)) and type_name not in accepted:
                 raise BagInputError(
                     f'{os.fspath(path)}: topic {topic} is {type_name or "without schema"}, '
                     f'not {" or ".join(accepted)} as it is read')

@@ -6,8 +6,9 @@ formation error of the run, the picture the agents' paths and that error over ti
 """
 from __future__ import annotations
 
-from sdc_guidance.app.scenario import NodeLaunch, RunContext, Scenario, counter
-from sdc_guidance.contract import (CMD_VEL, LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS, ODOM,
+from sdc_guidance.app.scenario import (NodeLaunch, RunContext, Scenario, commands_published,
+                                       states_published)
+from sdc_guidance.contract import (LOCKSTEP_FORMATION_AGENT, LOCKSTEP_QOS, ODOM, absolute_topic,
                                    formation_topics)
 
 __all__ = ['SCENARIO']
@@ -53,13 +54,13 @@ def _topics(launches: list) -> list:
 
 
 def _published(counters: dict, prepared: dict) -> dict:
-    steps = counters.get('team_simulator', {}).get('steps')
+    """Every agent's commands and the team simulator's states on the agent's odometry."""
     out = {}
     for label in counters:
         if label.startswith('agent'):
-            out[f'/{label}/{CMD_VEL}'] = counter(counters, label, 'commands_sent')
-            if steps is not None:
-                out[f'/{label}/{ODOM}'] = int(steps) + 1
+            out.update(commands_published(counters, label, namespace=label))
+            out.update(states_published(counters, 'team_simulator',
+                                        (absolute_topic(ODOM, label),)))
     return out
 
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from sdc_guidance.app.run_folder import read_parameter_file
 from sdc_guidance.app.scenario import NodeLaunch, RunContext, Scenario, counter, fixed_nodes
-from sdc_guidance.contract import LOCKSTEP_QOS, SELF_TRIGGER_TOPICS
+from sdc_guidance.contract import (CONTROL, LOCKSTEP_QOS, SELF_TRIGGER_TOPICS, STATE,
+                                   absolute_topic)
 
 __all__ = ['SCENARIO']
 
@@ -25,8 +26,9 @@ def _launches(duration: float, overrides: dict, prepared: dict) -> list:
 
 
 def _published(counters: dict, prepared: dict) -> dict:
-    return {'/state': counter(counters, 'sampled_plant', 'samples'),
-            '/control': counter(counters, 'self_trigger', 'updates')}
+    """The plant's samples on ``state``, the trigger's updates on ``control``."""
+    return {absolute_topic(STATE): counter(counters, 'sampled_plant', 'samples'),
+            absolute_topic(CONTROL): counter(counters, 'self_trigger', 'updates')}
 
 
 def _summary(ctx: RunContext) -> dict:

@@ -3,7 +3,8 @@
 The tracker follows a moving target at its nominal distance on the policy table's commands;
 observation loss is this kind with a loss-anticipating table and an observation process
 (``config/demo_observation_loss.yaml``).  Its summary is the distance statistics of the run
-with the table it ran with and the nodes' counters; its picture :func:`plot_tracking_run`'s.
+with the table it ran with and the nodes' counters; its picture is
+:func:`sdc_guidance.app.plots.plot_tracking_run`'s.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from sdc_guidance.app.run_folder import read_parameter_file
 from sdc_guidance.app.scenario import (NodeLaunch, RunContext, Scenario, fixed_nodes,
                                        lockstep_published)
 from sdc_guidance.contract import (CMD_VEL, GROUND_TRUTH, LOCKSTEP_QOS, OBSERVATION,
-                                   OBSERVATION_MSG_TYPES, ODOM, TRACKING_TOPICS)
+                                   OBSERVATION_MSG_TYPES, ODOM, TRACKING_TOPICS, absolute_topic)
 
 __all__ = ['SCENARIO']
 
@@ -69,7 +70,7 @@ def _summary(ctx: RunContext) -> dict:
                          'parameters': table.parameters, 'solver': table.solver},
         'simulator_parameters': ctx.parameters['simulator'],
         'tracker_parameters': tracker_parameters,
-        'commands_recorded': topic_info(ctx.bag)['/' + CMD_VEL].message_count,
+        'commands_recorded': topic_info(ctx.bag)[absolute_topic(CMD_VEL)].message_count,
         'commands_published': trk.get('commands_sent'),
         'lockstep_timeouts': sim.get('lockstep_timeouts'),
         # the tracker's lockstep waits: observations that came after their step's odometry
@@ -98,4 +99,4 @@ SCENARIO = Scenario(
     'tracking', 200.0, 'simulator',
     {'simulator': 'simulator', 'tracker': 'tracker', 'guidance': 'tracker'},
     fixed_nodes({'simulator': 'simulator', 'tracker': 'tracker'}), _prepare, _launches,
-    _topics, lockstep_published('tracker', (ODOM, GROUND_TRUTH)), _summary, _plot)
+    _topics, lockstep_published('simulator', 'tracker', (ODOM, GROUND_TRUTH)), _summary, _plot)

@@ -56,4 +56,4 @@ SCENARIO = Scenario(
     'wind', 30.0, 'simulator', {'simulator': 'simulator', 'guidance': 'wind_guidance'},
     fixed_nodes({'simulator': 'simulator', 'wind_guidance': 'wind_guidance'}),
     lambda overrides: {}, _launches, lambda launches: list(WIND_TOPICS),
-    lockstep_published('wind_guidance', (ODOM,)), _summary, _plot)
+    lockstep_published('simulator', 'wind_guidance', (ODOM,)), _summary, _plot)
