@@ -1,40 +1,68 @@
-"""The parameters a node declares, as a run's summary reports them: defaults and units.
+"""The parameters the nodes declare, as the application layer reads them.
 
-Read from the node modules' own ``PARAMETERS`` specs, so ``summary.json``'s ``parameters``
-and ``units`` blocks say what the node itself declares.
+A node's parameter specs (:class:`~sdc_guidance.parameter_spec.Spec`) are its module's
+``PARAMETERS`` in ``sdc_guidance/nodes/``, beside the code that uses them, plus ``autostart``
+for a lifecycle node (:func:`sdc_guidance.nodes.managed.declared_parameters`).  Importing a node
+module imports rclpy, so the app layer imports none at module level: :func:`declared_specs`
+is where it reads them, when first asked (a ``--set`` to check, a run's summary).  Here too is
+what a run's ``summary.json`` reports of them: the values a node ran with
+(:func:`effective_parameters`) and their units (:func:`parameter_units`).
 """
 from __future__ import annotations
 
 import enum
 import importlib
-from typing import Any, Mapping
+from functools import lru_cache
+from typing import Any, Mapping, Optional
 
-__all__ = ['effective_parameters', 'parameter_units']
+from sdc_guidance.errors import UsageError
+from sdc_guidance.parameter_spec import Spec
+
+__all__ = ['declared_specs', 'effective_parameters', 'parameter_units']
 
 
-def _node_specs(node: str) -> tuple:
-    """The declared parameters (``Spec``) of the node module ``node``, the lifecycle ones
-    included (imports the node module, hence rclpy)."""
-    from sdc_guidance.nodes.managed import AUTOSTART, ManagedNode
+@lru_cache(maxsize=None)
+def declared_specs(node: str) -> Optional[tuple[Spec, ...]]:
+    """The specs the node of ``sdc_guidance/nodes/<node>.py`` declares its parameters from.
 
-    module = importlib.import_module(f'sdc_guidance.nodes.{node}')
-    specs = tuple(getattr(module, 'PARAMETERS', ()))
-    if any(isinstance(v, type) and issubclass(v, ManagedNode) and v is not ManagedNode
-           for v in vars(module).values()):
-        specs += (AUTOSTART,)      # ManagedNode declares it besides the node's own
-    return specs
+    Imports the node module (and so rclpy) when first asked for it.
+
+    Parameters
+    ----------
+    node : str
+        The node's module and executable name, e.g. ``'tracker'``, ``'formation_agent'``.
+
+    Returns
+    -------
+    tuple of Spec, or None
+        Its ``PARAMETERS``, and ``autostart`` if it is a lifecycle node; None if the module
+        declares no ``PARAMETERS``.  rclpy's own ``use_sim_time`` is not among them.
+
+    Raises
+    ------
+    UsageError
+        There is no such node module.
+    """
+    try:
+        module = importlib.import_module(f'sdc_guidance.nodes.{node}')
+    except ModuleNotFoundError:
+        raise UsageError(f'no node {node!r} in sdc_guidance') from None
+    from sdc_guidance.nodes.managed import declared_parameters
+
+    return declared_parameters(module)
 
 
 def parameter_units(node: str) -> dict[str, str]:
     """Units of the node's parameters (:attr:`~sdc_guidance.parameter_spec.Spec.unit`);
     parameters without one (names, flags, counts) are absent."""
-    return {spec.name: spec.unit for spec in _node_specs(node) if spec.unit is not None}
+    return {spec.name: spec.unit for spec in declared_specs(node) or () if spec.unit is not None}
 
 
 def effective_parameters(node: str, given: Mapping[str, Any]) -> dict[str, Any]:
     """What a node runs with: its declared defaults, overridden by what its parameter file
     gave (``use_sim_time`` and any name the node does not declare stay as given)."""
-    return {**{spec.name: _plain(spec.default) for spec in _node_specs(node)}, **given}
+    return {**{spec.name: _plain(spec.default) for spec in declared_specs(node) or ()},
+            **given}
 
 
 def _plain(default: Any) -> Any:
@@ -43,4 +71,3 @@ def _plain(default: Any) -> Any:
     if isinstance(default, enum.Enum):
         return [] if default.name.endswith('ARRAY') else None
     return default
-

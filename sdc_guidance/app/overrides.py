@@ -17,14 +17,13 @@ from __future__ import annotations
 
 import datetime
 import difflib
-import importlib
 import re
 from collections.abc import Mapping, Sequence
-from functools import lru_cache
 from typing import Any
 
 import yaml
 
+from sdc_guidance.app.node_specs import declared_specs
 from sdc_guidance.errors import ParameterError, UsageError
 from sdc_guidance.parameter_spec import Spec, check_start_value
 
@@ -37,34 +36,13 @@ _USE_SIM_TIME = Spec('use_sim_time', False, 'use /clock as the node clock (rclpy
 _EXPONENT_FLOAT = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+')
 
 
-@lru_cache(maxsize=None)
 def node_parameters(module: str) -> dict[str, Spec]:
-    """The parameters the node of ``sdc_guidance/nodes/<module>.py`` declares, by name.
+    """What a ``--set`` may address on the node ``module`` (``'tracker'``), by name: its
+    :func:`~sdc_guidance.app.node_specs.declared_specs` and rclpy's ``use_sim_time``.
 
-    Imports the node module (and so rclpy) when first asked.
-
-    Parameters
-    ----------
-    module : str
-        The node's module and executable name, e.g. ``'tracker'``, ``'formation_agent'``.
-
-    Returns
-    -------
-    dict of str to Spec
-        Its ``PARAMETERS``, ``autostart`` if it is a lifecycle node, and ``use_sim_time``.
-
-    Raises
-    ------
-    UsageError
-        The module is not a node with declared parameters.
+    Raises :class:`UsageError` if the module is not a node with declared parameters.
     """
-    try:
-        node_module = importlib.import_module(f'sdc_guidance.nodes.{module}')
-    except ModuleNotFoundError:
-        raise UsageError(f'no node {module!r} in sdc_guidance') from None
-    from sdc_guidance.nodes.managed import declared_parameters
-
-    specs = declared_parameters(node_module)
+    specs = declared_specs(module)
     if specs is None:
         raise UsageError(f'the parameters of {module} cannot be set here')
     return {spec.name: spec for spec in (*specs, _USE_SIM_TIME)}
