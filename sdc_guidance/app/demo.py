@@ -1,4 +1,5 @@
-"""The main job: simulator + tracker + recorder, then a summary and a picture.
+"""The recorded demos by keyword: tracking (the main job: simulator + tracker + recorder, then
+a summary and a picture), formation and wind.
 
 The nodes run composed in one process (:mod:`sdc_guidance.nodes.composition`); the simulator
 runs in lockstep on sim time, so the result depends on the seed only, not on machine load.
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-__all__ = ['run_demo', 'run_formation_demo']
+__all__ = ['run_demo', 'run_formation_demo', 'run_wind_demo']
 
 
 def run_demo(output_root: str = 'runs', duration: float = 200.0,
@@ -39,3 +40,19 @@ def run_formation_demo(output_root: str = 'runs', duration: float = 20.0, agents
     overrides = {'team_simulator': {'agents': int(agents), 'seed': int(seed)},
                  **{f'agent{i}': {'mode': mode} for i in range(agents)}}
     return run_scenario('formation', output_root, duration, overrides, domain_id, timeout)
+
+
+def run_wind_demo(output_root: str = 'runs', duration: float = 30.0,
+                  simulator_overrides: Optional[dict] = None,
+                  guidance_overrides: Optional[dict] = None, domain_id: Optional[int] = None,
+                  timeout: float = 600.0) -> dict:
+    """The wind scenario (:data:`sdc_guidance.app.scenarios.SCENARIOS` ``'wind'``).
+
+    The simulator ends the run when the vehicle enters the target disc (or after
+    ``duration`` s).  Returns the summary: arrival time, path, commands and wind.
+    """
+    from sdc_guidance.app.scenario_run import run_scenario
+
+    return run_scenario('wind', output_root, duration,
+                        {'simulator': dict(simulator_overrides or {}),
+                         'wind_guidance': dict(guidance_overrides or {})}, domain_id, timeout)

@@ -1,15 +1,19 @@
 """The wind scenario (dissertation ch. 5): simulator in W1 or W2 wind + wind_guidance.
 
-The vehicle flies to a goal disc; the simulator ends the run when it enters it.  Summary and
-picture are :mod:`sdc_guidance.app.wind_demo`'s (time to goal, path) with the nodes'
-counters.
+The vehicle flies to a goal disc; the simulator ends the run when it enters it.  The summary
+is the time to goal and the path, from the recorded odometry, with the nodes' counters; the
+picture the path and the target disc.
 """
 from __future__ import annotations
+
+import numpy as np
 
 from sdc_guidance.app.run_folder import read_parameter_file
 from sdc_guidance.app.scenario import (NodeLaunch, RunContext, Scenario, fixed_nodes,
                                        lockstep_published)
-from sdc_guidance.contract import LOCKSTEP_QOS, ODOM, WIND_TOPICS
+from sdc_guidance.bag.reader import read_messages
+from sdc_guidance.contract import CMD_VEL, LOCKSTEP_QOS, ODOM, WIND_TOPICS, absolute_topic
+from sdc_guidance.stamps import stamp_to_seconds
 
 __all__ = ['SCENARIO', 'WIND_SIMULATOR_DEFAULTS']
 
@@ -34,10 +38,8 @@ def _launches(duration: float, overrides: dict, prepared: dict) -> list:
 
 
 def _summary(ctx: RunContext) -> dict:
-    from sdc_guidance.app.wind_demo import wind_summary
-
     sim = ctx.parameters['simulator']
-    summary = wind_summary(ctx.bag, sim)
+    summary = _path_summary(ctx.bag, sim)
     arrival = ctx.counters['simulator'].get('arrival_time')
     summary.update(simulator_parameters=sim, guidance_parameters=ctx.parameters['wind_guidance'],
                    commands_published=ctx.counters['wind_guidance'].get('commands_sent'),
@@ -47,9 +49,50 @@ def _summary(ctx: RunContext) -> dict:
 
 
 def _plot(ctx: RunContext, summary: dict, path: str) -> None:
-    from sdc_guidance.app.wind_demo import plot_wind_run
+    _draw(ctx.bag, ctx.parameters['simulator'], path, summary)
 
-    plot_wind_run(ctx.bag, ctx.parameters['simulator'], path, summary)
+
+def _trajectory(bag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t, x, y = [], [], []
+    for _, _, msg in read_messages(bag, [absolute_topic(ODOM)]):
+        t.append(stamp_to_seconds(msg.header.stamp))
+        x.append(msg.pose.pose.position.x)
+        y.append(msg.pose.pose.position.y)
+    return np.array(t), np.array(x), np.array(y)
+
+
+def _path_summary(bag: str, sim: dict) -> dict:
+    """Time to goal and path of a recorded wind run (from odometry, goal from parameters)."""
+    t, x, y = _trajectory(bag)
+    gx, gy = sim.get('goal_x', 0.0), sim.get('goal_y', 0.0)
+    distance = np.hypot(x - gx, y - gy)
+    inside = np.flatnonzero(distance <= sim.get('target_radius', 0.1))
+    commands = sum(1 for _ in read_messages(bag, [absolute_topic(CMD_VEL)]))
+    return {'reached_goal': bool(inside.size), 'time_to_goal': float(t[inside[0]] - t[0])
+            if inside.size else None, 'final_distance': float(distance[-1]),
+            'path_length': float(np.sum(np.hypot(np.diff(x), np.diff(y)))),
+            'odometry_samples': int(t.size), 'commands_recorded': commands}
+
+
+def _draw(bag: str, sim: dict, path: str, summary: dict) -> str:
+    """The vehicle's path and the target disc of a recorded wind run, as PNG ``path``."""
+    from sdc_guidance.app.plots import plt, save_figure
+    t, x, y = _trajectory(bag)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(x, y, 'r-', lw=1.0, label='vehicle')
+    ax.plot(x[:1], y[:1], 'ro')
+    goal = plt.Circle((sim.get('goal_x', 0.0), sim.get('goal_y', 0.0)),
+                      sim.get('target_radius', 0.1), color='g', alpha=0.5, label='target disc')
+    ax.add_patch(goal)
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    reached = summary['time_to_goal']
+    ax.set_title(f"wind {sim['wind_model']}: " +
+                 (f'goal reached after {reached:.2f} s' if reached is not None
+                  else 'goal not reached'))
+    ax.legend(loc='best')
+    return save_figure(fig, path)
 
 
 SCENARIO = Scenario(
