@@ -100,4 +100,3 @@ def mark_failed(run_dir: str, kind: str, domain_id: Optional[int],
     if fatal is not None:
         summary.update(failed_node=exc.label, exit_code=exc.code, fatal=fatal)
     strict_json.dump(summary, os.path.join(run_dir, 'summary.json'))
-

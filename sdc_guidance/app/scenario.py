@@ -154,7 +154,6 @@ def scenario_overrides(scenario: Scenario, sections: Mapping[str, Any],
     return out
 
 
-
 def fixed_nodes(nodes: Mapping[str, str]) -> Callable[[dict], dict]:
     """:attr:`Scenario.nodes` of a scenario whose nodes do not depend on the overrides."""
     return lambda overrides: dict(nodes)

@@ -182,7 +182,6 @@ def run_scenario(kind: 'str | Scenario', output_root: str = 'runs',
         raise
 
 
-
 def _refusing_member(fatal: list, members: Sequence[NodeLaunch]) -> str:
     """The label of the member a composition's ``[FATAL] <label>: ...`` line names."""
     for line in fatal:

@@ -25,7 +25,6 @@ __all__ = ['SampledRun', 'plot_sampled_run', 'replay_run', 'run_self_trigger_dem
            'sampled_run_from_bag']
 
 
-
 @dataclass
 class SampledRun:
     """Samples of one self-triggered run.
