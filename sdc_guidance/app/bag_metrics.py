@@ -94,10 +94,7 @@ class AnalysisContext:
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a contract topic in this bag's namespace."""
-        if name.startswith('/'):
-            return name
-        ns = self.namespace.strip('/')
-        return f'/{ns}/{name}' if ns else f'/{name}'
+        return contract.absolute_topic(name, self.namespace)
 
     @functools.cached_property
     def tracking_series(self) -> TrackingSeries:
@@ -217,7 +214,7 @@ def _histograms(series: TrackingSeries, loss: np.ndarray, nominal_distance: floa
         ax.set_title(f'{int(lost.sum())} samples without observation')
         ax.legend(loc='best')
     fig.tight_layout()
-    return plots._save(fig, path)
+    return plots.save_figure(fig, path)
 
 
 def _plot_tracking(context: AnalysisContext, values: dict) -> list[str]:
