@@ -30,7 +30,7 @@ from mcap.opcode import Opcode
 from sdc_guidance.app.cli import main as cli_main
 from sdc_guidance.bag.integrity import verify_bag
 from sdc_guidance.bag.mcap_scan import MCAP_MAGIC, scan_file
-from sdc_guidance.bag.player import BagPlayer
+from sdc_guidance.bag.playback import BagPlayer
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.errors import (CORRUPT_BAG_EXIT_CODE, USAGE_EXIT_CODE, BagInputError,
                                  BagWarning, CorruptBagWarning)

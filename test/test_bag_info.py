@@ -17,7 +17,7 @@ from mcap.reader import make_reader
 
 from sdc_guidance.app.cli import main as cli_main
 from sdc_guidance.bag.integrity import verify_bag
-from sdc_guidance.bag.player import BagPlayer
+from sdc_guidance.bag.playback import BagPlayer
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.errors import CORRUPT_BAG_EXIT_CODE, CorruptBagWarning
 

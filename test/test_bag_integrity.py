@@ -26,7 +26,7 @@ from sdc_guidance.app.cli import main as cli_main
 from sdc_guidance.bag.integrity import verify_bag
 from sdc_guidance.bag.mcap_scan import scan_file
 from sdc_guidance.bag.message_definitions import get_message_definition
-from sdc_guidance.bag.player import BagPlayer
+from sdc_guidance.bag.playback import BagPlayer
 from sdc_guidance.bag.reader import read_messages
 from sdc_guidance.errors import CORRUPT_BAG_EXIT_CODE, CorruptBagWarning, TruncatedBagWarning
 from small_bags import robot_stack_bag

@@ -14,7 +14,7 @@ from sdc_guidance import errors
 #: base each had (``except ValueError`` and the like must keep catching them).
 OLD_HOMES = {
     'sdc_guidance.bag.message_definitions': {'MessageDefinitionNotFoundError': LookupError},
-    'sdc_guidance.bag.player': {'PlaybackError': ValueError},
+    'sdc_guidance.bag.playback': {'PlaybackError': ValueError},
     'sdc_guidance.bag.checks': {'BagInputError': ValueError},
     'sdc_guidance.app.campaign.config': {'CampaignConfigError': ValueError},
     'sdc_guidance.app.campaign.engine': {'SchedulerConnectionError': ConnectionError},

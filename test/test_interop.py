@@ -36,7 +36,7 @@ from recorded_run import recorded_run
 from ros_helpers import spin_until as _spin_until
 from sdc_guidance.app.bag_metrics import analyze_bag
 from sdc_guidance.bag import get_message_definition
-from sdc_guidance.bag.player import BagPlayer
+from sdc_guidance.bag.playback import BagPlayer
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.models.geometry import quaternion_from_yaw, relative_state, yaw_from_quaternion
 from sdc_guidance.policy.defaults import load_default_tracking_table

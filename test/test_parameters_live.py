@@ -353,7 +353,7 @@ def _team_simulator(tmp_path):
 
 def _replay(tmp_path):
     import time
-    from sdc_guidance.bag.player import PlaybackClock
+    from sdc_guidance.bag.playback_clock import PlaybackClock
     from sdc_guidance.nodes.replay import ReplayNode
     from test_replay import write_bag
     write_bag(tmp_path / 'bag', steps=4)

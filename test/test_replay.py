@@ -31,10 +31,14 @@ from std_srvs.srv import Trigger
 
 from ros_helpers import spin_until as _spin_until
 from sdc_guidance.bag import McapBagWriter, TruncatedBagWarning, get_message_definition
-from sdc_guidance.bag.player import (ADAPTERS, BagPlayer, PlaybackClock, PlaybackError,
-                                     PlaybackOptions, cdr_stamp_ns, parse_adapt_entries,
-                                     parse_count_entries, parse_remap_entries, replay_qos)
+from sdc_guidance.bag.adapters import ADAPTERS, parse_adapt_entries
+from sdc_guidance.bag.cdr import cdr_stamp_ns
+from sdc_guidance.bag.playback import BagPlayer
+from sdc_guidance.bag.playback_clock import PlaybackClock
+from sdc_guidance.bag.playback_options import PlaybackOptions, parse_remap_entries
+from sdc_guidance.bag.qos import replay_qos
 from sdc_guidance.bag.reader import read_raw_messages
+from sdc_guidance.errors import PlaybackError
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.nodes.recorder import qos_profiles_to_yaml
@@ -145,12 +149,9 @@ def test_player_rejects_bad_options_naming_them(bag):
         BagPlayer(path.parent / 'missing')
     with pytest.raises(PlaybackError, match="'remap'"):
         parse_remap_entries(['/a=/b'])
-    with pytest.raises(PlaybackError, match="'required_subscribers'"):
-        parse_count_entries(['odom'], 'required_subscribers')
     with pytest.raises(PlaybackError, match='unknown adapter'):
         parse_adapt_entries(['/t=nope'])
     assert parse_remap_entries([' /a := b ']) == {'/a': 'b'}
-    assert parse_count_entries(['odom=2'], 'x') == {'odom': 2}
 
 
 def test_playback_clock_rate_pause_and_resume():

@@ -35,8 +35,11 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from ros_helpers import spin_until as _spin_until
-from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackError, PlaybackOptions,
-                                     QosSpec, parse_qos_overrides, read_qos_override_file)
+from sdc_guidance.bag.playback import BagPlayer
+from sdc_guidance.bag.playback_clock import PlaybackClock
+from sdc_guidance.bag.playback_options import PlaybackOptions
+from sdc_guidance.bag.qos import QosSpec, parse_qos_overrides, read_qos_override_file
+from sdc_guidance.errors import PlaybackError
 from sdc_guidance.nodes.parameters import ParameterError
 from sdc_guidance.nodes.replay import PARAMETERS, ReplayNode
 from test_replay import STEP, T0, write_bag

@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 
 from sdc_guidance.app import strict_json
-from sdc_guidance.bag.player import cdr_stamp_ns
+from sdc_guidance.bag.cdr import cdr_stamp_ns
 from sdc_guidance.bag.reader import read_messages, read_raw_messages, topic_info
 from sdc_guidance.bag.writer import McapBagWriter
 from sdc_guidance.bag.checks import BagInputError, check_bag, require_scenario

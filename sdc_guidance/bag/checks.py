@@ -19,7 +19,7 @@ from typing import Optional
 from sdc_guidance import contract
 from sdc_guidance.bag.file_compression import ZSTD_MAGIC
 from sdc_guidance.bag.mcap_scan import MCAP_MAGIC
-from sdc_guidance.bag.player import cdr_stamp_ns
+from sdc_guidance.bag.cdr import cdr_stamp_ns
 from sdc_guidance.bag.reader import mcap_files_in, read_raw_messages, topic_info
 from sdc_guidance.errors import BagInputError, CorruptBagError  # noqa: F401 (re-exported)
 

@@ -8,10 +8,10 @@ Services    ``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/play_next``, ``~
             set_rate is the live parameter ``burst.num_messages``, ``seek.time``,
             ``set_rate.rate``, named after rosbag2_interfaces' request field)
 
-What is played when is decided by :class:`sdc_guidance.bag.player.BagPlayer`,
-:class:`~sdc_guidance.bag.player.PlaybackCursor` and
-:class:`~sdc_guidance.bag.player.PlaybackClock` (ROS-free); this node creates the publishers,
-keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``duration``,
+What is played when is decided by :class:`sdc_guidance.bag.playback.BagPlayer`,
+:class:`~sdc_guidance.bag.playback.PlaybackCursor` and
+:class:`~sdc_guidance.bag.playback_clock.PlaybackClock` (ROS-free); this node creates the
+publishers, keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``duration``,
 ``playback_until_sec``/``_nsec``, ``topics``, ``regex``, ``exclude_regex``, ``remap`` (or ROS
 ``-r`` rules), ``loop``, ``delay``, ``qos_profile_overrides_path``, ``adapt`` (convert a type,
 e.g. a ``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``; the
@@ -53,18 +53,19 @@ from rosgraph_msgs.msg import Clock
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
-from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackCursor,
-                                     PlaybackError, PlaybackOptions, QosSpec, ScheduledMessage,
-                                     parse_adapt_entries, parse_count_entries,
-                                     parse_remap_entries, read_qos_override_file,
-                                     topics_summary)
+from sdc_guidance.bag.adapters import parse_adapt_entries
+from sdc_guidance.bag.playback import BagPlayer, PlaybackCursor, ScheduledMessage, topics_summary
+from sdc_guidance.bag.playback_clock import PlaybackClock
+from sdc_guidance.bag.playback_options import PlaybackOptions, parse_remap_entries
+from sdc_guidance.bag.qos import QosSpec, read_qos_override_file
+from sdc_guidance.errors import PlaybackError
 from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.spin import STOP_POLL_S, running, spin_once_of, spin_until
-from sdc_guidance.nodes.start_gate import StartGate
+from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
@@ -146,7 +147,7 @@ _LIVELINESS = {'system_default': LivelinessPolicy.SYSTEM_DEFAULT,
 
 
 def publisher_qos(qos: QosSpec) -> QoSProfile:
-    """The rclpy profile of a :class:`~sdc_guidance.bag.player.QosSpec`."""
+    """The rclpy profile of a :class:`~sdc_guidance.bag.qos.QosSpec`."""
     profile = QoSProfile(history=_HISTORY[qos.history], depth=qos.depth,
                          reliability=_RELIABILITY[qos.reliability],
                          durability=_DURABILITY[qos.durability],
@@ -194,8 +195,8 @@ class ReplayNode(Node):
             raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
                                  'directory or .mcap file>')
         try:
-            self.required_subscribers = parse_count_entries(p['required_subscribers'] or [],
-                                                            'required_subscribers')
+            self.required_subscribers = parse_required_subscribers(p['required_subscribers']
+                                                                   or [])
             adapters = parse_adapt_entries(p['adapt'] or [])
             options = PlaybackOptions(
                 rate=p['rate'], start_offset=p['start_offset'], duration=p['duration'],

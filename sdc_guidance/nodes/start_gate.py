@@ -32,7 +32,14 @@ __all__ = ['StartGate', 'parse_required_subscribers']
 
 
 def parse_required_subscribers(entries: list[str]) -> dict[str, int]:
-    """``['odom=2', 'cmd_vel=2']`` -> ``{'odom': 2, 'cmd_vel': 2}``."""
+    """``['odom=2', 'cmd_vel=2']`` -> ``{'odom': 2, 'cmd_vel': 2}``: the ``required_subscribers``
+    parameter of every source that has one (simulator, sampled_plant, replay).
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, for an entry that is not ``topic=count`` (count >= 0).
+    """
     required = {}
     for entry in entries:
         topic, _, count = entry.partition('=')
