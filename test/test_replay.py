@@ -17,13 +17,16 @@ from pathlib import Path
 
 import pytest
 import rclpy
+import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from mcap.writer import Writer as RawMcapWriter
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
@@ -41,7 +44,7 @@ from sdc_guidance.bag.reader import read_raw_messages
 from sdc_guidance.errors import PlaybackError
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.parameters import ParameterError
-from sdc_guidance.nodes.recorder import qos_profiles_to_yaml
+from sdc_guidance.nodes.qos import publisher_qos, qos_profiles_to_yaml, spec_of_profile
 from sdc_guidance.nodes.replay import ReplayNode
 
 T0 = 1_000 * 10**9        # bag start, ns
@@ -191,6 +194,29 @@ def test_replay_qos_follows_offered_profiles():
     assert (default.reliability, default.durability, default.depth, default.from_bag) == \
         ('reliable', 'volatile', 42, False)
     assert replay_qos('not: [valid').from_bag is False
+
+
+def test_qos_profiles_in_the_bag_form_and_back():
+    """What the recorder stores (metadata version 8: rmw's integer codes, {sec, nsec}) and
+    what replay publishes with keep every policy of an rclpy profile."""
+    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=0,
+                         reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE,
+                         deadline=Duration(seconds=1, nanoseconds=5),
+                         liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+                         liveliness_lease_duration=Duration(seconds=3),
+                         avoid_ros_namespace_conventions=True)
+    assert yaml.safe_load(qos_profiles_to_yaml([profile])) == [{
+        'history': 2, 'depth': 0, 'reliability': 2, 'durability': 2,
+        'deadline': {'sec': 1, 'nsec': 5}, 'lifespan': {'sec': 0, 'nsec': 0},
+        'liveliness': 3, 'liveliness_lease_duration': {'sec': 3, 'nsec': 0},
+        'avoid_ros_namespace_conventions': True}]
+    assert qos_profiles_to_yaml([]) == ''
+    back = publisher_qos(spec_of_profile(profile))
+    for policy in ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
+                   'liveliness', 'liveliness_lease_duration',
+                   'avoid_ros_namespace_conventions'):
+        assert getattr(back, policy) == getattr(profile, policy), policy
 
 
 def test_player_uses_stored_qos(tmp_path):

@@ -14,18 +14,21 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
 import yaml
 
 from sdc_guidance.errors import PlaybackError
-from sdc_guidance.stamps import NS_PER_S
+from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec
 
 __all__ = [
     'QosSpec',
+    'offered_qos_yaml',
     'parse_qos_overrides',
+    'policy_code',
+    'policy_name',
     'read_qos_override_file',
     'replay_qos',
 ]
@@ -259,3 +262,65 @@ def parse_qos_overrides(source: str | os.PathLike[str] | Mapping[str, Any],
         start = (base or {}).get(str(topic), QosSpec())
         overrides[str(topic)] = dataclasses.replace(start, **fields)
     return overrides
+
+
+def policy_name(policy: str, value: Any) -> str:
+    """A QoS policy's value by name: rosbag2's integer code (rmw's enum) or a name.
+
+    Parameters
+    ----------
+    policy : {'history', 'reliability', 'durability', 'liveliness'}
+    value : int or str
+        As stored by rosbag2 (integer up to metadata version 8, name in version 9).
+
+    Returns
+    -------
+    str
+        ``'unknown'`` for a code rosbag2 does not know.
+    """
+    return _policy(value, _OVERRIDE_POLICIES[policy])
+
+
+def policy_code(policy: str, name: str) -> int:
+    """rosbag2's integer code of a policy value named as :func:`policy_name` gives it (the
+    value of rmw's, and rclpy's, enum)."""
+    return {v: k for k, v in _OVERRIDE_POLICIES[policy].items()}[name]
+
+
+def _sec_nsec(ns: int) -> dict[str, int]:
+    sec, nsec = ns_to_sec_nanosec(ns)
+    return {'sec': sec, 'nsec': nsec}
+
+
+def offered_qos_yaml(profiles: Sequence[QosSpec]) -> str:
+    """Publisher QoS profiles as rosbag2 metadata version 8 stores ``offered_qos_profiles``.
+
+    Parameters
+    ----------
+    profiles : sequence of QosSpec
+        Offered profiles, one per publisher
+        (:func:`sdc_guidance.nodes.qos.qos_profiles_to_yaml` converts rclpy's).
+
+    Returns
+    -------
+    str
+        YAML list with integer policy codes and ``{sec, nsec}`` durations, ``''`` when there
+        are none.
+    """
+    if not profiles:
+        return ''
+    entries = [
+        {
+            'history': policy_code('history', q.history),
+            'depth': int(q.depth),
+            'reliability': policy_code('reliability', q.reliability),
+            'durability': policy_code('durability', q.durability),
+            'deadline': _sec_nsec(q.deadline_ns),
+            'lifespan': _sec_nsec(q.lifespan_ns),
+            'liveliness': policy_code('liveliness', q.liveliness),
+            'liveliness_lease_duration': _sec_nsec(q.liveliness_lease_duration_ns),
+            'avoid_ros_namespace_conventions': bool(q.avoid_ros_namespace_conventions),
+        }
+        for q in profiles
+    ]
+    return yaml.safe_dump(entries, sort_keys=False, default_flow_style=False).strip()

@@ -1,4 +1,6 @@
-"""QoS of node inputs: a reader that matches the publishers of other people's stacks.
+"""QoS of the nodes: their inputs, and the profiles of recorded and replayed topics.
+
+Inputs: a reader that matches the publishers of other people's stacks.
 
 A best-effort reader matches reliable and best-effort writers alike (DDS request/offer: the
 reader may ask for less than the writer offers), so it is the default: sensor drivers, PX4's
@@ -18,11 +20,21 @@ previous one was answered, so at most one sample per topic is in flight and noth
 overwritten unread.  bench/tracker_flood.py measures it.  Other inputs (observations, wind,
 neighbours' odometry, commands) keep
 a few samples, so a burst is still admitted and counted sample by sample.
+
+Bags: the recorder subscribes with :func:`subscription_qos` and stores what the publishers
+offered with :func:`qos_profiles_to_yaml`; replay publishes with :func:`publisher_qos`.  These
+are the conversions between rclpy's ``QoSProfile`` and the ROS-free
+:class:`sdc_guidance.bag.qos.QosSpec`, which holds rosbag2's rules.
 """
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from collections.abc import Sequence
 
+from rclpy.duration import Duration
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
+
+from sdc_guidance.bag.qos import QosSpec, offered_qos_yaml, policy_code, policy_name
 from sdc_guidance.nodes.parameters import ParameterError, Spec
 
 #: Values of every node's ``qos`` parameter.
@@ -79,3 +91,76 @@ def input_qos(choice: str, transient_local: bool = False, newest: bool = False) 
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local
         else DurabilityPolicy.VOLATILE)
+
+
+# ---------------------------------------------------------- bags: recorded and replayed QoS
+
+def publisher_qos(qos: QosSpec) -> QoSProfile:
+    """The rclpy profile of a :class:`~sdc_guidance.bag.qos.QosSpec` (a replayed topic's)."""
+    # rclpy's enums have rmw's values, which rosbag2 stores as the codes
+    profile = QoSProfile(history=HistoryPolicy(policy_code('history', qos.history)),
+                         depth=qos.depth,
+                         reliability=ReliabilityPolicy(policy_code('reliability',
+                                                                   qos.reliability)),
+                         durability=DurabilityPolicy(policy_code('durability', qos.durability)),
+                         liveliness=LivelinessPolicy(policy_code('liveliness', qos.liveliness)),
+                         avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+    # 0 leaves rclpy's default (unspecified: the middleware's, infinite)
+    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+        value = getattr(qos, f'{name}_ns')
+        if value:
+            setattr(profile, name, Duration(nanoseconds=value))
+    return profile
+
+
+def spec_of_profile(profile: QoSProfile) -> QosSpec:
+    """A publisher's rclpy profile (e.g. from ``get_publishers_info_by_topic``) as a
+    :class:`~sdc_guidance.bag.qos.QosSpec`, every policy kept (durations in ns as rclpy has
+    them, also the "infinite" ones the graph reports)."""
+    return QosSpec(
+        reliability=policy_name('reliability', int(profile.reliability)),
+        durability=policy_name('durability', int(profile.durability)),
+        depth=int(profile.depth),
+        history=policy_name('history', int(profile.history)),
+        deadline_ns=profile.deadline.nanoseconds,
+        lifespan_ns=profile.lifespan.nanoseconds,
+        liveliness=policy_name('liveliness', int(profile.liveliness)),
+        liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def qos_profiles_to_yaml(profiles: Sequence[QoSProfile]) -> str:
+    """Publishers' rclpy profiles in the ``offered_qos_profiles`` form of rosbag2's
+    ``metadata.yaml`` (version 8, :func:`sdc_guidance.bag.qos.offered_qos_yaml`)."""
+    return offered_qos_yaml([spec_of_profile(p) for p in profiles])
+
+
+def subscription_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """QoS to record a topic with: reliable keep-last, adapted to what is offered.
+
+    A reliable subscription cannot match a best-effort publisher, so one best-effort
+    publisher makes the subscription best effort; when every publisher is transient
+    local the subscription is too, so latched data published before start-up is kept.
+    rosbag2 adapts the same way.
+
+    Parameters
+    ----------
+    offered : sequence of rclpy.qos.QoSProfile
+        Profiles of the topic's current publishers (may be empty).
+    depth : int
+        Keep-last depth.
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile
+    """
+    best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in offered)
+    latched = bool(offered) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )

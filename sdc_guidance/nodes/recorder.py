@@ -66,12 +66,10 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-import yaml
-from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from std_msgs.msg import Bool
@@ -85,7 +83,8 @@ from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
 from sdc_guidance.nodes.process import run_node
-from sdc_guidance.stamps import NS_PER_S, ns_to_sec_nanosec, ns_to_seconds
+from sdc_guidance.nodes.qos import qos_profiles_to_yaml, subscription_qos
+from sdc_guidance.stamps import NS_PER_S, ns_to_seconds
 
 __all__ = [
     'CONVENTIONAL_TYPES',
@@ -96,8 +95,6 @@ __all__ = [
     'conventional_type',
     'main',
     'message_class',
-    'qos_profiles_to_yaml',
-    'subscription_qos',
 ]
 
 #: Log lines an orchestrator waits for (or for ``ready_file``).
@@ -185,74 +182,6 @@ def conventional_type(resolved_name: str) -> str | None:
         if resolved_name == key or (not key.startswith('/') and resolved_name.endswith('/' + key)):
             return type_name
     return None
-
-
-def _duration_dict(duration: Duration) -> dict[str, int]:
-    sec, nsec = ns_to_sec_nanosec(duration.nanoseconds)
-    return {'sec': sec, 'nsec': nsec}
-
-
-def qos_profiles_to_yaml(profiles: Sequence[QoSProfile]) -> str:
-    """Serialise publisher QoS profiles as rosbag2 metadata version 8 does.
-
-    Parameters
-    ----------
-    profiles : sequence of rclpy.qos.QoSProfile
-        Offered profiles, one per publisher.
-
-    Returns
-    -------
-    str
-        YAML list with integer policy values, ``''`` when there are none.
-    """
-    if not profiles:
-        return ''
-    entries = [
-        {
-            'history': int(profile.history),
-            'depth': int(profile.depth),
-            'reliability': int(profile.reliability),
-            'durability': int(profile.durability),
-            'deadline': _duration_dict(profile.deadline),
-            'lifespan': _duration_dict(profile.lifespan),
-            'liveliness': int(profile.liveliness),
-            'liveliness_lease_duration': _duration_dict(profile.liveliness_lease_duration),
-            'avoid_ros_namespace_conventions': bool(profile.avoid_ros_namespace_conventions),
-        }
-        for profile in profiles
-    ]
-    return yaml.safe_dump(entries, sort_keys=False, default_flow_style=False).strip()
-
-
-def subscription_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
-    """QoS to record a topic with: reliable keep-last, adapted to what is offered.
-
-    A reliable subscription cannot match a best-effort publisher, so one best-effort
-    publisher makes the subscription best effort; when every publisher is transient
-    local the subscription is too, so latched data published before start-up is kept.
-    rosbag2 adapts the same way.
-
-    Parameters
-    ----------
-    offered : sequence of rclpy.qos.QoSProfile
-        Profiles of the topic's current publishers (may be empty).
-    depth : int
-        Keep-last depth.
-
-    Returns
-    -------
-    rclpy.qos.QoSProfile
-    """
-    best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in offered)
-    latched = bool(offered) and all(
-        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered
-    )
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
 
 
 def message_class(type_name: str) -> Any:

@@ -45,10 +45,7 @@ from typing import Any, Optional
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
 from rclpy.serialization import deserialize_message
-from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
@@ -57,13 +54,14 @@ from sdc_guidance.bag.adapters import parse_adapt_entries
 from sdc_guidance.bag.playback import BagPlayer, PlaybackCursor, ScheduledMessage, topics_summary
 from sdc_guidance.bag.playback_clock import PlaybackClock
 from sdc_guidance.bag.playback_options import PlaybackOptions, parse_remap_entries
-from sdc_guidance.bag.qos import QosSpec, read_qos_override_file
+from sdc_guidance.bag.qos import read_qos_override_file
 from sdc_guidance.errors import PlaybackError
 from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
 from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.process import run_node
+from sdc_guidance.nodes.qos import publisher_qos
 from sdc_guidance.nodes.spin import STOP_POLL_S, running, spin_once_of, spin_until
 from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
@@ -130,35 +128,6 @@ PARAMETERS = (
          'sent before its writer matched us is not lost (the writer must offer it)', **RO),
 )
 
-_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
-                'best_effort': ReliabilityPolicy.BEST_EFFORT,
-                'system_default': ReliabilityPolicy.SYSTEM_DEFAULT,
-                'best_available': ReliabilityPolicy.BEST_AVAILABLE}
-_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
-               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL,
-               'system_default': DurabilityPolicy.SYSTEM_DEFAULT,
-               'best_available': DurabilityPolicy.BEST_AVAILABLE}
-_HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL,
-            'system_default': HistoryPolicy.SYSTEM_DEFAULT}
-_LIVELINESS = {'system_default': LivelinessPolicy.SYSTEM_DEFAULT,
-               'automatic': LivelinessPolicy.AUTOMATIC,
-               'manual_by_topic': LivelinessPolicy.MANUAL_BY_TOPIC,
-               'best_available': LivelinessPolicy.BEST_AVAILABLE}
-
-
-def publisher_qos(qos: QosSpec) -> QoSProfile:
-    """The rclpy profile of a :class:`~sdc_guidance.bag.qos.QosSpec`."""
-    profile = QoSProfile(history=_HISTORY[qos.history], depth=qos.depth,
-                         reliability=_RELIABILITY[qos.reliability],
-                         durability=_DURABILITY[qos.durability],
-                         liveliness=_LIVELINESS[qos.liveliness],
-                         avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
-    # 0 leaves rclpy's default (unspecified: the middleware's, infinite)
-    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
-        value = getattr(qos, f'{name}_ns')
-        if value:
-            setattr(profile, name, Duration(nanoseconds=value))
-    return profile
 _CLOCK = '/clock'
 
 
