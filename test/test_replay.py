@@ -44,6 +44,7 @@ from sdc_guidance.bag.reader import read_raw_messages
 from sdc_guidance.errors import PlaybackError
 from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.parameters import ParameterError
+from sdc_guidance.nodes.message_types import message_class
 from sdc_guidance.nodes.qos import publisher_qos, qos_profiles_to_yaml, spec_of_profile
 from sdc_guidance.nodes.replay import ReplayNode
 
@@ -194,6 +195,15 @@ def test_replay_qos_follows_offered_profiles():
     assert (default.reliability, default.durability, default.depth, default.from_bag) == \
         ('reliable', 'volatile', 42, False)
     assert replay_qos('not: [valid').from_bag is False
+
+
+def test_message_class_by_type_name():
+    assert message_class('geometry_msgs/msg/PointStamped') is PointStamped
+    assert message_class('geometry_msgs/PoseStamped') is PoseStamped
+    with pytest.raises(ImportError, match='no message'):
+        message_class('geometry_msgs/msg/NoSuchType')
+    with pytest.raises(ImportError):
+        message_class('no_such_pkg/msg/Type')
 
 
 def test_qos_profiles_in_the_bag_form_and_back():

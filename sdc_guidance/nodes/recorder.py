@@ -57,7 +57,6 @@ DDS has already delivered (until no callback is ready for a moment), closes the 
 """
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -79,6 +78,7 @@ from sdc_guidance.bag import McapBagWriter, MessageDefinitionNotFoundError
 from sdc_guidance.bag.message_definitions import normalize_type_name
 from sdc_guidance.bag.snapshot import SnapshotBuffer
 from sdc_guidance.bag.writer import COMPRESSIONS, DEFAULT_FLUSH_INTERVAL_S
+from sdc_guidance.nodes.message_types import message_class
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.errors import RecorderConfigError  # noqa: F401 (re-exported)
 from sdc_guidance.nodes.parameters import ParameterError, Spec, declare
@@ -94,7 +94,6 @@ __all__ = [
     'RecorderConfigError',
     'conventional_type',
     'main',
-    'message_class',
 ]
 
 #: Log lines an orchestrator waits for (or for ``ready_file``).
@@ -182,22 +181,6 @@ def conventional_type(resolved_name: str) -> str | None:
         if resolved_name == key or (not key.startswith('/') and resolved_name.endswith('/' + key)):
             return type_name
     return None
-
-
-def message_class(type_name: str) -> Any:
-    """Import the Python class of ``pkg/msg/Type``.
-
-    Raises
-    ------
-    ImportError
-        If the package's Python bindings are not installed.
-    """
-    package, namespace, name = normalize_type_name(type_name)
-    module = importlib.import_module(f'{package}.{namespace}')
-    try:
-        return getattr(module, name)
-    except AttributeError as err:
-        raise ImportError(f'{package}.{namespace} has no message {name!r}') from err
 
 
 class Recorder(Node):

@@ -56,10 +56,10 @@ from sdc_guidance.bag.playback_clock import PlaybackClock
 from sdc_guidance.bag.playback_options import PlaybackOptions, parse_remap_entries
 from sdc_guidance.bag.qos import read_qos_override_file
 from sdc_guidance.errors import PlaybackError
+from sdc_guidance.nodes.message_types import message_class
 from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
 from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
                                            use_sim_time_read_only)
-from sdc_guidance.nodes.recorder import message_class
 from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.qos import publisher_qos
 from sdc_guidance.nodes.spin import STOP_POLL_S, running, spin_once_of, spin_until
