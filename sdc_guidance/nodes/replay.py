@@ -43,27 +43,26 @@ import sys
 import time
 from typing import Any, Optional
 
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
+from sdc_guidance import contract
 from sdc_guidance.bag.adapters import parse_adapt_entries
 from sdc_guidance.bag.playback import BagPlayer, PlaybackCursor, ScheduledMessage, topics_summary
 from sdc_guidance.bag.playback_clock import PlaybackClock
 from sdc_guidance.bag.playback_options import PlaybackOptions, parse_remap_entries
 from sdc_guidance.bag.qos import read_qos_override_file
 from sdc_guidance.errors import PlaybackError
+from sdc_guidance.nodes.clock_source import ClockSource
 from sdc_guidance.nodes.message_types import message_class
-from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
-from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
-                                           use_sim_time_read_only)
+from sdc_guidance.nodes.messages import contract_qos, ns_to_stamp
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.qos import publisher_qos
 from sdc_guidance.nodes.spin import STOP_POLL_S, running, spin_once_of, spin_until
-from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
+from sdc_guidance.nodes.start_gate import parse_required_subscribers
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
@@ -128,7 +127,6 @@ PARAMETERS = (
          'sent before its writer matched us is not lost (the writer must offer it)', **RO),
 )
 
-_CLOCK = '/clock'
 
 
 def _stamp_ns(msg: Any) -> Optional[int]:
@@ -149,17 +147,12 @@ def _playback_until_ns(p: dict) -> Optional[int]:
     return nsec if nsec >= 0 else None
 
 
-class ReplayNode(Node):
+class ReplayNode(ClockSource):
     """ROS adapter around :class:`BagPlayer` and :class:`PlaybackClock`."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('replay', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        if self.get_parameter('use_sim_time').value:
-            raise ParameterError("parameter 'use_sim_time' must be false: replay is the source "
-                                 'of /clock')
-        use_sim_time_read_only(self, 'replay is the source of /clock')
-        apply_live(self, PARAMETERS, self.params)
+        super().__init__('replay', PARAMETERS, 'replay', **kwargs)
+        p = self.params
         if not p['bag']:
             raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
                                  'directory or .mcap file>')
@@ -194,12 +187,6 @@ class ReplayNode(Node):
         self.input_classes: dict[str, Any] = {}
         self.output_classes: dict[str, Any] = {}
         self._create_publishers()
-        self.clock_pub = self.create_publisher(Clock, _CLOCK, contract_qos()) \
-            if p['publish_clock'] else None
-        # the playback's counters (published, lockstep retries and timeouts) once it ends:
-        # a recording of the replay holds them (sdc_guidance.app.rerun reads them there)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                              diagnostics_qos())
         self._last_clock_ns: Optional[int] = None
 
         self.paused_at_start = p['start_paused']
@@ -233,10 +220,9 @@ class ReplayNode(Node):
                 contract_qos(p['transient_local']))
         self.counts = {'published': 0, 'lockstep_timeouts': 0,
                        'loops': 0, 'burst': 0, 'seeks': 0}
-        self.start_gate = StartGate(
-            self, p['start_timeout'], self.required_subscribers, self._own_publishers(),
-            {p['lockstep_output']: self.lockstep_sub} if self.lockstep_sub is not None else {},
-            p['start_triggers'])
+        self.make_start_gate(
+            self.required_subscribers, self._own_publishers(),
+            {p['lockstep_output']: self.lockstep_sub} if self.lockstep_sub is not None else {})
         self.get_logger().info(
             f"replaying {p['bag']} at rate {p['rate']:g}"
             f"{' (lockstep)' if p['lockstep'] else ''}:\n"
@@ -262,7 +248,7 @@ class ReplayNode(Node):
 
     def _create_publishers(self) -> None:
         for source, topic in list(self.player.topics.items()):
-            if self.params['publish_clock'] and topic.output == _CLOCK:
+            if self.params['publish_clock'] and topic.output == contract.CLOCK:
                 self.player.skip(source, '/clock is published from bag time (publish_clock)')
                 continue
             if topic.message_encoding != 'cdr':
@@ -575,14 +561,11 @@ class ReplayNode(Node):
         self.get_logger().info(self.shutdown_report())
 
     def publish_diagnostics(self, run_complete: bool = False) -> None:
-        """The counters on /diagnostics; ``run_complete``: the playback reached its end."""
-        late = self.counts['lockstep_timeouts']
-        self.diag_pub.publish(make_diagnostics(
-            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: replay',
-            self.get_fully_qualified_name(),
-            (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
-            'played' if late == 0 else f'{late} lockstep timeouts',
-            dict(self.counts, run_complete=run_complete)))
+        """The counters on /diagnostics once playback ends (published, lockstep timeouts,
+        ...): a recording of the replay holds them (sdc_guidance.app.rerun reads them there);
+        ``run_complete``: the playback reached its end."""
+        self.publish_counters(self.get_clock().now().to_msg(), 'replay',
+                              dict(self.counts, run_complete=run_complete), ok_message='played')
 
     def shutdown_report(self) -> str:
         extra = ', '.join(f'{k}={v}' for k, v in self.counts.items() if k != 'published')

@@ -31,20 +31,18 @@ import sys
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 
 from sdc_guidance import contract
-from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
-from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
-                                           use_sim_time_read_only)
+from sdc_guidance.nodes.clock_source import ClockSource
+from sdc_guidance.nodes.messages import contract_qos, ns_to_stamp
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.spin import running, spin_until
-from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
+from sdc_guidance.nodes.start_gate import parse_required_subscribers
 from sdc_guidance.stamps import NS_PER_S, seconds_to_ns, stamp_to_ns
 from sdc_guidance.trigger.examples import EXAMPLES, example, make_plant
 
@@ -87,17 +85,12 @@ PARAMETERS = (
 )
 
 
-class SampledPlantNode(Node):
+class SampledPlantNode(ClockSource):
     """ROS adapter around :class:`SampledPlant`."""
 
     def __init__(self, **kwargs):
-        super().__init__('sampled_plant', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        if self.get_parameter('use_sim_time').value:
-            raise ParameterError("parameter 'use_sim_time' must be false: the plant is the "
-                                 'source of /clock')
-        use_sim_time_read_only(self, 'the plant is the source of /clock')
-        apply_live(self, PARAMETERS, self.params)
+        super().__init__('sampled_plant', PARAMETERS, 'the plant', **kwargs)
+        p = self.params
         overrides = {k: p[k] for k in ('sigma', 'sigma_x') if p[k] != EXAMPLE_VALUE}
         self.example = ex = example(p['system'], **overrides)
         n = len(ex.state_names)
@@ -111,21 +104,18 @@ class SampledPlantNode(Node):
 
         qos = contract_qos()
         in_qos = input_qos(p['qos'], p['transient_local'])
-        self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.state_pub = self.create_publisher(JointState, contract.STATE, qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              diagnostics_qos())
         self.control_sub = self.create_subscription(JointState, contract.CONTROL,
                                                     self.on_control, in_qos)
         self.schedule_sub = self.create_subscription(Time, 'self_trigger/next_update',
                                                      self.on_schedule, in_qos)
         self.request_sub = self.create_subscription(Empty, contract.SAMPLE_REQUEST,
                                                     self.on_request, input_qos(p['qos']))
-        self.start_gate = StartGate(
-            self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
+        self.make_start_gate(
+            parse_required_subscribers(p['required_subscribers']),
             {contract.CLOCK: self.clock_pub, contract.STATE: self.state_pub},
             {'control': self.control_sub, 'sample_request': self.request_sub,
-             'next_update': self.schedule_sub}, p['start_triggers'])
+             'next_update': self.schedule_sub})
         self.sample_ns = None         # time of the last published sample, ns
         self.answered = False         # its control arrived
         self.schedule_ns = None       # latest schedule later than the last sample, ns
@@ -187,15 +177,10 @@ class SampledPlantNode(Node):
     def publish_diagnostics(self, run_complete: bool = False) -> None:
         """The counters on /diagnostics; ``run_complete`` marks the report at the end of
         the run."""
-        late = self.counts['lockstep_timeouts']
         values = dict(self.counts, sim_time=self.plant.time, state_norm=float(
             np.linalg.norm(self.plant.state)), steps=self.plant.steps,
             run_complete=run_complete)
-        self.diag_pub.publish(make_diagnostics(
-            self.clock_msg_stamp(), f'{self.get_fully_qualified_name()}: sampled plant',
-            self.get_fully_qualified_name(),
-            (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
-            'running' if late == 0 else f'{late} lockstep timeouts', values))
+        self.publish_counters(self.clock_msg_stamp(), 'sampled plant', values)
 
     def clock_msg_stamp(self) -> Time:
         t = self.plant.time_ns

@@ -16,23 +16,20 @@ import math
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import (Pose, PointStamped, PoseArray, PoseStamped, Twist, TwistStamped,
                                Vector3Stamped)
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from sdc_guidance import contract
-from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
-                                         make_odometry, ready_signal_qos, seconds_to_stamp,
-                                         stamp_to_seconds)
-from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
-                                           use_sim_time_read_only)
+from sdc_guidance.nodes.clock_source import ClockSource
+from sdc_guidance.nodes.messages import (contract_qos, make_odometry, ready_signal_qos,
+                                         seconds_to_stamp, stamp_to_seconds)
+from sdc_guidance.nodes.parameters import Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.spin import running, spin_until
-from sdc_guidance.nodes.start_gate import StartGate, parse_required_subscribers
+from sdc_guidance.nodes.start_gate import parse_required_subscribers
 from sdc_guidance.sim.observation import OBSERVATION_PROCESSES, observation_process
 from sdc_guidance.sim.targets import BrownianTarget, SinusoidalTarget, StationaryTarget
 from sdc_guidance.sim.wind_world import WindWorld
@@ -131,21 +128,14 @@ def build_world(p: dict) -> TrackingWorld | WindWorld:
                          heading=p['vehicle_heading'])
 
 
-class SimulatorNode(Node):
+class SimulatorNode(ClockSource):
     """ROS adapter around :class:`TrackingWorld`."""
 
     def __init__(self, **kwargs):
-        super().__init__('simulator', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        if self.get_parameter('use_sim_time').value:
-            raise ParameterError("parameter 'use_sim_time' must be false: the simulator is "
-                                 'the source of /clock')
-        use_sim_time_read_only(self, 'the simulator is the source of /clock')
-        apply_live(self, PARAMETERS, self.params)
+        super().__init__('simulator', PARAMETERS, 'the simulator', **kwargs)
+        p = self.params
         self.world = build_world(p)
-        # outputs volatile: the start gate checks their matching from this (the writer) side
         qos = contract_qos()
-        self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.odom_pub = self.create_publisher(Odometry, contract.ODOM, qos)
         self.truth_pub = self.create_publisher(PointStamped, contract.GROUND_TRUTH, qos)
         self.obs_pub = self.create_publisher(
@@ -157,8 +147,6 @@ class SimulatorNode(Node):
             self.goal_pub = self.create_publisher(PointStamped, contract.GOAL,
                                                   ready_signal_qos())
             self.wind_pub = self.create_publisher(Vector3Stamped, contract.WIND, qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              diagnostics_qos())
         cmd_type = TwistStamped if p['stamped_cmd_vel'] else Twist
         self.cmd_sub = self.create_subscription(cmd_type, contract.CMD_VEL, self.on_command,
                                                 input_qos(p['qos'], p['transient_local']))
@@ -167,9 +155,8 @@ class SimulatorNode(Node):
         if self.wind_scenario:
             own.update({contract.GOAL: self.goal_pub, contract.WIND: self.wind_pub})
         # in lockstep the controller's cmd_vel must be matched, or the first command is lost
-        self.start_gate = StartGate(
-            self, p['start_timeout'], parse_required_subscribers(p['required_subscribers']),
-            own, {'cmd_vel': self.cmd_sub} if p['lockstep'] else {}, p['start_triggers'])
+        self.make_start_gate(parse_required_subscribers(p['required_subscribers']), own,
+                             {'cmd_vel': self.cmd_sub} if p['lockstep'] else {})
 
         self.turn_rate = 0.0              # held command, rad/s
         self.command_stamp = -math.inf    # stamp of the last accepted command, s
@@ -253,8 +240,6 @@ class SimulatorNode(Node):
     def publish_diagnostics(self, run_complete: bool = False) -> None:
         """The counters on /diagnostics; ``run_complete`` marks the report after the last
         step, without which a recording lacks the end of the run."""
-        late = self.counts['lockstep_timeouts']
-        level = DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN
         values = dict(self.counts, sim_time=self.world.time, target_seen=self.world.seen,
                       run_complete=run_complete)
         if self.wind_scenario:
@@ -262,10 +247,7 @@ class SimulatorNode(Node):
                           arrived=self.world.arrived,
                           arrival_time=self.world.arrival_time
                           if self.world.arrived else math.nan)
-        self.diag_pub.publish(make_diagnostics(
-            seconds_to_stamp(self.world.time), f'{self.get_fully_qualified_name()}: simulation',
-            self.get_fully_qualified_name(), level[0],
-            'running' if late == 0 else f'{late} lockstep timeouts', values))
+        self.publish_counters(seconds_to_stamp(self.world.time), 'simulation', values)
 
     # ---- main loop ----------------------------------------------------------------------------
     def run(self) -> None:

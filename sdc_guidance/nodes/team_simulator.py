@@ -18,22 +18,19 @@ import sys
 from functools import partial
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from sdc_guidance import contract
 from sdc_guidance.models.team import team_distances
-from sdc_guidance.nodes.messages import (contract_qos, diagnostics_qos, make_diagnostics,
-                                         make_odometry, seconds_to_stamp, stamp_to_seconds)
-from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
-                                           use_sim_time_read_only)
+from sdc_guidance.nodes.clock_source import ClockSource
+from sdc_guidance.nodes.messages import (contract_qos, make_odometry, seconds_to_stamp,
+                                         stamp_to_seconds)
+from sdc_guidance.nodes.parameters import Spec
 from sdc_guidance.nodes.qos import input_qos, qos_spec
 from sdc_guidance.nodes.process import run_node
 from sdc_guidance.nodes.spin import running, spin_until
-from sdc_guidance.nodes.start_gate import StartGate
 from sdc_guidance.sim.team_run import random_starts
 
 # A run's scenario is fixed at start-up (read-only); the lockstep wait applies live.
@@ -69,15 +66,10 @@ PARAMETERS = (
 )
 
 
-class TeamSimulatorNode(Node):
+class TeamSimulatorNode(ClockSource):
     def __init__(self, **kwargs):
-        super().__init__('team_simulator', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        if self.get_parameter('use_sim_time').value:
-            raise ParameterError("parameter 'use_sim_time' must be false: the simulator is "
-                                 'the source of /clock')
-        use_sim_time_read_only(self, 'the simulator is the source of /clock')
-        apply_live(self, PARAMETERS, self.params)
+        super().__init__('team_simulator', PARAMETERS, 'the simulator', **kwargs)
+        p = self.params
         n = p['agents']
         self.names = [f'{p["namespace_prefix"]}{i}' for i in range(n)]
         rng = np.random.default_rng(p['seed'])
@@ -89,23 +81,18 @@ class TeamSimulatorNode(Node):
         self.speed_cmd = self.team[:, 3].copy()
         self.fresh = np.zeros(n, bool)
         qos = contract_qos()
-        self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.odom_pubs = [self.create_publisher(Odometry, f'/{a}/{contract.ODOM}', qos)
                           for a in self.names]
         self.cmd_subs = [self.create_subscription(TwistStamped, f'/{a}/{contract.CMD_VEL}',
                                                   partial(self.on_command, i),
                                                   input_qos(p['qos'], p['transient_local']))
                          for i, a in enumerate(self.names)]
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              diagnostics_qos())
         need = p['odom_subscribers'] or n
         odom_topics = [f'/{a}/{contract.ODOM}' for a in self.names]
-        self.start_gate = StartGate(
-            self, p['start_timeout'], {t: need for t in odom_topics},
-            dict(zip(odom_topics, self.odom_pubs)),
+        self.make_start_gate(
+            {t: need for t in odom_topics}, dict(zip(odom_topics, self.odom_pubs)),
             {f'{a}/{contract.CMD_VEL}': sub for a, sub in zip(self.names, self.cmd_subs)},
-            [*p['start_triggers'], *(f'/{a}/{contract.FORMATION_AGENT_READY}'
-                                     for a in self.names)])
+            [f'/{a}/{contract.FORMATION_AGENT_READY}' for a in self.names])
         self.counts = {'steps': 0, 'commands': 0, 'lockstep_timeouts': 0,
                        'missing_commands': 0, 'commands_dropped_not_finite': 0,
                        'commands_dropped_stale': 0, 'commands_dropped_ahead': 0,
@@ -145,14 +132,9 @@ class TeamSimulatorNode(Node):
     def publish_diagnostics(self, run_complete: bool = False) -> None:
         """The counters on /diagnostics; ``run_complete`` marks the report after the last
         step."""
-        late = self.counts['lockstep_timeouts']
-        self.diag_pub.publish(make_diagnostics(
-            seconds_to_stamp(self.time), f'{self.get_fully_qualified_name()}: team simulation',
-            self.get_fully_qualified_name(), (DiagnosticStatus.OK if late == 0
-                                              else DiagnosticStatus.WARN)[0],
-            'running' if late == 0 else f'{late} lockstep timeouts',
-            dict(self.counts, sim_time=self.time, min_distance=self.min_distance,
-                 run_complete=run_complete)))
+        self.publish_counters(seconds_to_stamp(self.time), 'team simulation',
+                              dict(self.counts, sim_time=self.time,
+                                   min_distance=self.min_distance, run_complete=run_complete))
 
     def wait_for_commands(self) -> None:
         if not spin_until(self, lambda: self.fresh.all(), self.params['lockstep_timeout']) \
