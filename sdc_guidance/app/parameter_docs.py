@@ -88,13 +88,21 @@ def node_parameters() -> list[NodeParameters]:
         # the docstrings are reST: its ``literal`` is Markdown's `literal`
         summary = (inspect.getdoc(module) or '').split('\n', 1)[0].strip().replace('``', '`')
         found.append(NodeParameters(name, summary, specs, managed,
-                                    _sim_time_reason(inspect.getsource(module))))
+                                    _sim_time_reason(module)))
     return found
 
 
-def _sim_time_reason(source: str) -> str | None:
-    """The reason passed to ``use_sim_time_read_only(node, why)`` in ``source``, if any."""
-    for node in ast.walk(ast.parse(source)):
+def _sim_time_reason(module: Any) -> str | None:
+    """Why ``use_sim_time`` is read-only on the node of ``module``: a clock source's
+    (:class:`~sdc_guidance.nodes.clock_source.ClockSource`), else the reason passed to
+    ``use_sim_time_read_only(node, why)`` in the module's source, if any."""
+    from sdc_guidance.nodes.clock_source import ClockSource
+
+    for value in vars(module).values():
+        if inspect.isclass(value) and issubclass(value, ClockSource) and \
+                value is not ClockSource and value.__module__ == module.__name__:
+            return value.sim_time_reason()
+    for node in ast.walk(ast.parse(inspect.getsource(module))):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == \
                 'use_sim_time_read_only' and len(node.args) >= 2 and \
                 isinstance(node.args[1], ast.Constant):

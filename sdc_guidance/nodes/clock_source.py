@@ -37,8 +37,6 @@ class ClockSource(Node):
         The node's parameters: declared, their values in :attr:`params`; with
         ``start_timeout`` and ``start_triggers`` for :meth:`make_start_gate`, and optionally
         ``publish_clock`` (false: no ``/clock`` publisher, :attr:`clock_pub` is ``None``).
-    source : str
-        The node as the refusal of ``use_sim_time`` names it (``'the simulator'``).
     **kwargs
         Forwarded to :class:`rclpy.node.Node` (e.g. ``context``).
 
@@ -49,18 +47,25 @@ class ClockSource(Node):
 
     Notes
     -----
-    The subclass keeps its counters in ``self.counts`` (with ``lockstep_timeouts``), read
-    by :meth:`publish_counters`.
+    The subclass names itself in :attr:`source` and keeps its counters in ``self.counts``
+    (with ``lockstep_timeouts``), read by :meth:`publish_counters`.
     """
 
-    def __init__(self, node_name: str, parameters: Sequence[Spec], source: str,
-                 **kwargs: Any) -> None:
+    #: The node as the refusal of ``use_sim_time`` names it (``'the simulator'``).
+    source = 'the node'
+
+    @classmethod
+    def sim_time_reason(cls) -> str:
+        """Why ``use_sim_time`` is false and read-only (also in docs/parameters.md)."""
+        return f'{cls.source} is the source of /clock'
+
+    def __init__(self, node_name: str, parameters: Sequence[Spec], **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.params = declare(self, parameters)
         if self.get_parameter('use_sim_time').value:
-            raise ParameterError(f"parameter 'use_sim_time' must be false: {source} is the "
-                                 'source of /clock')
-        use_sim_time_read_only(self, f'{source} is the source of /clock')
+            raise ParameterError(f"parameter 'use_sim_time' must be false: "
+                                 f'{self.sim_time_reason()}')
+        use_sim_time_read_only(self, self.sim_time_reason())
         apply_live(self, parameters, self.params)
         # volatile, as every output of a source: the start gate checks their matching from
         # this (the writer) side

@@ -150,15 +150,16 @@ def _playback_until_ns(p: dict) -> Optional[int]:
 class ReplayNode(ClockSource):
     """ROS adapter around :class:`BagPlayer` and :class:`PlaybackClock`."""
 
+    source = 'replay'
+
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('replay', PARAMETERS, 'replay', **kwargs)
+        super().__init__('replay', PARAMETERS, **kwargs)
         p = self.params
         if not p['bag']:
             raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
                                  'directory or .mcap file>')
+        self.required_subscribers = parse_required_subscribers(p['required_subscribers'] or [])
         try:
-            self.required_subscribers = parse_required_subscribers(p['required_subscribers']
-                                                                   or [])
             adapters = parse_adapt_entries(p['adapt'] or [])
             options = PlaybackOptions(
                 rate=p['rate'], start_offset=p['start_offset'], duration=p['duration'],

@@ -88,8 +88,10 @@ PARAMETERS = (
 class SampledPlantNode(ClockSource):
     """ROS adapter around :class:`SampledPlant`."""
 
+    source = 'the plant'
+
     def __init__(self, **kwargs):
-        super().__init__('sampled_plant', PARAMETERS, 'the plant', **kwargs)
+        super().__init__('sampled_plant', PARAMETERS, **kwargs)
         p = self.params
         overrides = {k: p[k] for k in ('sigma', 'sigma_x') if p[k] != EXAMPLE_VALUE}
         self.example = ex = example(p['system'], **overrides)

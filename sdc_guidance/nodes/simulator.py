@@ -131,8 +131,10 @@ def build_world(p: dict) -> TrackingWorld | WindWorld:
 class SimulatorNode(ClockSource):
     """ROS adapter around :class:`TrackingWorld`."""
 
+    source = 'the simulator'
+
     def __init__(self, **kwargs):
-        super().__init__('simulator', PARAMETERS, 'the simulator', **kwargs)
+        super().__init__('simulator', PARAMETERS, **kwargs)
         p = self.params
         self.world = build_world(p)
         qos = contract_qos()

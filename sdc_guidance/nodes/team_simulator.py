@@ -67,8 +67,10 @@ PARAMETERS = (
 
 
 class TeamSimulatorNode(ClockSource):
+    source = 'the simulator'
+
     def __init__(self, **kwargs):
-        super().__init__('team_simulator', PARAMETERS, 'the simulator', **kwargs)
+        super().__init__('team_simulator', PARAMETERS, **kwargs)
         p = self.params
         n = p['agents']
         self.names = [f'{p["namespace_prefix"]}{i}' for i in range(n)]
