@@ -11,7 +11,7 @@ from the ``start_timeout`` and ``start_triggers`` parameters and publishes the c
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Optional
+from typing import Any, ClassVar, Optional
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -51,8 +51,9 @@ class ClockSource(Node):
     (with ``lockstep_timeouts``), read by :meth:`publish_counters`.
     """
 
-    #: The node as the refusal of ``use_sim_time`` names it (``'the simulator'``).
-    source = 'the node'
+    #: The node as the refusal of ``use_sim_time`` names it (``'the simulator'``); each
+    #: subclass sets it.
+    source: ClassVar[str]
 
     @classmethod
     def sim_time_reason(cls) -> str:
