@@ -8,10 +8,10 @@ Services    ``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/play_next``, ``~
             set_rate is the live parameter ``burst.num_messages``, ``seek.time``,
             ``set_rate.rate``, named after rosbag2_interfaces' request field)
 
-What is played when is decided by :class:`sdc_guidance.bag.player.BagPlayer`,
-:class:`~sdc_guidance.bag.player.PlaybackCursor` and
-:class:`~sdc_guidance.bag.player.PlaybackClock` (ROS-free); this node creates the publishers,
-keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``duration``,
+What is played when is decided by :class:`sdc_guidance.bag.playback.BagPlayer`,
+:class:`~sdc_guidance.bag.playback.PlaybackCursor` and
+:class:`~sdc_guidance.bag.playback_clock.PlaybackClock` (ROS-free); this node creates the
+publishers, keeps time and answers the services.  Options: ``rate``, ``start_offset``, ``duration``,
 ``playback_until_sec``/``_nsec``, ``topics``, ``regex``, ``exclude_regex``, ``remap`` (or ROS
 ``-r`` rules), ``loop``, ``delay``, ``qos_profile_overrides_path``, ``adapt`` (convert a type,
 e.g. a ``PoseStamped`` target into the tracker's ``PointStamped``), ``start_paused``; the
@@ -43,28 +43,26 @@ import sys
 import time
 from typing import Any, Optional
 
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
 from rclpy.serialization import deserialize_message
-from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
-from sdc_guidance.bag.player import (BagPlayer, PlaybackClock, PlaybackCursor,
-                                     PlaybackError, PlaybackOptions, QosSpec, ScheduledMessage,
-                                     parse_adapt_entries, parse_count_entries,
-                                     parse_remap_entries, read_qos_override_file,
-                                     topics_summary)
-from sdc_guidance.nodes.messages import contract_qos, diagnostics_qos, make_diagnostics, ns_to_stamp
-from sdc_guidance.nodes.parameters import (ParameterError, Spec, apply_live, declare,
-                                           use_sim_time_read_only)
-from sdc_guidance.nodes.recorder import message_class
+from sdc_guidance import contract
+from sdc_guidance.bag.adapters import parse_adapt_entries
+from sdc_guidance.bag.playback import BagPlayer, PlaybackCursor, ScheduledMessage, topics_summary
+from sdc_guidance.bag.playback_clock import PlaybackClock
+from sdc_guidance.bag.playback_options import PlaybackOptions, parse_remap_entries
+from sdc_guidance.bag.qos import read_qos_override_file
+from sdc_guidance.errors import PlaybackError
+from sdc_guidance.nodes.clock_source import ClockSource
+from sdc_guidance.nodes.message_types import message_class
+from sdc_guidance.nodes.messages import contract_qos, ns_to_stamp
+from sdc_guidance.nodes.parameters import ParameterError, Spec
 from sdc_guidance.nodes.process import run_node
+from sdc_guidance.nodes.qos import publisher_qos
 from sdc_guidance.nodes.spin import STOP_POLL_S, running, spin_once_of, spin_until
-from sdc_guidance.nodes.start_gate import StartGate
+from sdc_guidance.nodes.start_gate import parse_required_subscribers
 from sdc_guidance.stamps import ns_to_seconds, seconds_to_ns, stamp_to_ns
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
@@ -130,36 +128,6 @@ PARAMETERS = (
          'sent before its writer matched us is not lost (the writer must offer it)', **RO),
 )
 
-_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
-                'best_effort': ReliabilityPolicy.BEST_EFFORT,
-                'system_default': ReliabilityPolicy.SYSTEM_DEFAULT,
-                'best_available': ReliabilityPolicy.BEST_AVAILABLE}
-_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
-               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL,
-               'system_default': DurabilityPolicy.SYSTEM_DEFAULT,
-               'best_available': DurabilityPolicy.BEST_AVAILABLE}
-_HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL,
-            'system_default': HistoryPolicy.SYSTEM_DEFAULT}
-_LIVELINESS = {'system_default': LivelinessPolicy.SYSTEM_DEFAULT,
-               'automatic': LivelinessPolicy.AUTOMATIC,
-               'manual_by_topic': LivelinessPolicy.MANUAL_BY_TOPIC,
-               'best_available': LivelinessPolicy.BEST_AVAILABLE}
-
-
-def publisher_qos(qos: QosSpec) -> QoSProfile:
-    """The rclpy profile of a :class:`~sdc_guidance.bag.player.QosSpec`."""
-    profile = QoSProfile(history=_HISTORY[qos.history], depth=qos.depth,
-                         reliability=_RELIABILITY[qos.reliability],
-                         durability=_DURABILITY[qos.durability],
-                         liveliness=_LIVELINESS[qos.liveliness],
-                         avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
-    # 0 leaves rclpy's default (unspecified: the middleware's, infinite)
-    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
-        value = getattr(qos, f'{name}_ns')
-        if value:
-            setattr(profile, name, Duration(nanoseconds=value))
-    return profile
-_CLOCK = '/clock'
 
 
 def _stamp_ns(msg: Any) -> Optional[int]:
@@ -180,23 +148,19 @@ def _playback_until_ns(p: dict) -> Optional[int]:
     return nsec if nsec >= 0 else None
 
 
-class ReplayNode(Node):
+class ReplayNode(ClockSource):
     """ROS adapter around :class:`BagPlayer` and :class:`PlaybackClock`."""
 
+    source = 'replay'
+
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('replay', **kwargs)
-        self.params = p = declare(self, PARAMETERS)
-        if self.get_parameter('use_sim_time').value:
-            raise ParameterError("parameter 'use_sim_time' must be false: replay is the source "
-                                 'of /clock')
-        use_sim_time_read_only(self, 'replay is the source of /clock')
-        apply_live(self, PARAMETERS, self.params)
+        super().__init__('replay', PARAMETERS, **kwargs)
+        p = self.params
         if not p['bag']:
             raise ParameterError("parameter 'bag' is required: pass --ros-args -p bag:=<bag "
                                  'directory or .mcap file>')
+        self.required_subscribers = parse_required_subscribers(p['required_subscribers'] or [])
         try:
-            self.required_subscribers = parse_count_entries(p['required_subscribers'] or [],
-                                                            'required_subscribers')
             adapters = parse_adapt_entries(p['adapt'] or [])
             options = PlaybackOptions(
                 rate=p['rate'], start_offset=p['start_offset'], duration=p['duration'],
@@ -225,12 +189,6 @@ class ReplayNode(Node):
         self.input_classes: dict[str, Any] = {}
         self.output_classes: dict[str, Any] = {}
         self._create_publishers()
-        self.clock_pub = self.create_publisher(Clock, _CLOCK, contract_qos()) \
-            if p['publish_clock'] else None
-        # the playback's counters (published, lockstep retries and timeouts) once it ends:
-        # a recording of the replay holds them (sdc_guidance.app.rerun reads them there)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                              diagnostics_qos())
         self._last_clock_ns: Optional[int] = None
 
         self.paused_at_start = p['start_paused']
@@ -264,10 +222,9 @@ class ReplayNode(Node):
                 contract_qos(p['transient_local']))
         self.counts = {'published': 0, 'lockstep_timeouts': 0,
                        'loops': 0, 'burst': 0, 'seeks': 0}
-        self.start_gate = StartGate(
-            self, p['start_timeout'], self.required_subscribers, self._own_publishers(),
-            {p['lockstep_output']: self.lockstep_sub} if self.lockstep_sub is not None else {},
-            p['start_triggers'])
+        self.make_start_gate(
+            self.required_subscribers, self._own_publishers(),
+            {p['lockstep_output']: self.lockstep_sub} if self.lockstep_sub is not None else {})
         self.get_logger().info(
             f"replaying {p['bag']} at rate {p['rate']:g}"
             f"{' (lockstep)' if p['lockstep'] else ''}:\n"
@@ -293,7 +250,7 @@ class ReplayNode(Node):
 
     def _create_publishers(self) -> None:
         for source, topic in list(self.player.topics.items()):
-            if self.params['publish_clock'] and topic.output == _CLOCK:
+            if self.params['publish_clock'] and topic.output == contract.CLOCK:
                 self.player.skip(source, '/clock is published from bag time (publish_clock)')
                 continue
             if topic.message_encoding != 'cdr':
@@ -606,14 +563,11 @@ class ReplayNode(Node):
         self.get_logger().info(self.shutdown_report())
 
     def publish_diagnostics(self, run_complete: bool = False) -> None:
-        """The counters on /diagnostics; ``run_complete``: the playback reached its end."""
-        late = self.counts['lockstep_timeouts']
-        self.diag_pub.publish(make_diagnostics(
-            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: replay',
-            self.get_fully_qualified_name(),
-            (DiagnosticStatus.OK if late == 0 else DiagnosticStatus.WARN)[0],
-            'played' if late == 0 else f'{late} lockstep timeouts',
-            dict(self.counts, run_complete=run_complete)))
+        """The counters on /diagnostics once playback ends (published, lockstep timeouts,
+        ...): a recording of the replay holds them (sdc_guidance.app.rerun reads them there);
+        ``run_complete``: the playback reached its end."""
+        self.publish_counters(self.get_clock().now().to_msg(), 'replay',
+                              dict(self.counts, run_complete=run_complete), ok_message='played')
 
     def shutdown_report(self) -> str:
         extra = ', '.join(f'{k}={v}' for k, v in self.counts.items() if k != 'published')
