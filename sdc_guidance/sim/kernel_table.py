@@ -2,8 +2,9 @@
 
 :func:`table_value` is :func:`sdc_guidance.mca.interpolation.interpolate` at one state
 (nearest or multilinear, periodic axes wrapping, others clamping) on a 2-D or 3-D table,
-operation for operation.  A table enters a kernel as :func:`table_geometry`'s tuple of scalars
-and a flat field; :func:`table_layout` says what the lookup is compiled for.
+operation for operation.  A table enters a kernel as :func:`table_geometry`'s axes (three
+:class:`TableAxis` records of scalars) and a flat field; :func:`table_layout` says what the
+lookup is compiled for.
 
 See Also
 --------
@@ -12,11 +13,23 @@ sdc_guidance.sim.kernel_math : the scalar arithmetic the lookup and the kernels 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from sdc_guidance.sim.backend import jit_inline
 from sdc_guidance.sim.kernel_math import imod, mod
+from sdc_guidance.sim.kernel_records import keyword_only
+
+@keyword_only
+class TableAxis(NamedTuple):
+    """One axis of a table as the kernels read it (:func:`table_geometry`)."""
+
+    lower: float        # first grid value (m, rad or s)
+    spacing: float      # step between grid values, in the axis's unit
+    size: int           # number of grid values
+    stride: int         # C stride of the axis in the flattened field
+
 
 #: Interpolation methods of :func:`table_layout`.
 NEAREST, LINEAR = 0, 1
@@ -57,19 +70,23 @@ def _corner(i, c, n, periodic):
 
 
 @jit_inline
-def table_value(r, phi, tau, geometry, field, layout):
+def table_value(r, phi, tau, axes, field, layout):
     """:func:`sdc_guidance.mca.interpolation.interpolate` at one state (r, phi[, tau]) of a
     table over (r, phi) or (r, phi, tau); tau is ignored by a 2-D table.
 
-    ``geometry`` is :func:`table_geometry`'s tuple of scalars: arrays passed between compiled
-    functions are reference counted at every call, which cost more than the lookup itself.
+    ``axes`` is :func:`table_geometry`'s tuple of three :class:`TableAxis`, scalars only:
+    arrays passed between compiled functions are reference counted at every call, which cost
+    more than the lookup itself.
     ``layout`` (:func:`table_layout`) is a compile-time constant in the kernels of the common
     layouts (:data:`sdc_guidance.sim.tracking_kernel.SPECIALIZED`): the method, the dimension
     and the periodic axes are then known to the compiler, which drops the branches of the other
     layouts and keeps the rest in registers (the 2-D multilinear lookup of the tracking Monte
     Carlo took ~27 ns per run-step with them, ~12 without).
     """
-    (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
+    a0, a1, a2 = axes                  # the grid's axes in its order
+    l0, h0, n0, c0 = a0.lower, a0.spacing, a0.size, a0.stride
+    l1, h1, n1, c1 = a1.lower, a1.spacing, a1.size, a1.stride
+    l2, h2, n2, c2 = a2.lower, a2.spacing, a2.size, a2.stride
     three = (layout & LAYOUT_3D) != 0
     p0 = (layout & LAYOUT_PERIODIC[0]) != 0
     p1 = (layout & LAYOUT_PERIODIC[1]) != 0
@@ -123,16 +140,13 @@ def table_layout(grid, method):
 
 
 def table_geometry(grid):
-    """The axes of a 2-D or 3-D grid as the scalar tuple :func:`table_value` reads: per axis
-    lower bound, step, size and C stride (a dummy third axis for 2-D)."""
+    """The axes of a 2-D or 3-D grid as :func:`table_value` reads them: a tuple of three
+    :class:`TableAxis` in the grid's order (a dummy third axis for 2-D)."""
     axes = list(grid.axes)
     sizes = [a.n for a in axes]
     strides = [int(np.prod(sizes[k + 1:])) for k in range(len(axes))]
-    values = []
-    for k in range(3):
-        if k < len(axes):
-            a = axes[k]
-            values += [float(a.lower), float(a.spacing), int(a.n), int(strides[k])]
-        else:
-            values += [0.0, 1.0, 1, 0]
-    return tuple(values)
+    geometry = [TableAxis(lower=a.lower, spacing=a.spacing, size=a.n, stride=strides[k])
+                for k, a in enumerate(axes)]
+    while len(geometry) < 3:
+        geometry.append(TableAxis(lower=0.0, spacing=1.0, size=1, stride=0))
+    return tuple(geometry)

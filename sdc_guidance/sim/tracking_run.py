@@ -174,8 +174,10 @@ def _simulate_compiled(kernel, law, target_model, observation, rng, vehicle, ste
     state = np.zeros((8, n))
     state[0], state[1], state[2] = xa, ya, theta
     seen = np.ones(n, dtype=bool)
-    records, seen_record = kernel.simulate(law, target_model, observation, rng, state, seen,
-                                           steps, dt, speed, max_turn_rate, record_every)
+    records, seen_record = kernel.simulate(law, target_model, observation, rng, state=state,
+                                           seen=seen, steps=steps, dt=dt, speed=speed,
+                                           max_turn_rate=max_turn_rate,
+                                           record_every=record_every)
     fields = dict(zip(kernel.RECORDED, records))
     return TrackingRuns(time=np.array([k * dt for k in range(0, steps + 1, record_every)]),
                         seen=seen_record, **fields)

@@ -18,10 +18,15 @@ and GPN's ``arctan2``, ``cos`` and ``sin`` (the law's own,
 :func:`sdc_guidance.laws.dubins.gpn_control`); both only feed a comparison (a uniform draw against
 the probability, the sign of an angle),
 which a 1-ulp difference flips with probability ~1e-16 per evaluation.
+
+The parameters are named records, read by name (:class:`Step`, :class:`Law`, :class:`Flying`,
+:class:`Outcome`; built by keyword only, :mod:`sdc_guidance.sim.kernel_records`), so a
+swapped parameter does not compile.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,11 +34,72 @@ from sdc_guidance.sim.backend import jit, jit_inline
 from sdc_guidance.sim.elementary import hypot as _hypot_numpy, sincos as _sincos_numpy
 from sdc_guidance.sim.kernel_math import (arc, atan2, clip, hypot, imod, sincos,
                                           wrap_to_pi_inclusive)
+from sdc_guidance.sim.kernel_records import keyword_only
 from sdc_guidance.sim.kernel_table import (LAYOUT_3D, LINEAR, NEAREST, table_geometry,
                                            table_layout, table_value)
 
 # law kinds of the kernel
 TABLE_NEAREST, TABLE_LINEAR, GPP, GPN = 0, 1, 2, 3
+
+
+@keyword_only
+class Step(NamedTuple):
+    """The time grid, the vehicle's step, the wind's noise and the hit test
+    (:func:`~sdc_guidance.sim.wind_run.simulate_wind`)."""
+
+    steps: int              # steps of the horizon
+    noise_block: int        # steps per noise block (NOISE_BLOCK of sim/wind_run.py)
+    time_step: float        # control period and integration step, s
+    length: float           # v dt, m
+    turn_step: float        # the turn-rate bound times dt, rad
+    target_radius: float    # delta of the true wind, m
+    reach: float            # farthest start from which a step can touch the disc, m
+    gust_scale: float       # W1: sigma_W sqrt(dt), m
+    direction_scale: float  # W2: the wind direction's sigma sqrt(dt), rad
+    half_wind: float        # W2: half the wind displacement of a step, v_w dt / 2, m
+    bridge_scale: float     # W1: 2 / (sigma_W^2 dt) of the bridge probability, 1/m^2
+    w2: bool                # wind model W2 (else W1)
+    bridge: bool            # the Brownian-bridge hit test (W1)
+
+
+@keyword_only
+class Law(NamedTuple):
+    """The law (:func:`_law`): a table law with its table, or the analytic GPP / GPN."""
+
+    kind: int               # TABLE_NEAREST, TABLE_LINEAR, GPP or GPN
+    r_first: float          # a table's first solved ring and last ring, m
+    r_max: float
+    target_radius: float    # the disc inside which a table law commands 0, m
+    speed: float            # the law's vehicle speed, m/s (GPN; the far law of a W2 table)
+    wind_speed: float       # the law's wind speed, m/s (likewise)
+    axes: tuple             # :func:`~sdc_guidance.sim.kernel_table.table_geometry`
+    inverse_step: tuple     # 1 / spacing of every axis (the nearest-cell lookup), 1/unit
+    field: np.ndarray       # the flattened control
+    layout: int             # :func:`~sdc_guidance.sim.kernel_table.table_layout`
+
+
+@keyword_only
+class Flying(NamedTuple):
+    """The runs still flying, in their first ``m`` slots, updated in place.
+
+    ``state`` rows: x, y, heading, W2 wind direction, r = hypot(x, y) (m, rad); then what a
+    run carries from step to step to skip work that would give the same bits: its last turn
+    and chord ratio (NaN: none yet), and the sine and cosine of its W2 wind direction.
+    """
+
+    state: np.ndarray       # (9, n), rows as above
+    abeam: np.ndarray       # (n,) bool: the target came abeam
+    ids: np.ndarray         # (n,) int64: the run number of each slot
+
+
+@keyword_only
+class Outcome(NamedTuple):
+    """What the runs give, filled in place (by run number)."""
+
+    hitting_time: np.ndarray  # (n_runs,) s
+    first_pass: np.ndarray    # (n_runs,) bool
+    rec_x: np.ndarray         # (steps + 1, n_recorded): positions of the first runs, m
+    rec_y: np.ndarray
 
 
 @jit_inline
@@ -56,73 +122,64 @@ def _gpn(phi, gamma, speed, wind_speed):
 
 
 @jit_inline
-def _nearest(r, phi, gamma, geometry, inverse_step, field, three):
+def _nearest(r, phi, gamma, law, three):
     """``TableWindLaw._nearest``: r clamped to the solved rings, angles wrapped."""
-    (l0, h0, n0, c0, l1, h1, n1, c1, l2, h2, n2, c2) = geometry
-    v0, v1, v2 = inverse_step
-    flat = min(max(np.int64(np.rint((r - l0) * v0)), 1), n0 - 1) * c0
-    flat += imod(np.int64(np.rint((phi - l1) * v1)), n1) * c1
+    a0, a1, a2 = law.axes              # the grid's axes in its order
+    v0, v1, v2 = law.inverse_step
+    field = law.field
+    flat = min(max(np.int64(np.rint((r - a0.lower) * v0)), 1), a0.size - 1) * a0.stride
+    flat += imod(np.int64(np.rint((phi - a1.lower) * v1)), a1.size) * a1.stride
     if three:
-        flat += imod(np.int64(np.rint((gamma - l2) * v2)), n2) * c2
+        flat += imod(np.int64(np.rint((gamma - a2.lower) * v2)), a2.size) * a2.stride
     return field[flat]
 
 
 @jit_inline
-def _command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field):
-    """u of the law at one state; ``law`` = (r_first, r_max, target_radius, speed,
-    wind_speed) of a table law (speed and wind_speed also for GPN); ``geometry`` and
-    ``inverse_step`` are scalar tuples (see :func:`table_geometry`), ``layout``
-    :func:`~sdc_guidance.sim.kernel_table.table_layout`'s."""
-    r_first, r_max, target_radius, speed, wind_speed = law
+def _command(r, phi, gamma, law):
+    """u of the law (a :class:`Law`) at one state."""
+    kind, r_first, r_max = law.kind, law.r_first, law.r_max
+    speed, wind_speed, layout = law.speed, law.wind_speed, law.layout
     three = (layout & LAYOUT_3D) != 0
     if kind == GPP:
         return _gpp(phi)
     if kind == GPN:
         return _gpn(phi, gamma, speed, wind_speed)
     if kind == TABLE_NEAREST:
-        u = _nearest(r, phi, gamma, geometry, inverse_step, field, three)
+        u = _nearest(r, phi, gamma, law, three)
     else:
-        u = table_value(min(max(r, r_first), r_max), phi, gamma, geometry, field, layout)
+        u = table_value(min(max(r, r_first), r_max), phi, gamma, law.axes, law.field, layout)
     if r > r_max:
         u = _gpn(phi, gamma, speed, wind_speed) if three else _gpp(phi)
-    if r <= target_radius:
+    if r <= law.target_radius:
         return 0.0
     return u
 
 
 @jit
-def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_step, field, runs,
-               flags, ids, columns, normals, uniforms, hitting_time, first_pass, rec_x, rec_y):
+def wind_block(k0, k1, m, step, law, flying, outcome, columns, normals, uniforms):
     """Advance the first ``m`` (flying) runs over steps k0 .. k1 - 1, in place; returns the
     runs still flying and the vehicle-steps done.
 
     Parameters
     ----------
-    w2, bridge : bool
-        Wind model W2 (else W1); Brownian-bridge hit test (W1).
-    kind, law, geometry, layout, inverse_step, field
-        The law (TABLE_NEAREST, TABLE_LINEAR, GPP, GPN) and, for a table, its parameters,
-        grid (:func:`~sdc_guidance.sim.kernel_table.table_geometry` and
-        :func:`~sdc_guidance.sim.kernel_table.table_layout`), inverse steps and flattened
-        control, as :func:`_law_args` makes them.
-    p : ndarray (10,)
-        time_step, v dt, turn rate x dt, delta, reach, W1 gust scale, W2 direction-noise scale,
-        half the W2 wind displacement, the bridge scale 2 / (sigma_W^2 dt), unused.
-    runs : ndarray (9, n)
-        x, y, heading, W2 wind direction, r = hypot(x, y) of every flying run (first m); then
-        what a run carries from step to step to skip work that would give the same bits: its
-        last turn and chord ratio (NaN: none yet), and the sine and cosine of its W2 wind
-        direction.
-    flags : ndarray of bool (n,)
-        Abeam yet (the target first came abeam).
-    ids, columns : ndarray of int64 (n,)
-        Run number of each slot, and its column in the block's noise (its slot at k0).
+    step, law, flying, outcome : records
+        :class:`Step`, :class:`Law`, :class:`Flying` (compacted in place: the survivors first),
+        :class:`Outcome`.
+    columns : ndarray of int64 (n,)
+        Each slot's column in the block's noise (its slot at k0).
     normals : ndarray (k1 - k0, 2, m) for W1, (k1 - k0, 1, m) for W2
     uniforms : ndarray (k1 - k0, m)
         The bridge draws (W1 with the bridge; else empty).
     """
-    dt, length, turn_step, delta, reach = p[0], p[1], p[2], p[3], p[4]
-    noise, direction_noise, half_wind, bridge_scale = p[5], p[6], p[7], p[8]
+    # every field read once, into a local, before the loops
+    dt, length, turn_step, delta = step.time_step, step.length, step.turn_step, \
+        step.target_radius
+    reach, w2, bridge = step.reach, step.w2, step.bridge
+    noise, direction_noise = step.gust_scale, step.direction_scale
+    half_wind, bridge_scale = step.half_wind, step.bridge_scale
+    runs, flags, ids = flying.state, flying.abeam, flying.ids
+    hitting_time, first_pass = outcome.hitting_time, outcome.first_pass
+    rec_x, rec_y = outcome.rec_x, outcome.rec_y
     n_rec = rec_x.shape[1]
     vehicle_steps = 0
     for i in range(m):
@@ -148,8 +205,7 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_st
             phi = wrap_to_pi_inclusive(h0 - atan2(y0, x0) + math.pi)
             abeam = flags[i] or abs(phi) >= 0.5 * math.pi
             gamma = wrap_to_pi_inclusive(h0 - wd) if w2 else 0.0
-            u = clip(_command(kind, r, phi, gamma, law, geometry, layout, inverse_step, field),
-                      1.0)
+            u = clip(_command(r, phi, gamma, law), 1.0)
             # arc; the laws here are mostly bang-bang (GPP, GPN, the tables' +-1 cells), so
             # a run's command repeats and so does its chord ratio
             turn = u * turn_step
@@ -212,11 +268,10 @@ def wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout, inverse_st
 
 
 @jit
-def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry, layout,
-                 inverse_step, field, runs, flags, ids, hitting_time, first_pass, rec_x, rec_y):
-    """Fly the first ``m`` runs over steps 0 .. ``steps`` - 1, in place: the noise of
-    ``noise_block`` steps at a time drawn from ``rng`` in the NumPy path's order (the block's
-    normals of the runs flying at its start, then its bridge uniforms), then
+def wind_horizon(rng, m, step, law, flying, outcome):
+    """Fly the first ``m`` runs over steps 0 .. ``step.steps`` - 1, in place: the noise of
+    ``step.noise_block`` steps at a time drawn from ``rng`` in the NumPy path's order (the
+    block's normals of the runs flying at its start, then its bridge uniforms), then
     :func:`wind_block` over them.  Returns the runs still flying and the vehicle-steps done.
 
     numba's ``np.random.Generator`` methods give NumPy's numbers bit for bit from the
@@ -226,13 +281,14 @@ def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry,
     Parameters
     ----------
     rng : numpy.random.Generator
-    noise_block : int
-        Steps per block (:data:`~sdc_guidance.sim.wind_run.NOISE_BLOCK`).
+    m : int
+        Runs flying at the start (the first ``m`` slots of ``flying``).
 
-    The other parameters are :func:`wind_block`'s.
+    The records are :func:`wind_block`'s.
     """
+    steps, noise_block, w2 = step.steps, step.noise_block, step.w2
     axes = 1 if w2 else 2
-    uniform = bridge and not w2
+    uniform = step.bridge and not w2
     normals = np.empty((noise_block, axes, m))
     uniforms = np.empty((noise_block if uniform else 0, m))
     columns = np.empty(m, dtype=np.int64)
@@ -250,28 +306,25 @@ def wind_horizon(rng, noise_block, steps, m, w2, bridge, p, kind, law, geometry,
             for j in range(k1 - k0):
                 for i in range(m):
                     uniforms[j, i] = rng.random()
-        m, done = wind_block(k0, k1, m, w2, bridge, p, kind, law, geometry, layout,
-                             inverse_step, field, runs, flags, ids, columns, normals, uniforms,
-                             hitting_time, first_pass, rec_x, rec_y)
+        m, done = wind_block(k0, k1, m, step, law, flying, outcome, columns, normals,
+                             uniforms)
         vehicle_steps += done
     return m, vehicle_steps
 
 
 # ------------------------------------------------------------------------- Python interface
-def _law_args(law):
-    """(kind, law parameters, geometry, layout, inverse steps, control) of a supported law, in
-    the argument types the kernel is compiled for."""
+def _law(law) -> Law:
+    """The :class:`Law` record of a supported law, in the field types the kernel is compiled
+    for (one signature for every law)."""
     from sdc_guidance.mca.grid import Axis, Grid
     from sdc_guidance.policy.wind_law import AnalyticWindLaw
     if isinstance(law, AnalyticWindLaw):
-        kind = GPP if law.name == 'gpp' else GPN
         dummy = Grid([Axis('r', 0.0, 1.0, 3), Axis.periodic_angle('phi', 4),
                       Axis.periodic_angle('gamma', 4)])
-        return (kind, (0.0, 0.0, 0.0, float(law.speed), float(law.wind_speed)),
-                table_geometry(dummy), 0, (1.0, 1.0, 1.0), np.zeros(1))
-    params = (float(law.r_first), float(law.r_max), float(law.target_radius),
-              float(law.speed), float(law.wind_speed))
-    inverse = tuple(float(v) for v in law._inverse_step) + (1.0,) * (3 - law.ndim)
+        return Law(kind=GPP if law.name == 'gpp' else GPN, r_first=0.0, r_max=0.0,
+                   target_radius=0.0, speed=law.speed, wind_speed=law.wind_speed,
+                   axes=table_geometry(dummy), inverse_step=(1.0, 1.0, 1.0), field=np.zeros(1),
+                   layout=0)
     grid = law.table.grid
     if law.interpolation == 'nearest':
         kind, field = TABLE_NEAREST, np.ascontiguousarray(law._flat_control, dtype=np.float64)
@@ -279,32 +332,36 @@ def _law_args(law):
     else:
         kind, field = TABLE_LINEAR, np.ascontiguousarray(law._control, dtype=np.float64).ravel()
         layout = table_layout(grid, LINEAR)
-    return kind, params, table_geometry(grid), layout, inverse, field
+    return Law(kind=kind, r_first=law.r_first, r_max=law.r_max,
+               target_radius=law.target_radius, speed=law.speed, wind_speed=law.wind_speed,
+               axes=table_geometry(grid),
+               inverse_step=tuple(float(v) for v in law._inverse_step) + (1.0,) * (3 - law.ndim),
+               field=field, layout=layout)
 
 
-def simulate(law, w2, bridge, rng, x, y, heading, wind_dir, abeam, ids, steps, step_args,
-             hitting_time, first_pass, rec_x, rec_y, noise_block):
+def simulate(law, rng, *, x, y, heading, wind_dir, abeam, ids, hitting_time, first_pass,
+             rec_x, rec_y, **step):
     """Fly the runs (arrays of the runs not already inside the disc) with the kernel; fills
     ``hitting_time``, ``first_pass``, ``rec_x``, ``rec_y``; returns the vehicle-steps done.
     ``rng`` is drawn from exactly as the NumPy loop of :func:`simulate_wind` draws, a block of
-    ``noise_block`` steps at a time."""
-    kind, law_params, geometry, layout, inverse, field = _law_args(law)
+    ``noise_block`` steps at a time; ``step`` are the fields of :class:`Step`."""
+    step = Step(**step)
     m = ids.size
     runs = np.empty((9, m))
     runs[0], runs[1], runs[2] = x, y, heading
-    runs[3] = wind_dir if w2 else 0.0
+    runs[3] = wind_dir if step.w2 else 0.0
     runs[4] = _hypot_numpy(x, y)
     runs[5] = np.nan
     runs[7], runs[8] = _sincos_numpy(runs[3])
-    flags = np.array(abeam, dtype=bool)
-    slots = np.array(ids, dtype=np.int64)
-    m, vehicle_steps = wind_horizon(rng, int(noise_block), int(steps), m, w2, bridge,
-                                    np.asarray(step_args, dtype=np.float64), kind, law_params,
-                                    geometry, layout, inverse, field, runs, flags, slots,
-                                    hitting_time, first_pass, rec_x, rec_y)
+    flying = Flying(state=runs, abeam=np.array(abeam, dtype=bool),
+                    ids=np.array(ids, dtype=np.int64))
+    m, vehicle_steps = wind_horizon(rng, m, step, _law(law), flying,
+                                    Outcome(hitting_time=hitting_time, first_pass=first_pass,
+                                            rec_x=rec_x, rec_y=rec_y))
     n_rec = rec_x.shape[1]
+    slots = flying.ids
     if n_rec and m:
         shown = slots[:m] < n_rec
-        rec_x[steps, slots[:m][shown]] = runs[0, :m][shown]
-        rec_y[steps, slots[:m][shown]] = runs[1, :m][shown]
+        rec_x[step.steps, slots[:m][shown]] = runs[0, :m][shown]
+        rec_y[step.steps, slots[:m][shown]] = runs[1, :m][shown]
     return vehicle_steps

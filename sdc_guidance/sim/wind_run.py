@@ -221,15 +221,16 @@ def simulate_wind(law, parameters, initial_state, n_runs: int, horizon: float = 
     if w2:
         wind_dir = wind_dir[keep]
     if kernel is not None:
-        step_args = (time_step, v * time_step, rate * time_step, delta, reach, noise,
-                     direction_noise, 0.5 * parameters.wind_speed * time_step if w2 else 0.0,
-                     bridge_scale, 0.0)
         start = rng.bit_generator.state
         try:
-            vehicle_steps = kernel.simulate(law, w2, bool(bridge), rng, x, y, heading,
-                                            wind_dir, abeam, ids, steps, step_args,
-                                            hitting_time, first_pass, rec_x, rec_y,
-                                            NOISE_BLOCK)
+            vehicle_steps = kernel.simulate(
+                law, rng, x=x, y=y, heading=heading, wind_dir=wind_dir, abeam=abeam, ids=ids,
+                hitting_time=hitting_time, first_pass=first_pass, rec_x=rec_x, rec_y=rec_y,
+                steps=steps, noise_block=NOISE_BLOCK, time_step=time_step,
+                length=v * time_step, turn_step=rate * time_step, target_radius=delta,
+                reach=reach, gust_scale=noise, direction_scale=direction_noise,
+                half_wind=0.5 * parameters.wind_speed * time_step if w2 else 0.0,
+                bridge_scale=bridge_scale, w2=w2, bridge=bridge)
             ids = ids[:0]                   # every run is done: skip the NumPy loop
         except Exception as exc:  # noqa: BLE001 -- numba's compile errors, re-raised otherwise
             if backend == 'compiled' or not compile_failed(exc):
