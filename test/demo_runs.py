@@ -53,7 +53,7 @@ def demo_run(tmp_path_factory, *args: str, timeout: float = 900.0) -> DemoRun:
     root.mkdir(parents=True, exist_ok=True)
     with open(root.with_suffix('.lock'), 'w') as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)     # released when closed, or when the worker dies
-        record = root / 'process.json'
+        record = root.with_suffix('.json')     # beside the --output folder, not in it
         if not record.exists():
             done = subprocess.run(
                 [sys.executable, '-m', 'sdc_guidance.app.cli', 'demo', *args,
