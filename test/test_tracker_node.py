@@ -364,4 +364,13 @@ def test_diagnostics_keep_a_history_a_lockstep_run_can_repair(ros_context):
                     and call.args and getattr(call.args[0], 'id', '') == 'DiagnosticArray'):
                 qos = call.args[2]
                 found[path.stem] = isinstance(qos, ast.Call) and qos.func.id == 'diagnostics_qos'
-    assert len(found) == 8 and all(found.values()), found
+    # the four lockstep sources through their base (nodes/clock_source.py)
+    assert found == dict.fromkeys(('clock_source', 'tracker', 'wind_guidance',
+                                   'formation_agent', 'self_trigger'), True), found
+    from sdc_guidance.nodes.clock_source import ClockSource
+    from sdc_guidance.nodes.replay import ReplayNode
+    from sdc_guidance.nodes.sampled_plant import SampledPlantNode
+    from sdc_guidance.nodes.simulator import SimulatorNode
+    from sdc_guidance.nodes.team_simulator import TeamSimulatorNode
+    assert all(issubclass(source, ClockSource) for source in (
+        ReplayNode, SampledPlantNode, SimulatorNode, TeamSimulatorNode))

@@ -94,13 +94,13 @@ def node_parameters() -> list[NodeParameters]:
 
 def _sim_time_reason(module: Any) -> str | None:
     """Why ``use_sim_time`` is read-only on the node of ``module``: a clock source's
-    (:class:`~sdc_guidance.nodes.clock_source.ClockSource`), else the reason passed to
-    ``use_sim_time_read_only(node, why)`` in the module's source, if any."""
-    from sdc_guidance.nodes.clock_source import ClockSource
-
+    (:meth:`~sdc_guidance.nodes.clock_source.ClockSource.sim_time_reason` of the node class
+    the module defines), else the reason passed to ``use_sim_time_read_only(node, why)`` in
+    the module's source, if any."""
     for value in vars(module).values():
-        if inspect.isclass(value) and issubclass(value, ClockSource) and \
-                value is not ClockSource and value.__module__ == module.__name__:
+        if inspect.isclass(value) and value.__module__ == module.__name__ and \
+                isinstance(getattr(value, 'source', None), str) and \
+                callable(getattr(value, 'sim_time_reason', None)):
             return value.sim_time_reason()
     for node in ast.walk(ast.parse(inspect.getsource(module))):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == \
