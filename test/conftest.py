@@ -64,7 +64,10 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(_free_test_domain())
 # Node subprocesses inherit these: a tracker asked for a built-in table finds it in the shared
 # store, whatever the user's environment names; other caches are the session's own.
-os.environ['SDC_GUIDANCE_TABLE_STORE'] = persistent_table_store()
+# (SDC_TEST_TABLE_STORE too: xdist workers inherit this process's environment, whose
+# XDG_CACHE_HOME is then the temporary one below)
+os.environ['SDC_GUIDANCE_TABLE_STORE'] = os.environ['SDC_TEST_TABLE_STORE'] = \
+    persistent_table_store()
 os.environ['XDG_CACHE_HOME'] = tempfile.mkdtemp(prefix='sdc-test-cache-')
 atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)
 

@@ -1,7 +1,7 @@
 """`sdc-guidance demo` runs made once per test run and shared between test modules.
 
 A demo run costs seconds of processes (the formation agents' smoother tens of seconds), so
-the modules that check one kind's numbers and test_app_runner.py, which checks every kind's
+the modules that check one kind's numbers and test_scenario_run.py, which checks every kind's
 run folder, look at the same run when they ask for the same command line -- also when
 pytest-xdist runs those modules in different worker processes: the run is made by the first
 worker that asks, under a file lock in the folder the workers share, and read back by the

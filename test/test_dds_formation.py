@@ -17,7 +17,7 @@ from sdc_guidance.bag.reader import read_messages
 
 @pytest.fixture(scope='module')
 def formation_run(tmp_path_factory):
-    # config/formation_demo.yaml: five agents, CUF, seed 1 (also test_app_runner's run)
+    # config/formation_demo.yaml: five agents, CUF, seed 1 (also test_scenario_run's run)
     done = demo_run(tmp_path_factory, '--scenario', config_file('formation_demo.yaml'),
                     '--duration', '3')
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]

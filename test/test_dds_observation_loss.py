@@ -18,7 +18,7 @@ DURATION = 100.0
 
 @pytest.fixture(scope='module')
 def loss_run(tmp_path_factory, loss_tables):
-    # also test_app_runner's observation-loss run (demo_runs.py makes it once)
+    # also test_scenario_run's observation-loss run (demo_runs.py makes it once)
     done = demo_run(tmp_path_factory, '--scenario', config_file('demo_observation_loss.yaml'),
                     '--duration', str(DURATION))
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]

@@ -109,7 +109,7 @@ def test_w2_scenario_over_dds_reaches_the_goal(tmp_path, tmp_path_factory):
     scenario file; the run ends when the vehicle enters the target disc."""
     from demo_runs import demo_run
 
-    # also test_app_runner's wind run (demo_runs.py makes it once)
+    # also test_scenario_run's wind run (demo_runs.py makes it once)
     done = demo_run(tmp_path_factory, '--scenario', config_file('demo_wind_w2.yaml'))
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     summary = done.summary
