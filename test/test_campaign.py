@@ -31,6 +31,12 @@ def _tracking_config(cache, **changes) -> dict:
     return config
 
 
+def _shared_store() -> str:
+    """The test sessions' shared table store (conftest.py): for campaigns whose tables are not
+    under test (solving and storing are test_table_store's and the config tests' subject)."""
+    return os.environ['SDC_GUIDANCE_TABLE_STORE']
+
+
 def _files(folder) -> dict:
     return {name: open(os.path.join(folder, name), 'rb').read()
             for name in ('results.json', 'results.csv', 'differences.csv', 'runs.csv')}
@@ -40,7 +46,7 @@ def _files(folder) -> dict:
 def inline(tmp_path_factory):
     """The reference: the small tracking campaign run inline, without a cluster."""
     root = tmp_path_factory.mktemp('campaign')
-    campaign = parse_campaign(_tracking_config(root / 'tables'))
+    campaign = parse_campaign(_tracking_config(_shared_store()))
     run_campaign(campaign, str(root / 'inline'), None, progress=False)
     return campaign, root, _files(root / 'inline')
 
@@ -168,7 +174,7 @@ SMALL = {
 @pytest.mark.parametrize('name', list(SMALL))
 def test_each_scenario_runs_and_reports_its_metrics(name, tmp_path):
     config = {'scenario': name, 'runs': 6, 'chunk_runs': 3, 'seed': 2,
-              'table_cache': str(tmp_path / 'tables'), **SMALL[name]}
+              'table_cache': _shared_store(), **SMALL[name]}
     campaign = parse_campaign(config)
     result = run_campaign(campaign, str(tmp_path / 'out'), None, progress=False)
     runs = campaign.runs
@@ -196,15 +202,14 @@ def test_each_scenario_runs_and_reports_its_metrics(name, tmp_path):
 
 
 @pytest.mark.slow      # two cluster start-ups in subprocesses: ~20 s idle, ~1 min loaded
-def test_ctrl_c_on_the_command_leaves_a_resumable_folder(inline, tmp_path):
+def test_ctrl_c_on_the_command_leaves_a_resumable_folder(tmp_path):
     """SIGINT to ``sdc-guidance campaign`` on a 2-worker LocalCluster: exit 130, the chunks
     stored so far stay, and the same command then finishes with the uninterrupted result."""
     import subprocess
     import sys
     import time
-    _, root, _ = inline
     # 24 short chunks, so the signal lands while most are still to come
-    config = _tracking_config(root / 'tables', duration=60.0, chunk_runs=2)
+    config = _tracking_config(_shared_store(), duration=60.0, chunk_runs=2)
     path = tmp_path / 'c.yaml'
     path.write_text(yaml.safe_dump(config))
     campaign = parse_campaign(config)
@@ -266,9 +271,9 @@ def test_estimates_and_intervals():
 
 def test_attach_to_a_running_scheduler_by_address(inline, client, tmp_path, capsys):
     """``--scheduler ADDRESS``: the same campaign on an existing cluster, same result."""
-    _, root, reference = inline
+    _, _, reference = inline
     path = tmp_path / 'c.yaml'
-    path.write_text(yaml.safe_dump(_tracking_config(root / 'tables')))
+    path.write_text(yaml.safe_dump(_tracking_config(_shared_store())))
     address = client.scheduler.address
     assert cli.main(['campaign', str(path), '--scheduler', address, '--output',
                      str(tmp_path / 'attached')]) == 0
@@ -292,8 +297,9 @@ FIG5_5_DOCUMENTED_RUNS = 10000
 
 def test_the_shipped_fig5_5_campaign_reproduces_the_documented_values(client, tmp_path):
     """The shipped config, unchanged but for the table cache (the tests' shared store: its
-    solves are test_table_store's and the wind tests' subject), on a 2-worker LocalCluster and
-    inline: bit-identical, and each point within 3 SE of the documented value.
+    solves are test_table_store's and the wind tests' subject), on a 2-worker LocalCluster:
+    each point within 3 SE of the documented value.  (That a cluster gives the inline result
+    bit for bit is test_two_worker_cluster_equals_inline_bit_for_bit's assertion.)
 
     SE is that of the difference of two independent binomial estimates (the campaign's runs and
     the bench's, the documented value rounded to 3 decimals adds at most 5e-4); |z| < 3 at all
@@ -302,12 +308,10 @@ def test_the_shipped_fig5_5_campaign_reproduces_the_documented_values(client, tm
     assert '/'.join(f'{p:.3f}' for p in FIG5_5_DOCUMENTED.values()) in docs
     path = os.path.join(os.path.dirname(__file__), '..', 'config', 'campaigns', 'fig5_5.yaml')
     config = yaml.safe_load(open(path))
-    config['table_cache'] = os.environ['SDC_GUIDANCE_TABLE_STORE']   # conftest: shared
+    config['table_cache'] = _shared_store()
     campaign = parse_campaign(config)
     run_campaign(campaign, str(tmp_path / 'cluster'), client, progress=False)
-    run_campaign(campaign, str(tmp_path / 'inline'), None, progress=False)
-    assert _files(tmp_path / 'cluster') == _files(tmp_path / 'inline')
-    results = json.load(open(tmp_path / 'inline' / 'results.json'))['results']
+    results = json.load(open(tmp_path / 'cluster' / 'results.json'))['results']
     found = {row['parameters']['wind_intensity']: (row['metrics']['hit_within']['value'],
                                                    row['metrics']['hit_within']['runs'])
              for row in results if row['law'] == 'table'}
