@@ -127,6 +127,16 @@ def ros_context(ros_domain):
     rclpy.try_shutdown(context=context)
 
 
+@pytest.fixture
+def empty_table_store(tmp_path, monkeypatch):
+    """An empty table store of the test's own (``SDC_GUIDANCE_TABLE_STORE``, inherited by the
+    processes it starts): for a test of what a solve does and says, which the shared store
+    would answer at once."""
+    store = tmp_path / 'empty-table-store'
+    monkeypatch.setenv('SDC_GUIDANCE_TABLE_STORE', str(store))
+    return store
+
+
 @pytest.fixture(scope='session')
 def loss_tables():
     """The two built-in observation-loss tables, solved once per session: name -> table."""

@@ -29,7 +29,7 @@ def small_config(tmp_path):
     return path
 
 
-def test_solve_then_plot(small_config, tmp_path):
+def test_solve_then_plot(small_config, tmp_path, empty_table_store):
     out = tmp_path / 'eps1.npz'
     result = cli('solve', 'tracking', '--config', str(small_config), '--output', str(out))
     assert result.returncode == 0, result.stderr
@@ -45,7 +45,7 @@ def test_solve_then_plot(small_config, tmp_path):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
-def test_solve_refuses_bad_parameters(small_config, tmp_path):
+def test_solve_refuses_bad_parameters(small_config, tmp_path, empty_table_store):
     config = yaml.safe_load(small_config.read_text())
     config['parameters']['nominal_distance'] = 200.0   # outside [r_min, r_max]
     small_config.write_text(yaml.safe_dump(config))

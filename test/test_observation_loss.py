@@ -176,7 +176,7 @@ def _cli(*args, cwd):
                           capture_output=True, text=True, timeout=300)
 
 
-def test_cli_solves_plots_and_refuses_unconverged(tmp_path):
+def test_cli_solves_plots_and_refuses_unconverged(tmp_path, empty_table_store):
     config = {'problem': 'tracking-loss',
               'parameters': {'n_r': 21, 'n_phi': 16, 'loss_rate': 0.05, 'recovery_rate': 0.5,
                              'tau_max': 4.0, 'tau_step': 1.0},

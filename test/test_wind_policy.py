@@ -279,7 +279,7 @@ def small_w1_config(tmp_path):
     return path
 
 
-def test_cli_solve_and_plot_wind(small_w1_config, tmp_path, w2_table):
+def test_cli_solve_and_plot_wind(small_w1_config, tmp_path, w2_table, empty_table_store):
     out = tmp_path / 'w1.npz'
     result = cli('solve', 'wind-w1', '--config', str(small_w1_config), '--output', str(out))
     assert result.returncode == 0, result.stderr
@@ -296,7 +296,8 @@ def test_cli_solve_and_plot_wind(small_w1_config, tmp_path, w2_table):
     assert result.returncode == 2 and 'wind tables' in result.stderr
 
 
-def test_cli_refuses_unconverged_and_bad_configs(small_w1_config, tmp_path):
+def test_cli_refuses_unconverged_and_bad_configs(small_w1_config, tmp_path,
+                                                  empty_table_store):
     config = yaml.safe_load(small_w1_config.read_text())
     config['solver']['tolerance'] = 1e-300
     small_w1_config.write_text(yaml.safe_dump(config))
