@@ -139,7 +139,8 @@ def empty_table_store(tmp_path, monkeypatch):
 
 @pytest.fixture(scope='session')
 def loss_tables():
-    """The two built-in observation-loss tables, solved once per session: name -> table."""
+    """The two built-in observation-loss tables, from the shared store (solved there on their
+    first use on this machine and for this solver version): name -> table."""
     from sdc_guidance.policy.defaults import BUILTIN_LOSS_TABLES, load_builtin_table
     return {name: load_builtin_table(name)[0] for name in BUILTIN_LOSS_TABLES}
 
