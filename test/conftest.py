@@ -17,14 +17,25 @@ from packaging_helpers import colcon_install  # noqa: F401
 TEST_DOMAINS = range(120, 220)
 
 
+def _session_domains() -> range:
+    """TEST_DOMAINS, or ``$SDC_TEST_DOMAINS`` ('FIRST-LAST'): scripts/test gives the two
+    sessions it runs at once disjoint parts of it."""
+    chosen = os.environ.get('SDC_TEST_DOMAINS')
+    if not chosen:
+        return TEST_DOMAINS
+    first, _, last = chosen.partition('-')
+    return range(int(first), int(last) + 1)
+
+
 def _worker_domains() -> range:
-    """The part of TEST_DOMAINS this session chooses from: all of it, or under pytest-xdist
+    """The part of the session's domains it chooses from: all of them, or under pytest-xdist
     every n-th domain from the worker's index, so that two workers started together never
     choose the same one."""
+    domains = _session_domains()
     worker = os.environ.get('PYTEST_XDIST_WORKER', '')
     count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
     index = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
-    return range(TEST_DOMAINS.start + index % count, TEST_DOMAINS.stop, count)
+    return range(domains.start + index % count, domains.stop, count)
 
 
 def _free_test_domain() -> int:
@@ -61,7 +72,6 @@ def persistent_table_store() -> str:
 
 # Set before any test imports rclpy: rmw reads these when a context is created.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ['ROS_DOMAIN_ID'] = str(_free_test_domain())
 # Node subprocesses inherit these: a tracker asked for a built-in table finds it in the shared
 # store, whatever the user's environment names; other caches are the session's own.
 # (SDC_TEST_TABLE_STORE too: xdist workers inherit this process's environment, whose
@@ -74,6 +84,14 @@ atexit.register(shutil.rmtree, os.environ['XDG_CACHE_HOME'], ignore_errors=True)
 
 #: The session-start clean's report, for the header.
 _SHM_REPORT = pytest.StashKey()
+
+
+def pytest_configure(config):
+    """The session's ROS domain, before any test module (or rclpy context) is imported;
+    not for the pytest-xdist controller, which runs no test (its workers choose their own)."""
+    if getattr(config.option, 'numprocesses', None) and not hasattr(config, 'workerinput'):
+        return
+    os.environ['ROS_DOMAIN_ID'] = str(_free_test_domain())
 
 
 @pytest.hookimpl(tryfirst=True)
