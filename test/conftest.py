@@ -2,11 +2,13 @@
 discovery kept on localhost, its own cache directory, and one table store shared by every
 session on this machine (:func:`persistent_table_store`)."""
 import atexit
+import contextlib
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 
 import pytest
 
@@ -70,6 +72,38 @@ def persistent_table_store() -> str:
     return os.path.join(cache, 'sdc_guidance-tests', 'tables')
 
 
+def persistent_kernel_cache() -> str:
+    """numba's cache for every test session on this machine: ``$SDC_TEST_KERNEL_CACHE``,
+    ``$NUMBA_CACHE_DIR`` (scripts/check-floors gives its numba one of its own), else
+    ``sdc_guidance-tests/numba`` in the user's cache directory.  The package's kernels are
+    filed there by their path inside the package (sdc_guidance.kernel_cache), so a fresh
+    clone loads what an earlier session of the same kernel sources compiled; numba checks
+    each entry against the sources' content hash, the signature and its own version."""
+    chosen = os.environ.get('SDC_TEST_KERNEL_CACHE') or os.environ.get('NUMBA_CACHE_DIR')
+    if chosen:
+        return chosen
+    cache = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return os.path.join(cache, 'sdc_guidance-tests', 'numba')
+
+
+def _prune(folder: str, older_than_days: float) -> None:
+    """Remove the files under ``folder`` not written for ``older_than_days`` (the kernels of
+    earlier source versions: numba files each under its function's name and line)."""
+    limit = time.time() - older_than_days * 86400.0
+    for parent, _, names in os.walk(folder):
+        for name in names:
+            path = os.path.join(parent, name)
+            with contextlib.suppress(OSError):
+                if os.stat(path).st_mtime < limit:
+                    os.remove(path)
+
+
+# Set before any test imports numba (its configuration is read at import), in the test
+# processes and the processes they start: nodes, CLI commands, Dask workers.
+os.environ['NUMBA_CACHE_DIR'] = os.environ['SDC_TEST_KERNEL_CACHE'] = persistent_kernel_cache()
+os.environ['NUMBA_CACHE_LOCATOR_CLASSES'] = \
+    'sdc_guidance.kernel_cache.PackageCacheLocator,' \
+    'UserProvidedCacheLocator,InTreeCacheLocator,UserWideCacheLocator'
 # Set before any test imports rclpy: rmw reads these when a context is created.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # Node subprocesses inherit these: a tracker asked for a built-in table finds it in the shared
@@ -106,6 +140,7 @@ def pytest_sessionstart(session):
     # the shared table store keeps what sessions of the last week's solver versions solved
     from sdc_guidance.policy.store import TableStore
     TableStore(os.environ['SDC_GUIDANCE_TABLE_STORE']).prune(older_than_days=7.0)
+    _prune(os.environ['SDC_TEST_KERNEL_CACHE'], older_than_days=7.0)
 
 
 def pytest_report_header(config):
