@@ -5,20 +5,21 @@ path of its source's folder, so two checkouts or installs of the same package (C
 Dask workers of a cluster, a virtual environment made anew) never find each other's kernels
 and each compiles them again (the tracking kernels ~15 s each).  :class:`PackageCacheLocator`
 files the package's kernels by their path inside the package (``sdc_guidance/sim``) instead;
-whether a cached kernel is valid stays numba's check of the source stamp (numba >= 0.68: a
-hash of the file's content, joined by :class:`sdc_guidance.jit.CachedJit` with the hash of
-the helpers it inlines), of its type signature and of numba's version.  Older numba stamps by
-modification time: the folder is shared, the kernels are then compiled again per copy.
+whether a cached kernel is valid stays numba's check of the source stamp (numba 0.68: a hash
+of the file's content, joined by :class:`sdc_guidance.jit.CachedJit` with the hash of the
+helpers it inlines; older versions stamped the modification time, so that each copy
+compiled its own), of its type signature and of numba's version.
 
-Used by naming it first in numba's ``NUMBA_CACHE_LOCATOR_CLASSES`` (numba >= 0.68; other
-versions ignore the variable), followed by numba's own locators for every other function::
+Used by naming it first in ``NUMBA_CACHE_LOCATOR_CLASSES`` (read by numba 0.68; versions
+that do not know the variable ignore it), followed by numba's own locators for every other
+function, with ``NUMBA_CACHE_DIR`` set, both before numba is imported::
 
-    NUMBA_CACHE_DIR=~/.cache/my-kernels
-    NUMBA_CACHE_LOCATOR_CLASSES=sdc_guidance.kernel_cache.PackageCacheLocator,\\
-UserProvidedCacheLocator,InTreeCacheLocator,UserWideCacheLocator
+    os.environ['NUMBA_CACHE_DIR'] = os.path.expanduser('~/.cache/my-kernels')
+    os.environ['NUMBA_CACHE_LOCATOR_CLASSES'] = ','.join((
+        'sdc_guidance.kernel_cache.PackageCacheLocator', 'UserProvidedCacheLocator',
+        'InTreeCacheLocator', 'UserWideCacheLocator'))
 
-The test sessions do so (test/conftest.py).  Importing this module imports numba (which
-reads both variables when it is imported).
+The test sessions do so (test/conftest.py).  Importing this module imports numba.
 """
 from __future__ import annotations
 

@@ -269,3 +269,34 @@ def test_no_writable_cache_still_compiles(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stdout.split()[:3] == ['False', 'None', '4.123105625617661']
     assert 'NUMBA_CACHE_DIR' in r.stderr                 # the warning says what to do
+
+
+_LOAD_OR_COMPILE = _COMPILE_ONE + """
+    stats = compiled.measurement_batch.stats
+    print(stats.cache_hits.get(compiled.measurement_batch.signatures[0], 0))
+"""
+
+
+@pytest.mark.parametrize('locators, second_copy_loads', [
+    ('sdc_guidance.kernel_cache.PackageCacheLocator,UserProvidedCacheLocator', True),
+    ('UserProvidedCacheLocator', False)])
+def test_copies_of_the_package_share_kernels_through_the_package_locator(
+        tmp_path, locators, second_copy_loads):
+    """sdc_guidance.kernel_cache: two copies of the package at different paths, one
+    NUMBA_CACHE_DIR: the second loads what the first compiled (numba's own locator files
+    each copy under its absolute path, so the second compiles again)."""
+    shared = tmp_path / 'nb'
+    where, hits = [], []
+    for copy in ('a', 'b'):
+        root = _package_copy(tmp_path / copy)
+        r = _python(_LOAD_OR_COMPILE, root, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(shared),
+                    NUMBA_CACHE_LOCATOR_CLASSES=locators)
+        assert r.returncode == 0, r.stderr
+        cached, directory, value, hit = r.stdout.split()
+        assert cached == 'True' and value == '4.123105625617661'
+        where.append(Path(directory))
+        hits.append(int(hit))
+    assert all(path.is_relative_to(shared) for path in where)
+    assert hits[0] == 0
+    assert (hits[1] == 1) == second_copy_loads
+    assert (where[0] == where[1] == shared / 'sdc_guidance' / 'smoothing') == second_copy_loads

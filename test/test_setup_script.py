@@ -26,6 +26,6 @@ def test_setup_names_the_requirement_file_and_main_packages():
         assert f'and {len(ros) - 1} ROS message packages' in line
         for name in ('numpy', 'scipy', 'numba', 'mcap', 'matplotlib', 'tqdm', extra):
             assert name is None or f' {name},' in line or f' {name};' in line, (name, line)
-    # the script prints it before pip runs
+    # the script prints it before the installer runs
     script = (ROOT / 'scripts' / 'setup').read_text()
-    assert script.index('describe_install >&2') < script.index('pip install --disable-pip')
+    assert script.index('describe_install >&2') < script.index('install_requirements > ')
