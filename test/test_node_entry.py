@@ -21,7 +21,7 @@ from packaging_helpers import NODE_EXECUTABLES
 from sdc_guidance.app.launcher import ProcessGroup, node_command, node_of, ros_args
 from sdc_guidance.nodes import entry
 
-pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+pytestmark = pytest.mark.timing   # pytest.ini: a session of their own, one at a time
 
 EXIT_BUDGET_S = 2.0
 #: After Popen: 0 and 0.05 s fall in the interpreter's start-up or the entry's imports, 0.3 s

@@ -176,3 +176,24 @@ def test_the_recorder_is_checked_like_every_node():
                            'recorder') == {'recorder': {'compression': 'zstd'}}
     with pytest.raises(UsageError, match="parameter 'compression' must be one of"):
         check_overrides(['recorder.compression=gzip'], {'recorder': 'recorder'}, 'recorder')
+
+
+def test_only_a_missing_node_module_is_no_such_node():
+    """declared_specs: a node that does not exist is a UsageError; a node whose own import
+    fails (a dependency not installed) keeps its ModuleNotFoundError, not 'no node'."""
+    import subprocess
+    import sys
+
+    from sdc_guidance.app import node_specs
+
+    for missing in ('trackr', 'tracker.speed'):
+        with pytest.raises(UsageError, match='no node'):
+            node_specs.declared_specs.__wrapped__(missing)
+    code = ('import sys; sys.modules["rclpy"] = None\n'      # rclpy not importable
+            'from sdc_guidance.app.node_specs import declared_specs\n'
+            'try:\n    declared_specs("tracker")\n'
+            'except ModuleNotFoundError as exc:\n    print(exc.name)\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split()[0].partition('.')[0] == 'rclpy', done.stdout

@@ -18,7 +18,7 @@ from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import ready_signal_qos
 from sdc_guidance.models.geometry import quaternion_from_yaw
 
-pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+pytestmark = pytest.mark.timing   # pytest.ini: a session of their own, one at a time
 
 RATE_HZ, DURATION_S = 20, 6.0
 

@@ -28,7 +28,7 @@ from sdc_guidance.app.launcher import ProcessGroup, ros_args
 from sdc_guidance.nodes.messages import contract_qos, make_odometry
 from sdc_guidance.nodes.process import STOP_DEADLINE_S
 
-pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+pytestmark = pytest.mark.timing   # pytest.ini: a session of their own, one at a time
 
 #: The issue's bound, and the life cycle's own deadline (a process still there then exits 1).
 EXIT_BUDGET_S = STOP_DEADLINE_S

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.timing   # pytest.ini: run alone, after the rest
+pytestmark = pytest.mark.timing   # pytest.ini: a session of their own, one at a time
 
 BENCH = Path(__file__).resolve().parents[1] / 'bench' / 'tracker_flood.py'
 

@@ -42,10 +42,15 @@ def declared_specs(node: str) -> Optional[tuple[Spec, ...]]:
     ------
     UsageError
         There is no such node module.
+    ModuleNotFoundError
+        The node module imports one that is not installed (rclpy, say).
     """
+    name = f'sdc_guidance.nodes.{node}'
     try:
-        module = importlib.import_module(f'sdc_guidance.nodes.{node}')
-    except ModuleNotFoundError:
+        module = importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name is None or not (name + '.').startswith(exc.name + '.'):
+            raise               # the node exists; a module it imports is not installed
         raise UsageError(f'no node {node!r} in sdc_guidance') from None
     from sdc_guidance.nodes.managed import declared_parameters
 
