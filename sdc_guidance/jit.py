@@ -3,13 +3,21 @@
 The formation smoother (:mod:`sdc_guidance.smoothing.compiled`) and the Monte Carlo step
 kernels (:mod:`sdc_guidance.sim.tracking_kernel`, :mod:`sdc_guidance.sim.wind_kernel`) are
 compiled with NumPy float semantics (x/0 = inf, not an exception), no fast-math (they must
-round as NumPy does), without the GIL, and cached on disk where a cache location is writable.
+round as NumPy does), without the GIL, and cached on disk where a cache location is writable,
+one process compiling a kernel at a time (the others then load it from the cache).
 Importing this module does not import numba.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
+import os
 import warnings
+
+try:
+    import fcntl
+except ImportError:       # not POSIX: the kernels compile without the lock
+    fcntl = None
 
 
 class CachedJit:
@@ -62,7 +70,32 @@ class CachedJit:
             return numba.njit(**options)(fn)
         # numba stores the stamp (mtime, size) of fn's file with the cache and reloads only
         # on an equal stamp (numba.core.caching.IndexDataCacheFile); the helpers' hash joins it
-        cache_file = getattr(getattr(dispatcher, '_cache', None), '_cache_file', None)
+        cache = getattr(dispatcher, '_cache', None)
+        cache_file = getattr(cache, '_cache_file', None)
         if self.depends and hasattr(cache_file, '_source_stamp'):
             cache_file._source_stamp = (cache_file._source_stamp, self.fingerprint())
+        cache_path = getattr(cache, '_cache_path', None)
+        if cache_path is not None and fcntl is not None:
+            name = os.path.splitext(os.path.basename(fn.__code__.co_filename))[0]
+            dispatcher.compile = _one_at_a_time(
+                dispatcher.compile, os.path.join(cache_path, f'{name}.{fn.__qualname__}.lock'))
         return dispatcher
+
+
+def _one_at_a_time(compile_signature, lock_path):
+    """``Dispatcher.compile`` under an exclusive lock on ``lock_path``, beside the cache: of
+    the processes that miss the cache at once (a campaign's Dask workers, test workers, a
+    node and its solving child) one compiles and saves, the others wait and then load it.
+    numba calls ``compile`` once per new signature in a process (typing a call included),
+    and looks in the cache first, so the lock costs a file lock per signature and process.
+    Without a writable lock file it compiles unlocked."""
+    @functools.wraps(compile_signature)
+    def compile_locked(sig):
+        try:
+            lock = open(lock_path, 'a')
+        except OSError:
+            return compile_signature(sig)
+        with lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)     # released when closed
+            return compile_signature(sig)
+    return compile_locked

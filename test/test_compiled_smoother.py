@@ -300,3 +300,19 @@ def test_copies_of_the_package_share_kernels_through_the_package_locator(
     assert hits[0] == 0
     assert (hits[1] == 1) == second_copy_loads
     assert (where[0] == where[1] == shared / 'sdc_guidance' / 'smoothing') == second_copy_loads
+
+
+def test_processes_that_miss_the_cache_at_once_compile_a_kernel_once(tmp_path):
+    """sdc_guidance.jit: two processes started together on an empty cache: one compiles the
+    kernel, the other waits for its lock and loads what the first saved."""
+    env = {k: v for k, v in os.environ.items() if k != pi.BACKEND_ENV}
+    env['NUMBA_CACHE_DIR'] = str(tmp_path / 'nb')
+    procs = [subprocess.Popen([sys.executable, '-c', textwrap.dedent(_LOAD_OR_COMPILE)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env) for _ in range(2)]
+    outputs = [proc.communicate(timeout=300) for proc in procs]
+    assert all(proc.returncode == 0 for proc in procs), [err for _, err in outputs]
+    hits = sorted(int(out.split()[-1]) for out, _ in outputs)
+    assert hits == [0, 1], outputs
+    where = Path(outputs[0][0].split()[1])
+    assert (where / 'compiled.measurement_batch.lock').is_file()
