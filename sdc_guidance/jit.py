@@ -68,8 +68,9 @@ class CachedJit:
                               RuntimeWarning, stacklevel=2)
             self.cached = False
             return numba.njit(**options)(fn)
-        # numba stores the stamp (mtime, size) of fn's file with the cache and reloads only
-        # on an equal stamp (numba.core.caching.IndexDataCacheFile); the helpers' hash joins it
+        # numba stores a stamp of fn's file with the cache (its content hash in numba 0.68,
+        # mtime and size before) and reloads only on an equal stamp
+        # (numba.core.caching.IndexDataCacheFile); the helpers' hash joins it
         cache = getattr(dispatcher, '_cache', None)
         cache_file = getattr(cache, '_cache_file', None)
         if self.depends and hasattr(cache_file, '_source_stamp'):

@@ -1,6 +1,7 @@
 """Shared fixtures: every test session (every xdist worker) gets its own ROS domain,
-discovery kept on localhost, its own cache directory, and one table store shared by every
-session on this machine (:func:`persistent_table_store`)."""
+discovery kept on localhost, its own cache directory, and one table store and one numba
+kernel cache shared by every session on this machine (:func:`persistent_table_store`,
+:func:`persistent_kernel_cache`)."""
 import atexit
 import contextlib
 import os
