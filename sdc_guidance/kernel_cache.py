@@ -27,7 +27,7 @@ import os
 
 try:
     from numba.core.caching import UserProvidedCacheLocator
-except ImportError:                      # numba < 0.68 names it privately
+except ImportError:                      # older numba (0.58.1) names it privately
     from numba.core.caching import _UserProvidedCacheLocator as UserProvidedCacheLocator
 
 #: The package's folder (the parent of this file).
