@@ -66,11 +66,7 @@ def persistent_table_store() -> str:
     session of changed solver code solves its tables anew, and the store's lock makes two
     sessions asking at once solve a table once.  Tests of solving give themselves an empty
     store of their own (``SDC_GUIDANCE_TABLE_STORE`` in tmp)."""
-    chosen = os.environ.get('SDC_TEST_TABLE_STORE')
-    if chosen:
-        return chosen
-    cache = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
-    return os.path.join(cache, 'sdc_guidance-tests', 'tables')
+    return os.environ.get('SDC_TEST_TABLE_STORE') or _machine_cache('tables')
 
 
 def persistent_kernel_cache() -> str:
@@ -80,11 +76,15 @@ def persistent_kernel_cache() -> str:
     filed there by their path inside the package (sdc_guidance.kernel_cache), so a fresh
     clone loads what an earlier session of the same kernel sources compiled; numba checks
     each entry against the sources' content hash, the signature and its own version."""
-    chosen = os.environ.get('SDC_TEST_KERNEL_CACHE') or os.environ.get('NUMBA_CACHE_DIR')
-    if chosen:
-        return chosen
+    return (os.environ.get('SDC_TEST_KERNEL_CACHE') or os.environ.get('NUMBA_CACHE_DIR')
+            or _machine_cache('numba'))
+
+
+def _machine_cache(name: str) -> str:
+    """``sdc_guidance-tests/<name>`` in the user's cache directory (read before this module
+    points XDG_CACHE_HOME at the session's own)."""
     cache = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
-    return os.path.join(cache, 'sdc_guidance-tests', 'numba')
+    return os.path.join(cache, 'sdc_guidance-tests', name)
 
 
 def _prune(folder: str, older_than_days: float) -> None:
